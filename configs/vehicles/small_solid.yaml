@@ -1,0 +1,110 @@
+# A Vega-class small solid launcher: three solid stages in series and a liquid upper module,
+# attitude control by grid fins (stage 1) and lateral jets (upper module), as in the paper.
+# Public figures from ../../../shared/REFERENCE-DATA.md ([src] ESA Vega fact sheet: ~30 m,
+# 3 m, ~137 t; [approx] stage figures from Avio/encyclopedia sources, one consistent set).
+# Axis: x [m] from the nose tip at lift-off, positive aft; z down; pitch positive nose up.
+# Stages are listed bottom first (stage1 burns first); stations stay measured from the nose.
+name: small solid launcher (Vega-class)
+
+fairing:                        # ~0.5 t, 2.6 m diameter [approx]
+  mass_kg: 500.0
+  jettison_time_s: 215.0        # near 110 km, during the stage-3 burn
+  structure:
+    station_m:            [0.0, 1.5, 5.5]
+    mass_per_length_kg_m: [40.0, 90.0, 110.0]
+    EI_N_m2:              [5e+07, 5e+08, 1e+09]
+    shear_stiffness_N:    [5.0e7, 2.0e8, 3.0e8]
+
+payload: {mass_kg: 1500.0, cg_station_m: 3.5, pitch_inertia_kg_m2: 1200.0,
+          roll_inertia_kg_m2: 600.0}   # ~1500 kg to 700 km SSO [src: ASI]
+
+upper_module: avum_module.yaml
+
+point_masses:                   # the rest of the AVUM dry mass (550 kg)
+  - {name: avum_avionics, part: AVUM, station_m: 5.8, mass_kg: 120.0}
+  - {name: avum_jets_and_lines, part: AVUM, station_m: 6.6, mass_kg: 80.0}
+  - {name: avum_engine, part: AVUM, station_m: 7.1, mass_kg: 80.0, rotary_inertia_kg_m2: 5.0}
+
+stages:
+  - name: stage1                # P80-class [approx]: 3.0 m, 11.7 m, 88 t propellant, 7.4 t inert
+    forward_station_m: 18.7
+    length_m: 11.7
+    diameter_m: 3.0
+    inert_mass_kg: 7400.0
+    propellant_mass_kg: 88000.0
+    grain: {forward_station_m: 19.2, aft_station_m: 29.6}
+    motor:
+      isp_vac_s: 280.0
+      nozzle_exit_area_m2: 2.75   # expansion ratio 16, exit ~1.87 m
+      separation_delay_s: 4.0
+      thrust_vac_N:               # ~3.0 MN max vacuum, ~2.2 MN mean; impulse = m_p Isp g0
+        time_s:   [0.0, 1.0, 10.0, 40.0, 70.0, 95.0, 105.0, 110.0]
+        thrust_N: [0.512e6, 2.6627e6, 2.6627e6, 2.3554e6, 2.253e6, 2.0482e6, 1.0241e6, 0.0]
+    structure:                  # filament-wound case; the forward metre is the 1.9/3.0 m adapter
+      station_m:            [18.7, 19.7, 30.4]
+      mass_per_length_kg_m: [500.0, 640.0, 640.0]
+      EI_N_m2:              [1e+09, 3.75e+09, 3.75e+09]
+      shear_stiffness_N:    [6.0e8, 1.5e9, 1.5e9]
+  - name: stage2                # Zefiro-23-class [approx]: 1.9 m, 7.5 m, 24 t, 1.9 t inert
+    forward_station_m: 11.2
+    length_m: 7.5
+    diameter_m: 1.9
+    inert_mass_kg: 1900.0
+    propellant_mass_kg: 24000.0
+    motor: {isp_vac_s: 287.0, burn_time_s: 77.0, nozzle_exit_area_m2: 1.2,
+            ignition_delay_s: 1.0, separation_delay_s: 10.0}
+    structure:
+      station_m:            [11.2, 18.7]
+      mass_per_length_kg_m: [253.33, 253.33]
+      EI_N_m2:              [8.75e+08, 8.75e+08]
+      shear_stiffness_N:    [6.0e8, 6.0e8]
+  - name: stage3                # Zefiro-9-class [approx]: 1.9 m, 3.9 m, 10.5 t, 0.9 t inert
+    forward_station_m: 7.3
+    length_m: 3.9
+    diameter_m: 1.9
+    inert_mass_kg: 900.0
+    propellant_mass_kg: 10500.0
+    motor: {isp_vac_s: 295.0, burn_time_s: 119.0, nozzle_exit_area_m2: 0.9,
+            ignition_delay_s: 12.0, separation_delay_s: 10.0}
+    structure:
+      station_m:            [7.3, 11.2]
+      mass_per_length_kg_m: [230.77, 230.77]
+      EI_N_m2:              [7.5e+08, 7.5e+08]
+      shear_stiffness_N:    [5.0e8, 5.0e8]
+
+aerodynamics:                   # Atlas-Centaur tables as an analog [approx]
+  reference_area_m2: 7.069      # pi (3.0 m)^2 / 4
+  reference_length_m: 3.0
+  mach:                         [0.0, 0.8, 1.1, 2.0, 3.5, 5.0]
+  axial_coefficient:            [0.37, 0.40, 0.77, 0.50, 0.30, 0.28]
+  normal_force_slope_per_rad:   [3.2, 3.3, 3.8, 4.2, 4.6, 4.6]
+  centre_of_pressure_station_m: [12.0, 12.5, 13.0, 12.0, 11.0, 11.0]   # ahead of the CG
+
+effectors:
+  grid_fins: {station_m: 29.8, count: 4, area_m2: 0.5, normal_force_slope_per_rad: 2.0,
+              max_deflection_deg: 20.0, max_rate_deg_s: 60.0,
+              actuator: {natural_frequency_rad_s: 70.0, damping_ratio: 0.7, delay_s: 0.02}}
+  lateral_jets: {station_m: 6.6, thrust_N: 300.0, interaction_factor: 0.9, roll_arm_m: 1.0,
+                 time_constant_s: 0.02, delay_s: 0.01}
+
+sensors:
+  imu: {station_m: 5.8}
+  rate_gyro: {station_m: 5.8, bandwidth_rad_s: 300.0}
+
+autopilot:                      # attitude gain > mu_alpha/mu_c (REFERENCE-DATA.md, pitch model)
+  sample_rate_hz: 50.0
+  computation_delay_s: 0.01
+  gains:
+    time_s:   [0.0, 40.0, 72.0, 110.0]
+    attitude: [1.2, 1.4, 1.6, 1.2]
+    rate:     [0.25, 0.3, 0.35, 0.25]
+  filters:
+    attitude: [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5}]
+    rate:     [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5},
+               {wn_rad_s: 60.0, zeta_n: 0.1, wd_rad_s: 60.0, zeta_d: 0.6}]
+
+dispersions:                    # REFERENCE-DATA.md "Cases" [approx]
+  mass: {kind: normal, sigma_fraction: 0.02}
+  normal_force_slope: {kind: uniform, range_fraction: 0.3}
+  control_effectiveness: {kind: uniform, range_fraction: 0.3}
+  bending_frequency: {kind: uniform, range_fraction: 0.15}

@@ -1,0 +1,3 @@
+from launcher_cli.cli import main
+
+main()

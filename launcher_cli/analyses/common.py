@@ -1,0 +1,34 @@
+"""What every analysis shares: the result container handed to the io layer."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Dataset", "AnalysisResult"]
+
+
+@dataclass
+class Dataset:
+    """A numeric array with its UDUNITS ``units`` and a ``long_name`` for plot labels."""
+
+    data: Any
+    units: str
+    long_name: str
+
+
+@dataclass
+class AnalysisResult:
+    """Datasets keyed by HDF5 path (e.g. ``/modes/frequency``), plus summary lines."""
+
+    subcommand: str
+    datasets: dict[str, Dataset] = field(default_factory=dict)
+    attributes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    summary: list[str] = field(default_factory=list)
+    payload: Any = None          # the analysis' own result object, for plots and callers
+
+    def add(self, path: str, data: Any, units: str, long_name: str) -> None:
+        self.datasets[path] = Dataset(np.asarray(data) if not isinstance(data, (list, str))
+                                      else data, units, long_name)

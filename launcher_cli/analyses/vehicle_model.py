@@ -1,0 +1,166 @@
+"""Turn a vehicle config and a flight time into the physics layer's beam and mass arrays.
+
+The mass distribution at time t: the structure tables of the parts still attached (stages
+not yet separated, the fairing before jettison, the upper module), the solid propellant left
+in each stage spread uniformly over its grain, the liquid in each upper-module tank as a
+point mass at the liquid's CG (rotary inertia of the frozen slug), the payload and the
+configured point masses of attached parts.  Stages separate at burn-out plus their
+separation delay (see :func:`launcher_cli.physics.propulsion.stage_sequence`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from launcher_cli.config.checks import vehicle_parts
+from launcher_cli.config.schema import Stage, StructureTable, Tank, ThrustTable, Vehicle
+from launcher_cli.physics.beam import PointMasses, Segments
+from launcher_cli.physics.propulsion import StageTimes, burned_fraction, stage_sequence
+
+__all__ = ["BeamModel", "stage_times", "beam_at", "default_mode_times", "tank_liquid"]
+
+
+@dataclass(frozen=True)
+class BeamModel:
+    time: float
+    segments: Segments
+    points: PointMasses
+    point_names: list[str]
+    parts: list[str]
+
+    @property
+    def x_range(self) -> tuple[float, float]:
+        return self.segments.start, self.segments.end
+
+
+def stage_times(v: Vehicle) -> list[StageTimes]:
+    return stage_sequence([float(s.motor.burn_time_s or 0.0) for s in v.stages],
+                          [s.motor.ignition_delay_s for s in v.stages],
+                          [s.motor.separation_delay_s for s in v.stages])
+
+
+def default_mode_times(v: Vehicle) -> list[float]:
+    """Lift-off and each stage's burn-out."""
+    return [0.0] + [st.burnout for st in stage_times(v)]
+
+
+def _table_segments(t: StructureTable) -> list[list[float]]:
+    x = t.station_m
+    m = t.mass_per_length_kg_m
+    ei = t.EI_N_m2
+    ga = t.shear_stiffness_N or [np.inf] * len(x)
+    ri = t.rotary_inertia_per_length_kg_m or [0.0] * len(x)
+    return [[x[i], x[i + 1], m[i], m[i + 1], ei[i], ei[i + 1], ga[i], ga[i + 1], ri[i],
+             ri[i + 1]] for i in range(len(x) - 1)]
+
+
+def _split(rows: list[list[float]], at: float) -> list[list[float]]:
+    out = []
+    for r in rows:
+        x0, x1 = r[0], r[1]
+        if x0 < at < x1:
+            s = (at - x0) / (x1 - x0)
+            mid = [a + s * (b - a) if np.isfinite(a) else a for a, b in zip(r[2::2], r[3::2],
+                                                                             strict=True)]
+            left = [x0, at]
+            right = [at, x1]
+            for k, val in enumerate(mid):
+                left += [r[2 + 2 * k], val]
+                right += [val, r[3 + 2 * k]]
+            out += [left, right]
+        else:
+            out.append(r)
+    return out
+
+
+def _add_line_mass(rows: list[list[float]], a: float, b: float, q: float) -> list[list[float]]:
+    rows = _split(_split(rows, a), b)
+    for r in rows:
+        if r[0] >= a - 1e-12 and r[1] <= b + 1e-12:
+            r[2] += q
+            r[3] += q
+    return rows
+
+
+def tank_liquid(t: Tank, fill: float) -> tuple[float, float, float]:
+    """Liquid mass [kg], CG station [m] and frozen transverse inertia [kg m^2] at a fill."""
+    h = fill * t.height_m
+    mass = t.density_kg_m3 * np.pi * t.radius_m**2 * h
+    cg = t.bottom_station_m - 0.5 * h
+    inertia = mass * (3 * t.radius_m**2 + h**2) / 12.0
+    return float(mass), float(cg), float(inertia)
+
+
+def _stage_propellant_left(s: Stage, st: StageTimes, t: float) -> float:
+    tt = s.motor.thrust_vac_N
+    if isinstance(tt, ThrustTable):
+        f = burned_fraction(t - st.ignition, float(s.motor.burn_time_s or 0.0),
+                            np.asarray(tt.time_s), np.asarray(tt.thrust_N))
+    else:
+        f = burned_fraction(t - st.ignition, float(s.motor.burn_time_s or 0.0))
+    return s.propellant_mass_kg * (1.0 - f)
+
+
+def beam_at(v: Vehicle, t: float, tank_fill: list[float] | None = None) -> BeamModel:
+    """The beam (segments and point masses) of the vehicle at flight time ``t`` [s].
+
+    ``tank_fill`` overrides the upper-module tanks' fill fractions (default: as loaded).
+    """
+    times = stage_times(v)
+    attached = set()
+    for _, name, _, _, _ in vehicle_parts(v):
+        attached.add(name)
+    if v.fairing is not None and t >= v.fairing.jettison_time_s:
+        attached.discard("fairing")
+    for s, st in zip(v.stages, times, strict=True):
+        if t >= st.separation:
+            attached.discard(s.name)
+    rows: list[list[float]] = []
+    parts = []
+    for _, name, _, _, table in vehicle_parts(v):
+        if name not in attached:
+            continue
+        parts.append(name)
+        part_rows = _table_segments(table)
+        for s, st in zip(v.stages, times, strict=True):
+            if s.name == name:
+                left = _stage_propellant_left(s, st, t)
+                if left > 0:
+                    g0 = s.grain.forward_station_m if s.grain else s.forward_station_m
+                    g1 = s.grain.aft_station_m if s.grain else s.aft_station_m
+                    part_rows = _add_line_mass(part_rows, g0, g1, left / (g1 - g0))
+        rows += part_rows
+    if not rows:
+        raise ValueError(f"no part of the vehicle is attached at t = {t} s")
+    a = np.array(rows, dtype=float)
+    timo = bool(np.all(np.isfinite(a[:, 6:8])))
+    seg = Segments(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4], a[:, 5],
+                   a[:, 6] if timo else None, a[:, 7] if timo else None,
+                   a[:, 8] if np.any(a[:, 8:10]) else None,
+                   a[:, 9] if np.any(a[:, 8:10]) else None)
+    px, pm, pi, names = [], [], [], []
+    for p in v.point_masses:
+        if p.part in attached or p.part == "payload":
+            px.append(p.station_m)
+            pm.append(p.mass_kg)
+            pi.append(p.rotary_inertia_kg_m2)
+            names.append(p.name)
+    if v.payload is not None:
+        px.append(v.payload.cg_station_m)
+        pm.append(v.payload.mass_kg)
+        pi.append(v.payload.pitch_inertia_kg_m2)
+        names.append("payload")
+    if v.upper_module is not None:
+        fills = tank_fill or [tk.fill_fraction for tk in v.upper_module.tanks]
+        for tk, fill in zip(v.upper_module.tanks, fills, strict=True):
+            mass, cg, inertia = tank_liquid(tk, fill)
+            if mass > 0:
+                px.append(cg)
+                pm.append(mass)
+                pi.append(inertia)
+                names.append(f"liquid:{tk.name}")
+    pts = PointMasses(np.array(px, dtype=float), np.array(pm, dtype=float),
+                      np.array(pi, dtype=float))
+    return BeamModel(float(t), seg, pts, names, parts)

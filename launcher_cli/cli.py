@@ -1,0 +1,142 @@
+"""Thin Typer commands: parse, call one analysis function, write results, report.
+
+Exit codes: 0 success, 1 analysis failed (numerical), 2 bad usage or bad config.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+
+from launcher_cli import __version__
+from launcher_cli.errors import LvdynError
+
+app = typer.Typer(name="lvdyn", no_args_is_help=True, add_completion=False,
+                  help="Design analyses for the flight dynamics and autopilot of small launch "
+                       "vehicles. Each subcommand reads one YAML config and writes one HDF5 "
+                       "results file and its plots.")
+err = Console(stderr=True, highlight=False)
+out = Console(highlight=False)
+
+
+class PlotFormat(str, Enum):
+    png = "png"
+    pdf = "pdf"
+    svg = "svg"
+
+
+ConfigArg = Annotated[Path, typer.Argument(help="YAML config file", show_default=False)]
+OutOpt = Annotated[Path | None, typer.Option("--out", help="output directory "
+                                             "[default: results/<config stem>]")]
+SetOpt = Annotated[list[str] | None, typer.Option("--set", help="override a config value: "
+                                                  "KEY=VALUE by dotted path (repeatable)")]
+NoPlotsOpt = Annotated[bool, typer.Option("--no-plots", help="write no plots")]
+FmtOpt = Annotated[PlotFormat, typer.Option("--plot-format", help="plot file format")]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar, no summary")]
+
+
+def _version(value: bool) -> None:
+    if value:
+        out.print(f"lvdyn {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main(version: Annotated[bool, typer.Option("--version", callback=_version,
+                                                is_eager=True, help="print the version")]
+          = False) -> None:
+    """lvdyn: launch-vehicle dynamics and autopilot design analyses."""
+
+
+def _fail(exc: LvdynError) -> typer.Exit:
+    kind = "config error" if exc.exit_code == 2 else "analysis failed"
+    for line in str(exc).splitlines():
+        err.print(f"[bold red]{kind}:[/] {line}", markup=True, soft_wrap=True)
+    return typer.Exit(exc.exit_code)
+
+
+@contextmanager
+def _progress(quiet: bool) -> Iterator[Callable[[int, int, str], None] | None]:
+    if quiet or not sys.stdout.isatty():
+        yield None
+        return
+    from rich.progress import Progress
+
+    with Progress(transient=True) as bar:
+        task = bar.add_task("working", total=None)
+
+        def step(done: int, total: int, what: str) -> None:
+            bar.update(task, completed=done, total=total, description=what)
+
+        yield step
+
+
+def _run(sub: str, config: Path, out_dir: Path | None, sets: list[str] | None,
+         no_plots: bool, fmt: PlotFormat, quiet: bool,
+         runner: Callable[..., Any], plotter: Callable[..., list[Path]] | None) -> None:
+    from launcher_cli.config import load_config
+    from launcher_cli.io.h5 import write_results
+
+    try:
+        loaded = load_config(config, sets or [])
+        target = out_dir or Path("results") / loaded.stem
+        with _progress(quiet) as step:
+            result = runner(loaded, progress=step)
+        command = "lvdyn " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+        h5 = write_results(result, target, loaded.resolved_yaml(), command)
+        plots = [] if no_plots or plotter is None else plotter(result.payload, target,
+                                                                 fmt.value)
+    except LvdynError as exc:
+        raise _fail(exc) from None
+    if not quiet:
+        for line in result.summary:
+            out.print(line)
+        out.print(f"wrote {h5}")
+        for p in plots:
+            out.print(f"wrote {p}")
+
+
+@app.command()
+def validate(config: ConfigArg, sets: SetOpt = None) -> None:
+    """Check a config and print it resolved, with every default filled in."""
+    from launcher_cli.config import load_config
+
+    try:
+        loaded = load_config(config, sets or [])
+    except LvdynError as exc:
+        raise _fail(exc) from None
+    out.print(loaded.resolved_yaml(), markup=False, end="")
+
+
+@app.command()
+def show(results: Annotated[Path, typer.Argument(help="an lvdyn .h5 results file")]) -> None:
+    """Print what a results file holds: groups, datasets, shapes, units, provenance."""
+    from launcher_cli.io.h5 import describe
+
+    try:
+        out.print(describe(results), markup=False)
+    except LvdynError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def modes(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+          no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+          quiet: QuietOpt = False) -> None:
+    """Free-free bending modes of the vehicle at flight-time slices."""
+    from launcher_cli.analyses.modes import run
+    from launcher_cli.io.modes_plots import plot_modes
+
+    _run("modes", config, out_dir, sets, no_plots, plot_format, quiet, run, plot_modes)
+
+
+def main() -> None:
+    app()

@@ -1,0 +1,192 @@
+"""Read YAML configs keeping file and line of every key; includes and ``--set`` overrides.
+
+- Duplicate keys are errors (PyYAML silently keeps the last one).
+- Plain scalars such as ``1e10`` that YAML 1.1 reads as strings are read as floats
+  (yaml/pyyaml#173).
+- A string value ending in ``.yaml`` or ``.yml`` is an include: the named file, relative to
+  the file that names it, is read in its place (a mission config naming its vehicle file).
+- Every value's location is kept in a ``Locations`` map from key path to (file, line), so
+  schema errors can name the line.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from launcher_cli.errors import ConfigError
+
+__all__ = ["Locations", "load_yaml_tree", "apply_overrides", "parse_override"]
+
+_FLOAT_RE = re.compile(r"^[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)$")
+_MAX_INCLUDE_DEPTH = 8
+
+Path_t = tuple[str | int, ...]
+
+
+class Locations(dict):
+    """Map from key path (tuple of keys and list indices) to ``(file, line)``."""
+
+    def find(self, path: Path_t) -> tuple[str, int | None]:
+        """Location of ``path`` or of its nearest ancestor that has one."""
+        p = tuple(path)
+        while p:
+            if p in self:
+                return self[p]
+            p = p[:-1]
+        return self.get((), ("<config>", None))
+
+    def describe(self, path: Path_t) -> str:
+        file, line = self.find(path)
+        return f"{file}, line {line}" if line is not None else str(file)
+
+
+def _scalar(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> Any:
+    value = loader.construct_object(node)
+    if isinstance(value, str) and node.style is None and _FLOAT_RE.match(value):
+        return float(value)
+    return value
+
+
+def _to_python(node: yaml.Node, loader: yaml.SafeLoader, file: str, path: Path_t,
+               locs: Locations) -> Any:
+    locs[path] = (file, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        loader.flatten_mapping(node)
+        out: dict[str, Any] = {}
+        for key_node, value_node in node.value:
+            key = loader.construct_object(key_node)
+            if not isinstance(key, str):
+                key = str(key)
+            if key in out:
+                raise ConfigError(
+                    f"{file}, line {key_node.start_mark.line + 1}: duplicate key "
+                    f"'{_join(path + (key,))}' (first given on line {locs[path + (key,)][1]})")
+            locs[path + (key,)] = (file, key_node.start_mark.line + 1)
+            out[key] = _to_python(value_node, loader, file, path + (key,), locs)
+            locs[path + (key,)] = (file, key_node.start_mark.line + 1)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_to_python(v, loader, file, path + (i,), locs) for i, v in enumerate(node.value)]
+    return _scalar(loader, node)  # type: ignore[arg-type]
+
+
+def _join(path: Path_t) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+def _read_one(file: Path) -> tuple[yaml.Node | None, yaml.SafeLoader]:
+    try:
+        text = file.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{file}: file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{file}: cannot read ({exc.strerror})") from None
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f", line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{file}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") \
+            from None
+    return node, loader
+
+
+def _load(file: Path, path: Path_t, locs: Locations, depth: int) -> Any:
+    if depth > _MAX_INCLUDE_DEPTH:
+        raise ConfigError(f"{file}: includes nested more than {_MAX_INCLUDE_DEPTH} deep")
+    node, loader = _read_one(file)
+    if node is None:
+        raise ConfigError(f"{file}: the file is empty")
+    tree = _to_python(node, loader, str(file), path, locs)
+    return _resolve_includes(tree, file, path, locs, depth)
+
+
+def _resolve_includes(tree: Any, file: Path, path: Path_t, locs: Locations, depth: int) -> Any:
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            tree[k] = _resolve_includes(v, file, path + (k,), locs, depth)
+        return tree
+    if isinstance(tree, list):
+        return [_resolve_includes(v, file, path + (i,), locs, depth) for i, v in enumerate(tree)]
+    if isinstance(tree, str) and tree.endswith((".yaml", ".yml")):
+        target = (file.parent / tree).resolve()
+        if not target.exists():
+            raise ConfigError(
+                f"{locs.describe(path)}: '{_join(path)}' names the file '{tree}', which does "
+                f"not exist (looked for {target})")
+        return _load(target, path, locs, depth + 1)
+    return tree
+
+
+def load_yaml_tree(file: str | Path) -> tuple[dict[str, Any], Locations]:
+    """Read ``file`` and its includes into plain Python data and a location map."""
+    file = Path(file)
+    locs = Locations()
+    tree = _load(file, (), locs, 0)
+    if not isinstance(tree, dict):
+        raise ConfigError(f"{file}: the top level must be a mapping of keys to values")
+    return tree, locs
+
+
+def parse_override(text: str) -> tuple[list[str | int], Any]:
+    """Split ``a.b[2].c=VALUE`` (or ``a.b.2.c=VALUE``) into a key path and a YAML value."""
+    if "=" not in text:
+        raise ConfigError(f"--set '{text}': expected KEY=VALUE, e.g. structure.damping=0.01")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"--set '{text}': the key is empty")
+    parts: list[str | int] = []
+    for piece in re.split(r"\.|\[|\]", key):
+        if piece == "":
+            continue
+        parts.append(int(piece) if piece.isdigit() else piece)
+    try:
+        node = yaml.SafeLoader(raw).get_single_node()
+        value = None if node is None else _to_python(node, yaml.SafeLoader(raw), "--set", (),
+                                                     Locations())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set '{text}': the value is not valid YAML ({exc})") from None
+    return parts, value
+
+
+def apply_overrides(tree: dict[str, Any], overrides: list[str], locs: Locations) -> None:
+    """Apply ``--set KEY=VALUE`` overrides in place; the location becomes ``--set``."""
+    for text in overrides:
+        parts, value = parse_override(text)
+        node: Any = tree
+        for i, part in enumerate(parts[:-1]):
+            nxt = parts[i + 1]
+            if isinstance(node, dict):
+                if part not in node or node[part] is None:
+                    node[part] = [] if isinstance(nxt, int) else {}
+                node = node[part]
+            elif isinstance(node, list) and isinstance(part, int):
+                if part >= len(node):
+                    raise ConfigError(f"--set '{text}': index {part} is out of range "
+                                      f"(the list has {len(node)} items)")
+                node = node[part]
+            else:
+                raise ConfigError(f"--set '{text}': '{_join(tuple(parts[:i + 1]))}' is not a "
+                                  "mapping or list")
+        last = parts[-1]
+        if isinstance(node, dict):
+            node[last] = value
+        elif isinstance(node, list) and isinstance(last, int) and last < len(node):
+            node[last] = value
+        else:
+            raise ConfigError(f"--set '{text}': cannot set '{_join(tuple(parts))}'")
+        locs[tuple(parts)] = (f"--set {text}", None)
+
+
+def is_finite_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)

@@ -1,0 +1,373 @@
+"""Typed config schema (pydantic v2).  Units are in every key name or field description.
+
+Axis convention (one for the whole tool): x is the station along the vehicle axis, measured
+from the nose tip of the lift-off vehicle (x = 0), positive aft, in metres.  The pitch plane
+is (x, z) with z down; pitch angle theta is positive nose up; a lateral displacement or
+mode shape is positive in +z... (see README "Conventions").  Angles in config keys ending in
+``_deg`` are degrees and are converted to radians on entry to the physics layer; every other
+quantity is SI.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+__all__ = [
+    "Strict", "StructureTable", "Motor", "ThrustTable", "Stage", "Tank", "PendulumTable",
+    "UpperModule", "Payload", "Fairing", "PointMass", "Aerodynamics", "Effectors", "Sensors",
+    "Autopilot", "Vehicle", "Mission", "ModesSettings", "Analyses", "Config",
+]
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True,
+                              populate_by_name=True)
+
+
+def _increasing(name: str, xs: list[float], strict: bool = True) -> list[float]:
+    for a, b in zip(xs, xs[1:], strict=False):
+        if (b <= a) if strict else (b < a):
+            raise ValueError(f"{name} must be {'strictly ' if strict else ''}increasing "
+                             f"({a} is followed by {b})")
+    return xs
+
+
+class StructureTable(Strict):
+    """Beam properties at stations; linear between stations."""
+
+    station_m: list[float] = Field(min_length=2, description="x from the nose tip, aft [m]")
+    mass_per_length_kg_m: list[NonNeg] = Field(description="inert distributed mass [kg/m]")
+    EI_N_m2: list[Pos] = Field(description="bending stiffness [N m^2]")
+    shear_stiffness_N: list[Pos] | None = Field(
+        None, description="kGA, shear stiffness for Timoshenko theory [N]")
+    rotary_inertia_per_length_kg_m: list[NonNeg] | None = Field(
+        None, description="cross-section rotary inertia per length for Timoshenko [kg m]")
+
+    @field_validator("station_m")
+    @classmethod
+    def _stations(cls, v: list[float]) -> list[float]:
+        return _increasing("station_m", v)
+
+    @model_validator(mode="after")
+    def _lengths(self) -> StructureTable:
+        n = len(self.station_m)
+        for name in ("mass_per_length_kg_m", "EI_N_m2", "shear_stiffness_N",
+                     "rotary_inertia_per_length_kg_m"):
+            v = getattr(self, name)
+            if v is not None and len(v) != n:
+                raise ValueError(f"{name} has {len(v)} values but station_m has {n}")
+        return self
+
+
+class ThrustTable(Strict):
+    time_s: list[NonNeg] = Field(min_length=2, description="time from ignition [s]")
+    thrust_N: list[NonNeg] = Field(description="vacuum thrust [N]")
+
+    @field_validator("time_s")
+    @classmethod
+    def _t(cls, v: list[float]) -> list[float]:
+        if v[0] != 0.0:
+            raise ValueError("time_s must start at 0 (ignition)")
+        return _increasing("time_s (a thrust table must be monotonic in time)", v)
+
+    @model_validator(mode="after")
+    def _n(self) -> ThrustTable:
+        if len(self.thrust_N) != len(self.time_s):
+            raise ValueError(f"thrust_N has {len(self.thrust_N)} values, time_s "
+                             f"{len(self.time_s)}")
+        return self
+
+
+class Motor(Strict):
+    isp_vac_s: Pos = Field(description="vacuum specific impulse [s]")
+    burn_time_s: Pos | None = Field(None, description="burn time [s]; default: thrust table end")
+    thrust_vac_N: ThrustTable | Pos | None = Field(
+        None, description="vacuum thrust: a table versus time or a constant [N]; default "
+        "constant from propellant, Isp and burn time")
+    nozzle_exit_area_m2: NonNeg = Field(0.0, description="for the back-pressure loss [m^2]")
+    ignition_delay_s: NonNeg = Field(0.0, description="coast from previous separation [s]")
+    separation_delay_s: NonNeg = Field(0.0, description="from burn-out to separation [s]")
+
+    @model_validator(mode="after")
+    def _burn(self) -> Motor:
+        if isinstance(self.thrust_vac_N, ThrustTable):
+            end = self.thrust_vac_N.time_s[-1]
+            if self.burn_time_s is None:
+                self.burn_time_s = end
+            elif abs(self.burn_time_s - end) > 1e-9 * max(1.0, end):
+                raise ValueError(f"burn_time_s = {self.burn_time_s} but the thrust table ends "
+                                 f"at {end} s")
+        elif self.burn_time_s is None:
+            raise ValueError("give burn_time_s or a thrust_vac_N table")
+        return self
+
+
+class Grain(Strict):
+    forward_station_m: float
+    aft_station_m: float
+
+
+class Stage(Strict):
+    name: str
+    forward_station_m: NonNeg = Field(description="x of the stage's forward end [m]")
+    length_m: Pos
+    diameter_m: Pos
+    inert_mass_kg: Pos = Field(description="checked against structure + point masses (1 %)")
+    propellant_mass_kg: NonNeg
+    grain: Grain | None = Field(None, description="propellant extent; default the whole stage")
+    motor: Motor
+    structure: StructureTable
+
+    @property
+    def aft_station_m(self) -> float:
+        return self.forward_station_m + self.length_m
+
+
+class PendulumTable(Strict):
+    """Equivalent-pendulum parameters given directly, versus fill fraction (interpolated)."""
+
+    fill_fraction: list[Fraction] = Field(min_length=1)
+    mass_kg: list[NonNeg]
+    length_m: list[Pos]
+    hinge_station_m: list[float]
+    damping_ratio: list[NonNeg]
+
+    @model_validator(mode="after")
+    def _n(self) -> PendulumTable:
+        _increasing("fill_fraction", self.fill_fraction)
+        for k in ("mass_kg", "length_m", "hinge_station_m", "damping_ratio"):
+            if len(getattr(self, k)) != len(self.fill_fraction):
+                raise ValueError(f"{k} must have one value per fill_fraction")
+        return self
+
+
+class Tank(Strict):
+    """Upright cylindrical tank; liquid settles aft (towards +x) under thrust."""
+
+    name: str
+    radius_m: Pos
+    height_m: Pos = Field(description="cylindrical length; fill fraction = depth / height")
+    bottom_station_m: float = Field(description="x of the aft (bottom) end [m]")
+    density_kg_m3: Pos
+    kinematic_viscosity_m2_s: Pos
+    fill_fraction: Fraction = Field(1.0, description="epsilon at lift-off [1]")
+    baffle_damping_ratio: NonNeg | None = Field(
+        None, description="replaces the smooth-wall (Stephens) damping when given [1]")
+    pendulum: PendulumTable | None = None
+
+
+class Engine(Strict):
+    thrust_N: Pos
+    isp_s: Pos
+
+
+class UpperModule(Strict):
+    name: str = "AVUM"
+    forward_station_m: NonNeg
+    length_m: Pos
+    diameter_m: Pos
+    dry_mass_kg: Pos = Field(description="checked against structure + point masses (1 %)")
+    engine: Engine
+    tanks: list[Tank] = Field(default_factory=list)
+    structure: StructureTable
+
+    @property
+    def aft_station_m(self) -> float:
+        return self.forward_station_m + self.length_m
+
+
+class Payload(Strict):
+    mass_kg: Pos
+    cg_station_m: float
+    pitch_inertia_kg_m2: NonNeg = Field(0.0, description="about the payload's own CG")
+    roll_inertia_kg_m2: NonNeg = 0.0
+
+
+class Fairing(Strict):
+    mass_kg: Pos = Field(description="checked against its structure table (1 %)")
+    jettison_time_s: NonNeg
+    structure: StructureTable
+
+    @property
+    def aft_station_m(self) -> float:
+        return self.structure.station_m[-1]
+
+
+class PointMass(Strict):
+    name: str
+    part: str = Field(description="stage name, the upper module's name, 'payload' or 'fairing'; "
+                      "the mass goes when its part is jettisoned")
+    station_m: float
+    mass_kg: Pos
+    rotary_inertia_kg_m2: NonNeg = 0.0
+
+
+class Aerodynamics(Strict):
+    reference_area_m2: Pos
+    reference_length_m: Pos
+    mach: list[NonNeg] = Field(min_length=2)
+    axial_coefficient: list[NonNeg]
+    normal_force_slope_per_rad: list[NonNeg]
+    centre_of_pressure_station_m: list[float]
+
+    @model_validator(mode="after")
+    def _n(self) -> Aerodynamics:
+        _increasing("mach", self.mach)
+        for k in ("axial_coefficient", "normal_force_slope_per_rad",
+                  "centre_of_pressure_station_m"):
+            if len(getattr(self, k)) != len(self.mach):
+                raise ValueError(f"{k} must have one value per mach entry")
+        return self
+
+
+class SecondOrderActuator(Strict):
+    natural_frequency_rad_s: Pos
+    damping_ratio: Pos
+    delay_s: NonNeg = 0.0
+
+
+class GridFins(Strict):
+    station_m: float
+    count: Annotated[int, Field(ge=1)] = 4
+    area_m2: Pos = Field(description="planform area of one fin [m^2]")
+    normal_force_slope_per_rad: Pos = Field(description="per fin, on its own area [1/rad]")
+    max_deflection_deg: Pos = 20.0
+    max_rate_deg_s: Pos = 60.0
+    actuator: SecondOrderActuator | None = None
+
+
+class LateralJets(Strict):
+    station_m: float
+    thrust_N: Pos = Field(description="one jet's thrust [N]")
+    interaction_factor: Pos = Field(1.0, description="k of Eq. 8 [1]")
+    roll_arm_m: NonNeg = Field(0.0, description="roll moment arm of the roll jet pair [m]")
+    time_constant_s: NonNeg = 0.0
+    delay_s: NonNeg = 0.0
+
+
+class Effectors(Strict):
+    grid_fins: GridFins | None = None
+    lateral_jets: LateralJets | None = None
+
+
+class Sensor(Strict):
+    station_m: float
+    bandwidth_rad_s: Pos | None = None
+
+
+class Sensors(Strict):
+    imu: Sensor | None = None
+    rate_gyro: Sensor | None = None
+
+
+class FilterSection(Strict):
+    wn_rad_s: Pos
+    zeta_n: NonNeg
+    wd_rad_s: Pos
+    zeta_d: Pos
+
+
+class Filters(Strict):
+    attitude: list[FilterSection] = Field(default_factory=list)
+    rate: list[FilterSection] = Field(default_factory=list)
+
+
+class GainSchedule(Strict):
+    time_s: list[NonNeg] = Field(min_length=1)
+    attitude: list[float] = Field(description="fin deflection per attitude error [rad/rad]")
+    rate: list[float] = Field(description="[rad/(rad/s)] = [s]")
+    integral: list[float] | None = Field(None, description="[1/s]")
+
+    @model_validator(mode="after")
+    def _n(self) -> GainSchedule:
+        _increasing("time_s", self.time_s)
+        for k in ("attitude", "rate", "integral"):
+            v = getattr(self, k)
+            if v is not None and len(v) != len(self.time_s):
+                raise ValueError(f"{k} must have one value per time_s entry")
+        return self
+
+
+class UpperModuleControl(Strict):
+    """Attitude law of the upper module through the lateral jets: F_c = -(kp theta + kd q)."""
+
+    attitude_gain_N_per_rad: NonNeg
+    rate_gain_N_s_per_rad: NonNeg
+    actuator_time_constant_s: NonNeg = Field(0.0, description="first-order lag of F_c [s]")
+
+
+class Autopilot(Strict):
+    sample_rate_hz: Pos = 50.0
+    computation_delay_s: NonNeg = 0.0
+    gains: GainSchedule | None = None
+    filters: Filters = Field(default_factory=Filters)
+    upper_module: UpperModuleControl | None = None
+
+
+class Dispersion(Strict):
+    kind: Literal["normal", "uniform"]
+    sigma_fraction: NonNeg | None = None
+    range_fraction: NonNeg | None = None
+
+
+class Vehicle(Strict):
+    name: str
+    stages: list[Stage] = Field(default_factory=list, description="first entry burns first "
+                                "(bottom stage); stations still from the nose")
+    upper_module: UpperModule | None = None
+    payload: Payload | None = None
+    fairing: Fairing | None = None
+    point_masses: list[PointMass] = Field(default_factory=list)
+    aerodynamics: Aerodynamics | None = None
+    effectors: Effectors = Field(default_factory=Effectors)
+    sensors: Sensors = Field(default_factory=Sensors)
+    autopilot: Autopilot = Field(default_factory=Autopilot)
+    dispersions: dict[str, Dispersion] = Field(default_factory=dict)
+    structural_damping_ratio: NonNeg = Field(0.005, description="bending modes [1]")
+
+
+class LaunchSite(Strict):
+    latitude_deg: Annotated[float, Field(ge=-90, le=90)] = 5.236
+    longitude_deg: Annotated[float, Field(ge=-180, le=360)] = -52.775
+    altitude_m: float = 0.0
+    azimuth_deg: Annotated[float, Field(ge=0, le=360)] = 352.0
+
+
+class TargetOrbit(Strict):
+    apogee_altitude_m: Pos = 700e3
+    perigee_altitude_m: Pos = 700e3
+    inclination_deg: Annotated[float, Field(ge=0, le=180)] = 98.2
+
+
+class Mission(Strict):
+    launch_site: LaunchSite = Field(default_factory=LaunchSite)
+    target_orbit: TargetOrbit = Field(default_factory=TargetOrbit)
+
+
+class ModesSettings(Strict):
+    times_s: list[NonNeg] | None = Field(
+        None, description="flight times [s]; default lift-off and each stage's burn-out")
+    n_modes: Annotated[int, Field(ge=1, le=50)] = 4
+    element_length_m: Pos = Field(0.15, description="target element length [m]")
+    theory: Literal["euler-bernoulli", "timoshenko"] = "euler-bernoulli"
+
+    @field_validator("times_s")
+    @classmethod
+    def _t(cls, v: list[float] | None) -> list[float] | None:
+        return None if v is None else _increasing("times_s", v)
+
+
+class Analyses(Strict):
+    modes: ModesSettings = Field(default_factory=ModesSettings)
+
+
+class Config(Strict):
+    vehicle: Vehicle
+    mission: Mission = Field(default_factory=Mission)
+    analyses: Analyses = Field(default_factory=Analyses)

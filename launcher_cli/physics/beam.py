@@ -1,0 +1,390 @@
+"""Free-free lateral bending of a beam by finite elements.
+
+Model
+-----
+Properties vary linearly inside each *segment* ``[x0, x1]`` (mass per length ``m`` [kg/m],
+bending stiffness ``EI`` [N m^2], optionally shear stiffness ``kGA`` [N] and cross-section
+rotary inertia per length ``rho_I`` [kg m]).  Point masses [kg] with rotary inertia
+[kg m^2] sit at stations; one that lies beyond the beam's ends is attached to the nearest end
+by a rigid link (displacement ``w + d theta``).
+
+Elements
+--------
+- Euler-Bernoulli: cubic Hermite elements with dofs ``(w, theta = dw/dx)`` per node, consistent
+  mass; element integrals by 4-point Gauss quadrature, exact for linearly varying ``m`` and
+  ``EI`` (Przemieniecki, *Theory of Matrix Structural Analysis*, 1968, ch. 5).
+- Timoshenko: the interdependent-interpolation element of Friedman and Kosmatka (Computers &
+  Structures 47, 1993) with ``Phi = 12 EI / (kGA h^2)`` taken at the element midpoint; it is
+  exact for uniform static beams and reduces to the Hermite element when ``Phi -> 0``.
+
+Eigen-solution
+--------------
+``K phi = lambda M phi`` with ``lambda = omega^2`` by Lanczos in shift-invert mode
+(``scipy.sparse.linalg.eigsh``) about a negative shift: ``K - sigma M`` is then positive
+definite although ``K`` is singular (two rigid modes), and the banded factorisation costs
+O(n).  The rigid modes (translation ``w = 1``, rotation ``w = x - x_ref``) are identified by
+their mass-weighted projection on the rigid subspace and excluded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.linalg as sla
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+__all__ = ["Segments", "PointMasses", "Mesh", "ModeSet", "make_mesh", "mesh_on_nodes", "assemble",
+           "free_free_modes", "strain_energy_matrix", "beam_modes", "BeamSolution", "hermite_field", "rigid_body_vectors", "UNIFORM_BETA_L"]
+
+F = NDArray[np.float64]
+
+#: Roots of cos(bL) cosh(bL) = 1, free-free uniform beam (Blevins, *Formulas for Natural
+#: Frequency and Mode Shape*, 1979, table 8-1).
+UNIFORM_BETA_L = (4.73004074, 7.85320462, 10.9956078, 14.1371655, 17.2787597)
+
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
+_GAUSS_X = 0.5 * (_GAUSS_X + 1.0)
+_GAUSS_W = 0.5 * _GAUSS_W
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Piecewise-linear beam properties; arrays of shape (n_seg,), stations increasing."""
+
+    x0: F
+    x1: F
+    m0: F
+    m1: F
+    ei0: F
+    ei1: F
+    ga0: F | None = None
+    ga1: F | None = None
+    ri0: F | None = None
+    ri1: F | None = None
+
+    @property
+    def start(self) -> float:
+        return float(self.x0[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.x1[-1])
+
+    def mass(self) -> float:
+        return float(np.sum(0.5 * (self.m0 + self.m1) * (self.x1 - self.x0)))
+
+
+@dataclass(frozen=True)
+class PointMasses:
+    x: F = field(default_factory=lambda: np.zeros(0))
+    m: F = field(default_factory=lambda: np.zeros(0))
+    inertia: F = field(default_factory=lambda: np.zeros(0))
+
+
+@dataclass(frozen=True)
+class Mesh:
+    nodes: F                 # node stations [m], increasing
+    seg_of_elem: NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class ModeSet:
+    """Elastic modes of a free-free beam (rigid modes excluded)."""
+
+    omega: F                 # [rad/s], (n,)
+    vectors: F               # (n_dof, n), dofs (w, theta) per node, max |w| = 1
+    generalized_mass: F      # [kg], (n,)
+    rigid_omega: F           # [rad/s] of the two rigid modes (round-off size)
+
+
+def make_mesh(seg: Segments, element_length: float, extra_points: F | None = None) -> Mesh:
+    """Nodes at every segment boundary and extra point inside the beam, elements <= length."""
+    breaks = np.concatenate([seg.x0, seg.x1[-1:]])
+    if extra_points is not None and len(extra_points):
+        inside = extra_points[(extra_points > seg.start) & (extra_points < seg.end)]
+        breaks = np.concatenate([breaks, inside])
+    breaks = np.unique(np.round(breaks, 12))
+    nodes = [breaks[:1]]
+    for a, b in zip(breaks[:-1], breaks[1:], strict=True):
+        n = max(1, int(np.ceil((b - a) / element_length - 1e-9)))
+        nodes.append(np.linspace(a, b, n + 1)[1:])
+    return mesh_on_nodes(seg, np.concatenate(nodes))
+
+
+def mesh_on_nodes(seg: Segments, nodes: F) -> Mesh:
+    """A mesh on given nodes (which must include every segment boundary)."""
+    x = np.asarray(nodes, dtype=float)
+    mid = 0.5 * (x[:-1] + x[1:])
+    seg_idx = np.searchsorted(seg.x1, mid)
+    return Mesh(x, np.clip(seg_idx, 0, len(seg.x0) - 1).astype(np.int64))
+
+
+def _interp(seg: Segments, a0: F | None, a1: F | None, idx: NDArray[np.int64], x: F) -> F:
+    if a0 is None or a1 is None:
+        return np.zeros_like(x)
+    s = (x - seg.x0[idx, None]) / (seg.x1[idx, None] - seg.x0[idx, None])
+    return a0[idx, None] * (1 - s) + a1[idx, None] * s
+
+
+def _shape(xi: F, h: F, phi: F) -> tuple[F, F, F, F]:
+    """IIE shape functions at local coordinate xi (n_g,) for elements h, phi (n_e,).
+
+    Returns N_w, dN_w/dx, N_theta, dN_theta/dx with shape (n_e, n_g, 4).
+    """
+    x = xi[None, :]
+    hh = h[:, None]
+    p = phi[:, None]
+    c = 1.0 / (1.0 + p)
+    one = np.ones_like(x)
+    nw = np.stack([c * (2 * x**3 - 3 * x**2 - p * x + 1 + p),
+                   c * hh * (x**3 - (2 + p / 2) * x**2 + (1 + p / 2) * x),
+                   c * (-2 * x**3 + 3 * x**2 + p * x),
+                   c * hh * (x**3 - (1 - p / 2) * x**2 - (p / 2) * x)], axis=-1)
+    dnw = np.stack([c * (6 * x**2 - 6 * x - p * one) / hh,
+                    c * (3 * x**2 - (4 + p) * x + (1 + p / 2) * one),
+                    c * (-6 * x**2 + 6 * x + p * one) / hh,
+                    c * (3 * x**2 - (2 - p) * x - (p / 2) * one)], axis=-1)
+    nt = np.stack([c * 6 * (x**2 - x) / hh,
+                   c * (3 * x**2 - (4 + p) * x + 1 + p),
+                   c * 6 * (-x**2 + x) / hh,
+                   c * (3 * x**2 - (2 - p) * x)], axis=-1)
+    dnt = np.stack([c * 6 * (2 * x - one) / hh**2,
+                    c * (6 * x - (4 + p) * one) / hh,
+                    c * 6 * (-2 * x + one) / hh**2,
+                    c * (6 * x - (2 - p) * one) / hh], axis=-1)
+    return nw, dnw, nt, dnt
+
+
+def _element_matrices(seg: Segments, mesh: Mesh, timoshenko: bool) -> tuple[F, F]:
+    x = mesh.nodes
+    h = np.diff(x)
+    idx = mesh.seg_of_elem
+    xg = x[:-1, None] + h[:, None] * _GAUSS_X[None, :]
+    w = (h[:, None] * _GAUSS_W[None, :])                       # (n_e, n_g)
+    m = _interp(seg, seg.m0, seg.m1, idx, xg)
+    ei = _interp(seg, seg.ei0, seg.ei1, idx, xg)
+    ri = _interp(seg, seg.ri0, seg.ri1, idx, xg)
+    if timoshenko:
+        if seg.ga0 is None or seg.ga1 is None:
+            raise ValueError("Timoshenko theory needs the shear stiffness kGA")
+        ga = _interp(seg, seg.ga0, seg.ga1, idx, xg)
+        xm = (x[:-1] + 0.5 * h)[:, None]
+        phi = 12.0 * _interp(seg, seg.ei0, seg.ei1, idx, xm)[:, 0] / (
+            _interp(seg, seg.ga0, seg.ga1, idx, xm)[:, 0] * h**2)
+    else:
+        phi = np.zeros_like(h)
+    nw, dnw, nt, dnt = _shape(_GAUSS_X, h, phi)
+    ke = np.einsum("eg,egi,egj->eij", w * ei, dnt, dnt)
+    if timoshenko:
+        gam = dnw - nt
+        ke += np.einsum("eg,egi,egj->eij", w * ga, gam, gam)
+    me = np.einsum("eg,egi,egj->eij", w * m, nw, nw)
+    me += np.einsum("eg,egi,egj->eij", w * ri, nt, nt)
+    return ke, me
+
+
+def rigid_body_vectors(nodes: F, x_ref: float = 0.0) -> F:
+    """(n_dof, 2): translation (w = 1, theta = 0) and rotation (w = x - x_ref, theta = 1)."""
+    n = len(nodes)
+    r = np.zeros((2 * n, 2))
+    r[0::2, 0] = 1.0
+    r[0::2, 1] = nodes - x_ref
+    r[1::2, 1] = 1.0
+    return r
+
+
+def assemble(seg: Segments, mesh: Mesh, points: PointMasses | None = None,
+             timoshenko: bool = False) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+    """Global stiffness [N/m, N, N m] and mass [kg, kg m, kg m^2] matrices, sparse (CSC)."""
+    ke, me = _element_matrices(seg, mesh, timoshenko)
+    ne = len(mesh.nodes) - 1
+    ndof = 2 * (ne + 1)
+    dofs = 2 * np.arange(ne)[:, None] + np.arange(4)[None, :]
+    rows = np.repeat(dofs, 4, axis=1).ravel()
+    cols = np.tile(dofs, (1, 4)).ravel()
+    k = sp.coo_matrix((ke.ravel(), (rows, cols)), shape=(ndof, ndof))
+    mm = sp.coo_matrix((me.ravel(), (rows, cols)), shape=(ndof, ndof))
+    if points is not None and len(points.x):
+        pr, pc, pv = [], [], []
+        for xp, mp, ip in zip(points.x, points.m, points.inertia, strict=True):
+            d = 0.0
+            if xp <= mesh.nodes[0]:
+                node, d = 0, xp - mesh.nodes[0]
+            elif xp >= mesh.nodes[-1]:
+                node, d = ne, xp - mesh.nodes[-1]
+            else:
+                node = int(np.argmin(np.abs(mesh.nodes - xp)))
+                if abs(mesh.nodes[node] - xp) > 1e-9:
+                    raise ValueError(f"point mass at x = {xp} m is not on a node")
+            blk = np.array([[mp, mp * d], [mp * d, mp * d * d + ip]])
+            for i in range(2):
+                for j in range(2):
+                    pr.append(2 * node + i)
+                    pc.append(2 * node + j)
+                    pv.append(blk[i, j])
+        mm = mm + sp.coo_matrix((pv, (pr, pc)), shape=(ndof, ndof))
+    return k.tocsc(), mm.tocsc()
+
+
+def strain_energy_matrix(seg: Segments, mesh: Mesh, vectors: F, timoshenko: bool = False) -> F:
+    """``V' K V`` computed from element strains at Gauss points, not from ``K``.
+
+    Forming ``K v`` for a smooth ``v`` cancels terms of size ``EI/h^3`` down to ``EI/L^3``,
+    losing ``(L/h)^4`` in relative precision (about 1e-3 on a 2,000-element beam).  The
+    curvature ``sum N_a'' v_a`` cancels only ``(L/h)^2``, so the reduced stiffness of a
+    Rayleigh-Ritz step is accurate to about 1e-9 whatever the mesh.
+    """
+    x = mesh.nodes
+    h = np.diff(x)
+    idx = mesh.seg_of_elem
+    xg = x[:-1, None] + h[:, None] * _GAUSS_X[None, :]
+    w = h[:, None] * _GAUSS_W[None, :]
+    ei = _interp(seg, seg.ei0, seg.ei1, idx, xg)
+    ne = len(h)
+    dofs = 2 * np.arange(ne)[:, None] + np.arange(4)[None, :]
+    ve = vectors[dofs, :]                                     # (n_e, 4, k)
+    if timoshenko:
+        assert seg.ga0 is not None and seg.ga1 is not None
+        ga = _interp(seg, seg.ga0, seg.ga1, idx, xg)
+        xm = (x[:-1] + 0.5 * h)[:, None]
+        phi = 12.0 * _interp(seg, seg.ei0, seg.ei1, idx, xm)[:, 0] / (
+            _interp(seg, seg.ga0, seg.ga1, idx, xm)[:, 0] * h**2)
+        nw, dnw, nt, dnt = _shape(_GAUSS_X, h, phi)
+        kap = np.einsum("egi,eik->egk", dnt, ve)
+        gam = np.einsum("egi,eik->egk", dnw - nt, ve)
+        return np.einsum("eg,egk,egl->kl", w * ei, kap, kap) + np.einsum(
+            "eg,egk,egl->kl", w * ga, gam, gam)
+    # Hermite second derivatives, written so that each term is O(1/h^2)
+    xi = _GAUSS_X[None, :]
+    hh = h[:, None]
+    d2 = np.stack([(12 * xi - 6) / hh**2, (6 * xi - 4) / hh,
+                   (6 - 12 * xi) / hh**2, (6 * xi - 2) / hh], axis=-1)
+    kap = np.einsum("egi,eik->egk", d2, ve)
+    return np.einsum("eg,egk,egl->kl", w * ei, kap, kap)
+
+
+def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
+                    shift: float | None = None,
+                    energy: Callable[[F], F] | None = None) -> ModeSet:
+    """The first ``n_modes`` elastic modes of a free-free beam, rigid modes excluded.
+
+    Shift-invert Lanczos about a negative ``shift`` [rad^2/s^2] (default: a twentieth of a
+    Rayleigh-quotient estimate of the first bending eigenvalue) gives the subspace; the
+    rigid pair is replaced by the exact rigid vectors and projected out (mass-orthogonal
+    complement); one block inverse iteration and a Rayleigh-Ritz step with the reduced
+    stiffness from ``energy(V) = V' K V`` (pass :func:`strain_energy_matrix` for full
+    accuracy on fine meshes) give the eigenpairs.
+    """
+    ndof = k.shape[0]
+    r = rigid_body_vectors(nodes, float(nodes[0]))
+    if shift is None:
+        shift = -0.05 * _first_eigen_estimate(k, m, nodes)
+    nev = min(n_modes + 4, ndof - 1)
+    lu = spla.splu((k - shift * m).tocsc())
+    opinv = spla.LinearOperator(k.shape, matvec=lu.solve, dtype=float)
+    vals, vecs = spla.eigsh(k, k=nev, M=m, sigma=shift, which="LM", OPinv=opinv)
+    mr = m @ r
+    g = r.T @ mr
+    proj = vecs.T @ mr
+    frac = np.einsum("ij,jk,ik->i", proj, np.linalg.inv(g), proj) / np.einsum(
+        "ij,ij->j", vecs, m @ vecs)
+    n_rigid = int((frac > 0.5).sum())
+    if n_rigid != 2:
+        raise ArithmeticError(f"expected two rigid modes, found {n_rigid} "
+                              f"(rigid projections {np.round(frac, 3)})")
+    # project the rigid subspace out exactly, refine once, Rayleigh-Ritz
+    v = vecs[:, frac <= 0.5]
+
+    def deflate(a: F) -> F:
+        return a - r @ np.linalg.solve(g, mr.T @ a)
+
+    v = deflate(v)
+    v = deflate(np.column_stack([lu.solve(np.asarray(m @ v[:, j])) for j in range(v.shape[1])]))
+    kr = energy(v) if energy is not None else v.T @ (k @ v)
+    mrr = v.T @ (m @ v)
+    kr = 0.5 * (kr + kr.T)
+    mrr = 0.5 * (mrr + mrr.T)
+    ev, y = sla.eigh(kr, mrr)
+    ev, y = ev[:n_modes], y[:, :n_modes]
+    vec = v @ y
+    wdisp = vec[0::2, :]
+    idx = np.argmax(np.abs(wdisp), axis=0)
+    vec = vec / wdisp[idx, np.arange(vec.shape[1])] * np.sign(
+        wdisp[idx, np.arange(vec.shape[1])])
+    sign = np.sign(vec[0, :])
+    sign[sign == 0] = 1.0
+    vec = vec * sign
+    gm = np.einsum("ij,ij->j", vec, m @ vec)
+    rigid_omega = np.sqrt(np.abs(np.sort(vals[frac > 0.5])))
+    return ModeSet(np.sqrt(np.clip(ev, 0.0, None)), vec, gm, rigid_omega)
+
+
+def _first_eigen_estimate(k: sp.spmatrix, m: sp.spmatrix, nodes: F) -> float:
+    """Rayleigh quotient of the static shape of a uniform free-free first mode."""
+    length = float(nodes[-1] - nodes[0])
+    s = (nodes - nodes[0]) / length
+    b = UNIFORM_BETA_L[0]
+    bx = b * s
+    c = (np.cosh(b) - np.cos(b)) / (np.sinh(b) - np.sin(b))
+    w = np.cosh(bx) + np.cos(bx) - c * (np.sinh(bx) + np.sin(bx))
+    th = (b / length) * (np.sinh(bx) - np.sin(bx) - c * (np.cosh(bx) + np.cos(bx)))
+    v = np.empty(2 * len(nodes))
+    v[0::2], v[1::2] = w, th
+    r = rigid_body_vectors(nodes, float(nodes[0]))
+    mr = m @ r
+    v = v - r @ np.linalg.solve(r.T @ mr, mr.T @ v)
+    return float((v @ (k @ v)) / (v @ (m @ v)))
+
+
+def hermite_field(nodes: F, vectors: F, x: F) -> tuple[F, F]:
+    """Displacement and slope of nodal vectors (n_dof, n) at stations x (n_x,).
+
+    Uses the cubic Hermite interpolation of the element; outside the beam returns NaN.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    e = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, len(nodes) - 2)
+    h = nodes[e + 1] - nodes[e]
+    xi = (x - nodes[e]) / h
+    n = np.stack([1 - 3 * xi**2 + 2 * xi**3, h * (xi - 2 * xi**2 + xi**3),
+                  3 * xi**2 - 2 * xi**3, h * (-xi**2 + xi**3)], axis=-1)
+    dn = np.stack([(-6 * xi + 6 * xi**2) / h, 1 - 4 * xi + 3 * xi**2,
+                   (6 * xi - 6 * xi**2) / h, -2 * xi + 3 * xi**2], axis=-1)
+    dofs = 2 * e[:, None] + np.arange(4)[None, :]
+    vals = vectors[dofs, :]                               # (n_x, 4, n)
+    disp = np.einsum("xk,xkn->xn", n, vals)
+    slope = np.einsum("xk,xkn->xn", dn, vals)
+    out = (x < nodes[0] - 1e-9) | (x > nodes[-1] + 1e-9)
+    disp[out] = np.nan
+    slope[out] = np.nan
+    return disp, slope
+
+
+@dataclass(frozen=True)
+class BeamSolution:
+    mesh: Mesh
+    modes: ModeSet
+
+
+def beam_modes(seg: Segments, points: PointMasses, n_modes: int, element_length: float,
+               extra_points: F | None = None, timoshenko: bool = False,
+               nodes: F | None = None) -> BeamSolution:
+    """Mesh, assemble and solve: the first ``n_modes`` free-free bending modes.
+
+    ``nodes`` reuses given nodes inside the beam (plus its own breaks and points), so that
+    several time slices of a shortening vehicle share one mesh.
+    """
+    pts = points.x if extra_points is None else np.concatenate([points.x, extra_points])
+    if nodes is None:
+        mesh = make_mesh(seg, element_length, pts)
+    else:
+        inside = nodes[(nodes >= seg.start - 1e-12) & (nodes <= seg.end + 1e-12)]
+        extra = np.concatenate([seg.x0, seg.x1, pts[(pts > seg.start) & (pts < seg.end)]])
+        mesh = mesh_on_nodes(seg, np.unique(np.round(np.concatenate([inside, extra]), 12)))
+    k, m = assemble(seg, mesh, points, timoshenko)
+    modes = free_free_modes(k, m, mesh.nodes, n_modes,
+                            energy=lambda v: strain_energy_matrix(seg, mesh, v, timoshenko))
+    return BeamSolution(mesh, modes)
