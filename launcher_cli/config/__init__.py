@@ -43,7 +43,7 @@ def _fmt_pydantic(err: ValidationError, locs: Locations) -> list[str]:
         # pydantic puts the union member tag into loc for unions; drop type names
         loc = tuple(x for x in loc if not (isinstance(x, str) and x in
                                            ("ThrustTable", "float", "constrained-float")))
-        msg = e["msg"]
+        msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
             msg = "unknown key (misspelt?)"
         elif e["type"] == "finite_number":

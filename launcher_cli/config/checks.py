@@ -51,7 +51,7 @@ def physical_problems(cfg: Config) -> list[tuple[tuple, str]]:
             out.append((path + ("structure", "station_m"),
                         f"the structure of '{name}' spans {st[0]}..{st[-1]} m but the part "
                         f"spans {fwd}..{aft} m"))
-    for (p0, n0, _, aft0, _), (p1, n1, fwd1, _, _) in zip(parts, parts[1:], strict=False):
+    for (_, n0, _, aft0, _), (p1, n1, fwd1, _, _) in zip(parts, parts[1:], strict=False):
         if abs(fwd1 - aft0) > _TOL_STATION:
             what = "overlaps" if fwd1 < aft0 else "leaves a gap after"
             out.append((p1, f"'{n1}' starts at x = {fwd1} m and {what} '{n0}', which ends at "

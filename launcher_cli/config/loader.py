@@ -118,7 +118,7 @@ def _resolve_includes(tree: Any, file: Path, path: Path_t, locs: Locations, dept
     if isinstance(tree, list):
         return [_resolve_includes(v, file, path + (i,), locs, depth) for i, v in enumerate(tree)]
     if isinstance(tree, str) and tree.endswith((".yaml", ".yml")):
-        target = (file.parent / tree).resolve()
+        target = file.parent / tree
         if not target.exists():
             raise ConfigError(
                 f"{locs.describe(path)}: '{_join(path)}' names the file '{tree}', which does "

@@ -32,13 +32,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.linalg as sla
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-__all__ = ["Segments", "PointMasses", "Mesh", "ModeSet", "make_mesh", "mesh_on_nodes", "assemble",
-           "free_free_modes", "strain_energy_matrix", "beam_modes", "BeamSolution", "hermite_field", "rigid_body_vectors", "UNIFORM_BETA_L"]
+__all__ = ["Segments", "PointMasses", "Mesh", "ModeSet", "BeamSolution", "make_mesh",
+           "mesh_on_nodes", "assemble", "free_free_modes", "strain_energy_matrix",
+           "beam_modes", "hermite_field", "rigid_body_vectors", "UNIFORM_BETA_L"]
 
 F = NDArray[np.float64]
 
@@ -284,9 +285,11 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
     if shift is None:
         shift = -0.05 * _first_eigen_estimate(k, m, nodes)
     nev = min(n_modes + 4, ndof - 1)
-    lu = spla.splu((k - shift * m).tocsc())
-    opinv = spla.LinearOperator(k.shape, matvec=lu.solve, dtype=float)
-    vals, vecs = spla.eigsh(k, k=nev, M=m, sigma=shift, which="LM", OPinv=opinv)
+    solve = _banded_spd_solver(k - shift * m)
+    opinv = spla.LinearOperator(k.shape, matvec=solve, matmat=solve, dtype=float)
+    # a fixed start vector: ARPACK's default is random, which breaks bit-reproducibility
+    v0 = np.cos(np.linspace(0.0, 7.0, ndof)) + 0.5
+    vals, vecs = spla.eigsh(k, k=nev, M=m, sigma=shift, which="LM", OPinv=opinv, v0=v0)
     mr = m @ r
     g = r.T @ mr
     proj = vecs.T @ mr
@@ -303,7 +306,7 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
         return a - r @ np.linalg.solve(g, mr.T @ a)
 
     v = deflate(v)
-    v = deflate(np.column_stack([lu.solve(np.asarray(m @ v[:, j])) for j in range(v.shape[1])]))
+    v = deflate(solve(np.asarray(m @ v)))
     kr = energy(v) if energy is not None else v.T @ (k @ v)
     mrr = v.T @ (m @ v)
     kr = 0.5 * (kr + kr.T)
@@ -321,6 +324,24 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
     gm = np.einsum("ij,ij->j", vec, m @ vec)
     rigid_omega = np.sqrt(np.abs(np.sort(vals[frac > 0.5])))
     return ModeSet(np.sqrt(np.clip(ev, 0.0, None)), vec, gm, rigid_omega)
+
+
+def _banded_spd_solver(a: sp.spmatrix) -> Callable[[F], F]:
+    """Solve with a symmetric positive-definite banded matrix by LAPACK ``pbtrf``/``pbtrs``.
+
+    Node-ordered beam dofs give a half-bandwidth of 3; the banded Cholesky factor costs O(n)
+    and each solve is a few microseconds per thousand dofs.
+    """
+    coo = sp.triu(a).tocoo()
+    u = int(np.max(coo.col - coo.row)) if coo.nnz else 0
+    ab = np.zeros((u + 1, a.shape[0]))
+    ab[u + coo.row - coo.col, coo.col] += coo.data
+    try:
+        c = sla.cholesky_banded(ab, lower=False)
+    except np.linalg.LinAlgError:
+        lu = spla.splu(sp.csc_matrix(a))
+        return lambda b: lu.solve(np.asarray(b))
+    return lambda b: sla.cho_solve_banded((c, False), np.asarray(b), check_finite=False)
 
 
 def _first_eigen_estimate(k: sp.spmatrix, m: sp.spmatrix, nodes: F) -> float:

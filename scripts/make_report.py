@@ -1,0 +1,38 @@
+"""Build results/report.md from every results file and plot under a results folder."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import h5py
+
+
+def main(root: Path) -> None:
+    lines = ["# lvdyn report", ""]
+    for h5 in sorted(root.glob("*/*.h5")):
+        with h5py.File(h5) as f:
+            lines += [f"## {h5.parent.name}: {f.attrs['filetype']}", "",
+                      f"- command: `{f.attrs['command']}`",
+                      f"- tool version {f.attrs['tool_version']}, created {f.attrs['created']}",
+                      ""]
+            if "/modes/frequency" in f:
+                t = f["/modes/time"][()]
+                fr = f["/modes/frequency"][()]
+                lines += ["| t [s] | " + " | ".join(f"f{i + 1} [Hz]" for i in range(fr.shape[1]))
+                          + " |", "|---" * (fr.shape[1] + 1) + "|"]
+                lines += [f"| {ti:g} | " + " | ".join(f"{v:.3f}" for v in row) + " |"
+                          for ti, row in zip(t, fr, strict=True)]
+                lines.append("")
+            for key in ("summary",):
+                if key in f.attrs:
+                    lines += [str(f.attrs[key]), ""]
+        sub = h5.stem
+        for png in sorted(h5.parent.glob(f"{sub}_*.png")):
+            lines += [f"![{png.stem}]({png.relative_to(root)})", ""]
+    (root / "report.md").write_text("\n".join(lines))
+    print(f"wrote {root / 'report.md'}")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1] if len(sys.argv) > 1 else "results"))

@@ -1,0 +1,85 @@
+"""Mass distribution versus flight time, checked against the config's own totals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from launcher_cli.analyses.vehicle_model import beam_at, stage_times
+from launcher_cli.config import load_config
+from launcher_cli.physics.beam import PointMasses, Segments
+from launcher_cli.physics.massprops import mass_properties
+from launcher_cli.physics.propulsion import burned_fraction, stage_sequence
+
+
+@pytest.fixture(scope="module")
+def vehicle(configs=None):
+    from tests.conftest import CONFIGS
+    return load_config(CONFIGS / "launcher.yaml").config.vehicle
+
+
+def total_config_mass(v, skip=()):
+    m = v.payload.mass_kg + v.upper_module.dry_mass_kg
+    m += sum(t.density_kg_m3 * np.pi * t.radius_m**2 * t.height_m * t.fill_fraction
+             for t in v.upper_module.tanks)
+    if "fairing" not in skip:
+        m += v.fairing.mass_kg
+    for s in v.stages:
+        if s.name not in skip:
+            m += s.inert_mass_kg + s.propellant_mass_kg
+    return m
+
+
+def test_liftoff_mass_is_the_sum_of_the_parts(vehicle):
+    mp = mass_properties(beam_at(vehicle, 0.0).segments, beam_at(vehicle, 0.0).points)
+    assert mp.mass == pytest.approx(total_config_mass(vehicle), rel=0.01)
+    assert 125e3 < mp.mass < 145e3   # ~137 t [src: ESA Vega fact sheet]
+
+
+def test_stage_separation_removes_the_stage(vehicle):
+    times = stage_times(vehicle)
+    t = times[0].separation + 0.01
+    b = beam_at(vehicle, t)
+    assert "stage1" not in b.parts
+    assert b.x_range[1] == pytest.approx(vehicle.stages[1].aft_station_m)
+    mp = mass_properties(b.segments, b.points)
+    s2 = vehicle.stages[1]
+    burnt = s2.propellant_mass_kg * burned_fraction(t - times[1].ignition, 77.0)
+    assert mp.mass == pytest.approx(total_config_mass(vehicle, skip=("stage1",)) - burnt,
+                                    rel=0.01)
+
+
+def test_burned_fraction_from_thrust_table_is_impulse_fraction():
+    tt = np.array([0.0, 2.0, 5.0, 10.0])
+    th = np.array([1.0, 3.0, 3.0, 0.0])
+    fine = np.linspace(0, 10, 200001)
+    thr = np.interp(fine, tt, th)
+    cum = np.concatenate([[0], np.cumsum(0.5 * (thr[1:] + thr[:-1]) * np.diff(fine))])
+    for t in (0.5, 2.0, 3.7, 9.9):
+        assert burned_fraction(t, 10.0, tt, th) == pytest.approx(
+            np.interp(t, fine, cum) / cum[-1], abs=1e-8)
+    assert burned_fraction(-1.0, 10.0) == 0.0 and burned_fraction(11.0, 10.0) == 1.0
+
+
+def test_stage_sequence():
+    s = stage_sequence([10.0, 20.0], [0.0, 1.0], [2.0, 3.0])
+    assert (s[0].ignition, s[0].burnout, s[0].separation) == (0.0, 10.0, 12.0)
+    assert (s[1].ignition, s[1].burnout, s[1].separation) == (13.0, 33.0, 36.0)
+
+
+def test_mass_properties_analytic():
+    """Uniform rod m L^2 / 12 plus a point mass, by the parallel-axis theorem."""
+    a = np.array
+    seg = Segments(a([0.0, 2.0]), a([2.0, 4.0]), a([10.0, 10.0]), a([10.0, 10.0]),
+                   a([1.0, 1.0]), a([1.0, 1.0]))
+    pm = PointMasses(a([4.0]), a([40.0]), a([2.0]))
+    mp = mass_properties(seg, pm)
+    assert mp.mass == pytest.approx(80.0)
+    assert mp.cg == pytest.approx((40 * 2.0 + 40 * 4.0) / 80.0)
+    i = 40 * 16 / 12 + 40 * (2.0 - mp.cg) ** 2 + 40 * (4.0 - mp.cg) ** 2 + 2.0
+    assert mp.pitch_inertia == pytest.approx(i, rel=1e-12)
+    # linear density: cg of a triangle at 2/3 of the length
+    tri = Segments(a([0.0]), a([3.0]), a([0.0]), a([6.0]), a([1.0]), a([1.0]))
+    mp = mass_properties(tri, PointMasses())
+    assert mp.cg == pytest.approx(2.0) and mp.mass == pytest.approx(9.0)
+    assert mp.pitch_inertia == pytest.approx(9.0 * 3.0**2 / 18.0)
