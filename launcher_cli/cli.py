@@ -138,5 +138,29 @@ def modes(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     _run("modes", config, out_dir, sets, no_plots, plot_format, quiet, run, plot_modes)
 
 
+def _hopf(config: Path, out_dir: Path | None, sets: list[str] | None, no_plots: bool,
+          plot_format: PlotFormat, quiet: bool) -> None:
+    from launcher_cli.analyses.hopf import run
+    from launcher_cli.io.hopf_plots import plot_hopf
+
+    _run("hopf", config, out_dir, sets, no_plots, plot_format, quiet, run, plot_hopf)
+
+
+@app.command("hopf-locus")
+def hopf_locus(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+               no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+               quiet: QuietOpt = False) -> None:
+    """Slosh-vehicle stability: Hopf locus over the two tanks' fill, drain-out paths."""
+    _hopf(config, out_dir, sets, no_plots, plot_format, quiet)
+
+
+@app.command("hopf")
+def hopf(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+         no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+         quiet: QuietOpt = False) -> None:
+    """Alias of hopf-locus."""
+    _hopf(config, out_dir, sets, no_plots, plot_format, quiet)
+
+
 def main() -> None:
     app()

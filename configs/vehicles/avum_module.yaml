@@ -14,18 +14,18 @@ structure:
   mass_per_length_kg_m: [150.0, 150.0]
   EI_N_m2:              [1.25e+09, 1.25e+09]
   shear_stiffness_N:    [4.0e8, 4.0e8]
-tanks:
-  - name: oxidiser               # NTO, 1440 kg/m^3; 0.94 full = 260 kg
-    radius_m: 0.35
-    height_m: 0.5
-    bottom_station_m: 7.2
+tanks:                           # loaded 0.9 full: 345 + 203 = 548 kg
+  - name: oxidiser               # NTO, 1440 kg/m^3, capacity 383 kg
+    radius_m: 0.55
+    height_m: 0.28
+    bottom_station_m: 6.4
     density_kg_m3: 1440.0
-    kinematic_viscosity_m2_s: 2.9e-7
-    fill_fraction: 0.94
-  - name: fuel                   # UDMH, 791 kg/m^3; 0.92 full = 140 kg
-    radius_m: 0.35
-    height_m: 0.5
-    bottom_station_m: 6.55
+    kinematic_viscosity_m2_s: 2.9e-7   # N2O4 at 20 C
+    fill_fraction: 0.9
+  - name: fuel                   # UDMH, 791 kg/m^3, capacity 225 kg
+    radius_m: 0.55
+    height_m: 0.3
+    bottom_station_m: 5.9
     density_kg_m3: 791.0
-    kinematic_viscosity_m2_s: 6.2e-7
-    fill_fraction: 0.92
+    kinematic_viscosity_m2_s: 6.2e-7   # UDMH at 20 C
+    fill_fraction: 0.9

@@ -15,14 +15,14 @@ fairing:                        # ~0.5 t, 2.6 m diameter [approx]
     EI_N_m2:              [5e+07, 5e+08, 1e+09]
     shear_stiffness_N:    [5.0e7, 2.0e8, 3.0e8]
 
-payload: {mass_kg: 1500.0, cg_station_m: 3.5, pitch_inertia_kg_m2: 1200.0,
+payload: {mass_kg: 1500.0, cg_station_m: 4.5, pitch_inertia_kg_m2: 1200.0,
           roll_inertia_kg_m2: 600.0}   # ~1500 kg to 700 km SSO [src: ASI]
 
 upper_module: avum_module.yaml
 
 point_masses:                   # the rest of the AVUM dry mass (550 kg)
   - {name: avum_avionics, part: AVUM, station_m: 5.8, mass_kg: 120.0}
-  - {name: avum_jets_and_lines, part: AVUM, station_m: 6.6, mass_kg: 80.0}
+  - {name: avum_jets_and_lines, part: AVUM, station_m: 6.9, mass_kg: 80.0}
   - {name: avum_engine, part: AVUM, station_m: 7.1, mass_kg: 80.0, rotary_inertia_kg_m2: 5.0}
 
 stages:
@@ -84,7 +84,7 @@ effectors:
   grid_fins: {station_m: 29.8, count: 4, area_m2: 0.5, normal_force_slope_per_rad: 2.0,
               max_deflection_deg: 20.0, max_rate_deg_s: 60.0,
               actuator: {natural_frequency_rad_s: 70.0, damping_ratio: 0.7, delay_s: 0.02}}
-  lateral_jets: {station_m: 6.6, thrust_N: 300.0, interaction_factor: 0.9, roll_arm_m: 1.0,
+  lateral_jets: {station_m: 6.9, thrust_N: 300.0, interaction_factor: 0.9, roll_arm_m: 1.0,
                  time_constant_s: 0.02, delay_s: 0.01}
 
 sensors:
@@ -92,6 +92,10 @@ sensors:
   rate_gyro: {station_m: 5.8, bandwidth_rad_s: 300.0}
 
 autopilot:                      # attitude gain > mu_alpha/mu_c (REFERENCE-DATA.md, pitch model)
+  upper_module:                 # jets aft of the CG (as in upper_composite.yaml)
+    attitude_gain_N_m_per_rad: 1500.0
+    rate_gain_N_m_s_per_rad: 450.0
+    actuator_time_constant_s: 0.1
   sample_rate_hz: 50.0
   computation_delay_s: 0.01
   gains:

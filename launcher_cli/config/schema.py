@@ -295,11 +295,18 @@ class GainSchedule(Strict):
 
 
 class UpperModuleControl(Strict):
-    """Attitude law of the upper module through the lateral jets: F_c = -(kp theta + kd q)."""
+    """Attitude law of the upper module through the lateral jets.
 
-    attitude_gain_N_per_rad: NonNeg
-    rate_gain_N_s_per_rad: NonNeg
-    actuator_time_constant_s: NonNeg = Field(0.0, description="first-order lag of F_c [s]")
+    Commanded moment ``M_c = -(k_theta theta + k_q q)`` [N m]; the jets at
+    ``effectors.lateral_jets.station_m`` deliver the lateral force ``F_c = M_c / L_c``
+    (``L_c`` the jet station's distance forward of the CG), through a first-order lag.
+    """
+
+    attitude_gain_N_m_per_rad: NonNeg
+    rate_gain_N_m_s_per_rad: NonNeg
+    actuator_time_constant_s: NonNeg = Field(0.0, description="first-order lag of M_c [s]")
+    disturbance_moment_N_m: float = Field(0.0, description="constant moment, e.g. from a "
+                                          "thrust offset [N m]")
 
 
 class Autopilot(Strict):
@@ -363,8 +370,47 @@ class ModesSettings(Strict):
         return None if v is None else _increasing("times_s", v)
 
 
+class PathPoint(Strict):
+    eps: list[float] = Field(min_length=2, max_length=2,
+                             description="fill fractions (epsilon_1, epsilon_2) [1]")
+    duration_s: NonNeg = Field(0.0, description="time to reach this point from the previous")
+
+
+class HopfSettings(Strict):
+    """Slosh-vehicle stability over the fill fractions of the two tanks."""
+
+    grid: Annotated[int, Field(ge=5, le=401)] = Field(
+        41, description="stability-map points per axis")
+    seed_grid: Annotated[int, Field(ge=3, le=201)] = Field(
+        21, description="coarse scan (boundary and interior lines) for seeding branches")
+    step: Pos = Field(0.02, description="initial continuation step in epsilon [1]")
+    max_step: Pos = 0.05
+    min_step: Pos = 1e-5
+    tolerance: Pos = Field(1e-9, description="|Re lambda| < tolerance |lambda| at each point")
+    max_points: Annotated[int, Field(ge=10)] = 4000
+    eps_floor: Annotated[float, Field(gt=0, lt=0.5)] = Field(
+        0.01, description="below it the SP-106 pendulum geometry is frozen [1]")
+    time_s: NonNeg | None = Field(None, description="flight time of the upper-module phase "
+                                  "[s]; default after the last separation and jettison")
+    path: list[PathPoint] = Field(default_factory=list, description="drain-out path")
+    initial_slosh_rad: list[float] = Field(default_factory=lambda: [0.01, 0.01],
+                                           description="slosh angles at t = 0 [rad]")
+    simulation_points: Annotated[int, Field(ge=10)] = 4000
+
+    @field_validator("path")
+    @classmethod
+    def _path(cls, v: list[PathPoint]) -> list[PathPoint]:
+        for i, pt in enumerate(v):
+            for e in pt.eps:
+                if not 0.0 <= e <= 1.0:
+                    raise ValueError(f"path point {i} has epsilon {e}: a path must stay in "
+                                     "the square [0, 1] x [0, 1]")
+        return v
+
+
 class Analyses(Strict):
     modes: ModesSettings = Field(default_factory=ModesSettings)
+    hopf: HopfSettings = Field(default_factory=HopfSettings)
 
 
 class Config(Strict):

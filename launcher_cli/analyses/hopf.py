@@ -1,0 +1,258 @@
+"""``lvdyn hopf-locus``: slosh-vehicle stability over the fill fractions of two tanks.
+
+epsilon_i is the fill fraction of tank i (liquid depth / tank height, 0 empty to 1 full);
+epsilon_1 belongs to the first tank listed under ``vehicle.upper_module.tanks``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from launcher_cli.analyses.common import AnalysisResult
+from launcher_cli.analyses.vehicle_model import beam_at, stage_times
+from launcher_cli.config import LoadedConfig
+from launcher_cli.config.schema import Config, HopfSettings, Tank
+from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.physics.continuation import ContinuationError
+from launcher_cli.physics.hopf import (
+    HopfCounter,
+    HopfLocus,
+    eigen_at,
+    find_locus,
+    path_crossings,
+)
+from launcher_cli.physics.massprops import mass_properties
+from launcher_cli.physics.slosh import SloshVehicle, TankGeometry, simulate, state_size
+
+__all__ = ["HopfResult", "build_slosh_vehicle", "compute_hopf", "path_function", "run"]
+
+F = NDArray[np.float64]
+Progress = Callable[[int, int, str], None]
+
+
+@dataclass
+class HopfResult:
+    vehicle: SloshVehicle
+    locus: HopfLocus
+    map_eps: F
+    map_max_real: F            # (n, n): [i2, i1]
+    path_eps: F                # (n, 2)
+    path_time: F
+    path_max_real: F
+    vertex_eps: F              # (k, 2) the configured path points
+    vertex_time: F
+    crossing_eps: F
+    crossing_time: F
+    crossing_direction: F
+    sim_time: F
+    sim_state: F
+    evaluations: int
+    tank_names: list[str]
+
+
+def _pendulum_table(t: Tank, x_ref: float):
+    tab = t.pendulum
+    assert tab is not None
+    ff = np.asarray(tab.fill_fraction)
+
+    def f(eps: float) -> tuple[float, float, float, float]:
+        return (float(np.interp(eps, ff, tab.mass_kg)), float(np.interp(eps, ff, tab.length_m)),
+                float(np.interp(eps, ff, tab.hinge_station_m)),
+                float(np.interp(eps, ff, tab.damping_ratio)))
+
+    return f
+
+
+def build_slosh_vehicle(cfg: Config, where: Callable[..., str]) -> SloshVehicle:
+    """The coupled model's inputs from a config; a missing piece is a ConfigError."""
+    v = cfg.vehicle
+    st: HopfSettings = cfg.analyses.hopf
+    missing = []
+    if v.upper_module is None:
+        missing.append(f"{where('vehicle')}: vehicle.upper_module: the slosh analysis needs "
+                       "the upper module and its tanks")
+    elif len(v.upper_module.tanks) != 2:
+        missing.append(f"{where('vehicle', 'upper_module')}: vehicle.upper_module.tanks: the "
+                       f"Hopf locus needs exactly two tanks (found "
+                       f"{len(v.upper_module.tanks)})")
+    if v.effectors.lateral_jets is None:
+        missing.append(f"{where('vehicle')}: vehicle.effectors.lateral_jets: needed as the "
+                       "upper module's control force")
+    if v.autopilot.upper_module is None:
+        missing.append(f"{where('vehicle')}: vehicle.autopilot.upper_module: needed: the "
+                       "Hopf points belong to the closed loop")
+    if missing:
+        raise ConfigError(missing)
+    assert v.upper_module is not None and v.effectors.lateral_jets is not None
+    ctl = v.autopilot.upper_module
+    assert ctl is not None
+    if st.time_s is not None:
+        t = st.time_s
+    else:
+        ends = [s.separation for s in stage_times(v)]
+        if v.fairing is not None:
+            ends.append(v.fairing.jettison_time_s)
+        t = max(ends, default=0.0) + 1.0
+    tanks = v.upper_module.tanks
+    beam = beam_at(v, t, tank_fill=[0.0] * len(tanks))
+    if any(n.startswith("stage") for n in beam.parts) or "fairing" in beam.parts:
+        raise ConfigError(f"{where('analyses', 'hopf', 'time_s')}: analyses.hopf.time_s = {t} "
+                          f"s: parts {beam.parts} are still attached; the slosh analysis is "
+                          "of the upper composite")
+    mp = mass_properties(beam.segments, beam.points)
+    geo = TankGeometry(
+        np.array([tk.radius_m for tk in tanks]), np.array([tk.height_m for tk in tanks]),
+        np.array([tk.bottom_station_m for tk in tanks]),
+        np.array([tk.density_kg_m3 for tk in tanks]),
+        np.array([tk.kinematic_viscosity_m2_s for tk in tanks]),
+        np.array([np.nan if tk.baffle_damping_ratio is None else tk.baffle_damping_ratio
+                  for tk in tanks]))
+    override = None
+    if any(tk.pendulum is not None for tk in tanks):
+        if not all(tk.pendulum is not None for tk in tanks):
+            raise ConfigError(f"{where('vehicle', 'upper_module', 'tanks')}: give "
+                              "'pendulum' for every tank or for none")
+        fns = [_pendulum_table(tk, mp.cg) for tk in tanks]
+
+        def override(i: int, eps: float) -> tuple[float, float, float, float]:
+            return fns[i](eps)
+
+    return SloshVehicle(mp.mass, mp.cg, mp.pitch_inertia, v.upper_module.engine.thrust_N,
+                        v.effectors.lateral_jets.station_m, ctl.attitude_gain_N_m_per_rad,
+                        ctl.rate_gain_N_m_s_per_rad, ctl.actuator_time_constant_s, geo,
+                        st.eps_floor, ctl.disturbance_moment_N_m, override)
+
+
+def path_function(vertex_eps: F, vertex_time: F) -> Callable[[float], F]:
+    def eps_of_t(t: float) -> F:
+        return np.array([np.interp(t, vertex_time, vertex_eps[:, 0]),
+                         np.interp(t, vertex_time, vertex_eps[:, 1])])
+
+    return eps_of_t
+
+
+def compute_hopf(sv: SloshVehicle, st: HopfSettings, progress: Progress | None = None,
+                 names: list[str] | None = None) -> HopfResult:
+    counter = HopfCounter()
+    total = 4
+    try:
+        if progress:
+            progress(0, total, "Hopf locus: continuation")
+        locus = find_locus(sv, st.seed_grid, st.tolerance, st.step, st.max_step, st.min_step,
+                           st.max_points, counter)
+        n_cont = counter.evaluations
+        if progress:
+            progress(1, total, "Hopf locus: stability map")
+        g = np.linspace(0.0, 1.0, st.grid)
+        mp = np.array([[float(np.max(eigen_at(sv, np.array([a, b])).real)) for a in g]
+                       for b in g])
+        if progress:
+            progress(2, total, "Hopf locus: drain-out path")
+        if st.path:
+            ve = np.array([p.eps for p in st.path], dtype=float)
+            vt = np.cumsum([p.duration_s for p in st.path])
+            if np.any(np.diff(vt) <= 0):
+                raise ConfigError("analyses.hopf.path: every point after the first needs a "
+                                  "positive duration_s")
+            pe, pt = [], []
+            for k in range(len(ve) - 1):
+                s = np.linspace(0.0, 1.0, 201)[:-1]
+                pe.append(ve[k] + s[:, None] * (ve[k + 1] - ve[k]))
+                pt.append(vt[k] + s * (vt[k + 1] - vt[k]))
+            pe.append(ve[-1:])
+            pt.append(vt[-1:])
+            path_eps = np.concatenate(pe)
+            path_time = np.concatenate(pt)
+            path_max = np.array([float(np.max(eigen_at(sv, e).real)) for e in path_eps])
+            c_eps, c_t, c_dir = path_crossings(sv, path_eps, path_time)
+            if progress:
+                progress(3, total, "Hopf locus: nonlinear drain-out simulation")
+            n = 2
+            x0 = np.zeros(state_size(sv.params(ve[0])))
+            x0[2:2 + n] = st.initial_slosh_rad
+            ts, xs = simulate(sv, path_function(ve, vt), float(vt[-1]), x0,
+                              n_out=st.simulation_points)
+        else:
+            path_eps = np.zeros((0, 2))
+            path_time = path_max = np.zeros(0)
+            ve, vt = np.zeros((0, 2)), np.zeros(0)
+            c_eps, c_t, c_dir = np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+            ts, xs = np.zeros(0), np.zeros((0, 6))
+    except ContinuationError as exc:
+        raise AnalysisError(f"Hopf continuation: {exc}") from None
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        raise AnalysisError(f"Hopf analysis: {exc}") from None
+    if progress:
+        progress(total, total, "Hopf locus: done")
+    return HopfResult(sv, locus, g, mp, path_eps, path_time, path_max, ve, vt, c_eps, c_t,
+                      c_dir, ts, xs, n_cont, names or ["tank 1", "tank 2"])
+
+
+def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
+    cfg = loaded.config
+    sv = build_slosh_vehicle(cfg, loaded.where)
+    assert cfg.vehicle.upper_module is not None
+    names = [t.name for t in cfg.vehicle.upper_module.tanks]
+    res = compute_hopf(sv, cfg.analyses.hopf, progress, names)
+    out = AnalysisResult("hopf", payload=res)
+    pts, freq, branch, normal = [], [], [], []
+    for k, br in enumerate(res.locus.branches):
+        for u, (lam, _), gr in zip(br.points, br.tokens, br.gradients, strict=True):
+            pts.append(u)
+            freq.append(abs(lam.imag) / (2 * np.pi))
+            branch.append(k)
+            normal.append(gr / np.linalg.norm(gr))
+    p = np.array(pts).reshape(-1, 2)
+    out.add("/hopf/locus/eps1", p[:, 0], "1", f"fill fraction of tank 1 ({names[0]})")
+    out.add("/hopf/locus/eps2", p[:, 1], "1", f"fill fraction of tank 2 ({names[1]})")
+    out.add("/hopf/locus/frequency", np.array(freq), "Hz", "crossing frequency")
+    out.add("/hopf/locus/branch", np.array(branch, dtype=np.int64), "1", "branch index")
+    out.add("/hopf/locus/unstable_normal", np.array(normal).reshape(-1, 2), "1",
+            "unit normal pointing to the unstable side (grad Re lambda)")
+    out.attributes["/hopf/locus"] = {
+        "n_branches": len(res.locus.branches),
+        "branch_ends": "; ".join(f"branch {k}: " + " | ".join(b.ends)
+                                 for k, b in enumerate(res.locus.branches)),
+        "closed_branches": ",".join(str(k) for k, b in enumerate(res.locus.branches)
+                                    if b.closed),
+        "eigen_evaluations": res.evaluations,
+        "non_hopf_crossings": len(res.locus.non_hopf),
+    }
+    out.add("/hopf/map/eps1", res.map_eps, "1", "fill fraction of tank 1")
+    out.add("/hopf/map/eps2", res.map_eps, "1", "fill fraction of tank 2")
+    out.add("/hopf/map/max_real", res.map_max_real, "s-1",
+            "max real part of the closed-loop eigenvalues [i_eps2, i_eps1]")
+    out.add("/hopf/path/eps1", res.path_eps[:, 0], "1", "fill fraction of tank 1 on the path")
+    out.add("/hopf/path/eps2", res.path_eps[:, 1], "1", "fill fraction of tank 2 on the path")
+    out.add("/hopf/path/time", res.path_time, "s", "time along the path")
+    out.add("/hopf/path/max_real", res.path_max_real, "s-1", "max real part along the path")
+    out.add("/hopf/path/vertex_eps", res.vertex_eps, "1", "configured path points")
+    out.add("/hopf/path/vertex_time", res.vertex_time, "s", "time at the path points")
+    out.add("/hopf/path/crossings/eps1", res.crossing_eps[:, 0], "1", "crossing, tank 1 fill")
+    out.add("/hopf/path/crossings/eps2", res.crossing_eps[:, 1], "1", "crossing, tank 2 fill")
+    out.add("/hopf/path/crossings/time", res.crossing_time, "s", "crossing time")
+    out.add("/hopf/path/crossings/direction", res.crossing_direction, "1",
+            "+1 becomes unstable, -1 becomes stable")
+    out.add("/hopf/simulation/time", res.sim_time, "s", "time")
+    if len(res.sim_time):
+        out.add("/hopf/simulation/slosh_angle", res.sim_state[:, 2:4], "rad",
+                "slosh angle phi_i from the body axis (n_t, n_tanks)")
+        out.add("/hopf/simulation/theta", res.sim_state[:, 0], "rad", "attitude angle")
+    out.attributes["/hopf"] = {"epsilon_definition": "epsilon_i = fill fraction of tank i "
+                               "(liquid depth / tank height)", "tanks": ",".join(names)}
+    nb = len(res.locus.branches)
+    out.summary.append(f"Hopf locus: {nb} branch(es), {len(p)} points, "
+                       f"{res.evaluations} eigen-evaluations")
+    for k, br in enumerate(res.locus.branches):
+        fr = [abs(t[0].imag) / (2 * np.pi) for t in br.tokens]
+        out.summary.append(f"  branch {k}: {len(br.points)} points, {min(fr):.4f}-"
+                           f"{max(fr):.4f} Hz; " + " | ".join(br.ends))
+    for e, t, d in zip(res.crossing_eps, res.crossing_time, res.crossing_direction,
+                       strict=True):
+        out.summary.append(f"  path crosses at t = {t:8.2f} s, eps = ({e[0]:.4f}, {e[1]:.4f})"
+                           f": becomes {'unstable' if d > 0 else 'stable'}")
+    return out
