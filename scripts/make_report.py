@@ -24,6 +24,17 @@ def main(root: Path) -> None:
                 lines += [f"| {ti:g} | " + " | ".join(f"{v:.3f}" for v in row) + " |"
                           for ti, row in zip(t, fr, strict=True)]
                 lines.append("")
+            if "/hopf/locus" in f:
+                a = f["/hopf/locus"].attrs
+                lines += [f"- Hopf locus: {a['n_branches']} branches, "
+                          f"{a['eigen_evaluations']} model evaluations; {a['branch_ends']}"]
+                for t, e1, e2, d in zip(f["/hopf/path/crossings/time"][()],
+                                        f["/hopf/path/crossings/eps1"][()],
+                                        f["/hopf/path/crossings/eps2"][()],
+                                        f["/hopf/path/crossings/direction"][()], strict=True):
+                    lines.append(f"- path crosses at t = {t:.1f} s, eps = ({e1:.4f}, {e2:.4f}),"
+                                 f" becomes {'unstable' if d > 0 else 'stable'}")
+                lines.append("")
             for key in ("summary",):
                 if key in f.attrs:
                     lines += [str(f.attrs[key]), ""]

@@ -36,7 +36,9 @@ _FD_STEP = 1e-6
 
 @dataclass
 class HopfCounter:
-    """Counts eigen-evaluations (Jacobian + eigen-decomposition at one parameter point)."""
+    """Counts model evaluations: Jacobians at a parameter point (each with its eigen-
+    decomposition on the grid; a test-function call costs five: one plus four for the
+    finite-difference gradient)."""
 
     evaluations: int = 0
 
@@ -71,7 +73,7 @@ def hopf_test_function(sv: SloshVehicle, counter: HopfCounter | None = None):
         eps = np.asarray(eps, dtype=float)
         jac = _jac(sv, eps)
         if counter is not None:
-            counter.evaluations += 1
+            counter.evaluations += 5
         vals, wl, vr = sla.eig(jac, left=True, right=True)
         cand = np.where(vals.imag > 1e-9 * np.abs(vals))[0]
         if len(cand) == 0:
