@@ -162,5 +162,16 @@ def hopf(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     _hopf(config, out_dir, sets, no_plots, plot_format, quiet)
 
 
+@app.command("sdre-fos-sim")
+def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+                 quiet: QuietOpt = False) -> None:
+    """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."""
+    from launcher_cli.analyses.sdre_fos import run
+    from launcher_cli.io.sdre_plots import plot_sdre
+
+    _run("sdre-fos-sim", config, out_dir, sets, no_plots, plot_format, quiet, run, plot_sdre)
+
+
 def main() -> None:
     app()

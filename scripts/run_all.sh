@@ -11,8 +11,8 @@ run() {  # run SUBCOMMAND CONFIG
   lvdyn "$sub" "$cfg" --out "$out/$stem" --quiet || { echo "FAILED: lvdyn $sub $cfg" >&2; exit 1; }
 }
 for cfg in configs/*.yaml; do
-  run modes "$cfg"
+  if grep -q "^vehicle:" "$cfg"; then run modes "$cfg"; fi
   if grep -q '^  hopf:' "$cfg"; then run hopf "$cfg"; fi
-  if grep -q '^  sdre_fos:' "$cfg"; then run sdre-fos-sim "$cfg"; fi
+  if grep -q "^  sdre_fos:" "$cfg"; then run sdre-fos-sim "$cfg"; fi
 done
 echo "all analyses passed; results in $out/"

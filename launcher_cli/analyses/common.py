@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Dataset", "AnalysisResult"]
+from launcher_cli.config.schema import Config, Vehicle
+from launcher_cli.errors import ConfigError
+
+__all__ = ["Dataset", "AnalysisResult", "require_vehicle"]
 
 
 @dataclass
@@ -32,3 +36,11 @@ class AnalysisResult:
     def add(self, path: str, data: Any, units: str, long_name: str) -> None:
         self.datasets[path] = Dataset(np.asarray(data) if not isinstance(data, (list, str))
                                       else data, units, long_name)
+
+
+def require_vehicle(cfg: Config, path: Path, subcommand: str) -> Vehicle:
+    """The config's vehicle, or a ConfigError naming the missing key."""
+    if cfg.vehicle is None:
+        raise ConfigError(f"{path}: vehicle: 'lvdyn {subcommand}' needs a vehicle "
+                          "(a 'vehicle:' key naming a vehicle file or holding one inline)")
+    return cfg.vehicle

@@ -69,6 +69,9 @@ def _pendulum_table(t: Tank, x_ref: float):
 
 def build_slosh_vehicle(cfg: Config, where: Callable[..., str]) -> SloshVehicle:
     """The coupled model's inputs from a config; a missing piece is a ConfigError."""
+    if cfg.vehicle is None:
+        raise ConfigError(f"{where()}: vehicle: 'lvdyn hopf' needs a vehicle with an upper "
+                          "module and two tanks")
     v = cfg.vehicle
     st: HopfSettings = cfg.analyses.hopf
     missing = []
@@ -195,7 +198,7 @@ def compute_hopf(sv: SloshVehicle, st: HopfSettings, progress: Progress | None =
 def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
     cfg = loaded.config
     sv = build_slosh_vehicle(cfg, loaded.where)
-    assert cfg.vehicle.upper_module is not None
+    assert cfg.vehicle is not None and cfg.vehicle.upper_module is not None
     names = [t.name for t in cfg.vehicle.upper_module.tanks]
     res = compute_hopf(sv, cfg.analyses.hopf, progress, names)
     out = AnalysisResult("hopf", payload=res)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from launcher_cli.analyses.common import AnalysisResult
+from launcher_cli.analyses.common import AnalysisResult, require_vehicle
 from launcher_cli.analyses.vehicle_model import BeamModel, beam_at, default_mode_times
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Vehicle
@@ -123,8 +123,9 @@ def _beam_stations(beam: BeamModel) -> tuple[F, F, F]:
 def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
     cfg = loaded.config
     st = cfg.analyses.modes
-    times = st.times_s if st.times_s is not None else default_mode_times(cfg.vehicle)
-    res = compute_modes(cfg.vehicle, list(times), st.n_modes, st.element_length_m, st.theory,
+    v = require_vehicle(cfg, loaded.path, "modes")
+    times = st.times_s if st.times_s is not None else default_mode_times(v)
+    res = compute_modes(v, list(times), st.n_modes, st.element_length_m, st.theory,
                         progress)
     out = AnalysisResult("modes", payload=res)
     x0 = res.slices[0].nodes

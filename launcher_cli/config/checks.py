@@ -36,6 +36,8 @@ def vehicle_parts(v: Vehicle) -> list[tuple[tuple, str, float, float, StructureT
 def physical_problems(cfg: Config) -> list[tuple[tuple, str]]:
     v = cfg.vehicle
     out: list[tuple[tuple, str]] = []
+    if v is None:
+        return out
     parts = vehicle_parts(v)
     if not parts:
         out.append((("vehicle",), "the vehicle has no structural part (stages, upper_module "

@@ -408,12 +408,108 @@ class HopfSettings(Strict):
         return v
 
 
+class BenchmarkPlant(Strict):
+    kind: Literal["benchmark"]
+
+
+class LauncherPlant(Strict):
+    """The vehicle's rigid pitch plane frozen at a flight condition."""
+
+    kind: Literal["launcher"]
+    time_s: NonNeg = Field(description="flight time for the mass properties [s]")
+    velocity_m_s: Pos
+    dynamic_pressure_Pa: Pos
+    mach: NonNeg
+    use_jets: bool = Field(True, description="lateral jets as a second input where present")
+
+
+class ExpressionPlantConfig(Strict):
+    """A user plant: drift f(x), input matrix B(x) and SDC A(x) as expressions."""
+
+    kind: Literal["expressions"]
+    states: list[str] = Field(min_length=1)
+    inputs: list[str] = Field(min_length=1)
+    constants: dict[str, float] = Field(default_factory=dict)
+    f: list[str]
+    B: list[list[str]]
+    A: list[list[str]]
+    aero_constants: list[str] = Field(default_factory=list, description="constants that "
+                                      "the cases' aero_scale multiplies in the truth plant")
+    alpha_state: str | None = Field(None, description="state tracked by the command; none: "
+                                    "regulation to the origin")
+
+
+class CommandProfile(Strict):
+    time_s: list[NonNeg] = Field(min_length=1)
+    alpha_rad: list[float]
+    interpolation: Literal["previous", "linear"] = "previous"
+
+    @model_validator(mode="after")
+    def _n(self) -> CommandProfile:
+        _increasing("time_s", self.time_s)
+        if len(self.alpha_rad) != len(self.time_s):
+            raise ValueError("alpha_rad must have one value per time_s entry")
+        return self
+
+
+class ActuatorSettings(Strict):
+    natural_frequency_rad_s: Pos | None = Field(150.0, description="null: ideal actuator")
+    damping_ratio: Pos = 0.7
+    max_deflection_deg: list[Pos] = Field(default_factory=lambda: [20.0],
+                                          description="one per input [deg]")
+    max_rate_deg_s: Pos = 300.0
+
+
+class SensorSettings(Strict):
+    noise_sigma: list[NonNeg] | None = Field(None, description="per output, SI units")
+    bias: list[float] | None = None
+    quantum: list[NonNeg] | None = None
+
+
+class CaseSettings(Strict):
+    aero_scale: Pos = Field(1.0, description="truth-plant aerodynamics / nominal [1]")
+    noise: bool = False
+
+
+class DispersionCases(Strict):
+    n: Annotated[int, Field(ge=0, le=10000)] = 0
+    aero_range_fraction: NonNeg = 0.3
+
+
+class SdreFosSettings(Strict):
+    plant: BenchmarkPlant | LauncherPlant | ExpressionPlantConfig = Field(
+        discriminator="kind")
+    initial_state: list[float]
+    duration_s: Pos = 4.0
+    period_s: Pos = Field(0.02, description="control period T [s]")
+    subintervals: Annotated[int, Field(ge=1, le=100)] = Field(
+        4, description="FOS samples per period N")
+    integration_step_s: Pos | None = Field(None, description="RK4 step of the truth plant; "
+                                           "default Delta / 5; Delta must be a multiple")
+    outputs: list[str] = Field(min_length=1, description="measured states")
+    Q_diag: list[float] | None = None
+    Q: list[list[float]] | None = None
+    R: list[list[float]] | float = 6.0e3
+    Q_diag_expr: list[str] | None = Field(None, description="state-dependent diagonal Q(x)")
+    R_diag_expr: list[str] | None = None
+    command: CommandProfile | None = None
+    actuator: ActuatorSettings = Field(default_factory=ActuatorSettings)
+    sensors: SensorSettings = Field(default_factory=SensorSettings)
+    seed: int = 0
+    cases: dict[str, CaseSettings] = Field(default_factory=lambda: {
+        "nominal": CaseSettings(), "aero_150": CaseSettings(aero_scale=1.5),
+        "aero_50": CaseSettings(aero_scale=0.5)})
+    dispersion: DispersionCases = Field(default_factory=DispersionCases)
+    settle_band_rad: Pos = 0.005
+
+
 class Analyses(Strict):
     modes: ModesSettings = Field(default_factory=ModesSettings)
     hopf: HopfSettings = Field(default_factory=HopfSettings)
+    sdre_fos: SdreFosSettings | None = None
 
 
 class Config(Strict):
-    vehicle: Vehicle
+    vehicle: Vehicle | None = None
     mission: Mission = Field(default_factory=Mission)
     analyses: Analyses = Field(default_factory=Analyses)

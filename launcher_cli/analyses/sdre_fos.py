@@ -1,0 +1,353 @@
+"""``lvdyn sdre-fos-sim``: nonlinear SDRE autopilot from output samples (fast output sampling).
+
+Plants: the paper's example (our reading: the Mracek-Cloutier pitch-plane benchmark), the
+launcher's own pitch plane at a flight condition, or a user plant given by expressions.
+Tracking: regulation about the trim point of the commanded angle of attack; Mach and the
+flight-path angle of the benchmark are scheduling states (their reference is their current
+estimate, so only alpha and q errors drive the control).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from launcher_cli.analyses.common import AnalysisResult
+from launcher_cli.analyses.vehicle_model import beam_at
+from launcher_cli.config import LoadedConfig
+from launcher_cli.config.schema import Config, SdreFosSettings
+from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, compile_expression
+from launcher_cli.physics.massprops import mass_properties
+from launcher_cli.physics.plants import LauncherPitch, MissileBenchmark, Plant
+from launcher_cli.physics.sdre import SdreFailure, observability_index, zoh_fast_slow
+from launcher_cli.physics.sdre_sim import (
+    ControllerSettings,
+    SimRecord,
+    TruthSettings,
+    simulate_sdre_fos,
+)
+
+__all__ = ["SdreCase", "SdreResult", "build_problem", "case_metrics", "compute_sdre", "run"]
+
+F = NDArray[np.float64]
+Progress = Callable[[int, int, str], None]
+_SDC_TOL = 1e-9
+
+
+@dataclass
+class SdreCase:
+    name: str
+    aero_scale: float
+    noise: bool
+    record: SimRecord
+    metrics: dict[str, float]
+
+
+@dataclass
+class SdreResult:
+    state_names: list[str]
+    input_names: list[str]
+    output_names: list[str]
+    cases: list[SdreCase]
+    command_time: F
+    command_alpha: F
+    alpha_index: int | None
+    observability_index: int
+
+
+@dataclass
+class Problem:
+    nominal: Plant
+    x0: F
+    ctl: ControllerSettings
+    truth: TruthSettings
+    command: Callable[[float], float]
+    alpha_index: int | None
+    state_names: list[str]
+    input_names: list[str]
+    obs_index: int
+
+
+def _launcher_plant(cfg: Config, st: SdreFosSettings, where: Callable[..., str]) -> Plant:
+    p = st.plant
+    assert p.kind == "launcher"
+    v = cfg.vehicle
+    base = ("analyses", "sdre_fos", "plant")
+    if v is None or v.aerodynamics is None or v.effectors.grid_fins is None:
+        raise ConfigError(f"{where(*base)}: analyses.sdre_fos.plant: kind 'launcher' needs "
+                          "vehicle.aerodynamics and vehicle.effectors.grid_fins")
+    beam = beam_at(v, p.time_s)
+    mp = mass_properties(beam.segments, beam.points)
+    ae = v.aerodynamics
+    cna = float(np.interp(p.mach, ae.mach, ae.normal_force_slope_per_rad))
+    xcp = float(np.interp(p.mach, ae.mach, ae.centre_of_pressure_station_m))
+    gf = v.effectors.grid_fins
+    jets = v.effectors.lateral_jets if p.use_jets else None
+    return LauncherPitch(p.dynamic_pressure_Pa, p.velocity_m_s, mp.mass, mp.pitch_inertia,
+                         ae.reference_area_m2, cna, mp.cg - xcp,
+                         gf.count * gf.area_m2 * gf.normal_force_slope_per_rad,
+                         gf.station_m - mp.cg,
+                         0.0 if jets is None else jets.thrust_N * jets.interaction_factor,
+                         0.0 if jets is None else mp.cg - jets.station_m)
+
+
+def _matrix(v: list[list[float]] | float | None, diag: list[float] | None, n: int,
+            name: str, where: str) -> F:
+    if diag is not None:
+        if len(diag) != n:
+            raise ConfigError(f"{where}: {name}_diag needs {n} values")
+        return np.diag(np.asarray(diag, dtype=float))
+    if v is None:
+        raise ConfigError(f"{where}: give {name} or {name}_diag")
+    a = np.atleast_2d(np.asarray(v, dtype=float))
+    if a.shape != (n, n):
+        raise ConfigError(f"{where}: {name} must be {n} x {n} (got {a.shape})")
+    return a
+
+
+def build_problem(loaded: LoadedConfig) -> Problem:
+    """Plant, controller and truth settings from the config; bad input is a ConfigError."""
+    cfg = loaded.config
+    st = cfg.analyses.sdre_fos
+    here = ("analyses", "sdre_fos")
+    if st is None:
+        raise ConfigError(f"{loaded.path}: analyses.sdre_fos: 'lvdyn sdre-fos-sim' needs "
+                          "this section")
+    w = loaded.where
+    alpha_index: int | None = 0
+    nominal: Plant
+    try:
+        if st.plant.kind == "benchmark":
+            nominal = MissileBenchmark()
+        elif st.plant.kind == "launcher":
+            nominal = _launcher_plant(cfg, st, w)
+        else:
+            ep = st.plant
+            nominal = ExpressionPlant.build(ep.states, ep.inputs, ep.constants, ep.f, ep.B,
+                                            ep.A, ep.aero_constants)
+            alpha_index = ep.states.index(ep.alpha_state) if ep.alpha_state else None
+    except ExpressionError as exc:
+        raise ConfigError(f"{w(*here, 'plant')}: analyses.sdre_fos.plant: {exc}") from None
+    names = list(nominal.state_names)
+    inputs = list(nominal.input_names)
+    n, m = len(names), len(inputs)
+    problems = []
+    if len(st.initial_state) != n:
+        problems.append(f"{w(*here, 'initial_state')}: analyses.sdre_fos.initial_state: "
+                        f"{n} values needed ({', '.join(names)})")
+    bad = [o for o in st.outputs if o not in names]
+    if bad:
+        problems.append(f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs: {bad} are not "
+                        f"states (states: {names})")
+    q = _matrix(st.Q, st.Q_diag, n, "Q", w(*here))
+    r = np.eye(m) * st.R if isinstance(st.R, float) else _matrix(st.R, None, m, "R",
+                                                                 w(*here, "R"))
+    if np.any(np.abs(q - q.T) > 1e-12 * np.abs(q).max()) or np.linalg.eigvalsh(q)[0] < -1e-12:
+        problems.append(f"{w(*here)}: analyses.sdre_fos.Q must be symmetric positive "
+                        f"semidefinite (eigenvalues {np.round(np.linalg.eigvals(q), 6)})")
+    if np.any(np.abs(r - r.T) > 0) or np.linalg.eigvalsh(r)[0] <= 0:
+        problems.append(f"{w(*here, 'R')}: analyses.sdre_fos.R must be symmetric positive "
+                        "definite")
+    delta = st.period_s / st.subintervals
+    if st.integration_step_s is not None:
+        ratio = delta / st.integration_step_s
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            problems.append(f"{w(*here, 'integration_step_s')}: analyses.sdre_fos."
+                            f"integration_step_s = {st.integration_step_s} s does not divide "
+                            f"Delta = T/N = {delta} s")
+        steps = max(1, int(round(ratio)))
+    else:
+        steps = 5
+    umax = np.radians(np.asarray(st.actuator.max_deflection_deg, dtype=float))
+    if len(umax) == 1 and m > 1:
+        umax = np.concatenate([umax, np.ones(m - 1)])
+    if len(umax) != m:
+        problems.append(f"{w(*here, 'actuator')}: max_deflection_deg needs {m} values")
+    q_fn = r_fn = None
+    try:
+        if st.Q_diag_expr is not None:
+            qe = [compile_expression(t, set(names)) for t in st.Q_diag_expr]
+            if len(qe) != n:
+                raise ExpressionError(f"Q_diag_expr needs {n} expressions")
+            q_fn = _diag_fn(qe, names)
+        if st.R_diag_expr is not None:
+            re_ = [compile_expression(t, set(names)) for t in st.R_diag_expr]
+            if len(re_) != m:
+                raise ExpressionError(f"R_diag_expr needs {m} expressions")
+            r_fn = _diag_fn(re_, names)
+    except ExpressionError as exc:
+        problems.append(f"{w(*here)}: analyses.sdre_fos: {exc}")
+    if problems:
+        raise ConfigError(problems)
+    x0 = np.asarray(st.initial_state, dtype=float)
+    c = np.zeros((len(st.outputs), n))
+    for i, o in enumerate(st.outputs):
+        c[i, names.index(o)] = 1.0
+    # the SDC must reproduce f(x): at x0 and at random states about it
+    rng = np.random.default_rng(12345)
+    for k in range(6):
+        x = x0 if k == 0 else x0 + 0.05 * rng.standard_normal(n) * np.maximum(1, np.abs(x0))
+        a, b = nominal.sdc(x)
+        fx = nominal.f(x)
+        err = np.max(np.abs(a @ x - fx))
+        if not np.all(np.isfinite(a)) or err > _SDC_TOL * (1 + np.max(np.abs(fx))) or \
+                np.max(np.abs(b - nominal.b(x))) > _SDC_TOL * (1 + np.max(np.abs(b))):
+            raise ConfigError(f"{w(*here, 'plant')}: analyses.sdre_fos.plant: the SDC does "
+                              f"not reproduce f(x): |A(x) x - f(x)| = {err:.3g} at x = "
+                              f"{np.round(x, 6).tolist()}")
+    a, b = nominal.sdc(x0)
+    fm = zoh_fast_slow(a, b, c, delta, st.subintervals)
+    try:
+        obs = observability_index(fm.g, c)
+    except SdreFailure as exc:
+        raise ConfigError(f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs "
+                          f"{st.outputs}: {exc}") from None
+    if st.subintervals < obs:
+        raise ConfigError(f"{w(*here, 'subintervals')}: analyses.sdre_fos.subintervals = "
+                          f"{st.subintervals} is below the observability index {obs} of "
+                          f"(g, C) with outputs {st.outputs}: the FOS cannot rebuild the state")
+    sens = st.sensors
+    p_out = len(st.outputs)
+    for key in ("noise_sigma", "bias", "quantum"):
+        val = getattr(sens, key)
+        if val is not None and len(val) != p_out:
+            raise ConfigError(f"{w(*here, 'sensors', key)}: analyses.sdre_fos.sensors.{key} "
+                              f"needs one value per output ({p_out})")
+    ctl = ControllerSettings(st.period_s, st.subintervals, q, r, c, umax, q_fn, r_fn)
+    act = st.actuator
+    truth = TruthSettings(steps, act.natural_frequency_rad_s, act.damping_ratio,
+                          np.radians(act.max_rate_deg_s),
+                          None if sens.noise_sigma is None else np.asarray(sens.noise_sigma),
+                          None if sens.bias is None else np.asarray(sens.bias),
+                          None if sens.quantum is None else np.asarray(sens.quantum), st.seed)
+    if st.command is not None:
+        ct = np.asarray(st.command.time_s)
+        ca = np.asarray(st.command.alpha_rad)
+        lin = st.command.interpolation == "linear"
+
+        def command(t: float) -> float:
+            if lin:
+                return float(np.interp(t, ct, ca))
+            i = int(np.searchsorted(ct, t, side="right")) - 1
+            return float(ca[max(i, 0)])
+    else:
+        a0 = float(x0[alpha_index]) if alpha_index is not None else 0.0
+
+        def command(t: float) -> float:
+            return a0
+
+    return Problem(nominal, x0, ctl, truth, command, alpha_index, names, inputs, obs)
+
+
+def _diag_fn(exprs: list, names: list[str]) -> Callable[[F], F]:
+    def fn(x: F) -> F:
+        vals = dict(zip(names, (float(v) for v in x), strict=True))
+        return np.diag([e(vals) for e in exprs])
+
+    return fn
+
+
+def case_metrics(rec: SimRecord, alpha_index: int | None, command: Callable[[float], float],
+                 band: float, change_times: F) -> dict[str, float]:
+    """Settling time, overshoot and steady-state error of the last command segment; peak and
+    RMS control; peak estimation error after the first interval; fraction at limits."""
+    out: dict[str, float] = {}
+    t = rec.fine_time
+    if alpha_index is not None:
+        a = rec.fine_state[:, alpha_index]
+        cmd = np.array([command(ti) for ti in t])
+        t_last = float(change_times[change_times < t[-1]].max()) if len(change_times) else 0.0
+        seg = t >= t_last
+        err = a - cmd
+        outside = np.where(seg & (np.abs(err) > band))[0]
+        out["settling_time_s"] = float(t[outside[-1]] - t_last) if len(outside) else 0.0
+        prev = command(t_last - 1e-9) if t_last > 0 else float(a[0])
+        step = cmd[seg][0] - prev
+        if abs(step) > 1e-12:
+            out["overshoot_percent"] = float(max(0.0, np.max(err[seg] * np.sign(step)))
+                                             / abs(step) * 100.0)
+        else:
+            out["overshoot_percent"] = 0.0
+        tail = t >= t[-1] - 0.1 * (t[-1] - t[0])
+        out["steady_state_error_rad"] = float(np.mean(np.abs(err[tail])))
+    out["peak_control"] = float(np.max(np.abs(rec.control)))
+    out["rms_control"] = float(np.sqrt(np.mean(rec.control**2)))
+    est = np.abs(rec.estimate[1:] - rec.state[1:])
+    out["peak_estimation_error"] = float(est.max()) if len(est) else 0.0
+    out["limit_fraction"] = float(np.mean(np.any(rec.at_limit, axis=1)))
+    out["limits_hit"] = float(np.any(rec.at_limit))
+    out["max_abs_state"] = float(np.max(np.abs(rec.fine_state)))
+    return out
+
+
+def compute_sdre(loaded: LoadedConfig, progress: Progress | None = None) -> SdreResult:
+    pb = build_problem(loaded)
+    st = loaded.config.analyses.sdre_fos
+    assert st is not None
+    cases = [(name, c.aero_scale, c.noise) for name, c in st.cases.items()]
+    if st.dispersion.n:
+        rng = np.random.default_rng(st.seed)
+        span = st.dispersion.aero_range_fraction
+        for i in range(st.dispersion.n):
+            cases.append((f"dispersion_{i:03d}", float(1 + rng.uniform(-span, span)), False))
+    change = np.asarray(st.command.time_s[1:]) if st.command is not None else np.zeros(0)
+    out = []
+    for i, (name, aero, noise) in enumerate(cases):
+        tr = pb.truth if noise else TruthSettings(pb.truth.steps_per_sub, pb.truth.actuator_wn,
+                                                   pb.truth.actuator_zeta, pb.truth.rate_limit,
+                                                   seed=pb.truth.seed)
+        try:
+            rec = simulate_sdre_fos(pb.nominal.scaled(aero), pb.nominal, pb.x0, st.duration_s,
+                                    pb.command, pb.ctl, tr, pb.alpha_index)
+        except SdreFailure as exc:
+            raise AnalysisError(f"SDRE-FOS, case '{name}': {exc}") from None
+        out.append(SdreCase(name, aero, noise, rec,
+                            case_metrics(rec, pb.alpha_index, pb.command, st.settle_band_rad,
+                                         change)))
+        if progress:
+            progress(i + 1, len(cases), f"SDRE-FOS case {name}")
+    ct = np.asarray(st.command.time_s) if st.command else np.zeros(1)
+    ca = np.asarray(st.command.alpha_rad) if st.command else np.array([pb.command(0.0)])
+    ct, ca = np.append(ct, st.duration_s), np.append(ca, ca[-1])   # held to the end
+    return SdreResult(pb.state_names, pb.input_names, list(st.outputs), out, ct, ca,
+                      pb.alpha_index, pb.obs_index)
+
+
+_UNITS = {"alpha": "rad", "q": "rad s-1", "mach": "1", "gamma": "rad"}
+
+
+def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
+    res = compute_sdre(loaded, progress)
+    out = AnalysisResult("sdre-fos-sim", payload=res)
+    out.add("/sim/case_names", [c.name for c in res.cases], "1", "simulated cases")
+    out.add("/sim/state_names", res.state_names, "1", "state order")
+    out.add("/sim/input_names", res.input_names, "1", "input order")
+    out.add("/sim/output_names", res.output_names, "1", "measured outputs")
+    out.attributes["/sim"] = {"observability_index": res.observability_index,
+                              "state_units": ",".join(_UNITS.get(s, "SI")
+                                                      for s in res.state_names),
+                              "tracking": "regulation about the commanded trim point"}
+    for c in res.cases:
+        g = f"/sim/{c.name}"
+        r = c.record
+        out.add(f"{g}/time", r.time, "s", "control instants kT")
+        out.add(f"{g}/state", r.state, "SI", "truth state at kT (see /sim/state_names)")
+        out.add(f"{g}/state_estimate", r.estimate, "SI", "FOS state estimate at kT")
+        out.add(f"{g}/reference", r.reference, "SI", "trim state of the command")
+        out.add(f"{g}/control", r.control, "rad", "commanded input (jets: throttle [1])")
+        out.add(f"{g}/gain", r.gain, "SI", "SDRE gain K (m, n) per step")
+        out.add(f"{g}/fine_time", r.fine_time, "s", "output sample times")
+        out.add(f"{g}/fine_state", r.fine_state, "SI", "truth state at the output samples")
+        out.add(f"{g}/deflection", r.deflection, "rad", "actual actuator position")
+        for k, v in c.metrics.items():
+            unit = "s" if k.endswith("_s") else ("rad" if k.endswith("_rad") else "1")
+            out.add(f"{g}/metrics/{k}", v, unit, k.replace("_", " "))
+        out.attributes[g] = {"aero_scale": c.aero_scale, "noise": int(c.noise),
+                             "newton_fallbacks": r.newton_fallbacks}
+        msg = ", ".join(f"{k} {v:.4g}" for k, v in c.metrics.items())
+        out.summary.append(f"{c.name:>14s} (aero x{c.aero_scale:.2f}): {msg}")
+    return out

@@ -1,0 +1,194 @@
+"""Discrete SDRE control with fast output sampling (FOS), batched over cases.
+
+Every function accepts stacked matrices with leading batch dimensions, so many Monte Carlo
+cases advance together.
+
+- Zero-order hold at the fast rate Delta = T/N by one exponential of the augmented matrix
+  ``E = expm([[A, B], [0, 0]] Delta) = [[g, h], [0, I]]`` (ERRATA Eqs. 27-28); its powers
+  ``E^j = [[g^j, sum_{i<j} g^i h], [0, I]]`` give the FOS blocks and ``E^N = [[G, H], [0, I]]``
+  the slow rate T, so one exponential serves both rates.
+- The discrete algebraic Riccati equation ``P = G'PG - G'PH (R + H'PH)^-1 H'PG + Q`` and the
+  gain ``K = (R + H'PH)^-1 H'PG`` (ERRATA, replacing the paper's Eqs. 29-30) by Hewer's Newton
+  iteration (IEEE TAC 16, 1971), warm-started from the previous step's gain: each step solves
+  the Stein equation ``P = Acl' P Acl + Q + K'RK`` by its Kronecker form.  With Q > 0, a
+  positive-definite P certifies that ``Acl = G - HK`` is Schur stable (discrete Lyapunov
+  theorem), hence that (G, H) is stabilisable at that point.  Otherwise, or from a cold
+  start, SLICOT's SB02OD (slycot) or scipy's solver gives the stabilising solution.
+- FOS (ERRATA Eqs. 31-38): ``C0 = [C; Cg; ...; Cg^(N-1)]``, ``D0 = [0; Ch; ...;
+  C sum_{j<N-1} g^j h]``, ``Ly = G (C0'C0)^-1 C0'``, ``Lu = H - Ly D0``; the state at kT from
+  the N output samples of the previous interval and the previous control.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+__all__ = ["expm_small", "zoh_fast_slow", "FosMatrices", "fos_gains", "dare",
+           "dare_newton", "gain", "riccati_residual", "observability_index",
+           "uncontrollable_unstable", "SdreFailure"]
+
+F = NDArray[np.float64]
+
+
+class SdreFailure(ArithmeticError):
+    """The Riccati equation has no stabilising solution or the FOS matrix is rank deficient."""
+
+
+def expm_small(m: F) -> F:
+    """Matrix exponential of small (stacked) matrices: Taylor degree 12 after scaling to
+    inf-norm <= 1/4 and squaring back (truncation error < 3e-18 relative).
+
+    Valid for any norm; fast for the 5x5 augmented matrices of a control step, where
+    ``scipy.linalg.expm``'s Pade machinery costs more than the arithmetic.
+    """
+    norm = float(np.max(np.sum(np.abs(m), axis=-1)))
+    s = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
+    x = m / (2.0**s)
+    eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
+    e = eye + x / 12.0
+    for k in range(11, 0, -1):
+        e = eye + (x @ e) / k
+    for _ in range(s):
+        e = e @ e
+    return e
+
+
+@dataclass(frozen=True)
+class FosMatrices:
+    g: F     # (..., n, n) fast-rate transition
+    h: F     # (..., n, m)
+    G: F     # (..., n, n) slow rate T
+    H: F     # (..., n, m)
+    C0: F    # (..., N p, n)
+    D0: F    # (..., N p, m)
+
+
+def zoh_fast_slow(a: F, b: F, c: F, delta: float, n_sub: int) -> FosMatrices:
+    """ZOH at Delta and T = N Delta from one augmented exponential, with the FOS blocks."""
+    n, m = a.shape[-1], b.shape[-1]
+    batch = a.shape[:-2]
+    aug = np.zeros(batch + (n + m, n + m))
+    aug[..., :n, :n] = a * delta
+    aug[..., :n, n:] = b * delta
+    e = expm_small(aug)
+    g, h = e[..., :n, :n], e[..., :n, n:]
+    p = c.shape[-2]
+    c0 = np.empty(batch + (n_sub * p, n))
+    d0 = np.empty(batch + (n_sub * p, m))
+    ej = np.broadcast_to(np.eye(n + m), batch + (n + m, n + m)).copy()
+    for j in range(n_sub):
+        c0[..., j * p:(j + 1) * p, :] = c @ ej[..., :n, :n]
+        d0[..., j * p:(j + 1) * p, :] = c @ ej[..., :n, n:]
+        ej = ej @ e
+    return FosMatrices(g, h, ej[..., :n, :n], ej[..., :n, n:], c0, d0)
+
+
+def observability_index(g: F, c: F, n_max: int = 64) -> int:
+    """Smallest N with rank [C; Cg; ...; Cg^(N-1)] = n (the pair's observability index);
+    raises SdreFailure when (g, C) is unobservable."""
+    n = g.shape[0]
+    rows = [c]
+    for k in range(1, min(n_max, n) + 1):
+        o = np.vstack(rows)
+        sv = np.linalg.svd(o, compute_uv=False)
+        if len(sv) >= n and sv[n - 1] > 1e-10 * sv[0]:
+            return k
+        rows.append(rows[-1] @ g)
+    raise SdreFailure("(g, C) is not observable: the measured outputs do not determine "
+                      "the state")
+
+
+def fos_gains(fm: FosMatrices) -> tuple[F, F]:
+    """``Ly = G (C0'C0)^-1 C0'`` and ``Lu = H - Ly D0`` (stacked)."""
+    c0 = fm.C0
+    n = c0.shape[-1]
+    sv = np.linalg.svd(c0, compute_uv=False)
+    if c0.shape[-2] < n or np.any(sv[..., n - 1] <= 1e-12 * sv[..., 0]):
+        raise SdreFailure("C0 has no full column rank: N is below the observability index")
+    gram = np.swapaxes(c0, -1, -2) @ c0
+    pinv = np.linalg.solve(gram, np.swapaxes(c0, -1, -2))
+    ly = fm.G @ pinv
+    return ly, fm.H - ly @ fm.D0
+
+
+def gain(g: F, h: F, r: F, p: F) -> F:
+    """``K = (R + H'PH)^-1 H'PG`` (stacked)."""
+    ht = np.swapaxes(h, -1, -2)
+    return np.asarray(np.linalg.solve(r + ht @ p @ h, ht @ p @ g), dtype=float)
+
+
+def riccati_residual(g: F, h: F, q: F, r: F, p: F) -> F:
+    """Relative residual ``||P - G'PG + G'PH (R + H'PH)^-1 H'PG - Q|| / ||P||``."""
+    gt = np.swapaxes(g, -1, -2)
+    k = gain(g, h, r, p)
+    res = p - gt @ p @ g + gt @ p @ h @ k - q
+    return np.asarray(np.linalg.norm(res, axis=(-2, -1)) / np.linalg.norm(p, axis=(-2, -1)),
+                      dtype=float)
+
+
+def dare(g: F, h: F, q: F, r: F) -> F:
+    """Stabilising DARE solution, one case: SLICOT SB02OD through slycot, else scipy."""
+    try:
+        from slycot import sb02od
+
+        n, m = h.shape
+        out = sb02od(n, m, g, h, q, r, "D")
+        p = np.asarray(out[0])
+    except ImportError:  # pragma: no cover - slycot is a dependency
+        p = sla.solve_discrete_are(g, h, q, r)
+    except Exception as exc:     # slycot raises its own error classes
+        raise SdreFailure(f"the Riccati equation has no stabilising solution ({exc})") \
+            from None
+    return 0.5 * (p + p.T)
+
+
+def dare_newton(g: F, h: F, q: F, r: F, k0: F, tol: float = 1e-13,
+                max_iter: int = 12) -> tuple[F, F, NDArray[np.bool_]]:
+    """Hewer's Newton iteration from gains ``k0`` (stacked); returns P, K, converged.
+
+    ``converged`` is False where the iteration did not settle or P is not positive
+    definite (then ``k0`` was not stabilising: fall back to :func:`dare`).
+    """
+    n = g.shape[-1]
+    eye = np.eye(n * n)
+    k = k0
+    p = np.zeros(g.shape)
+    ok = np.zeros(g.shape[:-2], dtype=bool)
+    for _ in range(max_iter):
+        acl = g - h @ k
+        at = np.swapaxes(acl, -1, -2)
+        w = q + np.swapaxes(k, -1, -2) @ r @ k
+        kron = np.einsum("...ij,...kl->...ikjl", at, at).reshape(g.shape[:-2] + (n * n, n * n))
+        vec = np.linalg.solve(eye - kron, w.reshape(g.shape[:-2] + (n * n, 1)))
+        p = vec.reshape(g.shape)
+        p = 0.5 * (p + np.swapaxes(p, -1, -2))
+        k_new = gain(g, h, r, p)
+        step = np.max(np.abs(k_new - k), axis=(-2, -1)) / np.maximum(
+            np.max(np.abs(k_new), axis=(-2, -1)), 1e-300)
+        k = k_new
+        if np.all(step < tol):
+            ok = np.ones(g.shape[:-2], dtype=bool)
+            break
+    else:
+        ok = step < 1e-9
+    # positive definiteness certifies a stabilising solution when Q > 0
+    eig_min = np.linalg.eigvalsh(p)[..., 0]
+    ok = ok & (eig_min > 0)
+    return p, k, ok
+
+
+def uncontrollable_unstable(g: F, h: F, tol: float = 1e-9) -> list[complex]:
+    """Eigenvalues of g with |lambda| >= 1 that H cannot reach (PBH rank test)."""
+    out = []
+    n = g.shape[0]
+    for lam in np.linalg.eigvals(g):
+        if abs(lam) >= 1.0 - 1e-12:
+            m = np.hstack([g - lam * np.eye(n), h])
+            sv = np.linalg.svd(m, compute_uv=False)
+            if sv[-1] < tol * max(sv[0], 1.0):
+                out.append(complex(lam))
+    return out

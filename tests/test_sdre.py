@@ -1,0 +1,300 @@
+"""SDRE-FOS: Riccati and gains against scipy/python-control, FOS exactness, the benchmark's
+SDC, zero-order hold against scipy.signal, the seed example, integration convergence, and
+bad input."""
+
+from __future__ import annotations
+
+import textwrap
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.signal import cont2discrete
+from typer.testing import CliRunner
+
+from launcher_cli.cli import app
+from launcher_cli.config import load_config
+from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, compile_expression
+from launcher_cli.physics.plants import MissileBenchmark
+from launcher_cli.physics.sdre import (
+    dare,
+    dare_newton,
+    expm_small,
+    fos_gains,
+    gain,
+    observability_index,
+    zoh_fast_slow,
+)
+from launcher_cli.physics.sdre_sim import (
+    ControllerSettings,
+    TruthSettings,
+    sdrefos_step,
+    simulate_sdre_fos,
+)
+from tests.conftest import CONFIGS
+
+runner = CliRunner()
+
+# a lightly damped, open-loop unstable LTI plant (4 states, 1 input)
+A_LTI = np.array([[0.0, 1.0, 0.0, 0.0], [2.0, -0.1, 0.5, 0.0], [0.0, 0.0, -1.0, 1.0],
+                  [0.0, 0.3, -4.0, -0.2]])
+B_LTI = np.array([[0.0], [1.0], [0.0], [0.5]])
+C_LTI = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+Q = np.diag([100.0, 100.0, 23.0, 100.0])
+R = np.array([[6e3]])
+
+
+def test_expm_small_matches_scipy():
+    rng = np.random.default_rng(3)
+    for scale in (1e-3, 0.3, 5.0, 40.0):
+        m = scale * rng.standard_normal((5, 5))
+        ref = sla.expm(m)
+        assert np.linalg.norm(expm_small(m) - ref) < 1e-12 * np.linalg.norm(ref)
+
+
+def test_zoh_matches_scipy_cont2discrete_at_both_rates():
+    fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
+    for dt, (g, h) in ((0.005, (fm.g, fm.h)), (0.02, (fm.G, fm.H))):
+        gd, hd, *_ = cont2discrete((A_LTI, B_LTI, C_LTI, np.zeros((2, 1))), dt, "zoh")
+        np.testing.assert_allclose(g, gd, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(h, hd, rtol=1e-12, atol=1e-15)
+
+
+def test_fos_blocks_are_the_errata_definitions():
+    fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
+    g, h = fm.g, fm.h
+    c0 = np.vstack([C_LTI @ np.linalg.matrix_power(g, j) for j in range(4)])
+    d0 = np.vstack([C_LTI @ sum((np.linalg.matrix_power(g, i) @ h for i in range(j)),
+                                np.zeros((4, 1))) for j in range(4)])
+    np.testing.assert_allclose(fm.C0, c0, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(fm.D0, d0, rtol=1e-12, atol=1e-16)
+
+
+def test_sdre_gain_on_lti_plant_equals_discrete_lqr():
+    """scipy's solve_discrete_are (Riccati residual 7.5e-13 here) as the reference to 1e-10.
+    python-control's dlqr agrees to 1e-7 only: its own residual is 1.5e-9 on this plant,
+    ours is at round-off after the Newton polish (both residuals checked)."""
+    from launcher_cli.physics.sdre import riccati_residual
+
+    ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([1.0]))
+    k_cold, p, ly, lu, warm = sdrefos_step(A_LTI, B_LTI, ctl, None, Q, R)
+    assert not warm
+    fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
+    p_scipy = sla.solve_discrete_are(fm.G, fm.H, Q, R)
+    k_scipy = np.linalg.solve(R + fm.H.T @ p_scipy @ fm.H, fm.H.T @ p_scipy @ fm.G)
+    np.testing.assert_allclose(p, p_scipy, rtol=1e-10)
+    np.testing.assert_allclose(k_cold, k_scipy, rtol=1e-10)
+    k_ref, s_ref, _ = control.dlqr(fm.G, fm.H, Q, R)
+    np.testing.assert_allclose(k_cold, k_ref, rtol=1e-7)
+    assert riccati_residual(fm.G, fm.H, Q, R, p) < 1e-14
+    assert riccati_residual(fm.G, fm.H, Q, R, s_ref) > 1e-12
+    k_warm, _, _, _, warm = sdrefos_step(A_LTI, B_LTI, ctl, 0.9 * k_cold, Q, R)
+    assert warm
+    np.testing.assert_allclose(k_warm, k_scipy, rtol=1e-10)
+
+
+def test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros():
+    """Lifted closed loop on z = (x_k, x_{k-1}, u_{k-1}) with the FOS estimate."""
+    ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([1.0]))
+    k, _, ly, lu, _ = sdrefos_step(A_LTI, B_LTI, ctl, None, Q, R)
+    fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
+    n = 4
+    # x_hat_k = Ly (C0 x_{k-1} + D0 u_{k-1}) + Lu u_{k-1};  u_k = -K x_hat_k
+    est_x = ly @ fm.C0
+    est_u = ly @ fm.D0 + lu
+    big = np.zeros((2 * n + 1, 2 * n + 1))
+    big[:n, n:2 * n] = fm.G @ est_x - fm.H @ k @ est_x
+    big[:n, 2 * n:] = fm.G @ est_u - fm.H @ k @ est_u
+    big[n:2 * n, n:2 * n] = est_x
+    big[n:2 * n, 2 * n:] = est_u
+    big[2 * n:, n:2 * n] = -k @ est_x
+    big[2 * n:, 2 * n:] = -k @ est_u
+    ev = np.sort_complex(np.linalg.eigvals(big))
+    ref = np.sort_complex(np.concatenate([np.linalg.eigvals(fm.G - fm.H @ k),
+                                          np.zeros(n + 1)]))
+    np.testing.assert_allclose(np.sort(np.abs(ev)), np.sort(np.abs(ref)), atol=1e-9)
+    assert np.all(np.abs(np.linalg.eigvals(fm.G - fm.H @ k)) < 1)
+
+
+def test_batched_newton_matches_scipy():
+    rng = np.random.default_rng(5)
+    gs, hs, ks = [], [], []
+    for _ in range(8):
+        a = A_LTI + 0.2 * rng.standard_normal((4, 4))
+        fm = zoh_fast_slow(a, B_LTI, C_LTI, 0.005, 4)
+        gs.append(fm.G)
+        hs.append(fm.H)
+        ks.append(gain(fm.G, fm.H, R, dare(fm.G, fm.H, Q, R)))
+    g, h = np.array(gs), np.array(hs)
+    p, k, ok = dare_newton(g, h, Q, R, 0.95 * np.array(ks))
+    assert ok.all()
+    for i in range(8):
+        np.testing.assert_allclose(p[i], sla.solve_discrete_are(g[i], h[i], Q, R), rtol=1e-10)
+
+
+def lti_plant():
+    a = [[repr(float(v)) for v in row] for row in A_LTI]
+    f = [" + ".join(f"{float(A_LTI[i, j])!r}*x{j}" for j in range(4)) for i in range(4)]
+    return ExpressionPlant.build(["x0", "x1", "x2", "x3"], ["u"], {}, f,
+                                 [[repr(float(v))] for v in B_LTI[:, 0]], a, [])
+
+
+def test_fos_estimate_is_exact_on_noise_free_lti_plant():
+    plant = lti_plant()
+    ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([10.0]))
+    tr = TruthSettings(steps_per_sub=50)
+    rec = simulate_sdre_fos(plant, plant, np.array([0.1, 0.0, -0.05, 0.02]), 4.0,
+                            lambda t: 0.0, ctl, tr, alpha_index=None)
+    err = np.abs(rec.estimate[1:] - rec.state[1:])
+    assert err.max() < 1e-10
+    assert np.abs(rec.state[-1]).max() < 0.5 * np.abs(rec.state[0]).max()
+
+
+def test_observability_index():
+    fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
+    assert observability_index(fm.g, C_LTI) == 2
+    assert observability_index(fm.g, C_LTI[:1]) == 4
+    with pytest.raises(Exception, match="C0 has no full column rank"):
+        fos_gains(zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 1))
+
+
+def test_benchmark_sdc_reproduces_f_on_random_states():
+    p = MissileBenchmark()
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        x = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-2, 2), rng.uniform(1.0, 4.5),
+                      rng.uniform(-0.5, 0.5)])
+        a, b = p.sdc(x)
+        fx = p.f(x)
+        np.testing.assert_allclose(a @ x, fx, rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(b, p.b(x), rtol=1e-15, atol=0)
+
+
+def test_benchmark_trim_is_an_equilibrium_of_alpha_and_q():
+    p = MissileBenchmark()
+    xr, ur = p.trim(0.15, np.array([0.1, 0.0, 2.7, 0.0]))
+    xd = p.f(xr) + p.b(xr) @ ur
+    assert abs(xd[0]) < 1e-14 and abs(xd[1]) < 1e-14
+
+
+@pytest.fixture(scope="module")
+def seed_example():
+    from launcher_cli.analyses.sdre_fos import compute_sdre
+    return compute_sdre(load_config(CONFIGS / "sdre_benchmark.yaml"))
+
+
+def test_seed_example_tracks_in_all_cases(seed_example):
+    res = seed_example
+    by = {c.name: c for c in res.cases}
+    assert {"nominal", "aero_150", "aero_50"} <= set(by)
+    for name in ("nominal", "aero_150", "aero_50"):
+        m = by[name].metrics
+        # regulation about the nominal trim: a plant at half the aerodynamics trims
+        # elsewhere, so its steady-state error is larger but bounded
+        assert m["steady_state_error_rad"] < 0.01, (name, m)
+        if name != "aero_50":
+            assert m["settling_time_s"] < 1.0, (name, m)
+        assert m["peak_control"] < np.radians(20.0), "commands stay inside the 20 deg limit"
+        assert np.abs(by[name].record.fine_state[:, 0]).max() < 0.35     # bounded alpha
+        assert np.all(np.isfinite(by[name].record.fine_state))
+
+
+def test_integration_converges_at_fourth_order():
+    """Ideal actuator (no clipping): truth trajectories with 2, 4, 8 RK4 steps per Delta."""
+    p = MissileBenchmark()
+    c = np.zeros((3, 4))
+    c[0, 1] = c[1, 2] = c[2, 3] = 1.0
+    ctl = ControllerSettings(0.02, 4, Q, R, c, np.array([1.0]))
+    ends = []
+    for steps in (2, 4, 8, 32):
+        rec = simulate_sdre_fos(p, p, np.array([0.1, 0.01, 2.5, -0.01]), 0.5, lambda t: 0.1,
+                                ctl, TruthSettings(steps_per_sub=steps))
+        ends.append(rec.fine_state[-1])
+    e = [np.abs(x - ends[-1]).max() for x in ends[:-1]]
+    assert e[0] / e[1] > 10 and e[1] / e[2] > 10, e
+
+
+def test_expression_checker_rejects_forbidden_constructs():
+    names = {"x", "y"}
+    assert compile_expression("sin(x) * y**2 - 3 % 2", names)({"x": 0.5, "y": 2.0}) == \
+        pytest.approx(np.sin(0.5) * 4 - 1)
+    for bad, msg in (("__import__('os')", "calling '__import__'"), ("x.real", "Attribute"),
+                     ("[x, y]", "List"), ("lambda: 1", "Lambda"), ("z + 1", "unknown name 'z'"),
+                     ("sin(x, out=y)", "keyword"), ("'a'", "Constant"),
+                     ("x if y else 1", "IfExp")):
+        with pytest.raises(ExpressionError, match=msg):
+            compile_expression(bad, names)
+
+
+def _bench_with(tmp_path, extra: str, replace: tuple[str, str] | None = None):
+    text = (CONFIGS / "sdre_benchmark.yaml").read_text()
+    if replace:
+        text = text.replace(*replace)
+    p = tmp_path / "c.yaml"
+    p.write_text(text + textwrap.dedent(extra))
+    return p
+
+
+@pytest.mark.parametrize("sets, text", [
+    (["analyses.sdre_fos.R=-1.0"], "R must be symmetric positive definite"),
+    (["analyses.sdre_fos.Q_diag=[100, -1, 23, 100]"], "positive semidefinite"),
+    (["analyses.sdre_fos.subintervals=1"], "below the observability index 2"),
+    (["analyses.sdre_fos.integration_step_s=0.0007"], "does not divide"),
+    (["analyses.sdre_fos.outputs=[q, mach]"], "not observable"),
+    (["analyses.sdre_fos.outputs=[q, beta]"], "are not states"),
+])
+def test_bad_settings_exit_2(tmp_path, sets, text):
+    args = ["sdre-fos-sim", str(CONFIGS / "sdre_benchmark.yaml"), "--out", str(tmp_path)]
+    for s in sets:
+        args += ["--set", s]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    assert text in r.output
+    assert not (tmp_path / "sdre-fos-sim.h5").exists()
+
+
+USER = """\
+analyses:
+  sdre_fos:
+    plant:
+      kind: expressions
+      states: [x1, x2]
+      inputs: [u]
+      constants: {k: 2.0}
+      f: ["x2", "k*sin(x1)"]
+      B: [["0"], ["1"]]
+      A: [["0", "1"], ["k*sinc(x1/pi)", "0"]]
+      aero_constants: [k]
+    initial_state: [0.3, 0.0]
+    Q_diag: [10.0, 1.0]
+    R: 1.0
+    outputs: [x1]
+    duration_s: 2.0
+    actuator: {natural_frequency_rad_s: null, max_deflection_deg: [600.0]}
+"""
+
+
+def test_user_expression_plant_runs_end_to_end(tmp_path):
+    p = tmp_path / "u.yaml"
+    p.write_text(USER)
+    r = runner.invoke(app, ["sdre-fos-sim", str(p), "--out", str(tmp_path / "o"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    import h5py
+    with h5py.File(tmp_path / "o" / "sdre-fos-sim.h5") as f:
+        x = f["/sim/nominal/state"][()]
+        assert abs(x[-1, 0]) < 0.1 * 0.3
+        assert f["/sim/nominal/gain"].shape[1:] == (1, 2)
+
+
+@pytest.mark.parametrize("old, new, text", [
+    ('"k*sin(x1)"', '"k*sin(x3)"', "unknown name 'x3'"),
+    ('"k*sin(x1)"', '"k.imag"', "not allowed"),
+    ('["k*sinc(x1/pi)", "0"]', '["k", "0"]', "does not reproduce f(x)"),
+])
+def test_bad_user_plant_exit_2(tmp_path, old, new, text):
+    p = tmp_path / "u.yaml"
+    p.write_text(USER.replace(old, new))
+    r = runner.invoke(app, ["sdre-fos-sim", str(p), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert text in r.output
