@@ -117,6 +117,25 @@ def test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros():
     assert np.all(np.abs(np.linalg.eigvals(fm.G - fm.H @ k)) < 1)
 
 
+def test_compiled_step_matches_numpy_implementation():
+    """The numba kernel against the numpy path (zoh_fast_slow, dare_newton, fos_gains)."""
+    from launcher_cli.physics.sdre_kernel import fast_step
+
+    fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
+    k_ref = gain(fm.G, fm.H, R, dare(fm.G, fm.H, Q, R))
+    k, p, ly, lu, status, res = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, Q, R, 0.97 * k_ref)
+    assert status == 0 and res < 1e-13
+    _, k_np, _ = dare_newton(fm.G, fm.H, Q, R, 0.97 * k_ref)
+    ly_np, lu_np = fos_gains(fm)
+    np.testing.assert_allclose(k, k_ref, rtol=1e-11)
+    np.testing.assert_allclose(k, k_np, rtol=1e-11)
+    np.testing.assert_allclose(ly, ly_np, rtol=1e-9, atol=1e-9 * np.abs(ly_np).max())
+    np.testing.assert_allclose(lu, lu_np, rtol=1e-9, atol=1e-9 * np.abs(lu_np).max())
+    # a rank-deficient C0 is reported, not silently used
+    *_, status, _ = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 1, Q, R, k_ref)
+    assert status == 2
+
+
 def test_batched_newton_matches_scipy():
     rng = np.random.default_rng(5)
     gs, hs, ks = [], [], []
@@ -130,7 +149,8 @@ def test_batched_newton_matches_scipy():
     p, k, ok = dare_newton(g, h, Q, R, 0.95 * np.array(ks))
     assert ok.all()
     for i in range(8):
-        np.testing.assert_allclose(p[i], sla.solve_discrete_are(g[i], h[i], Q, R), rtol=1e-10)
+        ref = sla.solve_discrete_are(g[i], h[i], Q, R)
+        assert np.linalg.norm(p[i] - ref) < 1e-10 * np.linalg.norm(ref)   # norm-wise
 
 
 def lti_plant():

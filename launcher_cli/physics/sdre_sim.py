@@ -29,9 +29,10 @@ from launcher_cli.physics.sdre import (
     uncontrollable_unstable,
     zoh_fast_slow,
 )
+from launcher_cli.physics.sdre_kernel import fast_step
 
 __all__ = ["ControllerSettings", "TruthSettings", "SimRecord", "simulate_sdre_fos",
-           "sdrefos_step"]
+           "sdrefos_step", "SdreFosController"]
 
 F = NDArray[np.float64]
 
@@ -81,7 +82,18 @@ def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
                  ) -> tuple[F, F, F, F, bool]:
     """One controller update: ZOH at both rates, Riccati, gain, FOS matrices.
 
-    Returns K, P, Ly, Lu and whether the warm Newton path was used."""
+    Returns K, P, Ly, Lu and whether the warm Newton path was used.  The warm path runs
+    compiled (:func:`launcher_cli.physics.sdre_kernel.fast_step`)."""
+    if k_prev is not None:
+        k, p, ly, lu, status, res = fast_step(
+            np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float),
+            np.ascontiguousarray(s.c, dtype=float), s.period / s.n_sub, s.n_sub,
+            np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(r, dtype=float),
+            np.ascontiguousarray(k_prev, dtype=float))
+        if status == 2:
+            raise SdreFailure("C0 has no full column rank: N is below the observability index")
+        if status == 0 and np.isfinite(res) and res <= s.residual_tol:
+            return k, p, ly, lu, True
     fm = zoh_fast_slow(a, b, s.c, s.period / s.n_sub, s.n_sub)
     warm = False
     if k_prev is not None:
@@ -95,7 +107,7 @@ def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
         if ok2:
             p, k = p2, k2
     ly, lu = fos_gains(fm)
-    res = float(riccati_residual(fm.G, fm.H, q, r, p))
+    res = float(riccati_residual(fm.G, fm.H, q, r, p, k))
     if not np.isfinite(res) or res > s.residual_tol:
         raise SdreFailure(f"Riccati residual {res:.2e} exceeds {s.residual_tol:g}")
     if not warm and np.any(np.abs(np.linalg.eigvals(fm.G - fm.H @ k)) >= 1.0):
@@ -103,6 +115,26 @@ def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
         raise SdreFailure("(G, H) is not stabilisable" + (f": uncontrollable eigenvalues "
                           f"{np.round(bad, 6).tolist()}" if bad else ""))
     return k, p, ly, lu, warm
+
+
+class SdreFosController:
+    """The per-period update with memory: the Newton iteration starts from a linear
+    extrapolation of the last two gains (second order in the state change), falling back
+    to the last gain and then to a direct solve."""
+
+    def __init__(self, settings: ControllerSettings):
+        self.s = settings
+        self.k1: F | None = None
+        self.k2: F | None = None
+        self.fallbacks = 0
+
+    def update(self, a: F, b: F, q: F, r: F) -> tuple[F, F, F]:
+        guess = self.k1 if self.k2 is None or self.k1 is None else 2.0 * self.k1 - self.k2
+        k, _, ly, lu, warm = sdrefos_step(a, b, self.s, guess, q, r)
+        if not warm and self.k1 is not None:
+            self.fallbacks += 1
+        self.k2, self.k1 = self.k1, k
+        return k, ly, lu
 
 
 def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
@@ -148,11 +180,10 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
     fine_t, fine_x, fine_d, fine_lim = [0.0], [z[:n].copy()], [z[n:n + m].copy()], \
         [np.zeros(m, dtype=bool)]
     xhat = np.array(x0, dtype=float)
-    k_prev = None
+    controller = SdreFosController(ctl)
     ly = lu = None
     u_prev = np.zeros(m)
     ybuf: list[F] = []
-    fallbacks = 0
     for k in range(n_steps):
         t = k * ctl.period
         if k > 0:
@@ -166,12 +197,10 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
             a, b = nominal.sdc(xhat)
             q = ctl.q_fn(xhat) if ctl.q_fn is not None else ctl.q
             r = ctl.r_fn(xhat) if ctl.r_fn is not None else ctl.r
-            gk, _, ly, lu, warm = sdrefos_step(a, b, ctl, k_prev, q, r)
+            gk, ly, lu = controller.update(a, b, q, r)
         except (SdreFailure, np.linalg.LinAlgError) as exc:
             raise SdreFailure(f"at t = {t:.4f} s, x_hat = {np.round(xhat, 6).tolist()}: "
                               f"{exc}") from None
-        fallbacks += int(not warm and k > 0)
-        k_prev = gk
         u = np.clip(u_ref - gk @ (xhat - x_ref), -ctl.u_max, ctl.u_max)
         if not has_act:
             z[n:n + m] = u
@@ -204,4 +233,4 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
         u_prev = u
     return SimRecord(np.array(rec_t), np.array(rec_x), np.array(rec_xh), np.array(rec_ref),
                      np.array(rec_u), np.array(rec_k), np.array(fine_t), np.array(fine_x),
-                     np.array(fine_d), np.array(fine_lim), fallbacks)
+                     np.array(fine_d), np.array(fine_lim), controller.fallbacks)

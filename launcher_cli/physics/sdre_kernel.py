@@ -1,0 +1,126 @@
+"""Compiled (numba) single-case SDRE-FOS update: the same algorithm as
+:func:`launcher_cli.physics.sdre_sim.sdrefos_step`'s warm path, without numpy's per-call
+overhead, which dominates for 4 x 4 matrices.
+
+``fast_step(a, b, c, delta, n_sub, q, r, k_guess)`` returns ``(K, P, Ly, Lu, status,
+residual)``; ``status`` is 0 on success, 1 when the Newton iteration did not settle or P is
+not positive definite (the caller then solves directly), 2 when C0 is rank deficient.
+Checked against the numpy implementation in ``tests/test_sdre.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["fast_step"]
+
+_C = np.array([1.0 / float(np.prod(np.arange(1, k + 1))) for k in range(13)])
+
+
+@njit(cache=True)
+def _expm(m: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    k = m.shape[0]
+    norm = 0.0
+    for i in range(k):
+        s = 0.0
+        for j in range(k):
+            s += abs(m[i, j])
+        norm = max(norm, s)
+    sq = 0
+    while norm > 0.25:
+        norm *= 0.5
+        sq += 1
+    x = m / (2.0**sq)
+    eye = np.eye(k)
+    x2 = x @ x
+    x3 = x2 @ x
+    x4 = x2 @ x2
+    c = _C
+    e = c[12] * x4 + c[11] * x3 + c[10] * x2 + c[9] * x + c[8] * eye
+    e = e @ x4 + (c[7] * x3 + c[6] * x2 + c[5] * x + c[4] * eye)
+    e = e @ x4 + (c[3] * x3 + c[2] * x2 + x + eye)
+    for _ in range(sq):
+        e = e @ e
+    return e
+
+
+@njit(cache=True)
+def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compiled
+    n = a.shape[0]
+    m = b.shape[1]
+    p_out = c.shape[0]
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = a * delta
+    aug[:n, n:] = b * delta
+    e = _expm(aug)
+    rows = np.empty((n_sub * p_out, n + m))
+    row = np.zeros((p_out, n + m))
+    row[:, :n] = c
+    for j in range(n_sub):
+        rows[j * p_out:(j + 1) * p_out, :] = row
+        row = row @ e
+    en = e.copy()
+    for _ in range(n_sub - 1):
+        en = en @ e
+    g = np.ascontiguousarray(en[:n, :n])
+    h = np.ascontiguousarray(en[:n, n:])
+    c0 = np.ascontiguousarray(rows[:, :n])
+    d0 = np.ascontiguousarray(rows[:, n:])
+    # Hewer-Newton from k_guess
+    k = k_guess.copy()
+    p = np.zeros((n, n))
+    eye = np.eye(n * n)
+    status = 1
+    for _ in range(12):
+        acl = g - h @ k
+        at = acl.T.copy()
+        kron = np.empty((n * n, n * n))
+        for i1 in range(n):
+            for i2 in range(n):
+                for j1 in range(n):
+                    for j2 in range(n):
+                        kron[i1 * n + i2, j1 * n + j2] = at[i1, j1] * at[i2, j2]
+        kt = k.T.copy()
+        w = q + kt @ r @ k
+        vec = np.linalg.solve(eye - kron, w.reshape(n * n))
+        p = vec.reshape(n, n)
+        p = 0.5 * (p + p.T)
+        hp = h.T.copy() @ p
+        k_new = np.linalg.solve(r + hp @ h, hp @ g)
+        step = np.max(np.abs(k_new - k)) / max(np.max(np.abs(k_new)), 1e-300)
+        k = k_new
+        if step < 1e-6:
+            status = 0
+            break
+    if status == 0:
+        # positive definite P: Cholesky by hand (numba's raises on failure)
+        lchol = np.zeros((n, n))
+        for i in range(n):
+            for j in range(i + 1):
+                s = p[i, j]
+                for t in range(j):
+                    s -= lchol[i, t] * lchol[j, t]
+                if i == j:
+                    if s <= 0.0:
+                        status = 1
+                        break
+                    lchol[i, i] = np.sqrt(s)
+                else:
+                    lchol[i, j] = s / lchol[j, j]
+            if status != 0:
+                break
+    # FOS gains
+    c0t = c0.T.copy()
+    gram = c0t @ c0
+    ly = np.zeros((n, n_sub * p_out))
+    lu = np.zeros((n, m))
+    if c0.shape[0] < n or np.linalg.cond(gram) > 1e14:
+        return k, p, ly, lu, 2, np.inf
+    pinv = np.linalg.solve(gram, c0t)
+    ly = g @ pinv
+    lu = h - ly @ d0
+    pg = p @ g
+    res = p - g.T.copy() @ (pg - p @ h @ k) - q
+    resid = np.sqrt(np.sum(res * res) / np.sum(p * p))
+    return k, p, ly, lu, status, resid
