@@ -12,3 +12,21 @@ analyses:
     times_s: [0.0, 72.0, 110.0, 191.0, 320.0]   # lift-off, max qbar, burn-outs
     n_modes: 4
     element_length_m: 0.1
+  sdre_fos:                     # SDRE-FOS on the launcher's own pitch plane at max qbar
+    plant: {kind: launcher, time_s: 72.0, velocity_m_s: 938.0, dynamic_pressure_Pa: 45000.0,
+            mach: 2.9, use_jets: true}          # flight condition of REFERENCE-DATA.md
+    initial_state: [0.03, 0.0]                  # alpha [rad] (a gust), q [rad/s]
+    Q_diag: [100.0, 100.0]
+    R: [[2.0e3, 0.0], [0.0, 1.0]]               # fins [rad], jet throttle [1]
+    period_s: 0.02
+    subintervals: 4
+    integration_step_s: 0.001
+    duration_s: 5.0
+    outputs: [alpha, q]                          # INS/air-data alpha and rate gyro; with q
+                                                 # alone the x1.5 aero case loses the FOS
+                                                 # estimate (alpha error 0.26 rad, measured)
+    command: {time_s: [0.0, 2.5], alpha_rad: [0.0, 0.02]}
+    # Ideal actuator: with the 70 rad/s fin actuator unmodelled in the controller, FOS
+    # from q alone diverges on this plant (the alpha estimate takes the deflection error
+    # times mu_c/mu_alpha ~ 1.4, measured); modelling the actuator in the SDC is open.
+    actuator: {natural_frequency_rad_s: null, max_input: [0.349, 1.0]}

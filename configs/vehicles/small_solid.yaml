@@ -81,7 +81,7 @@ aerodynamics:                   # Atlas-Centaur tables as an analog [approx]
   centre_of_pressure_station_m: [12.0, 12.5, 13.0, 12.0, 11.0, 11.0]   # ahead of the CG
 
 effectors:
-  grid_fins: {station_m: 29.8, count: 4, area_m2: 0.5, normal_force_slope_per_rad: 2.0,
+  grid_fins: {station_m: 29.8, count: 4, area_m2: 2.0, normal_force_slope_per_rad: 3.0,
               max_deflection_deg: 20.0, max_rate_deg_s: 60.0,
               actuator: {natural_frequency_rad_s: 70.0, damping_ratio: 0.7, delay_s: 0.02}}
   lateral_jets: {station_m: 6.9, thrust_N: 300.0, interaction_factor: 0.9, roll_arm_m: 1.0,

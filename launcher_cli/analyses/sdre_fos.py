@@ -162,7 +162,8 @@ def build_problem(loaded: LoadedConfig) -> Problem:
         steps = max(1, int(round(ratio)))
     else:
         steps = 5
-    umax = np.radians(np.asarray(st.actuator.max_deflection_deg, dtype=float))
+    umax = (np.asarray(st.actuator.max_input, dtype=float) if st.actuator.max_input is not None
+            else np.radians(np.asarray(st.actuator.max_deflection_deg, dtype=float)))
     if len(umax) == 1 and m > 1:
         umax = np.concatenate([umax, np.ones(m - 1)])
     if len(umax) != m:

@@ -458,6 +458,9 @@ class ActuatorSettings(Strict):
     max_deflection_deg: list[Pos] = Field(default_factory=lambda: [20.0],
                                           description="one per input [deg]")
     max_rate_deg_s: Pos = 300.0
+    max_input: list[Pos] | None = Field(None, description="input limits in SI (rad for "
+                                        "fins, 1 for a jet throttle); replaces "
+                                        "max_deflection_deg")
 
 
 class SensorSettings(Strict):
