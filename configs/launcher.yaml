@@ -3,9 +3,14 @@ vehicle: vehicles/small_solid.yaml
 
 mission:
   launch_site: {latitude_deg: 5.236, longitude_deg: -52.775, altitude_m: 0.0,
-                azimuth_deg: 352.0}          # Kourou [src: pad coordinates], northward SSO
+                azimuth_deg: 348.3}          # Kourou [src: pad coordinates]; Earth-relative
+  # azimuth for i = 98.2 deg: inertial sin(b) = cos(i)/cos(lat) -> 351.8 deg, less the
+  # pad's 463 m/s eastward velocity against ~7.5 km/s -> 348.3 deg
   target_orbit: {apogee_altitude_m: 700.0e3, perigee_altitude_m: 700.0e3,
                  inclination_deg: 98.2}
+  guidance: {vertical_rise_s: 8.0, pitch_kick_deg: 14.0, kick_duration_s: 6.0,
+             upper_pitch_rate_deg_s: -0.2}   # given: apogee shooting lofts (see README)
+  attitude_control: {natural_frequency_rad_s: 3.0, damping_ratio: 0.8}
 
 analyses:
   modes:

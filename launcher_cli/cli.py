@@ -162,6 +162,18 @@ def hopf(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     _hopf(config, out_dir, sets, no_plots, plot_format, quiet)
 
 
+@app.command()
+def trajectory(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+               no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+               quiet: QuietOpt = False) -> None:
+    """6-DOF ascent to orbit and the flight conditions the other analyses use."""
+    from launcher_cli.analyses.trajectory import run
+    from launcher_cli.io.trajectory_plots import plot_trajectory
+
+    _run("trajectory", config, out_dir, sets, no_plots, plot_format, quiet, run,
+         plot_trajectory)
+
+
 @app.command("sdre-fos-sim")
 def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
                  no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,

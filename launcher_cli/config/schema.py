@@ -352,9 +352,51 @@ class TargetOrbit(Strict):
     inclination_deg: Annotated[float, Field(ge=0, le=180)] = 98.2
 
 
+class Guidance(Strict):
+    """Vertical rise, pitch kick, gravity turn through stage 1, then a linear pitch
+    programme (inertial, from the flight-path angle at stage-1 burn-out) to the last solid
+    burn-out, whose rate is solved for the target apogee unless given."""
+
+    vertical_rise_s: NonNeg = Field(8.0, description="from lift-off [s]")
+    pitch_kick_deg: NonNeg = 3.0
+    kick_duration_s: Pos = 6.0
+    upper_pitch_rate_deg_s: float | None = Field(
+        None, description="pitch rate of the programme [deg/s]; null: solved for apogee")
+    pitch_rate_bounds_deg_s: list[float] = Field(default_factory=lambda: [-1.0, 0.3],
+                                                 min_length=2, max_length=2)
+
+
+class AttitudeControl(Strict):
+    natural_frequency_rad_s: Pos = Field(3.0, description="pitch and yaw attitude loop")
+    damping_ratio: Pos = 0.8
+    roll_natural_frequency_rad_s: Pos = 2.0
+
+
+class Wind(Strict):
+    altitude_m: list[float] = Field(min_length=2)
+    east_m_s: list[float]
+    north_m_s: list[float]
+
+    @model_validator(mode="after")
+    def _n(self) -> Wind:
+        _increasing("altitude_m", self.altitude_m)
+        if len(self.east_m_s) != len(self.altitude_m) or \
+                len(self.north_m_s) != len(self.altitude_m):
+            raise ValueError("east_m_s and north_m_s need one value per altitude")
+        return self
+
+
+class AtmosphereSettings(Strict):
+    model: Literal["us76"] = "us76"
+    wind: Wind | None = None
+
+
 class Mission(Strict):
     launch_site: LaunchSite = Field(default_factory=LaunchSite)
     target_orbit: TargetOrbit = Field(default_factory=TargetOrbit)
+    guidance: Guidance = Field(default_factory=Guidance)
+    attitude_control: AttitudeControl = Field(default_factory=AttitudeControl)
+    atmosphere: AtmosphereSettings = Field(default_factory=AtmosphereSettings)
 
 
 class ModesSettings(Strict):
@@ -506,8 +548,21 @@ class SdreFosSettings(Strict):
     settle_band_rad: Pos = 0.005
 
 
+class TrajectorySettings(Strict):
+    rtol: Pos = Field(1e-9, description="DOP853 relative tolerance")
+    atol: Pos = Field(1e-6, description="absolute tolerance (SI state units)")
+    max_step_s: Pos = 2.0
+    shooting_rtol: Pos = Field(1e-7, description="tolerance of the apogee-shooting runs")
+    flight_condition_times_s: list[NonNeg] | None = Field(
+        None, description="default: every flight_condition_interval_s to stage-1 burn-out, "
+        "and max qbar")
+    flight_condition_interval_s: Pos = 5.0
+    output_interval_s: Pos = Field(0.5, description="time-history sampling [s]")
+
+
 class Analyses(Strict):
     modes: ModesSettings = Field(default_factory=ModesSettings)
+    trajectory: TrajectorySettings = Field(default_factory=TrajectorySettings)
     hopf: HopfSettings = Field(default_factory=HopfSettings)
     sdre_fos: SdreFosSettings | None = None
 

@@ -1,0 +1,233 @@
+"""6-DOF rigid launcher: translation in ECI, attitude quaternion, Euler's equations.
+
+State ``y = (r_I [m] (3), v_I [m/s] (3), q (4, scalar first, body to ECI), omega_b [rad/s]
+(3), delta_pitch, delta_yaw [rad])``.  Translation ``m dv_I/dt = F_I`` in the inertial frame
+(ERRATA: the inertial form of Eq. 1), gravity with J2; rotation
+``I domega/dt + omega x (I omega) = L`` with the inertia of the current mass state (the
+jet-damping and dI/dt terms are neglected); ``dq/dt = q (x) (0, omega)/2``, renormalised on
+output.  Body axes: x forward along the vehicle axis, z "down" in the pitch plane; stations
+are measured aft from the nose, so a point at station s sits at ``(x_cg - s) e_x``.
+
+Forces: thrust ``(T_vac - p_a A_e) e_x``; aerodynamics on the air-relative velocity (Earth
+rotation and wind removed), axial ``-qbar S C_A`` and normal ``-qbar S C_Na sin(alpha_t)`` along
+the cross-flow (Eq. 2's drag, lift and side force resolved in body axes for an axisymmetric
+body); grid-fin forces ``qbar k_fin delta``; the lateral jets give moments only (the paper's
+choice for translation).  Moments: aerodynamic at the centre of pressure, fins at their
+station, jets up to ``T_jet k l`` in pitch and yaw and ``2 T_jet l_roll k`` in roll (Eq. 8).
+Attitude control: the commanded moment ``I (w_n^2 phi - 2 zeta w_n omega)`` with ``phi`` the
+small rotation from the body to the commanded frame, allocated to the fins first (position
+and rate limited, first-order actuator) and the jets for the rest.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from launcher_cli.physics.atmosphere import us76
+from launcher_cli.physics.earth import OMEGA_E, enu_basis, gravity_j2
+
+__all__ = ["FlightModel", "rhs", "quat_to_dcm", "dcm_to_quat", "quat_multiply",
+           "geodetic_fast", "derived", "WGS84_A", "WGS84_F"]
+
+F = NDArray[np.float64]
+WGS84_A = 6378137.0
+WGS84_F = 1.0 / 298.257223563
+_E2 = WGS84_F * (2 - WGS84_F)
+_B = WGS84_A * (1 - WGS84_F)
+_EP2 = (WGS84_A**2 - _B**2) / _B**2
+
+
+def quat_to_dcm(q: F) -> F:
+    """Body-to-inertial rotation matrix of a unit quaternion (scalar first)."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def dcm_to_quat(c: F) -> F:
+    """Unit quaternion (scalar first, w >= 0) of a rotation matrix (Shepperd's method)."""
+    tr = np.trace(c)
+    k = int(np.argmax([tr, c[0, 0], c[1, 1], c[2, 2]]))
+    if k == 0:
+        w = 0.5 * np.sqrt(1 + tr)
+        q = np.array([w, (c[2, 1] - c[1, 2]) / (4 * w), (c[0, 2] - c[2, 0]) / (4 * w),
+                      (c[1, 0] - c[0, 1]) / (4 * w)])
+    else:
+        i, j, l = [(0, 1, 2), (1, 2, 0), (2, 0, 1)][k - 1]
+        s = 0.5 * np.sqrt(1 + c[i, i] - c[j, j] - c[l, l])
+        q = np.empty(4)
+        q[1 + i] = s
+        q[0] = (c[l, j] - c[j, l]) / (4 * s)
+        q[1 + j] = (c[j, i] + c[i, j]) / (4 * s)
+        q[1 + l] = (c[l, i] + c[i, l]) / (4 * s)
+    return q if q[0] >= 0 else -q
+
+
+def quat_multiply(a: F, b: F) -> F:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def geodetic_fast(r_ecef: F) -> tuple[float, float, float]:
+    """Geodetic latitude, longitude [rad] and height [m], WGS-84, closed form
+    (Heikkinen 1982, as in Zhu 1994); checked against pymap3d in the tests."""
+    x, y, z = r_ecef
+    a, b, e2, ep2 = WGS84_A, _B, _E2, _EP2
+    p = np.hypot(x, y)
+    if p < 1e-3:
+        return (np.pi / 2 if z >= 0 else -np.pi / 2), 0.0, abs(z) - b
+    f_ = 54 * b * b * z * z
+    g = p * p + (1 - e2) * z * z - e2 * (a * a - b * b)
+    c = e2 * e2 * f_ * p * p / (g**3)
+    s = np.cbrt(1 + c + np.sqrt(c * c + 2 * c))
+    pp = f_ / (3 * (s + 1 / s + 1) ** 2 * g * g)
+    qq = np.sqrt(1 + 2 * e2 * e2 * pp)
+    r0 = -(pp * e2 * p) / (1 + qq) + np.sqrt(0.5 * a * a * (1 + 1 / qq) - pp * (1 - e2) * z * z /
+                                              (qq * (1 + qq)) - 0.5 * pp * p * p)
+    u = np.sqrt((p - e2 * r0) ** 2 + z * z)
+    v = np.sqrt((p - e2 * r0) ** 2 + (1 - e2) * z * z)
+    z0 = b * b * z / (a * v)
+    h = u * (1 - b * b / (a * v))
+    lat = np.arctan((z + ep2 * z0) / p)
+    lon = np.arctan2(y, x)
+    return float(lat), float(lon), float(h)
+
+
+@dataclass(frozen=True)
+class FlightModel:
+    """Everything the right-hand side needs, as SI numbers and callables of time."""
+
+    mass_props: Callable[[float], tuple[float, float, float, float]]  # m, x_cg, I_x, I_t
+    thrust: Callable[[float], tuple[float, float]]                    # T_vac [N], A_exit
+    aero: Callable[[float], tuple[float, float, float]] | None        # Mach -> C_A, C_Na, x_cp
+    s_ref: float
+    command: Callable[[float, F, F], F]                               # t, r, v -> C_ci
+    wn: float = 3.0
+    zeta: float = 0.8
+    wn_roll: float = 2.0
+    fin_k: float = 0.0               # k per axis [m^2]: force = qbar k delta
+    fin_station: float = 0.0
+    fin_max: float = 0.35
+    fin_rate: float = 1.0
+    fin_tau: float = 0.02
+    jet_force: float = 0.0           # T_jet k per axis [N]
+    jet_station: float = 0.0
+    jet_roll_moment: float = 0.0     # 2 T_jet l_roll k [N m]
+    wind: Callable[[float], tuple[float, float]] | None = None   # altitude -> (east, north)
+    gravity: bool = True
+    atmosphere: bool = True
+    j2: bool = True
+    fins_active: bool = True         # off: fins stay where they are (out of the atmosphere)
+
+
+def derived(t: float, y: F, fm: FlightModel) -> dict[str, float | F]:
+    """Everything rhs computes on the way: for the outputs and the flight conditions."""
+    r, v, q, w = y[0:3], y[3:6], y[6:10], y[10:13]
+    q = q / np.linalg.norm(q)
+    c_bi = quat_to_dcm(q)
+    m, xcg, ix, it = fm.mass_props(t)
+    ang = OMEGA_E * t
+    ca, sa = np.cos(ang), np.sin(ang)
+    r_ecef = np.array([ca * r[0] + sa * r[1], -sa * r[0] + ca * r[1], r[2]])
+    lat, lon, alt = geodetic_fast(r_ecef)
+    if fm.atmosphere:
+        atm = us76(alt)
+        rho, p_a, a_s = atm.density, atm.pressure, atm.speed_of_sound
+    else:
+        rho, p_a, a_s = 0.0, 0.0, 340.0
+    v_rel = v - np.array([-OMEGA_E * r[1], OMEGA_E * r[0], 0.0])
+    if fm.wind is not None and alt < 86e3:
+        we, wnorth = fm.wind(alt)
+        if we or wnorth:
+            east, north, _ = enu_basis(lat, lon)
+            wind_ecef = we * east + wnorth * north
+            v_rel = v_rel - np.array([ca * wind_ecef[0] - sa * wind_ecef[1],
+                                      sa * wind_ecef[0] + ca * wind_ecef[1], wind_ecef[2]])
+    vb = c_bi.T @ v_rel
+    speed = float(np.linalg.norm(v_rel))
+    qbar = 0.5 * rho * speed * speed
+    mach = speed / a_s
+    alpha = float(np.arctan2(vb[2], vb[0])) if speed > 1e-6 else 0.0
+    beta = float(np.arcsin(np.clip(vb[1] / speed, -1, 1))) if speed > 1e-6 else 0.0
+    tv, ae = fm.thrust(t)
+    thrust = max(tv - p_a * ae, 0.0) if tv > 0 else 0.0
+    return {"r": r, "v": v, "q": q, "w": w, "c_bi": c_bi, "m": m, "xcg": xcg, "ix": ix,
+            "it": it, "lat": lat, "lon": lon, "alt": alt, "rho": rho, "p": p_a, "mach": mach,
+            "qbar": qbar, "speed": speed, "vb": vb, "alpha": alpha, "beta": beta,
+            "thrust": thrust, "v_rel": v_rel}
+
+
+def rhs(t: float, y: F, fm: FlightModel) -> F:
+    d = derived(t, y, fm)
+    r, v, q, w = d["r"], d["v"], d["q"], d["w"]
+    c_bi = d["c_bi"]
+    m, xcg, ix, it = float(d["m"]), float(d["xcg"]), float(d["ix"]), float(d["it"])
+    qbar, mach, vb = float(d["qbar"]), float(d["mach"]), d["vb"]
+    assert isinstance(r, np.ndarray) and isinstance(v, np.ndarray)
+    assert isinstance(q, np.ndarray) and isinstance(w, np.ndarray)
+    assert isinstance(c_bi, np.ndarray) and isinstance(vb, np.ndarray)
+    fb = np.array([float(d["thrust"]), 0.0, 0.0])
+    mb = np.zeros(3)
+    if fm.aero is not None and qbar > 0:
+        c_a, c_na, xcp = fm.aero(mach)
+        cross = float(np.hypot(vb[1], vb[2]))
+        at = np.arctan2(cross, vb[0])
+        fa = np.array([-qbar * fm.s_ref * c_a, 0.0, 0.0])
+        if cross > 1e-9:
+            cn = qbar * fm.s_ref * c_na * np.sin(at)
+            fa[1] = -cn * vb[1] / cross
+            fa[2] = -cn * vb[2] / cross
+        fb = fb + fa
+        mb = mb + np.cross([xcg - xcp, 0.0, 0.0], fa)
+    # attitude control
+    c_ci = fm.command(t, r, v)
+    e = c_bi.T @ c_ci
+    phi = 0.5 * np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
+    inertia = np.array([ix, it, it])
+    wn = np.array([fm.wn_roll, fm.wn, fm.wn])
+    m_des = inertia * (wn * wn * phi - 2 * fm.zeta * wn * w)
+    dp, dy = y[13], y[14]
+    l_fin = xcg - fm.fin_station
+    fin_force = qbar * fm.fin_k
+    dp_cmd = dy_cmd = 0.0
+    if not fm.fins_active:
+        fin_force = 0.0
+    if fin_force > 0 and abs(l_fin) > 1e-6:
+        # M_y = -l F_z, M_z = l F_y; fins push F = qbar k delta along z (pitch), y (yaw)
+        dp_cmd = float(np.clip(-m_des[1] / l_fin / fin_force, -fm.fin_max, fm.fin_max))
+        dy_cmd = float(np.clip(m_des[2] / l_fin / fin_force, -fm.fin_max, fm.fin_max))
+    ff = np.array([0.0, fin_force * dy, fin_force * dp])
+    fb = fb + ff
+    m_fin = np.cross([l_fin, 0.0, 0.0], ff)
+    mb = mb + m_fin
+    if fm.jet_force > 0 or fm.jet_roll_moment > 0:
+        l_jet = abs(xcg - fm.jet_station)
+        rest = m_des - m_fin
+        lim = np.array([fm.jet_roll_moment, fm.jet_force * l_jet, fm.jet_force * l_jet])
+        mb = mb + np.clip(rest, -lim, lim)
+    if fm.fins_active:
+        ddp = float(np.clip((dp_cmd - dp) / fm.fin_tau, -fm.fin_rate, fm.fin_rate))
+        ddy = float(np.clip((dy_cmd - dy) / fm.fin_tau, -fm.fin_rate, fm.fin_rate))
+    else:
+        ddp = ddy = 0.0
+    acc = c_bi @ fb / m
+    if fm.gravity:
+        acc = acc + gravity_j2(r, 1.08262668e-3 if fm.j2 else 0.0)
+    wdot = (mb - np.cross(w, inertia * w)) / inertia
+    qdot = 0.5 * quat_multiply(q, np.array([0.0, w[0], w[1], w[2]]))
+    out = np.empty(15)
+    out[0:3] = v
+    out[3:6] = acc
+    out[6:10] = qdot
+    out[10:13] = wdot
+    out[13] = ddp
+    out[14] = ddy
+    return out

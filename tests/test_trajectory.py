@@ -1,0 +1,237 @@
+"""6-DOF trajectory: rocket equation, torque-free motion, orbits with and without J2,
+US76 against published values, attitude algebra against scipy, geodetic against pymap3d,
+the shipped ascent, bad input."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pymap3d
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
+from typer.testing import CliRunner
+
+from launcher_cli.cli import app
+from launcher_cli.physics.atmosphere import us76
+from launcher_cli.physics.earth import (
+    MU,
+    R_EQ,
+    gravity_j2,
+    launch_state,
+    nodal_regression_rate,
+    orbit_elements,
+)
+from launcher_cli.physics.flight import (
+    FlightModel,
+    dcm_to_quat,
+    geodetic_fast,
+    quat_to_dcm,
+    rhs,
+)
+from launcher_cli.physics.propulsion import G0
+from tests.conftest import CONFIGS
+
+runner = CliRunner()
+
+
+def free_model(**kw) -> FlightModel:
+    base = dict(mass_props=lambda t: (1000.0, 5.0, 200.0, 3000.0), thrust=lambda t: (0.0, 0.0),
+                aero=None, s_ref=1.0, command=lambda t, r, v: np.eye(3), wn=0.0, wn_roll=0.0,
+                gravity=False, atmosphere=False)
+    base.update(kw)
+    return FlightModel(**base)
+
+
+def y0(r=(R_EQ + 500e3, 0.0, 0.0), v=(0.0, 0.0, 0.0), q=(1.0, 0, 0, 0), w=(0, 0, 0)):
+    return np.concatenate([r, v, q, w, [0.0, 0.0]]).astype(float)
+
+
+def test_rocket_equation_in_vacuum_without_gravity():
+    """Constant thrust along the axis, mass falling at T/(Isp g0): dv = Isp g0 ln(m0/m1)."""
+    thrust, isp, m0, tb = 20e3, 300.0, 1000.0, 60.0
+    mdot = thrust / (isp * G0)
+    fm = free_model(mass_props=lambda t: (m0 - mdot * t, 5.0, 200.0, 3000.0),
+                    thrust=lambda t: (thrust, 0.0))
+    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, tb), y0(), method="DOP853", rtol=1e-12,
+                    atol=1e-12)
+    dv = np.linalg.norm(sol.y[3:6, -1])
+    assert dv == pytest.approx(isp * G0 * np.log(m0 / (m0 - mdot * tb)), rel=1e-9)
+
+
+def test_torque_free_axisymmetric_body():
+    """Angular momentum (inertial) and energy conserved to 1e-9 over many periods; the body
+    rates precess at lambda = (Ix - It)/It * wx (Goldstein, Classical Mechanics, 5.6)."""
+    ix, it = 200.0, 3000.0
+    fm = free_model(mass_props=lambda t: (1000.0, 5.0, ix, it))
+    w0 = np.array([2.0, 0.3, 0.0])
+    lam = (ix - it) / it * w0[0]
+    t_end = 40 * 2 * np.pi / abs(lam)
+    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, t_end), y0(w=w0), method="DOP853",
+                    rtol=1e-12, atol=1e-13, dense_output=True)
+    inertia = np.array([ix, it, it])
+    h0 = quat_to_dcm(y0()[6:10]) @ (inertia * w0)
+    e0 = 0.5 * w0 @ (inertia * w0)
+    for t in np.linspace(0, t_end, 15):
+        y = sol.sol(t)
+        q = y[6:10] / np.linalg.norm(y[6:10])
+        w = y[10:13]
+        h = quat_to_dcm(q) @ (inertia * w)
+        assert np.linalg.norm(h - h0) < 1e-9 * np.linalg.norm(h0)
+        assert 0.5 * w @ (inertia * w) == pytest.approx(e0, rel=1e-9)
+        wy = w0[1] * np.cos(lam * t)
+        wz = -w0[1] * np.sin(lam * t)   # dw_y/dt = -lam w_z, dw_z/dt = lam w_y with this sign
+        assert abs(w[1] - wy) < 1e-8 and abs(abs(w[2]) - abs(wz)) < 1e-8
+        assert abs(np.linalg.norm(y[6:10]) - 1.0) < 1e-9, "unit quaternion"
+
+
+def test_point_mass_orbit_conserves_energy_and_momentum():
+    """Full right-hand side, spherical gravity, one orbit: 1e-9 relative."""
+    r = R_EQ + 700e3
+    vc = np.sqrt(MU / r)
+    fm = free_model(gravity=True, j2=False)
+    state = y0(r=(r, 0, 0), v=(0, 0.8 * vc, 0.7 * vc))
+    el0 = orbit_elements(state[0:3], state[3:6])
+    period = 2 * np.pi * np.sqrt(el0.a**3 / MU)
+    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, period), state, method="DOP853",
+                    rtol=1e-12, atol=1e-6)
+    el1 = orbit_elements(sol.y[0:3, -1], sol.y[3:6, -1])
+    assert el1.energy == pytest.approx(el0.energy, rel=1e-9)
+    assert np.linalg.norm(el1.h - el0.h) < 1e-9 * np.linalg.norm(el0.h)
+
+
+def test_j2_nodal_regression_matches_the_analytic_rate():
+    """A 700 km, 98.2 deg orbit over a day: RAAN drift within 1 % of -1.5 n J2 (R/p)^2 cos i
+    (Vallado Eq. 9-41), orbit-averaged to remove the short-period terms."""
+    r = R_EQ + 700e3
+    inc = np.radians(98.2)
+    v = np.sqrt(MU / r)
+    s0 = np.array([r, 0, 0, 0, v * np.cos(inc), v * np.sin(inc)])
+    sol = solve_ivp(lambda t, s: np.concatenate([s[3:], gravity_j2(s[:3])]), (0, 86400.0),
+                    s0, method="DOP853", rtol=1e-11, atol=1e-4, dense_output=True)
+    el = orbit_elements(s0[:3], s0[3:])
+    period = 2 * np.pi * np.sqrt(el.a**3 / MU)
+
+    def mean_raan(t0):
+        ts = np.linspace(t0, t0 + period, 200)
+        return np.mean(np.unwrap([orbit_elements(sol.sol(t)[:3], sol.sol(t)[3:]).raan
+                                  for t in ts]))
+
+    t_last = 86400.0 - period
+    rate = (mean_raan(t_last) - mean_raan(0.0)) / t_last
+    # mean elements: use the orbit-averaged semi-major axis for the analytic rate
+    a_mean = np.mean([orbit_elements(sol.sol(t)[:3], sol.sol(t)[3:]).a
+                      for t in np.linspace(0, period, 200)])
+    ref = nodal_regression_rate(a_mean, 0.0, inc)
+    assert rate == pytest.approx(ref, rel=0.01)
+    assert ref > 0, "sun-synchronous-like orbits regress eastward"
+
+
+# Published US76 layer boundaries (geopotential H [m]: T [K], p [Pa], rho [kg/m3]),
+# U.S. Standard Atmosphere 1976 (NOAA/NASA/USAF), as tabulated at each layer base.
+US76 = [(0.0, 288.15, 101325.0, 1.2250), (11000.0, 216.65, 22632.1, 0.363918),
+        (20000.0, 216.65, 5474.89, 0.088035), (32000.0, 228.65, 868.019, 0.013225),
+        (47000.0, 270.65, 110.906, 0.0014275), (71000.0, 214.65, 3.95642, 6.4211e-5)]
+
+
+@pytest.mark.parametrize("h_geopot, t, p, rho", US76)
+def test_us76_against_published_table(h_geopot, t, p, rho):
+    z = 6356766.0 * h_geopot / (6356766.0 - h_geopot)     # geometric altitude
+    a = us76(z)
+    assert a.temperature == pytest.approx(t, rel=1e-3)
+    assert a.pressure == pytest.approx(p, rel=1e-3)
+    assert a.density == pytest.approx(rho, rel=1e-3)
+
+
+def test_atmosphere_is_zero_above_86_km():
+    a = us76(90e3)
+    assert a.density == 0.0 and a.pressure == 0.0 and a.speed_of_sound > 250
+
+
+def test_quaternion_algebra_against_scipy_rotation():
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = rng.standard_normal(4)
+        q /= np.linalg.norm(q)
+        ref = Rotation.from_quat(q, scalar_first=True).as_matrix()
+        np.testing.assert_allclose(quat_to_dcm(q), ref, atol=1e-14)
+        back = dcm_to_quat(ref)
+        assert min(np.abs(back - q).max(), np.abs(back + q).max()) < 1e-12
+
+
+def test_attitude_kinematics_match_a_known_rotation():
+    """Constant body rate on a sphere: the attitude after t is exp(w t) (scipy rotvec)."""
+    fm = free_model(mass_props=lambda t: (1000.0, 5.0, 300.0, 300.0))
+    w = np.array([0.3, -0.2, 0.5])
+    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, 7.0), y0(w=w), method="DOP853",
+                    rtol=1e-12, atol=1e-13)
+    q = sol.y[6:10, -1] / np.linalg.norm(sol.y[6:10, -1])
+    ref = Rotation.from_rotvec(w * 7.0).as_matrix()
+    np.testing.assert_allclose(quat_to_dcm(q), ref, atol=1e-9)
+
+
+def test_fast_geodetic_matches_pymap3d():
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        lat, lon = rng.uniform(-89, 89), rng.uniform(-180, 180)
+        h = rng.uniform(-100.0, 2000e3)
+        x, y, z = pymap3d.geodetic2ecef(lat, lon, h)
+        la, lo, hh = geodetic_fast(np.array([x, y, z]))
+        assert abs(np.degrees(la) - lat) < 1e-9 and abs(np.degrees(lo) - lon) < 1e-9
+        assert abs(hh - h) < 1e-3
+
+
+def test_launch_pad_rotates_with_the_earth():
+    r, v = launch_state(np.radians(5.236), np.radians(-52.775), 0.0)
+    assert np.linalg.norm(v) == pytest.approx(7.2921150e-5 * np.hypot(r[0], r[1]))
+    assert np.linalg.norm(v) == pytest.approx(463.0, abs=2.0)
+
+
+@pytest.fixture(scope="module")
+def ascent(tmp_path_factory):
+    out = tmp_path_factory.mktemp("traj")
+    r = runner.invoke(app, ["trajectory", str(CONFIGS / "launcher.yaml"), "--out", str(out),
+                            "--no-plots", "--quiet"])
+    assert r.exit_code == 0, r.output
+    return out / "trajectory.h5"
+
+
+def test_shipped_ascent_results_contract(ascent):
+    with h5py.File(ascent) as f:
+        t = f["/trajectory/time"][()]
+        for k, shape in (("position_eci", (len(t), 3)), ("velocity_eci", (len(t), 3)),
+                         ("quaternion", (len(t), 4)), ("omega_body", (len(t), 3))):
+            assert f[f"/trajectory/{k}"].shape == shape
+        q = f["/trajectory/quaternion"][()]
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        qbar = f["/trajectory/dynamic_pressure"][()]
+        assert 2e4 < qbar.max() < 1e5                 # tens of kPa for this class
+        alt = f["/trajectory/altitude"][()]
+        assert alt.min() > -1.0 and alt.max() > 150e3
+        names = [n.decode() for n in f["/trajectory/events/name"][()]]
+        assert "stage1 burn-out" in names and "apogee" in names
+        for k in ("perigee_altitude_m", "apogee_altitude_m", "inclination_rad"):
+            assert f"/trajectory/orbit/{k}" in f
+        fc = f["/trajectory/flight_conditions"]
+        assert fc["mu_alpha"].attrs["units"] == "s-2"
+        assert len(fc["time"]) > 10
+        # max qbar is among the flight-condition times
+        assert np.min(np.abs(fc["time"][()] - t[np.argmax(qbar)])) < 0.6
+
+
+@pytest.mark.parametrize("sets, text", [
+    (["vehicle.stages.0.motor.thrust_vac_N.time_s=[0.0, 5.0, 3.0, 40.0, 70.0, 95.0, 105.0, "
+      "110.0]"], "monotonic"),
+    (["vehicle.stages.1.propellant_mass_kg=-5.0"], "propellant_mass_kg"),
+    (["vehicle.fairing.jettison_time_s=-3.0"], "jettison_time_s"),
+    (["mission.launch_site.latitude_deg=95.0"], "latitude_deg"),
+    (["mission.guidance.vertical_rise_s=-1.0"], "vertical_rise_s"),
+])
+def test_bad_input_exit_2(tmp_path, sets, text):
+    args = ["trajectory", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path)]
+    for s in sets:
+        args += ["--set", s]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    assert text in r.output
+    assert not (tmp_path / "trajectory.h5").exists()
