@@ -9,7 +9,7 @@ mission:
   target_orbit: {apogee_altitude_m: 700.0e3, perigee_altitude_m: 700.0e3,
                  inclination_deg: 98.2}
   guidance: {vertical_rise_s: 8.0, pitch_kick_deg: 14.0, kick_duration_s: 6.0,
-             upper_pitch_rate_deg_s: -0.2}   # given: apogee shooting lofts (see README)
+             pitch_rate_bounds_deg_s: [-0.6, 0.1]}   # rate solved for the target apogee
   attitude_control: {natural_frequency_rad_s: 3.0, damping_ratio: 0.8}
 
 analyses:

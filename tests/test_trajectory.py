@@ -210,6 +210,15 @@ def test_shipped_ascent_results_contract(ascent):
         assert alt.min() > -1.0 and alt.max() > 150e3
         names = [n.decode() for n in f["/trajectory/events/name"][()]]
         assert "stage1 burn-out" in names and "apogee" in names
+        assert "upper-module cut-off (circular)" in names
+        # the paper's mission: the orbit reached against the 700 km, 98.2 deg target
+        per = f["/trajectory/orbit/perigee_altitude_m"][()]
+        apo = f["/trajectory/orbit/apogee_altitude_m"][()]
+        inc = np.degrees(f["/trajectory/orbit/inclination_rad"][()])
+        assert abs(per - 700e3) < 25e3 and abs(apo - 700e3) < 25e3, (per, apo)
+        assert abs(inc - 98.2) < 0.5
+        m = f["/trajectory/mass"][()]
+        assert m[0] == pytest.approx(135.6e3, rel=0.01) and 1.5e3 < m[-1] < 3e3
         for k in ("perigee_altitude_m", "apogee_altitude_m", "inclination_rad"):
             assert f"/trajectory/orbit/{k}" in f
         fc = f["/trajectory/flight_conditions"]

@@ -44,6 +44,7 @@ class Segment:
     t: F
     y: F
     sol: object
+    model: FlightModel | None = None
 
 
 @dataclass
@@ -213,11 +214,17 @@ def build_mission(cfg: Config, where: Callable[..., str]) -> Mission:
 
 
 def _props_from_tables(tables, t: float) -> tuple[float, float, float, float]:
-    for a, b, ts, rows in tables:
-        if a <= t < b or (t >= b and (a, b, ts, rows) is tables[-1]):
-            return tuple(float(np.interp(t, ts, rows[:, k])) for k in range(4))  # type: ignore
-    a, b, ts, rows = tables[0]
-    return tuple(float(rows[0, k]) for k in range(4))  # type: ignore[return-value]
+    """Mass, CG, roll and transverse inertia at t from per-phase tables (a phase holds
+    [a, b); past the last phase its last row)."""
+    k = 0
+    for i, (a, b, _, _) in enumerate(tables):
+        if a <= t:
+            k = i
+        if a <= t < b:
+            break
+    _, _, ts, rows = tables[k]
+    return (float(np.interp(t, ts, rows[:, 0])), float(np.interp(t, ts, rows[:, 1])),
+            float(np.interp(t, ts, rows[:, 2])), float(np.interp(t, ts, rows[:, 3])))
 
 
 def _model(ms: Mission, command, tables, thrust, gains, fins: bool = True) -> FlightModel:
@@ -259,11 +266,30 @@ def _in_plane(r: F, v: F, theta: float, normal: F | None = None) -> F:
     if normal is None:
         h = v - (v @ up) * up
         h = h / np.linalg.norm(h)
+        x = np.cos(theta) * h + np.sin(theta) * up
     else:
         h = np.cross(normal, up)
         h = h / np.linalg.norm(h)
-    x = np.cos(theta) * h + np.sin(theta) * up
+        # yaw steering: spread the out-of-plane velocity over the velocity still to be
+        # gained (a plane change then costs about (v.n)^2 / (2 dV) instead of |v.n|)
+        to_gain = max(_V_ORBIT - float(np.linalg.norm(v)), _TO_GAIN_MIN)
+        yaw = float(np.clip(-(v @ normal) / to_gain, -_YAW_MAX, _YAW_MAX))
+        x = np.cos(theta) * h + np.sin(theta) * up + yaw * normal
     return _frame(x, np.cross(h, up))
+
+
+_V_ORBIT = 7.5e3        # [m/s] the order of the orbital speed to be reached
+_TO_GAIN_MIN = 300.0    # [m/s]
+_YAW_MAX = 0.3
+
+
+def _v_go(r: F, v: F, normal: F) -> F:
+    """Velocity still to be gained for a circular orbit at the current radius, in the plane
+    with unit ``normal``."""
+    up = r / np.linalg.norm(r)
+    h = np.cross(normal, up)
+    h = h / np.linalg.norm(h)
+    return np.sqrt(3.986004418e14 / np.linalg.norm(r)) * h - v
 
 
 def target_plane_normal(r: F, v: F, inclination: float) -> F:
@@ -401,7 +427,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
             sol, yy = _integrate(fm, a, b, y, tol, st.atol, st.max_step_s, counter,
                                  method=method)
             if record:
-                segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol))
+                segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol, fm))
             y = yy[:, -1]
         return y
 
@@ -414,7 +440,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
             break
         sol, yy = _integrate(fm1, a, b, y, rtol, st.atol, st.max_step_s, counter,
                              method=method)
-        segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol))
+        segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol, fm1))
         y = yy[:, -1]
     if progress:
         progress(1, 4, "trajectory: stage 1 flown")
@@ -433,6 +459,9 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
                               st.shooting_rtol, False)
             except AnalysisError:          # pitched into the ground: far too low
                 return -target.apogee_altitude_m - 1e7
+            if float(yl[0:3] @ yl[3:6]) < 0:
+                # descending at burn-out: the apogee is behind the vehicle, too low
+                return -target.apogee_altitude_m - 1e6
             el = orbit_elements(yl[0:3], yl[3:6])
             return el.apogee_altitude - target.apogee_altitude_m
 
@@ -445,6 +474,8 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
                 f"{f_hi / 1e3:.1f} km): widen mission.guidance.pitch_rate_bounds_deg_s or "
                 "check the vehicle's performance")
         rate = np.radians(brentq(miss, lo, hi, xtol=1e-6))
+        notes.append(f"pitch rate solved for the {target.apogee_altitude_m / 1e3:.0f} km "
+                     "apogee")
     if progress:
         progress(2, 4, "trajectory: pitch programme solved")
     y = run_span(ms.t_bo1, y_bo1, (ms.t_bo1, th0, rate, normal), rtol, True)
@@ -475,7 +506,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     if float(y[0:3] @ y[3:6]) > 0:
         sol, yy = _integrate(fmc, ms.t_last, ms.t_last + period, y, rtol, st.atol, 30.0,
                              counter, events=[apogee], method=method)
-        segs.append(Segment("coast", sol.t, yy.T, sol.sol))
+        segs.append(Segment("coast", sol.t, yy.T, sol.sol, fmc))
         y = yy[:, -1]
         t_apo = float(sol.t[-1])
     else:
@@ -484,45 +515,55 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     ev_list += [(f"{v_.stages[-1].name} separation", t_sep), ("apogee", t_apo)]
     if progress:
         progress(3, 4, "trajectory: coast to apogee")
-    # upper-module circularisation burn
+    # upper-module circularisation burn, centred on apogee: thrust along the velocity to
+    # be gained v_go = sqrt(mu/r) h - v (h horizontal in the target plane), cut-off at
+    # |v_go| < 0.5 m/s or when the propellant is gone
     if um is not None and um.tanks:
         mdot = um.engine.thrust_N / (um.engine.isp_s * G0)
         fills0 = [tk.fill_fraction for tk in um.tanks]
         liquid = sum(tk.density_kg_m3 * np.pi * tk.radius_m**2 * tk.height_m * f
                      for tk, f in zip(um.tanks, fills0, strict=True))
         t_burn = liquid / mdot
+        m_u = _props(v_, t_c + 1.0, None, ms.diam)[0]
+        dv_need = float(np.linalg.norm(_v_go(y[0:3], y[3:6], normal)))
+        t_need = m_u * (1 - np.exp(-dv_need / (um.engine.isp_s * G0))) / mdot
+        t_start = max(t_apo - 0.5 * min(t_need, t_burn), ms.t_last)
+        if t_start < t_apo and segs[-1].name == "coast":
+            seg = segs[-1]
+            keep = seg.t < t_start
+            y = np.asarray(seg.sol(t_start))  # type: ignore[operator]
+            segs[-1] = Segment("coast", np.append(seg.t[keep], t_start),
+                               np.vstack([seg.y[keep], y]), seg.sol, seg.model)
+        t_off = t_start + t_burn
 
         def fills_of(t: float) -> list[float]:
-            frac = float(np.clip(1 - (t - t_apo) / t_burn, 0.0, 1.0))
+            frac = float(np.clip(1 - (t - t_start) / t_burn, 0.0, 1.0))
             return [f * frac for f in fills0]
 
-        tab = [(t_apo, t_apo + t_burn + 1e6, *_table(v_, t_apo, t_apo + t_burn, 15, ms.diam,
-                                                       fills_of))]
+        tab = [(t_start, t_off + 1e6, *_table(v_, t_start, t_off, 15, ms.diam, fills_of))]
 
         def burn_cmd(t: float, r: F, v: F) -> F:
-            return _in_plane(r, v, 0.0)
-
-        t_off = t_apo + t_burn
+            vg = _v_go(r, v, normal)
+            return _frame(vg, np.cross(r, vg) if np.linalg.norm(vg) > 1e-6 else normal)
 
         def thrust_u(t: float) -> tuple[float, float]:
             return (um.engine.thrust_N, 0.0) if t < t_off else (0.0, 0.0)
 
         fmu = _model(ms, burn_cmd, tab, thrust_u, None, fins=False)
 
-        def perigee_reached(t: float, yy: F) -> float:
-            return orbit_elements(yy[0:3], yy[3:6]).perigee_altitude - \
-                target.perigee_altitude_m
-        perigee_reached.terminal = True  # type: ignore[attr-defined]
-        perigee_reached.direction = 1  # type: ignore[attr-defined]
-        sol, yy = _integrate(fmu, t_apo, t_apo + t_burn, y, rtol, st.atol, 2.0, counter,
-                             events=[perigee_reached], method=method)
-        segs.append(Segment("upper-module burn", sol.t, yy.T, sol.sol))
+        def circular(t: float, yy: F) -> float:
+            return float(np.linalg.norm(_v_go(yy[0:3], yy[3:6], normal))) - 0.5
+        circular.terminal = True  # type: ignore[attr-defined]
+        circular.direction = -1  # type: ignore[attr-defined]
+        sol, yy = _integrate(fmu, t_start, t_off, y, rtol, st.atol, 2.0, counter,
+                             events=[circular], method=method)
+        segs.append(Segment("upper-module burn", sol.t, yy.T, sol.sol, fmu))
         y = yy[:, -1]
-        cut = "perigee reached" if len(sol.t_events[1]) else "propellant depleted"
-        ev_list += [("upper-module ignition", t_apo), (f"upper-module cut-off ({cut})",
-                                                         float(sol.t[-1]))]
-        notes.append(f"upper module burned {sol.t[-1] - t_apo:.1f} s of {t_burn:.1f} s "
-                     f"({cut})")
+        cut = "circular" if len(sol.t_events[1]) else "propellant depleted"
+        ev_list += [("upper-module ignition", t_start), (f"upper-module cut-off ({cut})",
+                                                           float(sol.t[-1]))]
+        notes.append(f"upper module burned {sol.t[-1] - t_start:.1f} s of {t_burn:.1f} s "
+                     f"({cut}; {dv_need:.0f} m/s needed at apogee)")
     el = orbit_elements(y[0:3], y[3:6])
     if progress:
         progress(4, 4, "trajectory: done")
@@ -545,8 +586,9 @@ def _target_dict(cfg: Config) -> dict[str, float]:
 
 # ----------------------------------------------------------------------------- outputs
 
-def _samples(res: TrajectoryResult, dt: float) -> tuple[F, F]:
-    ts, ys = [], []
+def _samples(res: TrajectoryResult, dt: float) -> tuple[F, F, list[FlightModel]]:
+    """Time samples of every segment with the model each was flown with."""
+    ts, ys, models = [], [], []
     for s in res.segments:
         n = max(2, int(np.ceil((s.t[-1] - s.t[0]) / dt)) + 1)
         tt = np.linspace(s.t[0], s.t[-1], n)
@@ -554,7 +596,9 @@ def _samples(res: TrajectoryResult, dt: float) -> tuple[F, F]:
         yy = np.asarray(s.sol(tt)).T  # type: ignore[operator]
         yy[:, 6:10] /= np.linalg.norm(yy[:, 6:10], axis=1)[:, None]
         ys.append(yy)
-    return np.concatenate(ts), np.concatenate(ys)
+        assert s.model is not None
+        models += [s.model] * n
+    return np.concatenate(ts), np.concatenate(ys), models
 
 
 def _model_for(ms: Mission, t: float) -> FlightModel:
@@ -569,7 +613,7 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
     ms = build_mission(cfg, loaded.where)
     v = ms.vehicle
     st = cfg.analyses.trajectory
-    ts_s, ys = _samples(res, 0.5)
+    ts_s, ys, _ = _samples(res, 0.5)
     fm = _model_for(ms, 0.0)
     q_all = np.array([float(derived(t, y, fm)["qbar"]) if t <= ms.t_last else 0.0
                       for t, y in zip(ts_s, ys, strict=True)])
@@ -630,18 +674,15 @@ _FC_UNITS = {"time": ("s", "flight time"), "velocity": ("m s-1", "air-relative s
 def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
     res = fly(loaded, progress)
     st = loaded.config.analyses.trajectory
-    ms = build_mission(loaded.config, loaded.where)
-    ts, ys = _samples(res, st.output_interval_s)
-    fm = _model_for(ms, 0.0)
+    ts, ys, models = _samples(res, st.output_interval_s)
     rows = []
-    for t, y in zip(ts, ys, strict=True):
+    for t, y, fm in zip(ts, ys, models, strict=True):
         d = derived(t, y, fm)
-        m, xcg, ix, it = _props_from_tables(ms.tables, min(t, ms.t_last))
+        m, xcg, ix, it = fm.mass_props(t)
         r, vv = y[0:3], y[3:6]
         fpa = float(np.arcsin(np.clip((r @ d["v_rel"]) / (np.linalg.norm(r) * max(
             float(d["speed"]), 1e-9)), -1, 1)))
-        thrust_vac, _ = ms.thrust(t)
-        axial = (float(d["thrust"]) - 0.0) / m
+        axial = float(d["thrust"]) / m
         rows.append([float(d["alt"]), float(d["lat"]), float(d["lon"]), float(np.linalg.norm(vv)),
                      float(d["speed"]), fpa, float(d["alpha"]), float(d["beta"]),
                      float(d["mach"]), float(d["qbar"]), axial / 9.80665, m, xcg, ix, it,
