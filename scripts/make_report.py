@@ -35,6 +35,25 @@ def main(root: Path) -> None:
                     lines.append(f"- path crosses at t = {t:.1f} s, eps = ({e1:.4f}, {e2:.4f}),"
                                  f" becomes {'unstable' if d > 0 else 'stable'}")
                 lines.append("")
+            if "/trajectory/orbit" in f:
+                o = f["/trajectory/orbit"]
+                lines.append(
+                    f"- orbit reached: {o['perigee_altitude_m'][()] / 1e3:.1f} x "
+                    f"{o['apogee_altitude_m'][()] / 1e3:.1f} km at "
+                    f"{float(o['inclination_rad'][()]) * 57.29578:.2f} deg (target "
+                    f"{o['target_perigee_altitude_m'][()] / 1e3:.0f} x "
+                    f"{o['target_apogee_altitude_m'][()] / 1e3:.0f} km at "
+                    f"{float(o['target_inclination_rad'][()]) * 57.29578:.2f} deg)")
+                lines.append(f"- max dynamic pressure "
+                             f"{f['/trajectory/dynamic_pressure'][()].max() / 1e3:.1f} kPa")
+                lines.append("")
+            if "/sim/case_names" in f:
+                for c in f["/sim/case_names"][()]:
+                    c = c.decode() if isinstance(c, bytes) else str(c)
+                    m = f[f"/sim/{c}/metrics"]
+                    lines.append(f"- {c}: " + ", ".join(
+                        f"{k} {float(m[k][()]):.4g}" for k in m))
+                lines.append("")
             for key in ("summary",):
                 if key in f.attrs:
                     lines += [str(f.attrs[key]), ""]

@@ -12,6 +12,7 @@ run() {  # run SUBCOMMAND CONFIG
 }
 for cfg in configs/*.yaml; do
   if grep -q "^vehicle:" "$cfg"; then run modes "$cfg"; fi
+  if grep -q "^mission:" "$cfg"; then run trajectory "$cfg"; fi
   if grep -q '^  hopf:' "$cfg"; then run hopf "$cfg"; fi
   if grep -q "^  sdre_fos:" "$cfg"; then run sdre-fos-sim "$cfg"; fi
 done

@@ -244,3 +244,20 @@ def test_bad_input_exit_2(tmp_path, sets, text):
     assert r.exit_code == 2, r.output
     assert text in r.output
     assert not (tmp_path / "trajectory.h5").exists()
+
+
+def test_modes_take_their_time_slices_from_the_trajectory(tmp_path, monkeypatch):
+    """modes with times_from: trajectory uses the flight-condition times (here patched to
+    a short list so the test does not fly the ascent twice)."""
+    import launcher_cli.analyses.trajectory as traj
+
+    monkeypatch.setattr(traj, "fly", lambda loaded: None)
+    monkeypatch.setattr(traj, "flight_conditions",
+                        lambda loaded, res: {"time": np.array([0.0, 51.0])})
+    r = runner.invoke(app, ["modes", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
+                            "--quiet", "--no-plots",
+                            "--set", "analyses.modes.times_from=trajectory",
+                            "--set", "analyses.modes.element_length_m=0.5"])
+    assert r.exit_code == 0, r.output
+    with h5py.File(tmp_path / "modes.h5") as f:
+        np.testing.assert_array_equal(f["/modes/time"][()], [0.0, 51.0])

@@ -124,7 +124,12 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
     cfg = loaded.config
     st = cfg.analyses.modes
     v = require_vehicle(cfg, loaded.path, "modes")
-    times = st.times_s if st.times_s is not None else default_mode_times(v)
+    if st.times_from == "trajectory":
+        from launcher_cli.analyses.trajectory import flight_conditions, fly
+
+        times = [float(t) for t in flight_conditions(loaded, fly(loaded))["time"]]
+    else:
+        times = st.times_s if st.times_s is not None else default_mode_times(v)
     res = compute_modes(v, list(times), st.n_modes, st.element_length_m, st.theory,
                         progress)
     out = AnalysisResult("modes", payload=res)

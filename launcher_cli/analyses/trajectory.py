@@ -325,8 +325,15 @@ class _Counter:
         self.n = 0
 
 
-def _integrate(fm: FlightModel, t0: float, t1: float, y0: F, rtol: float, atol: float,
-               max_step: float, counter: _Counter, events=None, method: str = "DOP853"):
+_ATOL_SCALE = np.array([1e3] * 3 + [1.0] * 3 + [1e-2] * 4 + [1e-2] * 3 + [1e-2] * 2)
+
+
+def _integrate(fm: FlightModel, t0: float, t1: float, y0: F, rtol: float,
+               atol: float | F | None, max_step: float, counter: _Counter, events=None,
+               method: str = "DOP853"):
+    """One event-free span; ``atol`` None: rtol times the per-state scales (a scalar atol
+    on a 15-state mix of metres and radians would cap the attitude at that atol)."""
+    atol = np.maximum(rtol * _ATOL_SCALE, 1e-15) if atol is None else atol
     def f(t: float, y: F) -> F:
         counter.n += 1
         return rhs(t, y, fm)
@@ -381,8 +388,8 @@ def _ascent_command(ms: Mission, t_kick: float, t_kick_end: float, kick: float,
 
 
 def fly(loaded: LoadedConfig, progress: Progress | None = None,
-        rtol: float | None = None, method: str = "DOP853", stop_at_last_burnout: bool = False
-        ) -> TrajectoryResult:
+        rtol: float | None = None, method: str = "DOP853", stop_at_last_burnout: bool = False,
+        atol: float | None = None) -> TrajectoryResult:
     cfg = loaded.config
     require_vehicle(cfg, loaded.path, "trajectory")
     st = cfg.analyses.trajectory
@@ -424,7 +431,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
             if b <= t_from + 1e-12:
                 continue
             a = max(a, t_from)
-            sol, yy = _integrate(fm, a, b, y, tol, st.atol, st.max_step_s, counter,
+            sol, yy = _integrate(fm, a, b, y, tol, atol, st.max_step_s, counter,
                                  method=method)
             if record:
                 segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol, fm))
@@ -438,7 +445,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         if a >= ms.t_bo1:
             break
-        sol, yy = _integrate(fm1, a, b, y, rtol, st.atol, st.max_step_s, counter,
+        sol, yy = _integrate(fm1, a, b, y, rtol, atol, st.max_step_s, counter,
                              method=method)
         segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol, fm1))
         y = yy[:, -1]
@@ -504,7 +511,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     apogee.direction = -1  # type: ignore[attr-defined]
     period = 2 * np.pi * np.sqrt(max(el.a, 6.4e6) ** 3 / 3.986004418e14)
     if float(y[0:3] @ y[3:6]) > 0:
-        sol, yy = _integrate(fmc, ms.t_last, ms.t_last + period, y, rtol, st.atol, 30.0,
+        sol, yy = _integrate(fmc, ms.t_last, ms.t_last + period, y, rtol, atol, 30.0,
                              counter, events=[apogee], method=method)
         segs.append(Segment("coast", sol.t, yy.T, sol.sol, fmc))
         y = yy[:, -1]
@@ -555,7 +562,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
             return float(np.linalg.norm(_v_go(yy[0:3], yy[3:6], normal))) - 0.5
         circular.terminal = True  # type: ignore[attr-defined]
         circular.direction = -1  # type: ignore[attr-defined]
-        sol, yy = _integrate(fmu, t_start, t_off, y, rtol, st.atol, 2.0, counter,
+        sol, yy = _integrate(fmu, t_start, t_off, y, rtol, atol, 2.0, counter,
                              events=[circular], method=method)
         segs.append(Segment("upper-module burn", sol.t, yy.T, sol.sol, fmu))
         y = yy[:, -1]

@@ -402,6 +402,9 @@ class Mission(Strict):
 class ModesSettings(Strict):
     times_s: list[NonNeg] | None = Field(
         None, description="flight times [s]; default lift-off and each stage's burn-out")
+    times_from: Literal["trajectory"] | None = Field(
+        None, description="'trajectory': fly the ascent and take the flight-condition times "
+        "(analyses.trajectory) instead of times_s")
     n_modes: Annotated[int, Field(ge=1, le=50)] = 4
     element_length_m: Pos = Field(0.15, description="target element length [m]")
     theory: Literal["euler-bernoulli", "timoshenko"] = "euler-bernoulli"
@@ -549,8 +552,8 @@ class SdreFosSettings(Strict):
 
 
 class TrajectorySettings(Strict):
-    rtol: Pos = Field(1e-9, description="DOP853 relative tolerance")
-    atol: Pos = Field(1e-6, description="absolute tolerance (SI state units)")
+    rtol: Pos = Field(1e-9, description="DOP853 relative tolerance; the absolute tolerances "
+                      "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad")
     max_step_s: Pos = 2.0
     shooting_rtol: Pos = Field(1e-7, description="tolerance of the apogee-shooting runs")
     flight_condition_times_s: list[NonNeg] | None = Field(
