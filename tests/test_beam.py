@@ -68,17 +68,21 @@ def tmm_frequencies(lengths, m, ei, points, n, ga=None, ri=None, w_max=None):
     """
     edges = np.concatenate([[0.0], np.cumsum(lengths)])
 
+    def jumps(t, x, om):
+        for px, pm, pi in points:
+            if abs(px - x) < 1e-12:
+                j = np.eye(4)
+                j[3, 0] = -pm * om**2
+                j[2, 1] = -pi * om**2
+                t = j @ t
+        return t
+
     def det(om):
         t = np.eye(4)
         x = 0.0
         cuts = sorted(set(edges) | {p[0] for p in points})
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-            for px, pm, pi in points:
-                if abs(px - a) < 1e-12:
-                    j = np.eye(4)
-                    j[3, 0] = -pm * om**2
-                    j[2, 1] = -pi * om**2
-                    t = j @ t
+            t = jumps(t, a, om)
             k = int(np.searchsorted(edges, 0.5 * (a + b)) - 1)
             c = 0.0 if ga is None else 1.0 / ga[k]
             r = 0.0 if ri is None else ri[k]
@@ -86,13 +90,7 @@ def tmm_frequencies(lengths, m, ei, points, n, ga=None, ri=None, w_max=None):
                           [-m[k] * om**2, 0, 0, 0]], dtype=float)
             t = sla.expm(A * (b - a)) @ t
             x = b
-        for px, pm, pi in points:
-            if abs(px - x) < 1e-12:
-                j = np.eye(4)
-                j[3, 0] = -pm * om**2
-                j[2, 1] = -pi * om**2
-                t = j @ t
-        return np.linalg.det(t[2:4, 0:2])
+        return np.linalg.det(jumps(t, x, om)[2:4, 0:2])
 
     grid = np.linspace(0.5, w_max, 4000)
     vals = [det(w) for w in grid]

@@ -54,7 +54,7 @@ class HopfResult:
     tank_names: list[str]
 
 
-def _pendulum_table(t: Tank, x_ref: float):
+def _pendulum_table(t: Tank):
     tab = t.pendulum
     assert tab is not None
     ff = np.asarray(tab.fill_fraction)
@@ -119,7 +119,7 @@ def build_slosh_vehicle(cfg: Config, where: Callable[..., str]) -> SloshVehicle:
         if not all(tk.pendulum is not None for tk in tanks):
             raise ConfigError(f"{where('vehicle', 'upper_module', 'tanks')}: give "
                               "'pendulum' for every tank or for none")
-        fns = [_pendulum_table(tk, mp.cg) for tk in tanks]
+        fns = [_pendulum_table(tk) for tk in tanks]
 
         def override(i: int, eps: float) -> tuple[float, float, float, float]:
             return fns[i](eps)

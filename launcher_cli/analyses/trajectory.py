@@ -54,7 +54,7 @@ class TrajectoryResult:
     pitch_rate_deg_s: float
     orbit: dict[str, float]
     target: dict[str, float]
-    model_at: Callable[[float], FlightModel]
+    mission: Mission
     rhs_evaluations: int
     notes: list[str] = field(default_factory=list)
 
@@ -227,7 +227,7 @@ def _props_from_tables(tables, t: float) -> tuple[float, float, float, float]:
             float(np.interp(t, ts, rows[:, 2])), float(np.interp(t, ts, rows[:, 3])))
 
 
-def _model(ms: Mission, command, tables, thrust, gains, fins: bool = True) -> FlightModel:
+def _model(ms: Mission, command, tables, thrust, fins: bool = True) -> FlightModel:
     v = ms.vehicle
     gf, lj = v.effectors.grid_fins, v.effectors.lateral_jets
     ac = ms.cfg.mission.attitude_control
@@ -425,7 +425,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
                  record: bool) -> F:
         # above the sensible atmosphere (after stage-1 burn-out) the jets alone control
         fm = _model(ms, _ascent_command(ms, t_kick, t_kick_end, kick, upper), ms.tables,
-                    ms.thrust, None, fins=False)
+                    ms.thrust, fins=False)
         y = y_from
         for a, b in zip(edges[:-1], edges[1:], strict=True):
             if b <= t_from + 1e-12:
@@ -440,7 +440,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
 
     # stage 1 up to its burn-out, then the programme
     fm1 = _model(ms, _ascent_command(ms, t_kick, t_kick_end, kick, None), ms.tables,
-                 ms.thrust, None)
+                 ms.thrust)
     y = y0
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         if a >= ms.t_bo1:
@@ -490,7 +490,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     el = orbit_elements(y[0:3], y[3:6])
     if stop_at_last_burnout:
         return TrajectoryResult(segs, ev_list, float(np.degrees(rate)), _orbit_dict(el),
-                                _target_dict(cfg), lambda t: fm1, counter.n, notes)
+                                _target_dict(cfg), ms, counter.n, notes)
     # coast to apogee, upper composite only
     v_ = ms.vehicle
     t_sep = ms.t_last + v_.stages[-1].motor.separation_delay_s
@@ -502,8 +502,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     def coast_cmd(t: float, r: F, v: F) -> F:
         return _frame(v, np.cross(v, r))
 
-    fmc = _model(ms, coast_cmd, ms.tables + coast_tab, lambda t: (0.0, 0.0), None,
-                 fins=False)
+    fmc = _model(ms, coast_cmd, ms.tables + coast_tab, lambda t: (0.0, 0.0), fins=False)
 
     def apogee(t: float, yy: F) -> float:
         return float(yy[0:3] @ yy[3:6])
@@ -556,7 +555,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
         def thrust_u(t: float) -> tuple[float, float]:
             return (um.engine.thrust_N, 0.0) if t < t_off else (0.0, 0.0)
 
-        fmu = _model(ms, burn_cmd, tab, thrust_u, None, fins=False)
+        fmu = _model(ms, burn_cmd, tab, thrust_u, fins=False)
 
         def circular(t: float, yy: F) -> float:
             return float(np.linalg.norm(_v_go(yy[0:3], yy[3:6], normal))) - 0.5
@@ -575,8 +574,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     if progress:
         progress(4, 4, "trajectory: done")
     return TrajectoryResult(segs, sorted(ev_list, key=lambda e: e[1]), float(np.degrees(rate)),
-                            _orbit_dict(el), _target_dict(cfg), lambda t: fm1, counter.n,
-                            notes)
+                            _orbit_dict(el), _target_dict(cfg), ms, counter.n, notes)
 
 
 def _orbit_dict(el) -> dict[str, float]:
@@ -608,8 +606,9 @@ def _samples(res: TrajectoryResult, dt: float) -> tuple[F, F, list[FlightModel]]
     return np.concatenate(ts), np.concatenate(ys), models
 
 
-def _model_for(ms: Mission, t: float) -> FlightModel:
-    return _model(ms, lambda *_: np.eye(3), ms.tables, ms.thrust, None)
+def _model_for(ms: Mission) -> FlightModel:
+    """The ascent model for evaluating outputs (no command needed)."""
+    return _model(ms, lambda *_: np.eye(3), ms.tables, ms.thrust)
 
 
 def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
@@ -617,11 +616,11 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
     """Frozen-time quantities for the pitch-plane linear model at the requested times
     (default: every flight_condition_interval_s to stage-1 burn-out and at max qbar)."""
     cfg = loaded.config
-    ms = build_mission(cfg, loaded.where)
+    ms = res.mission
     v = ms.vehicle
     st = cfg.analyses.trajectory
     ts_s, ys, _ = _samples(res, 0.5)
-    fm = _model_for(ms, 0.0)
+    fm = _model_for(ms)
     q_all = np.array([float(derived(t, y, fm)["qbar"]) if t <= ms.t_last else 0.0
                       for t, y in zip(ts_s, ys, strict=True)])
     t_maxq = float(ts_s[int(np.argmax(q_all))])
@@ -638,8 +637,7 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
         t = float(np.clip(t, 0.0, min(res.t_end, ms.t_last)))
         y = res.state_at(t)
         d = derived(t, y, fm)
-        m, xcg, _, it = ms_props = _props_from_tables(ms.tables, t)
-        del ms_props
+        m, xcg, _, it = _props_from_tables(ms.tables, t)
         qbar = float(d["qbar"])
         c_a, c_na, xcp = ms.aero(float(d["mach"])) if ms.aero else (0.0, 0.0, 0.0)
         s_ref = v.aerodynamics.reference_area_m2 if v.aerodynamics else 0.0

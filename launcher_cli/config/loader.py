@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import math
 import re
 from pathlib import Path
 from typing import Any
@@ -187,6 +186,3 @@ def apply_overrides(tree: dict[str, Any], overrides: list[str], locs: Locations)
             raise ConfigError(f"--set '{text}': cannot set '{_join(tuple(parts))}'")
         locs[tuple(parts)] = (f"--set {text}", None)
 
-
-def is_finite_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
