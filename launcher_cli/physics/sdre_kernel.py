@@ -87,7 +87,8 @@ def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compi
         p = vec.reshape(n, n)
         p = 0.5 * (p + p.T)
         hp = h.T.copy() @ p
-        k_new = np.linalg.solve(r + hp @ h, hp @ g)
+        # numba's solve returns Fortran order: keep the loop-carried gain C-contiguous
+        k_new = np.ascontiguousarray(np.linalg.solve(r + hp @ h, hp @ g))
         step = np.max(np.abs(k_new - k)) / max(np.max(np.abs(k_new)), 1e-300)
         k = k_new
         if step < 1e-6:
@@ -117,7 +118,7 @@ def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compi
     lu = np.zeros((n, m))
     if c0.shape[0] < n or np.linalg.cond(gram) > 1e14:
         return k, p, ly, lu, 2, np.inf
-    pinv = np.linalg.solve(gram, c0t)
+    pinv = np.ascontiguousarray(np.linalg.solve(gram, c0t))
     ly = g @ pinv
     lu = h - ly @ d0
     pg = p @ g
