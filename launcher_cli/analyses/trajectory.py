@@ -188,7 +188,7 @@ def build_mission(cfg: Config, where: Callable[..., str]) -> Mission:
     y_plane = np.cross(down, up)
     c0 = np.column_stack([up, y_plane, np.cross(up, y_plane)])
     q0 = dcm_to_quat(c0)
-    bps = [(0.0, "lift-off"), (g.vertical_rise_s, "pitch kick start"),
+    bps = [(0.0, f"{v.stages[0].name} ignition"), (g.vertical_rise_s, "pitch kick start"),
            (g.vertical_rise_s + g.kick_duration_s, "pitch kick end")]
     for s, st in zip(v.stages, times, strict=True):
         if st.ignition > 0:
@@ -418,7 +418,8 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     y0[10:13] = quat_to_dcm(q_rel).T @ np.array([0.0, 0.0, OMEGA_E])   # body rate of the pad
     edges = sorted({t for t, _ in ms.breakpoints if t_rel < t <= ms.t_last} |
                    {t_rel, ms.t_last})
-    events = [(t, n) for t, n in ms.breakpoints if t <= ms.t_last] + [(t_rel, "release")]
+    events = [(t, n) for t, n in ms.breakpoints if t <= ms.t_last] + [
+        (t_rel, "lift-off (hold-down release)")]
     segs: list[Segment] = []
 
     def run_span(t_from: float, y_from: F, upper: tuple[float, float, float, F], tol: float,
