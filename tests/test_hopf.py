@@ -150,3 +150,38 @@ def test_launcher_without_tanks_names_the_key(tmp_path):
     r = runner.invoke(app, ["hopf", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
                             "--set", "vehicle.upper_module.tanks=[]"])
     assert r.exit_code == 2 and "vehicle.upper_module.tanks" in r.output
+
+
+def test_pendulum_table_reproduces_the_sp106_path():
+    """Tank pendulums given directly as a table (here tabulated from the SP-106 formulas at
+    fine fill steps) give the same closed-loop eigenvalues as the formulas, to the
+    interpolation error of the table."""
+    import dataclasses
+
+    from launcher_cli.physics.slosh import pendulum_sp106, stephens_damping
+
+    lc = load_config(CONFIGS / "avum.yaml")
+    sv = build_slosh_vehicle(lc.config, lc.where)
+    tk = lc.config.vehicle.upper_module.tanks
+    fills = np.linspace(0.05, 1.0, 400)
+    tables = []
+    for t in tk:
+        rows = []
+        for f in fills:
+            d = f * t.height_m
+            sp = pendulum_sp106(t.radius_m, d)
+            m_l = t.density_kg_m3 * np.pi * t.radius_m**2 * d
+            accel = sv.parts(np.array([f, f]))["accel"]
+            rows.append((sp.mass_ratio * m_l, sp.length,
+                         t.bottom_station_m - 0.5 * d - sp.hinge_above_cg,
+                         stephens_damping(t.radius_m, d, t.kinematic_viscosity_m2_s, accel)))
+        tables.append(np.array(rows))
+
+    def table(i, eps):
+        return tuple(float(np.interp(eps, fills, tables[i][:, k])) for k in range(4))
+
+    tab_sv = dataclasses.replace(sv, pendulum_override=table)
+    for e in ([0.9, 0.9], [0.5, 0.15], [0.2, 0.6]):
+        a = np.sort_complex(eigen_at(sv, np.array(e)))
+        b = np.sort_complex(eigen_at(tab_sv, np.array(e)))
+        np.testing.assert_allclose(b, a, rtol=2e-3, atol=2e-4)

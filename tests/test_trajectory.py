@@ -181,6 +181,15 @@ def test_fast_geodetic_matches_pymap3d():
         assert abs(hh - h) < 1e-3
 
 
+def test_pymap3d_against_published_wgs84_values():
+    """WGS-84 (NIMA TR8350.2): the pole lies at the semi-minor axis b = 6356752.314245 m,
+    the equator/Greenwich point at a = 6378137 m."""
+    assert pymap3d.geodetic2ecef(90.0, 0.0, 0.0)[2] == pytest.approx(6356752.314245, abs=1e-4)
+    assert pymap3d.geodetic2ecef(0.0, 0.0, 0.0)[0] == pytest.approx(6378137.0, abs=1e-6)
+    lat, lon, h = pymap3d.ecef2geodetic(0.0, 0.0, 6356752.314245 + 1000.0)
+    assert lat == pytest.approx(90.0) and h == pytest.approx(1000.0, abs=1e-6)
+
+
 def test_launch_pad_rotates_with_the_earth():
     r, v = launch_state(np.radians(5.236), np.radians(-52.775), 0.0)
     assert np.linalg.norm(v) == pytest.approx(7.2921150e-5 * np.hypot(r[0], r[1]))
@@ -217,6 +226,10 @@ def test_shipped_ascent_results_contract(ascent):
         inc = np.degrees(f["/trajectory/orbit/inclination_rad"][()])
         assert abs(per - 700e3) < 25e3 and abs(apo - 700e3) < 25e3, (per, apo)
         assert abs(inc - 98.2) < 0.5
+        pitch = np.degrees(f["/trajectory/pitch_angle"][()])
+        # vertical on the pad; at cut-off within 30 deg of the horizontal (v_go steering
+        # also removes radial velocity, 15.6 deg here)
+        assert pitch[0] == pytest.approx(90.0, abs=0.5) and abs(pitch[-1]) < 30.0
         m = f["/trajectory/mass"][()]
         assert m[0] == pytest.approx(135.6e3, rel=0.01) and 1.5e3 < m[-1] < 3e3
         for k in ("perigee_altitude_m", "apogee_altitude_m", "inclination_rad"):

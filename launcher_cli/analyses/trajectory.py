@@ -689,10 +689,12 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
         fpa = float(np.arcsin(np.clip((r @ d["v_rel"]) / (np.linalg.norm(r) * max(
             float(d["speed"]), 1e-9)), -1, 1)))
         axial = float(d["thrust"]) / m
+        x_body = np.asarray(d["c_bi"])[:, 0]
+        pitch = float(np.arcsin(np.clip(x_body @ r / np.linalg.norm(r), -1.0, 1.0)))
         rows.append([float(d["alt"]), float(d["lat"]), float(d["lon"]), float(np.linalg.norm(vv)),
                      float(d["speed"]), fpa, float(d["alpha"]), float(d["beta"]),
                      float(d["mach"]), float(d["qbar"]), axial / 9.80665, m, xcg, ix, it,
-                     float(d["thrust"]), y[13], y[14]])
+                     float(d["thrust"]), y[13], y[14], pitch])
     a = np.array(rows)
     out = AnalysisResult("trajectory", payload=(res, ts, ys, a))
     out.add("/trajectory/time", ts, "s", "flight time")
@@ -711,7 +713,8 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
              ("cg", "m", "CG station from the nose"), ("roll_inertia", "kg m2", "roll inertia"),
              ("pitch_inertia", "kg m2", "pitch inertia"), ("thrust", "N", "thrust"),
              ("fin_pitch", "rad", "grid-fin pitch deflection"),
-             ("fin_yaw", "rad", "grid-fin yaw deflection")]
+             ("fin_yaw", "rad", "grid-fin yaw deflection"),
+             ("pitch_angle", "rad", "body axis above the local (geocentric) horizontal")]
     for k, (n, u, ln) in enumerate(names):
         out.add(f"/trajectory/{n}", a[:, k], u, ln)
     out.add("/trajectory/events/name", [e[0] for e in res.events], "1", "event")

@@ -22,10 +22,14 @@ def plot_trajectory(payload, out: Path, fmt: str) -> list[Path]:
     panels = [(0, 1e-3, "altitude [km]"), (3, 1e-3, "inertial speed [km/s]"),
               (9, 1e-3, "dynamic pressure [kPa]"), (8, 1.0, "Mach number [1]"),
               (6, np.degrees(1.0), "angle of attack [deg]"), (11, 1e-3, "mass [t]"),
-              (5, np.degrees(1.0), "flight-path angle [deg]"), (10, 1.0, "axial load [g]")]
+              (18, np.degrees(1.0), "attitude: pitch angle [deg]"),
+              (10, 1.0, "axial load [g]")]
     fig, axes = new_figure(4, 2, 11.0, 10.0, sharex=True)
     for ax, (k, scale, label) in zip(axes.ravel(), panels, strict=True):
-        ax.plot(ts, a[:, k] * scale, lw=1.0)
+        ax.plot(ts, a[:, k] * scale, lw=1.0, label="body axis" if k == 18 else None)
+        if k == 18:
+            ax.plot(ts, np.degrees(a[:, 5]), lw=0.8, ls="--", label="flight path (air)")
+            ax.legend(fontsize=7)
         _events(ax, res.events)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
