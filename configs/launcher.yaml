@@ -19,19 +19,19 @@ analyses:
     element_length_m: 0.1
   sdre_fos:                     # SDRE-FOS on the launcher's own pitch plane at max qbar
     plant: {kind: launcher, time_s: 72.0, velocity_m_s: 938.0, dynamic_pressure_Pa: 45000.0,
-            mach: 2.9, use_jets: true}          # flight condition of REFERENCE-DATA.md
+            mach: 2.9, use_jets: false}         # flight condition of REFERENCE-DATA.md; the
+                                                 # jets' pitch authority is ~1/1000 of the fins'
     initial_state: [0.03, 0.0]                  # alpha [rad] (a gust), q [rad/s]
     Q_diag: [100.0, 100.0]
-    R: [[2.0e3, 0.0], [0.0, 1.0]]               # fins [rad], jet throttle [1]
+    R: 2000.0
     period_s: 0.02
     subintervals: 4
     integration_step_s: 0.001
     duration_s: 5.0
-    outputs: [alpha, q]                          # INS/air-data alpha and rate gyro; with q
-                                                 # alone the x1.5 aero case loses the FOS
-                                                 # estimate (alpha error 0.26 rad, measured)
+    outputs: [alpha, q]                          # INS/air-data alpha and rate gyro
     command: {time_s: [0.0, 2.5], alpha_rad: [0.0, 0.02]}
-    # Ideal actuator: with the 70 rad/s fin actuator unmodelled in the controller, FOS
-    # from q alone diverges on this plant (the alpha estimate takes the deflection error
-    # times mu_c/mu_alpha ~ 1.4, measured); modelling the actuator in the SDC is open.
-    actuator: {natural_frequency_rad_s: null, max_input: [0.349, 1.0]}
+    # the vehicle's 70 rad/s fin actuator, rate limited, unmodelled by the controller: with
+    # alpha and q measured FOS copes (estimation error 1.8 mrad); with q alone it diverges,
+    # with or without controller_actuator_model (measured; see README)
+    actuator: {natural_frequency_rad_s: 70.0, damping_ratio: 0.7, max_rate_deg_s: 60.0,
+               max_input: [0.349]}

@@ -318,3 +318,36 @@ def test_bad_user_plant_exit_2(tmp_path, old, new, text):
     r = runner.invoke(app, ["sdre-fos-sim", str(p), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2, r.output
     assert text in r.output
+
+
+def test_actuated_plant_sdc_is_exact_and_adds_the_deflection_states():
+    from launcher_cli.physics.plants import ActuatedPlant
+
+    p = ActuatedPlant(MissileBenchmark(), np.array([0.02]))
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        x = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-1, 1), rng.uniform(1.5, 4),
+                      rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)])
+        a, b = p.sdc(x)
+        np.testing.assert_allclose(a @ x, p.f(x), rtol=1e-13, atol=1e-14)
+        assert p.f(x)[4] == pytest.approx(-x[4] / 0.02)
+    xr, ur = p.trim(0.1, np.array([0.1, 0.0, 2.5, 0.0, 0.0]))
+    assert xr[4] == pytest.approx(ur[0])          # trim deflection is the trim command
+    assert p.state_names[-1] == "delta_actual"
+
+
+def test_launcher_case_with_the_vehicle_actuator(tmp_path):
+    """The launcher pitch plane with the vehicle's 70 rad/s, 60 deg/s fin actuator, alpha and
+    q measured: all three cases track, with and without the actuator in the controller's
+    SDC. With q alone the FOS estimate diverges either way (a documented limit)."""
+    from launcher_cli.analyses.sdre_fos import compute_sdre
+
+    for model in ("false", "true"):
+        res = compute_sdre(load_config(CONFIGS / "launcher.yaml", [
+            f"analyses.sdre_fos.controller_actuator_model={model}"]))
+        for c in res.cases:
+            assert c.metrics["steady_state_error_rad"] < 0.005, (model, c.name, c.metrics)
+            assert c.metrics["peak_estimation_error"] < 0.02, (model, c.name, c.metrics)
+    q_only = compute_sdre(load_config(CONFIGS / "launcher.yaml", [
+        "analyses.sdre_fos.outputs=[q]", "analyses.sdre_fos.cases={nominal: {}}"]))
+    assert q_only.cases[0].metrics["peak_estimation_error"] > 0.1

@@ -22,7 +22,7 @@ from launcher_cli.config.schema import Config, SdreFosSettings
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, compile_expression
 from launcher_cli.physics.massprops import mass_properties
-from launcher_cli.physics.plants import LauncherPitch, MissileBenchmark, Plant
+from launcher_cli.physics.plants import ActuatedPlant, LauncherPitch, MissileBenchmark, Plant
 from launcher_cli.physics.sdre import SdreFailure, observability_index, zoh_fast_slow
 from launcher_cli.physics.sdre_sim import (
     ControllerSettings,
@@ -61,7 +61,8 @@ class SdreResult:
 
 @dataclass
 class Problem:
-    nominal: Plant
+    nominal: Plant               # the controller's model
+    truth_base: Plant            # the truth plant before scaling (no actuator states)
     x0: F
     ctl: ControllerSettings
     truth: TruthSettings
@@ -132,18 +133,30 @@ def build_problem(loaded: LoadedConfig) -> Problem:
             alpha_index = ep.states.index(ep.alpha_state) if ep.alpha_state else None
     except ExpressionError as exc:
         raise ConfigError(f"{w(*here, 'plant')}: analyses.sdre_fos.plant: {exc}") from None
-    names = list(nominal.state_names)
+    truth_base = nominal
     inputs = list(nominal.input_names)
-    n, m = len(names), len(inputs)
+    n_truth, m = len(nominal.state_names), len(inputs)
     problems = []
-    if len(st.initial_state) != n:
+    if st.controller_actuator_model:
+        wn = st.actuator.natural_frequency_rad_s
+        if wn is None:
+            raise ConfigError(f"{w(*here, 'controller_actuator_model')}: analyses.sdre_fos."
+                              "controller_actuator_model needs actuator.natural_frequency_rad_s")
+        nominal = ActuatedPlant(nominal, np.full(m, 2 * st.actuator.damping_ratio / wn))
+    names = list(nominal.state_names)
+    n = len(names)
+    if len(st.initial_state) != n_truth:
         problems.append(f"{w(*here, 'initial_state')}: analyses.sdre_fos.initial_state: "
-                        f"{n} values needed ({', '.join(names)})")
+                        f"{n_truth} values needed ({', '.join(names[:n_truth])})")
     bad = [o for o in st.outputs if o not in names]
     if bad:
         problems.append(f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs: {bad} are not "
                         f"states (states: {names})")
-    q = _matrix(st.Q, st.Q_diag, n, "Q", w(*here))
+    q = _matrix(st.Q, st.Q_diag, n_truth, "Q", w(*here))
+    if n > n_truth:
+        q = np.block([[q, np.zeros((n_truth, n - n_truth))],
+                      [np.zeros((n - n_truth, n_truth)),
+                       st.actuator_state_weight * np.eye(n - n_truth)]])
     r = np.eye(m) * st.R if isinstance(st.R, float) else _matrix(st.R, None, m, "R",
                                                                  w(*here, "R"))
     if np.any(np.abs(q - q.T) > 1e-12 * np.abs(q).max()) or np.linalg.eigvalsh(q)[0] < -1e-12:
@@ -185,13 +198,15 @@ def build_problem(loaded: LoadedConfig) -> Problem:
     if problems:
         raise ConfigError(problems)
     x0 = np.asarray(st.initial_state, dtype=float)
+    x0_ctl = np.concatenate([x0, np.zeros(n - n_truth)])
     c = np.zeros((len(st.outputs), n))
     for i, o in enumerate(st.outputs):
         c[i, names.index(o)] = 1.0
     # the SDC must reproduce f(x): at x0 and at random states about it
     rng = np.random.default_rng(12345)
     for k in range(6):
-        x = x0 if k == 0 else x0 + 0.05 * rng.standard_normal(n) * np.maximum(1, np.abs(x0))
+        x = x0_ctl if k == 0 else x0_ctl + 0.05 * rng.standard_normal(n) * np.maximum(
+            1, np.abs(x0_ctl))
         a, b = nominal.sdc(x)
         fx = nominal.f(x)
         err = np.max(np.abs(a @ x - fx))
@@ -200,7 +215,7 @@ def build_problem(loaded: LoadedConfig) -> Problem:
             raise ConfigError(f"{w(*here, 'plant')}: analyses.sdre_fos.plant: the SDC does "
                               f"not reproduce f(x): |A(x) x - f(x)| = {err:.3g} at x = "
                               f"{np.round(x, 6).tolist()}")
-    a, b = nominal.sdc(x0)
+    a, b = nominal.sdc(x0_ctl)
     fm = zoh_fast_slow(a, b, c, delta, st.subintervals)
     try:
         obs = observability_index(fm.g, c)
@@ -241,7 +256,8 @@ def build_problem(loaded: LoadedConfig) -> Problem:
         def command(t: float) -> float:
             return a0
 
-    return Problem(nominal, x0, ctl, truth, command, alpha_index, names, inputs, obs)
+    return Problem(nominal, truth_base, x0, ctl, truth, command, alpha_index, names, inputs,
+                   obs)
 
 
 def _diag_fn(exprs: list, names: list[str]) -> Callable[[F], F]:
@@ -302,7 +318,7 @@ def compute_sdre(loaded: LoadedConfig, progress: Progress | None = None) -> Sdre
                                                    pb.truth.actuator_zeta, pb.truth.rate_limit,
                                                    seed=pb.truth.seed)
         try:
-            rec = simulate_sdre_fos(pb.nominal.scaled(aero), pb.nominal, pb.x0, st.duration_s,
+            rec = simulate_sdre_fos(pb.truth_base.scaled(aero), pb.nominal, pb.x0, st.duration_s,
                                     pb.command, pb.ctl, tr, pb.alpha_index)
         except SdreFailure as exc:
             raise AnalysisError(f"SDRE-FOS, case '{name}': {exc}") from None

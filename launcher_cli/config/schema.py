@@ -549,6 +549,11 @@ class SdreFosSettings(Strict):
         "aero_50": CaseSettings(aero_scale=0.5)})
     dispersion: DispersionCases = Field(default_factory=DispersionCases)
     settle_band_rad: Pos = 0.005
+    controller_actuator_model: bool = Field(
+        False, description="the controller's SDC includes a first-order actuator per input "
+        "(tau = 2 zeta / w_n of `actuator`), so FOS estimates the deflection too")
+    actuator_state_weight: NonNeg = Field(1.0, description="Q weight of the modelled "
+                                          "deflection states")
 
 
 class TrajectorySettings(Strict):

@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Plant", "MissileBenchmark", "LauncherPitch", "MISSILE_CONSTANTS"]
+__all__ = ["Plant", "MissileBenchmark", "LauncherPitch", "ActuatedPlant", "MISSILE_CONSTANTS"]
 
 F = NDArray[np.float64]
 
@@ -194,3 +194,51 @@ class LauncherPitch:
 
     def scaled(self, aero: float) -> LauncherPitch:
         return replace(self, aero=self.aero * aero)
+
+
+@dataclass(frozen=True)
+class ActuatedPlant:
+    """A plant with a first-order actuator per input appended to its state, for a
+    controller that models its actuators: states ``(x, delta)``, input the command,
+    ``delta' = (u - delta) / tau``; the SDC ``[[A(x), B(x)], [0, -1/tau]]`` is exact."""
+
+    base: Plant
+    tau: F
+
+    @property
+    def state_names(self) -> list[str]:
+        return list(self.base.state_names) + [f"{u}_actual" for u in self.base.input_names]
+
+    @property
+    def input_names(self) -> list[str]:
+        return list(self.base.input_names)
+
+    def _split(self, x: F) -> tuple[F, F]:
+        n = len(self.base.state_names)
+        return x[:n], x[n:]
+
+    def f(self, x: F) -> F:
+        xb, d = self._split(x)
+        return np.concatenate([self.base.f(xb) + self.base.b(xb) @ d, -d / self.tau])
+
+    def b(self, x: F) -> F:
+        n, m = len(self.base.state_names), len(self.tau)
+        return np.vstack([np.zeros((n, m)), np.diag(1.0 / self.tau)])
+
+    def sdc(self, x: F) -> tuple[F, F]:
+        xb, _ = self._split(x)
+        a, b = self.base.sdc(xb)
+        n, m = a.shape[0], len(self.tau)
+        am = np.zeros((n + m, n + m))
+        am[:n, :n] = a
+        am[:n, n:] = b
+        am[n:, n:] = -np.diag(1.0 / self.tau)
+        return am, self.b(x)
+
+    def trim(self, alpha: float, x: F) -> tuple[F, F]:
+        xb, _ = self._split(x)
+        xr, ur = self.base.trim(alpha, xb)
+        return np.concatenate([xr, ur]), ur
+
+    def scaled(self, aero: float) -> ActuatedPlant:
+        return ActuatedPlant(self.base.scaled(aero), self.tau)

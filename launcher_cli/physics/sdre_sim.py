@@ -141,9 +141,19 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
                       alpha_cmd: Callable[[float], float], ctl: ControllerSettings,
                       tr: TruthSettings, alpha_index: int | None = 0,
                       u0: F | None = None) -> SimRecord:
-    """Simulate ``t_end`` seconds; raises SdreFailure naming the time and the state."""
+    """Simulate ``t_end`` seconds; raises SdreFailure naming the time and the state.
+
+    ``x0`` is the truth plant's state.  A controller model with more states than the truth
+    (an :class:`~launcher_cli.physics.plants.ActuatedPlant`) sees the truth's actuator
+    positions as its extra states; records are in the controller's coordinates.
+    """
     n = len(x0)
     m = ctl.r.shape[0]
+    n_ctl = ctl.q.shape[0]
+    extra = n_ctl - n
+    if extra not in (0, m):
+        raise ValueError(f"controller model has {n_ctl} states, truth {n}: the difference "
+                         f"must be 0 or the number of inputs ({m})")
     n_steps = int(round(t_end / ctl.period))
     dt = ctl.period / ctl.n_sub / tr.steps_per_sub
     rng = np.random.default_rng(tr.seed)
@@ -165,6 +175,10 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
             out[n + m:] = 0.0
         return out
 
+    def view(zz: F) -> F:
+        """The truth state in the controller's coordinates."""
+        return zz[:n] if extra == 0 else np.concatenate([zz[:n], zz[n:n + m]])
+
     def sense(x: F) -> F:
         y = ctl.c @ x
         if tr.bias is not None:
@@ -177,9 +191,9 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
         return y
 
     rec_t, rec_x, rec_xh, rec_ref, rec_u, rec_k = [], [], [], [], [], []
-    fine_t, fine_x, fine_d, fine_lim = [0.0], [z[:n].copy()], [z[n:n + m].copy()], \
+    fine_t, fine_x, fine_d, fine_lim = [0.0], [view(z).copy()], [z[n:n + m].copy()], \
         [np.zeros(m, dtype=bool)]
-    xhat = np.array(x0, dtype=float)
+    xhat = view(z).copy()
     controller = SdreFosController(ctl)
     ly = lu = None
     u_prev = np.zeros(m)
@@ -193,7 +207,7 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
             if alpha_index is not None:
                 x_ref, u_ref = nominal.trim(alpha_cmd(t), xhat)
             else:
-                x_ref, u_ref = np.zeros(n), np.zeros(m)
+                x_ref, u_ref = np.zeros(n_ctl), np.zeros(m)
             a, b = nominal.sdc(xhat)
             q = ctl.q_fn(xhat) if ctl.q_fn is not None else ctl.q
             r = ctl.r_fn(xhat) if ctl.r_fn is not None else ctl.r
@@ -205,14 +219,14 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
         if not has_act:
             z[n:n + m] = u
         rec_t.append(t)
-        rec_x.append(z[:n].copy())
+        rec_x.append(view(z).copy())
         rec_xh.append(xhat.copy())
         rec_ref.append(x_ref)
         rec_u.append(u)
         rec_k.append(gk)
         ybuf = []
         for j in range(ctl.n_sub):
-            ybuf.append(sense(z[:n]))
+            ybuf.append(sense(view(z)))
             for _ in range(tr.steps_per_sub):
                 k1 = deriv(z, u)
                 k2 = deriv(z + 0.5 * dt * k1, u)
@@ -223,7 +237,7 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
                 raise SdreFailure(f"at t = {t + (j + 1) * ctl.period / ctl.n_sub:.4f} s the "
                                   f"truth state diverged (x = {np.round(z[:n], 4).tolist()})")
             fine_t.append(t + (j + 1) * ctl.period / ctl.n_sub)
-            fine_x.append(z[:n].copy())
+            fine_x.append(view(z).copy())
             d = z[n:n + m]
             fine_d.append(np.clip(d, -ctl.u_max, ctl.u_max))
             lim = np.abs(d) >= ctl.u_max * (1 - 1e-9)
