@@ -94,27 +94,22 @@ def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
             raise SdreFailure("C0 has no full column rank: N is below the observability index")
         if status == 0 and np.isfinite(res) and res <= s.residual_tol:
             return k, p, ly, lu, True
+    # cold start, or the warm Newton did not settle: the direct solution, Newton-polished
     fm = zoh_fast_slow(a, b, s.c, s.period / s.n_sub, s.n_sub)
-    warm = False
-    if k_prev is not None:
-        p, k, ok = dare_newton(fm.G, fm.H, q, r, k_prev)
-        warm = bool(ok)
-    if not warm:
-        p = dare(fm.G, fm.H, q, r)
-        k = gain(fm.G, fm.H, r, p)
-        # one Newton polish from the direct solution: residual to round-off
-        p2, k2, ok2 = dare_newton(fm.G, fm.H, q, r, k, max_iter=4)
-        if ok2:
-            p, k = p2, k2
+    p = dare(fm.G, fm.H, q, r)
+    k = gain(fm.G, fm.H, r, p)
+    p2, k2, ok2 = dare_newton(fm.G, fm.H, q, r, k, max_iter=4)
+    if ok2:
+        p, k = p2, k2
     ly, lu = fos_gains(fm)
     res = float(riccati_residual(fm.G, fm.H, q, r, p, k))
     if not np.isfinite(res) or res > s.residual_tol:
         raise SdreFailure(f"Riccati residual {res:.2e} exceeds {s.residual_tol:g}")
-    if not warm and np.any(np.abs(np.linalg.eigvals(fm.G - fm.H @ k)) >= 1.0):
+    if np.any(np.abs(np.linalg.eigvals(fm.G - fm.H @ k)) >= 1.0):
         bad = uncontrollable_unstable(fm.G, fm.H)
         raise SdreFailure("(G, H) is not stabilisable" + (f": uncontrollable eigenvalues "
                           f"{np.round(bad, 6).tolist()}" if bad else ""))
-    return k, p, ly, lu, warm
+    return k, p, ly, lu, False
 
 
 class SdreFosController:

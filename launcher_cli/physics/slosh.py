@@ -55,7 +55,7 @@ NASA TN D-1367) ``zeta = 0.79 sqrt(nu / (a^0.5 R^1.5)) [1 + 0.318/sinh(1.84 h/R)
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -301,9 +301,6 @@ class SloshVehicle:
                            self.thrust, np.asarray(m1), np.asarray(length),
                            x0 - np.asarray(d["x_hinge"]), cm, lever, self.k_theta, self.k_q,
                            self.tau, self.disturbance)
-
-    def with_control(self, k_theta: float, k_q: float) -> SloshVehicle:
-        return replace(self, k_theta=k_theta, k_q=k_q)
 
 
 def simulate(vehicle: SloshVehicle, eps_of_t: Callable[[float], F], t_end: float,
