@@ -127,62 +127,36 @@ def show(results: Annotated[Path, typer.Argument(help="an lvdyn .h5 results file
         raise _fail(exc) from None
 
 
-@app.command()
-def modes(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-          no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-          quiet: QuietOpt = False) -> None:
-    """Free-free bending modes of the vehicle at flight-time slices."""
-    from launcher_cli.analyses.modes import run
-    from launcher_cli.io.modes_plots import plot_modes
+def _analysis_command(sub: str, module: str, plots: str, plotter: str):
+    """A Typer command for an analysis: ``launcher_cli.analyses.<module>.run`` and
+    ``launcher_cli.io.<plots>.<plotter>`` (imported on call, to keep start-up light)."""
 
-    _run("modes", config, out_dir, sets, no_plots, plot_format, quiet, run, plot_modes)
+    def command(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+                no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+                quiet: QuietOpt = False) -> None:
+        import importlib
 
+        run = importlib.import_module(f"launcher_cli.analyses.{module}").run
+        plot = getattr(importlib.import_module(f"launcher_cli.io.{plots}"), plotter)
+        _run(sub, config, out_dir, sets, no_plots, plot_format, quiet, run, plot)
 
-def _hopf(config: Path, out_dir: Path | None, sets: list[str] | None, no_plots: bool,
-          plot_format: PlotFormat, quiet: bool) -> None:
-    from launcher_cli.analyses.hopf import run
-    from launcher_cli.io.hopf_plots import plot_hopf
-
-    _run("hopf", config, out_dir, sets, no_plots, plot_format, quiet, run, plot_hopf)
+    return command
 
 
-@app.command("hopf-locus")
-def hopf_locus(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-               no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-               quiet: QuietOpt = False) -> None:
-    """Slosh-vehicle stability: Hopf locus over the two tanks' fill, drain-out paths."""
-    _hopf(config, out_dir, sets, no_plots, plot_format, quiet)
-
-
-@app.command("hopf")
-def hopf(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-         no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-         quiet: QuietOpt = False) -> None:
-    """Alias of hopf-locus."""
-    _hopf(config, out_dir, sets, no_plots, plot_format, quiet)
-
-
-@app.command()
-def trajectory(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-               no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-               quiet: QuietOpt = False) -> None:
-    """6-DOF ascent to orbit and the flight conditions the other analyses use."""
-    from launcher_cli.analyses.trajectory import run
-    from launcher_cli.io.trajectory_plots import plot_trajectory
-
-    _run("trajectory", config, out_dir, sets, no_plots, plot_format, quiet, run,
-         plot_trajectory)
-
-
-@app.command("sdre-fos-sim")
-def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-                 quiet: QuietOpt = False) -> None:
-    """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."""
-    from launcher_cli.analyses.sdre_fos import run
-    from launcher_cli.io.sdre_plots import plot_sdre
-
-    _run("sdre-fos-sim", config, out_dir, sets, no_plots, plot_format, quiet, run, plot_sdre)
+# (command name, results name, analysis module, plot module, plot function, help)
+_ANALYSES = [
+    ("modes", "modes", "modes", "modes_plots", "plot_modes",
+     "Free-free bending modes of the vehicle at flight-time slices."),
+    ("hopf-locus", "hopf", "hopf", "hopf_plots", "plot_hopf",
+     "Slosh-vehicle stability: Hopf locus over the two tanks' fill, drain-out paths."),
+    ("hopf", "hopf", "hopf", "hopf_plots", "plot_hopf", "Alias of hopf-locus."),
+    ("trajectory", "trajectory", "trajectory", "trajectory_plots", "plot_trajectory",
+     "6-DOF ascent to orbit and the flight conditions the other analyses use."),
+    ("sdre-fos-sim", "sdre-fos-sim", "sdre_fos", "sdre_plots", "plot_sdre",
+     "Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."),
+]
+for _name, _sub, _module, _plots, _plotter, _help in _ANALYSES:
+    app.command(_name, help=_help)(_analysis_command(_sub, _module, _plots, _plotter))
 
 
 def main() -> None:
