@@ -342,12 +342,15 @@ def test_launcher_case_with_the_vehicle_actuator(tmp_path):
     SDC. With q alone the FOS estimate diverges either way (a documented limit)."""
     from launcher_cli.analyses.sdre_fos import compute_sdre
 
-    for model in ("false", "true"):
+    # with the fins' pitch authority of physics/effectors.py (count/2 fins act in pitch) the
+    # first-order actuator stand-in in the controller's SDC estimates worse (measured
+    # 0.015-0.034 rad) than no actuator model (1.3-2.0 mrad)
+    for model, est_limit in (("false", 0.005), ("true", 0.05)):
         res = compute_sdre(load_config(CONFIGS / "launcher.yaml", [
             f"analyses.sdre_fos.controller_actuator_model={model}"]))
         for c in res.cases:
             assert c.metrics["steady_state_error_rad"] < 0.005, (model, c.name, c.metrics)
-            assert c.metrics["peak_estimation_error"] < 0.02, (model, c.name, c.metrics)
+            assert c.metrics["peak_estimation_error"] < est_limit, (model, c.name, c.metrics)
     q_only = compute_sdre(load_config(CONFIGS / "launcher.yaml", [
         "analyses.sdre_fos.outputs=[q]", "analyses.sdre_fos.cases={nominal: {}}"]))
     assert q_only.cases[0].metrics["peak_estimation_error"] > 0.1

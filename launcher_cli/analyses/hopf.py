@@ -13,9 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult
+from launcher_cli.analyses.flight_point import lateral_jets, pendulum_override, tank_geometry
 from launcher_cli.analyses.vehicle_model import beam_at, stage_times
 from launcher_cli.config import LoadedConfig
-from launcher_cli.config.schema import Config, HopfSettings, Tank
+from launcher_cli.config.schema import Config, HopfSettings
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.physics.continuation import ContinuationError
 from launcher_cli.physics.hopf import (
@@ -26,7 +27,7 @@ from launcher_cli.physics.hopf import (
     path_crossings,
 )
 from launcher_cli.physics.massprops import mass_properties
-from launcher_cli.physics.slosh import SloshVehicle, TankGeometry, simulate, state_size
+from launcher_cli.physics.slosh import SloshVehicle, simulate, state_size
 
 __all__ = ["HopfResult", "build_slosh_vehicle", "compute_hopf", "path_function", "run"]
 
@@ -52,19 +53,6 @@ class HopfResult:
     sim_state: F
     evaluations: int
     tank_names: list[str]
-
-
-def _pendulum_table(t: Tank):
-    tab = t.pendulum
-    assert tab is not None
-    ff = np.asarray(tab.fill_fraction)
-
-    def f(eps: float) -> tuple[float, float, float, float]:
-        return (float(np.interp(eps, ff, tab.mass_kg)), float(np.interp(eps, ff, tab.length_m)),
-                float(np.interp(eps, ff, tab.hinge_station_m)),
-                float(np.interp(eps, ff, tab.damping_ratio)))
-
-    return f
 
 
 def build_slosh_vehicle(cfg: Config, where: Callable[..., str]) -> SloshVehicle:
@@ -107,26 +95,19 @@ def build_slosh_vehicle(cfg: Config, where: Callable[..., str]) -> SloshVehicle:
                           f"s: parts {beam.parts} are still attached; the slosh analysis is "
                           "of the upper composite")
     mp = mass_properties(beam.segments, beam.points)
-    geo = TankGeometry(
-        np.array([tk.radius_m for tk in tanks]), np.array([tk.height_m for tk in tanks]),
-        np.array([tk.bottom_station_m for tk in tanks]),
-        np.array([tk.density_kg_m3 for tk in tanks]),
-        np.array([tk.kinematic_viscosity_m2_s for tk in tanks]),
-        np.array([np.nan if tk.baffle_damping_ratio is None else tk.baffle_damping_ratio
-                  for tk in tanks]))
-    override = None
-    if any(tk.pendulum is not None for tk in tanks):
-        if not all(tk.pendulum is not None for tk in tanks):
-            raise ConfigError(f"{where('vehicle', 'upper_module', 'tanks')}: give "
-                              "'pendulum' for every tank or for none")
-        fns = [_pendulum_table(tk) for tk in tanks]
-
-        def override(i: int, eps: float) -> tuple[float, float, float, float]:
-            return fns[i](eps)
-
+    geo = tank_geometry(tanks)
+    try:
+        override = pendulum_override(tanks)
+    except ValueError as exc:
+        raise ConfigError(f"{where('vehicle', 'upper_module', 'tanks')}: {exc}") from None
+    jets = lateral_jets(v)
+    assert jets is not None
+    # the attitude law's own lag and the jets' valve lag and delay, by the one first-order
+    # reduction of physics/effectors.py
+    tau = ctl.actuator_time_constant_s + jets.actuator.equivalent_time_constant
     return SloshVehicle(mp.mass, mp.cg, mp.pitch_inertia, v.upper_module.engine.thrust_N,
-                        v.effectors.lateral_jets.station_m, ctl.attitude_gain_N_m_per_rad,
-                        ctl.rate_gain_N_m_s_per_rad, ctl.actuator_time_constant_s, geo,
+                        jets.station, ctl.attitude_gain_N_m_per_rad,
+                        ctl.rate_gain_N_m_s_per_rad, tau, geo,
                         st.eps_floor, ctl.disturbance_moment_N_m, override)
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult
+from launcher_cli.analyses.flight_point import grid_fins, lateral_jets
 from launcher_cli.analyses.vehicle_model import beam_at
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Config, SdreFosSettings
@@ -86,14 +87,13 @@ def _launcher_plant(cfg: Config, st: SdreFosSettings, where: Callable[..., str])
     ae = v.aerodynamics
     cna = float(np.interp(p.mach, ae.mach, ae.normal_force_slope_per_rad))
     xcp = float(np.interp(p.mach, ae.mach, ae.centre_of_pressure_station_m))
-    gf = v.effectors.grid_fins
-    jets = v.effectors.lateral_jets if p.use_jets else None
+    fins = grid_fins(v)
+    assert fins is not None
+    jets = lateral_jets(v) if p.use_jets else None
     return LauncherPitch(p.dynamic_pressure_Pa, p.velocity_m_s, mp.mass, mp.pitch_inertia,
-                         ae.reference_area_m2, cna, mp.cg - xcp,
-                         gf.count * gf.area_m2 * gf.normal_force_slope_per_rad,
-                         gf.station_m - mp.cg,
-                         0.0 if jets is None else jets.thrust_N * jets.interaction_factor,
-                         0.0 if jets is None else mp.cg - jets.station_m)
+                         ae.reference_area_m2, cna, mp.cg - xcp, fins.pitch_area,
+                         fins.arm(mp.cg), 0.0 if jets is None else jets.force,
+                         0.0 if jets is None else -jets.arm(mp.cg))
 
 
 def _matrix(v: list[list[float]] | float | None, diag: list[float] | None, n: int,

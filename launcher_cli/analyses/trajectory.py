@@ -21,10 +21,11 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
+from launcher_cli.analyses.flight_point import grid_fins, lateral_jets, thrust_of
 from launcher_cli.analyses.vehicle_model import beam_at, stage_times
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
-from launcher_cli.config.schema import Config, ThrustTable, Vehicle
+from launcher_cli.config.schema import Config, Vehicle
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.physics.earth import enu_basis, launch_state, orbit_elements
 from launcher_cli.physics.flight import FlightModel, dcm_to_quat, derived, quat_to_dcm, rhs
@@ -108,29 +109,6 @@ def _table(v: Vehicle, t0: float, t1: float, n: int, diam, fills_of=None):
     return ts, rows
 
 
-def _thrust_of(v: Vehicle) -> Callable[[float], tuple[float, float]]:
-    times = stage_times(v)
-    funcs = []
-    for s, st in zip(v.stages, times, strict=True):
-        tt = s.motor.thrust_vac_N
-        burn = float(s.motor.burn_time_s or 0.0)
-        if isinstance(tt, ThrustTable):
-            tab_t, tab_f = np.asarray(tt.time_s), np.asarray(tt.thrust_N)
-        else:
-            const = float(tt) if tt is not None else s.propellant_mass_kg * s.motor.isp_vac_s * \
-                G0 / burn
-            tab_t, tab_f = np.array([0.0, burn]), np.array([const, const])
-        funcs.append((st.ignition, st.burnout, tab_t, tab_f, s.motor.nozzle_exit_area_m2))
-
-    def thrust(t: float) -> tuple[float, float]:
-        for t_ign, t_bo, tab_t, tab_f, ae in funcs:
-            if t_ign <= t < t_bo:
-                return float(np.interp(t - t_ign, tab_t, tab_f)), ae
-        return 0.0, 0.0
-
-    return thrust
-
-
 def _aero_of(v: Vehicle):
     if v.aerodynamics is None:
         return None
@@ -210,7 +188,7 @@ def build_mission(cfg: Config, where: Callable[..., str]) -> Mission:
         ts, rows = _table(v, a, b, 25, diam)
         tables.append((a, b, ts, rows))
     return Mission(cfg, v, r0, v0, q0, y_plane, bps, times[0].burnout, t_last, diam,
-                   _thrust_of(v), _aero_of(v), tables)
+                   thrust_of(v), _aero_of(v), tables)
 
 
 def _props_from_tables(tables, t: float) -> tuple[float, float, float, float]:
@@ -229,7 +207,6 @@ def _props_from_tables(tables, t: float) -> tuple[float, float, float, float]:
 
 def _model(ms: Mission, command, tables, thrust, fins: bool = True) -> FlightModel:
     v = ms.vehicle
-    gf, lj = v.effectors.grid_fins, v.effectors.lateral_jets
     ac = ms.cfg.mission.attitude_control
     wind = ms.cfg.mission.atmosphere.wind
     wind_fn = None
@@ -240,22 +217,23 @@ def _model(ms: Mission, command, tables, thrust, fins: bool = True) -> FlightMod
         def wind_fn(h: float) -> tuple[float, float]:
             return float(np.interp(h, wa, we)), float(np.interp(h, wa, wnn))
 
-    tau = 0.02
-    if gf is not None and gf.actuator is not None:
-        tau = 1.0 / gf.actuator.natural_frequency_rad_s
+    fins, jets = grid_fins(v), lateral_jets(v)
+    # the fins' second-order actuator and delay by the one first-order reduction
+    # (physics/effectors.py); an ideal actuator keeps a 1 ms lag for the integrator
+    tau = max(fins.actuator.equivalent_time_constant, 1e-3) if fins else 0.02
     return FlightModel(
         mass_props=lambda t: _props_from_tables(tables, t), thrust=thrust,
         aero=ms.aero,  # type: ignore[arg-type]
         s_ref=v.aerodynamics.reference_area_m2 if v.aerodynamics else 1.0, command=command,
         wn=ac.natural_frequency_rad_s, zeta=ac.damping_ratio,
         wn_roll=ac.roll_natural_frequency_rad_s,
-        fin_k=(gf.count / 2 * gf.area_m2 * gf.normal_force_slope_per_rad) if gf else 0.0,
-        fin_station=gf.station_m if gf else 0.0,
-        fin_max=np.radians(gf.max_deflection_deg) if gf else 0.0,
-        fin_rate=np.radians(gf.max_rate_deg_s) if gf else 1.0, fin_tau=tau,
-        jet_force=lj.thrust_N * lj.interaction_factor if lj else 0.0,
-        jet_station=lj.station_m if lj else 0.0,
-        jet_roll_moment=2 * lj.thrust_N * lj.roll_arm_m * lj.interaction_factor if lj else 0.0,
+        fin_k=fins.pitch_area if fins else 0.0,
+        fin_station=fins.station if fins else 0.0,
+        fin_max=fins.max_deflection if fins else 0.0,
+        fin_rate=fins.max_rate if fins else 1.0, fin_tau=tau,
+        jet_force=jets.force if jets else 0.0,
+        jet_station=jets.station if jets else 0.0,
+        jet_roll_moment=jets.roll_moment if jets else 0.0,
         wind=wind_fn, fins_active=fins)
 
 
@@ -625,10 +603,12 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
     q_all = np.array([float(derived(t, y, fm)["qbar"]) if t <= ms.t_last else 0.0
                       for t, y in zip(ts_s, ys, strict=True)])
     t_maxq = float(ts_s[int(np.argmax(q_all))])
+    if times is None and st.flight_condition_times_s is not None:
+        times = list(st.flight_condition_times_s)
     if times is None:
         times = list(np.arange(0.0, ms.t_bo1, st.flight_condition_interval_s))
         times = sorted(set(times) | {t_maxq})
-    gf, lj = v.effectors.grid_fins, v.effectors.lateral_jets
+    fins, jets = grid_fins(v), lateral_jets(v)
     keys = ["time", "velocity", "dynamic_pressure", "mach", "mass", "cg", "pitch_inertia",
             "thrust", "mu_alpha", "mu_c_fins", "mu_c_jets", "altitude"]
     out: dict[str, list[float]] = {k: [] for k in keys}
@@ -651,11 +631,8 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
         out["pitch_inertia"].append(it)
         out["thrust"].append(float(d["thrust"]))
         out["mu_alpha"].append(qbar * s_ref * c_na * (xcg - xcp) / it)
-        out["mu_c_fins"].append(qbar * (gf.count / 2 * gf.area_m2 *
-                                        gf.normal_force_slope_per_rad) *
-                                abs(gf.station_m - xcg) / it if gf else 0.0)
-        out["mu_c_jets"].append(lj.thrust_N * lj.interaction_factor *
-                                abs(xcg - lj.station_m) / it if lj else 0.0)
+        out["mu_c_fins"].append(fins.pitch_moment_per_rad(qbar, xcg) / it if fins else 0.0)
+        out["mu_c_jets"].append(abs(jets.pitch_moment(xcg)) / it if jets else 0.0)
         out["altitude"].append(float(d["alt"]))
         for tk in tanks:
             prop[tk.name].append(tk.density_kg_m3 * np.pi * tk.radius_m**2 * tk.height_m *

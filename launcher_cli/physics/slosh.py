@@ -63,7 +63,7 @@ from scipy.integrate import solve_ivp
 
 __all__ = ["XI1", "PendulumSP106", "pendulum_sp106", "stephens_damping", "SloshParams",
            "rhs", "jacobian", "equilibrium", "closed_loop_eigenvalues", "TankGeometry",
-           "SloshVehicle", "simulate", "coupled_slosh_frequency", "state_size"]
+           "SloshVehicle", "slosh_split", "simulate", "coupled_slosh_frequency", "state_size"]
 
 F = NDArray[np.float64]
 
@@ -222,6 +222,57 @@ class TankGeometry:
     baffle_zeta: F       # NaN where smooth-wall damping applies
 
 
+def slosh_split(dry_mass: float, dry_cg: float, dry_inertia: float, t: TankGeometry,
+                eps: F, accel: float, eps_floor: float = 0.01,
+                pendulum_override: Callable[[int, float], tuple[float, float, float, float]]
+                | None = None) -> dict[str, F | float]:
+    """Split the liquid of each tank into an SP-106 pendulum and a frozen slug.
+
+    The one place the slosh pendulums are computed (``hopf`` and ``margins`` alike).
+    ``dry_*``: the vehicle without its tank liquids (mass [kg], CG station [m], inertia
+    about that CG [kg m^2]); ``eps`` fill fractions; ``accel`` the axial acceleration that
+    settles the liquid [m/s^2] (thrust less axial drag, over the total mass).  Below
+    ``eps_floor`` the pendulum geometry is frozen (l1 -> inf at zero depth) while its mass
+    goes to zero with the liquid.  Returns the non-sloshing body (``m0``, CG station ``x0``,
+    inertia ``i0`` about it) and per tank the pendulum mass ``m1``, ``length``, hinge station
+    ``x_hinge``, damping ratio ``zeta``, with ``accel``, the liquid masses and the total.
+    """
+    eps = np.asarray(eps, dtype=float)
+    depth = eps * t.height
+    m_liq = t.density * np.pi * t.radius**2 * depth
+    total = dry_mass + float(np.sum(m_liq))
+    n = len(eps)
+    m1, x_pend, x_hinge, length, zeta = (np.zeros(n) for _ in range(5))
+    for i in range(n):
+        e = max(eps[i], eps_floor)
+        d = e * t.height[i]
+        if pendulum_override is not None:
+            mass, length[i], x_hinge[i], zeta[i] = pendulum_override(i, eps[i])
+            m1[i] = min(mass, m_liq[i])
+        else:
+            sp = pendulum_sp106(t.radius[i], d)
+            m1[i] = sp.mass_ratio * m_liq[i]
+            x_cg = t.bottom[i] - 0.5 * d
+            x_hinge[i] = x_cg - sp.hinge_above_cg
+            length[i] = sp.length
+            zeta[i] = (t.baffle_zeta[i] if np.isfinite(t.baffle_zeta[i]) else
+                       stephens_damping(t.radius[i], d, t.viscosity[i], accel))
+        x_pend[i] = x_hinge[i] + length[i]
+    x_liq = t.bottom - 0.5 * depth
+    m_fix = m_liq - m1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x_fix = np.where(m_fix > 0, (m_liq * x_liq - m1 * x_pend) / np.where(
+            m_fix > 0, m_fix, 1.0), x_liq)
+    i_fix = m_fix * (3 * t.radius**2 + depth**2) / 12.0
+    m0 = dry_mass + float(np.sum(m_fix))
+    x0 = (dry_mass * dry_cg + float(np.sum(m_fix * x_fix))) / m0
+    i0 = (dry_inertia + dry_mass * (dry_cg - x0) ** 2
+          + float(np.sum(i_fix + m_fix * (x_fix - x0) ** 2)))
+    return {"m0": m0, "x0": x0, "i0": i0, "m1": m1, "length": length,
+            "x_hinge": x_hinge, "zeta": zeta, "accel": accel, "liquid": m_liq,
+            "total_mass": total}
+
+
 @dataclass(frozen=True)
 class SloshVehicle:
     """Maps fill fractions epsilon to :class:`SloshParams` (all SI, stations from the nose).
@@ -250,43 +301,10 @@ class SloshVehicle:
         """Pendulum and fixed-mass data at fill fractions ``eps`` (one per tank)."""
         t = self.tanks
         eps = np.asarray(eps, dtype=float)
-        depth = eps * t.height
-        m_liq = t.density * np.pi * t.radius**2 * depth
-        total = self.dry_mass + float(np.sum(m_liq))
-        accel = self.thrust / total
-        m1 = np.zeros(len(eps))
-        x_pend = np.zeros(len(eps))
-        x_hinge = np.zeros(len(eps))
-        length = np.zeros(len(eps))
-        zeta = np.zeros(len(eps))
-        for i in range(len(eps)):
-            e = max(eps[i], self.eps_floor)
-            d = e * t.height[i]
-            if self.pendulum_override is not None:
-                mass, length[i], x_hinge[i], zeta[i] = self.pendulum_override(i, eps[i])
-                m1[i] = min(mass, m_liq[i])
-            else:
-                sp = pendulum_sp106(t.radius[i], d)
-                m1[i] = sp.mass_ratio * m_liq[i]
-                x_cg = t.bottom[i] - 0.5 * d
-                x_hinge[i] = x_cg - sp.hinge_above_cg
-                length[i] = sp.length
-                zeta[i] = (t.baffle_zeta[i] if np.isfinite(t.baffle_zeta[i]) else
-                           stephens_damping(t.radius[i], d, t.viscosity[i], accel))
-            x_pend[i] = x_hinge[i] + length[i]
-        x_liq = t.bottom - 0.5 * depth
-        m_fix = m_liq - m1
-        with np.errstate(invalid="ignore", divide="ignore"):
-            x_fix = np.where(m_fix > 0, (m_liq * x_liq - m1 * x_pend) / np.where(
-                m_fix > 0, m_fix, 1.0), x_liq)
-        i_fix = m_fix * (3 * t.radius**2 + depth**2) / 12.0
-        m0 = self.dry_mass + float(np.sum(m_fix))
-        x0 = (self.dry_mass * self.dry_cg + float(np.sum(m_fix * x_fix))) / m0
-        i0 = (self.dry_inertia + self.dry_mass * (self.dry_cg - x0) ** 2
-              + float(np.sum(i_fix + m_fix * (x_fix - x0) ** 2)))
-        return {"m0": m0, "x0": x0, "i0": i0, "m1": m1, "length": length,
-                "x_hinge": x_hinge, "zeta": zeta, "accel": accel, "liquid": m_liq,
-                "total_mass": total}
+        m_liq = t.density * np.pi * t.radius**2 * eps * t.height
+        accel = self.thrust / (self.dry_mass + float(np.sum(m_liq)))
+        return slosh_split(self.dry_mass, self.dry_cg, self.dry_inertia, t, eps, accel,
+                           self.eps_floor, self.pendulum_override)
 
     def params(self, eps: F) -> SloshParams:
         d = self.parts(eps)

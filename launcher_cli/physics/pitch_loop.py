@@ -1,0 +1,584 @@
+"""The linear pitch loop of the vehicle at a frozen flight point.
+
+One linear model serves ``margins`` and ``filter-opt``: rigid body with lateral drift,
+bending modes, slosh pendulums, effector, actuator, sensors, the flight computer's filters
+and gains, and the loop's pure delay.
+
+Conventions (README "Conventions"): stations x [m] from the nose tip, positive aft; z down;
+theta nose up.  The reference flight is along the nominal velocity at speed V; z is the
+lateral (+z, down) displacement of the non-sloshing body's CG from it, so the angle of
+attack is ``alpha = theta + z'/V`` (no wind).  A force F along +z at station x gives the
+pitch moment ``(x - x0) F`` about the body CG x0 (see :mod:`launcher_cli.physics.effectors`).
+
+Equations (linearised, planar; derived by Newton-Euler like the slosh model of
+:mod:`launcher_cli.physics.slosh`, whose body-frame equations these reproduce when qbar = 0).
+Generalised coordinates: z, theta, pendulum angles phi_i (from the body axis, nose-up sense),
+bending coordinates eta_j.  With the axial acceleration ``a = (T - D_A)/M``
+(thrust less axial aerodynamic force, over the total mass), pendulum i (mass m_i, length l_i,
+hinge a distance b_i forward of the body CG, ``c_i/(m_i l_i) = 2 zeta_i w_i l_i``,
+``w_i^2 = a / l_i``) at lateral position ``z - b_i theta + l_i (theta + phi_i)``:
+
+- lateral:  ``M z'' + sum m_i ((l_i - b_i) theta'' + l_i phi_i'') = -(T - D_A) theta
+  - N_a alpha + f``
+- body:     ``I0 theta'' - sum m_i b_i (z'' + (l_i - b_i) theta'' + l_i phi_i'')
+  = N_a (x0 - x_cp) alpha + (x_e - x0) f + sum (m_i a b_i theta + c_i phi_i')``
+- pendulum: ``z'' + (l_i - b_i) theta'' + l_i phi_i'' = -a (theta + phi_i)
+  - c_i/(m_i l_i) phi_i'``
+- bending:  ``eta_j'' + 2 zeta_j w_j eta_j' + w_j^2 eta_j
+  = (Z_j(x_e) f - Z_j(x_cp) N_a alpha) / M_j``
+
+with ``N_a = qbar S C_N_alpha`` and ``f`` the effector's lateral force at station x_e.  The
+mode shapes Z_j are the free-free modes of the whole vehicle (liquids frozen), orthogonal to
+the rigid modes, so bending couples to the rigid body only through the forces; the slosh
+reactions on the structure, the aerodynamic forces on the bending deformation and the thrust
+follower force are neglected.  z itself is cyclic (only z' and z'' appear), so the states are
+``(z', theta, phi_i, eta_j, theta', phi_i', eta_j')``.  With no drift, no slosh and no bending
+the model is ``theta/delta = mu_c / (s^2 - mu_alpha)``.
+
+Sensors: the IMU reads ``theta + sum Z_j'(x_imu) eta_j`` (with x aft and Z along +z a
+positive slope is a nose-up local rotation), the rate gyro ``theta' + sum Z_j'(x_g) eta_j'``,
+each through a first-order lag where a bandwidth is given.
+
+Flight computer: ``u = -(K_a F_att(s) theta_m + K_r F_rate(s) q_m)``, F the products of
+the Eq. 20 second-order sections normalised to unit DC gain.  The loop is broken at the
+actuator command: ``L(s) = (K_a F_att theta_m + K_r F_rate q_m) / u_c`` in the
+negative-feedback convention (closed loop ``1/(1 + L)``), and every pure delay of the loop
+(actuator, computation, half a sample of the zero-order hold) is carried as one delay.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+
+__all__ = ["Pendulum", "Mode", "FlightPoint", "Section", "Autopilot", "LinearSystem",
+           "rigid_plant", "plant", "filter_system", "loop", "discrete_loop", "series", "disperse",
+           "sections_response"]
+
+F = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Pendulum:
+    """An equivalent slosh pendulum at the current fill (SI, stations from the nose)."""
+
+    name: str
+    mass: float           # m_i [kg]
+    length: float         # l_i [m]
+    hinge_station: float  # [m]
+    damping_ratio: float  # zeta_i [1]
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A free-free bending mode: its data where forces act and where sensors read."""
+
+    name: str
+    omega: float                 # [rad/s]
+    damping_ratio: float         # [1]
+    generalized_mass: float      # [kg] of the normalised shape
+    effector_displacement: float  # Z(x_e) [1]
+    cp_displacement: float       # Z(x_cp) [1]
+    imu_slope: float             # Z'(x_imu) [1/m]
+    gyro_slope: float            # Z'(x_gyro) [1/m]
+
+
+@dataclass(frozen=True)
+class FlightPoint:
+    """The vehicle frozen at one flight time: everything the linear loop needs, in SI.
+
+    ``mass``, ``cg``, ``pitch_inertia``: the whole vehicle with the liquids frozen; the
+    non-sloshing body (``body_*``) is what remains when the pendulum masses are taken out.
+    ``effector``: ``"fins"`` (input: deflection command [rad]) or ``"jets"`` (input:
+    commanded pitch moment [N m], allocated to the jets with the nominal arm).
+    """
+
+    time: float                  # [s]
+    velocity: float              # air-relative speed [m/s]
+    dynamic_pressure: float      # [Pa]
+    mach: float                  # [1]
+    thrust: float                # [N]
+    axial_force: float           # D_A = qbar S C_A [N]
+    mass: float                  # [kg]
+    cg: float                    # [m]
+    pitch_inertia: float         # [kg m^2]
+    body_mass: float             # [kg]
+    body_cg: float               # [m]
+    body_inertia: float          # [kg m^2]
+    normal_force_slope: float    # N_alpha = qbar S C_N_alpha [N/rad]
+    cp_station: float            # [m]
+    effector: str                # "fins" or "jets"
+    effector_station: float      # [m]
+    effector_force: float        # fins: lateral force per rad [N/rad]; jets: T k [N]
+    actuator_kind: str           # "second" (w_n, zeta) or "first" (tau)
+    actuator_frequency: float | None  # [rad/s]; None: ideal
+    actuator_damping: float      # [1]
+    actuator_time_constants: tuple[float, ...]   # first-order lags in series [s]
+    actuator_delay: float        # [s]
+    imu_station: float           # [m]
+    gyro_station: float          # [m]
+    imu_bandwidth: float | None  # [rad/s]
+    gyro_bandwidth: float | None  # [rad/s]
+    pendulums: tuple[Pendulum, ...] = ()
+    modes: tuple[Mode, ...] = ()
+    phase: str = ""              # "fins", "jets", "upper_module": which law flies
+    effectiveness: float = 1.0   # delivered / nominal effector force (a dispersion) [1]
+
+    @property
+    def accel(self) -> float:
+        """Axial acceleration ``(T - D_A) / M`` [m/s^2]."""
+        return (self.thrust - self.axial_force) / self.mass
+
+    @property
+    def mu_alpha(self) -> float:
+        """``N_alpha (x_cg - x_cp) / I`` [s^-2] of the rigid vehicle (> 0: unstable)."""
+        return self.normal_force_slope * (self.cg - self.cp_station) / self.pitch_inertia
+
+    @property
+    def mu_c(self) -> float:
+        """Pitch acceleration per unit actuator input [s^-2 per rad, or per N m]."""
+        if self.effector == "fins":
+            return self.effector_force * (self.effector_station - self.cg) / self.pitch_inertia
+        return 1.0 / self.pitch_inertia
+
+
+@dataclass(frozen=True)
+class Section:
+    """Eq. 20 second-order section, unit DC gain."""
+
+    wn: float
+    zeta_n: float
+    wd: float
+    zeta_d: float
+
+
+@dataclass(frozen=True)
+class Autopilot:
+    """The flight computer at one flight time."""
+
+    attitude_gain: float         # K_a [rad/rad] (fins) or [N m/rad] (jets)
+    rate_gain: float             # K_r [s] or [N m s/rad]
+    attitude_filter: tuple[Section, ...] = ()
+    rate_filter: tuple[Section, ...] = ()
+    sample_rate: float = 0.0     # [Hz]; 0: continuous computer
+    computation_delay: float = 0.0  # [s]
+    integral_gain: float = 0.0   # K_i [1/s] on the filtered attitude (PI), 0: PD
+
+
+@dataclass
+class LinearSystem:
+    """State space with named states, inputs and outputs, and a pure delay [s]."""
+
+    A: F
+    B: F
+    C: F
+    D: F
+    states: list[str]
+    inputs: list[str]
+    outputs: list[str]
+    delay: float = 0.0
+    dt: float = 0.0              # 0: continuous; > 0: discrete, sample time [s]
+    info: dict[str, float] = field(default_factory=dict)
+
+    def to_control(self):
+        """A python-control ``StateSpace`` (named signals); the delay is not included."""
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D, self.dt if self.dt else 0,
+                          states=list(self.states), inputs=list(self.inputs),
+                          outputs=list(self.outputs))
+
+    def response(self, omega: F) -> NDArray[np.complex128]:
+        """Frequency response of output 0 to input 0 at ``omega`` [rad/s], delay included."""
+        omega = np.asarray(omega, dtype=float)
+        s = np.exp(1j * omega * self.dt) if self.dt else 1j * omega
+        n = self.A.shape[0]
+        out = np.empty(omega.shape, dtype=complex)
+        eye = np.eye(n)
+        for k, sk in np.ndenumerate(s):
+            out[k] = (self.C[0] @ np.linalg.solve(sk * eye - self.A, self.B[:, 0])
+                      + self.D[0, 0]) if n else self.D[0, 0]
+        return out * np.exp(-1j * omega * self.delay)
+
+
+def series(first: LinearSystem, second: LinearSystem) -> LinearSystem:
+    """``second`` after ``first`` (outputs of first feed inputs of second, in order)."""
+    a1, b1, c1, d1 = first.A, first.B, first.C, first.D
+    a2, b2, c2, d2 = second.A, second.B, second.C, second.D
+    n1, n2 = a1.shape[0], a2.shape[0]
+    a = np.zeros((n1 + n2, n1 + n2))
+    a[:n1, :n1] = a1
+    a[n1:, n1:] = a2
+    a[n1:, :n1] = b2 @ c1
+    b = np.vstack([b1, b2 @ d1])
+    c = np.hstack([d2 @ c1, c2])
+    d = d2 @ d1
+    return LinearSystem(a, b, c, d, first.states + second.states, first.inputs,
+                        second.outputs, first.delay + second.delay, first.dt,
+                        {**first.info, **second.info})
+
+
+def _sos(sections: tuple[Section, ...], name: str, signal: str) -> LinearSystem:
+    """Unit-DC-gain second-order sections in series, controllable canonical form each."""
+    sys = LinearSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1)),
+                       [], [signal], [f"{signal}_filtered"])
+    for k, s in enumerate(sections):
+        g = s.wd**2 / s.wn**2
+        # (b2 s^2 + b1 s + b0)/(s^2 + a1 s + a0) with b = g (1, 2 zn wn, wn^2)
+        a1, a0 = 2 * s.zeta_d * s.wd, s.wd**2
+        b2, b1, b0 = g, g * 2 * s.zeta_n * s.wn, g * s.wn**2
+        sec = LinearSystem(np.array([[0.0, 1.0], [-a0, -a1]]), np.array([[0.0], [1.0]]),
+                           np.array([[b0 - b2 * a0, b1 - b2 * a1]]), np.array([[b2]]),
+                           [f"{name}_{k}_x1", f"{name}_{k}_x2"], [signal],
+                           [f"{signal}_filtered"])
+        sys = series(sys, sec)
+    return sys
+
+
+def sections_response(sections: tuple[Section, ...], omega: F) -> NDArray[np.complex128]:
+    """Frequency response of a filter (product of unit-DC sections) at ``omega`` [rad/s]."""
+    s = 1j * np.asarray(omega, dtype=float)
+    out = np.ones(s.shape, dtype=complex)
+    for sec in sections:
+        out *= (sec.wd**2 / sec.wn**2) * (s * s + 2 * sec.zeta_n * sec.wn * s + sec.wn**2) / (
+            s * s + 2 * sec.zeta_d * sec.wd * s + sec.wd**2)
+    return out
+
+
+def filter_system(sections: tuple[Section, ...], name: str, signal: str) -> LinearSystem:
+    """State space of a filter; public for the filter design."""
+    return _sos(sections, name, signal)
+
+
+def _actuator(fp: FlightPoint) -> LinearSystem:
+    if fp.effector == "fins":
+        name_in, name_out = "delta_cmd", "delta"
+    else:
+        name_in, name_out = "moment_cmd", "moment"
+    sys = LinearSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1)),
+                       [], [name_in], [name_out], fp.actuator_delay)
+    if fp.actuator_kind == "second" and fp.actuator_frequency is not None:
+        w, z = fp.actuator_frequency, fp.actuator_damping
+        sys = series(sys, LinearSystem(np.array([[0.0, 1.0], [-w * w, -2 * z * w]]),
+                                       np.array([[0.0], [w * w]]), np.array([[1.0, 0.0]]),
+                                       np.zeros((1, 1)), ["actuator", "actuator_rate"],
+                                       [name_in], [name_out]))
+    for k, tau in enumerate(fp.actuator_time_constants):
+        if tau > 0:
+            sys = series(sys, LinearSystem(np.array([[-1.0 / tau]]), np.array([[1.0 / tau]]),
+                                           np.array([[1.0]]), np.zeros((1, 1)),
+                                           [f"actuator_lag_{k}"], [name_in], [name_out]))
+    return sys
+
+
+def plant(fp: FlightPoint, drift: bool = True) -> LinearSystem:
+    """Vehicle from the effector input to the sensed (theta_m, q_m), no actuator/sensor lag.
+
+    Input: the deflection [rad] (fins) or the commanded moment [N m] (jets: the force
+    ``moment / (x_e - x0)`` at the jet station, the allocation with the arm from the
+    non-sloshing CG as in ``hopf``), times ``effectiveness``.  ``drift=False`` drops the
+    lateral drift (z' = 0).
+    """
+    pend, modes = fp.pendulums, fp.modes
+    npd, nm = len(pend), len(modes)
+    a = fp.accel
+    x0 = fp.body_cg
+    big_m = fp.body_mass + sum(p.mass for p in pend)
+    na = fp.normal_force_slope
+    v = fp.velocity
+    if fp.effector == "fins":
+        f_per_u = fp.effector_force
+    else:
+        arm0 = fp.effector_station - fp.body_cg
+        if abs(arm0) < 1e-9:
+            raise ArithmeticError("the jets are at the CG: no control moment")
+        f_per_u = 1.0 / arm0
+    f_per_u *= fp.effectiveness
+    l_e = fp.effector_station - x0
+    # accelerations: [z'', theta'', phi''_i, eta''_j]; velocities the same order;
+    # positions (z omitted): theta, phi_i, eta_j
+    nv = 2 + npd + nm
+    mm = np.zeros((nv, nv))
+    cv = np.zeros((nv, nv))       # coefficients of velocities on the right-hand side
+    kp = np.zeros((nv, 1 + npd + nm))  # of positions (theta, phi, eta) on the rhs
+    bu = np.zeros(nv)
+    iz, ith = 0, 1
+    # alpha = theta + z'/V
+    alpha_v = np.zeros(nv)
+    alpha_p = np.zeros(1 + npd + nm)
+    if drift and v > 0:
+        alpha_v[iz] = 1.0 / v
+    alpha_p[0] = 1.0
+    # lateral
+    mm[0, iz] = big_m
+    for i, p in enumerate(pend):
+        b = x0 - p.hinge_station
+        mm[0, ith] += p.mass * (p.length - b)
+        mm[0, 2 + i] = p.mass * p.length
+    kp[0, 0] += -(fp.thrust - fp.axial_force)
+    cv[0] += -na * alpha_v
+    kp[0] += -na * alpha_p
+    bu[0] = f_per_u
+    # body rotation
+    mm[1, ith] = fp.body_inertia
+    cv[1] += na * (x0 - fp.cp_station) * alpha_v
+    kp[1] += na * (x0 - fp.cp_station) * alpha_p
+    bu[1] = l_e * f_per_u
+    for i, p in enumerate(pend):
+        b = x0 - p.hinge_station
+        mm[1, iz] -= p.mass * b
+        mm[1, ith] -= p.mass * b * (p.length - b)
+        mm[1, 2 + i] -= p.mass * b * p.length
+        w = np.sqrt(a / p.length) if a > 0 else 0.0
+        c = 2 * p.damping_ratio * w * p.mass * p.length**2
+        kp[1, 0] += p.mass * a * b
+        cv[1, 2 + i] += c
+        # pendulum i
+        r = 2 + i
+        mm[r, iz] = 1.0
+        mm[r, ith] = p.length - b
+        mm[r, r] = p.length
+        kp[r, 0] = -a
+        kp[r, 1 + i] = -a
+        cv[r, r] = -2 * p.damping_ratio * w * p.length
+    for j, md in enumerate(modes):
+        r = 2 + npd + j
+        mm[r, r] = 1.0
+        cv[r, r] = -2 * md.damping_ratio * md.omega
+        kp[r, 1 + npd + j] = -md.omega**2
+        cv[r] += -md.cp_displacement * na * alpha_v / md.generalized_mass
+        kp[r] += -md.cp_displacement * na * alpha_p / md.generalized_mass
+        bu[r] = md.effector_displacement * f_per_u / md.generalized_mass
+    if not drift:
+        keep = [k for k in range(nv) if k != iz]
+        mm, cv, kp, bu = mm[np.ix_(keep, keep)], cv[np.ix_(keep, keep)], kp[keep], bu[keep]
+        nv -= 1
+    minv = np.linalg.inv(mm)
+    npos = 1 + npd + nm
+    # state: positions (theta, phi, eta) then velocities (z'?, theta', phi', eta')
+    off = 1 if drift else 0
+    n = npos + nv
+    am = np.zeros((n, n))
+    # d(position)/dt = the matching velocity (theta' is velocity index off + 0)
+    for k in range(npos):
+        am[k, npos + off + k] = 1.0
+    am[npos:, :npos] = minv @ kp
+    am[npos:, npos:] = minv @ cv
+    bm = np.zeros((n, 1))
+    bm[npos:, 0] = minv @ bu
+    names_p = ["theta"] + [f"slosh_{p.name}" for p in pend] + [f"eta_{m.name}" for m in modes]
+    names_v = (["drift_velocity"] if drift else []) + ["q"] + [
+        f"slosh_{p.name}_rate" for p in pend] + [f"eta_{m.name}_rate" for m in modes]
+    cm = np.zeros((2, n))
+    cm[0, 0] = 1.0
+    cm[1, npos + off] = 1.0
+    for j, md in enumerate(modes):
+        cm[0, 1 + npd + j] = md.imu_slope
+        cm[1, npos + off + 1 + npd + j] = md.gyro_slope
+    inp = "delta" if fp.effector == "fins" else "moment"
+    return LinearSystem(am, bm, cm, np.zeros((2, 1)), names_p + names_v, [inp],
+                        ["theta_imu", "q_gyro"])
+
+
+def rigid_plant(fp: FlightPoint, drift: bool = True) -> LinearSystem:
+    """:func:`plant` without slosh and bending: the liquids frozen in the rigid body."""
+    return plant(replace(fp, pendulums=(), modes=(), body_mass=fp.mass, body_cg=fp.cg,
+                         body_inertia=fp.pitch_inertia), drift)
+
+
+def _sensors(fp: FlightPoint) -> LinearSystem:
+    a, b, c, names = [], [], [], []
+    d = np.zeros((2, 2))
+    for k, bw in enumerate((fp.imu_bandwidth, fp.gyro_bandwidth)):
+        if bw is None:
+            d[k, k] = 1.0
+        else:
+            names.append(["imu_lag", "gyro_lag"][k])
+            a.append(-bw)
+            row = np.zeros(2)
+            row[k] = bw
+            b.append(row)
+            c.append(k)
+    n = len(a)
+    am = np.diag(a) if n else np.zeros((0, 0))
+    bm = np.array(b) if n else np.zeros((0, 2))
+    cm = np.zeros((2, n))
+    for i, k in enumerate(c):
+        cm[k, i] = 1.0
+    return LinearSystem(am, bm, cm, d, names, ["theta_imu", "q_gyro"],
+                        ["theta_meas", "q_meas"])
+
+
+def _combine(fa: LinearSystem, fr: LinearSystem, ap: Autopilot, dt: float = 0.0
+             ) -> LinearSystem:
+    """``K_a F_att theta + K_r F_rate q (+ K_i integral of F_att theta)``, two inputs."""
+    na, nr = fa.A.shape[0], fr.A.shape[0]
+    ni = 1 if ap.integral_gain else 0
+    n = na + nr + ni
+    a = np.zeros((n, n))
+    a[:na, :na], a[na:na + nr, na:na + nr] = fa.A, fr.A
+    b = np.zeros((n, 2))
+    b[:na, 0], b[na:na + nr, 1] = fa.B[:, 0], fr.B[:, 0]
+    c = np.hstack([ap.attitude_gain * fa.C, ap.rate_gain * fr.C, np.zeros((1, ni))])
+    d = np.array([[ap.attitude_gain * fa.D[0, 0], ap.rate_gain * fr.D[0, 0]]])
+    names = fa.states + fr.states
+    if ni:
+        # integrator of the filtered attitude: x' = y_att (continuous) or x(k+1) = x(k) +
+        # dt y_att(k) (forward Euler, as flight code accumulates), output K_i x
+        gain = dt if dt else 1.0
+        a[n - 1, :na] = gain * fa.C[0]
+        b[n - 1, 0] = gain * fa.D[0, 0]
+        if dt:
+            a[n - 1, n - 1] = 1.0
+        c[0, n - 1] = ap.integral_gain
+        names = names + ["attitude_integral"]
+    return LinearSystem(a, b, c, d, names, ["theta_meas", "q_meas"], ["command"], 0.0, dt)
+
+
+def _controller(ap: Autopilot) -> LinearSystem:
+    fa = _sos(ap.attitude_filter, "attitude_filter", "theta_meas")
+    fr = _sos(ap.rate_filter, "rate_filter", "q_meas")
+    sys = _combine(fa, fr, ap)
+    sys.delay = ap.computation_delay + (0.5 / ap.sample_rate if ap.sample_rate > 0 else 0.0)
+    return sys
+
+
+def loop(fp: FlightPoint, ap: Autopilot, drift: bool = True) -> LinearSystem:
+    """The open loop broken at the actuator command (negative feedback), with its delay.
+
+    The delay is the actuator's plus the computation delay plus half a sample (the
+    zero-order hold of the flight computer approximated as a delay).
+    """
+    sys = series(series(series(_actuator(fp), plant(fp, drift)), _sensors(fp)),
+                 _controller(ap))
+    sys.info = {"mu_alpha": fp.mu_alpha, "mu_c": fp.mu_c}
+    return sys
+
+
+def _zoh_with_delay(a: F, b: F, dt: float, delay: float) -> tuple[F, F, list[F]]:
+    """Zero-order-hold discretisation with an input delay ``delay`` [s] (Franklin, Powell
+    and Workman, Digital Control, sec. 4.3.4): ``x(k+1) = Phi x(k) + sum_j Gamma_j u(k-j)``."""
+    n, m = a.shape[0], b.shape[1]
+    nd = int(np.floor(delay / dt + 1e-12))
+    frac = delay - nd * dt
+
+    def blocks(h: float) -> tuple[F, F]:
+        mat = np.zeros((n + m, n + m))
+        mat[:n, :n], mat[:n, n:] = a * h, b * h
+        e = expm(mat)
+        return e[:n, :n], e[:n, n:]
+
+    phi, _ = blocks(dt)
+    phi_rest, gam_rest = blocks(dt - frac)     # input u(k - nd) acts over [frac, dt)
+    phi_frac, gam_frac = blocks(frac)          # input u(k - nd - 1) acts over [0, frac)
+    gammas = [np.zeros((n, m)) for _ in range(nd + 2)]
+    gammas[nd] = gam_rest
+    gammas[nd + 1] = phi_rest @ gam_frac
+    return phi, gammas[0], gammas
+
+
+def discrete_loop(fp: FlightPoint, ap: Autopilot, drift: bool = True,
+                  prewarp: bool = True) -> LinearSystem:
+    """The sampled loop, exactly: actuator, vehicle and sensors discretised by zero-order
+    hold at the autopilot rate with the actuator and computation delays; the filters by
+    the bilinear (Tustin) transform prewarped at each section's numerator frequency, as
+    flight code runs them; the gains applied to the samples.  ``L(z)`` broken at the
+    command, negative feedback.
+    """
+    if ap.sample_rate <= 0:
+        raise ValueError("the discrete loop needs a sample rate")
+    dt = 1.0 / ap.sample_rate
+    cont = series(series(_actuator(fp), plant(fp, drift)), _sensors(fp))
+    a, b, c, d = cont.A, cont.B, cont.C, cont.D
+    delay = cont.delay + ap.computation_delay
+    phi, _, gammas = _zoh_with_delay(a, b, dt, delay)
+    n = a.shape[0]
+    nh = len(gammas) - 1                       # past inputs kept: u(k-1) .. u(k-nh)
+    ad = np.zeros((n + nh, n + nh))
+    bd = np.zeros((n + nh, 1))
+    ad[:n, :n] = phi
+    bd[:n] = gammas[0]
+    for j in range(1, nh + 1):
+        ad[:n, n + j - 1:n + j] = gammas[j]
+    if nh:
+        bd[n, 0] = 1.0
+        for j in range(1, nh):
+            ad[n + j, n + j - 1] = 1.0
+    cd = np.hstack([c, np.zeros((2, nh))])
+    if np.any(d):
+        raise ValueError("the sampled plant must be strictly proper")
+    plant_d = LinearSystem(ad, bd, cd, np.zeros((2, 1)), cont.states + [
+        f"u_past_{j}" for j in range(1, nh + 1)], cont.inputs, cont.outputs, 0.0, dt)
+    fa = _sos_discrete(ap.attitude_filter, "attitude_filter", "theta_meas", dt, prewarp)
+    fr = _sos_discrete(ap.rate_filter, "rate_filter", "q_meas", dt, prewarp)
+    ctl_d = _combine(fa, fr, ap, dt)
+    out = series(plant_d, ctl_d)
+    out.dt = dt
+    return out
+
+
+def _tustin(sys: LinearSystem, dt: float, prewarp: float) -> LinearSystem:
+    """Bilinear transform ``s = k (z - 1)/(z + 1)``, ``k = w / tan(w dt / 2)`` (prewarped at
+    ``w`` [rad/s]) or ``2 / dt`` (``w`` = 0); the generalised-bilinear formulas of
+    ``scipy.signal.cont2discrete`` with the effective step ``2 / k``."""
+    n = sys.A.shape[0]
+    if n == 0:
+        return replace(sys, dt=dt)
+    k = (prewarp / np.tan(prewarp * dt / 2)) if 0 < prewarp * dt < np.pi else 2.0 / dt
+    h = 2.0 / k
+    ima = np.eye(n) - 0.5 * h * sys.A
+    ad = np.asarray(np.linalg.solve(ima, np.eye(n) + 0.5 * h * sys.A), dtype=float)
+    bd = np.asarray(np.linalg.solve(ima, h * sys.B), dtype=float)
+    cd = np.asarray(np.linalg.solve(ima.T, sys.C.T).T, dtype=float)
+    dd = sys.D + 0.5 * sys.C @ bd
+    return LinearSystem(ad, bd, cd, dd, sys.states, sys.inputs, sys.outputs, 0.0, dt)
+
+
+def _sos_discrete(sections: tuple[Section, ...], name: str, signal: str, dt: float,
+                  prewarp: bool) -> LinearSystem:
+    """Each section by its own prewarped bilinear transform, then in series."""
+    sys = LinearSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1)),
+                       [], [signal], [f"{signal}_filtered"], 0.0, dt)
+    for k, sec in enumerate(sections):
+        one = _sos((sec,), f"{name}_{k}", signal)
+        one.states = [f"{name}_{k}_x1", f"{name}_{k}_x2"]
+        sys = series(sys, _tustin(one, dt, sec.wn if prewarp else 0.0))
+    return sys
+
+
+def disperse(fp: FlightPoint, d: dict[str, float], length: float) -> FlightPoint:
+    """The flight point with dispersions ``d`` (name -> fraction, README "margins") applied.
+
+    Scale factors are ``1 + d``; ``cg`` and ``centre_of_pressure`` shift the station by
+    ``d * length`` [m].  ``delay`` is applied to the loop, not here.  A mass change scales
+    every mass and inertia of the vehicle alike (the mass distribution keeps its shape).
+    """
+    g = {k: 1.0 + v for k, v in d.items()}
+    mass = g.get("mass", 1.0)
+    inertia = mass * g.get("pitch_inertia", 1.0)
+    dx = d.get("cg", 0.0) * length
+    pend = tuple(replace(p, mass=p.mass * mass,
+                         length=p.length / g.get("slosh_frequency", 1.0) ** 2,
+                         damping_ratio=p.damping_ratio * g.get("slosh_damping", 1.0),
+                         hinge_station=p.hinge_station) for p in fp.pendulums)
+    modes = tuple(replace(m, omega=m.omega * g.get("bending_frequency", 1.0),
+                          damping_ratio=m.damping_ratio * g.get("structural_damping", 1.0),
+                          generalized_mass=m.generalized_mass * mass,
+                          imu_slope=m.imu_slope * g.get("mode_slope", 1.0),
+                          gyro_slope=m.gyro_slope * g.get("mode_slope", 1.0))
+                  for m in fp.modes)
+    bw = g.get("actuator_bandwidth", 1.0)
+    return replace(
+        fp, mass=fp.mass * mass, cg=fp.cg + dx, pitch_inertia=fp.pitch_inertia * inertia,
+        body_mass=fp.body_mass * mass, body_cg=fp.body_cg + dx,
+        body_inertia=fp.body_inertia * inertia,
+        normal_force_slope=fp.normal_force_slope * g.get("normal_force_slope", 1.0),
+        cp_station=fp.cp_station + d.get("centre_of_pressure", 0.0) * length,
+        effectiveness=fp.effectiveness * g.get("control_effectiveness", 1.0),
+        actuator_frequency=None if fp.actuator_frequency is None else
+        fp.actuator_frequency * bw,
+        actuator_time_constants=tuple(t / bw for t in fp.actuator_time_constants),
+        pendulums=pend, modes=modes)
