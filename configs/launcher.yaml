@@ -13,6 +13,9 @@ mission:
   attitude_control: {natural_frequency_rad_s: 3.0, damping_ratio: 0.8}
 
 analyses:
+  margins:                      # stage-1 slices on the fins (max qbar 52 kPa at 51 s)
+    times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
+    n_modes: 2
   modes:
     times_s: [0.0, 72.0, 110.0, 191.0, 320.0]   # lift-off, max qbar, burn-outs
     n_modes: 4

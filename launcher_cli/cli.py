@@ -63,6 +63,13 @@ def _fail(exc: LvdynError) -> typer.Exit:
     return typer.Exit(exc.exit_code)
 
 
+def _warn_unread(loaded: Any) -> None:
+    from launcher_cli.config.usage import unread_warnings
+
+    for line in unread_warnings(loaded.locations):
+        err.print(f"warning: {line}", markup=False, soft_wrap=True)
+
+
 @contextmanager
 def _progress(quiet: bool) -> Iterator[Callable[[int, int, str], None] | None]:
     if quiet or not sys.stdout.isatty():
@@ -81,12 +88,13 @@ def _progress(quiet: bool) -> Iterator[Callable[[int, int, str], None] | None]:
 
 def _run(sub: str, config: Path, out_dir: Path | None, sets: list[str] | None,
          no_plots: bool, fmt: PlotFormat, quiet: bool,
-         runner: Callable[..., Any], plotter: Callable[..., list[Path]] | None) -> None:
+         runner: Callable[..., Any], plotter: Callable[..., list[Path]] | None) -> Any:
     from launcher_cli.config import load_config
     from launcher_cli.io.h5 import write_results
 
     try:
         loaded = load_config(config, sets or [])
+        _warn_unread(loaded)
         target = out_dir or Path("results") / loaded.stem
         with _progress(quiet) as step:
             result = runner(loaded, progress=step)
@@ -98,10 +106,11 @@ def _run(sub: str, config: Path, out_dir: Path | None, sets: list[str] | None,
         raise _fail(exc) from None
     if not quiet:
         for line in result.summary:
-            out.print(line)
+            out.print(line, markup=False, soft_wrap=True)
         out.print(f"wrote {h5}")
         for p in plots:
             out.print(f"wrote {p}")
+    return result
 
 
 @app.command()
@@ -113,6 +122,7 @@ def validate(config: ConfigArg, sets: SetOpt = None) -> None:
         loaded = load_config(config, sets or [])
     except LvdynError as exc:
         raise _fail(exc) from None
+    _warn_unread(loaded)
     out.print(loaded.resolved_yaml(), markup=False, end="")
 
 
@@ -157,6 +167,45 @@ _ANALYSES = [
 ]
 for _name, _sub, _module, _plots, _plotter, _help in _ANALYSES:
     app.command(_name, help=_help)(_analysis_command(_sub, _module, _plots, _plotter))
+
+
+@app.command("margins")
+def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+            trajectory: Annotated[Path | None, typer.Option(
+                "--trajectory", help="take the flight points from this trajectory results "
+                "file (it must come from the same vehicle and mission)")] = None,
+            monte_carlo: Annotated[int | None, typer.Option(
+                "--monte-carlo", help="dispersed Monte Carlo cases (analyses.margins."
+                "monte_carlo)", min=0)] = None,
+            seed: Annotated[int | None, typer.Option(
+                "--seed", help="seed of the Monte Carlo cases")] = None,
+            fail_on_violation: Annotated[bool, typer.Option(
+                "--fail-on-violation", help="exit 3 when any requirement is missed")] = False,
+            no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+            quiet: QuietOpt = False) -> None:
+    """Stability margins of the pitch loop over flight time and dispersions.
+
+    Exit codes: 0 done, 1 numerical failure, 2 bad input, 3 a requirement is missed (with
+    --fail-on-violation).
+    """
+    from launcher_cli.analyses import margins as m
+    from launcher_cli.io.margins_plots import plot_margins
+
+    extra = list(sets or [])
+    if monte_carlo is not None:
+        extra.append(f"analyses.margins.monte_carlo={monte_carlo}")
+    if seed is not None:
+        extra.append(f"analyses.margins.seed={seed}")
+
+    def runner(loaded: Any, progress: Any = None) -> Any:
+        return m.run(loaded, progress, trajectory=trajectory)
+
+    result = _run("margins", config, out_dir, extra, no_plots, plot_format, quiet, runner,
+                  plot_margins)
+    if fail_on_violation and m.violations(result):
+        err.print(f"requirements missed in {m.violations(result)} slice-case(s) "
+                  "(--fail-on-violation)", markup=False)
+        raise typer.Exit(3)
 
 
 def main() -> None:

@@ -274,3 +274,25 @@ def test_modes_take_their_time_slices_from_the_trajectory(tmp_path, monkeypatch)
     assert r.exit_code == 0, r.output
     with h5py.File(tmp_path / "modes.h5") as f:
         np.testing.assert_array_equal(f["/modes/time"][()], [0.0, 51.0])
+
+
+def test_margins_take_their_flight_points_from_the_trajectory_file(ascent, tmp_path):
+    """``lvdyn margins --trajectory FILE``: the slices are the file's flight-condition times
+    at its conditions; a file of another vehicle is exit 2 naming the first differing key."""
+    args = ["margins", str(CONFIGS / "launcher.yaml"), "--trajectory", str(ascent),
+            "--set", "analyses.margins.vertices=false", "--set",
+            "analyses.margins.times_s=[20.0, 60.0]", "--no-plots", "--quiet"]
+    r = runner.invoke(app, args + ["--out", str(tmp_path / "ok")])
+    assert r.exit_code == 0, r.output
+    with h5py.File(ascent) as f:
+        t, q = f["/trajectory/time"][()], f["/trajectory/dynamic_pressure"][()]
+    with h5py.File(tmp_path / "ok" / "margins.h5") as f:
+        np.testing.assert_allclose(f["/margins/time"][()], [20.0, 60.0])
+        for k, tt in enumerate((20.0, 60.0)):
+            qs = f[f"/margins/slices/{k}"].attrs["dynamic_pressure_Pa"]
+            assert qs == pytest.approx(np.interp(tt, t, q), rel=1e-12)
+    r = runner.invoke(app, args + ["--out", str(tmp_path / "bad"), "--set",
+                                   "vehicle.payload.mass_kg=1400.0"])
+    assert r.exit_code == 2, r.output
+    assert "different vehicle" in r.output and "vehicle.payload.mass_kg" in r.output
+    assert not (tmp_path / "bad" / "margins.h5").exists()

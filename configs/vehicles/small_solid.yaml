@@ -74,7 +74,6 @@ stages:
 
 aerodynamics:                   # Atlas-Centaur tables as an analog [approx]
   reference_area_m2: 7.069      # pi (3.0 m)^2 / 4
-  reference_length_m: 3.0
   mach:                         [0.0, 0.8, 1.1, 2.0, 3.5, 5.0]
   axial_coefficient:            [0.37, 0.40, 0.77, 0.50, 0.30, 0.28]
   normal_force_slope_per_rad:   [3.2, 3.3, 3.8, 4.2, 4.6, 4.6]
@@ -91,17 +90,20 @@ sensors:
   imu: {station_m: 5.8}
   rate_gyro: {station_m: 5.8, bandwidth_rad_s: 300.0}
 
-autopilot:                      # attitude gain > mu_alpha/mu_c (REFERENCE-DATA.md, pitch model)
+autopilot:
   upper_module:                 # jets aft of the CG (as in upper_composite.yaml)
     attitude_gain_N_m_per_rad: 1500.0
     rate_gain_N_m_s_per_rad: 450.0
     actuator_time_constant_s: 0.1
   sample_rate_hz: 50.0
   computation_delay_s: 0.01
+  # rigid-body design on the shipped ascent's mu_alpha(t), mu_c(t) (lvdyn trajectory):
+  # K_a = (w^2 + mu_alpha) / mu_c (capped at 15), K_r = 2 zeta sqrt(K_a mu_c - mu_alpha) / mu_c
+  # with w = 2.5 rad/s, zeta = 0.7; the attitude gain exceeds mu_alpha / mu_c (REFERENCES.md)
   gains:
-    time_s:   [0.0, 40.0, 72.0, 110.0]
-    attitude: [1.2, 1.4, 1.6, 1.2]
-    rate:     [0.25, 0.3, 0.35, 0.25]
+    time_s:   [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0, 105.0]
+    attitude: [15.0, 9.22, 6.47, 5.46, 5.72, 7.12, 11.44, 15.0, 15.0]
+    rate:     [8.61, 4.32, 2.78, 2.19, 2.34, 3.17, 5.74, 10.79, 13.08]
   filters:
     attitude: [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5}]
     rate:     [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5},

@@ -18,6 +18,7 @@ __all__ = [
     "Strict", "StructureTable", "Motor", "ThrustTable", "Stage", "Tank", "PendulumTable",
     "UpperModule", "Payload", "Fairing", "PointMass", "Aerodynamics", "Effectors", "Sensors",
     "Autopilot", "Vehicle", "Mission", "ModesSettings", "Analyses", "Config",
+    "MarginsSettings", "MarginRequirements", "FlightPointTable", "DISPERSION_KEYS",
 ]
 
 Pos = Annotated[float, Field(gt=0)]
@@ -210,7 +211,8 @@ class PointMass(Strict):
 
 class Aerodynamics(Strict):
     reference_area_m2: Pos
-    reference_length_m: Pos
+    reference_length_m: Pos | None = Field(None, description="[m]; read by no analysis (the "
+                                           "centre of pressure carries the moment)")
     mach: list[NonNeg] = Field(min_length=2)
     axial_coefficient: list[NonNeg]
     normal_force_slope_per_rad: list[NonNeg]
@@ -317,10 +319,38 @@ class Autopilot(Strict):
     upper_module: UpperModuleControl | None = None
 
 
+#: Dispersion keys the linear model understands, with what each one scales or shifts.
+DISPERSION_KEYS: dict[str, str] = {
+    "mass": "vehicle mass (all parts) x (1 + d)",
+    "cg": "CG station shifted by d x the vehicle's length",
+    "pitch_inertia": "pitch inertia x (1 + d)",
+    "normal_force_slope": "C_N_alpha x (1 + d)",
+    "centre_of_pressure": "centre-of-pressure station shifted by d x the vehicle's length",
+    "control_effectiveness": "delivered effector force x (1 + d) (allocation nominal)",
+    "bending_frequency": "every bending frequency x (1 + d)",
+    "mode_slope": "mode slopes at the sensors x (1 + d)",
+    "structural_damping": "bending damping ratios x (1 + d)",
+    "slosh_frequency": "slosh pendulum frequencies x (1 + d)",
+    "slosh_damping": "slosh damping ratios x (1 + d)",
+    "actuator_bandwidth": "actuator natural frequency (or 1/time constant) x (1 + d)",
+    "delay": "the loop's pure delay x (1 + d)",
+}
+
+
 class Dispersion(Strict):
+    """One dispersed parameter: d ~ N(0, sigma) or U(-range, range), as a fraction."""
+
     kind: Literal["normal", "uniform"]
     sigma_fraction: NonNeg | None = None
     range_fraction: NonNeg | None = None
+
+    @model_validator(mode="after")
+    def _spread(self) -> Dispersion:
+        if self.kind == "normal" and self.sigma_fraction is None:
+            raise ValueError("a normal dispersion needs sigma_fraction")
+        if self.kind == "uniform" and self.range_fraction is None:
+            raise ValueError("a uniform dispersion needs range_fraction")
+        return self
 
 
 class Vehicle(Strict):
@@ -335,8 +365,19 @@ class Vehicle(Strict):
     effectors: Effectors = Field(default_factory=Effectors)
     sensors: Sensors = Field(default_factory=Sensors)
     autopilot: Autopilot = Field(default_factory=Autopilot)
-    dispersions: dict[str, Dispersion] = Field(default_factory=dict)
+    dispersions: dict[str, Dispersion] = Field(
+        default_factory=dict, description="keys: " + ", ".join(DISPERSION_KEYS))
     structural_damping_ratio: NonNeg = Field(0.005, description="bending modes [1]")
+
+
+    @field_validator("dispersions")
+    @classmethod
+    def _known(cls, v: dict[str, Dispersion]) -> dict[str, Dispersion]:
+        bad = [k for k in v if k not in DISPERSION_KEYS]
+        if bad:
+            raise ValueError(f"unknown dispersion {', '.join(map(repr, bad))}; the model "
+                             f"understands {', '.join(DISPERSION_KEYS)}")
+        return v
 
 
 class LaunchSite(Strict):
@@ -568,11 +609,79 @@ class TrajectorySettings(Strict):
     output_interval_s: Pos = Field(0.5, description="time-history sampling [s]")
 
 
+class FlightPointTable(Strict):
+    """Flight conditions given directly, for users without a trajectory."""
+
+    time_s: list[NonNeg] = Field(min_length=1, description="flight time [s]")
+    velocity_m_s: list[Pos] = Field(description="air-relative speed [m/s]")
+    dynamic_pressure_Pa: list[NonNeg] = Field(description="[Pa]")
+    mach: list[NonNeg] = Field(description="[1]")
+    thrust_N: list[NonNeg] | None = Field(None, description="[N]; default the vacuum thrust "
+                                          "of the burning stage")
+
+    @model_validator(mode="after")
+    def _n(self) -> FlightPointTable:
+        _increasing("time_s", self.time_s)
+        for k in ("velocity_m_s", "dynamic_pressure_Pa", "mach", "thrust_N"):
+            v = getattr(self, k)
+            if v is not None and len(v) != len(self.time_s):
+                raise ValueError(f"{k} must have one value per time_s entry")
+        return self
+
+
+class MarginRequirements(Strict):
+    """Stability-margin requirements (common practice; see REFERENCES.md)."""
+
+    aero_gain_margin_db: float = Field(6.0, description="low-frequency gain reduction [dB]")
+    rigid_gain_margin_db: float = Field(6.0, description="rigid-body gain increase [dB]")
+    phase_margin_deg: float = Field(30.0, description="rigid-body phase margin [deg]")
+    delay_margin_s: float = Field(0.1, description="extra loop delay tolerated [s]")
+    mode_peak_gain_db: float = Field(-6.0, description="gain-stabilised mode peak |L| at "
+                                     "most [dB]")
+    mode_phase_margin_deg: float = Field(30.0, description="phase-stabilised mode phase "
+                                         "margin at least [deg]")
+
+
+class MarginsSettings(Strict):
+    """Frequency-domain stability of the pitch loop over flight time and dispersions."""
+
+    times_s: list[NonNeg] | None = Field(
+        None, description="flight times [s]; default the trajectory's flight-condition times "
+        "(analyses.trajectory), or flight_points.time_s")
+    flight_points: FlightPointTable | None = Field(
+        None, description="conditions given directly instead of flying the ascent")
+    n_modes: Annotated[int, Field(ge=0, le=20)] = Field(
+        2, description="bending modes in the loop")
+    element_length_m: Pos = Field(0.15, description="beam element length for the modes [m]")
+    slosh: bool = Field(True, description="slosh pendulums of the upper-module tanks")
+    drift: bool = Field(True, description="lateral drift z' in the rigid body")
+    vertices: bool = Field(True, description="the vertex corners of vehicle.dispersions")
+    max_vertices: Annotated[int, Field(ge=1, le=4096)] = 256
+    normal_vertex_sigmas: Pos = Field(3.0, description="a normal dispersion's vertex at "
+                                      "+-this many sigma")
+    monte_carlo: Annotated[int, Field(ge=0, le=100000)] = Field(
+        0, description="dispersed Monte Carlo cases")
+    seed: int = Field(0, description="seed of the Monte Carlo cases")
+    mode_band: Annotated[float, Field(gt=0, le=1)] = Field(
+        0.25, description="a crossing within a factor (1 + band) of a mode's frequency "
+        "belongs to that mode")
+    discrete: bool = Field(True, description="also the exact sampled-loop margins")
+    plot_times_s: list[NonNeg] | None = Field(
+        None, description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
+    requirements: MarginRequirements = Field(default_factory=MarginRequirements)
+
+    @field_validator("times_s")
+    @classmethod
+    def _t(cls, v: list[float] | None) -> list[float] | None:
+        return None if v is None else _increasing("times_s", v)
+
+
 class Analyses(Strict):
     modes: ModesSettings = Field(default_factory=ModesSettings)
     trajectory: TrajectorySettings = Field(default_factory=TrajectorySettings)
     hopf: HopfSettings = Field(default_factory=HopfSettings)
     sdre_fos: SdreFosSettings | None = None
+    margins: MarginsSettings = Field(default_factory=MarginsSettings)
 
 
 class Config(Strict):

@@ -1,0 +1,543 @@
+"""``lvdyn margins``: stability margins of the pitch loop over flight time and dispersions.
+
+Flight points come from the ascent (flown by ``trajectory``, or read from a trajectory
+results file with ``--trajectory``) or from ``analyses.margins.flight_points``.  At each
+point the vehicle is frozen (:mod:`launcher_cli.analyses.flight_point`), its linear loop
+built (:mod:`launcher_cli.physics.pitch_loop`) and its margins evaluated
+(:mod:`launcher_cli.physics.margins`) for the nominal vehicle, the vertex corners of
+``vehicle.dispersions`` and optional Monte Carlo cases.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from launcher_cli.analyses.common import AnalysisResult, require_vehicle
+from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+from launcher_cli.config import LoadedConfig
+from launcher_cli.config.checks import vehicle_parts
+from launcher_cli.config.schema import Config, MarginsSettings, Vehicle
+from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.physics.margins import (
+    MarginReport,
+    MarginsError,
+    discrete_loop_margins,
+    loop_margins,
+)
+from launcher_cli.physics.pitch_loop import (
+    Autopilot,
+    FlightPoint,
+    LinearSystem,
+    discrete_loop,
+    disperse,
+    loop,
+)
+
+__all__ = ["MarginsResult", "conditions_for", "design_cases", "evaluate", "compute_margins",
+           "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table"]
+
+F = NDArray[np.float64]
+Progress = Callable[[int, int, str], None]
+
+#: The classified margins, as the results datasets name them, with units and long names.
+MARGIN_NAMES: dict[str, tuple[str, str]] = {
+    "aero_gain_margin": ("dB", "aerodynamic gain margin (gain reduction)"),
+    "rigid_gain_margin": ("dB", "rigid-body gain margin (gain increase)"),
+    "phase_margin": ("degree", "rigid-body phase margin"),
+    "delay_margin": ("s", "delay margin"),
+    "disk_margin": ("1", "symmetric disk margin alpha"),
+}
+
+
+@dataclass
+class Evaluation:
+    """One loop's margins (continuous and sampled) with the loop they came from."""
+
+    report: MarginReport
+    discrete: MarginReport | None
+    loop: LinearSystem
+    modes: dict[str, float]
+    omega_range: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass
+class MarginsResult:
+    times: F
+    case_names: list[str]
+    case_values: list[dict[str, float]]
+    points: list[FlightPoint]
+    autopilots: list[Autopilot]
+    evaluations: list[list[Evaluation]]          # [slice][case]
+    mode_names: list[str]
+    requirements: list[tuple[str, float, str]]   # name, limit, units
+    passed: NDArray[np.bool_]                    # (n_t, n_c, n_req)
+    source: str
+    plot_slices: list[int] = field(default_factory=list)
+    mode_band: float = 0.25
+
+
+# ----------------------------------------------------------------------------- flight points
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if k not in a or k not in b:
+                return f"{path}.{k}".lstrip(".")
+            d = _first_difference(a[k], b[k], f"{path}.{k}")
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return path.lstrip(".")
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            d = _first_difference(x, y, f"{path}.{i}")
+            if d:
+                return d
+        return None
+    return None if a == b else path.lstrip(".")
+
+
+def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] | None
+                          ) -> tuple[list[Conditions], str]:
+    from launcher_cli.io.h5 import open_results
+
+    with open_results(path, "trajectory") as f:
+        stored = f["/provenance/config_yaml"][()]
+        stored = stored.decode() if isinstance(stored, bytes) else str(stored)
+        g = f["/trajectory"]
+        t = g["time"][()]
+        hist = {k: g[k][()] for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")}
+        fc_t = g["flight_conditions/time"][()] if "flight_conditions/time" in g else t
+    now = loaded.config.model_dump(mode="json")
+    then = yaml.safe_load(stored) or {}
+    for key in ("vehicle", "mission"):
+        d = _first_difference(now.get(key), then.get(key), key)
+        if d:
+            raise ConfigError(f"{path}: --trajectory: this file was made from a different "
+                              f"{key} (first difference at '{d}'); re-run 'lvdyn trajectory' "
+                              f"on {loaded.path}")
+    if times is None:
+        times = [float(x) for x in fc_t]
+    lo, hi = float(t[0]), float(t[-1])
+    conds = []
+    for x in times:
+        if not lo <= x <= hi:
+            raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
+                              f"analyses.margins.times_s: t = {x} s is outside the flight in "
+                              f"{path} ({lo:.1f} to {hi:.1f} s)")
+        conds.append(Conditions(float(x), *(float(np.interp(x, t, hist[k])) for k in (
+            "relative_speed", "dynamic_pressure", "mach", "thrust"))))
+    return conds, f"trajectory file {path}"
+
+
+def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
+                   progress: Progress | None = None) -> tuple[list[Conditions], str]:
+    """Flight conditions of every slice, and a line saying where they came from."""
+    cfg = loaded.config
+    st = cfg.analyses.margins
+    if trajectory is not None:
+        return _from_trajectory_file(loaded, trajectory, st.times_s)
+    if st.flight_points is not None:
+        fp = st.flight_points
+        idx = list(range(len(fp.time_s)))
+        if st.times_s is not None:
+            conds = []
+            for x in st.times_s:
+                if not fp.time_s[0] <= x <= fp.time_s[-1]:
+                    raise ConfigError(
+                        f"{loaded.where('analyses', 'margins', 'times_s')}: analyses.margins."
+                        f"times_s: t = {x} s is outside analyses.margins.flight_points "
+                        f"({fp.time_s[0]} to {fp.time_s[-1]} s)")
+                conds.append(Conditions(
+                    x, *(float(np.interp(x, fp.time_s, vals)) for vals in (
+                        fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach)),
+                    None if fp.thrust_N is None else float(np.interp(x, fp.time_s,
+                                                                     fp.thrust_N))))
+            return conds, "analyses.margins.flight_points"
+        return [Conditions(fp.time_s[i], fp.velocity_m_s[i], fp.dynamic_pressure_Pa[i],
+                           fp.mach[i], None if fp.thrust_N is None else fp.thrust_N[i])
+                for i in idx], "analyses.margins.flight_points"
+    from launcher_cli.analyses.trajectory import flight_conditions, fly
+
+    if progress:
+        progress(0, 1, "margins: flying the ascent for the flight points")
+    res = fly(loaded)
+    if st.times_s is not None:
+        for x in st.times_s:
+            if not 0.0 <= x <= res.t_end:
+                raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
+                                  f"analyses.margins.times_s: t = {x} s is outside the flight "
+                                  f"(0 to {res.t_end:.1f} s)")
+    fc = flight_conditions(loaded, res, st.times_s)
+    return [Conditions(float(fc["time"][i]), float(fc["velocity"][i]),
+                       float(fc["dynamic_pressure"][i]), float(fc["mach"][i]),
+                       float(fc["thrust"][i])) for i in range(len(fc["time"]))], \
+        "the ascent flown by trajectory"
+
+
+# ----------------------------------------------------------------------------- cases
+
+def _vehicle_length(v: Vehicle) -> float:
+    parts = vehicle_parts(v)
+    return float(max(p[3] for p in parts) - min(p[2] for p in parts)) if parts else 1.0
+
+
+def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
+                 ) -> list[tuple[str, dict[str, float]]]:
+    """Nominal, the vertex corners of ``vehicle.dispersions`` and Monte Carlo cases.
+
+    A uniform dispersion's vertices are at +-range_fraction, a normal one's at
+    +-``normal_vertex_sigmas`` sigma.  Monte Carlo: one ``numpy`` generator per case from
+    ``SeedSequence(seed).spawn``, so a case's values do not depend on how many there are.
+    """
+    cases: list[tuple[str, dict[str, float]]] = [("nominal", {})]
+    disp = v.dispersions
+    names = list(disp)
+    if st.vertices and names:
+        if 2 ** len(names) > st.max_vertices:
+            raise ConfigError(f"{where('analyses', 'margins', 'max_vertices')}: "
+                              f"analyses.margins.max_vertices: {len(names)} dispersions have "
+                              f"{2 ** len(names)} vertices (limit {st.max_vertices}); raise "
+                              "the limit, or set vertices: false and use monte_carlo")
+        half = {k: (d.range_fraction if d.kind == "uniform" else
+                    st.normal_vertex_sigmas * float(d.sigma_fraction or 0.0))
+                for k, d in disp.items()}
+        for signs in itertools.product((-1.0, 1.0), repeat=len(names)):
+            tag = "".join("+" if s > 0 else "-" for s in signs)
+            cases.append((f"vertex{tag}", {k: s * float(half[k] or 0.0)
+                                           for k, s in zip(names, signs, strict=True)}))
+    if st.monte_carlo:
+        seeds = np.random.SeedSequence(st.seed).spawn(st.monte_carlo)
+        for i, ss in enumerate(seeds):
+            rng = np.random.default_rng(ss)
+            vals = {}
+            for k, d in disp.items():
+                if d.kind == "normal":
+                    vals[k] = float(rng.normal(0.0, float(d.sigma_fraction or 0.0)))
+                else:
+                    r = float(d.range_fraction or 0.0)
+                    vals[k] = float(rng.uniform(-r, r))
+            cases.append((f"mc{i:05d}", vals))
+    return cases
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+def _mode_frequencies(fp: FlightPoint) -> dict[str, float]:
+    out = {m.name: m.omega for m in fp.modes}
+    for p in fp.pendulums:
+        if fp.accel > 0:
+            out[f"slosh_{p.name}"] = float(np.sqrt(fp.accel / p.length))
+    return out
+
+
+def _omega_range(fp: FlightPoint, ap: Autopilot, modes: dict[str, float]
+                 ) -> tuple[float, float]:
+    """Where crossings are sought [rad/s]: up to the sampled computer's Nyquist frequency or
+    1.5 x the fastest mode or actuator, whichever is higher (beyond it the delay alone makes
+    a phase crossing every 2 pi / delay, with |L| far below 1)."""
+    top = [1.5 * w for w in modes.values()]
+    if fp.actuator_frequency:
+        top.append(1.5 * fp.actuator_frequency)
+    if ap.sample_rate > 0:
+        top.append(np.pi * ap.sample_rate)
+    return 1e-4, float(max(top + [10.0]))
+
+
+def evaluate(fp: FlightPoint, ap: Autopilot, values: dict[str, float], length: float,
+             st: MarginsSettings, drift: bool = True, discrete: bool = True) -> Evaluation:
+    """Margins of one dispersed loop at one flight point."""
+    fpd = disperse(fp, values, length)
+    sys = loop(fpd, ap, drift)
+    sys.delay *= 1.0 + values.get("delay", 0.0)
+    modes = _mode_frequencies(fpd)
+    rng = _omega_range(fpd, ap, modes)
+    rep = loop_margins((sys.A, sys.B, sys.C, sys.D), sys.delay, modes=modes, band=st.mode_band,
+                       omega_range=rng)
+    drep = None
+    if discrete and ap.sample_rate > 0:
+        apd = ap
+        if values.get("delay"):
+            apd = Autopilot(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter,
+                            ap.sample_rate, ap.computation_delay * (1 + values["delay"]))
+        dsys = discrete_loop(fpd, apd, drift)
+        drep = discrete_loop_margins((dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt, modes=modes,
+                                     band=st.mode_band)
+    return Evaluation(rep, drep, sys, modes, rng)
+
+
+def requirement_table(st: MarginsSettings, mode_names: list[str]) -> list[tuple[str, float, str]]:
+    r = st.requirements
+    rows = [("stable", 1.0, "1"), ("aero_gain_margin", r.aero_gain_margin_db, "dB"),
+            ("rigid_gain_margin", r.rigid_gain_margin_db, "dB"),
+            ("phase_margin", r.phase_margin_deg, "degree"),
+            ("delay_margin", r.delay_margin_s, "s")]
+    rows += [(f"mode:{m}", r.mode_peak_gain_db, "dB") for m in mode_names]
+    return rows
+
+
+def _passes(rep: MarginReport, fp: FlightPoint, st: MarginsSettings, mode_names: list[str]
+            ) -> list[bool]:
+    r = st.requirements
+
+    def at_least(x: float, lim: float, missing_ok: bool) -> bool:
+        return missing_ok if not np.isfinite(x) else bool(x >= lim)
+
+    out = [bool(rep.stable),
+           at_least(rep.aero_gain_margin, r.aero_gain_margin_db, fp.mu_alpha <= 0),
+           at_least(rep.rigid_gain_margin, r.rigid_gain_margin_db, True),
+           at_least(rep.phase_margin, r.phase_margin_deg, False),
+           at_least(rep.delay_margin, r.delay_margin_s, True)]
+    for m in mode_names:
+        peak = rep.mode_peak_gain_db.get(m, np.nan)
+        pm = rep.mode_phase_margin_deg.get(m, np.nan)
+        if not np.isfinite(peak):
+            out.append(True)           # the mode is absent at this slice
+        elif peak <= r.mode_peak_gain_db:
+            out.append(True)           # gain-stabilised
+        else:                          # must be phase-stabilised with enough margin
+            out.append(bool(peak > 0 and np.isfinite(pm) and pm >= r.mode_phase_margin_deg))
+    return out
+
+
+def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
+                    progress: Progress | None = None) -> MarginsResult:
+    cfg = loaded.config
+    v = require_vehicle(cfg, loaded.path, "margins")
+    st = cfg.analyses.margins
+    w = loaded.where
+    conds, source = conditions_for(loaded, trajectory, progress)
+    pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, w)
+    aps = [autopilot_at(cfg, fp, w) for fp in pts]
+    cases = design_cases(v, st, w)
+    length = _vehicle_length(v)
+    mode_names = [f"bending_{j + 1}" for j in range(st.n_modes)]
+    tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
+    mode_names += [f"slosh_{tk.name}" for tk in tanks]
+    reqs = requirement_table(st, mode_names)
+    total = len(pts) * len(cases)
+    evals: list[list[Evaluation]] = []
+    passed = np.zeros((len(pts), len(cases), len(reqs)), dtype=bool)
+    done = 0
+    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+        row = []
+        for c, (name, vals) in enumerate(cases):
+            try:
+                ev = evaluate(fp, ap, vals, length, st, st.drift, st.discrete)
+            except MarginsError as exc:
+                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': the "
+                                    f"closed-loop poles and the Nyquist count disagree ({exc})"
+                                    ) from None
+            except (ArithmeticError, np.linalg.LinAlgError) as exc:
+                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': {exc}"
+                                    ) from None
+            row.append(ev)
+            passed[k, c] = _passes(ev.report, disperse(fp, vals, length), st, mode_names)
+            done += 1
+            if progress:
+                progress(done, total, f"margins: t = {fp.time:g} s, {name}")
+        evals.append(row)
+    times = np.array([fp.time for fp in pts])
+    if st.plot_times_s:
+        plot = sorted({int(np.argmin(np.abs(times - x))) for x in st.plot_times_s})
+    else:
+        plot = [int(np.argmax([fp.dynamic_pressure for fp in pts]))]
+    return MarginsResult(times, [c[0] for c in cases], [c[1] for c in cases], pts, aps, evals,
+                         mode_names, reqs, passed, source, plot, st.mode_band)
+
+
+# ----------------------------------------------------------------------------- results
+
+def _grid(res: MarginsResult, get: Callable[[MarginReport], float], discrete: bool = False
+          ) -> F:
+    out = np.full((len(res.times), len(res.case_names)), np.nan)
+    for k, row in enumerate(res.evaluations):
+        for c, ev in enumerate(row):
+            rep = ev.discrete if discrete else ev.report
+            if rep is not None:
+                out[k, c] = get(rep)
+    return out
+
+
+def run(loaded: LoadedConfig, progress: Progress | None = None,
+        trajectory: Path | None = None) -> AnalysisResult:
+    res = compute_margins(loaded, trajectory, progress)
+    out = AnalysisResult("margins", payload=res)
+    g = "/margins"
+    out.add(f"{g}/time", res.times, "s", "flight time")
+    out.add(f"{g}/case_names", res.case_names, "1", "design case")
+    names = sorted({k for vals in res.case_values for k in vals})
+    if names:
+        out.add(f"{g}/case_parameters", np.array([[vals.get(k, 0.0) for k in names]
+                                                   for vals in res.case_values]), "1",
+                "dispersion fraction per case and parameter")
+        out.add(f"{g}/parameter_names", names, "1", "dispersed parameter")
+    for disc, base in ((False, g), (True, f"{g}/discrete")):
+        if disc and not any(ev.discrete for row in res.evaluations for ev in row):
+            continue
+        for name, (units, ln) in MARGIN_NAMES.items():
+            out.add(f"{base}/{name}", _grid(res, lambda r, n=name: float(getattr(r, n)), disc),
+                    units, ("sampled loop: " if disc else "") + ln)
+        out.add(f"{base}/stable", _grid(res, lambda r: float(r.stable), disc) > 0.5, "1",
+                "closed loop stable (poles, cross-checked by the Nyquist count)")
+        out.add(f"{base}/crossover_frequency", _grid(res, lambda r: r.crossover_omega, disc),
+                "rad s-1", "rigid-body gain crossover")
+        peak = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
+        for k, row in enumerate(res.evaluations):
+            for c, ev in enumerate(row):
+                rep = ev.discrete if disc else ev.report
+                if rep is None:
+                    continue
+                for j, m in enumerate(res.mode_names):
+                    peak[k, c, j] = rep.mode_peak_gain_db.get(m, np.nan)
+        out.add(f"{base}/mode_peak_gain", peak, "dB", "peak open-loop gain near each mode")
+    out.add(f"{g}/mode_names", res.mode_names, "1", "bending and slosh modes")
+    pm = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
+    for k, row in enumerate(res.evaluations):
+        for c, ev in enumerate(row):
+            for j, m in enumerate(res.mode_names):
+                pm[k, c, j] = ev.report.mode_phase_margin_deg.get(m, np.nan)
+    out.add(f"{g}/mode_phase_margin", pm, "degree",
+            "phase margin of a phase-stabilised mode (NaN: gain-stabilised)")
+    # every crossing
+    rows = [(k, c, x) for k, row in enumerate(res.evaluations) for c, ev in enumerate(row)
+            for x in ev.report.crossings]
+    cg = f"{g}/crossings"
+    out.add(f"{cg}/slice", np.array([r[0] for r in rows], dtype=np.int64), "1", "slice index")
+    out.add(f"{cg}/case", np.array([r[1] for r in rows], dtype=np.int64), "1", "case index")
+    out.add(f"{cg}/kind", [r[2].kind for r in rows] or [""], "1", "gain or phase crossing")
+    out.add(f"{cg}/source", [r[2].source for r in rows] or [""], "1",
+            "rigid, drift, or the mode the crossing belongs to")
+    out.add(f"{cg}/frequency", np.array([r[2].omega for r in rows]), "rad s-1", "frequency")
+    out.add(f"{cg}/gain", np.array([r[2].gain_db for r in rows]), "dB", "|L| at the crossing")
+    out.add(f"{cg}/phase", np.array([r[2].phase_deg for r in rows]), "degree",
+            "arg L at the crossing")
+    out.add(f"{cg}/margin", np.array([r[2].margin for r in rows]), "1",
+            "phase margin [degree] of a gain crossing, gain margin [dB] of a phase crossing")
+    out.add(f"{cg}/delay_margin", np.array([r[2].delay_margin for r in rows]), "s",
+            "delay margin of a gain crossing")
+    # requirements
+    out.add(f"{g}/requirements/name", [r[0] for r in res.requirements], "1", "requirement")
+    out.add(f"{g}/requirements/limit", np.array([r[1] for r in res.requirements]), "1",
+            "limit (units in /margins/requirements/units)")
+    out.add(f"{g}/requirements/units", [r[2] for r in res.requirements], "1", "units")
+    out.add(f"{g}/pass", res.passed, "1", "requirement met (n_t, n_c, n_req)")
+    # the nominal loops, exactly as evaluated, and their frequency responses
+    for k, row in enumerate(res.evaluations):
+        ev = row[0]
+        s = f"{g}/slices/{k}"
+        out.add(f"{s}/A", ev.loop.A, "1", "L(s) = (C (sI - A)^-1 B + D) exp(-s delay), SI")
+        out.add(f"{s}/B", ev.loop.B, "1", "input matrix")
+        out.add(f"{s}/C", ev.loop.C, "1", "output matrix")
+        out.add(f"{s}/D", ev.loop.D, "1", "feed-through")
+        out.add(f"{s}/state_names", ev.loop.states, "1", "state names")
+        out.add(f"{s}/delay", ev.loop.delay, "s", "pure delay of the loop")
+        out.add(f"{s}/mode_names", list(ev.modes) or [""], "1",
+                "modes whose bands classify the crossings")
+        out.add(f"{s}/mode_frequency", np.array(list(ev.modes.values())), "rad s-1",
+                "natural frequency of each mode")
+        out.add(f"{s}/omega_range", np.array(ev.omega_range), "rad s-1",
+                "frequency range searched for crossings")
+        fp = res.points[k]
+        out.attributes[s] = {"time_s": fp.time, "phase": fp.phase, "mu_alpha_s-2": fp.mu_alpha,
+                             "mu_c": fp.mu_c, "dynamic_pressure_Pa": fp.dynamic_pressure,
+                             "mode_band": res.mode_band,
+                             "attitude_gain": res.autopilots[k].attitude_gain,
+                             "rate_gain": res.autopilots[k].rate_gain}
+        omega = _plot_grid(ev)
+        resp = ev.loop.response(omega)
+        f = f"{g}/frequency_response/{k}"
+        out.add(f"{f}/omega", omega, "rad s-1", "frequency")
+        out.add(f"{f}/gain_db", 20 * np.log10(np.abs(resp)), "dB", "|L(j omega)|, nominal")
+        out.add(f"{f}/phase_deg", np.degrees(np.unwrap(np.angle(resp))), "degree",
+                "arg L(j omega), nominal, unwrapped")
+        if k in res.plot_slices and len(row) > 1:
+            cases = np.array([e.loop.response(omega) for e in row])
+            out.add(f"{f}/cases_gain_db", 20 * np.log10(np.abs(cases)), "dB",
+                    "|L| of every case (n_c, n_omega)")
+            out.add(f"{f}/cases_phase_deg", np.degrees(np.unwrap(np.angle(cases), axis=1)),
+                    "degree", "arg L of every case, unwrapped")
+    out.attributes[g] = {"source": res.source, "plot_slices": ",".join(map(str, res.plot_slices)),
+                         "convention": "L(s) broken at the actuator command, negative feedback"
+                         " (closed loop 1/(1+L)); gain margins positive dB: aero = reduction, "
+                         "rigid = increase; NaN: the margin does not exist"}
+    _summary(res, out)
+    return out
+
+
+def _plot_grid(ev: Evaluation) -> F:
+    base = np.logspace(-2, 3, 1500)
+    extra = [w * (1 + np.linspace(-0.05, 0.05, 41)) for w in ev.modes.values()]
+    return np.unique(np.concatenate([base] + extra))
+
+
+def _fmt(x: float, f: str = ".1f") -> str:
+    return "n/a" if not np.isfinite(x) else format(x, f)
+
+
+def _summary(res: MarginsResult, out: AnalysisResult) -> None:
+    nt, nc, nr = res.passed.shape
+    out.summary.append(f"margins: {nt} flight slices x {nc} cases from {res.source}")
+    for k, row in enumerate(res.evaluations):
+        r = row[0].report
+        fails = [res.requirements[j][0] for j in range(nr) if not res.passed[k, :, j].all()]
+        out.summary.append(
+            f"  t = {res.times[k]:7.2f} s ({res.points[k].phase}): aero GM "
+            f"{_fmt(r.aero_gain_margin)} dB, rigid GM {_fmt(r.rigid_gain_margin)} dB, PM "
+            f"{_fmt(r.phase_margin)} deg, delay {_fmt(r.delay_margin, '.3f')} s, "
+            f"{'stable' if r.stable else 'UNSTABLE'}"
+            + (f"; fails: {', '.join(fails)}" if fails else "; all requirements met"))
+    bad = int((~res.passed.all(axis=2)).sum())
+    out.summary.append(f"requirements: {bad} of {nt * nc} slice-cases miss at least one")
+    for j, (name, lim, units) in enumerate(res.requirements):
+        if not res.passed[:, :, j].all():
+            k, c = np.argwhere(~res.passed[:, :, j])[0]
+            out.summary.append(f"  {name} (limit {lim:g} {units}) first fails at t = "
+                               f"{res.times[k]:g} s, case {res.case_names[c]}")
+
+
+def violations(result: AnalysisResult) -> int:
+    """How many (slice, case) pairs miss a requirement."""
+    res = result.payload
+    return int((~res.passed.all(axis=2)).sum())
+
+
+# ----------------------------------------------------------------------------- benchmark
+
+def benchmark_loops(n: int, seed: int = 0, pade_order: int = 2,
+                    config: str | Path | None = None) -> tuple[F, F, F, F]:
+    """``n`` dispersed loops of the shipped launcher at max qbar (t = 72 s, REFERENCES.md's
+    flight condition), each with its delay as a Pade state space in series, stacked:
+    A (n, k, k), B (n, k, 1), C (n, 1, k), D (n, 1, 1)."""
+    import control
+
+    from launcher_cli.config import load_config
+
+    root = Path(__file__).resolve().parents[2]
+    loaded = load_config(config or root / "configs" / "launcher.yaml")
+    cfg: Config = loaded.config
+    v = cfg.vehicle
+    assert v is not None
+    st = cfg.analyses.margins.model_copy(update={"monte_carlo": n, "seed": seed,
+                                                 "vertices": False})
+    fp = flight_points(cfg, [Conditions(72.0, 938.0, 45000.0, 2.9)], st.n_modes,
+                       st.element_length_m, st.slosh)[0]
+    ap = autopilot_at(cfg, fp)
+    length = _vehicle_length(v)
+    mats = []
+    for _, vals in design_cases(v, st, loaded.where)[1:]:
+        sys = loop(disperse(fp, vals, length), ap)
+        num, den = control.pade(sys.delay, pade_order)
+        full = control.series(control.ss(control.tf(num, den)), sys.to_control())
+        mats.append((np.asarray(full.A), np.asarray(full.B), np.asarray(full.C),
+                     np.asarray(full.D)))
+    return tuple(np.stack([m[i] for m in mats]) for i in range(4))  # type: ignore[return-value]

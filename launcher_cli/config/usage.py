@@ -1,0 +1,30 @@
+"""Config keys that no analysis reads: a user who sets one gets a warning naming it.
+
+Every other schema field is read by at least one analysis (``tests/test_config_usage.py``
+checks that each field of the schema is either read somewhere in the package or listed here,
+so a new unread key cannot slip in silently).
+"""
+
+from __future__ import annotations
+
+from launcher_cli.config.loader import Locations
+
+__all__ = ["NOT_READ", "unread_warnings"]
+
+#: key path (list indices dropped) -> why nothing reads it
+NOT_READ: dict[tuple[str, ...], str] = {
+    ("vehicle", "aerodynamics", "reference_length_m"):
+        "no analysis uses a moment coefficient (the centre of pressure carries the "
+        "aerodynamic moment)",
+}
+
+
+def unread_warnings(locs: Locations) -> list[str]:
+    """One line per user-given key that no analysis reads, with its file and line."""
+    out = []
+    for path in sorted(locs, key=str):
+        key = tuple(p for p in path if isinstance(p, str))
+        if key in NOT_READ and len(key) == len([p for p in path if isinstance(p, str)]):
+            out.append(f"{locs.describe(path)}: {'.'.join(map(str, path))}: no analysis "
+                       f"reads this key ({NOT_READ[key]})")
+    return sorted(set(out))

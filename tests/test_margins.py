@@ -1,0 +1,198 @@
+"""``lvdyn margins`` end to end: results contract, cases, requirements, bad input."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from launcher_cli.analyses import margins as M
+from launcher_cli.cli import app
+from launcher_cli.config import load_config
+from launcher_cli.physics.margins import loop_margins
+
+from .conftest import CONFIGS
+
+runner = CliRunner()
+TABLE = ("analyses.margins.flight_points={time_s: [30.0, 72.0, 100.0], velocity_m_s: "
+         "[300.0, 938.0, 1600.0], dynamic_pressure_Pa: [30000.0, 45000.0, 20000.0], "
+         "mach: [0.9, 2.9, 5.0]}")
+NO_TIMES = "analyses.margins.times_s=null"     # the table's own times
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("margins")
+    r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(out),
+                            "--set", TABLE, "--set", NO_TIMES, "--quiet"])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_results_contract(run_dir):
+    with h5py.File(run_dir / "margins.h5") as f:
+        assert f.attrs["filetype"] == "lvdyn/margins"
+        t = f["/margins/time"][()]
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["/margins/case_names"][()]]
+        nt, nc = len(t), len(names)
+        assert nt == 3 and names[0] == "nominal"
+        # four dispersions in the shipped vehicle: 2^4 vertices and the nominal
+        assert nc == 17
+        for k, units in (("aero_gain_margin", "dB"), ("rigid_gain_margin", "dB"),
+                         ("phase_margin", "degree"), ("delay_margin", "s"),
+                         ("disk_margin", "1"), ("stable", "1")):
+            assert f[f"/margins/{k}"].shape == (nt, nc)
+            assert f[f"/margins/{k}"].attrs["units"] == units
+            assert f[f"/margins/discrete/{k}"].shape == (nt, nc)
+        nm = len(f["/margins/mode_names"][()])
+        assert f["/margins/mode_peak_gain"].shape == (nt, nc, nm)
+        nr = len(f["/margins/requirements/name"][()])
+        assert f["/margins/pass"].shape == (nt, nc, nr)
+        for k in range(nt):
+            for d in ("A", "B", "C", "D", "state_names", "delay"):
+                assert f"/margins/slices/{k}/{d}" in f
+        assert len(f["/margins/crossings/frequency"][()]) > 0
+
+
+def test_stored_loop_reproduces_the_stored_margins(run_dir):
+    """Another tool can check the margins: L(s) = (C (sI - A)^-1 B + D) exp(-s delay) from
+    the file gives the stored nominal margins (1e-9)."""
+    with h5py.File(run_dir / "margins.h5") as f:
+        for k in range(len(f["/margins/time"][()])):
+            s = f[f"/margins/slices/{k}"]
+            names = [n.decode() if isinstance(n, bytes) else n for n in s["mode_names"][()]]
+            modes = dict(zip(names, s["mode_frequency"][()], strict=True))
+            lo, hi = s["omega_range"][()]
+            rep = loop_margins((s["A"][()], s["B"][()], s["C"][()], s["D"][()]),
+                               float(s["delay"][()]), modes=modes, band=s.attrs["mode_band"],
+                               omega_range=(float(lo), float(hi)))
+            for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin",
+                         "delay_margin", "disk_margin"):
+                stored = f[f"/margins/{name}"][k, 0]
+                got = getattr(rep, name)
+                if np.isfinite(stored):
+                    assert got == pytest.approx(stored, rel=1e-9, abs=1e-9)
+            assert bool(rep.stable) == bool(f["/margins/stable"][k, 0])
+
+
+def test_fail_on_violation_exit_3_and_relaxed_requirements_exit_0(tmp_path):
+    base = ["margins", str(CONFIGS / "launcher.yaml"), "--set", TABLE, "--set", NO_TIMES,
+            "--set",
+            "analyses.margins.vertices=false", "--no-plots", "--quiet"]
+    strict = base + ["--out", str(tmp_path / "a"), "--set",
+                     "analyses.margins.requirements.phase_margin_deg=170.0",
+                     "--fail-on-violation"]
+    r = runner.invoke(app, strict)
+    assert r.exit_code == 3, r.output
+    assert (tmp_path / "a" / "margins.h5").exists()        # the results are written first
+    loose = base + ["--out", str(tmp_path / "b"), "--fail-on-violation"] + [
+        f"--set=analyses.margins.requirements.{k}={v}" for k, v in (
+            ("aero_gain_margin_db", -100.0), ("rigid_gain_margin_db", -100.0),
+            ("phase_margin_deg", -180.0), ("delay_margin_s", -1.0),
+            ("mode_peak_gain_db", 100.0))]
+    r = runner.invoke(app, loose)
+    with h5py.File(tmp_path / "b" / "margins.h5") as f:
+        stable = f["/margins/stable"][()]
+    assert r.exit_code == (0 if stable.all() else 3), r.output
+
+
+def test_vertices_and_monte_carlo_cases_are_seeded_and_stable():
+    loaded = load_config(CONFIGS / "launcher.yaml", ["analyses.margins.monte_carlo=5",
+                                                     "analyses.margins.seed=7"])
+    v, st = loaded.config.vehicle, loaded.config.analyses.margins
+    cases = M.design_cases(v, st, loaded.where)
+    assert [c[0] for c in cases[:2]] == ["nominal", "vertex----"]
+    assert len(cases) == 1 + 16 + 5
+    # the vertices sit at +-range (uniform) and +-3 sigma (normal)
+    assert cases[1][1]["normal_force_slope"] == pytest.approx(-0.3)
+    assert cases[1][1]["mass"] == pytest.approx(-0.06)
+    again = M.design_cases(v, st.model_copy(update={"monte_carlo": 9}), loaded.where)
+    # a Monte Carlo case does not depend on how many cases there are (SeedSequence.spawn)
+    assert again[17:22] == cases[17:22]
+    other = M.design_cases(v, st.model_copy(update={"seed": 8}), loaded.where)
+    assert other[17] != cases[17]
+
+
+def test_every_dispersion_key_changes_the_loop():
+    """Each key the model understands moves the nominal loop's frequency response."""
+    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+    from launcher_cli.config.schema import DISPERSION_KEYS
+    from launcher_cli.physics.pitch_loop import disperse, loop
+
+    cfg = load_config(CONFIGS / "launcher.yaml").config
+    fp = flight_points(cfg, [Conditions(72.0, 938.0, 45000.0, 2.9)])[0]
+    ap = autopilot_at(cfg, fp)
+    w = np.logspace(-1, 2.3, 400)
+    base = loop(fp, ap).response(w)
+    for key in DISPERSION_KEYS:
+        if key == "delay":
+            continue                      # applied to the loop by analyses.margins.evaluate
+        got = loop(disperse(fp, {key: 0.1}, 30.4), ap).response(w)
+        assert np.max(np.abs(got - base) / np.abs(base)) > 1e-4, key
+
+
+def test_discrete_margins_converge_to_the_continuous_ones():
+    """At a rising sample rate the exact sampled loop's margins approach those of the
+    continuous loop with its half-sample delay (difference shrinking with dt)."""
+    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+    from launcher_cli.physics.margins import discrete_loop_margins
+    from launcher_cli.physics.pitch_loop import discrete_loop, loop
+
+    cfg = load_config(CONFIGS / "launcher.yaml").config
+    fp = flight_points(cfg, [Conditions(100.0, 1600.0, 20000.0, 5.0)], n_modes=0,
+                       slosh=False)[0]
+    diffs = []
+    for rate in (50.0, 200.0, 800.0):
+        ap = autopilot_at(cfg, fp)
+        ap = type(ap)(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter, rate,
+                      ap.computation_delay)
+        c = loop_margins(loop(fp, ap).to_control(), loop(fp, ap).delay)
+        d_sys = discrete_loop(fp, ap)
+        d = discrete_loop_margins((d_sys.A, d_sys.B, d_sys.C, d_sys.D), d_sys.dt)
+        diffs.append(abs(c.phase_margin - d.phase_margin))
+    assert diffs[2] < diffs[1] < diffs[0]
+    assert diffs[2] < 0.1                          # degrees
+
+
+@pytest.mark.parametrize("sets, text", [
+    (["analyses.margins.times_s=[500.0]"], "outside analyses.margins.flight_points"),
+    (["vehicle.dispersions.wobble={kind: uniform, range_fraction: 0.1}"],
+     "unknown dispersion 'wobble'; the model understands mass"),
+    (["vehicle.dispersions.mass={kind: normal, sigma_fraction: -0.1}"], "sigma_fraction"),
+    (["vehicle.autopilot.filters.attitude.0.zeta_n=-0.05"], "zeta_n"),
+])
+def test_bad_input_exit_2(tmp_path, sets, text):
+    args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path), "--set", TABLE,
+            "--set", NO_TIMES, "--no-plots", "--quiet"]
+    for s in sets:
+        args += ["--set", s]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    assert text in r.output
+    assert "line" in r.output or "--set" in r.output
+    assert not list(tmp_path.glob("*.h5"))
+
+
+def test_pade_order_follows_the_band_with_loop_gain():
+    """A dispersed shipped loop at t = 100 s has a phase-stabilised bending mode at 85 rad/s,
+    where omega x delay = 3.4: Pade orders 1-3 put a closed-loop pair there in the right
+    half-plane, orders 4-11 do not, and neither does the Nyquist count. The verdict must be
+    the converged one (checked here against order 12 with python-control)."""
+    import control
+
+    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+    from launcher_cli.physics.pitch_loop import disperse, loop
+
+    cfg = load_config(CONFIGS / "launcher.yaml").config
+    fp = flight_points(cfg, [Conditions(100.0, 1698.7, 2614.7, 5.198, 1.95e6)])[0]
+    vals = {"mass": 0.06, "normal_force_slope": -0.3, "control_effectiveness": 0.3,
+            "bending_frequency": 0.15}
+    sys = loop(disperse(fp, vals, 30.4), autopilot_at(cfg, fp))
+    rep = loop_margins((sys.A, sys.B, sys.C, sys.D), sys.delay)
+    num, den = control.pade(sys.delay, 12)
+    cl = control.feedback(control.series(control.ss(control.tf(num, den)), sys.to_control()),
+                          1).poles()
+    assert rep.stable == bool(np.all(cl.real < 0))
+    assert rep.n_unstable_closed_loop == int(np.sum(cl.real > 0))
+    assert rep.pade_order >= 4
