@@ -306,3 +306,18 @@ def test_bad_input():
     with pytest.raises(ValueError, match="delay"):
         loop_margins(RIGID, delay=-1.0)
     assert issubclass(MarginsError, ArithmeticError)
+
+
+def test_batch_threads_give_the_same_arrays():
+    """Sharing the loops among threads changes nothing (bit-identical arrays)."""
+    rng = np.random.default_rng(11)
+    n = 160
+    a = np.stack([np.diag(-rng.uniform(0.5, 3.0, 4)) + 0.3 * rng.normal(size=(4, 4))
+                  for _ in range(n)])
+    b = rng.normal(size=(n, 4, 1))
+    c = rng.normal(size=(n, 1, 4))
+    d = np.zeros((n, 1, 1))
+    one = batch_margins(a, b, c, d, 0.01, workers=1)
+    two = batch_margins(a, b, c, d, 0.01, workers=2)
+    for k in one:
+        np.testing.assert_array_equal(one[k], two[k])

@@ -431,6 +431,19 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
             "limit (units in /margins/requirements/units)")
     out.add(f"{g}/requirements/units", [r[2] for r in res.requirements], "1", "units")
     out.add(f"{g}/pass", res.passed, "1", "requirement met (n_t, n_c, n_req)")
+    worst = worst_cases(res)
+    out.add(f"{g}/worst/value", np.array([w[3] for w in worst]), "1",
+            "worst value per requirement (units in /margins/requirements/units; stable: the "
+            "count of unstable slice-cases)")
+    out.add(f"{g}/worst/time", np.array([res.times[w[4]] if w[4] >= 0 else np.nan
+                                         for w in worst]), "s", "slice of the worst value")
+    out.add(f"{g}/worst/case", [res.case_names[w[5]] if w[5] >= 0 else "" for w in worst],
+            "1", "case of the worst value")
+    out.add(f"{g}/nan_reasons", np.array([["; ".join(f"{k}: {v}" for k, v in
+                                                     ev.report.reasons.items()) or "-"
+                                           for ev in row] for row in res.evaluations],
+                                         dtype=object).astype(str), "1",
+            "why a margin of the slice-case is NaN (does not exist)")
     # the nominal loops, exactly as evaluated, and their frequency responses
     for k, row in enumerate(res.evaluations):
         ev = row[0]
@@ -453,7 +466,7 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
                              "mode_band": res.mode_band,
                              "attitude_gain": res.autopilots[k].attitude_gain,
                              "rate_gain": res.autopilots[k].rate_gain}
-        omega = _plot_grid(ev)
+        omega = plot_grid(ev.modes)
         resp = ev.loop.response(omega)
         f = f"{g}/frequency_response/{k}"
         out.add(f"{f}/omega", omega, "rad s-1", "frequency")
@@ -474,9 +487,10 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
     return out
 
 
-def _plot_grid(ev: Evaluation) -> F:
+def plot_grid(modes: dict[str, float]) -> F:
+    """Frequencies [rad/s] for Bode and Nichols: log-spaced, dense around every mode."""
     base = np.logspace(-2, 3, 1500)
-    extra = [w * (1 + np.linspace(-0.05, 0.05, 41)) for w in ev.modes.values()]
+    extra = [w * (1 + np.linspace(-0.05, 0.05, 41)) for w in modes.values()]
     return np.unique(np.concatenate([base] + extra))
 
 
@@ -498,11 +512,42 @@ def _summary(res: MarginsResult, out: AnalysisResult) -> None:
             + (f"; fails: {', '.join(fails)}" if fails else "; all requirements met"))
     bad = int((~res.passed.all(axis=2)).sum())
     out.summary.append(f"requirements: {bad} of {nt * nc} slice-cases miss at least one")
+    for name, lim, units, value, k, c, ok in worst_cases(res):
+        where = "" if k < 0 else f" at t = {res.times[k]:g} s, case {res.case_names[c]}"
+        out.summary.append(f"  {'pass' if ok else 'FAIL'} {name} (limit {lim:g} {units}): "
+                           f"worst {_fmt(value, '.3g')}{where}")
+
+
+def worst_cases(res: MarginsResult) -> list[tuple[str, float, str, float, int, int, bool]]:
+    """Per requirement: (name, limit, units, worst value, slice, case, all pass).
+
+    The worst value is the smallest margin (the largest mode peak gain; for ``stable`` the
+    count of unstable slice-cases), over every slice and case.
+    """
+    rows = []
     for j, (name, lim, units) in enumerate(res.requirements):
-        if not res.passed[:, :, j].all():
-            k, c = np.argwhere(~res.passed[:, :, j])[0]
-            out.summary.append(f"  {name} (limit {lim:g} {units}) first fails at t = "
-                               f"{res.times[k]:g} s, case {res.case_names[c]}")
+        ok = bool(res.passed[:, :, j].all())
+        if name == "stable":
+            bad = np.argwhere(~res.passed[:, :, j])
+            k, c = (int(bad[0][0]), int(bad[0][1])) if len(bad) else (-1, -1)
+            rows.append((name, lim, units, float(len(bad)), k, c, ok))
+            continue
+        if name.startswith("mode:"):
+            m = name[5:]
+            vals = np.array([[ev.report.mode_peak_gain_db.get(m, np.nan) for ev in row]
+                             for row in res.evaluations])
+            sign = -1.0
+        else:
+            vals = np.array([[float(getattr(ev.report, name)) for ev in row]
+                             for row in res.evaluations])
+            sign = 1.0
+        if not np.isfinite(vals).any():
+            rows.append((name, lim, units, float("nan"), -1, -1, ok))
+            continue
+        flat = int(np.nanargmin(sign * vals))
+        k, c = divmod(flat, vals.shape[1])
+        rows.append((name, lim, units, float(vals[k, c]), int(k), int(c), ok))
+    return rows
 
 
 def violations(result: AnalysisResult) -> int:

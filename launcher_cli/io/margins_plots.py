@@ -8,10 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from launcher_cli.analyses.margins import MarginsResult
+from launcher_cli.analyses.margins import MarginsResult, plot_grid
 from launcher_cli.io.plots import new_figure, save_figure
 
 __all__ = ["plot_margins"]
+
+_NICHOLS_FLOOR_DB = -40.0   # the Nichols chart shows |L| above this
 
 _PANELS = [("aero_gain_margin", "aero GM [dB]", "aero_gain_margin_db"),
            ("rigid_gain_margin", "rigid GM [dB]", "rigid_gain_margin_db"),
@@ -86,22 +88,25 @@ def plot_margins(res: MarginsResult, out: Path, fmt: str) -> list[Path]:
     # Bode and Nichols at the plot slices
     for k in res.plot_slices:
         row = res.evaluations[k]
-        omega = np.logspace(-2, 3, 1500)
-        extra = [w * (1 + np.linspace(-0.05, 0.05, 41)) for w in row[0].modes.values()]
-        omega = np.unique(np.concatenate([omega] + extra))
         fig, (ag, ap) = new_figure(2, 1, 9.0, 7.0, sharex=True)
         fig2, an = new_figure(1, 1, 8.0, 6.5)
+        span = [np.inf, -np.inf]
         for c in range(len(row))[::-1]:
+            omega = plot_grid(row[c].modes)
             resp = row[c].loop.response(omega)
             g = 20 * np.log10(np.abs(resp))
             ph = np.degrees(np.unwrap(np.angle(resp)))
-            ph = ph - 360.0 * np.round((ph[0] + 180.0) / 360.0) if c else ph
+            # the same branch for every curve: arg L at the lowest frequency in (-360, 0]
+            ph = ph - 360.0 * np.round((ph[0] + 180.0) / 360.0)
             nominal = c == 0
             kw = dict(color="tab:blue", lw=1.6, zorder=3, label="nominal") if nominal else \
                 dict(color="0.6", lw=0.6, alpha=0.6, label="dispersed" if c == 1 else None)
             ag.semilogx(omega, g, **kw)
             ap.semilogx(omega, ph, **kw)
-            an.plot(ph, g, **kw)
+            keep = g > _NICHOLS_FLOOR_DB
+            an.plot(np.where(keep, ph, np.nan), np.where(keep, g, np.nan), **kw)
+            if keep.any():
+                span[0], span[1] = min(span[0], ph[keep].min()), max(span[1], ph[keep].max())
         ag.axhline(0, color="k", lw=0.8)
         for p0 in (-180.0, -540.0, 180.0):
             ap.axhline(p0, color="k", lw=0.6, ls=":")
@@ -115,7 +120,8 @@ def plot_margins(res: MarginsResult, out: Path, fmt: str) -> list[Path]:
         paths.append(save_figure(fig, out, "margins", f"bode_t{t[k]:g}", fmt))
         gm = limits.get("rigid_gain_margin", 6.0)
         pm = limits.get("phase_margin", 30.0)
-        lo, hi = an.get_xlim()
+        lo, hi = (span[0] - 20.0, span[1] + 20.0) if np.isfinite(span[0]) else (-540.0, 180.0)
+        an.set_xlim(lo, hi)
         for centre in np.arange(-180.0 - 360.0 * np.ceil((-180 - lo) / 360.0), hi + 1, 360.0):
             an.fill([centre - pm, centre + pm, centre + pm, centre - pm],
                     [-gm, -gm, gm, gm], color="tab:red", alpha=0.15,
@@ -123,7 +129,7 @@ def plot_margins(res: MarginsResult, out: Path, fmt: str) -> list[Path]:
             an.plot(centre, 0.0, "r+", ms=10)
         an.set_xlabel("arg L [deg]")
         an.set_ylabel("|L| [dB]")
-        an.set_ylim(max(an.get_ylim()[0], -80.0), an.get_ylim()[1])
+        an.set_ylim(_NICHOLS_FLOOR_DB, max(an.get_ylim()[1], 10.0))
         an.grid(True, alpha=0.3)
         an.legend(fontsize=8)
         an.set_title(f"Nichols chart at t = {t[k]:g} s")

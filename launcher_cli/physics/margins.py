@@ -87,7 +87,9 @@ A margin that does not exist is NaN with the reason in ``reasons[<field name>]``
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -916,7 +918,7 @@ def discrete_loop_margins(loop_d: Any, dt: float, *, modes: dict[str, float] | N
 # batch: eigen-decomposition and a compiled crossing kernel
 # --------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _eval1(lam, res, d, tau, w):  # pragma: no cover - compiled
     """L(jw) and d log L / dw from the poles with Im >= 0 (conjugate pairs in real form)."""
     g_re, g_im = d, 0.0
@@ -957,7 +959,7 @@ def _eval1(lam, res, d, tau, w):  # pragma: no cover - compiled
     return lv, dlog
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fvals(lv, dlog, which):  # pragma: no cover - compiled
     """f and df/dw: which 0 -> log|L|, 1 -> Im L / |L| (sin arg L)."""
     m = abs(lv)
@@ -966,7 +968,7 @@ def _fvals(lv, dlog, which):  # pragma: no cover - compiled
     return lv.imag / m, (lv.real / m) * dlog.imag
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _refine(lam, res, d, tau, a, b, fa, fb, which):  # pragma: no cover - compiled
     """Safeguarded Newton on a bracket [a, b] with fa fb < 0."""
     x = a - fa * (b - a) / (fb - fa)
@@ -990,7 +992,7 @@ def _refine(lam, res, d, tau, a, b, fa, fb, which):  # pragma: no cover - compil
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _batch_kernel(lam, res, d, tau, lo, hi, tb, nbase, maxc):  # pragma: no cover - compiled
     nl, n = lam.shape
     wg = np.full((nl, maxc), np.nan)
@@ -1099,7 +1101,8 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
                   delay: float | np.ndarray = 0.0, omega: tuple[float, float] | None = None,
                   *, modes: dict[str, float] | None = None,
                   rigid_crossover: float | None = None, band: float = 0.25,
-                  max_crossings: int = 64) -> dict[str, np.ndarray]:
+                  max_crossings: int = 64, workers: int | None = None
+                  ) -> dict[str, np.ndarray]:
     """Crossings and classified margins of many same-size SISO loops at once.
 
     Parameters
@@ -1115,6 +1118,10 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         Classification as for :func:`loop_margins`.
     max_crossings : int
         Padding width of the crossing arrays.
+    workers : int, optional
+        Threads sharing the loops (default: the machine's cores; 1: serial).  The
+        eigen-decompositions and the compiled kernel release the GIL; the result does not
+        depend on the number of threads.
 
     Returns
     -------
@@ -1141,25 +1148,40 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
     d = np.asarray(D, dtype=float).reshape(a.shape[0])
     nl = a.shape[0]
     tau = np.broadcast_to(np.asarray(delay, dtype=float), (nl,)).copy()
-    lam, vec = np.linalg.eig(a)
-    lam = lam.astype(complex)
-    vec = vec.astype(complex)
-    wb = np.linalg.solve(vec, b.astype(complex))[..., 0]
-    cv = (c.astype(complex) @ vec)[:, 0, :]
-    res = cv * wb
-    if omega is not None:
-        lo = np.full(nl, float(omega[0]))
-        hi = np.full(nl, float(omega[1]))
+
+    def core(k: slice) -> tuple[np.ndarray, ...]:
+        """Eigen-decomposition and compiled scan of the loops ``k`` (both release the GIL)."""
+        lam, vec = np.linalg.eig(a[k])
+        lam = lam.astype(complex)
+        vec = vec.astype(complex)
+        wb = np.linalg.solve(vec, b[k].astype(complex))[..., 0]
+        cv = (c[k].astype(complex) @ vec)[:, 0, :]
+        res = cv * wb
+        m = lam.shape[0]
+        if omega is not None:
+            lo = np.full(m, float(omega[0]))
+            hi = np.full(m, float(omega[1]))
+        else:
+            mag = np.abs(lam)
+            big = np.maximum(mag.max(axis=1, initial=0.0), 1.0)
+            nz = mag > 1e-9 * big[:, None]
+            lo = np.where(nz, mag, np.inf).min(axis=1) / _LOW_SPAN
+            hi = np.where(nz, mag, 0.0).max(axis=1) * 10
+            none = ~nz.any(axis=1)
+            lo[none], hi[none] = 1e-3, 1e3
+        return _batch_kernel(lam, res, d[k], tau[k], lo, hi, _T_BATCH, _N_BASE_BATCH,
+                             max_crossings)
+
+    n_workers = max(1, min(int(workers or os.cpu_count() or 1), nl // 64 or 1))
+    if n_workers == 1:
+        parts = [core(slice(0, nl))]
     else:
-        mag = np.abs(lam)
-        big = np.maximum(mag.max(axis=1, initial=0.0), 1.0)
-        nz = mag > 1e-9 * big[:, None]
-        lo = np.where(nz, mag, np.inf).min(axis=1) / _LOW_SPAN
-        hi = np.where(nz, mag, 0.0).max(axis=1) * 10
-        none = ~nz.any(axis=1)
-        lo[none], hi[none] = 1e-3, 1e3
-    wg, lg, ng, wp, lp, npc, over = _batch_kernel(lam, res, d, tau, lo, hi, _T_BATCH,
-                                                  _N_BASE_BATCH, max_crossings)
+        edges = np.linspace(0, nl, n_workers + 1).astype(int)
+        with ThreadPoolExecutor(n_workers) as pool:
+            parts = list(pool.map(core, [slice(int(i), int(j)) for i, j in
+                                         zip(edges[:-1], edges[1:], strict=True)]))
+    wg, lg, ng, wp, lp, npc, over = (np.concatenate([p[i] for p in parts])
+                                     for i in range(7))
     if over.any():
         raise MarginsError(f"more than {max_crossings} crossings in loop(s) "
                            f"{np.nonzero(over)[0][:5].tolist()}: raise max_crossings")

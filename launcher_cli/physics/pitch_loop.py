@@ -194,7 +194,12 @@ class LinearSystem:
     def response(self, omega: F) -> NDArray[np.complex128]:
         """Frequency response of output 0 to input 0 at ``omega`` [rad/s], delay included."""
         omega = np.asarray(omega, dtype=float)
-        s = np.exp(1j * omega * self.dt) if self.dt else 1j * omega
+        if not self.dt:
+            from launcher_cli.physics.margins import frequency_response
+
+            return np.asarray(frequency_response(self.A, self.B[:, :1], self.C[:1], self.D[:1, :1],
+                                                 omega, self.delay), dtype=complex)
+        s = np.exp(1j * omega * self.dt)
         n = self.A.shape[0]
         out = np.empty(omega.shape, dtype=complex)
         eye = np.eye(n)
