@@ -159,5 +159,46 @@ for _name, _sub, _module, _plots, _plotter, _help in _ANALYSES:
     app.command(_name, help=_help)(_analysis_command(_sub, _module, _plots, _plotter))
 
 
+@app.command()
+def report(results: Annotated[Path, typer.Argument(help="results directory", show_default=False)],
+           out_file: Annotated[Path | None, typer.Option(
+               "--out", help="HTML file [default: RESULTS/report/index.html]")] = None,
+           summary: Annotated[Path | None, typer.Option(
+               "--summary", help="also write the key numbers and verdicts as JSON")] = None,
+           ) -> None:
+    """One self-contained HTML page from the results files under a directory (nothing is
+    recomputed): verdicts first, then a section per analysis."""
+    from launcher_cli.io.report import write_report
+
+    try:
+        page, summ = write_report(results, out_file, summary)
+    except LvdynError as exc:
+        raise _fail(exc) from None
+    out.print(f"{summ['n_passed']} requirement(s) met, {summ['n_failed']} not met; "
+              f"not run: {', '.join(summ['not_run']) or 'none'}")
+    out.print(f"wrote {page}" + (f" and {summary}" if summary else ""))
+
+
+@app.command()
+def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A",
+                                              show_default=False)],
+            b: Annotated[Path, typer.Argument(help="results directory (or .h5) B",
+                                              show_default=False)],
+            rtol: Annotated[float, typer.Option(help="relative tolerance")] = 1e-6,
+            atol: Annotated[float, typer.Option(help="absolute tolerance")] = 1e-9,
+            as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout")] = False,
+            ) -> None:
+    """Compare every dataset of the results files present in both A and B. Exit 0 when
+    nothing changed beyond |b - a| <= atol + rtol |a|, 4 when something did."""
+    from launcher_cli.io.compare import compare_runs, render_comparison
+
+    try:
+        cmp = compare_runs(a, b, rtol, atol)
+    except LvdynError as exc:
+        raise _fail(exc) from None
+    render_comparison(cmp, out, as_json)
+    raise typer.Exit(4 if cmp.changed else 0)
+
+
 def main() -> None:
     app()

@@ -1,0 +1,267 @@
+"""``lvdyn report``: one self-contained HTML page from the HDF5 results files under a folder.
+
+The page is built from the results files alone (their datasets, attributes and the resolved
+config in ``/provenance/config_yaml``): nothing is recomputed, so results made elsewhere
+(a cluster, last week's run) can be reported. Plots are re-drawn from the datasets with
+matplotlib and embedded as PNG data URIs; the page is rendered by Jinja2 templates
+(``launcher_cli/io/templates``). A summary of every requirement verdict comes first; then a
+section per analysis, one subsection per results file, each stating its config file, tool
+version, command and creation time. An analysis with no results file gets one line.
+
+``build_report`` also returns the summary (key numbers and verdicts) that ``lvdyn report
+--summary`` writes as JSON for CI logs.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import shlex
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from launcher_cli import __version__
+from launcher_cli.errors import ConfigError, LvdynError
+
+__all__ = ["ANALYSES", "Verdict", "Table", "Figure", "Section", "build_report",
+           "write_report", "find_results", "command_config"]
+
+
+@dataclass
+class Verdict:
+    """One requirement checked against one results file. ``passed`` None: not applicable."""
+
+    analysis: str
+    config: str
+    requirement: str
+    criterion: str
+    passed: bool | None
+    worst: str = ""
+    where: str = ""
+    value: float | None = None
+
+
+@dataclass
+class Table:
+    caption: str
+    header: list[str]
+    rows: list[list[str]]
+    row_class: list[str] = field(default_factory=list)   # "", "pass" or "fail" per row
+
+
+@dataclass
+class Figure:
+    caption: str
+    uri: str                                            # data:image/png;base64,...
+
+
+@dataclass
+class Section:
+    """What the report shows of one results file."""
+
+    kind: str
+    config: str                                         # results subfolder (config stem)
+    path: str                                           # the file, relative to the root
+    provenance: dict[str, str] = field(default_factory=dict)
+    config_yaml: str = ""
+    tables: list[Table] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
+    verdicts: list[Verdict] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    key_numbers: dict[str, Any] = field(default_factory=dict)
+    error: str = ""
+
+
+# (kind, title, results file name): the report's sections, in order.  ``kind`` is the
+# filetype without its ``lvdyn/`` prefix, with '_' read as '-'.
+ANALYSES = [
+    ("modes", "Bending modes", "modes.h5"),
+    ("trajectory", "Trajectory", "trajectory.h5"),
+    ("margins", "Stability margins", "margins.h5"),
+    ("filter-opt", "Bending-filter optimisation", "filter_opt.h5"),
+    ("hopf", "Slosh stability (Hopf locus)", "hopf.h5"),
+    ("sdre-fos-sim", "SDRE-FOS autopilot simulation", "sdre-fos-sim.h5"),
+]
+_TITLES = {k: t for k, t, _ in ANALYSES}
+
+
+def _text(v: Any) -> str:
+    if isinstance(v, bytes):
+        return v.decode("utf-8", "replace")
+    if isinstance(v, np.ndarray) and v.shape == ():
+        return _text(v[()])
+    return str(v)
+
+
+def command_config(command: str) -> str:
+    """The config file named in a recorded ``lvdyn SUB CONFIG [options]`` command line."""
+    try:
+        words = shlex.split(command)
+    except ValueError:
+        words = command.split()
+    takes_value = {"--out", "--set", "--plot-format"}
+    skip = False
+    for w in words[2:]:
+        if skip:
+            skip = False
+        elif w in takes_value:
+            skip = True
+        elif not w.startswith("-"):
+            return w
+    return ""
+
+
+def _kind(f: h5py.File) -> str:
+    return _text(f.attrs.get("filetype", "")).removeprefix("lvdyn/").replace("_", "-")
+
+
+def find_results(root: Path) -> tuple[list[Path], list[str]]:
+    """Every lvdyn results file under ``root`` (sorted), and one line per skipped file."""
+    found, skipped = [], []
+    for p in sorted(root.rglob("*.h5")):
+        if any(part.startswith(".") for part in p.relative_to(root).parts):
+            continue
+        try:
+            with h5py.File(p, "r") as f:
+                ok = _text(f.attrs.get("filetype", "")).startswith("lvdyn/")
+        except OSError as exc:
+            skipped.append(f"{p.relative_to(root)}: not a readable HDF5 file ({exc})")
+            continue
+        if ok:
+            found.append(p)
+        else:
+            skipped.append(f"{p.relative_to(root)}: not an lvdyn results file")
+    return found, skipped
+
+
+def _read_section(path: Path, root: Path) -> Section:
+    from launcher_cli.io import report_sections
+
+    rel = path.relative_to(root)
+    config = str(rel.parent) if str(rel.parent) != "." else path.stem
+    with h5py.File(path, "r") as f:
+        kind = _kind(f)
+        sec = Section(kind=kind, config=config, path=str(rel))
+        cmd = _text(f.attrs.get("command", ""))
+        sec.provenance = {
+            "config file": command_config(cmd) or "(not recorded)",
+            "tool version": _text(f.attrs.get("tool_version", "")),
+            "command": cmd,
+            "created": _text(f.attrs.get("created", "")),
+            "results file": str(rel),
+            "format version": _text(f.attrs.get("format_version", "")),
+        }
+        if "/provenance/config_yaml" in f:
+            sec.config_yaml = _text(f["/provenance/config_yaml"][()])
+        reader = report_sections.READERS.get(kind)
+        if reader is None:
+            sec.notes.append(f"no report section for filetype 'lvdyn/{kind}'; "
+                             f"`lvdyn show {rel}` lists its datasets")
+            return sec
+        try:
+            reader(f, sec)
+        except (KeyError, ValueError, IndexError, TypeError, LvdynError) as exc:
+            # a malformed or partial file: say so in its section, keep the report
+            sec.error = f"could not be read ({type(exc).__name__}: {exc})"
+    return sec
+
+
+def build_report(root: Path) -> tuple[str, dict[str, Any]]:
+    """The HTML page and the summary (key numbers and verdicts) of the results under root."""
+    from jinja2 import Environment, PackageLoader, StrictUndefined, select_autoescape
+
+    root = Path(root)
+    if not root.is_dir():
+        raise ConfigError(f"{root}: no such results directory")
+    paths, skipped = find_results(root)
+    sections = [_read_section(p, root) for p in paths]
+    by_kind: dict[str, list[Section]] = {}
+    for s in sections:
+        by_kind.setdefault(s.kind, []).append(s)
+    groups = []
+    for kind, title, fname in ANALYSES:
+        groups.append({"kind": kind, "title": title, "file": fname,
+                       "sections": by_kind.pop(kind, [])})
+    for kind, secs in sorted(by_kind.items()):
+        groups.append({"kind": kind, "title": f"Other results: lvdyn/{kind}", "file": "",
+                       "sections": secs})
+    verdicts = [v for s in sections for v in s.verdicts]
+    applicable = [v for v in verdicts if v.passed is not None]
+    n_fail = sum(1 for v in applicable if not v.passed)
+    created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    env = Environment(loader=PackageLoader("launcher_cli.io", "templates"),
+                      autoescape=select_autoescape(["html", "j2"], default=True),
+                      undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+    html = env.get_template("report.html.j2").render(
+        root=str(root), created=created, version=__version__, groups=groups,
+        verdicts=verdicts, n_pass=len(applicable) - n_fail, n_fail=n_fail,
+        n_na=len(verdicts) - len(applicable), skipped=skipped,
+        missing=[g["title"] for g in groups if not g["sections"]])
+    summary = {
+        "results_dir": str(root),
+        "tool_version": __version__,
+        "created": created,
+        "all_passed": (n_fail == 0) if applicable else None,
+        "n_passed": len(applicable) - n_fail,
+        "n_failed": n_fail,
+        "verdicts": [_clean(asdict(v)) for v in verdicts],
+        "results": {s.path: _clean({"analysis": s.kind, "config": s.config,
+                                    **{k.replace(" ", "_"): v
+                                       for k, v in s.provenance.items()},
+                                    "error": s.error or None,
+                                    "key_numbers": s.key_numbers})
+                    for s in sections},
+        "not_run": [g["kind"] for g in groups if not g["sections"]],
+        "skipped": skipped,
+    }
+    return html, summary
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-safe: numpy scalars to Python, NaN and inf to None."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(float(obj)) else None
+    return obj
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_report(root: Path, out: Path | None = None,
+                 summary: Path | None = None) -> tuple[Path, dict[str, Any]]:
+    """Write the page to ``out`` (default ``<root>/report/index.html``) and, if asked, the
+    summary JSON; both atomically. Returns the page's path and the summary."""
+    root = Path(root)
+    html, summ = build_report(root)
+    out = Path(out) if out is not None else root / "report" / "index.html"
+    _write_atomic(out, html)
+    summ["report"] = str(out)
+    if summary is not None:
+        _write_atomic(Path(summary), json.dumps(summ, indent=2) + "\n")
+    return out, summ
