@@ -1,19 +1,28 @@
 #!/usr/bin/env bash
-# Run every available analysis over every shipped config; stop at the first failure.
-# Usage: scripts/run_all.sh [RESULTS_DIR]   (lvdyn must be on PATH, e.g. .venv/bin)
+# Run every available analysis over every shipped config; stop at the first failure and exit
+# with its code (1 numerical failure, 2 bad config; a requirement violation when
+# --fail-on-violation is given, which goes to every analysis that takes it).
+# Which analyses a config gets: scripts/analyses.py (the table `make report` uses too).
+# Usage: scripts/run_all.sh [--fail-on-violation] [RESULTS_DIR]
+#        (lvdyn and the python it runs on must be on PATH, e.g. PATH=.venv/bin:$PATH)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+fail_on_violation=0
+if [[ ${1:-} == --fail-on-violation ]]; then fail_on_violation=1; shift; fi
 out=${1:-results}
-run() {  # run SUBCOMMAND CONFIG
-  local sub=$1 cfg=$2 stem
+plan=$(python3 scripts/analyses.py list configs/*.yaml) || {
+  echo "FAILED: scripts/analyses.py (is the lvdyn venv's bin first on PATH?)" >&2; exit 2; }
+while read -r sub cfg; do
+  [[ -n $sub ]] || continue
   stem=$(basename "$cfg" .yaml)
-  echo "== lvdyn $sub $cfg"
-  lvdyn "$sub" "$cfg" --out "$out/$stem" --quiet || { echo "FAILED: lvdyn $sub $cfg" >&2; exit 1; }
-}
-for cfg in configs/*.yaml; do
-  if grep -q "^vehicle:" "$cfg"; then run modes "$cfg"; fi
-  if grep -q "^mission:" "$cfg"; then run trajectory "$cfg"; fi
-  if grep -q '^  hopf:' "$cfg"; then run hopf "$cfg"; fi
-  if grep -q "^  sdre_fos:" "$cfg"; then run sdre-fos-sim "$cfg"; fi
-done
+  flags=(--out "$out/$stem" --quiet)
+  if ((fail_on_violation)) && [[ $(lvdyn "$sub" --help </dev/null) == *--fail-on-violation* ]]
+  then
+    flags+=(--fail-on-violation)
+  fi
+  echo "== lvdyn $sub $cfg ${flags[*]}"
+  rc=0
+  lvdyn "$sub" "$cfg" "${flags[@]}" </dev/null || rc=$?
+  if ((rc)); then echo "FAILED (exit $rc): lvdyn $sub $cfg" >&2; exit "$rc"; fi
+done <<< "$plan"
 echo "all analyses passed; results in $out/"
