@@ -400,3 +400,14 @@ def test_compare_bad_input_exit_2(shipped, tmp_path):
     assert r.exit_code == 2 and "not an lvdyn results file" in r.output
     r = runner.invoke(app, ["compare", str(shipped), str(shipped), "--rtol", "-1"])
     assert r.exit_code == 2
+
+
+def test_sdre_results_under_the_renamed_group_are_read(shipped, tmp_path):
+    root = tmp_path / "renamed"
+    shutil.copytree(shipped / "sdre_benchmark", root / "sdre_benchmark")
+    with h5py.File(root / "sdre_benchmark" / "sdre-fos-sim.h5", "r+") as f:
+        f.move("/sim", "/sdre_fos")
+    html, summ = build_report(root)
+    (v,) = summ["verdicts"]
+    assert v["analysis"] == "sdre-fos-sim" and v["where"] == "case 'aero_50'"
+    assert "could not be read" not in html and "Per-case metrics" in html

@@ -192,7 +192,9 @@ def build_report(root: Path) -> tuple[str, dict[str, Any]]:
     for kind, secs in sorted(by_kind.items()):
         groups.append({"kind": kind, "title": f"Other results: lvdyn/{kind}", "file": "",
                        "sections": secs})
-    verdicts = [v for s in sections for v in s.verdicts]
+    order = {k: i for i, (k, _, _) in enumerate(ANALYSES)}
+    verdicts = sorted((v for s in sections for v in s.verdicts),
+                      key=lambda v: (order.get(v.analysis, len(order)), v.config))
     applicable = [v for v in verdicts if v.passed is not None]
     n_fail = sum(1 for v in applicable if not v.passed)
     created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
@@ -244,7 +246,10 @@ def _clean(obj: Any) -> Any:
 def _write_atomic(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    umask = os.umask(0)
+    os.umask(umask)
     try:
+        os.chmod(tmp, 0o666 & ~umask)       # mkstemp's 0600 would keep the page private
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
         os.replace(tmp, path)
