@@ -86,4 +86,10 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    from launcher_cli.errors import LvdynError
+
+    try:
+        raise SystemExit(main(sys.argv[1:]))
+    except LvdynError as exc:               # a broken config: its file and line, no traceback
+        print(f"config error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

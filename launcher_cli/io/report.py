@@ -179,7 +179,8 @@ def build_report(root: Path) -> tuple[str, dict[str, Any]]:
 
     root = Path(root)
     if not root.is_dir():
-        raise ConfigError(f"{root}: no such results directory")
+        raise ConfigError(f"{root}: no such results directory" if not root.exists()
+                          else f"{root}: not a directory (lvdyn report takes the folder)")
     paths, skipped = find_results(root)
     sections = [_read_section(p, root) for p in paths]
     by_kind: dict[str, list[Section]] = {}
