@@ -41,8 +41,9 @@ from launcher_cli.physics.pitch_loop import (
     loop,
 )
 
-__all__ = ["MarginsResult", "conditions_for", "design_cases", "evaluate", "compute_margins",
-           "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table"]
+__all__ = ["MarginsResult", "nominal_loop", "conditions_for", "design_cases", "evaluate",
+           "compute_margins", "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table",
+           "worst_cases"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -182,6 +183,17 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
                        float(fc["dynamic_pressure"][i]), float(fc["mach"][i]),
                        float(fc["thrust"][i])) for i in range(len(fc["time"]))], \
         "the ascent flown by trajectory"
+
+
+def nominal_loop(cfg: Config, conditions: Conditions, n_modes: int | None = None,
+                 slosh: bool | None = None, drift: bool | None = None) -> LinearSystem:
+    """The nominal pitch loop of a config's vehicle at one flight condition, as ``margins``
+    evaluates it; ``.to_control()`` gives a python-control ``StateSpace`` with named
+    states, inputs and outputs, ``.delay`` its pure delay [s] (negative feedback)."""
+    st = cfg.analyses.margins
+    fp = flight_points(cfg, [conditions], st.n_modes if n_modes is None else n_modes,
+                       st.element_length_m, st.slosh if slosh is None else slosh)[0]
+    return loop(fp, autopilot_at(cfg, fp), st.drift if drift is None else drift)
 
 
 # ----------------------------------------------------------------------------- cases
