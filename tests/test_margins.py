@@ -196,3 +196,19 @@ def test_pade_order_follows_the_band_with_loop_gain():
     assert rep.stable == bool(np.all(cl.real < 0))
     assert rep.n_unstable_closed_loop == int(np.sum(cl.real > 0))
     assert rep.pade_order >= 4
+
+
+def test_readme_margins_examples_run(monkeypatch):
+    """The README's Python examples of the margins section run as written."""
+    import re
+
+    from .conftest import ROOT
+
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## `lvdyn margins`"):]
+    section = section[:section.index("\n## ", 5)]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) >= 2
+    monkeypatch.chdir(ROOT)
+    for code in blocks:
+        exec(compile(code, "README.md", "exec"), {"print": lambda *a, **k: None})
