@@ -524,6 +524,20 @@ def _summary(res: MarginsResult, out: AnalysisResult) -> None:
             + (f"; fails: {', '.join(fails)}" if fails else "; all requirements met"))
     bad = int((~res.passed.all(axis=2)).sum())
     out.summary.append(f"requirements: {bad} of {nt * nc} slice-cases miss at least one")
+    # pass/fail table: per slice and requirement, how many of the cases fail
+    short = {"aero_gain_margin": "aero_GM", "rigid_gain_margin": "rigid_GM",
+             "phase_margin": "PM", "delay_margin": "delay"}
+    names = [short.get(r[0], r[0].removeprefix("mode:")) for r in res.requirements]
+    widths = [max(len(n), len(f"{nc}/{nc}")) + 2 for n in names]
+    out.summary.append("  failing cases per slice and requirement:")
+    out.summary.append("  " + "t [s]".rjust(7) + "".join(
+        n.rjust(w) for n, w in zip(names, widths, strict=True)))
+    for k in range(nt):
+        cells = []
+        for j in range(nr):
+            n_bad = int((~res.passed[k, :, j]).sum())
+            cells.append(("ok" if n_bad == 0 else f"{n_bad}/{nc}").rjust(widths[j]))
+        out.summary.append("  " + f"{res.times[k]:7.2f}" + "".join(cells))
     for name, lim, units, value, k, c, ok in worst_cases(res):
         where = "" if k < 0 else f" at t = {res.times[k]:g} s, case {res.case_names[c]}"
         out.summary.append(f"  {'pass' if ok else 'FAIL'} {name} (limit {lim:g} {units}): "
