@@ -1,11 +1,17 @@
 """Thin Typer commands: parse, call one analysis function, write results, report.
 
-Exit codes: 0 success, 1 analysis failed (numerical), 2 bad usage or bad config.
+Exit codes: 0 success, 1 analysis failed (numerical), 2 bad usage or bad config, 130
+interrupted (Ctrl-C), 143 terminated (SIGTERM).  No traceback is shown unless ``--debug``
+(or ``LVDYN_DEBUG=1``) is given; a run's outputs (results file and plots) are written into a
+private temporary directory inside the output directory and renamed into place together at
+the end, so a failed or interrupted run leaves nothing behind.
 """
 
 from __future__ import annotations
 
+import os
 import shlex
+import signal
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -17,14 +23,22 @@ import typer
 from rich.console import Console
 
 from launcher_cli import __version__
-from launcher_cli.errors import LvdynError
+from launcher_cli.errors import ConfigError, LvdynError
+from launcher_cli.io.staging import OutputStage, check_output_dir
+
+_EXIT_CODES = ("Exit codes: 0 success; 1 the analysis failed numerically; 2 bad usage, bad "
+               "config or bad output directory; 130 interrupted (Ctrl-C); 143 terminated. "
+               "Add --debug before the subcommand for a traceback.")
 
 app = typer.Typer(name="lvdyn", no_args_is_help=True, add_completion=False,
+                  pretty_exceptions_show_locals=False,
                   help="Design analyses for the flight dynamics and autopilot of small launch "
                        "vehicles. Each subcommand reads one YAML config and writes one HDF5 "
-                       "results file and its plots.")
-err = Console(stderr=True, highlight=False)
-out = Console(highlight=False)
+                       "results file and its plots.\n\n" + _EXIT_CODES)
+# soft_wrap: never wrap long lines (piped output must read back, e.g. validate > r.yaml)
+err = Console(stderr=True, highlight=False, soft_wrap=True)
+out = Console(highlight=False, soft_wrap=True)
+_DEBUG = {"on": os.environ.get("LVDYN_DEBUG", "") not in ("", "0")}
 
 
 class PlotFormat(str, Enum):
@@ -34,8 +48,10 @@ class PlotFormat(str, Enum):
 
 
 ConfigArg = Annotated[Path, typer.Argument(help="YAML config file", show_default=False)]
-OutOpt = Annotated[Path | None, typer.Option("--out", help="output directory "
-                                             "[default: results/<config stem>]")]
+# a str, not a Path: Path('') is '.', and an empty --out must be an error, not the cwd
+OutOpt = Annotated[str | None, typer.Option("--out", help="output directory "
+                                            r"\[default: results/<config stem>]",
+                                            show_default=False)]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="override a config value: "
                                                   "KEY=VALUE by dotted path (repeatable)")]
 NoPlotsOpt = Annotated[bool, typer.Option("--no-plots", help="write no plots")]
@@ -52,15 +68,74 @@ def _version(value: bool) -> None:
 @app.callback()
 def _main(version: Annotated[bool, typer.Option("--version", callback=_version,
                                                 is_eager=True, help="print the version")]
-          = False) -> None:
+          = False,
+          debug: Annotated[bool, typer.Option("--debug", help="show the Python traceback of "
+                                              "an error (also LVDYN_DEBUG=1)")] = False
+          ) -> None:
     """lvdyn: launch-vehicle dynamics and autopilot design analyses."""
+    if debug:
+        _DEBUG["on"] = True
 
 
 def _fail(exc: LvdynError) -> typer.Exit:
     kind = "config error" if exc.exit_code == 2 else "analysis failed"
     for line in str(exc).splitlines():
-        err.print(f"[bold red]{kind}:[/] {line}", markup=True, soft_wrap=True)
+        err.print(f"[bold red]{kind}:[/] {_esc(line)}", markup=True)
     return typer.Exit(exc.exit_code)
+
+
+def _esc(text: str) -> str:
+    from rich.markup import escape
+
+    return escape(text)
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that the output stage is cleaned up."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated()
+
+
+@contextmanager
+def _guard() -> Iterator[None]:
+    """Map every failure to one message and an exit code; a traceback only with --debug."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:          # not the main thread (embedded use): leave SIGTERM alone
+        previous = None
+    try:
+        yield
+    except typer.Exit:
+        raise
+    except LvdynError as exc:
+        if _DEBUG["on"]:
+            raise
+        raise _fail(exc) from None
+    except KeyboardInterrupt:
+        err.print("interrupted: no output written")
+        raise typer.Exit(130) from None
+    except _Terminated:
+        err.print("terminated: no output written")
+        raise typer.Exit(143) from None
+    except MemoryError:
+        if _DEBUG["on"]:
+            raise
+        err.print("[bold red]analysis failed:[/] out of memory (reduce the problem size: "
+                  "finer meshes, grids and more cases need more memory)", markup=True)
+        raise typer.Exit(1) from None
+    except Exception as exc:
+        if _DEBUG["on"]:
+            raise
+        msg = " ".join(str(exc).split()) or "(no message)"
+        err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {_esc(msg)} (this is "
+                  "a bug in lvdyn; run 'lvdyn --debug ...' for the traceback and report it)",
+                  markup=True)
+        raise typer.Exit(1) from None
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager
@@ -79,52 +154,95 @@ def _progress(quiet: bool) -> Iterator[Callable[[int, int, str], None] | None]:
         yield step
 
 
-def _run(sub: str, config: Path, out_dir: Path | None, sets: list[str] | None,
+def _run(sub: str, config: Path, out_dir: str | Path | None, sets: list[str] | None,
          no_plots: bool, fmt: PlotFormat, quiet: bool,
          runner: Callable[..., Any], plotter: Callable[..., list[Path]] | None) -> None:
-    from launcher_cli.config import load_config
-    from launcher_cli.io.h5 import write_results
+    """Check the output directory, load the config, run, then write the results file and
+    the plots into a private stage and rename them into place together."""
+    with _guard():
+        from launcher_cli.config import load_config
 
-    try:
+        if out_dir is not None and not str(out_dir).strip():
+            raise ConfigError("--out '': the output directory is empty (give a directory, "
+                              "e.g. --out results/run1, or leave --out out for "
+                              "results/<config stem>)")
+        target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
+        check_output_dir(target)
         loaded = load_config(config, sets or [])
-        target = out_dir or Path("results") / loaded.stem
-        with _progress(quiet) as step:
-            result = runner(loaded, progress=step)
-        command = "lvdyn " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        h5 = write_results(result, target, loaded.resolved_yaml(), command)
-        plots = [] if no_plots or plotter is None else plotter(result.payload, target,
-                                                                 fmt.value)
-    except LvdynError as exc:
-        raise _fail(exc) from None
+        with OutputStage(target, sub) as stage:
+            with _progress(quiet) as step:
+                result = runner(loaded, progress=step)
+            from launcher_cli.io.h5 import write_results
+
+            command = "lvdyn " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+            write_results(result, stage.dir, loaded.resolved_yaml(), command)
+            if not (no_plots or plotter is None):
+                plotter(result.payload, stage.dir, fmt.value)
+            written = stage.commit()
     if not quiet:
         for line in result.summary:
-            out.print(line)
-        out.print(f"wrote {h5}")
-        for p in plots:
-            out.print(f"wrote {p}")
+            out.print(line, markup=False)
+        for p in written:
+            out.print(f"wrote {p}", markup=False)
 
 
-@app.command()
+def _write_plain(text: str) -> None:
+    """Plain text to stdout: no markup, no wrapping (it must read back when piped)."""
+    sys.stdout.write(text if text.endswith("\n") else text + "\n")
+    sys.stdout.flush()
+
+
+@app.command(epilog="Example: lvdyn validate configs/launcher.yaml --set "
+                    "analyses.modes.n_modes=6 > resolved.yaml\n\n" + _EXIT_CODES)
 def validate(config: ConfigArg, sets: SetOpt = None) -> None:
-    """Check a config and print it resolved, with every default filled in."""
-    from launcher_cli.config import load_config
+    """Check a config and print it resolved, with every default filled in.
 
-    try:
+    Runs every check a run makes before computing: the schema, the physical checks across
+    fields, and the checks of each analysis whose section the config names (expressions,
+    matrix shapes, mesh size, ...)."""
+    with _guard():
+        from launcher_cli.config import load_config
+
         loaded = load_config(config, sets or [])
-    except LvdynError as exc:
-        raise _fail(exc) from None
-    out.print(loaded.resolved_yaml(), markup=False, end="")
+        _preflight(loaded)
+        _write_plain(loaded.resolved_yaml())
 
 
-@app.command()
+def _preflight(loaded: Any) -> None:
+    """The pre-computation checks (``check(loaded)``) of every analysis module whose config
+    section (``analyses.<module>``) the config file names."""
+    import importlib
+
+    seen = set()
+    for _name, _sub, module, *_ in _ANALYSES:
+        if module in seen or ("analyses", module) not in loaded.locations:
+            continue
+        seen.add(module)
+        check = getattr(importlib.import_module(f"launcher_cli.analyses.{module}"), "check",
+                        None)
+        if check is not None:
+            check(loaded)
+
+
+@app.command(epilog="Example: lvdyn show results/launcher/modes.h5\n\n" + _EXIT_CODES)
 def show(results: Annotated[Path, typer.Argument(help="an lvdyn .h5 results file")]) -> None:
     """Print what a results file holds: groups, datasets, shapes, units, provenance."""
-    from launcher_cli.io.h5 import describe
+    with _guard():
+        from launcher_cli.io.h5 import describe
 
-    try:
-        out.print(describe(results), markup=False)
-    except LvdynError as exc:
-        raise _fail(exc) from None
+        _write_plain(describe(results))
+
+
+def _lazy(module: str, name: str) -> Callable[..., Any]:
+    """``module.name``, imported on first call: a config or output-directory error is
+    reported before the analysis and plotting libraries are even imported."""
+
+    def call(*args: Any, **kw: Any) -> Any:
+        import importlib
+
+        return getattr(importlib.import_module(module), name)(*args, **kw)
+
+    return call
 
 
 def _analysis_command(sub: str, module: str, plots: str, plotter: str):
@@ -134,13 +252,22 @@ def _analysis_command(sub: str, module: str, plots: str, plotter: str):
     def command(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
                 quiet: QuietOpt = False) -> None:
-        import importlib
-
-        run = importlib.import_module(f"launcher_cli.analyses.{module}").run
-        plot = getattr(importlib.import_module(f"launcher_cli.io.{plots}"), plotter)
+        run = _lazy(f"launcher_cli.analyses.{module}", "run")
+        plot = _lazy(f"launcher_cli.io.{plots}", plotter)
         _run(sub, config, out_dir, sets, no_plots, plot_format, quiet, run, plot)
 
     return command
+
+
+def _epilog(name: str, sub: str, module: str) -> str:
+    """Help epilog of an analysis command: an example, its config section, its outputs,
+    the exit codes."""
+    return (f"Example: lvdyn {name} configs/launcher.yaml --out results/run1 --set "
+            f"analyses.{module}.KEY=VALUE\n\n"
+            f"Config section: analyses.{module} (see README.md, 'lvdyn {sub}'); check a "
+            f"config with 'lvdyn validate CONFIG.yaml'.\n\n"
+            f"Writes OUT/{sub}.h5 and plots OUT/{sub}_<what>.<format>, all or nothing.\n\n"
+            + _EXIT_CODES)
 
 
 # (command name, results name, analysis module, plot module, plot function, help)
@@ -156,7 +283,8 @@ _ANALYSES = [
      "Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."),
 ]
 for _name, _sub, _module, _plots, _plotter, _help in _ANALYSES:
-    app.command(_name, help=_help)(_analysis_command(_sub, _module, _plots, _plotter))
+    app.command(_name, help=_help, epilog=_epilog(_name, _sub, _module))(
+        _analysis_command(_sub, _module, _plots, _plotter))
 
 
 def main() -> None:

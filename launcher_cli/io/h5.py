@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ import numpy as np
 from launcher_cli import __version__
 from launcher_cli.analyses.common import AnalysisResult
 from launcher_cli.errors import ConfigError
+from launcher_cli.io.staging import unique_temp_name
 
 __all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_results"]
 
@@ -39,13 +39,13 @@ def _store(f: h5py.File, path: str, data: Any) -> h5py.Dataset:
 
 def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
                   command: str) -> Path:
-    """Write ``<out_dir>/<subcommand>.h5`` through a temporary file and an atomic rename."""
+    """Write ``<out_dir>/<subcommand>.h5`` through a unique temporary file and an atomic
+    rename.  The file gets the permissions of the umask, as any new file (not 0600)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / f"{result.subcommand}.h5"
-    fd, tmp = tempfile.mkstemp(prefix=f".{result.subcommand}.", suffix=".h5.tmp", dir=out_dir)
-    os.close(fd)
+    tmp = unique_temp_name(final)
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "x") as f:
             f.attrs["filetype"] = f"lvdyn/{result.subcommand}"
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["tool_version"] = __version__

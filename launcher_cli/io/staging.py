@@ -1,0 +1,144 @@
+"""All-or-nothing outputs: a run writes into a private stage inside its output directory;
+the files are renamed into place together at the end, or the stage is removed.
+
+The output directory is checked before any work (:func:`check_output_dir`); directories the
+run had to create are removed again if it fails.  Temporary names are unique (several runs
+may share one output directory); files keep the permissions the umask gives them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import secrets
+import shutil
+import signal
+from pathlib import Path
+from types import TracebackType
+
+from launcher_cli.errors import ConfigError
+
+__all__ = ["check_output_dir", "OutputStage", "unique_temp_name"]
+
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def unique_temp_name(final: Path) -> Path:
+    """A hidden name next to ``final`` that no other process uses (pid and random token)."""
+    return final.with_name(f".{final.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
+def check_output_dir(target: Path) -> None:
+    """Raise ``ConfigError`` (exit 2) unless ``target`` is, or can be created as, a writable
+    directory.  Nothing is created here."""
+    where = f"--out '{target}'"
+    try:
+        if target.exists():
+            if not target.is_dir():
+                raise ConfigError(f"{where}: exists and is not a directory (give a directory)")
+            probe = target
+        else:
+            probe = target.parent
+            while not probe.exists() and probe != probe.parent:
+                probe = probe.parent
+            if probe.exists() and not probe.is_dir():
+                raise ConfigError(f"{where}: cannot be created: '{probe}' is not a directory")
+        if not os.access(probe, os.W_OK | os.X_OK):
+            raise ConfigError(f"{where}: '{probe}' is not writable (permission denied)")
+    except OSError as exc:
+        raise ConfigError(f"{where}: cannot be used ({_why(exc)})") from None
+
+
+class OutputStage:
+    """``with OutputStage(out_dir, sub) as stage``: write into ``stage.dir``, then call
+    ``stage.commit()`` to rename every file into ``out_dir``.  Leaving the block without a
+    commit (an exception, Ctrl-C, SIGTERM) removes the stage and any directory created for
+    it."""
+
+    def __init__(self, target: Path, name: str):
+        self.target = target
+        self.name = name
+        self.dir = target
+        self._created: list[Path] = []
+        self._committed = False
+
+    def __enter__(self) -> OutputStage:
+        missing = []
+        p = self.target
+        while not p.exists() and p != p.parent:
+            missing.append(p)
+            p = p.parent
+        try:
+            for d in reversed(missing):
+                d.mkdir()
+                self._created.append(d)
+            self.dir = self.target / f".{self.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+            self.dir.mkdir()
+        except OSError as exc:
+            self._cleanup()
+            raise ConfigError(f"--out '{self.target}': cannot write there ({_why(exc)})") \
+                from None
+        return self
+
+    def commit(self) -> list[Path]:
+        """Rename every staged file into the output directory; return the final paths.
+
+        SIGINT and SIGTERM are held while the files are renamed (microseconds), so the set
+        is either all renamed or, if the signal came first, none."""
+        files = sorted(p for p in self.dir.iterdir() if p.is_file())
+        finals = [self.target / p.name for p in files]
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        try:
+            if _SIGNALS & signal.sigpending():
+                raise KeyboardInterrupt        # interrupted just before the commit
+            with _dir_lock(self.target):
+                for src, dst in zip(files, finals, strict=True):
+                    os.replace(src, dst)
+            self._committed = True
+            # a signal that arrived during the renames found the outputs complete
+            while signal.sigtimedwait(_SIGNALS, 0) is not None:
+                pass
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        self._cleanup()
+        return finals
+
+    def _cleanup(self) -> None:
+        if self.dir != self.target:
+            shutil.rmtree(self.dir, ignore_errors=True)
+        if not self._committed:
+            for d in reversed(self._created):
+                with contextlib.suppress(OSError):
+                    d.rmdir()                  # only if still empty
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if not self._committed:
+            self._cleanup()
+
+
+@contextlib.contextmanager
+def _dir_lock(target: Path):
+    """An advisory lock on the output directory, so that two runs committing into it at the
+    same moment do not interleave their files."""
+    import fcntl
+
+    try:
+        fd = os.open(target, os.O_RDONLY)
+    except OSError:
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError as exc:
+            if exc.errno not in (errno.ENOLCK, errno.EINVAL, errno.EOPNOTSUPP):
+                raise
+        yield
+    finally:
+        os.close(fd)
