@@ -6,7 +6,11 @@
 - A string value ending in ``.yaml`` or ``.yml`` is an include: the named file, relative to
   the file that names it, is read in its place (a mission config naming its vehicle file).
 - Every value's location is kept in a ``Locations`` map from key path to (file, line), so
-  schema errors can name the line.
+  schema errors can name the line; a ``--set`` override becomes the location of what it set.
+- Limits (a config is data, it must not exhaust the machine): a file of at most
+  ``MAX_FILE_BYTES``, at most ``MAX_VALUES`` values after YAML aliases are expanded (an
+  "alias bomb" of nested anchors grows exponentially), nesting at most ``MAX_DEPTH`` deep,
+  includes at most ``_MAX_INCLUDE_DEPTH`` deep and without cycles.  Text must be UTF-8.
 """
 
 from __future__ import annotations
@@ -23,6 +27,9 @@ __all__ = ["Locations", "load_yaml_tree", "apply_overrides", "parse_override"]
 
 _FLOAT_RE = re.compile(r"^[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)$")
 _MAX_INCLUDE_DEPTH = 8
+MAX_FILE_BYTES = 4_000_000
+MAX_VALUES = 200_000
+MAX_DEPTH = 100
 
 Path_t = tuple[str | int, ...]
 
@@ -51,8 +58,30 @@ def _scalar(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> Any:
     return value
 
 
+class _Budget:
+    """Counts the values built from one file, aliases expanded."""
+
+    def __init__(self, file: str):
+        self.file = file
+        self.values = 0
+
+    def take(self, node: yaml.Node, depth: int) -> None:
+        self.values += 1
+        if self.values > MAX_VALUES:
+            raise ConfigError(
+                f"{self.file}, line {node.start_mark.line + 1}: more than {MAX_VALUES:,} values "
+                "once YAML aliases (*name) are expanded; a config is not that big (nested "
+                "aliases multiply: an 'alias bomb'?)")
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"{self.file}, line {node.start_mark.line + 1}: values nested "
+                              f"more than {MAX_DEPTH} deep")
+
+
 def _to_python(node: yaml.Node, loader: yaml.SafeLoader, file: str, path: Path_t,
-               locs: Locations) -> Any:
+               locs: Locations, budget: _Budget | None = None) -> Any:
+    if budget is None:
+        budget = _Budget(file)
+    budget.take(node, len(path))
     locs[path] = (file, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
         loader.flatten_mapping(node)
@@ -66,11 +95,12 @@ def _to_python(node: yaml.Node, loader: yaml.SafeLoader, file: str, path: Path_t
                     f"{file}, line {key_node.start_mark.line + 1}: duplicate key "
                     f"'{_join(path + (key,))}' (first given on line {locs[path + (key,)][1]})")
             locs[path + (key,)] = (file, key_node.start_mark.line + 1)
-            out[key] = _to_python(value_node, loader, file, path + (key,), locs)
+            out[key] = _to_python(value_node, loader, file, path + (key,), locs, budget)
             locs[path + (key,)] = (file, key_node.start_mark.line + 1)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_to_python(v, loader, file, path + (i,), locs) for i, v in enumerate(node.value)]
+        return [_to_python(v, loader, file, path + (i,), locs, budget)
+                for i, v in enumerate(node.value)]
     return _scalar(loader, node)  # type: ignore[arg-type]
 
 
@@ -81,48 +111,91 @@ def _join(path: Path_t) -> str:
     return out
 
 
-def _read_one(file: Path) -> tuple[yaml.Node | None, yaml.SafeLoader]:
+def _read_text(file: Path) -> str:
     try:
-        text = file.read_text()
+        size = file.stat().st_size
+        if file.is_dir():
+            raise ConfigError(f"{file}: is a directory, not a config file")
+        if size > MAX_FILE_BYTES:
+            raise ConfigError(f"{file}: {size:,} bytes: too big for a config (the limit is "
+                              f"{MAX_FILE_BYTES:,}); is it the right file?")
+        raw = file.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{file}: file not found") from None
     except OSError as exc:
         raise ConfigError(f"{file}: cannot read ({exc.strerror})") from None
+    if b"\0" in raw:
+        raise ConfigError(f"{file}: a binary file (it holds NUL bytes), not a YAML config")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ConfigError(f"{file}, line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x} "
+                          f"at offset {exc.start}); save the file as UTF-8") from None
+
+
+def _yaml_error(file: Path, text: str, exc: yaml.YAMLError) -> ConfigError:
+    """The error with a line inside the file: at the end of the file PyYAML's mark is one
+    line past the last, so name the line where the unclosed construct began instead."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    n_lines = max(1, len(text.splitlines()))
+    if mark is None:
+        return ConfigError(f"{file}: not valid YAML ({problem})")
+    line = mark.line + 1
+    if line > n_lines or mark.index >= len(text.rstrip()):
+        ctx = getattr(exc, "context_mark", None)
+        context = getattr(exc, "context", None)
+        if ctx is not None and context:
+            return ConfigError(f"{file}, line {ctx.line + 1}: not valid YAML ({context} begun "
+                               f"on line {ctx.line + 1}: {problem} at the end of the file)")
+        return ConfigError(f"{file}, line {n_lines}: not valid YAML ({problem} at the end of "
+                           "the file)")
+    return ConfigError(f"{file}, line {line}: not valid YAML ({problem})")
+
+
+def _read_one(file: Path) -> tuple[yaml.Node | None, yaml.SafeLoader]:
+    text = _read_text(file)
     loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f", line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{file}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") \
-            from None
+        raise _yaml_error(file, text, exc) from None
+    except RecursionError:
+        raise ConfigError(f"{file}: values nested too deeply") from None
     return node, loader
 
 
-def _load(file: Path, path: Path_t, locs: Locations, depth: int) -> Any:
-    if depth > _MAX_INCLUDE_DEPTH:
+def _load(file: Path, path: Path_t, locs: Locations, chain: tuple[Path, ...]) -> Any:
+    key = file.resolve()
+    if key in chain:
+        names = " -> ".join(str(c.name) for c in (*chain[chain.index(key):], key))
+        raise ConfigError(f"{locs.describe(path)}: '{_join(path)}': include cycle: {names}")
+    if len(chain) > _MAX_INCLUDE_DEPTH:
         raise ConfigError(f"{file}: includes nested more than {_MAX_INCLUDE_DEPTH} deep")
     node, loader = _read_one(file)
     if node is None:
         raise ConfigError(f"{file}: the file is empty")
     tree = _to_python(node, loader, str(file), path, locs)
-    return _resolve_includes(tree, file, path, locs, depth)
+    return _resolve_includes(tree, file, path, locs, (*chain, key))
 
 
-def _resolve_includes(tree: Any, file: Path, path: Path_t, locs: Locations, depth: int) -> Any:
+def _resolve_includes(tree: Any, file: Path, path: Path_t, locs: Locations,
+                      chain: tuple[Path, ...]) -> Any:
     if isinstance(tree, dict):
         for k, v in tree.items():
-            tree[k] = _resolve_includes(v, file, path + (k,), locs, depth)
+            tree[k] = _resolve_includes(v, file, path + (k,), locs, chain)
         return tree
     if isinstance(tree, list):
-        return [_resolve_includes(v, file, path + (i,), locs, depth) for i, v in enumerate(tree)]
+        return [_resolve_includes(v, file, path + (i,), locs, chain)
+                for i, v in enumerate(tree)]
     if isinstance(tree, str) and tree.endswith((".yaml", ".yml")):
         target = file.parent / tree
         if not target.exists():
             raise ConfigError(
                 f"{locs.describe(path)}: '{_join(path)}' names the file '{tree}', which does "
                 f"not exist (looked for {target})")
-        return _load(target, path, locs, depth + 1)
+        return _load(target, path, locs, chain)
     return tree
 
 
@@ -130,7 +203,7 @@ def load_yaml_tree(file: str | Path) -> tuple[dict[str, Any], Locations]:
     """Read ``file`` and its includes into plain Python data and a location map."""
     file = Path(file)
     locs = Locations()
-    tree = _load(file, (), locs, 0)
+    tree = _load(file, (), locs, ())
     if not isinstance(tree, dict):
         raise ConfigError(f"{file}: the top level must be a mapping of keys to values")
     return tree, locs
@@ -148,6 +221,9 @@ def parse_override(text: str) -> tuple[list[str | int], Any]:
     for piece in re.split(r"\.|\[|\]", key):
         if piece == "":
             continue
+        if re.fullmatch(r"-\d+", piece):
+            raise ConfigError(f"--set '{text}': index {piece}: list indices count from 0 "
+                              "(negative indices are not supported)")
         parts.append(int(piece) if piece.isdigit() else piece)
     try:
         node = yaml.SafeLoader(raw).get_single_node()
@@ -159,15 +235,19 @@ def parse_override(text: str) -> tuple[list[str | int], Any]:
 
 
 def apply_overrides(tree: dict[str, Any], overrides: list[str], locs: Locations) -> None:
-    """Apply ``--set KEY=VALUE`` overrides in place; the location becomes ``--set``."""
+    """Apply ``--set KEY=VALUE`` overrides in place.  The ``--set`` becomes the location of
+    what it set (the key, everything below it, and any mapping it had to create), so an
+    error in a value given by ``--set`` names the ``--set``, not the config file."""
     for text in overrides:
         parts, value = parse_override(text)
+        here = (f"--set {text}", None)
         node: Any = tree
         for i, part in enumerate(parts[:-1]):
             nxt = parts[i + 1]
             if isinstance(node, dict):
                 if part not in node or node[part] is None:
                     node[part] = [] if isinstance(nxt, int) else {}
+                    locs[tuple(parts[:i + 1])] = here
                 node = node[part]
             elif isinstance(node, list) and isinstance(part, int):
                 if part >= len(node):
@@ -184,5 +264,8 @@ def apply_overrides(tree: dict[str, Any], overrides: list[str], locs: Locations)
             node[last] = value
         else:
             raise ConfigError(f"--set '{text}': cannot set '{_join(tuple(parts))}'")
-        locs[tuple(parts)] = (f"--set {text}", None)
+        n = len(parts)
+        for k in [k for k in locs if len(k) > n and k[:n] == tuple(parts)]:
+            del locs[k]
+        locs[tuple(parts)] = here
 

@@ -26,8 +26,12 @@ Fraction = Annotated[float, Field(ge=0, le=1)]
 
 
 class Strict(BaseModel):
+    """Every config model: unknown keys are errors, numbers finite, and types strict (pydantic
+    strict mode: ``true`` is not an integer, ``"0.05"`` is not a number; an integer is
+    accepted where a float is expected)."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True,
-                              populate_by_name=True)
+                              populate_by_name=True, strict=True)
 
 
 def _increasing(name: str, xs: list[float], strict: bool = True) -> list[float]:
@@ -420,6 +424,14 @@ class PathPoint(Strict):
                              description="fill fractions (epsilon_1, epsilon_2) [1]")
     duration_s: NonNeg = Field(0.0, description="time to reach this point from the previous")
 
+    @field_validator("eps")
+    @classmethod
+    def _in_square(cls, v: list[float]) -> list[float]:
+        for e in v:
+            if not 0.0 <= e <= 1.0:
+                raise ValueError(f"epsilon {e}: a path must stay in the square [0, 1] x [0, 1]")
+        return v
+
 
 class HopfSettings(Strict):
     """Slosh-vehicle stability over the fill fractions of the two tanks."""
@@ -441,16 +453,6 @@ class HopfSettings(Strict):
     initial_slosh_rad: list[float] = Field(default_factory=lambda: [0.01, 0.01],
                                            description="slosh angles at t = 0 [rad]")
     simulation_points: Annotated[int, Field(ge=10)] = 4000
-
-    @field_validator("path")
-    @classmethod
-    def _path(cls, v: list[PathPoint]) -> list[PathPoint]:
-        for i, pt in enumerate(v):
-            for e in pt.eps:
-                if not 0.0 <= e <= 1.0:
-                    raise ValueError(f"path point {i} has epsilon {e}: a path must stay in "
-                                     "the square [0, 1] x [0, 1]")
-        return v
 
 
 class BenchmarkPlant(Strict):
