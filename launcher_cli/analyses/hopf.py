@@ -28,7 +28,7 @@ from launcher_cli.physics.hopf import (
 from launcher_cli.physics.massprops import mass_properties
 from launcher_cli.physics.slosh import SloshVehicle, TankGeometry, simulate, state_size
 
-__all__ = ["HopfResult", "build_slosh_vehicle", "compute_hopf", "path_function", "run"]
+__all__ = ["HopfResult", "build_slosh_vehicle", "check", "compute_hopf", "path_function", "run"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -102,7 +102,8 @@ def build_slosh_vehicle(cfg: Config, where: Callable[..., str]) -> SloshVehicle:
         t = max(ends, default=0.0) + 1.0
     tanks = v.upper_module.tanks
     beam = beam_at(v, t, tank_fill=[0.0] * len(tanks))
-    if any(n.startswith("stage") for n in beam.parts) or "fairing" in beam.parts:
+    stages = {s.name for s in v.stages}
+    if any(n in stages for n in beam.parts) or "fairing" in beam.parts:
         raise ConfigError(f"{where('analyses', 'hopf', 'time_s')}: analyses.hopf.time_s = {t} "
                           f"s: parts {beam.parts} are still attached; the slosh analysis is "
                           "of the upper composite")
@@ -195,9 +196,24 @@ def compute_hopf(sv: SloshVehicle, st: HopfSettings, progress: Progress | None =
                       c_dir, ts, xs, n_cont, names or ["tank 1", "tank 2"])
 
 
+def _check_path(st: HopfSettings, where: Callable[..., str]) -> None:
+    for i, pt in enumerate(st.path[1:], start=1):
+        if pt.duration_s <= 0:
+            raise ConfigError(f"{where('analyses', 'hopf', 'path', i, 'duration_s')}: "
+                              f"analyses.hopf.path[{i}].duration_s: every point after the "
+                              "first needs a positive duration_s")
+
+
+def check(loaded: LoadedConfig) -> None:
+    """Before computing: the slosh model can be built and the drain-out path is valid."""
+    build_slosh_vehicle(loaded.config, loaded.where)
+    _check_path(loaded.config.analyses.hopf, loaded.where)
+
+
 def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
     cfg = loaded.config
     sv = build_slosh_vehicle(cfg, loaded.where)
+    _check_path(cfg.analyses.hopf, loaded.where)
     assert cfg.vehicle is not None and cfg.vehicle.upper_module is not None
     names = [t.name for t in cfg.vehicle.upper_module.tanks]
     res = compute_hopf(sv, cfg.analyses.hopf, progress, names)

@@ -16,14 +16,19 @@ from launcher_cli.analyses.common import AnalysisResult, require_vehicle
 from launcher_cli.analyses.vehicle_model import BeamModel, beam_at, default_mode_times
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Vehicle
-from launcher_cli.errors import AnalysisError
-from launcher_cli.physics.beam import beam_modes, hermite_field
+from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.physics.beam import beam_modes, hermite_field, make_mesh
 from launcher_cli.physics.massprops import MassProperties, mass_properties
 
-__all__ = ["ModeSlice", "ModesResult", "compute_modes", "station_table", "run"]
+__all__ = ["ModeSlice", "ModesResult", "compute_modes", "station_table", "check", "run",
+           "MAX_ELEMENTS"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
+# Mesh bound: 20,000 elements solve in about a second; a finer mesh gains nothing (the
+# frequencies converge as h^4, 1e-9 already at 2,000 elements) and costs memory and time.
+MAX_ELEMENTS = 20_000
+_KEY = "analyses.modes"
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,44 @@ def station_table(v: Vehicle) -> dict[str, float]:
     return out
 
 
+def _mesh_check(length: float, element_length: float) -> None:
+    n = length / element_length
+    if n > MAX_ELEMENTS:
+        raise ConfigError(f"{_KEY}.element_length_m = {element_length:g} m: the {length:.2f} m "
+                          f"vehicle would need {n:,.0f} elements, more than the limit of "
+                          f"{MAX_ELEMENTS:,}; use element_length_m >= "
+                          f"{np.ceil(length / MAX_ELEMENTS * 1e4) / 1e4:g} m")
+
+
+def _modes_check(n_modes: int, n_nodes: int, t: float, element_length: float) -> None:
+    available = 2 * n_nodes - 3          # degrees of freedom less the rigid pair, less one
+    if n_modes > available:
+        raise ConfigError(f"{_KEY}.n_modes = {n_modes}: the mesh at t = {t:g} s has "
+                          f"{n_nodes} nodes, which give at most {available} elastic modes; "
+                          f"reduce n_modes or element_length_m (now {element_length:g} m)")
+
+
+def check(loaded: LoadedConfig) -> None:
+    """Before computing: the mesh is not too fine for the limit and has room for
+    ``n_modes`` modes at lift-off (the later, shorter slices are checked as they come)."""
+    cfg = loaded.config
+    if cfg.vehicle is None:
+        return
+    st = cfg.analyses.modes
+    beam = beam_at(cfg.vehicle, 0.0)
+    x0, x1 = beam.x_range
+    try:
+        _mesh_check(x1 - x0, st.element_length_m)
+    except ConfigError as exc:
+        raise ConfigError(f"{loaded.where('analyses', 'modes', 'element_length_m')}: {exc}") \
+            from None
+    nodes = len(make_mesh(beam.segments, st.element_length_m, beam.points.x).nodes)
+    try:
+        _modes_check(st.n_modes, nodes, 0.0, st.element_length_m)
+    except ConfigError as exc:
+        raise ConfigError(f"{loaded.where('analyses', 'modes', 'n_modes')}: {exc}") from None
+
+
 def compute_modes(v: Vehicle, times: list[float], n_modes: int = 4,
                   element_length: float = 0.15, theory: str = "euler-bernoulli",
                   progress: Progress | None = None) -> ModesResult:
@@ -77,13 +120,20 @@ def compute_modes(v: Vehicle, times: list[float], n_modes: int = 4,
     nodes0 = None
     for k, t in enumerate(times):
         beam = beam_at(v, t)
+        lo, hi = beam.x_range
+        _mesh_check(hi - lo, element_length)
+        if nodes0 is None:
+            n_nodes = len(make_mesh(beam.segments, element_length, beam.points.x).nodes)
+        else:
+            n_nodes = int(np.count_nonzero((nodes0 >= lo - 1e-9) & (nodes0 <= hi + 1e-9)))
+        _modes_check(n_modes, n_nodes, float(t), element_length)
         if timo and beam.segments.ga0 is None:
             raise AnalysisError(f"modes at t = {t} s: Timoshenko theory needs "
                                 "shear_stiffness_N in every structure table")
         try:
             sol = beam_modes(beam.segments, beam.points, n_modes, element_length, sx, timo,
                              nodes=nodes0)
-        except (ArithmeticError, RuntimeError) as exc:
+        except (ArithmeticError, RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
             raise AnalysisError(f"modes at t = {t} s: the eigen-solution failed ({exc})") \
                 from None
         if nodes0 is None:
@@ -124,14 +174,18 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
     cfg = loaded.config
     st = cfg.analyses.modes
     v = require_vehicle(cfg, loaded.path, "modes")
+    check(loaded)
     if st.times_from == "trajectory":
         from launcher_cli.analyses.trajectory import flight_conditions, fly
 
         times = [float(t) for t in flight_conditions(loaded, fly(loaded))["time"]]
     else:
         times = st.times_s if st.times_s is not None else default_mode_times(v)
-    res = compute_modes(v, list(times), st.n_modes, st.element_length_m, st.theory,
-                        progress)
+    try:
+        res = compute_modes(v, list(times), st.n_modes, st.element_length_m, st.theory,
+                            progress)
+    except ConfigError as exc:       # a later, shorter slice has too few nodes
+        raise ConfigError(f"{loaded.where('analyses', 'modes', 'n_modes')}: {exc}") from None
     out = AnalysisResult("modes", payload=res)
     x0 = res.slices[0].nodes
     nt, nm, nn = len(res.slices), st.n_modes, len(x0)

@@ -31,7 +31,8 @@ from launcher_cli.physics.sdre_sim import (
     simulate_sdre_fos,
 )
 
-__all__ = ["SdreCase", "SdreResult", "build_problem", "case_metrics", "compute_sdre", "run"]
+__all__ = ["SdreCase", "SdreResult", "build_problem", "case_metrics", "check", "compute_sdre",
+           "run"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -258,6 +259,12 @@ def build_problem(loaded: LoadedConfig) -> Problem:
 
     return Problem(nominal, truth_base, x0, ctl, truth, command, alpha_index, names, inputs,
                    obs)
+
+
+def check(loaded: LoadedConfig) -> None:
+    """Before computing (``lvdyn validate`` too): every check :func:`build_problem` makes:
+    expressions, shapes, weights, SDC consistency, observability."""
+    build_problem(loaded)
 
 
 def _diag_fn(exprs: list, names: list[str]) -> Callable[[F], F]:

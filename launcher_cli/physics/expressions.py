@@ -4,6 +4,11 @@ Allowed: numbers, the named variables and constants, ``+ - * / ** %``, unary ``+
 calls of a fixed list of numpy functions.  Anything else (attributes, subscripts, lambdas,
 comprehensions, keywords, strings, unknown names) is rejected with a message that names it.
 The checked syntax tree is compiled with no builtins, so evaluation cannot reach Python.
+
+Bounded cost: an expression has at most ``MAX_LENGTH`` characters; integer literals become
+floats (Python's exact integer power makes ``9**9**9`` run for ever), and every constant
+sub-expression is evaluated once when the expression is compiled, so one that overflows or
+divides by zero is an error there, not a hang or a NaN in the run.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ FUNCTIONS: dict[str, Callable[..., object]] = {
 CONSTANTS = {"pi": float(np.pi), "e": float(np.e)}
 _BINOPS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.Mod)
 _UNARY = (ast.UAdd, ast.USub)
+MAX_LENGTH = 1000
 
 
 class ExpressionError(ValueError):
@@ -63,17 +69,66 @@ def _check(node: ast.AST, names: set[str], text: str) -> None:
                               "arithmetic, numbers, names and numpy functions)")
 
 
+class _Fold(ast.NodeTransformer):
+    """Integer literals to floats; constant sub-expressions evaluated (in floats) and
+    replaced by their value; one that is not a finite number is an ``ExpressionError``."""
+
+    def __init__(self, text: str, env: dict[str, object]):
+        self.text = text
+        self.env = env
+
+    def visit_Constant(self, node: ast.Constant) -> ast.AST:
+        if isinstance(node.value, int) and not isinstance(node.value, bool):
+            try:
+                return ast.copy_location(ast.Constant(float(node.value)), node)
+            except OverflowError:
+                raise ExpressionError(f"'{self.text}': the number {node.value} is too "
+                                      "large") from None
+        return node
+
+    def generic_visit(self, node: ast.AST) -> ast.AST:
+        node = super().generic_visit(node)
+        if isinstance(node, (ast.BinOp, ast.UnaryOp, ast.Call)) and _constant(node):
+            expr = ast.fix_missing_locations(ast.Expression(body=node))
+            part = ast.get_source_segment(self.text.strip(), node) or ast.unparse(node)
+            try:
+                with np.errstate(all="raise"):
+                    value = float(eval(compile(expr, "<constant>", "eval"),  # noqa: S307
+                                       dict(self.env)))
+            except (ArithmeticError, FloatingPointError, ValueError):
+                value = float("nan")
+            if not np.isfinite(value):
+                raise ExpressionError(f"'{self.text}': the constant part '{part}' is not a "
+                                      "finite number (it overflows or divides by zero)")
+            return ast.copy_location(ast.Constant(value), node)
+        return node
+
+
+def _constant(node: ast.AST) -> bool:
+    """Only literals and the named constants (pi, e) below ``node``."""
+    for n in ast.walk(node):
+        if isinstance(n, ast.Name) and n.id not in CONSTANTS and not (
+                n.id in FUNCTIONS and isinstance(node, ast.Call)):
+            return False
+    return True
+
+
 def compile_expression(text: str, names: set[str]) -> Callable[[Mapping[str, float]], float]:
     """Check and compile ``text``; the result evaluates it on a mapping of names."""
     if not isinstance(text, str):
         text = repr(text)
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(f"'{text[:40]}...': {len(text)} characters; an expression may "
+                              f"have at most {MAX_LENGTH}")
     try:
         tree = ast.parse(text.strip(), mode="eval")
-    except SyntaxError as exc:
-        raise ExpressionError(f"'{text}': not an expression ({exc.msg})") from None
+    except (SyntaxError, RecursionError, MemoryError) as exc:
+        raise ExpressionError(f"'{text}': not an expression "
+                              f"({getattr(exc, 'msg', 'nested too deeply')})") from None
     _check(tree, set(names), text)
-    code = compile(tree, "<expression>", "eval")
     env = {"__builtins__": {}, **FUNCTIONS, **CONSTANTS}
+    tree = ast.fix_missing_locations(_Fold(text, env).visit(tree))
+    code = compile(tree, "<expression>", "eval")
 
     def evaluate(values: Mapping[str, float]) -> float:
         return float(eval(code, env, dict(values)))  # noqa: S307 - checked tree, no builtins
