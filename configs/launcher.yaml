@@ -19,7 +19,7 @@ analyses:
     element_length_m: 0.1
   sdre_fos:                     # SDRE-FOS on the launcher's own pitch plane at max qbar
     plant: {kind: launcher, time_s: 72.0, velocity_m_s: 938.0, dynamic_pressure_Pa: 45000.0,
-            mach: 2.9, use_jets: false}         # flight condition of REFERENCE-DATA.md; the
+            mach: 2.9, use_jets: false}         # REFERENCES.md, D-PITCH; the
                                                  # jets' pitch authority is ~1/1000 of the fins'
     initial_state: [0.03, 0.0]                  # alpha [rad] (a gust), q [rad/s]
     Q_diag: [100.0, 100.0]

@@ -1,5 +1,5 @@
 # The paper's SDRE-FOS example (Eqs. 39-41).  Our reading, not a citation: the Mracek and
-# Cloutier pitch-plane benchmark (constants in ../shared/REFERENCE-DATA.md), states
+# Cloutier pitch-plane benchmark (constants in REFERENCES.md, D-SDRE), states
 # (alpha [rad], q [rad/s], Mach [1], gamma [rad]), fin deflection input [rad].
 # Run: lvdyn sdre-fos-sim configs/sdre_benchmark.yaml
 analyses:

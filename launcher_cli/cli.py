@@ -288,4 +288,14 @@ for _name, _sub, _module, _plots, _plotter, _help in _ANALYSES:
 
 
 def main() -> None:
-    app()
+    """Console entry point.  After a Ctrl-C, exit with 130 at once: a KeyboardInterrupt that
+    arrived inside an extension module's import makes CPython re-raise SIGINT at shutdown
+    (exit -2) even though lvdyn handled it and cleaned up."""
+    try:
+        app()
+    except SystemExit as exc:
+        if exc.code == 130:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
+        raise

@@ -302,9 +302,11 @@ def test_user_expression_plant_runs_end_to_end(tmp_path):
     assert r.exit_code == 0, r.output
     import h5py
     with h5py.File(tmp_path / "o" / "sdre-fos-sim.h5") as f:
-        x = f["/sim/nominal/state"][()]
-        assert abs(x[-1, 0]) < 0.1 * 0.3
-        assert f["/sim/nominal/gain"].shape[1:] == (1, 2)
+        g = f["/sdre_fos/cases/nominal"]
+        x1 = g["state/x1"][()]
+        assert abs(x1[-1]) < 0.1 * 0.3
+        assert sorted(g["gain/u"]) == ["x1", "x2"]
+        assert g["gain/u/x1"].shape == g["time"].shape
 
 
 @pytest.mark.parametrize("old, new, text", [

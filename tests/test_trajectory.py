@@ -274,3 +274,18 @@ def test_modes_take_their_time_slices_from_the_trajectory(tmp_path, monkeypatch)
     assert r.exit_code == 0, r.output
     with h5py.File(tmp_path / "modes.h5") as f:
         np.testing.assert_array_equal(f["/modes/time"][()], [0.0, 51.0])
+
+
+def test_trajectory_file_opens_as_labelled_arrays(ascent):
+    """The results contract: the time histories carry /trajectory/time as a dimension scale
+    (xarray + h5netcdf open the group as labelled arrays)."""
+    import xarray as xr
+
+    with xr.open_dataset(ascent, engine="h5netcdf", group="/trajectory",
+                         phony_dims="sort") as ds:
+        assert ds["altitude"].dims == ("time",)
+        assert ds["position_eci"].shape[1] == 3        # components: phony dims
+        assert ds["altitude"].attrs["units"] == "m"
+    with xr.open_dataset(ascent, engine="h5netcdf", group="/trajectory/flight_conditions",
+                         phony_dims="sort") as ds:
+        assert ds["dynamic_pressure"].dims == ("time",)

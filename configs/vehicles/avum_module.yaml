@@ -1,6 +1,6 @@
 # AVUM-class liquid upper module (N2O4/UDMH), shared by the full launcher and the upper
 # composite.  Stations x [m] from the nose tip of the lift-off vehicle, positive aft.
-# Figures: ../../../shared/REFERENCE-DATA.md "Upper module (AVUM-class)" [approx]:
+# Figures: REFERENCES.md, D-AVUM [approx]:
 # 370-580 kg propellant, engine 2.2-2.45 kN, Isp ~315 s, dry 0.4-0.7 t; NTO 1440 kg/m^3,
 # UDMH 791 kg/m^3.  Two tanks along the axis (our planar reading of the paper's Fig. 3).
 name: AVUM

@@ -1,6 +1,6 @@
 # A Vega-class small solid launcher: three solid stages in series and a liquid upper module,
 # attitude control by grid fins (stage 1) and lateral jets (upper module), as in the paper.
-# Public figures from ../../../shared/REFERENCE-DATA.md ([src] ESA Vega fact sheet: ~30 m,
+# Public figures from REFERENCES.md, D-VEHICLE ([src] ESA Vega fact sheet: ~30 m,
 # 3 m, ~137 t; [approx] stage figures from Avio/encyclopedia sources, one consistent set).
 # Axis: x [m] from the nose tip at lift-off, positive aft; z down; pitch positive nose up.
 # Stages are listed bottom first (stage1 burns first); stations stay measured from the nose.
@@ -91,7 +91,7 @@ sensors:
   imu: {station_m: 5.8}
   rate_gyro: {station_m: 5.8, bandwidth_rad_s: 300.0}
 
-autopilot:                      # attitude gain > mu_alpha/mu_c (REFERENCE-DATA.md, pitch model)
+autopilot:                      # attitude gain > mu_alpha/mu_c (REFERENCES.md, D-PITCH)
   upper_module:                 # jets aft of the CG (as in upper_composite.yaml)
     attitude_gain_N_m_per_rad: 1500.0
     rate_gain_N_m_s_per_rad: 450.0
@@ -107,7 +107,7 @@ autopilot:                      # attitude gain > mu_alpha/mu_c (REFERENCE-DATA.
     rate:     [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5},
                {wn_rad_s: 60.0, zeta_n: 0.1, wd_rad_s: 60.0, zeta_d: 0.6}]
 
-dispersions:                    # REFERENCE-DATA.md "Cases" [approx]
+dispersions:                    # REFERENCES.md, D-CASES [approx]
   mass: {kind: normal, sigma_fraction: 0.02}
   normal_force_slope: {kind: uniform, range_fraction: 0.3}
   control_effectiveness: {kind: uniform, range_fraction: 0.3}

@@ -199,37 +199,41 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
             vec[0::2, :], vec[1::2, :] = sl.shape.T, sl.slope.T
             d, s = hermite_field(sl.nodes, vec, x0)
             shape[k], slope[k] = d.T, s.T
-    out.add("/modes/time", [s.time for s in res.slices], "s", "flight time")
+    T, M, X = "/modes/time", "/modes/mode", "/modes/x"
+    out.add(T, [s.time for s in res.slices], "s", "flight time", dims=(T,))
+    out.add(M, np.arange(1, nm + 1), "1", "mode number (1: first bending mode)", dims=(M,))
+    out.add(X, x0, "m", "station from the nose tip (lift-off mesh)", dims=(X,))
     out.add("/modes/frequency", np.array([s.frequency_hz for s in res.slices]), "Hz",
-            "bending frequency")
-    out.add("/modes/x", x0, "m", "station from the nose tip (lift-off mesh)")
-    out.add("/modes/shape", shape, "1", "mode shape (max |Z| = 1)")
-    out.add("/modes/slope", slope, "m-1", "mode slope dZ/dx")
+            "bending frequency", dims=(T, M))
+    out.add("/modes/shape", shape, "1", "mode shape (max |Z| = 1)", dims=(T, M, X))
+    out.add("/modes/slope", slope, "m-1", "mode slope dZ/dx", dims=(T, M, X))
     out.add("/modes/generalized_mass", np.array([s.generalized_mass for s in res.slices]),
-            "kg", "generalized mass")
-    out.add("/modes/mass", [s.mass.mass for s in res.slices], "kg", "vehicle mass")
-    out.add("/modes/cg", [s.mass.cg for s in res.slices], "m", "CG station from the nose tip")
+            "kg", "generalized mass", dims=(T, M))
+    out.add("/modes/mass", [s.mass.mass for s in res.slices], "kg", "vehicle mass", dims=(T,))
+    out.add("/modes/cg", [s.mass.cg for s in res.slices], "m", "CG station from the nose tip",
+            dims=(T,))
     out.add("/modes/pitch_inertia", [s.mass.pitch_inertia for s in res.slices], "kg m2",
-            "pitch inertia about the CG")
+            "pitch inertia about the CG", dims=(T,))
     for name, x in res.station_x.items():
         out.add(f"/modes/stations/{name}/displacement",
                 np.array([s.stations[name][0] for s in res.slices]), "1",
-                f"mode displacement at {name}")
+                f"mode displacement at {name}", dims=(T, M))
         out.add(f"/modes/stations/{name}/slope",
                 np.array([s.stations[name][1] for s in res.slices]), "m-1",
-                f"mode slope at {name}")
+                f"mode slope at {name}", dims=(T, M))
         out.attributes[f"/modes/stations/{name}"] = {"station_m": x}
     for k, sl in enumerate(res.slices):
         bx, bm, be = _beam_stations(sl.beam)
         g = f"/modes/beam/{k}"
-        out.add(f"{g}/x", bx, "m", "station from the nose tip (repeated = step)")
-        out.add(f"{g}/mass_per_length", bm, "kg m-1", "mass per length")
-        out.add(f"{g}/EI", be, "N m2", "bending stiffness")
-        out.add(f"{g}/point_mass_x", sl.beam.points.x, "m", "point mass station")
-        out.add(f"{g}/point_mass", sl.beam.points.m, "kg", "point mass")
-        out.add(f"{g}/point_inertia", sl.beam.points.inertia, "kg m2", "point rotary inertia")
-        out.attributes[g] = {"time_s": sl.time, "parts": ",".join(sl.beam.parts),
-                             "point_mass_names": ",".join(sl.beam.point_names)}
+        out.add(f"{g}/x", bx, "m", "station from the nose tip (repeated = step)",
+                dims=(f"{g}/x",))
+        out.add(f"{g}/mass_per_length", bm, "kg m-1", "mass per length", dims=(f"{g}/x",))
+        out.add(f"{g}/EI", be, "N m2", "bending stiffness", dims=(f"{g}/x",))
+        px = f"{g}/point_mass_x"
+        out.add(px, sl.beam.points.x, "m", "point mass station", dims=(px,))
+        out.add(f"{g}/point_mass", sl.beam.points.m, "kg", "point mass", dims=(px,))
+        out.add(f"{g}/point_inertia", sl.beam.points.inertia, "kg m2", "point rotary inertia",
+                dims=(px,))
     out.attributes["/modes"] = {"theory": res.theory, "element_length_m": st.element_length_m}
     for sl in res.slices:
         f = ", ".join(f"{v:.3f}" for v in sl.frequency_hz)

@@ -341,35 +341,80 @@ def compute_sdre(loaded: LoadedConfig, progress: Progress | None = None) -> Sdre
                       pb.alpha_index, pb.obs_index)
 
 
-_UNITS = {"alpha": "rad", "q": "rad s-1", "mach": "1", "gamma": "rad"}
+_UNITS = {"alpha": "rad", "q": "rad s-1", "mach": "1", "gamma": "rad", "theta": "rad"}
+_GROUP = "/sdre_fos"
+
+
+def _input_unit(name: str) -> str:
+    return "1" if name == "u_jet" else "rad"
+
+
+def _state_unit(name: str, inputs: list[str]) -> str:
+    """UDUNITS unit of a state: the benchmark's and launcher's states by name, a modelled
+    actuator state (``<input>_actual``) as its input; a user plant's states are taken as
+    dimensionless ("1"), as lvdyn cannot know them."""
+    for u in inputs:
+        if name == f"{u}_actual":
+            return _input_unit(u)
+    return _UNITS.get(name, "1")
+
+
+def _ratio_unit(num: str, den: str) -> str:
+    if den == "1":
+        return num
+    if num == den:
+        return "1"
+    return f"{num} ({den})-1" if " " in den else f"{num} {den}-1"
 
 
 def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
+    """Results layout (format 2): ``/sdre_fos/case`` (the case dimension) with per-metric
+    arrays ``/sdre_fos/metrics/<metric>``; per case ``/sdre_fos/cases/<case>/`` the control
+    instants ``time`` and output samples ``fine_time`` (dimension scales), and one dataset per
+    state and input with its own UDUNITS unit: ``state/<s>``, ``state_estimate/<s>``,
+    ``reference/<s>``, ``control/<u>``, ``gain/<u>/<s>`` (on ``time``), ``fine_state/<s>``,
+    ``deflection/<u>`` (on ``fine_time``)."""
     res = compute_sdre(loaded, progress)
     out = AnalysisResult("sdre-fos-sim", payload=res)
-    out.add("/sim/case_names", [c.name for c in res.cases], "1", "simulated cases")
-    out.add("/sim/state_names", res.state_names, "1", "state order")
-    out.add("/sim/input_names", res.input_names, "1", "input order")
-    out.add("/sim/output_names", res.output_names, "1", "measured outputs")
-    out.attributes["/sim"] = {"observability_index": res.observability_index,
-                              "state_units": ",".join(_UNITS.get(s, "SI")
-                                                      for s in res.state_names),
-                              "tracking": "regulation about the commanded trim point"}
+    g0 = _GROUP
+    sn, un = res.state_names, res.input_names
+    su = {s: _state_unit(s, un) for s in sn}
+    CASE = f"{g0}/case"
+    out.add(CASE, [c.name for c in res.cases], "1", "simulated case", dims=(CASE,))
+    out.add(f"{g0}/state_names", sn, "1", "state order", dims=(f"{g0}/state_names",))
+    out.add(f"{g0}/input_names", un, "1", "input order", dims=(f"{g0}/input_names",))
+    out.add(f"{g0}/output_names", res.output_names, "1", "measured outputs",
+            dims=(f"{g0}/output_names",))
+    out.add(f"{g0}/aero_scale", [c.aero_scale for c in res.cases], "1",
+            "truth-plant aerodynamics / nominal", dims=(CASE,))
+    out.attributes[g0] = {"observability_index": res.observability_index,
+                          "tracking": "regulation about the commanded trim point"}
+    for k in (res.cases[0].metrics if res.cases else {}):
+        unit = "s" if k.endswith("_s") else ("rad" if k.endswith("_rad") else "1")
+        out.add(f"{g0}/metrics/{k}", [c.metrics[k] for c in res.cases], unit,
+                k.replace("_", " "), dims=(CASE,))
     for c in res.cases:
-        g = f"/sim/{c.name}"
+        g = f"{g0}/cases/{c.name}"
         r = c.record
-        out.add(f"{g}/time", r.time, "s", "control instants kT")
-        out.add(f"{g}/state", r.state, "SI", "truth state at kT (see /sim/state_names)")
-        out.add(f"{g}/state_estimate", r.estimate, "SI", "FOS state estimate at kT")
-        out.add(f"{g}/reference", r.reference, "SI", "trim state of the command")
-        out.add(f"{g}/control", r.control, "rad", "commanded input (jets: throttle [1])")
-        out.add(f"{g}/gain", r.gain, "SI", "SDRE gain K (m, n) per step")
-        out.add(f"{g}/fine_time", r.fine_time, "s", "output sample times")
-        out.add(f"{g}/fine_state", r.fine_state, "SI", "truth state at the output samples")
-        out.add(f"{g}/deflection", r.deflection, "rad", "actual actuator position")
-        for k, v in c.metrics.items():
-            unit = "s" if k.endswith("_s") else ("rad" if k.endswith("_rad") else "1")
-            out.add(f"{g}/metrics/{k}", v, unit, k.replace("_", " "))
+        T, FT = f"{g}/time", f"{g}/fine_time"
+        out.add(T, r.time, "s", "control instants kT", dims=(T,))
+        out.add(FT, r.fine_time, "s", "output sample times", dims=(FT,))
+        for i, s in enumerate(sn):
+            out.add(f"{g}/state/{s}", r.state[:, i], su[s], f"truth {s} at kT", dims=(T,))
+            out.add(f"{g}/state_estimate/{s}", r.estimate[:, i], su[s],
+                    f"FOS estimate of {s} at kT", dims=(T,))
+            out.add(f"{g}/reference/{s}", r.reference[:, i], su[s],
+                    f"{s} of the commanded trim point", dims=(T,))
+            out.add(f"{g}/fine_state/{s}", r.fine_state[:, i], su[s],
+                    f"truth {s} at the output samples", dims=(FT,))
+        for j, u in enumerate(un):
+            uu = _input_unit(u)
+            out.add(f"{g}/control/{u}", r.control[:, j], uu, f"commanded {u}", dims=(T,))
+            out.add(f"{g}/deflection/{u}", r.deflection[:, j], uu,
+                    f"actual actuator position of {u}", dims=(FT,))
+            for i, s in enumerate(sn):
+                out.add(f"{g}/gain/{u}/{s}", r.gain[:, j, i], _ratio_unit(uu, su[s]),
+                        f"SDRE gain K of {u} on {s}", dims=(T,))
         out.attributes[g] = {"aero_scale": c.aero_scale, "noise": int(c.noise),
                              "newton_fallbacks": r.newton_fallbacks}
         msg = ", ".join(f"{k} {v:.4g}" for k, v in c.metrics.items())

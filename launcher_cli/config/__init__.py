@@ -31,7 +31,8 @@ class LoadedConfig:
 
     def resolved_yaml(self) -> str:
         """The fully defaulted config, includes inlined (what a results file stores)."""
-        return yaml.safe_dump(self.config.model_dump(mode="json"), sort_keys=False)
+        return yaml.safe_dump(self.config.model_dump(mode="json"), sort_keys=False,
+                              width=1_000_000)   # no folding: long values stay on one line
 
     def where(self, *path: str | int) -> str:
         return self.locations.describe(tuple(path))

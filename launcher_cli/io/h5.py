@@ -22,7 +22,10 @@ from launcher_cli.io.staging import unique_temp_name
 
 __all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_results"]
 
-FORMAT_VERSION = "1.0"
+# 2.0: sdre-fos-sim results moved from /sim (units "SI" on mixed arrays) to /sdre_fos, one
+# dataset per state and input with UDUNITS units; dimension scales everywhere.
+FORMAT_VERSION = "2.0"
+READABLE_MAJORS = ("1", "2")
 
 
 def _store(f: h5py.File, path: str, data: Any) -> h5py.Dataset:
@@ -59,6 +62,7 @@ def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
                 d = _store(f, path, ds.data)
                 d.attrs["units"] = ds.units
                 d.attrs["long_name"] = ds.long_name
+            _attach_scales(f, result)
             for path, attrs in result.attributes.items():
                 obj = f.require_group(path) if path not in f else f[path]
                 for k, v in attrs.items():
@@ -70,23 +74,59 @@ def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
     return final
 
 
+def _default_dims(result: AnalysisResult, path: str, data: Any) -> tuple[str | None, ...]:
+    """A 1-D dataset of the length of its group's ``time`` dataset lies on that time.  Only
+    1-D: h5netcdf refuses a variable with some axes labelled and others not."""
+    shape = np.shape(data) if not isinstance(data, str) else ()
+    group = path.rsplit("/", 1)[0]
+    t = result.datasets.get(f"{group}/time")
+    if len(shape) != 1 or t is None or f"{group}/time" == path or np.ndim(t.data) != 1 or \
+            len(t.data) != shape[0]:
+        return ()
+    return (f"{group}/time",)
+
+
+def _attach_scales(f: h5py.File, result: AnalysisResult) -> None:
+    """Make the datasets named in ``dims`` dimension scales and attach them."""
+    for path, ds in result.datasets.items():
+        dims = ds.dims if ds.dims is not None else _default_dims(result, path, ds.data)
+        for axis, scale_path in enumerate(dims):
+            if scale_path is None:
+                continue
+            if scale_path not in result.datasets:
+                raise ValueError(f"{path}: dimension scale {scale_path} is not in the result")
+            scale = f[scale_path]
+            if scale.ndim != 1 or scale.shape[0] != f[path].shape[axis]:
+                raise ValueError(f"{path}: axis {axis} has length {f[path].shape[axis]}, its "
+                                 f"scale {scale_path} has shape {scale.shape}")
+            if not scale.is_scale:
+                scale.make_scale(scale_path.rsplit("/", 1)[-1])
+            if scale_path != path:
+                f[path].dims[axis].attach_scale(scale)
+
+
 def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
     """Open a results file for reading, checking its file type and format version."""
     p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"{p}: file not found")
+    if p.is_dir():
+        raise ConfigError(f"{p}: is a directory, not a results file")
     try:
         f = h5py.File(p, "r")
-    except (OSError, FileNotFoundError) as exc:
-        raise ConfigError(f"{p}: not a readable HDF5 file ({exc})") from None
+    except OSError:
+        raise ConfigError(f"{p}: not an HDF5 file (lvdyn results files are HDF5, e.g. "
+                          "results/launcher/modes.h5)") from None
     ft = str(f.attrs.get("filetype", ""))
     if not ft.startswith("lvdyn/") or (subcommand and ft != f"lvdyn/{subcommand}"):
         f.close()
         raise ConfigError(f"{p}: not an lvdyn{' ' + subcommand if subcommand else ''} "
                           f"results file (filetype '{ft}')")
     major = str(f.attrs.get("format_version", "0")).split(".")[0]
-    if major != FORMAT_VERSION.split(".")[0]:
+    if major not in READABLE_MAJORS:
         f.close()
         raise ConfigError(f"{p}: format version {f.attrs.get('format_version')} is not "
-                          f"readable by this lvdyn (reads {FORMAT_VERSION})")
+                          f"readable by this lvdyn (reads {', '.join(READABLE_MAJORS)}.x)")
     return f
 
 
@@ -107,12 +147,23 @@ def describe(path: str | Path) -> str:
             if isinstance(obj, h5py.Dataset):
                 u = obj.attrs.get("units", "")
                 ln = obj.attrs.get("long_name", "")
-                lines.append(f"  /{name}  {obj.shape} {obj.dtype}  [{u}]  {ln}")
+                dims = ""
+                if obj.ndim and any(len(d) for d in obj.dims):
+                    dims = " (" + ", ".join(d[0].name.rsplit("/", 1)[-1] if len(d) else "-"
+                                            for d in obj.dims) + ")"
+                lines.append(f"  /{name}  {obj.shape}{dims} {obj.dtype}  [{u}]  {ln}")
             else:
                 extra = ", ".join(f"{k}={v}" for k, v in obj.attrs.items())
                 lines.append(f"  /{name}/" + (f"  ({extra})" if extra else ""))
 
+        if str(f.attrs.get("format_version", "")).startswith("1."):
+            lines.append("  layout: format 1 (sdre-fos-sim results under /sim, one array per "
+                         "quantity with units 'SI'; format 2 writes /sdre_fos)")
         f.visititems(visit)
+        if "/provenance/config_yaml" not in f:
+            raise ConfigError(f"{path}: tagged '{f.attrs.get('filetype')}' but it has no "
+                              "/provenance/config_yaml: not a complete lvdyn results file "
+                              "(written by another program, or truncated)")
         cfg = f["/provenance/config_yaml"][()]
         cfg = cfg.decode() if isinstance(cfg, bytes) else str(cfg)
         lines.append(f"  provenance: resolved config, {len(cfg.splitlines())} lines")

@@ -30,7 +30,7 @@ class Plant(Protocol):
 
 
 #: Mracek and Cloutier (1997) / Reichert (1992) benchmark constants, SI, per radian
-#: (REFERENCE-DATA.md, "Nonlinear pitch-plane benchmark").
+#: (REFERENCES.md, D-SDRE).
 MISSILE_CONSTANTS = dict(P0=46601.85, S=0.040877, m=204.023, vs=315.89, d=0.2286,
                          Iy=247.44, an=19.373, bn=-31.023, cn=-9.717, dn=-1.948,
                          am=40.440, bm=-64.015, cm=2.922, dm=-11.803, Ca=-0.3)
@@ -74,7 +74,7 @@ class MissileBenchmark:
         return cn, cm
 
     def sdc(self, x: F) -> tuple[F, F]:
-        """One valid SDC split (REFERENCE-DATA.md), extended to Mach and gamma."""
+        """One valid SDC split (REFERENCES.md, D-SDRE), extended to Mach and gamma."""
         k = self._k()
         a, _, mach, _ = x
         cn_a, cm_a = self._cn0(k, a, mach)

@@ -4,17 +4,18 @@ Every function accepts stacked matrices with leading batch dimensions, so many M
 cases advance together.
 
 - Zero-order hold at the fast rate Delta = T/N by one exponential of the augmented matrix
-  ``E = expm([[A, B], [0, 0]] Delta) = [[g, h], [0, I]]`` (ERRATA Eqs. 27-28); its powers
-  ``E^j = [[g^j, sum_{i<j} g^i h], [0, I]]`` give the FOS blocks and ``E^N = [[G, H], [0, I]]``
-  the slow rate T, so one exponential serves both rates.
+  ``E = expm([[A, B], [0, 0]] Delta) = [[g, h], [0, I]]`` (REFERENCES.md, C-SDRE: Eqs.
+  27-28); its powers ``E^j = [[g^j, sum_{i<j} g^i h], [0, I]]`` give the FOS blocks and
+  ``E^N = [[G, H], [0, I]]`` the slow rate T, so one exponential serves both rates.
 - The discrete algebraic Riccati equation ``P = G'PG - G'PH (R + H'PH)^-1 H'PG + Q`` and the
-  gain ``K = (R + H'PH)^-1 H'PG`` (ERRATA, replacing the paper's Eqs. 29-30) by Hewer's Newton
-  iteration (IEEE TAC 16, 1971), warm-started from the previous step's gain: each step solves
-  the Stein equation ``P = Acl' P Acl + Q + K'RK`` by its Kronecker form.  With Q > 0, a
-  positive-definite P certifies that ``Acl = G - HK`` is Schur stable (discrete Lyapunov
-  theorem), hence that (G, H) is stabilisable at that point.  Otherwise, or from a cold
-  start, SLICOT's SB02OD (slycot) or scipy's solver gives the stabilising solution.
-- FOS (ERRATA Eqs. 31-38): ``C0 = [C; Cg; ...; Cg^(N-1)]``, ``D0 = [0; Ch; ...;
+  gain ``K = (R + H'PH)^-1 H'PG`` (REFERENCES.md, C-SDRE, replacing the paper's Eqs.
+  29-30) by Hewer's Newton iteration (IEEE TAC 16, 1971), warm-started from the previous
+  step's gain: each step solves the Stein equation ``P = Acl' P Acl + Q + K'RK`` by its
+  Kronecker form.  With Q > 0, a positive-definite P certifies that ``Acl = G - HK`` is
+  Schur stable (discrete Lyapunov theorem), hence that (G, H) is stabilisable at that point.
+  Otherwise, or from a cold start, SLICOT's SB02OD (slycot) or scipy's solver gives the
+  stabilising solution.
+- FOS (REFERENCES.md, C-FOS: Eqs. 31-38): ``C0 = [C; Cg; ...; Cg^(N-1)]``, ``D0 = [0; Ch; ...;
   C sum_{j<N-1} g^j h]``, ``Ly = G (C0'C0)^-1 C0'``, ``Lu = H - Ly D0``; the state at kT from
   the N output samples of the previous interval and the previous control.
 """
