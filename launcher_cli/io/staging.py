@@ -75,8 +75,12 @@ class OutputStage:
             p = p.parent
         try:
             for d in reversed(missing):
-                d.mkdir()
-                self._created.append(d)
+                try:
+                    d.mkdir()
+                    self._created.append(d)
+                except FileExistsError:     # a concurrent run made it first: not ours
+                    if not d.is_dir():
+                        raise
             self.dir = self.target / f".{self.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
             self.dir.mkdir()
         except OSError as exc:
