@@ -296,3 +296,18 @@ def test_margins_take_their_flight_points_from_the_trajectory_file(ascent, tmp_p
     assert r.exit_code == 2, r.output
     assert "different vehicle" in r.output and "vehicle.payload.mass_kg" in r.output
     assert not (tmp_path / "bad" / "margins.h5").exists()
+
+
+def test_trajectory_file_opens_as_labelled_arrays(ascent):
+    """The results contract: the time histories carry /trajectory/time as a dimension scale
+    (xarray + h5netcdf open the group as labelled arrays)."""
+    import xarray as xr
+
+    with xr.open_dataset(ascent, engine="h5netcdf", group="/trajectory",
+                         phony_dims="sort") as ds:
+        assert ds["altitude"].dims == ("time",)
+        assert ds["position_eci"].shape[1] == 3        # components: phony dims
+        assert ds["altitude"].attrs["units"] == "m"
+    with xr.open_dataset(ascent, engine="h5netcdf", group="/trajectory/flight_conditions",
+                         phony_dims="sort") as ds:
+        assert ds["dynamic_pressure"].dims == ("time",)

@@ -1,6 +1,6 @@
 # A Vega-class small solid launcher: three solid stages in series and a liquid upper module,
 # attitude control by grid fins (stage 1) and lateral jets (upper module), as in the paper.
-# Public figures from ../../../shared/REFERENCE-DATA.md ([src] ESA Vega fact sheet: ~30 m,
+# Public figures from REFERENCES.md, D-VEHICLE ([src] ESA Vega fact sheet: ~30 m,
 # 3 m, ~137 t; [approx] stage figures from Avio/encyclopedia sources, one consistent set).
 # Axis: x [m] from the nose tip at lift-off, positive aft; z down; pitch positive nose up.
 # Stages are listed bottom first (stage1 burns first); stations stay measured from the nose.
@@ -109,7 +109,7 @@ autopilot:
     rate:     [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5},
                {wn_rad_s: 60.0, zeta_n: 0.1, wd_rad_s: 60.0, zeta_d: 0.6}]
 
-dispersions:                    # REFERENCE-DATA.md "Cases" [approx]
+dispersions:                    # REFERENCES.md, D-CASES [approx]
   mass: {kind: normal, sigma_fraction: 0.02}
   normal_force_slope: {kind: uniform, range_fraction: 0.3}
   control_effectiveness: {kind: uniform, range_fraction: 0.3}

@@ -29,7 +29,7 @@ from launcher_cli.physics.hopf import (
 from launcher_cli.physics.massprops import mass_properties
 from launcher_cli.physics.slosh import SloshVehicle, simulate, state_size
 
-__all__ = ["HopfResult", "build_slosh_vehicle", "compute_hopf", "path_function", "run"]
+__all__ = ["HopfResult", "build_slosh_vehicle", "check", "compute_hopf", "path_function", "run"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -90,7 +90,8 @@ def build_slosh_vehicle(cfg: Config, where: Callable[..., str]) -> SloshVehicle:
         t = max(ends, default=0.0) + 1.0
     tanks = v.upper_module.tanks
     beam = beam_at(v, t, tank_fill=[0.0] * len(tanks))
-    if any(n.startswith("stage") for n in beam.parts) or "fairing" in beam.parts:
+    stages = {s.name for s in v.stages}
+    if any(n in stages for n in beam.parts) or "fairing" in beam.parts:
         raise ConfigError(f"{where('analyses', 'hopf', 'time_s')}: analyses.hopf.time_s = {t} "
                           f"s: parts {beam.parts} are still attached; the slosh analysis is "
                           "of the upper composite")
@@ -176,9 +177,24 @@ def compute_hopf(sv: SloshVehicle, st: HopfSettings, progress: Progress | None =
                       c_dir, ts, xs, n_cont, names or ["tank 1", "tank 2"])
 
 
+def _check_path(st: HopfSettings, where: Callable[..., str]) -> None:
+    for i, pt in enumerate(st.path[1:], start=1):
+        if pt.duration_s <= 0:
+            raise ConfigError(f"{where('analyses', 'hopf', 'path', i, 'duration_s')}: "
+                              f"analyses.hopf.path[{i}].duration_s: every point after the "
+                              "first needs a positive duration_s")
+
+
+def check(loaded: LoadedConfig) -> None:
+    """Before computing: the slosh model can be built and the drain-out path is valid."""
+    build_slosh_vehicle(loaded.config, loaded.where)
+    _check_path(loaded.config.analyses.hopf, loaded.where)
+
+
 def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
     cfg = loaded.config
     sv = build_slosh_vehicle(cfg, loaded.where)
+    _check_path(cfg.analyses.hopf, loaded.where)
     assert cfg.vehicle is not None and cfg.vehicle.upper_module is not None
     names = [t.name for t in cfg.vehicle.upper_module.tanks]
     res = compute_hopf(sv, cfg.analyses.hopf, progress, names)
@@ -191,12 +207,18 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
             branch.append(k)
             normal.append(gr / np.linalg.norm(gr))
     p = np.array(pts).reshape(-1, 2)
-    out.add("/hopf/locus/eps1", p[:, 0], "1", f"fill fraction of tank 1 ({names[0]})")
-    out.add("/hopf/locus/eps2", p[:, 1], "1", f"fill fraction of tank 2 ({names[1]})")
-    out.add("/hopf/locus/frequency", np.array(freq), "Hz", "crossing frequency")
-    out.add("/hopf/locus/branch", np.array(branch, dtype=np.int64), "1", "branch index")
+    TK, PT = "/hopf/tank", "/hopf/locus/point"
+    out.add(TK, np.array([1, 2]), "1", "tank index (1: the first tank listed)", dims=(TK,))
+    out.add(PT, np.arange(len(p)), "1", "locus point index", dims=(PT,))
+    out.add("/hopf/locus/eps1", p[:, 0], "1", f"fill fraction of tank 1 ({names[0]})",
+            dims=(PT,))
+    out.add("/hopf/locus/eps2", p[:, 1], "1", f"fill fraction of tank 2 ({names[1]})",
+            dims=(PT,))
+    out.add("/hopf/locus/frequency", np.array(freq), "Hz", "crossing frequency", dims=(PT,))
+    out.add("/hopf/locus/branch", np.array(branch, dtype=np.int64), "1", "branch index",
+            dims=(PT,))
     out.add("/hopf/locus/unstable_normal", np.array(normal).reshape(-1, 2), "1",
-            "unit normal pointing to the unstable side (grad Re lambda)")
+            "unit normal pointing to the unstable side (grad Re lambda)", dims=(PT, TK))
     out.attributes["/hopf/locus"] = {
         "n_branches": len(res.locus.branches),
         "branch_ends": "; ".join(f"branch {k}: " + " | ".join(b.ends)
@@ -206,26 +228,36 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
         "eigen_evaluations": res.evaluations,
         "non_hopf_crossings": len(res.locus.non_hopf),
     }
-    out.add("/hopf/map/eps1", res.map_eps, "1", "fill fraction of tank 1")
-    out.add("/hopf/map/eps2", res.map_eps, "1", "fill fraction of tank 2")
+    E1, E2 = "/hopf/map/eps1", "/hopf/map/eps2"
+    out.add(E1, res.map_eps, "1", "fill fraction of tank 1", dims=(E1,))
+    out.add(E2, res.map_eps, "1", "fill fraction of tank 2", dims=(E2,))
     out.add("/hopf/map/max_real", res.map_max_real, "s-1",
-            "max real part of the closed-loop eigenvalues [i_eps2, i_eps1]")
-    out.add("/hopf/path/eps1", res.path_eps[:, 0], "1", "fill fraction of tank 1 on the path")
-    out.add("/hopf/path/eps2", res.path_eps[:, 1], "1", "fill fraction of tank 2 on the path")
-    out.add("/hopf/path/time", res.path_time, "s", "time along the path")
-    out.add("/hopf/path/max_real", res.path_max_real, "s-1", "max real part along the path")
-    out.add("/hopf/path/vertex_eps", res.vertex_eps, "1", "configured path points")
-    out.add("/hopf/path/vertex_time", res.vertex_time, "s", "time at the path points")
-    out.add("/hopf/path/crossings/eps1", res.crossing_eps[:, 0], "1", "crossing, tank 1 fill")
-    out.add("/hopf/path/crossings/eps2", res.crossing_eps[:, 1], "1", "crossing, tank 2 fill")
-    out.add("/hopf/path/crossings/time", res.crossing_time, "s", "crossing time")
+            "max real part of the closed-loop eigenvalues [i_eps2, i_eps1]", dims=(E2, E1))
+    PTM, VT, CT = "/hopf/path/time", "/hopf/path/vertex_time", "/hopf/path/crossings/time"
+    out.add(PTM, res.path_time, "s", "time along the path", dims=(PTM,))
+    out.add("/hopf/path/eps1", res.path_eps[:, 0], "1", "fill fraction of tank 1 on the path",
+            dims=(PTM,))
+    out.add("/hopf/path/eps2", res.path_eps[:, 1], "1", "fill fraction of tank 2 on the path",
+            dims=(PTM,))
+    out.add("/hopf/path/max_real", res.path_max_real, "s-1", "max real part along the path",
+            dims=(PTM,))
+    out.add(VT, res.vertex_time, "s", "time at the path points", dims=(VT,))
+    out.add("/hopf/path/vertex_eps", res.vertex_eps, "1", "configured path points",
+            dims=(VT, TK))
+    out.add(CT, res.crossing_time, "s", "crossing time", dims=(CT,))
+    out.add("/hopf/path/crossings/eps1", res.crossing_eps[:, 0], "1", "crossing, tank 1 fill",
+            dims=(CT,))
+    out.add("/hopf/path/crossings/eps2", res.crossing_eps[:, 1], "1", "crossing, tank 2 fill",
+            dims=(CT,))
     out.add("/hopf/path/crossings/direction", res.crossing_direction, "1",
-            "+1 becomes unstable, -1 becomes stable")
-    out.add("/hopf/simulation/time", res.sim_time, "s", "time")
+            "+1 becomes unstable, -1 becomes stable", dims=(CT,))
+    ST = "/hopf/simulation/time"
+    out.add(ST, res.sim_time, "s", "time", dims=(ST,))
     if len(res.sim_time):
         out.add("/hopf/simulation/slosh_angle", res.sim_state[:, 2:4], "rad",
-                "slosh angle phi_i from the body axis (n_t, n_tanks)")
-        out.add("/hopf/simulation/theta", res.sim_state[:, 0], "rad", "attitude angle")
+                "slosh angle phi_i from the body axis (n_t, n_tanks)", dims=(ST, TK))
+        out.add("/hopf/simulation/theta", res.sim_state[:, 0], "rad", "attitude angle",
+                dims=(ST,))
     out.attributes["/hopf"] = {"epsilon_definition": "epsilon_i = fill fraction of tank i "
                                "(liquid depth / tank height)", "tanks": ",".join(names)}
     nb = len(res.locus.branches)

@@ -196,6 +196,20 @@ def nominal_loop(cfg: Config, conditions: Conditions, n_modes: int | None = None
     return loop(fp, autopilot_at(cfg, fp), st.drift if drift is None else drift)
 
 
+def check(loaded: LoadedConfig) -> None:
+    """What a run checks before computing (``lvdyn validate`` runs it too): a vehicle, the
+    flight-point times against the table, the number of vertices, the gains of each phase."""
+    cfg = loaded.config
+    v = require_vehicle(cfg, loaded.path, "margins")
+    st = cfg.analyses.margins
+    design_cases(v, st.model_copy(update={"monte_carlo": 0}), loaded.where)
+    if st.flight_points is not None:
+        conds, _ = conditions_for(loaded)
+        pts = flight_points(cfg, conds, 0, st.element_length_m, False, loaded.where)
+        for fp in pts:
+            autopilot_at(cfg, fp, loaded.where)
+
+
 # ----------------------------------------------------------------------------- cases
 
 def _vehicle_length(v: Vehicle) -> float:
