@@ -212,3 +212,18 @@ def test_readme_margins_examples_run(monkeypatch):
     monkeypatch.chdir(ROOT)
     for code in blocks:
         exec(compile(code, "README.md", "exec"), {"print": lambda *a, **k: None})
+
+
+def test_margins_file_opens_as_labelled_arrays(run_dir):
+    """The results contract: xarray + h5netcdf open every group; the margins are labelled
+    by flight time, case and mode (dimension scales)."""
+    from .test_hardening import open_groups
+
+    g = open_groups(run_dir / "margins.h5")
+    m = g["/margins"]
+    assert m["phase_margin"].dims == ("time", "case_names")
+    assert m["mode_peak_gain"].dims == ("time", "case_names", "mode_names")
+    assert m["pass"].dims == ("time", "case_names", "requirement_names")
+    assert str(m["case_names"].values[0]) == "nominal"
+    assert m["delay_margin"].attrs["units"] == "s"
+    assert g["/margins/discrete"]["stable"].shape == m["stable"].shape

@@ -76,7 +76,7 @@ def test_drift_model_against_the_closed_form(fp72):
 
 def test_bending_generalised_force_and_sensor_slopes(fp72):
     """Each mode is driven by Z(x_fin) F / M_i per unit deflection and seen by the IMU with its
-    slope (the paper's Eq. 14 with ERRATA's point force; sensor equation)."""
+    slope (the paper's Eq. 14 with the point force of REFERENCES.md, C-BEND; sensor equation)."""
     sys = plant(fp72)
     for md in fp72.modes:
         i = sys.states.index(f"eta_{md.name}_rate")

@@ -401,22 +401,27 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
     g = "/margins"
     out.add(f"{g}/time", res.times, "s", "flight time")
     out.add(f"{g}/case_names", res.case_names, "1", "design case")
+    out.add(f"{g}/mode_names", res.mode_names, "1", "bending and slosh modes")
+    out.add(f"{g}/requirement_names", [r[0] for r in res.requirements], "1", "requirement")
+    tc = (f"{g}/time", f"{g}/case_names")
+    tcm = tc + (f"{g}/mode_names",)
     names = sorted({k for vals in res.case_values for k in vals})
     if names:
         out.add(f"{g}/case_parameters", np.array([[vals.get(k, 0.0) for k in names]
                                                    for vals in res.case_values]), "1",
                 "dispersion fraction per case and parameter")
         out.add(f"{g}/parameter_names", names, "1", "dispersed parameter")
+        out.datasets[f"{g}/case_parameters"].dims = (f"{g}/case_names", f"{g}/parameter_names")
     for disc, base in ((False, g), (True, f"{g}/discrete")):
         if disc and not any(ev.discrete for row in res.evaluations for ev in row):
             continue
         for name, (units, ln) in MARGIN_NAMES.items():
             out.add(f"{base}/{name}", _grid(res, lambda r, n=name: float(getattr(r, n)), disc),
-                    units, ("sampled loop: " if disc else "") + ln)
+                    units, ("sampled loop: " if disc else "") + ln, dims=tc)
         out.add(f"{base}/stable", _grid(res, lambda r: float(r.stable), disc) > 0.5, "1",
-                "closed loop stable (poles, cross-checked by the Nyquist count)")
+                "closed loop stable (poles, cross-checked by the Nyquist count)", dims=tc)
         out.add(f"{base}/crossover_frequency", _grid(res, lambda r: r.crossover_omega, disc),
-                "rad s-1", "rigid-body gain crossover")
+                "rad s-1", "rigid-body gain crossover", dims=tc)
         peak = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
         for k, row in enumerate(res.evaluations):
             for c, ev in enumerate(row):
@@ -425,15 +430,15 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
                     continue
                 for j, m in enumerate(res.mode_names):
                     peak[k, c, j] = rep.mode_peak_gain_db.get(m, np.nan)
-        out.add(f"{base}/mode_peak_gain", peak, "dB", "peak open-loop gain near each mode")
-    out.add(f"{g}/mode_names", res.mode_names, "1", "bending and slosh modes")
+        out.add(f"{base}/mode_peak_gain", peak, "dB", "peak open-loop gain near each mode",
+                dims=tcm)
     pm = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
     for k, row in enumerate(res.evaluations):
         for c, ev in enumerate(row):
             for j, m in enumerate(res.mode_names):
                 pm[k, c, j] = ev.report.mode_phase_margin_deg.get(m, np.nan)
     out.add(f"{g}/mode_phase_margin", pm, "degree",
-            "phase margin of a phase-stabilised mode (NaN: gain-stabilised)")
+            "phase margin of a phase-stabilised mode (NaN: gain-stabilised)", dims=tcm)
     # every crossing
     rows = [(k, c, x) for k, row in enumerate(res.evaluations) for c, ev in enumerate(row)
             for x in ev.report.crossings]
@@ -456,7 +461,8 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
     out.add(f"{g}/requirements/limit", np.array([r[1] for r in res.requirements]), "1",
             "limit (units in /margins/requirements/units)")
     out.add(f"{g}/requirements/units", [r[2] for r in res.requirements], "1", "units")
-    out.add(f"{g}/pass", res.passed, "1", "requirement met (n_t, n_c, n_req)")
+    out.add(f"{g}/pass", res.passed, "1", "requirement met (n_t, n_c, n_req)",
+            dims=tc + (f"{g}/requirement_names",))
     worst = worst_cases(res)
     out.add(f"{g}/worst/value", np.array([w[3] for w in worst]), "1",
             "worst value per requirement (units in /margins/requirements/units; stable: the "
@@ -469,7 +475,7 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
                                                      ev.report.reasons.items()) or "-"
                                            for ev in row] for row in res.evaluations],
                                          dtype=object).astype(str), "1",
-            "why a margin of the slice-case is NaN (does not exist)")
+            "why a margin of the slice-case is NaN (does not exist)", dims=tc)
     # the nominal loops, exactly as evaluated, and their frequency responses
     for k, row in enumerate(res.evaluations):
         ev = row[0]
@@ -600,8 +606,8 @@ def violations(result: AnalysisResult) -> int:
 
 def benchmark_loops(n: int, seed: int = 0, pade_order: int = 2,
                     config: str | Path | None = None) -> tuple[F, F, F, F]:
-    """``n`` dispersed loops of the shipped launcher at max qbar (t = 72 s, REFERENCES.md's
-    flight condition), each with its delay as a Pade state space in series, stacked:
+    """``n`` dispersed loops of the shipped launcher at t = 72 s (the flight condition of
+    REFERENCES.md, D-PITCH), each with its delay as a Pade state space in series, stacked:
     A (n, k, k), B (n, k, 1), C (n, 1, k), D (n, 1, 1)."""
     import control
 

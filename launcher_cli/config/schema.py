@@ -632,7 +632,7 @@ class FlightPointTable(Strict):
 
 
 class MarginRequirements(Strict):
-    """Stability-margin requirements (common practice; see REFERENCES.md)."""
+    """Stability-margin requirements (common practice: REFERENCES.md, D-CASES)."""
 
     aero_gain_margin_db: float = Field(6.0, description="low-frequency gain reduction [dB]")
     rigid_gain_margin_db: float = Field(6.0, description="rigid-body gain increase [dB]")

@@ -88,7 +88,7 @@ def pendulum_sp106(radius: float, depth: float) -> PendulumSP106:
 
 
 def stephens_damping(radius: float, depth: float, nu: float, accel: float) -> float:
-    """Smooth-wall damping ratio, Stephens et al. NASA TN D-1367 (as in ERRATA.md)."""
+    """Smooth-wall damping ratio, Stephens et al. NASA TN D-1367 (REFERENCES.md, C-SLOSH)."""
     hr = depth / radius
     return float(0.79 * np.sqrt(nu / (np.sqrt(accel) * radius**1.5)) * (
         1.0 + 0.318 / np.sinh(1.84 * hr) * (1.0 + (1.0 - hr) / np.cosh(1.84 * hr))))
