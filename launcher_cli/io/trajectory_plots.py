@@ -17,18 +17,25 @@ def _events(ax, events) -> None:
 
 
 def plot_trajectory(payload, out: Path, fmt: str) -> list[Path]:
-    res, ts, ys, a = payload
+    """``payload``: (TrajectoryResult, TrajectoryHistory) of ``analyses.trajectory.run``."""
+    res, h = payload
+    ts = h.time
     paths = []
-    panels = [(0, 1e-3, "altitude [km]"), (3, 1e-3, "inertial speed [km/s]"),
-              (9, 1e-3, "dynamic pressure [kPa]"), (8, 1.0, "Mach number [1]"),
-              (6, np.degrees(1.0), "angle of attack [deg]"), (11, 1e-3, "mass [t]"),
-              (18, np.degrees(1.0), "attitude: pitch angle [deg]"),
-              (10, 1.0, "axial load [g]")]
+    panels = [("altitude", 1e-3, "altitude [km]"),
+              ("inertial_speed", 1e-3, "inertial speed [km/s]"),
+              ("dynamic_pressure", 1e-3, "dynamic pressure [kPa]"),
+              ("mach", 1.0, "Mach number [1]"),
+              ("alpha", np.degrees(1.0), "angle of attack [deg]"),
+              ("mass", 1e-3, "mass [t]"),
+              ("pitch_angle", np.degrees(1.0), "attitude: pitch angle [deg]"),
+              ("axial_load_factor", 1.0, "axial load [g]")]
     fig, axes = new_figure(4, 2, 11.0, 10.0, sharex=True)
-    for ax, (k, scale, label) in zip(axes.ravel(), panels, strict=True):
-        ax.plot(ts, a[:, k] * scale, lw=1.0, label="body axis" if k == 18 else None)
-        if k == 18:
-            ax.plot(ts, np.degrees(a[:, 5]), lw=0.8, ls="--", label="flight path (air)")
+    for ax, (name, scale, label) in zip(axes.ravel(), panels, strict=True):
+        attitude = name == "pitch_angle"
+        ax.plot(ts, getattr(h, name) * scale, lw=1.0, label="body axis" if attitude else None)
+        if attitude:
+            ax.plot(ts, np.degrees(h.flight_path_angle), lw=0.8, ls="--",
+                    label="flight path (air)")
             ax.legend(fontsize=7)
         _events(ax, res.events)
         ax.set_ylabel(label)
@@ -38,14 +45,15 @@ def plot_trajectory(payload, out: Path, fmt: str) -> list[Path]:
     fig.suptitle("Ascent time histories (dotted: events)")
     paths.append(save_figure(fig, out, "trajectory", "histories", fmt))
 
+    lon, lat = np.degrees(h.longitude), np.degrees(h.latitude)
     fig, ax = new_figure(1, 1, 7.0, 6.0)
-    ax.plot(np.degrees(a[:, 2]), np.degrees(a[:, 1]), "-")
-    ax.plot(np.degrees(a[0, 2]), np.degrees(a[0, 1]), "k^", label="launch site")
+    ax.plot(lon, lat, "-")
+    ax.plot(lon[0], lat[0], "k^", label="launch site")
     for name, t in res.events:
         i = int(np.searchsorted(ts, t).clip(0, len(ts) - 1))
-        ax.plot(np.degrees(a[i, 2]), np.degrees(a[i, 1]), "o", ms=4)
-        ax.annotate(name, (np.degrees(a[i, 2]), np.degrees(a[i, 1])), fontsize=6,
-                    xytext=(4, 2), textcoords="offset points")
+        ax.plot(lon[i], lat[i], "o", ms=4)
+        ax.annotate(name, (lon[i], lat[i]), fontsize=6, xytext=(4, 2),
+                    textcoords="offset points")
     ax.set_xlabel("longitude [deg]")
     ax.set_ylabel("geodetic latitude [deg]")
     ax.set_title("Ground track")
@@ -65,9 +73,9 @@ def plot_trajectory(payload, out: Path, fmt: str) -> list[Path]:
     paths.append(save_figure(fig, out, "trajectory", "events", fmt))
 
     fig, ax = new_figure(1, 1, 7.0, 4.5)
-    ax.plot(ts, np.degrees(np.linalg.norm(ys[:, 10:13], axis=1)), lw=0.8, label="|omega|")
+    ax.plot(ts, np.degrees(np.linalg.norm(h.omega_body, axis=1)), lw=0.8, label="|omega|")
     ax2 = ax.twinx()
-    ax2.plot(ts, np.degrees(a[:, 16]), "r-", lw=0.8, label="fin pitch")
+    ax2.plot(ts, np.degrees(h.fin_pitch), "r-", lw=0.8, label="fin pitch")
     ax.set_xlabel("flight time [s]")
     ax.set_ylabel("body rate magnitude [deg/s]")
     ax2.set_ylabel("grid-fin pitch deflection [deg]", color="r")

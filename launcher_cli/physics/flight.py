@@ -17,6 +17,9 @@ station, jets up to ``T_jet k l`` in pitch and yaw and ``2 T_jet l_roll k`` in r
 Attitude control: the commanded moment ``I (w_n^2 phi - 2 zeta w_n omega)`` with ``phi`` the
 small rotation from the body to the commanded frame, allocated to the fins first (position
 and rate limited, first-order actuator) and the jets for the rest.
+
+This module is the readable reference; :mod:`launcher_cli.physics.flight_fast` is the same
+right-hand side compiled (numba) on pre-sampled tables, which ``lvdyn trajectory`` flies.
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from launcher_cli.physics.atmosphere import us76
-from launcher_cli.physics.earth import OMEGA_E, enu_basis, gravity_j2
+from launcher_cli.physics.atmosphere import TOP, us76
+from launcher_cli.physics.earth import J2, OMEGA_E, enu_basis, gravity_j2
 
 __all__ = ["FlightModel", "rhs", "quat_to_dcm", "dcm_to_quat", "quat_multiply",
            "geodetic_fast", "derived", "WGS84_A", "WGS84_F"]
@@ -144,7 +147,7 @@ def derived(t: float, y: F, fm: FlightModel) -> dict[str, float | F]:
     else:
         rho, p_a, a_s = 0.0, 0.0, 340.0
     v_rel = v - np.array([-OMEGA_E * r[1], OMEGA_E * r[0], 0.0])
-    if fm.wind is not None and alt < 86e3:
+    if fm.wind is not None and alt < TOP:
         we, wnorth = fm.wind(alt)
         if we or wnorth:
             east, north, _ = enu_basis(lat, lon)
@@ -220,7 +223,7 @@ def rhs(t: float, y: F, fm: FlightModel) -> F:
         ddp = ddy = 0.0
     acc = c_bi @ fb / m
     if fm.gravity:
-        acc = acc + gravity_j2(r, 1.08262668e-3 if fm.j2 else 0.0)
+        acc = acc + gravity_j2(r, J2 if fm.j2 else 0.0)
     wdot = (mb - np.cross(w, inertia * w)) / inertia
     qdot = 0.5 * quat_multiply(q, np.array([0.0, w[0], w[1], w[2]]))
     out = np.empty(15)
