@@ -1,6 +1,8 @@
 """6-DOF trajectory: rocket equation, torque-free motion, orbits with and without J2,
 US76 against published values, attitude algebra against scipy, geodetic against pymap3d,
-the shipped ascent, bad input."""
+the shipped ascent, bad input; the physics tests run on both right-hand sides (the readable
+reference ``physics.flight.rhs`` and the compiled ``physics.flight_fast``), and the compiled
+path flies the reference's ascent."""
 
 from __future__ import annotations
 
@@ -8,11 +10,13 @@ import h5py
 import numpy as np
 import pymap3d
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import DenseOutput, OdeSolver, solve_ivp
 from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
+import launcher_cli.analyses.trajectory as traj
 from launcher_cli.cli import app
+from launcher_cli.config import load_config
 from launcher_cli.physics.atmosphere import us76
 from launcher_cli.physics.earth import (
     MU,
@@ -29,6 +33,8 @@ from launcher_cli.physics.flight import (
     quat_to_dcm,
     rhs,
 )
+from launcher_cli.physics.flight_fast import compile_flight
+from launcher_cli.physics.guidance import CoastLaw
 from launcher_cli.physics.propulsion import G0
 from tests.conftest import CONFIGS
 
@@ -43,23 +49,40 @@ def free_model(**kw) -> FlightModel:
     return FlightModel(**base)
 
 
+def _compiled_free(mass: tuple[float, ...], m_dot: float = 0.0, thrust: float = 0.0,
+                   t_end: float = 1e6, **kw):
+    """The compiled twin of free_model: mass m0 - m_dot t (linear: exact in the table),
+    constant vacuum thrust; the command is never used (gains zero)."""
+    m0, xcg, ix, it = mass
+    rows = np.array([[m0, xcg, ix, it], [m0 - m_dot * t_end, xcg, ix, it]])
+    th = [(0.0, t_end, 0.0, np.array([0.0, t_end]), np.array([thrust, thrust]))] if thrust \
+        else []
+    opts = dict(s_ref=1.0, wn=0.0, zeta=0.8, wn_roll=0.0, gravity=False, atmosphere=False)
+    opts.update(kw)
+    return compile_flight([(0.0, t_end, np.array([0.0, t_end]), rows)], th, None, None,
+                          CoastLaw().packed(), **opts).rhs
+
+
 def y0(r=(R_EQ + 500e3, 0.0, 0.0), v=(0.0, 0.0, 0.0), q=(1.0, 0, 0, 0), w=(0, 0, 0)):
     return np.concatenate([r, v, q, w, [0.0, 0.0]]).astype(float)
 
 
-def test_rocket_equation_in_vacuum_without_gravity():
+@pytest.mark.parametrize("path", ["reference", "compiled"])
+def test_rocket_equation_in_vacuum_without_gravity(path):
     """Constant thrust along the axis, mass falling at T/(Isp g0): dv = Isp g0 ln(m0/m1)."""
     thrust, isp, m0, tb = 20e3, 300.0, 1000.0, 60.0
     mdot = thrust / (isp * G0)
     fm = free_model(mass_props=lambda t: (m0 - mdot * t, 5.0, 200.0, 3000.0),
                     thrust=lambda t: (thrust, 0.0))
-    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, tb), y0(), method="DOP853", rtol=1e-12,
-                    atol=1e-12)
+    f = (lambda t, y: rhs(t, y, fm)) if path == "reference" else _compiled_free(
+        (m0, 5.0, 200.0, 3000.0), mdot, thrust, t_end=tb)
+    sol = solve_ivp(f, (0, tb), y0(), method="DOP853", rtol=1e-12, atol=1e-12)
     dv = np.linalg.norm(sol.y[3:6, -1])
     assert dv == pytest.approx(isp * G0 * np.log(m0 / (m0 - mdot * tb)), rel=1e-9)
 
 
-def test_torque_free_axisymmetric_body():
+@pytest.mark.parametrize("path", ["reference", "compiled"])
+def test_torque_free_axisymmetric_body(path):
     """Angular momentum (inertial) and energy conserved to 1e-9 over many periods; the body
     rates precess at lambda = (Ix - It)/It * wx (Goldstein, Classical Mechanics, 5.6)."""
     ix, it = 200.0, 3000.0
@@ -67,7 +90,9 @@ def test_torque_free_axisymmetric_body():
     w0 = np.array([2.0, 0.3, 0.0])
     lam = (ix - it) / it * w0[0]
     t_end = 40 * 2 * np.pi / abs(lam)
-    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, t_end), y0(w=w0), method="DOP853",
+    f = (lambda t, y: rhs(t, y, fm)) if path == "reference" else _compiled_free(
+        (1000.0, 5.0, ix, it))
+    sol = solve_ivp(f, (0, t_end), y0(w=w0), method="DOP853",
                     rtol=1e-12, atol=1e-13, dense_output=True)
     inertia = np.array([ix, it, it])
     h0 = quat_to_dcm(y0()[6:10]) @ (inertia * w0)
@@ -85,16 +110,18 @@ def test_torque_free_axisymmetric_body():
         assert abs(np.linalg.norm(y[6:10]) - 1.0) < 1e-9, "unit quaternion"
 
 
-def test_point_mass_orbit_conserves_energy_and_momentum():
+@pytest.mark.parametrize("path", ["reference", "compiled"])
+def test_point_mass_orbit_conserves_energy_and_momentum(path):
     """Full right-hand side, spherical gravity, one orbit: 1e-9 relative."""
     r = R_EQ + 700e3
     vc = np.sqrt(MU / r)
     fm = free_model(gravity=True, j2=False)
+    f = (lambda t, y: rhs(t, y, fm)) if path == "reference" else _compiled_free(
+        (1000.0, 5.0, 200.0, 3000.0), gravity=True, j2=False)
     state = y0(r=(r, 0, 0), v=(0, 0.8 * vc, 0.7 * vc))
     el0 = orbit_elements(state[0:3], state[3:6])
     period = 2 * np.pi * np.sqrt(el0.a**3 / MU)
-    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, period), state, method="DOP853",
-                    rtol=1e-12, atol=1e-6)
+    sol = solve_ivp(f, (0, period), state, method="DOP853", rtol=1e-12, atol=1e-6)
     el1 = orbit_elements(sol.y[0:3, -1], sol.y[3:6, -1])
     assert el1.energy == pytest.approx(el0.energy, rel=1e-9)
     assert np.linalg.norm(el1.h - el0.h) < 1e-9 * np.linalg.norm(el0.h)
@@ -127,6 +154,29 @@ def test_j2_nodal_regression_matches_the_analytic_rate():
     assert ref > 0, "sun-synchronous-like orbits regress eastward"
 
 
+def test_j2_nodal_regression_on_the_compiled_right_hand_side():
+    """The same check through the compiled 15-state right-hand side (its own J2 gravity)."""
+    r = R_EQ + 700e3
+    inc = np.radians(98.2)
+    v = np.sqrt(MU / r)
+    f = _compiled_free((1000.0, 5.0, 200.0, 3000.0), gravity=True, j2=True, t_end=1e6)
+    s0 = y0(r=(r, 0, 0), v=(0, v * np.cos(inc), v * np.sin(inc)))
+    sol = solve_ivp(f, (0, 86400.0), s0, method="DOP853", rtol=1e-11,
+                    atol=np.r_[[1e-4] * 6, [1e-6] * 9], dense_output=True)
+    el = orbit_elements(s0[:3], s0[3:6])
+    period = 2 * np.pi * np.sqrt(el.a**3 / MU)
+
+    def mean_el(t0, key):
+        return np.mean(np.unwrap([getattr(orbit_elements(sol.sol(t)[:3], sol.sol(t)[3:6]), key)
+                                  for t in np.linspace(t0, t0 + period, 200)]))
+
+    t_last = 86400.0 - period
+    rate = (mean_el(t_last, "raan") - mean_el(0.0, "raan")) / t_last
+    ref = nodal_regression_rate(np.mean([orbit_elements(sol.sol(t)[:3], sol.sol(t)[3:6]).a
+                                         for t in np.linspace(0, period, 200)]), 0.0, inc)
+    assert rate == pytest.approx(ref, rel=0.01)
+
+
 # Published US76 layer boundaries (geopotential H [m]: T [K], p [Pa], rho [kg/m3]),
 # U.S. Standard Atmosphere 1976 (NOAA/NASA/USAF), as tabulated at each layer base.
 US76 = [(0.0, 288.15, 101325.0, 1.2250), (11000.0, 216.65, 22632.1, 0.363918),
@@ -141,6 +191,32 @@ def test_us76_against_published_table(h_geopot, t, p, rho):
     assert a.temperature == pytest.approx(t, rel=1e-3)
     assert a.pressure == pytest.approx(p, rel=1e-3)
     assert a.density == pytest.approx(rho, rel=1e-3)
+
+
+@pytest.mark.parametrize("h_geopot, t, p, rho", US76)
+def test_compiled_us76_against_published_table(h_geopot, t, p, rho):
+    from launcher_cli.physics.flight_fast import _us76
+
+    z = 6356766.0 * h_geopot / (6356766.0 - h_geopot)
+    p_c, rho_c, a_c = _us76(z)
+    assert p_c == pytest.approx(p, rel=1e-3) and rho_c == pytest.approx(rho, rel=1e-3)
+    assert a_c == pytest.approx(np.sqrt(1.4 * 287.0531 * t), rel=1e-4)
+
+
+def test_compiled_us76_and_geodetic_match_the_reference():
+    """The compiled atmosphere and geodetic altitude against us76 / geodetic_fast (1e-13)."""
+    from launcher_cli.physics.flight_fast import _geodetic, _us76
+
+    for z in np.concatenate([np.linspace(-500.0, 100e3, 4001), [0.0, 11e3, 86e3]]):
+        a, (p, rho, snd) = us76(float(z)), _us76(float(z))
+        assert p == pytest.approx(a.pressure, rel=1e-13, abs=1e-300)
+        assert rho == pytest.approx(a.density, rel=1e-13, abs=1e-300)
+        assert snd == pytest.approx(a.speed_of_sound, rel=1e-13)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        r = rng.normal(size=3)
+        r *= rng.uniform(6.3e6, 8e6) / np.linalg.norm(r)
+        np.testing.assert_allclose(_geodetic(*r), geodetic_fast(r), rtol=1e-13, atol=1e-9)
 
 
 def test_atmosphere_is_zero_above_86_km():
@@ -159,12 +235,14 @@ def test_quaternion_algebra_against_scipy_rotation():
         assert min(np.abs(back - q).max(), np.abs(back + q).max()) < 1e-12
 
 
-def test_attitude_kinematics_match_a_known_rotation():
+@pytest.mark.parametrize("path", ["reference", "compiled"])
+def test_attitude_kinematics_match_a_known_rotation(path):
     """Constant body rate on a sphere: the attitude after t is exp(w t) (scipy rotvec)."""
     fm = free_model(mass_props=lambda t: (1000.0, 5.0, 300.0, 300.0))
+    f = (lambda t, y: rhs(t, y, fm)) if path == "reference" else _compiled_free(
+        (1000.0, 5.0, 300.0, 300.0))
     w = np.array([0.3, -0.2, 0.5])
-    sol = solve_ivp(lambda t, y: rhs(t, y, fm), (0, 7.0), y0(w=w), method="DOP853",
-                    rtol=1e-12, atol=1e-13)
+    sol = solve_ivp(f, (0, 7.0), y0(w=w), method="DOP853", rtol=1e-12, atol=1e-13)
     q = sol.y[6:10, -1] / np.linalg.norm(sol.y[6:10, -1])
     ref = Rotation.from_rotvec(w * 7.0).as_matrix()
     np.testing.assert_allclose(quat_to_dcm(q), ref, atol=1e-9)
@@ -208,6 +286,7 @@ def ascent(tmp_path_factory):
 def test_shipped_ascent_results_contract(ascent):
     with h5py.File(ascent) as f:
         t = f["/trajectory/time"][()]
+        assert np.all(np.diff(t) > 0), "one sample per time stamp (events included)"
         for k, shape in (("position_eci", (len(t), 3)), ("velocity_eci", (len(t), 3)),
                          ("quaternion", (len(t), 4)), ("omega_body", (len(t), 3))):
             assert f[f"/trajectory/{k}"].shape == shape
@@ -296,3 +375,116 @@ def test_margins_take_their_flight_points_from_the_trajectory_file(ascent, tmp_p
     assert r.exit_code == 2, r.output
     assert "different vehicle" in r.output and "vehicle.payload.mass_kg" in r.output
     assert not (tmp_path / "bad" / "margins.h5").exists()
+
+
+# ----------------------------------------------------------------------------- fast path
+
+class _RK4(OdeSolver):
+    """Classical RK4 at a fixed step (cubic Hermite dense output): its steps do not depend
+    on the right-hand side, so two right-hand sides that agree to rounding fly the same
+    trajectory to rounding (an adaptive integrator's step choice amplifies an ulp to its
+    own error level across the control law's switches)."""
+
+    h = 0.05
+
+    def __init__(self, fun, t0, y0, t_bound, vectorized=False, **_):
+        super().__init__(fun, t0, y0, t_bound, vectorized)
+        self.f = self.fun(self.t, self.y)
+        self.t_old = self.y_old = self.f_old = None
+
+    def _step_impl(self):
+        t, y, k1 = self.t, self.y, self.f
+        h = min(self.h, self.t_bound - t)
+        k2 = self.fun(t + h / 2, y + h / 2 * k1)
+        k3 = self.fun(t + h / 2, y + h / 2 * k2)
+        k4 = self.fun(t + h, y + h * k3)
+        self.t_old, self.y_old, self.f_old = t, y, k1
+        self.t = t + h if self.t_bound - (t + h) > 1e-12 else self.t_bound
+        self.y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.f = self.fun(self.t, self.y)
+        return True, None
+
+    def _dense_output_impl(self):
+        return _Hermite(self.t_old, self.t, self.y_old, self.y, self.f_old, self.f)
+
+
+class _Hermite(DenseOutput):
+    def __init__(self, t0, t1, y0, y1, f0, f1):
+        super().__init__(t0, t1)
+        self.y0, self.y1, self.f0, self.f1, self.h = y0, y1, f0, f1, t1 - t0
+
+    def _call_impl(self, t):
+        s = (np.atleast_1d(t) - self.t_old) / self.h
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        out = (np.outer(self.y0, h00) + np.outer(self.f0, h10 * self.h) +
+               np.outer(self.y1, h01) + np.outer(self.f1, h11 * self.h))
+        return out[:, 0] if np.ndim(t) == 0 else out
+
+
+def _attitude_angle(qa, qb):
+    qa, qb = qa / np.linalg.norm(qa), qb / np.linalg.norm(qb)
+    return 2 * np.arccos(min(1.0, abs(float(qa @ qb))))
+
+
+def test_the_compiled_path_flies_the_reference_ascent():
+    """Today's trajectory (the readable ``physics.flight.rhs``) and the compiled path, the
+    same integrator steps, lift-off to the last solid burn-out (stage 1 on the fins, the
+    pitch programme on the jets, at the shipped solved rate): 1e-6 m and 1e-9 rad."""
+    lc = load_config(CONFIGS / "launcher.yaml",
+                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1894"])
+    fast = traj.fly(lc, method=_RK4, stop_at_last_burnout=True)
+    ref = traj.fly(lc, method=_RK4, stop_at_last_burnout=True, reference=True)
+    assert fast.rhs_evaluations == ref.rhs_evaluations
+    for sf, sr in zip(fast.segments, ref.segments, strict=True):
+        np.testing.assert_array_equal(sf.t, sr.t)
+    a, b = fast.segments[-1].y[-1], ref.segments[-1].y[-1]
+    assert fast.segments[-1].t[-1] == pytest.approx(fast.mission.t_last)
+    assert np.linalg.norm(a[0:3] - b[0:3]) < 1e-6
+    assert np.linalg.norm(a[3:6] - b[3:6]) < 1e-8
+    assert _attitude_angle(a[6:10], b[6:10]) < 1e-9
+    assert np.abs(a[10:15] - b[10:15]).max() < 1e-9
+
+
+def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
+    """Random states through each phase's model (fins, programme, coast, circularisation):
+    the same derivative to rounding; the thrust table is thrust_of exactly."""
+    from launcher_cli.physics.flight_fast import _thrust
+    from launcher_cli.physics.guidance import (
+        AscentLaw,
+        CircularisationLaw,
+        PitchProgramme,
+    )
+
+    lc = load_config(CONFIGS / "launcher.yaml")
+    ms = traj.build_mission(lc.config, lc.where)
+    t_rel, s0 = traj._release(ms)
+    n = np.array([0.1, -0.9, 0.3]) / np.linalg.norm([0.1, -0.9, 0.3])
+    ascent = AscentLaw(8.0, 14.0, np.radians(14.0), ms.y_plane)
+    laws = [(ascent, True, (0.0, ms.t_bo1)),
+            (AscentLaw(8.0, 14.0, np.radians(14.0), ms.y_plane,
+                       PitchProgramme(ms.t_bo1, 0.4, -0.004, n)), False, (ms.t_bo1, ms.t_last)),
+            (CoastLaw(), False, (ms.t_last, ms.t_last + 600.0)),
+            (CircularisationLaw(n), False, (ms.t_last, ms.t_last + 600.0))]
+    rng = np.random.default_rng(3)
+    for law, fins, (t0, t1) in laws:
+        ref = traj._model(ms, law.command, ms.tables, ms.thrust, fins)
+        fast = traj._compiled_model(ms, law, ms.tables, ms.thrust_table, fins)
+        for _ in range(200):
+            t = rng.uniform(t0, t1)
+            y = s0.copy()
+            y[0:3] *= 1 + rng.uniform(0, 0.05)
+            y[3:6] += rng.normal(0, 1500.0, 3)
+            y[6:10] += rng.normal(0, 0.3, 4)
+            y[10:13], y[13:15] = rng.normal(0, 0.1, 3), rng.normal(0, 0.1, 2)
+            a, b = fast.rhs(t, y), rhs(t, y, ref)
+            scale = np.r_[[np.abs(b[0:3]).max()] * 3, [np.abs(b[3:6]).max()] * 3,
+                          [np.abs(b[6:10]).max()] * 4, [np.abs(b[10:13]).max()] * 3,
+                          [np.abs(b[13:15]).max()] * 2] + 1e-300
+            assert np.abs(a - b).max(initial=0) <= 1e-9 * scale.max()
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * float(np.abs(b).max()))
+            assert np.all(np.abs(a - b) <= 1e-9 * scale), (t, a - b, scale)
+    tab = traj._compiled_model(ms, ascent, ms.tables, ms.thrust_table)
+    for t in np.linspace(-1.0, ms.t_last + 5.0, 5001):
+        assert _thrust(t, tab.thrust_seg, tab.thrust_t, tab.thrust_f, tab.thrust_n) == \
+            ms.thrust(float(t))

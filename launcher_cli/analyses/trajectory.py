@@ -377,10 +377,10 @@ class _Flight:
         return _compiled_model(self.ms, law, tables, thrust.table, fins)
 
     def integrate(self, fm: Model, t0: float, t1: float, y0: F, max_step: float | None = None,
-                  events=None, rtol: float | None = None):
+                  events=None, rtol: float | None = None, dense: bool = True):
         return _integrate(fm, t0, t1, y0, self.rtol if rtol is None else rtol, self.atol,
                           self.max_step if max_step is None else max_step, self.counter,
-                          events, self.method)
+                          events, self.method, dense)
 
 
 def _ground_event(fm: Model):
@@ -399,8 +399,9 @@ def _ground_event(fm: Model):
 
 def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
                atol: float | F | None, max_step: float, counter: _Counter, events=None,
-               method: str = "DOP853"):
-    """One event-free span; ``atol`` None: rtol times :data:`ATOL_SCALE`."""
+               method: str = "DOP853", dense: bool = True):
+    """One span; ``atol`` None: rtol times :data:`ATOL_SCALE`; ``dense``: keep the dense
+    output (not needed by the shooting runs)."""
     atol = np.maximum(rtol * ATOL_SCALE, 1e-15) if atol is None else atol
     if isinstance(fm, CompiledFlight):
         frhs = fm.rhs
@@ -415,7 +416,7 @@ def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
 
     evs = [_ground_event(fm)] + (events or [])
     sol = solve_ivp(f, (t0, t1), y0, method=method, rtol=rtol, atol=atol, max_step=max_step,
-                    dense_output=True, events=evs)
+                    dense_output=dense, events=evs)
     if sol.status == -1:
         raise AnalysisError(f"trajectory: the integrator failed at t = {sol.t[-1]:.3f} s "
                             f"({sol.message})")
@@ -497,7 +498,7 @@ def _fly_solid_upper(fl: _Flight, law: AscentLaw, t_rel: float, y_bo1: F,
         if b <= ms.t_bo1 + 1e-12:
             continue
         a = max(a, ms.t_bo1)
-        sol, yy = fl.integrate(fm, a, b, y, rtol=rtol)
+        sol, yy = fl.integrate(fm, a, b, y, rtol=rtol, dense=record)
         if record:
             segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol, fm))
         y = yy[:, -1]
