@@ -33,7 +33,7 @@ FAST_RUNS = [
     ("modes", "launcher.yaml", ["analyses.modes.times_s=[0.0, 72.0, 200.0]",
                                 "analyses.modes.element_length_m=0.5"]),
     ("modes", "avum.yaml", ["analyses.modes.element_length_m=0.2"]),
-    ("trajectory", "launcher.yaml", ["mission.guidance.upper_pitch_rate_deg_s=-0.1905",
+    ("trajectory", "launcher.yaml", ["mission.guidance.upper_pitch_rate_deg_s=-0.1894",
                                      "analyses.trajectory.rtol=1e-6",
                                      "analyses.trajectory.output_interval_s=5.0",
                                      "analyses.trajectory.flight_condition_interval_s=20.0"]),
@@ -402,11 +402,37 @@ def test_compare_bad_input_exit_2(shipped, tmp_path):
     assert r.exit_code == 2
 
 
-def test_sdre_results_under_the_renamed_group_are_read(shipped, tmp_path):
-    root = tmp_path / "renamed"
-    shutil.copytree(shipped / "sdre_benchmark", root / "sdre_benchmark")
-    with h5py.File(root / "sdre_benchmark" / "sdre-fos-sim.h5", "r+") as f:
-        f.move("/sim", "/sdre_fos")
+def test_sdre_results_of_format_1_are_still_read(shipped, tmp_path):
+    """Files written before the results contract of format 2 (``/sim/<case>/...`` with
+    stacked arrays) still report: the format-2 file's numbers rewritten in the old layout."""
+    root = tmp_path / "old"
+    (root / "sdre_benchmark").mkdir(parents=True)
+    src = shipped / "sdre_benchmark" / "sdre-fos-sim.h5"
+    dst = root / "sdre_benchmark" / "sdre-fos-sim.h5"
+    with h5py.File(src) as f, h5py.File(dst, "w") as g:
+        for k, v in f.attrs.items():
+            g.attrs[k] = v
+        g.attrs["format_version"] = "1.0"
+        f.copy("/provenance", g)
+        new = f["/sdre_fos"]
+        cases = [c.decode() for c in new["case"][()]]
+        states = [c.decode() for c in new["state_names"][()]]
+        inputs = [c.decode() for c in new["input_names"][()]]
+        s = h5py.string_dtype()
+        g.create_dataset("/sim/case_names", data=np.array(cases, dtype=object), dtype=s)
+        g.create_dataset("/sim/state_names", data=np.array(states, dtype=object), dtype=s)
+        g.create_dataset("/sim/input_names", data=np.array(inputs, dtype=object), dtype=s)
+        for i, c in enumerate(cases):
+            o, n = g.create_group(f"/sim/{c}"), new[f"cases/{c}"]
+            o.attrs["aero_scale"] = new["aero_scale"][i]
+            o.attrs["noise"] = n.attrs["noise"]
+            for k in new["metrics"]:
+                o[f"metrics/{k}"] = new["metrics"][k][i]
+            o["time"], o["fine_time"] = n["time"][()], n["fine_time"][()]
+            for name, names in (("state", states), ("state_estimate", states),
+                                ("reference", states), ("fine_state", states),
+                                ("deflection", inputs)):
+                o[name] = np.column_stack([n[f"{name}/{x}"][()] for x in names])
     html, summ = build_report(root)
     (v,) = summ["verdicts"]
     assert v["analysis"] == "sdre-fos-sim" and v["where"] == "case 'aero_50'"

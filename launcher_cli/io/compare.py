@@ -25,6 +25,9 @@ __all__ = ["Change", "Comparison", "compare_runs", "compare_files", "render_comp
            "IGNORED_ROOT_ATTRS"]
 
 IGNORED_ROOT_ATTRS = frozenset({"created", "command", "tool_version"})
+#: HDF5 dimension-scale bookkeeping: object references differ between files; the scales a
+#: dataset is labelled with are compared by name instead (``@dims``)
+SCALE_ATTRS = frozenset({"DIMENSION_LIST", "REFERENCE_LIST"})
 
 
 @dataclass
@@ -186,6 +189,11 @@ def _compare_attrs(oa: Any, ob: Any, where: str, file: str, rtol: float, atol: f
     return out
 
 
+def _dim_names(ds: Any) -> list[list[str]]:
+    """The names of the dimension scales attached to each axis of a dataset."""
+    return [[str(sc.name) for sc in d.values()] for d in ds.dims] if ds.ndim else []
+
+
 def compare_files(pa: Path, pb: Path, rtol: float, atol: float,
                   label: str | None = None) -> tuple[list[Change], int]:
     """Changes from ``pa`` to ``pb`` and the number of datasets compared. ConfigError if
@@ -212,7 +220,10 @@ def compare_files(pa: Path, pb: Path, rtol: float, atol: float,
             c = _compare_values(da[n][()], db[n][()], rtol, atol, label, n)
             if c is not None:
                 out.append(c)
-            out += _compare_attrs(da[n], db[n], n, label, rtol, atol, frozenset())
+            out += _compare_attrs(da[n], db[n], n, label, rtol, atol, SCALE_ATTRS)
+            dims_a, dims_b = _dim_names(da[n]), _dim_names(db[n])
+            if dims_a != dims_b:
+                out.append(Change(label, f"{n}@dims", "value", f"{dims_a} -> {dims_b}"))
         for n in sorted(set(ga) & set(gb)):
             out += _compare_attrs(ga[n], gb[n], n, label, rtol, atol,
                                   IGNORED_ROOT_ATTRS if n == "/" else frozenset())

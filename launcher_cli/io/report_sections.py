@@ -355,20 +355,57 @@ _SDRE_COLS = [("settling_time_s", "settling [s]"), ("overshoot_percent", "oversh
               ("limit_fraction", "time at a limit [1]")]
 
 
+class _SdreCase:
+    """One simulated case of either results layout (format 2 ``/sdre_fos``, format 1
+    ``/sim``), as arrays (n, n_states) / (n, n_inputs)."""
+
+    def __init__(self, f: h5py.File, c: str, i: int, states: list[str], inputs: list[str]):
+        if "/sdre_fos/case" in f:
+            g = f[f"/sdre_fos/cases/{c}"]
+            m = f["/sdre_fos/metrics"]
+            self.metrics = {k: float(m[k][i]) for k in m}
+            self.aero = float(f["/sdre_fos/aero_scale"][i]) if "/sdre_fos/aero_scale" in f \
+                else np.nan
+            self.noise = int(g.attrs.get("noise", 0))
+
+            def stack(name: str, names: list[str]) -> np.ndarray:
+                return np.column_stack([g[f"{name}/{s}"][()] for s in names])
+
+            self.fine_time, self.time = g["fine_time"][()], g["time"][()]
+            self.fine_state = stack("fine_state", states)
+            self.reference = stack("reference", states)
+            self.estimate = stack("state_estimate", states)
+            self.state = stack("state", states)
+            self.deflection = stack("deflection", inputs)
+        else:
+            g = f[f"/sim/{c}"]
+            m = g["metrics"]
+            self.metrics = {k: float(m[k][()]) for k in m}
+            self.aero = g.attrs.get("aero_scale", np.nan)
+            self.noise = int(g.attrs.get("noise", 0))
+            self.fine_time, self.time = _arr(g, "fine_time"), _arr(g, "time")
+            self.fine_state = np.atleast_2d(_arr(g, "fine_state"))
+            self.reference = np.atleast_2d(_arr(g, "reference"))
+            self.estimate = np.atleast_2d(_arr(g, "state_estimate"))
+            self.state = np.atleast_2d(_arr(g, "state"))
+            self.deflection = np.atleast_2d(_arr(g, "deflection"))
+
+
 def read_sdre(f: h5py.File, sec: Section) -> None:
-    base = "/sdre_fos" if "/sdre_fos/case_names" in f else "/sim"
-    g = f[base]
-    cases = _strings(g["case_names"])
+    new = "/sdre_fos/case" in f
+    g = f["/sdre_fos" if new else "/sim"]
+    cases = _strings(g["case"] if new else g["case_names"])
     states = _strings(g["state_names"])
+    inputs = _strings(g["input_names"]) if "input_names" in g else ["u"]
+    data = {c: _SdreCase(f, c, i, states, inputs) for i, c in enumerate(cases)}
     band = float(_dig(_config(f), "analyses", "sdre_fos", "settle_band_rad", default=0.005))
     rows, cls, kn = [], [], {}
     worst: tuple[float, str] = (-np.inf, "")
     verdict_ok: bool | None = True
     for c in cases:
-        m = g[f"{c}/metrics"]
-        met = {k: float(m[k][()]) for k in m}
+        met = data[c].metrics
         kn[c] = met
-        aero = g[c].attrs.get("aero_scale", np.nan)
+        aero = data[c].aero
         ok: bool | None = None
         if "steady_state_error_rad" in met:
             sse = met["steady_state_error_rad"]
@@ -380,7 +417,7 @@ def read_sdre(f: h5py.File, sec: Section) -> None:
             verdict_ok = None
         if ok is False and verdict_ok is not None:
             verdict_ok = False
-        rows.append([c, _num(aero, "g"), "yes" if int(g[c].attrs.get("noise", 0)) else "no"]
+        rows.append([c, _num(aero, "g"), "yes" if data[c].noise else "no"]
                     + [_num(met.get(k, np.nan)) for k, _ in _SDRE_COLS]
                     + ["n/a" if ok is None else ("tracks" if ok else "fails")])
         cls.append("" if ok is None else ("pass" if ok else "fail"))
@@ -401,16 +438,14 @@ def read_sdre(f: h5py.File, sec: Section) -> None:
     ia = states.index("alpha") if "alpha" in states else 0
     fig, axes = new_figure(3, 1, 9.0, 7.5, sharex=True, squeeze=False)
     for c in shown:
-        ft = _arr(g, f"{c}/fine_time")
-        fs = np.atleast_2d(_arr(g, f"{c}/fine_state"))
+        dc = data[c]
+        ft, fs = dc.fine_time, dc.fine_state
         (line,) = axes[0, 0].plot(ft, fs[:, ia], lw=1.0, label=c)
-        tt = _arr(g, f"{c}/time")
-        ref = np.atleast_2d(_arr(g, f"{c}/reference"))
+        tt, ref = dc.time, dc.reference
         axes[0, 0].step(tt, ref[:, ia], where="post", color=line.get_color(), ls="--", lw=0.8)
-        d = np.atleast_2d(_arr(g, f"{c}/deflection"))
+        d = dc.deflection
         axes[1, 0].plot(ft if len(d) == len(ft) else tt[:len(d)], d[:, 0], lw=1.0)
-        est = np.atleast_2d(_arr(g, f"{c}/state_estimate"))
-        xs = np.atleast_2d(_arr(g, f"{c}/state"))
+        est, xs = dc.estimate, dc.state
         axes[2, 0].semilogy(tt[1:], np.maximum(np.abs(est[1:, ia] - xs[1:, ia]), 1e-16),
                             lw=0.8)
     axes[0, 0].set_ylabel(f"{states[ia]} (dashed: trim reference)")
