@@ -137,20 +137,44 @@ def show(results: Annotated[Path, typer.Argument(help="an lvdyn .h5 results file
         raise _fail(exc) from None
 
 
-def _analysis_command(sub: str, module: str, plots: str, plotter: str):
+def _analysis_command(sub: str, module: str, plots: str, plotter: str,
+                      infeasible: bool = False):
     """A Typer command for an analysis: ``launcher_cli.analyses.<module>.run`` and
-    ``launcher_cli.io.<plots>.<plotter>`` (imported on call, to keep start-up light)."""
+    ``launcher_cli.io.<plots>.<plotter>`` (imported on call, to keep start-up light).
+    ``infeasible``: the command takes ``--allow-infeasible`` and otherwise exits 1 (after
+    writing its results) when the module's ``infeasible(result)`` lists missed requirements."""
 
     def command(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-                quiet: QuietOpt = False) -> None:
+                quiet: QuietOpt = False, allow_infeasible: bool = True) -> None:
         import importlib
 
-        run = importlib.import_module(f"launcher_cli.analyses.{module}").run
+        mod = importlib.import_module(f"launcher_cli.analyses.{module}")
         plot = getattr(importlib.import_module(f"launcher_cli.io.{plots}"), plotter)
-        _run(sub, config, out_dir, sets, no_plots, plot_format, quiet, run, plot)
+        result = _run(sub, config, out_dir, sets, no_plots, plot_format, quiet, mod.run, plot)
+        misses = mod.infeasible(result) if infeasible else []
+        if misses and not allow_infeasible:
+            for line in misses:
+                err.print(f"analysis failed: requirement missed: {line}", markup=False,
+                          soft_wrap=True)
+            err.print("(results written; --allow-infeasible exits 0)", markup=False)
+            raise typer.Exit(1)
 
-    return command
+    if not infeasible:
+        def plain(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+                  no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+                  quiet: QuietOpt = False) -> None:
+            command(config, out_dir, sets, no_plots, plot_format, quiet)
+        return plain
+
+    def gated(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+              allow_infeasible: Annotated[bool, typer.Option(
+                  "--allow-infeasible", help="exit 0 even when the best design misses a "
+                  "requirement")] = False,
+              no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+              quiet: QuietOpt = False) -> None:
+        command(config, out_dir, sets, no_plots, plot_format, quiet, allow_infeasible)
+    return gated
 
 
 # (command name, results name, analysis module, plot module, plot function, help)
@@ -164,9 +188,12 @@ _ANALYSES = [
      "6-DOF ascent to orbit and the flight conditions the other analyses use."),
     ("sdre-fos-sim", "sdre-fos-sim", "sdre_fos", "sdre_plots", "plot_sdre",
      "Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."),
+    ("filter-opt", "filter_opt", "filter_opt", "filter_opt_plots", "plot_filter_opt",
+     "Bending filters by constrained optimisation over every flight slice and dispersion "
+     "(exit 1 when the best design misses a requirement, unless --allow-infeasible).", True),
 ]
-for _name, _sub, _module, _plots, _plotter, _help in _ANALYSES:
-    app.command(_name, help=_help)(_analysis_command(_sub, _module, _plots, _plotter))
+for _name, _sub, _module, _plots, _plotter, _help, *_gate in _ANALYSES:
+    app.command(_name, help=_help)(_analysis_command(_sub, _module, _plots, _plotter, *_gate))
 
 
 @app.command("margins")

@@ -32,6 +32,7 @@ class AnalysisResult:
     attributes: dict[str, dict[str, Any]] = field(default_factory=dict)
     summary: list[str] = field(default_factory=list)
     payload: Any = None          # the analysis' own result object, for plots and callers
+    files: dict[str, str] = field(default_factory=dict)  # text files written beside the .h5
 
     def add(self, path: str, data: Any, units: str, long_name: str) -> None:
         self.datasets[path] = Dataset(np.asarray(data) if not isinstance(data, (list, str))

@@ -42,7 +42,8 @@ from launcher_cli.physics.pitch_loop import (
 )
 
 __all__ = ["MarginsResult", "conditions_for", "design_cases", "evaluate", "compute_margins",
-           "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table"]
+           "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table",
+           "write_margins"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -310,12 +311,15 @@ def _passes(rep: MarginReport, fp: FlightPoint, st: MarginsSettings, mode_names:
 
 
 def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
-                    progress: Progress | None = None) -> MarginsResult:
+                    progress: Progress | None = None,
+                    conditions: tuple[list[Conditions], str] | None = None) -> MarginsResult:
+    """Margins of every slice and case; ``conditions`` (with their source line) skips
+    finding the flight points again (``filter-opt`` evaluates two designs on the same)."""
     cfg = loaded.config
     v = require_vehicle(cfg, loaded.path, "margins")
     st = cfg.analyses.margins
     w = loaded.where
-    conds, source = conditions_for(loaded, trajectory, progress)
+    conds, source = conditions or conditions_for(loaded, trajectory, progress)
     pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, w)
     aps = [autopilot_at(cfg, fp, w) for fp in pts]
     cases = design_cases(v, st, w)
@@ -372,7 +376,14 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
         trajectory: Path | None = None) -> AnalysisResult:
     res = compute_margins(loaded, trajectory, progress)
     out = AnalysisResult("margins", payload=res)
-    g = "/margins"
+    write_margins(res, out, "/margins")
+    _summary(res, out)
+    return out
+
+
+def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
+    """The margins datasets of ``res`` under the group ``g`` (``/margins`` for ``lvdyn
+    margins``; ``filter-opt`` writes the same layout under ``margins_before``/``_after``)."""
     out.add(f"{g}/time", res.times, "s", "flight time")
     out.add(f"{g}/case_names", res.case_names, "1", "design case")
     names = sorted({k for vals in res.case_values for k in vals})
@@ -428,7 +439,7 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
     # requirements
     out.add(f"{g}/requirements/name", [r[0] for r in res.requirements], "1", "requirement")
     out.add(f"{g}/requirements/limit", np.array([r[1] for r in res.requirements]), "1",
-            "limit (units in /margins/requirements/units)")
+            f"limit (units in {g}/requirements/units)")
     out.add(f"{g}/requirements/units", [r[2] for r in res.requirements], "1", "units")
     out.add(f"{g}/pass", res.passed, "1", "requirement met (n_t, n_c, n_req)")
     # the nominal loops, exactly as evaluated, and their frequency responses
@@ -470,8 +481,6 @@ def run(loaded: LoadedConfig, progress: Progress | None = None,
                          "convention": "L(s) broken at the actuator command, negative feedback"
                          " (closed loop 1/(1+L)); gain margins positive dB: aero = reduction, "
                          "rigid = increase; NaN: the margin does not exist"}
-    _summary(res, out)
-    return out
 
 
 def _plot_grid(ev: Evaluation) -> F:

@@ -19,6 +19,7 @@ __all__ = [
     "UpperModule", "Payload", "Fairing", "PointMass", "Aerodynamics", "Effectors", "Sensors",
     "Autopilot", "Vehicle", "Mission", "ModesSettings", "Analyses", "Config",
     "MarginsSettings", "MarginRequirements", "FlightPointTable", "DISPERSION_KEYS",
+    "FilterOptSettings", "FilterOptWeights",
 ]
 
 Pos = Annotated[float, Field(gt=0)]
@@ -676,12 +677,71 @@ class MarginsSettings(Strict):
         return None if v is None else _increasing("times_s", v)
 
 
+class FilterOptWeights(Strict):
+    """Weights of the normalised requirement excesses in the scalarised objective [1]."""
+
+    aero_gain_margin: NonNeg = 1.0
+    rigid_gain_margin: NonNeg = 1.0
+    phase_margin: NonNeg = 1.0
+    delay_margin: NonNeg = 1.0
+    modes: NonNeg = Field(1.0, description="every bending and slosh mode's requirement")
+    violation: Pos = Field(10.0, description="factor on a missed requirement over a surplus")
+    stability: Pos = Field(100.0, description="per unstable design case, as a fraction")
+    rigid_effect: Pos = Field(10.0, description="C2 (phase lag, gain change) excess")
+
+
+class FilterOptSettings(Strict):
+    """Bending-filter design by constrained optimisation (paper Sec. VI-A, Eqs. 20-21)."""
+
+    n_sections: Annotated[int, Field(ge=0, le=6)] = Field(
+        1, description="N: F_att has N sections, F_rate N + 1")
+    initial: Filters | None = Field(None, description="start design; default "
+                                    "vehicle.autopilot.filters (padded with unit sections)")
+    free: list[str] | None = Field(None, description="free parameters, e.g. "
+                                   "'attitude.0.wn_rad_s'; default every coefficient")
+    frequency_bounds_rad_s: list[Pos] = Field([5.0, 200.0], min_length=2, max_length=2,
+                                              description="bounds of every w_n, w_d [rad/s]")
+    zeta_n_bounds: list[Pos] = Field([0.005, 1.5], min_length=2, max_length=2,
+                                     description="bounds of every numerator damping [1]")
+    zeta_d_bounds: list[Pos] = Field([0.05, 1.5], min_length=2, max_length=2,
+                                     description="bounds of every denominator damping [1]")
+    bounds: dict[str, list[Pos]] = Field(
+        default_factory=dict, description="per-parameter bounds [x_l, x_u] (SI) overriding "
+        "the three above")
+    max_phase_lag_deg: NonNeg = Field(10.0, description="C2: filter phase lag at every "
+                                      "design case's rigid crossover at most [deg]")
+    max_gain_change_db: NonNeg = Field(1.0, description="C2: |filter gain| there at most [dB]")
+    bending_sweep_fraction: NonNeg | None = Field(
+        None, description="every bending frequency swept over +-this fraction; default the "
+        "bending_frequency dispersion's vertex (0.15 without one)")
+    bending_sweep_points: Annotated[int, Field(ge=1, le=21)] = 3
+    weights: FilterOptWeights = Field(default_factory=FilterOptWeights)
+    surplus_cap: NonNeg = Field(0.5, description="a normalised surplus beyond this earns "
+                                "nothing [1]")
+    pareto_weights: list[Fraction] = Field(
+        [0.2, 0.5, 0.8], description="weight on the rigid-body margins (1 - w on the modes) "
+        "of each point of the Pareto sweep")
+    seed: int = 0
+    popsize: Annotated[int, Field(ge=2, le=100)] = Field(
+        6, description="differential_evolution population per free parameter")
+    maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(
+        40, description="differential_evolution generations")
+    polish_maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(
+        30, description="SLSQP iterations of the polish (and of each Pareto point)")
+    tol: Pos = Field(1e-3, description="differential_evolution relative tolerance")
+    check_cases: list[dict[str, float]] = Field(
+        [{"bending_frequency": -0.3}, {"bending_frequency": 0.3}],
+        description="cases outside the design set (dispersion key -> fraction), evaluated on "
+        "the final design at every slice")
+
+
 class Analyses(Strict):
     modes: ModesSettings = Field(default_factory=ModesSettings)
     trajectory: TrajectorySettings = Field(default_factory=TrajectorySettings)
     hopf: HopfSettings = Field(default_factory=HopfSettings)
     sdre_fos: SdreFosSettings | None = None
     margins: MarginsSettings = Field(default_factory=MarginsSettings)
+    filter_opt: FilterOptSettings = Field(default_factory=FilterOptSettings)
 
 
 class Config(Strict):

@@ -39,7 +39,8 @@ def _store(f: h5py.File, path: str, data: Any) -> h5py.Dataset:
 
 def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
                   command: str) -> Path:
-    """Write ``<out_dir>/<subcommand>.h5`` through a temporary file and an atomic rename."""
+    """Write ``<out_dir>/<subcommand>.h5`` through a temporary file and an atomic rename,
+    then the result's text ``files`` beside it (each the same way)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / f"{result.subcommand}.h5"
     fd, tmp = tempfile.mkstemp(prefix=f".{result.subcommand}.", suffix=".h5.tmp", dir=out_dir)
@@ -67,6 +68,11 @@ def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    for name, text in result.files.items():       # e.g. filter-opt's filters.yaml
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, out_dir / name)
     return final
 
 

@@ -96,8 +96,8 @@ import scipy.linalg as sla
 from numba import njit
 from scipy.optimize import minimize_scalar
 
-__all__ = ["Crossing", "MarginReport", "MarginsError", "batch_margins", "discrete_loop_margins",
-           "frequency_response", "loop_margins"]
+__all__ = ["Crossing", "MarginReport", "MarginsError", "batch_margins", "batch_unstable",
+           "discrete_loop_margins", "frequency_response", "loop_margins"]
 
 _T = np.array([0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0,
                32.0, 48.0, 64.0, 100.0, 150.0])
@@ -1096,10 +1096,12 @@ def _batch_kernel(lam, res, d, tau, lo, hi, tb, nbase, maxc):  # pragma: no cove
 
 
 def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
-                  delay: float | np.ndarray = 0.0, omega: tuple[float, float] | None = None,
+                  delay: float | np.ndarray = 0.0,
+                  omega: tuple[float, float] | np.ndarray | None = None,
                   *, modes: dict[str, float] | None = None,
                   rigid_crossover: float | None = None, band: float = 0.25,
-                  max_crossings: int = 64) -> dict[str, np.ndarray]:
+                  max_crossings: int = 64, mode_omega: np.ndarray | None = None,
+                  mode_peaks: bool = False) -> dict[str, np.ndarray]:
     """Crossings and classified margins of many same-size SISO loops at once.
 
     Parameters
@@ -1108,13 +1110,23 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         Stacks (n_loops, n, n), (n_loops, n, 1), (n_loops, 1, n), (n_loops, 1, 1).
     delay : float or numpy.ndarray
         Pure delay [s], scalar or per loop (n_loops,).
-    omega : tuple[float, float], optional
-        Search range [rad/s] for every loop; default per loop
+    omega : tuple[float, float] or numpy.ndarray, optional
+        Search range [rad/s] for every loop, or one per loop (n_loops, 2); default per loop
         ``[min |pole| / 10, 10 max |pole|]`` as :func:`loop_margins`.
     modes, rigid_crossover, band
         Classification as for :func:`loop_margins`.
     max_crossings : int
         Padding width of the crossing arrays.
+    mode_omega : numpy.ndarray, optional
+        Per-loop mode frequencies (n_loops, len(modes)) [rad/s] replacing the values of
+        ``modes`` (dispersed loops whose modes sit at different frequencies).
+    mode_peaks : bool
+        Also return ``mode_peak_gain_db`` (n_loops, n_modes): max ``20 log10 |L|`` over each
+        mode's band ``[w / (1 + band), w (1 + band)]`` (capped at 1.5 x the range's top, as
+        :func:`loop_margins`) on 48 log-spaced points plus ``omega_d + t sigma`` around every
+        lightly damped pole in the band (the resonance peak itself at ``t = 0``), then three
+        zooms (41 points over +-1 %, each next 20 times narrower) around the best point; NaN
+        where the band is empty.
 
     Returns
     -------
@@ -1148,8 +1160,9 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
     cv = (c.astype(complex) @ vec)[:, 0, :]
     res = cv * wb
     if omega is not None:
-        lo = np.full(nl, float(omega[0]))
-        hi = np.full(nl, float(omega[1]))
+        om = np.asarray(omega, dtype=float)
+        lo = np.broadcast_to(om[..., 0], (nl,)).astype(float)
+        hi = np.broadcast_to(om[..., 1], (nl,)).astype(float)
     else:
         mag = np.abs(lam)
         big = np.maximum(mag.max(axis=1, initial=0.0), 1.0)
@@ -1175,8 +1188,98 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         dm = _delay_margin(pm, wg)
         gdb_p = 20 * np.log10(np.abs(lp))
         gdb_g = 20 * np.log10(np.abs(lg))
-        mode_w = np.array(list((modes or {}).values()), dtype=float)
+        if mode_omega is not None:
+            mode_w = np.asarray(mode_omega, dtype=float).reshape(nl, 1, -1)
+        else:
+            mode_w = np.array(list((modes or {}).values()), dtype=float)
         cls = _classify(wg, pm, dm, wp, gdb_p, mode_w, rigid_crossover, band)
-    return {"n_gain": ng, "n_phase": npc, "wc": wg, "pm": pm, "dm": dm,
-            "gain_phase_deg": ph_g, "gain_gain_db": gdb_g, "w180": wp, "gm": -gdb_p,
-            "phase_gain_db": gdb_p, "phase_phase_deg": _phase_360(lp), **cls}
+    out = {"n_gain": ng, "n_phase": npc, "wc": wg, "pm": pm, "dm": dm,
+           "gain_phase_deg": ph_g, "gain_gain_db": gdb_g, "w180": wp, "gm": -gdb_p,
+           "phase_gain_db": gdb_p, "phase_phase_deg": _phase_360(lp), **cls}
+    if mode_peaks:
+        mw = np.broadcast_to(mode_w.reshape(nl if mode_w.ndim == 3 else 1, -1),
+                             (nl, mode_w.shape[-1] if mode_w.size else 0))
+        out["mode_peak_gain_db"] = _batch_mode_peaks(lam, res, d, mw, band, 1.5 * hi)
+    return out
+
+
+def _batch_mode_peaks(lam: np.ndarray, res: np.ndarray, d: np.ndarray, mode_w: np.ndarray,
+                      band: float, top: np.ndarray) -> np.ndarray:
+    """Peak ``20 log10 |L|`` in every mode's band from the modal sum (n_loops, n_modes)."""
+    nl, nm = mode_w.shape
+    out = np.full((nl, nm), np.nan)
+    if nm == 0:
+        return out
+    frac = np.geomspace(1.0 / (1.0 + band), 1.0 + band, 48)
+    base = (mode_w[:, :, None] * frac).reshape(nl, -1)              # (nl, nm * 64)
+    wd, sig = np.abs(lam.imag), np.abs(lam.real)
+    light = (wd > 0) & (sig <= 0.5 * wd)
+    adapt = np.where(light[..., None], wd[..., None] + _T_BATCH * np.maximum(
+        sig, 1e-12 * wd)[..., None], np.nan).reshape(nl, -1)        # (nl, n * 13)
+    w = np.concatenate([base, adapt], axis=1)
+
+    def mag_db(x: np.ndarray) -> np.ndarray:
+        val = d[:, None] + (res[:, None, :] / (1j * np.nan_to_num(x)[..., None]
+                                                - lam[:, None, :])).sum(axis=2)
+        return np.asarray(20 * np.log10(np.abs(val)))
+
+    rows = np.arange(nl)
+    zoom = np.linspace(-1.0, 1.0, 41)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mag = mag_db(w)
+        for j in range(nm):
+            lo, hi = mode_w[:, j] / (1 + band), np.minimum(mode_w[:, j] * (1 + band), top)
+            inb = np.isfinite(w) & (w >= lo[:, None]) & (w <= hi[:, None])
+            sel = np.where(inb, mag, -np.inf)
+            k = np.argmax(sel, axis=1)
+            pk, wk = sel[rows, k], w[rows, k]
+            # zoom in three times around the best point (1 %, then 1/20 of the step)
+            half = 0.01 * wk
+            for _ in range(3):
+                x = wk[:, None] + half[:, None] * zoom
+                x = np.where((x >= lo[:, None]) & (x <= hi[:, None]), x, np.nan)
+                m = np.where(np.isfinite(x), mag_db(x), -np.inf)
+                kk = np.argmax(m, axis=1)
+                better = m[rows, kk] > pk
+                pk = np.where(better, m[rows, kk], pk)
+                wk = np.where(better, x[rows, kk], wk)
+                half = half / 20.0
+            out[:, j] = np.where((hi > lo) & np.isfinite(pk), pk, np.nan)
+    return out
+
+
+def batch_unstable(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                   delay: float | np.ndarray, order: int) -> np.ndarray:
+    """Unstable closed-loop poles (``Re > 1e-9 max(1, |lambda|)``) of many same-size loops,
+    the delay by its [order/order] Pade approximant in series (as :func:`loop_margins`,
+    but at one given order: the caller chooses it for its band; see ``pade_order``)."""
+    a = np.asarray(A, dtype=float)
+    nl, n = a.shape[0], a.shape[1]
+    tau = np.broadcast_to(np.asarray(delay, dtype=float), (nl,))
+    b, c = np.asarray(B, dtype=float), np.asarray(C, dtype=float)
+    d0 = np.asarray(D, dtype=float).reshape(nl)
+    m = max(int(order), 0)
+    # the Pade blocks of each distinct delay (a unit gain with stable dummy states if 0)
+    ap_, bp_, cp_, dp_ = (np.zeros((nl, m, m)), np.zeros((nl, m, 1)), np.zeros((nl, 1, m)),
+                          np.ones(nl))
+    for t in np.unique(tau):
+        sel = tau == t
+        if m and t > 0:
+            pa, pb, pc, pd = _pade_ss(float(t), m)
+            ap_[sel], bp_[sel], cp_[sel], dp_[sel] = pa, pb, pc, pd[0, 0]
+        else:
+            ap_[sel] = -np.eye(m)
+    # u -> loop -> Pade: A = [[A, 0], [Bp C, Ap]], B = [B; Bp D], C = [Dp C, Cp], D = Dp D
+    big = np.zeros((nl, n + m, n + m))
+    big[:, :n, :n] = a
+    big[:, n:, :n] = bp_ @ c
+    big[:, n:, n:] = ap_
+    bb = np.concatenate([b, bp_ * d0[:, None, None]], axis=1)
+    cc = np.concatenate([dp_[:, None, None] * c, cp_], axis=2)
+    dd = dp_ * d0
+    if np.any(1.0 + dd == 0):
+        raise MarginsError("1 + D = 0: the closed loop is not proper")
+    acl = big - bb @ cc / (1.0 + dd)[:, None, None]
+    lam = np.linalg.eigvals(acl)
+    tol = 1e-9 * np.maximum(1.0, np.abs(lam).max(axis=1))
+    return (lam.real > tol[:, None]).sum(axis=1)

@@ -56,7 +56,7 @@ from scipy.linalg import expm
 
 __all__ = ["Pendulum", "Mode", "FlightPoint", "Section", "Autopilot", "LinearSystem",
            "rigid_plant", "plant", "filter_system", "loop", "discrete_loop", "series", "disperse",
-           "sections_response"]
+           "sections_response", "open_plant", "controller"]
 
 F = NDArray[np.float64]
 
@@ -446,14 +446,25 @@ def _controller(ap: Autopilot) -> LinearSystem:
     return sys
 
 
+def open_plant(fp: FlightPoint, drift: bool = True) -> LinearSystem:
+    """Actuator, vehicle and sensors: the actuator command to (theta_meas, q_meas), with the
+    actuator's delay (the part of :func:`loop` that does not depend on the autopilot)."""
+    return series(series(_actuator(fp), plant(fp, drift)), _sensors(fp))
+
+
+def controller(ap: Autopilot) -> LinearSystem:
+    """The flight computer: (theta_meas, q_meas) to the command, with its delay (the
+    computation delay plus half a sample); ``loop = series(open_plant, controller)``."""
+    return _controller(ap)
+
+
 def loop(fp: FlightPoint, ap: Autopilot, drift: bool = True) -> LinearSystem:
     """The open loop broken at the actuator command (negative feedback), with its delay.
 
     The delay is the actuator's plus the computation delay plus half a sample (the
     zero-order hold of the flight computer approximated as a delay).
     """
-    sys = series(series(series(_actuator(fp), plant(fp, drift)), _sensors(fp)),
-                 _controller(ap))
+    sys = series(open_plant(fp, drift), _controller(ap))
     sys.info = {"mu_alpha": fp.mu_alpha, "mu_c": fp.mu_c}
     return sys
 

@@ -1,0 +1,726 @@
+"""``lvdyn filter-opt``: the bending filters by constrained optimisation (paper Sec. VI-A).
+
+Stands on ``margins``: the same flight points (:func:`margins.conditions_for`), the same
+vehicle at each (:func:`flight_point.flight_points`), the same dispersion vertices
+(:func:`margins.design_cases`), the same loop (:func:`pitch_loop.open_plant` in series with
+the flight computer, i.e. :func:`pitch_loop.loop`), the same requirements and pass rule
+(:func:`margins._passes`).  The optimiser's inner evaluation is the batched margin kernel
+(:class:`~launcher_cli.physics.filter_design.CaseStack`); the reported margins before and after
+are ``margins``' own evaluation (:func:`margins.compute_margins`), and every design case of the
+final design is re-evaluated by the single-loop path (checked stability) as well.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from scipy.optimize import differential_evolution, minimize
+
+from launcher_cli.analyses import margins as M
+from launcher_cli.analyses.common import AnalysisResult, require_vehicle
+from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+from launcher_cli.config import LoadedConfig
+from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
+from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.physics.filter_design import (
+    PARAMS,
+    BatchResult,
+    CaseStack,
+    DesignSpace,
+    rigid_effect,
+    roots,
+)
+from launcher_cli.physics.margins import MarginsError
+from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Section, disperse, open_plant
+
+__all__ = ["FilterOptResult", "Problem", "build_problem", "optimise", "run", "infeasible",
+           "filters_yaml", "RIGID_REQS"]
+
+F = NDArray[np.float64]
+Progress = Callable[[int, int, str], None]
+
+#: The rigid-body requirements (one side of the Pareto trade); the modes are the other.
+RIGID_REQS = ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin")
+_UNIT = Section(100.0, 0.7, 100.0, 0.7)       # a unit section (F = 1) to pad a filter
+
+
+# ----------------------------------------------------------------------------- the problem
+
+@dataclass
+class Problem:
+    """Everything the objective needs: design space, design cases, requirements."""
+
+    space: DesignSpace
+    stack: CaseStack
+    points: list[FlightPoint]                 # per slice (nominal)
+    autopilots: list[Autopilot]               # per slice, initial filters
+    cases: list[tuple[int, str, dict[str, float]]]   # (slice, name, values) per design case
+    mode_names: list[str]
+    mu_alpha: F                               # per design case (aero GM may be absent if <= 0)
+    st_m: MarginsSettings
+    fo: FilterOptSettings
+    length: float
+    lo: F = field(default_factory=lambda: np.zeros(0))   # scaling of the search variables
+    hi: F = field(default_factory=lambda: np.zeros(0))
+
+    def autopilots_for(self, x: F) -> list[Autopilot]:
+        att, rate = self.space.decode(x)
+        return [replace(ap, attitude_filter=att, rate_filter=rate) for ap in self.autopilots]
+
+
+def _bounds_for(name: str, fo: FilterOptSettings) -> list[float]:
+    if name in fo.bounds:
+        return list(fo.bounds[name])
+    p = name.split(".")[-1]
+    if p in ("wn_rad_s", "wd_rad_s"):
+        return list(fo.frequency_bounds_rad_s)
+    return list(fo.zeta_n_bounds if p == "zeta_n" else fo.zeta_d_bounds)
+
+
+def design_space(loaded: LoadedConfig) -> DesignSpace:
+    """The free parameters, bounds and initial filters, validated (exit 2 naming the key)."""
+    cfg = loaded.config
+    fo = cfg.analyses.filter_opt
+    w = loaded.where
+    v = cfg.vehicle
+    assert v is not None
+    init = fo.initial if fo.initial is not None else v.autopilot.filters
+    ikey = (("analyses", "filter_opt", "initial") if fo.initial is not None else
+            ("vehicle", "autopilot", "filters"))
+    n = {"attitude": fo.n_sections, "rate": fo.n_sections + 1}
+    secs: dict[str, list[Section]] = {}
+    for which in ("attitude", "rate"):
+        given = [Section(s.wn_rad_s, s.zeta_n, s.wd_rad_s, s.zeta_d)
+                 for s in getattr(init, which)]
+        if len(given) > n[which]:
+            raise ConfigError(f"{w(*ikey, which)}: {'.'.join(ikey)}.{which}: "
+                              f"{len(given)} sections, but analyses.filter_opt.n_sections = "
+                              f"{fo.n_sections} gives {which} {n[which]}")
+        secs[which] = given + [_UNIT] * (n[which] - len(given))
+    every = [f"{which}.{i}.{p}" for which in ("attitude", "rate") for i in range(n[which])
+             for p in PARAMS]
+    problems = []
+    for k, name in enumerate(fo.bounds):
+        lo_hi = fo.bounds[name]
+        where = w("analyses", "filter_opt", "bounds", name)
+        if name not in every:
+            problems.append(f"{where}: analyses.filter_opt.bounds.{name}: no such parameter "
+                            f"(N = {fo.n_sections}: {every[0]} .. {every[-1]})")
+        elif len(lo_hi) != 2:
+            problems.append(f"{where}: analyses.filter_opt.bounds.{name}: give [x_l, x_u]")
+        elif lo_hi[0] > lo_hi[1]:
+            problems.append(f"{where}: analyses.filter_opt.bounds.{name}: x_l = {lo_hi[0]} > "
+                            f"x_u = {lo_hi[1]}")
+        del k
+    for key in ("frequency_bounds_rad_s", "zeta_n_bounds", "zeta_d_bounds"):
+        lo_hi = getattr(fo, key)
+        if lo_hi[0] > lo_hi[1]:
+            problems.append(f"{w('analyses', 'filter_opt', key)}: analyses.filter_opt.{key}: "
+                            f"x_l = {lo_hi[0]} > x_u = {lo_hi[1]}")
+    free = fo.free if fo.free is not None else every
+    for i, name in enumerate(free):
+        if name not in every:
+            problems.append(f"{w('analyses', 'filter_opt', 'free', i)}: analyses.filter_opt."
+                            f"free[{i}]: '{name}' is not a filter parameter (N = "
+                            f"{fo.n_sections}: attitude.0..{n['attitude'] - 1}, rate.0.."
+                            f"{n['rate'] - 1}, each {', '.join(PARAMS)})")
+    if problems:
+        raise ConfigError(problems)
+    lower = np.array([_bounds_for(x, fo)[0] for x in free])
+    upper = np.array([_bounds_for(x, fo)[1] for x in free])
+    space = DesignSpace(tuple(free), lower, upper, tuple(secs["attitude"]), tuple(secs["rate"]))
+    x0 = space.encode(space.attitude, space.rate)
+    for name, x, lo, hi in zip(free, x0, lower, upper, strict=True):
+        if not lo <= x <= hi:
+            which, idx, p = name.split(".")
+            loc = (w(*ikey, which, int(idx), p) if int(idx) < len(getattr(init, which))
+                   else w("analyses", "filter_opt", "n_sections"))
+            problems.append(f"{loc}: {'.'.join(ikey)}.{which}[{idx}].{p} = {x:g} is outside "
+                            f"its bounds [{lo:g}, {hi:g}] (analyses.filter_opt)")
+    if problems:
+        raise ConfigError(problems)
+    return space
+
+
+def _sweep(loaded: LoadedConfig) -> F:
+    fo = loaded.config.analyses.filter_opt
+    v = loaded.config.vehicle
+    assert v is not None
+    b = fo.bending_sweep_fraction
+    if b is None:
+        d = v.dispersions.get("bending_frequency")
+        if d is None:
+            b = 0.15
+        elif d.kind == "uniform":
+            b = float(d.range_fraction or 0.0)
+        else:
+            b = loaded.config.analyses.margins.normal_vertex_sigmas * float(d.sigma_fraction or 0)
+    return np.linspace(-b, b, fo.bending_sweep_points) if fo.bending_sweep_points > 1 \
+        else np.zeros(1)
+
+
+def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
+    """Design cases: slices x (nominal and the vertices of every dispersion but the bending
+    frequency) x the bending-frequency sweep; their open plants stacked."""
+    cfg = loaded.config
+    v = require_vehicle(cfg, loaded.path, "filter-opt")
+    st, fo, w = cfg.analyses.margins, cfg.analyses.filter_opt, loaded.where
+    space = design_space(loaded)
+    for i, case in enumerate(fo.check_cases):
+        bad = [k for k in case if k not in DISPERSION_KEYS]
+        if bad:
+            raise ConfigError(f"{w('analyses', 'filter_opt', 'check_cases', i)}: analyses."
+                              f"filter_opt.check_cases[{i}]: unknown key(s) {bad}; known: "
+                              f"{', '.join(DISPERSION_KEYS)}")
+    pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, w)
+    aps = [replace(autopilot_at(cfg, fp, w), attitude_filter=space.attitude,
+                   rate_filter=space.rate) for fp in pts]
+    others = v.model_copy(update={"dispersions": {k: d for k, d in v.dispersions.items()
+                                                  if k != "bending_frequency"}})
+    base = M.design_cases(others, st.model_copy(update={"monte_carlo": 0}), w)
+    length = M._vehicle_length(v)
+    mode_names = [f"bending_{j + 1}" for j in range(st.n_modes)]
+    tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
+    mode_names += [f"slosh_{tk.name}" for tk in tanks]
+    cases, plants, mw, rng, mu, dsc, sl = [], [], [], [], [], [], []
+    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+        for name, vals in base:
+            for b in _sweep(loaded):
+                vv = dict(vals)
+                if b:
+                    vv["bending_frequency"] = float(b)
+                tag = f"{name}/bending{b:+.3f}"
+                fpd = disperse(fp, vv, length)
+                modes = M._mode_frequencies(fpd)
+                cases.append((k, tag, vv))
+                plants.append(open_plant(fpd, st.drift))
+                mw.append([modes.get(m, np.nan) for m in mode_names])
+                rng.append(M._omega_range(fpd, ap, modes))
+                mu.append(fpd.mu_alpha)
+                dsc.append(1.0 + vv.get("delay", 0.0))
+                sl.append(k)
+    rng_a = np.array(rng)
+    delays = np.array([p.delay for p in plants]) + max(
+        ap.computation_delay + (0.5 / ap.sample_rate if ap.sample_rate else 0.0) for ap in aps)
+    order = int(min(12, max(2, math.ceil(0.5 * float(np.max(rng_a[:, 1] * delays
+                                                             * np.array(dsc)))) + 2)))
+    stack = CaseStack(plants, np.array(sl, dtype=np.int64), np.array(dsc), np.array(mw),
+                      rng_a, st.mode_band, order)
+    return Problem(space, stack, pts, aps, cases, mode_names, np.array(mu), st, fo, length,
+                   space.lower.copy(), space.upper.copy())
+
+
+# ----------------------------------------------------------------------------- objective
+
+@dataclass
+class Score:
+    """The scalarised objective of one design and what it is made of."""
+
+    objective: float
+    excess: F                  # (n_cases, n_req) normalised, <= 0: met
+    req_names: list[str]
+    worst: F                   # (n_req,) worst case per requirement
+    n_unstable_cases: int
+    phase_lag_deg: float       # C2, worst over the cases' crossovers and both filters
+    gain_change_db: float
+    c2_excess: float
+    batch: BatchResult
+
+
+def excess_table(prob: Problem, r: BatchResult) -> tuple[F, list[str]]:
+    """Normalised requirement excess per case (> 0 missed, <= 0 met), the ``_passes`` rule."""
+    q = prob.st_m.requirements
+    cap = prob.fo.surplus_cap
+    nc = len(prob.cases)
+    cols, names = [], []
+
+    def at_least(x: F, lim: float, missing: F) -> F:
+        e = (lim - x) / max(abs(lim), 1e-9)
+        return np.where(np.isfinite(x), e, missing)
+
+    ok, bad = np.full(nc, -cap), np.ones(nc)
+    cols.append(at_least(r.aero_gain_margin, q.aero_gain_margin_db,
+                         np.where(prob.mu_alpha <= 0, ok, bad)))
+    cols.append(at_least(r.rigid_gain_margin, q.rigid_gain_margin_db, ok))
+    cols.append(at_least(r.phase_margin, q.phase_margin_deg, bad))
+    cols.append(at_least(r.delay_margin, q.delay_margin_s, ok))
+    names += list(RIGID_REQS)
+    for j, m in enumerate(prob.mode_names):
+        pk, pm = r.mode_peak_gain_db[:, j], r.mode_phase_margin_deg[:, j]
+        eg = (pk - q.mode_peak_gain_db) / max(abs(q.mode_peak_gain_db), 1e-9)
+        with np.errstate(invalid="ignore"):
+            phase_ok = (pk > 0) & np.isfinite(pm)
+        ep = np.where(phase_ok, (q.mode_phase_margin_deg - pm)
+                      / max(abs(q.mode_phase_margin_deg), 1e-9), np.inf)
+        cols.append(np.where(np.isfinite(pk), np.minimum(eg, ep), -cap))
+        names.append(f"mode:{m}")
+    return np.stack(cols, axis=1), names
+
+
+def score(prob: Problem, x: F, rigid_weight: float = 0.5) -> Score:
+    """Objective of design ``x``: stability (O1, hard), the requirements' worst-case excess
+    over every design case (O2, O3) and C2, by a weighted sum.  ``rigid_weight`` moves the
+    weight between the rigid-body requirements (x 2 w) and the modes (x 2 (1 - w))."""
+    fo = prob.fo
+    wt = fo.weights
+    r = prob.stack.evaluate(prob.autopilots_for(x))
+    e, names = excess_table(prob, r)
+    unstable = r.n_unstable > 0
+    worst = e.max(axis=0)          # an unstable case's margins still guide the search
+    per = np.array([getattr(wt, n) * 2 * rigid_weight if n in RIGID_REQS
+                    else wt.modes * 2 * (1 - rigid_weight) for n in names])
+    j = float(np.sum(per * (wt.violation * np.maximum(worst, 0.0)
+                            + np.maximum(worst, -fo.surplus_cap))))
+    n_bad = int(unstable.sum())
+    if n_bad:
+        j += wt.stability * (1.0 + n_bad / len(unstable))
+    att, rate = prob.space.decode(x)
+    wc = r.crossover_omega[np.isfinite(r.crossover_omega)]
+    lag = gain = 0.0
+    if wc.size:
+        for f_ in (att, rate):
+            lg, gd = rigid_effect(f_, wc)
+            lag, gain = max(lag, float(lg.max())), max(gain, float(np.abs(gd).max()))
+    c2 = (max(0.0, lag - fo.max_phase_lag_deg) / max(fo.max_phase_lag_deg, 1e-6)
+          + max(0.0, gain - fo.max_gain_change_db) / max(fo.max_gain_change_db, 1e-6))
+    j += wt.rigid_effect * c2
+    return Score(j, e, names, worst, n_bad, lag, gain, c2, r)
+
+
+# ----------------------------------------------------------------------------- optimiser
+
+@dataclass
+class Optimum:
+    x: F
+    score: Score
+    history: list[tuple[str, int, float]]        # (stage, evaluations so far, best objective)
+    evaluations: int
+    de_message: str
+    polish_message: str
+
+
+def optimise(prob: Problem, x0: F, progress: Progress | None = None,
+             rigid_weight: float = 0.5, global_stage: bool = True,
+             maxiter: int | None = None, polish_maxiter: int | None = None) -> Optimum:
+    """Differential evolution over the bounds (scaled to [0, 1], seeded, the initial design
+    in the first population), then an SLSQP polish with C2 as inequality constraints at the
+    design cases' crossovers; the polish is kept only if it lowers the objective."""
+    fo = prob.fo
+    lo, span = prob.lo, np.maximum(prob.hi - prob.lo, 1e-300)
+    cache: dict[bytes, Score] = {}
+    best = [math.inf, np.asarray(x0, dtype=float)]
+    count = [0]
+    history: list[tuple[str, int, float]] = []
+
+    def sc(u: F) -> Score:
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        key = u.tobytes()
+        if key not in cache:
+            x = lo + u * span
+            try:
+                s = score(prob, x, rigid_weight)
+            except (MarginsError, ArithmeticError, np.linalg.LinAlgError, ValueError):
+                s = None  # type: ignore[assignment]
+            count[0] += 1
+            if s is None:
+                return Score(1e6, np.zeros((0, 0)), [], np.zeros(0), 0, 0, 0, 0,
+                             None)  # type: ignore[arg-type]
+            cache[key] = s
+            if s.objective < best[0]:
+                best[0], best[1] = s.objective, x
+        return cache[key]
+
+    def f(u: F) -> float:
+        return sc(u).objective
+
+    u0 = np.clip((np.asarray(x0, dtype=float) - lo) / span, 0.0, 1.0)
+    f(u0)
+    history.append(("initial", count[0], best[0]))
+    n_de = fo.maxiter if maxiter is None else maxiter
+    n_pol = fo.polish_maxiter if polish_maxiter is None else polish_maxiter
+    total = (n_de if global_stage else 0) + n_pol
+    de_msg = "skipped"
+    if global_stage and n_de > 0 and len(u0):
+        gen = [0]
+
+        def cb(intermediate_result: Any) -> None:
+            gen[0] += 1
+            history.append(("differential_evolution", count[0], best[0]))
+            if progress:
+                progress(gen[0], total, f"filter-opt: generation {gen[0]}, best objective "
+                         f"{best[0]:.4g}")
+
+        de = differential_evolution(f, [(0.0, 1.0)] * len(u0), maxiter=n_de,
+                                    popsize=fo.popsize, tol=fo.tol, rng=fo.seed,
+                                    polish=False, init="latinhypercube", x0=u0, callback=cb,
+                                    updating="deferred")
+        de_msg = str(de.message)
+    u_best = np.clip((best[1] - lo) / span, 0.0, 1.0)
+    pol_msg = "skipped"
+    if n_pol > 0 and len(u0):
+        s0 = sc(u_best)
+        wc = s0.batch.crossover_omega
+        wc = wc[np.isfinite(wc)]
+
+        def c2(u: F) -> F:
+            att, rate = prob.space.decode(lo + np.clip(u, 0, 1) * span)
+            out = []
+            for f_ in (att, rate):
+                lg, gd = rigid_effect(f_, wc)
+                out += [fo.max_phase_lag_deg - lg, fo.max_gain_change_db - np.abs(gd)]
+            return np.concatenate(out) if wc.size else np.zeros(1)
+
+        it = [0]
+
+        def cbp(xk: F) -> None:
+            it[0] += 1
+            history.append(("slsqp", count[0], best[0]))
+            if progress:
+                progress((n_de if global_stage else 0) + it[0], total,
+                         f"filter-opt: polish {it[0]}, best objective {best[0]:.4g}")
+
+        pol = minimize(f, u_best, method="SLSQP", bounds=[(0.0, 1.0)] * len(u0),
+                       constraints=[{"type": "ineq", "fun": c2}], callback=cbp,
+                       options={"maxiter": n_pol, "eps": 1e-4, "ftol": 1e-6})
+        pol_msg = str(pol.message)
+    history.append(("final", count[0], best[0]))
+    x_best = np.asarray(best[1], dtype=float)
+    return Optimum(x_best, sc((x_best - lo) / span), history, count[0], de_msg, pol_msg)
+
+
+# ----------------------------------------------------------------------------- the analysis
+
+@dataclass
+class FilterOptResult:
+    problem: Problem
+    x0: F
+    optimum: Optimum
+    initial: Score
+    before: M.MarginsResult
+    after: M.MarginsResult
+    attitude: tuple[Section, ...]
+    rate: tuple[Section, ...]
+    exact: list[Any]                          # per design case: MarginReport (final design)
+    exact_pass: NDArray[np.bool_]             # (n_cases, n_req)
+    checks: list[tuple[str, dict[str, float], NDArray[np.bool_]]]   # (name, values, pass)
+    pareto: list[dict[str, Any]]
+    misses: list[str]
+    nichols: dict[str, tuple[str, F, NDArray[np.complex128]]]
+    source: str
+
+
+def _with_filters(loaded: LoadedConfig, att: tuple[Section, ...], rate: tuple[Section, ...]
+                  ) -> LoadedConfig:
+    cfg = loaded.config
+    v = cfg.vehicle
+    assert v is not None
+    filt = v.autopilot.filters.model_validate(filters_dict(att, rate))
+    ap = v.autopilot.model_copy(update={"filters": filt})
+    return replace(loaded, config=cfg.model_copy(update={"vehicle": v.model_copy(
+        update={"autopilot": ap})}))
+
+
+def filters_dict(att: tuple[Section, ...], rate: tuple[Section, ...]) -> dict[str, Any]:
+    def one(s: Section) -> dict[str, float]:
+        return {"wn_rad_s": float(s.wn), "zeta_n": float(s.zeta_n), "wd_rad_s": float(s.wd),
+                "zeta_d": float(s.zeta_d)}
+    return {"attitude": [one(s) for s in att], "rate": [one(s) for s in rate]}
+
+
+def filters_yaml(att: tuple[Section, ...], rate: tuple[Section, ...], header: str) -> str:
+    d = filters_dict(att, rate)
+    flow = yaml.safe_dump(d, default_flow_style=True, width=10_000).strip()
+    lines = [f"# {h}" for h in header.splitlines()]
+    lines += ["# include it as  vehicle.autopilot.filters: filters.yaml  or pass",
+              f"#   --set 'vehicle.autopilot.filters={flow}'"]
+    return "\n".join(lines) + "\n" + yaml.safe_dump(d, sort_keys=False)
+
+
+def _pareto_metrics(s: Score) -> dict[str, float]:
+    rig = [i for i, n in enumerate(s.req_names) if n in RIGID_REQS]
+    mod = [i for i, n in enumerate(s.req_names) if n not in RIGID_REQS]
+    bend = [i for i, n in enumerate(s.req_names) if n.startswith("mode:bending")]
+    pk = s.batch.mode_peak_gain_db
+    nb = len(bend)
+    return {"rigid_excess": float(np.max(s.worst[rig])),
+            "mode_excess": float(np.max(s.worst[mod])) if mod else math.nan,
+            "worst_phase_margin_deg": float(np.nanmin(s.batch.phase_margin)),
+            "worst_bending_peak_db": float(np.nanmax(pk[:, :nb])) if nb and np.isfinite(
+                pk[:, :nb]).any() else math.nan,
+            "feasible": float(s.n_unstable_cases == 0 and np.all(s.worst <= 0)
+                              and s.c2_excess <= 0)}
+
+
+def compute(loaded: LoadedConfig, progress: Progress | None = None) -> FilterOptResult:
+    cfg = loaded.config
+    v = require_vehicle(cfg, loaded.path, "filter-opt")
+    design_space(loaded)                         # bad input before any flight is flown
+    conds, source = M.conditions_for(loaded, None, progress)
+    prob = build_problem(loaded, conds)
+    x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
+    initial = score(prob, x0)
+    opt = optimise(prob, x0, progress)
+    att, rate = prob.space.decode(opt.x)
+    before = M.compute_margins(loaded, conditions=(conds, source))
+    after_loaded = _with_filters(loaded, att, rate)
+    after = M.compute_margins(after_loaded, conditions=(conds, source))
+    st = cfg.analyses.margins
+    # every design case of the final design by the single-loop path (checked stability)
+    aps = prob.autopilots_for(opt.x)
+    exact, exact_pass = [], []
+    for k, name, vals in prob.cases:
+        try:
+            ev = M.evaluate(prob.points[k], aps[k], vals, prob.length, st, st.drift, False)
+        except (MarginsError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise AnalysisError(f"filter-opt: final design at t = {prob.points[k].time:g} s, "
+                                f"case '{name}': {exc}") from None
+        exact.append(ev.report)
+        exact_pass.append(M._passes(ev.report, disperse(prob.points[k], vals, prob.length), st,
+                                    prob.mode_names))
+    ep = np.array(exact_pass, dtype=bool)
+    checks = []
+    for vals in cfg.analyses.filter_opt.check_cases:
+        rows = []
+        for k, fp in enumerate(prob.points):
+            ev = M.evaluate(fp, aps[k], dict(vals), prob.length, st, st.drift, False)
+            rows.append(M._passes(ev.report, disperse(fp, dict(vals), prob.length), st,
+                                  prob.mode_names))
+        checks.append((", ".join(f"{k}={x:+g}" for k, x in vals.items()), dict(vals),
+                       np.array(rows, dtype=bool)))
+    # Pareto: the weighted-sum sweep, each point polished from the chosen design
+    pareto = []
+    for lam in cfg.analyses.filter_opt.pareto_weights:
+        o = optimise(prob, opt.x, None, rigid_weight=float(lam), global_stage=False)
+        s = score(prob, o.x)            # the metrics at the common (0.5) weighting
+        pareto.append({"weight": float(lam), "x": o.x, **_pareto_metrics(s)})
+    misses = _misses(prob, opt, after, ep, exact)
+    nichols = {}
+    for tag, sco, ap_list in (("before", initial, prob.autopilots),
+                              ("after", opt.score, aps)):
+        e = np.where(sco.batch.n_unstable[:, None] > 0, np.inf, sco.excess)
+        c = int(np.argmax(np.max(e, axis=1)))
+        k, name, vals = prob.cases[c]
+        ev = M.evaluate(prob.points[k], ap_list[k], vals, prob.length, st, st.drift, False)
+        omega = np.geomspace(0.3, 300.0, 2500)
+        nichols[tag] = (f"t = {prob.points[k].time:g} s, {name}", omega,
+                        ev.loop.response(omega))
+    del v
+    return FilterOptResult(prob, x0, opt, initial, before, after, att, rate, exact, ep, checks,
+                           pareto, misses, nichols, source)
+
+
+def _misses(prob: Problem, opt: Optimum, after: M.MarginsResult, ep: NDArray[np.bool_],
+            exact: list[Any]) -> list[str]:
+    """Each requirement the final design misses: where, and by how much (exact margins)."""
+    out = []
+    reqs = M.requirement_table(prob.st_m, prob.mode_names)
+    for j, (name, lim, units) in enumerate(reqs):
+        bad = np.nonzero(~ep[:, j])[0]
+        if bad.size:
+            k, tag, _ = prob.cases[bad[0]]
+            worst = _worst_value(name, [_value(exact[c], name) for c in bad])
+            out.append(f"{name} (limit {lim:g} {units}): missed in {bad.size} of "
+                       f"{len(prob.cases)} design cases, worst {worst}; first at t = "
+                       f"{prob.points[k].time:g} s, {tag}")
+    s = opt.score
+    fo = prob.fo
+    if s.phase_lag_deg > fo.max_phase_lag_deg + 1e-9:
+        out.append(f"C2 phase lag {s.phase_lag_deg:.2f} deg at a rigid crossover (limit "
+                   f"{fo.max_phase_lag_deg:g} deg)")
+    if s.gain_change_db > fo.max_gain_change_db + 1e-9:
+        out.append(f"C2 gain change {s.gain_change_db:.2f} dB at a rigid crossover (limit "
+                   f"{fo.max_gain_change_db:g} dB)")
+    nfail = int((~after.passed.all(axis=2)).sum())
+    if nfail:
+        out.append(f"margins cases: {nfail} of {after.passed.shape[0] * after.passed.shape[1]}"
+                   " slice-cases miss a requirement (margins_after/pass)")
+    return out
+
+
+def _value(rep: Any, name: str) -> float:
+    if name == "stable":
+        return float(rep.stable)
+    if name.startswith("mode:"):
+        m = name[5:]
+        return float(rep.mode_peak_gain_db.get(m, math.nan))
+    return float(getattr(rep, name))
+
+
+def _worst_value(name: str, vals: list[float]) -> str:
+    v = np.array(vals, dtype=float)
+    if not np.isfinite(v).any():
+        return "n/a (margin absent)"
+    if name == "stable":
+        return "closed loop unstable"
+    if name.startswith("mode:"):
+        return f"peak {np.nanmax(v):.2f} dB"
+    return f"{np.nanmin(v):.3g}"
+
+
+def infeasible(result: AnalysisResult) -> list[str]:
+    """The requirements the optimised design still misses (empty: it meets every one)."""
+    return list(result.payload.misses)
+
+
+def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
+    res = compute(loaded, progress)
+    out = AnalysisResult("filter_opt", payload=res)
+    _write(res, out, loaded)
+    return out
+
+
+def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> None:
+    g = "/filter_opt"
+    prob, opt = res.problem, res.optimum
+    out.add(f"{g}/x", opt.x, "1", "free filter parameters (SI: rad s-1 or 1, see names)")
+    out.add(f"{g}/x_initial", res.x0, "1", "initial design")
+    out.add(f"{g}/x_names", list(prob.space.names), "1", "free parameter")
+    out.add(f"{g}/x_lower", prob.space.lower, "1", "lower bounds x_l")
+    out.add(f"{g}/x_upper", prob.space.upper, "1", "upper bounds x_u")
+    for which, secs in (("attitude", res.attitude), ("rate", res.rate)):
+        z, p = roots(secs)
+        out.add(f"{g}/{which}/zeros", z, "rad s-1", f"zeros of F_{which}")
+        out.add(f"{g}/{which}/poles", p, "rad s-1", f"poles of F_{which}")
+        out.add(f"{g}/{which}/sections", np.array([[s.wn, s.zeta_n, s.wd, s.zeta_d]
+                                                    for s in secs]).reshape(-1, 4), "1",
+                "Eq. 20 sections (wn [rad s-1], zeta_n, wd [rad s-1], zeta_d)")
+        omega = np.geomspace(0.1, 1000.0, 800)
+        for tag, ss in (("before", prob.space.attitude if which == "attitude"
+                         else prob.space.rate), ("after", secs)):
+            from launcher_cli.physics.pitch_loop import sections_response
+            r = sections_response(ss, omega)
+            out.add(f"{g}/{which}/bode_{tag}/omega", omega, "rad s-1", "frequency")
+            out.add(f"{g}/{which}/bode_{tag}/gain_db", 20 * np.log10(np.abs(r)), "dB",
+                    f"|F_{which}| {tag}")
+            out.add(f"{g}/{which}/bode_{tag}/phase_deg", np.degrees(np.unwrap(np.angle(r))),
+                    "degree", f"arg F_{which} {tag}")
+    hist = opt.history
+    out.add(f"{g}/history/objective", np.array([h[2] for h in hist]), "1",
+            "best objective so far")
+    out.add(f"{g}/history/evaluations", np.array([h[1] for h in hist], dtype=np.int64), "1",
+            "objective evaluations so far")
+    out.add(f"{g}/history/stage", [h[0] for h in hist], "1", "optimiser stage")
+    M.write_margins(res.before, out, f"{g}/margins_before")
+    M.write_margins(res.after, out, f"{g}/margins_after")
+    # design cases (slices x vertices x bending sweep): batch before/after, exact after
+    dc = f"{g}/design_cases"
+    out.add(f"{dc}/slice", np.array([c[0] for c in prob.cases], dtype=np.int64), "1",
+            "flight slice index (margins_* time)")
+    out.add(f"{dc}/case_names", [c[1] for c in prob.cases], "1", "design case")
+    out.add(f"{dc}/requirement_names", res.initial.req_names, "1", "requirement")
+    for tag, s in (("before", res.initial), ("after", opt.score)):
+        out.add(f"{dc}/excess_{tag}", s.excess, "1",
+                "normalised requirement excess (> 0 missed), batched evaluation")
+        out.add(f"{dc}/stable_{tag}", s.batch.n_unstable == 0, "1",
+                "closed loop stable (eigenvalues, Pade of the delay)")
+        out.add(f"{dc}/crossover_frequency_{tag}", s.batch.crossover_omega, "rad s-1",
+                "rigid-body crossover")
+        out.add(f"{dc}/phase_margin_{tag}", s.batch.phase_margin, "degree",
+                "rigid-body phase margin (batched)")
+        out.add(f"{dc}/mode_peak_gain_{tag}", s.batch.mode_peak_gain_db, "dB",
+                "peak |L| near each mode (batched)")
+    ex = res.exact
+    for name, (units, ln) in M.MARGIN_NAMES.items():
+        out.add(f"{dc}/exact_after/{name}", np.array([getattr(r, name) for r in ex]), units,
+                "final design, single-loop path: " + ln)
+    out.add(f"{dc}/exact_after/stable", np.array([r.stable for r in ex]), "1",
+            "closed loop stable (poles, cross-checked by the Nyquist count)")
+    out.add(f"{dc}/exact_after/crossover_frequency", np.array([r.crossover_omega for r in ex]),
+            "rad s-1", "rigid-body crossover")
+    out.add(f"{dc}/exact_after/mode_peak_gain", np.array(
+        [[r.mode_peak_gain_db.get(m, np.nan) for m in prob.mode_names] for r in ex]), "dB",
+        "peak |L| near each mode")
+    out.add(f"{dc}/exact_after/pass", res.exact_pass, "1", "requirement met (margins rule)")
+    out.add(f"{dc}/mode_names", prob.mode_names, "1", "bending and slosh modes")
+    # check cases
+    if res.checks:
+        out.add(f"{g}/check_cases/names", [c[0] for c in res.checks], "1", "check case")
+        out.add(f"{g}/check_cases/pass", np.array([c[2] for c in res.checks]), "1",
+                "requirement met (n_check, n_t, n_req)")
+    # Pareto sweep
+    if res.pareto:
+        pg = f"{g}/pareto"
+        for k, units, ln in (("weight", "1", "weight on the rigid-body requirements"),
+                             ("rigid_excess", "1", "worst normalised rigid-body excess"),
+                             ("mode_excess", "1", "worst normalised mode excess"),
+                             ("worst_phase_margin_deg", "degree", "worst rigid phase margin"),
+                             ("worst_bending_peak_db", "dB", "worst bending peak |L|"),
+                             ("feasible", "1", "every requirement and C2 met")):
+            out.add(f"{pg}/{k}", np.array([p[k] for p in res.pareto]), units, ln)
+        out.add(f"{pg}/x", np.array([p["x"] for p in res.pareto]), "1", "design of each point")
+        chosen = _pareto_metrics(opt.score)
+        for k in ("rigid_excess", "mode_excess", "worst_phase_margin_deg",
+                  "worst_bending_peak_db"):
+            out.attributes.setdefault(pg, {})[f"chosen_{k}"] = chosen[k]
+    for tag, (label, omega, resp) in res.nichols.items():
+        ng = f"{g}/nichols/{tag}"
+        out.add(f"{ng}/omega", omega, "rad s-1", "frequency")
+        out.add(f"{ng}/gain_db", 20 * np.log10(np.abs(resp)), "dB", f"|L| worst case {tag}")
+        out.add(f"{ng}/phase_deg", np.degrees(np.unwrap(np.angle(resp))), "degree",
+                f"arg L worst case {tag}")
+        out.attributes[ng] = {"case": label}
+    out.attributes[g] = {"feasible": int(not res.misses), "evaluations": opt.evaluations,
+                         "differential_evolution": opt.de_message, "slsqp": opt.polish_message,
+                         "source": res.source, "pade_order_batch": prob.stack.pade_order}
+    header = (f"lvdyn filter-opt on {loaded.path}: N = {prob.fo.n_sections}, seed "
+              f"{prob.fo.seed}, objective {res.initial.objective:.4g} -> "
+              f"{opt.score.objective:.4g}, "
+              + ("meets every requirement" if not res.misses else "MISSES requirements"))
+    out.files["filters.yaml"] = filters_yaml(res.attitude, res.rate, header)
+    _summary(res, out)
+
+
+def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
+    prob, opt = res.problem, res.optimum
+    nc, ns = len(prob.cases), len(prob.points)
+    out.summary.append(f"filter-opt: {len(prob.space.names)} free parameters, {nc} design "
+                       f"cases ({ns} slices x vertices x {len(_sweep_of(prob))} bending "
+                       f"frequencies), {opt.evaluations} evaluations")
+    out.summary.append(f"  objective {res.initial.objective:.4g} -> {opt.score.objective:.4g}"
+                       f" (DE: {opt.de_message}; SLSQP: {opt.polish_message})")
+    out.summary.append(f"  C2: phase lag {opt.score.phase_lag_deg:.2f} deg (limit "
+                       f"{prob.fo.max_phase_lag_deg:g}), gain change "
+                       f"{opt.score.gain_change_db:.2f} dB (limit {prob.fo.max_gain_change_db:g})")
+    for which, secs in (("attitude", res.attitude), ("rate", res.rate)):
+        out.summary.append(f"  F_{which}: " + "; ".join(
+            f"wn {s.wn:.3g} rad/s zn {s.zeta_n:.3g} wd {s.wd:.3g} rad/s zd {s.zeta_d:.3g}"
+            for s in secs))
+    for tag, mr in (("before", res.before), ("after", res.after)):
+        bad = int((~mr.passed.all(axis=2)).sum())
+        tot = mr.passed.shape[0] * mr.passed.shape[1]
+        out.summary.append(f"  margins cases {tag}: {bad} of {tot} slice-cases miss a "
+                           "requirement")
+        for j, (name, lim, units) in enumerate(mr.requirements):
+            nb = int((~mr.passed[:, :, j]).sum())
+            if nb:
+                out.summary.append(f"    {name} (limit {lim:g} {units}): {nb} miss")
+    out.summary.append(f"  design cases after (single-loop path): "
+                       f"{int((~res.exact_pass.all(axis=1)).sum())} of {nc} miss a requirement")
+    out.summary.append("  validation outside the design set (check cases, every slice):")
+    reqs = M.requirement_table(prob.st_m, prob.mode_names)
+    for name, _, ok in res.checks:
+        fails = [reqs[j][0] for j in range(ok.shape[1]) if not ok[:, j].all()]
+        out.summary.append(f"    {name}: " + ("PASS" if not fails else
+                                              "FAIL " + ", ".join(fails)))
+    for p in res.pareto:
+        out.summary.append(f"  pareto w = {p['weight']:.2f}: rigid excess "
+                           f"{p['rigid_excess']:+.3f}, mode excess {p['mode_excess']:+.3f}, "
+                           f"worst PM {p['worst_phase_margin_deg']:.1f} deg, worst bending "
+                           f"peak {p['worst_bending_peak_db']:.1f} dB"
+                           + (" (feasible)" if p["feasible"] else ""))
+    if res.misses:
+        out.summary.append("the best design still misses:")
+        out.summary += [f"  {m}" for m in res.misses]
+    else:
+        out.summary.append("the optimised filters meet every requirement on every design case")
+    out.summary.append("filters: filters.yaml beside the results file")
+
+
+def _sweep_of(prob: Problem) -> list[str]:
+    return sorted({c[1].split("/bending")[1] for c in prob.cases})
