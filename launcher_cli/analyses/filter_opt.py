@@ -130,6 +130,12 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
                             f"free[{i}]: '{name}' is not a filter parameter (N = "
                             f"{fo.n_sections}: attitude.0..{n['attitude'] - 1}, rate.0.."
                             f"{n['rate'] - 1}, each {', '.join(PARAMS)})")
+    for i, case in enumerate(fo.check_cases):
+        bad = [k for k in case if k not in DISPERSION_KEYS]
+        if bad:
+            problems.append(f"{w('analyses', 'filter_opt', 'check_cases', i)}: analyses."
+                            f"filter_opt.check_cases[{i}]: unknown key(s) {bad}; known: "
+                            f"{', '.join(DISPERSION_KEYS)}")
     if problems:
         raise ConfigError(problems)
     lower = np.array([_bounds_for(x, fo)[0] for x in free])
@@ -172,12 +178,6 @@ def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
     v = require_vehicle(cfg, loaded.path, "filter-opt")
     st, fo, w = cfg.analyses.margins, cfg.analyses.filter_opt, loaded.where
     space = design_space(loaded)
-    for i, case in enumerate(fo.check_cases):
-        bad = [k for k in case if k not in DISPERSION_KEYS]
-        if bad:
-            raise ConfigError(f"{w('analyses', 'filter_opt', 'check_cases', i)}: analyses."
-                              f"filter_opt.check_cases[{i}]: unknown key(s) {bad}; known: "
-                              f"{', '.join(DISPERSION_KEYS)}")
     pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, w)
     aps = [replace(autopilot_at(cfg, fp, w), attitude_filter=space.attitude,
                    rate_filter=space.rate) for fp in pts]
@@ -188,10 +188,17 @@ def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
     mode_names = [f"bending_{j + 1}" for j in range(st.n_modes)]
     tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
     mode_names += [f"slosh_{tk.name}" for tk in tanks]
+    return assemble(space, pts, aps, base, _sweep(loaded), mode_names, st, fo, length)
+
+
+def assemble(space: DesignSpace, pts: list[FlightPoint], aps: list[Autopilot],
+             base: list[tuple[str, dict[str, float]]], sweep: F, mode_names: list[str],
+             st: MarginsSettings, fo: FilterOptSettings, length: float) -> Problem:
+    """The design cases ``pts x base x sweep`` (bending-frequency fractions) as a problem."""
     cases, plants, mw, rng, mu, dsc, sl = [], [], [], [], [], [], []
     for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
         for name, vals in base:
-            for b in _sweep(loaded):
+            for b in sweep:
                 vv = dict(vals)
                 if b:
                     vv["bending_frequency"] = float(b)
