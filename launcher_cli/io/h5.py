@@ -43,7 +43,8 @@ def _store(f: h5py.File, path: str, data: Any) -> h5py.Dataset:
 def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
                   command: str) -> Path:
     """Write ``<out_dir>/<subcommand>.h5`` through a unique temporary file and an atomic
-    rename.  The file gets the permissions of the umask, as any new file (not 0600)."""
+    rename, then the result's text ``files`` beside it (each the same way).  The files get
+    the permissions of the umask, as any new file (not 0600)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / f"{result.subcommand}.h5"
     tmp = unique_temp_name(final)
@@ -71,6 +72,10 @@ def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    for name, text in result.files.items():       # e.g. filter-opt's filters.yaml
+        tmp_text = unique_temp_name(out_dir / name)
+        tmp_text.write_text(text)                 # the umask's permissions, as any new file
+        os.replace(tmp_text, out_dir / name)
     return final
 
 
