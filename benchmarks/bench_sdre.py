@@ -22,7 +22,6 @@ from launcher_cli.physics.plants import MissileBenchmark
 from launcher_cli.physics.sdre import FosMatrices, dare_newton, expm_small, fos_gains, gain
 from launcher_cli.physics.sdre_sim import (
     SdreFosController,
-    TruthSettings,
     sdrefos_step,
     simulate_sdre_fos,
 )
@@ -49,9 +48,11 @@ def obvious_step(a, b, c, q, r, period, n_sub):
 
 def main() -> None:
     pb = build_problem(load_config(ROOT / "configs" / "sdre_benchmark.yaml"))
-    plant = MissileBenchmark()
-    rec = simulate_sdre_fos(plant, plant, pb.x0, 4.0, pb.command, pb.ctl,
-                            TruthSettings(steps_per_sub=5))
+    # the shipped controller: the actuator in its model, 6 states (alpha, q, M, gamma, delta,
+    # delta rate)
+    plant = pb.nominal
+    rec = simulate_sdre_fos(MissileBenchmark(), plant, pb.x0, 4.0, pb.command, pb.ctl,
+                            pb.truth)
     states = rec.estimate
     mats = [plant.sdc(x) for x in states]
     ctl, q, r = pb.ctl, pb.ctl.q, pb.ctl.r
@@ -72,10 +73,10 @@ def main() -> None:
     # Monte Carlo throughput: M cases' controller updates advanced together (batched)
     rng = np.random.default_rng(0)
     through = []
-    n, m = 4, 1
+    n, m = len(pb.state_names), 1
     for n_cases in (1, 16, 256):
         xs = states[rng.integers(0, steps, n_cases)] * (1 + 0.05 * rng.standard_normal(
-            (n_cases, 4)))
+            (n_cases, n)))
         ab = [plant.sdc(x) for x in xs]
         a = np.array([v[0] for v in ab])
         b = np.array([v[1] for v in ab])
@@ -100,7 +101,8 @@ def main() -> None:
                                            np.abs(ref).max())})
         print(through[-1])
     write("sdre", {
-        "problem": "SDRE-FOS update, Mracek-Cloutier benchmark, 4 states, 1 input, N = 4",
+        "problem": f"SDRE-FOS update, Mracek-Cloutier benchmark with the actuator modelled, "
+                   f"{n} states, 1 input, N = {ctl.n_sub}",
         "steps": steps,
         "time_per_step_ours_s": t_ours / steps,
         "time_per_step_obvious_s": t_obv / steps,

@@ -20,21 +20,18 @@ analyses:
     times_s: [0.0, 72.0, 110.0, 191.0, 320.0]   # lift-off, max qbar, burn-outs
     n_modes: 4
     element_length_m: 0.1
-  sdre_fos:                     # SDRE-FOS on the launcher's own pitch plane at max qbar
-    plant: {kind: launcher, time_s: 72.0, velocity_m_s: 938.0, dynamic_pressure_Pa: 45000.0,
-            mach: 2.9, use_jets: false}         # flight condition of REFERENCE-DATA.md; the
-                                                 # jets' pitch authority is ~1/1000 of the fins'
-    initial_state: [0.03, 0.0]                  # alpha [rad] (a gust), q [rad/s]
-    Q_diag: [100.0, 100.0]
+  sdre_fos:                     # SDRE-FOS on the launcher's rigid pitch plane at max qbar
+    plant: {kind: launcher, at: max_qbar}       # flight point from the ascent ('trajectory',
+                                                 # or --trajectory FILE); fins, actuator and
+                                                 # aerodynamics from the vehicle
+    initial_state: [0.0, 15.0, 0.0]             # theta [rad], drift velocity [m/s] (a gust:
+                                                 # alpha = z'/V ~ 0.03 rad), q [rad/s]
+    Q_diag: [100.0, 1.0e-4, 100.0]
     R: 2000.0
-    period_s: 0.02
+    integral: true                              # integral of the attitude error
+    period_s: 0.02                              # T = the fin actuator's 20 ms delay
     subintervals: 4
     integration_step_s: 0.001
     duration_s: 5.0
-    outputs: [alpha, q]                          # INS/air-data alpha and rate gyro
-    command: {time_s: [0.0, 2.5], alpha_rad: [0.0, 0.02]}
-    # the vehicle's 70 rad/s fin actuator, rate limited, unmodelled by the controller: with
-    # alpha and q measured FOS copes (estimation error 1.8 mrad); with q alone it diverges,
-    # with or without controller_actuator_model (measured; see README)
-    actuator: {natural_frequency_rad_s: 70.0, damping_ratio: 0.7, max_rate_deg_s: 60.0,
-               max_input: [0.349]}
+    outputs: [theta, q]                         # INS attitude and rate gyro
+    command: {time_s: [0.0, 2.5], theta_rad: [0.0, 0.01]}

@@ -78,7 +78,7 @@ def test_sdre_gain_on_lti_plant_equals_discrete_lqr():
     from launcher_cli.physics.sdre import riccati_residual
 
     ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([1.0]))
-    k_cold, p, ly, lu, warm = sdrefos_step(A_LTI, B_LTI, ctl, None, Q, R)
+    k_cold, p, ly, lu, warm, *_ = sdrefos_step(A_LTI, B_LTI, ctl, None, Q, R)
     assert not warm
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
     p_scipy = sla.solve_discrete_are(fm.G, fm.H, Q, R)
@@ -89,7 +89,7 @@ def test_sdre_gain_on_lti_plant_equals_discrete_lqr():
     np.testing.assert_allclose(k_cold, k_ref, rtol=1e-7)
     assert riccati_residual(fm.G, fm.H, Q, R, p) < 1e-14
     assert riccati_residual(fm.G, fm.H, Q, R, s_ref) > 1e-12
-    k_warm, _, _, _, warm = sdrefos_step(A_LTI, B_LTI, ctl, 0.9 * k_cold, Q, R)
+    k_warm, _, _, _, warm, *_ = sdrefos_step(A_LTI, B_LTI, ctl, 0.9 * k_cold, Q, R)
     assert warm
     np.testing.assert_allclose(k_warm, k_scipy, rtol=1e-10)
 
@@ -97,7 +97,7 @@ def test_sdre_gain_on_lti_plant_equals_discrete_lqr():
 def test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros():
     """Lifted closed loop on z = (x_k, x_{k-1}, u_{k-1}) with the FOS estimate."""
     ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([1.0]))
-    k, _, ly, lu, _ = sdrefos_step(A_LTI, B_LTI, ctl, None, Q, R)
+    k, _, ly, lu, *_ = sdrefos_step(A_LTI, B_LTI, ctl, None, Q, R)
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
     n = 4
     # x_hat_k = Ly (C0 x_{k-1} + D0 u_{k-1}) + Lu u_{k-1};  u_k = -K x_hat_k
@@ -123,7 +123,8 @@ def test_compiled_step_matches_numpy_implementation():
 
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
     k_ref = gain(fm.G, fm.H, R, dare(fm.G, fm.H, Q, R))
-    k, p, ly, lu, status, res = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, Q, R, 0.97 * k_ref)
+    k, p, ly, lu, status, res, *_ = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, Q, R,
+                                             0.97 * k_ref)
     assert status == 0 and res < 1e-13
     _, k_np, _ = dare_newton(fm.G, fm.H, Q, R, 0.97 * k_ref)
     ly_np, lu_np = fos_gains(fm)
@@ -132,7 +133,7 @@ def test_compiled_step_matches_numpy_implementation():
     np.testing.assert_allclose(ly, ly_np, rtol=1e-9, atol=1e-9 * np.abs(ly_np).max())
     np.testing.assert_allclose(lu, lu_np, rtol=1e-9, atol=1e-9 * np.abs(lu_np).max())
     # a rank-deficient C0 is reported, not silently used
-    *_, status, _ = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 1, Q, R, k_ref)
+    status = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 1, Q, R, k_ref)[4]
     assert status == 2
 
 
@@ -259,7 +260,7 @@ def _bench_with(tmp_path, extra: str, replace: tuple[str, str] | None = None):
 @pytest.mark.parametrize("sets, text", [
     (["analyses.sdre_fos.R=-1.0"], "R must be symmetric positive definite"),
     (["analyses.sdre_fos.Q_diag=[100, -1, 23, 100]"], "positive semidefinite"),
-    (["analyses.sdre_fos.subintervals=1"], "below the observability index 2"),
+    (["analyses.sdre_fos.subintervals=1"], "below the observability index 3"),
     (["analyses.sdre_fos.integration_step_s=0.0007"], "does not divide"),
     (["analyses.sdre_fos.outputs=[q, mach]"], "not observable"),
     (["analyses.sdre_fos.outputs=[q, beta]"], "are not states"),
@@ -320,37 +321,114 @@ def test_bad_user_plant_exit_2(tmp_path, old, new, text):
     assert text in r.output
 
 
-def test_actuated_plant_sdc_is_exact_and_adds_the_deflection_states():
+def test_actuated_plant_sdc_is_exact_and_adds_both_actuator_states():
     from launcher_cli.physics.plants import ActuatedPlant
 
-    p = ActuatedPlant(MissileBenchmark(), np.array([0.02]))
+    p = ActuatedPlant(MissileBenchmark(), np.array([150.0]), np.array([0.7]))
     rng = np.random.default_rng(8)
     for _ in range(20):
         x = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-1, 1), rng.uniform(1.5, 4),
-                      rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)])
+                      rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-5, 5)])
         a, b = p.sdc(x)
-        np.testing.assert_allclose(a @ x, p.f(x), rtol=1e-13, atol=1e-14)
-        assert p.f(x)[4] == pytest.approx(-x[4] / 0.02)
-    xr, ur = p.trim(0.1, np.array([0.1, 0.0, 2.5, 0.0, 0.0]))
-    assert xr[4] == pytest.approx(ur[0])          # trim deflection is the trim command
-    assert p.state_names[-1] == "delta_actual"
+        np.testing.assert_allclose(a @ x, p.f(x), rtol=1e-13, atol=1e-12)
+        assert p.f(x)[4] == x[5]
+    xr, ur = p.trim(0.1, np.array([0.1, 0.0, 2.5, 0.0, 0.0, 0.0]))
+    assert xr[4] == pytest.approx(ur[0]) and xr[5] == 0.0
+    assert p.state_names[-2:] == ["delta_actual", "delta_rate"]
 
 
-def test_launcher_case_with_the_vehicle_actuator(tmp_path):
-    """The launcher pitch plane with the vehicle's 70 rad/s, 60 deg/s fin actuator, alpha and
-    q measured: all three cases track, with and without the actuator in the controller's
-    SDC. With q alone the FOS estimate diverges either way (a documented limit)."""
+def _lti_actuated(delay=0.0, t_end=2.0):
+    """LTI plant, truth with a 60 rad/s second-order actuator (optionally delayed); the
+    controller models it exactly."""
+    from launcher_cli.physics.plants import ActuatedPlant
+
+    plant = lti_plant()
+    nom = ActuatedPlant(plant, np.array([60.0]), np.array([0.7]))
+    q6 = np.diag([100.0, 100.0, 23.0, 100.0, 1.0, 1e-4])
+    c6 = np.eye(6)[:3]                     # x0, x1, x2 measured (C0 well conditioned)
+    ctl = ControllerSettings(0.02, 4, q6, R, c6, np.array([10.0]),
+                             delay_periods=int(round(delay / 0.02)))
+    tr = TruthSettings(steps_per_sub=10, actuator_wn=60.0, actuator_zeta=0.7,
+                       actuator_delay=delay)
+    return simulate_sdre_fos(plant, nom, np.array([0.1, 0.0, -0.05, 0.02]), t_end,
+                             lambda t: 0.0, ctl, tr, alpha_index=None)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.02])
+def test_fos_estimate_exact_with_a_second_order_actuator(delay):
+    """Both actuator states in the controller's model: the estimate is exact to 1e-8 of
+    each state's range after the first interval, with and without a one-period delay
+    (compensated by prediction)."""
+    rec = _lti_actuated(delay)
+    span = np.ptp(rec.state, axis=0)
+    err = np.abs(rec.estimate[1:] - rec.state[1:]).max(axis=0)
+    assert np.all(err < 1e-8 * span), err / span
+    assert np.abs(rec.state[-1, :4]).max() < 0.5 * np.abs(rec.state[0, :4]).max()
+
+
+def test_integral_gain_on_lti_plant_equals_lqr_of_the_augmented_system():
+    from launcher_cli.physics.sdre_sim import augment_integral
+
+    aa, bb, qq = augment_integral(A_LTI, B_LTI, Q, 0, 50.0)
+    ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([1.0]), integral_weight=50.0)
+    k, *_ = sdrefos_step(aa, bb, ctl, None, qq, R)
+    gd, hd, *_ = cont2discrete((aa, bb, np.eye(5), np.zeros((5, 1))), 0.02, "zoh")
+    p = sla.solve_discrete_are(gd, hd, qq, R)
+    np.testing.assert_allclose(k, np.linalg.solve(R + hd.T @ p @ hd, hd.T @ p @ gd),
+                               rtol=1e-9)
+    assert k.shape == (1, 5)
+
+
+LAUNCHER_TABLE = ("analyses.sdre_fos.plant.flight_points={time_s: [40.0, 51.0, 60.0], "
+                  "velocity_m_s: [420.0, 534.47, 640.0], dynamic_pressure_Pa: [45000.0, "
+                  "52074.3, 48000.0], mach: [1.4, 1.811, 2.1], thrust_N: [2.3e6, 2255473.0, "
+                  "2.2e6]}")
+
+
+def test_launcher_linearisation_is_the_rigid_margins_model():
+    from launcher_cli.analyses.flight_point import Conditions, flight_points
+    from launcher_cli.physics.pitch_loop import rigid_plant
+    from launcher_cli.physics.plants import LauncherRigid
+
+    cfg = load_config(CONFIGS / "launcher.yaml").config
+    fp = flight_points(cfg, [Conditions(51.0, 534.47, 52074.3, 1.811, 2255473.0)],
+                       n_modes=0, slosh=False)[0]
+    ref = rigid_plant(fp, drift=True)
+    assert ref.states == ["theta", "drift_velocity", "q"]
+    p = LauncherRigid.from_flight_point(fp)
+    a, b = p.sdc(np.zeros(3))
+    np.testing.assert_allclose(a, ref.A, rtol=1e-12, atol=1e-12 * np.abs(ref.A).max())
+    np.testing.assert_allclose(b, ref.B, rtol=1e-12, atol=0)
+    # and the drift f's Jacobian at the origin (central differences)
+    h = 1e-6
+    jac = np.column_stack([(p.f(h * e) - p.f(-h * e)) / (2 * h) for e in np.eye(3)])
+    np.testing.assert_allclose(jac, ref.A, rtol=1e-6, atol=1e-9)
+
+
+def test_launcher_case_tracks_with_attitude_and_rate_measured():
+    """The shipped launcher case at max qbar (table given, no ascent flown): theta and q
+    measured, the vehicle's fin actuator (70 rad/s, 0.7, 20 ms delay, 60 deg/s) modelled
+    and its delay predicted, integral action: all three aero cases track."""
     from launcher_cli.analyses.sdre_fos import compute_sdre
 
-    # with the fins' pitch authority of physics/effectors.py (count/2 fins act in pitch) the
-    # first-order actuator stand-in in the controller's SDC estimates worse (measured
-    # 0.015-0.034 rad) than no actuator model (1.3-2.0 mrad)
-    for model, est_limit in (("false", 0.005), ("true", 0.05)):
-        res = compute_sdre(load_config(CONFIGS / "launcher.yaml", [
-            f"analyses.sdre_fos.controller_actuator_model={model}"]))
-        for c in res.cases:
-            assert c.metrics["steady_state_error_rad"] < 0.005, (model, c.name, c.metrics)
-            assert c.metrics["peak_estimation_error"] < est_limit, (model, c.name, c.metrics)
-    q_only = compute_sdre(load_config(CONFIGS / "launcher.yaml", [
-        "analyses.sdre_fos.outputs=[q]", "analyses.sdre_fos.cases={nominal: {}}"]))
-    assert q_only.cases[0].metrics["peak_estimation_error"] > 0.1
+    res = compute_sdre(load_config(CONFIGS / "launcher.yaml", [LAUNCHER_TABLE]))
+    assert res.state_names[:3] == ["theta", "drift_velocity", "q"]
+    assert "alpha" not in res.output_names
+    for c in res.cases:
+        assert c.metrics["steady_state_error_rad"] < 2e-3, (c.name, c.metrics)
+    nominal = res.cases[0].record
+    span = np.ptp(nominal.state, axis=0)
+    assert np.all(np.abs(nominal.estimate[1:] - nominal.state[1:]).max(axis=0) < 1e-3 * span)
+
+
+def test_launcher_dispersion_cases_draw_from_the_vehicle():
+    from launcher_cli.analyses.sdre_fos import compute_sdre
+
+    res = compute_sdre(load_config(CONFIGS / "launcher.yaml", [
+        LAUNCHER_TABLE, "analyses.sdre_fos.cases={nominal: {}}", "analyses.sdre_fos.dispersion.n=2",
+        "analyses.sdre_fos.duration_s=3.0"]))
+    disp = [c for c in res.cases if c.name.startswith("dispersion_")]
+    assert len(disp) == 2
+    assert {"mass", "normal_force_slope", "control_effectiveness"} <= set(disp[0].dispersion)
+    assert "bending_frequency" not in disp[0].dispersion      # no bending in the rigid plant
+    assert all(np.all(np.isfinite(c.record.fine_state)) for c in disp)

@@ -24,12 +24,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.vehicle_model import beam_at, stage_times
-from launcher_cli.config.schema import Config, Tank, ThrustTable, Vehicle
+from launcher_cli.config import LoadedConfig
+from launcher_cli.config.schema import Config, FlightPointTable, Tank, ThrustTable, Vehicle
 from launcher_cli.errors import ConfigError
 from launcher_cli.physics.beam import hermite_field
 from launcher_cli.physics.effectors import (
@@ -43,8 +46,8 @@ from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Mode, Pendul
 from launcher_cli.physics.propulsion import G0
 from launcher_cli.physics.slosh import TankGeometry, slosh_split
 
-__all__ = ["Conditions", "grid_fins", "lateral_jets", "tank_geometry", "pendulum_override",
-           "thrust_of", "phase_at", "flight_points", "autopilot_at"]
+__all__ = ["Conditions", "conditions_at", "grid_fins", "lateral_jets", "tank_geometry",
+           "pendulum_override", "thrust_of", "phase_at", "flight_points", "autopilot_at"]
 
 F = NDArray[np.float64]
 
@@ -286,3 +289,81 @@ def autopilot_at(cfg: Config, fp: FlightPoint, where: Callable[..., str] | None 
     sec = [tuple(Section(s.wn_rad_s, s.zeta_n, s.wd_rad_s, s.zeta_d) for s in lst)
            for lst in (ap.filters.attitude, ap.filters.rate)]
     return Autopilot(ka, kr, sec[0], sec[1], ap.sample_rate_hz, ap.computation_delay_s, ki)
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{path}.{k}")
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return path.lstrip(".")
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            d = _first_difference(x, y, f"{path}.{i}")
+            if d:
+                return d
+        return None
+    return None if a == b else path.lstrip(".")
+
+
+def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
+                  table: FlightPointTable | None = None, trajectory: Path | None = None
+                  ) -> tuple[Conditions, str]:
+    """The flight conditions at ``time`` [s] (None: at maximum dynamic pressure), and where
+    they came from: a ``--trajectory`` results file (which must come from the same vehicle
+    and mission), a table given in the config, or else the ascent flown by ``trajectory``
+    (as ``margins`` takes its slices).  ``key`` is the config path named in errors."""
+    fields = ("velocity", "dynamic_pressure", "mach", "thrust")
+    if trajectory is not None:
+        import yaml
+
+        from launcher_cli.io.h5 import open_results
+
+        with open_results(trajectory, "trajectory") as f:
+            stored = f["/provenance/config_yaml"][()]
+            stored = stored.decode() if isinstance(stored, bytes) else str(stored)
+            g = f["/trajectory"]
+            t = g["time"][()]
+            hist = {k: g[k][()] for k in ("relative_speed", "dynamic_pressure", "mach",
+                                          "thrust")}
+        now = loaded.config.model_dump(mode="json")
+        then = yaml.safe_load(stored) or {}
+        for part in ("vehicle", "mission"):
+            d = _first_difference(now.get(part), then.get(part), part)
+            if d:
+                raise ConfigError(f"{trajectory}: --trajectory: this file was made from a "
+                                  f"different {part} (first difference at '{d}'); re-run "
+                                  f"'lvdyn trajectory' on {loaded.path}")
+        x = float(t[int(np.argmax(hist["dynamic_pressure"]))]) if time is None else time
+        if not float(t[0]) <= x <= float(t[-1]):
+            raise ConfigError(f"{key}: t = {x} s is outside the flight in {trajectory}")
+        return Conditions(x, *(float(np.interp(x, t, hist[k])) for k in (
+            "relative_speed", "dynamic_pressure", "mach", "thrust"))), \
+            f"trajectory file {trajectory}"
+    if table is not None:
+        tt = table.time_s
+        if time is None:
+            i = int(np.argmax(table.dynamic_pressure_Pa))
+            x = tt[i]
+        else:
+            x = time
+            if not tt[0] <= x <= tt[-1]:
+                raise ConfigError(f"{key}: t = {x} s is outside the flight_points table "
+                                  f"({tt[0]} to {tt[-1]} s)")
+        vals = [float(np.interp(x, tt, v)) for v in (table.velocity_m_s,
+                                                     table.dynamic_pressure_Pa, table.mach)]
+        thrust = None if table.thrust_N is None else float(np.interp(x, tt, table.thrust_N))
+        return Conditions(float(x), *vals, thrust), "the flight_points table"
+    from launcher_cli.analyses.trajectory import flight_conditions, fly
+
+    res = fly(loaded)
+    if time is not None and not 0.0 <= time <= res.t_end:
+        raise ConfigError(f"{key}: t = {time} s is outside the flight (0 to "
+                          f"{res.t_end:.1f} s)")
+    fc = flight_conditions(loaded, res, None if time is None else [time])
+    i = int(np.argmax(fc["dynamic_pressure"])) if time is None else 0
+    return Conditions(float(fc["time"][i]), *(float(fc[k][i]) for k in fields)), \
+        "the ascent flown by trajectory"

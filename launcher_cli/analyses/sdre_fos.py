@@ -1,29 +1,31 @@
 """``lvdyn sdre-fos-sim``: nonlinear SDRE autopilot from output samples (fast output sampling).
 
 Plants: the paper's example (our reading: the Mracek-Cloutier pitch-plane benchmark), the
-launcher's own pitch plane at a flight condition, or a user plant given by expressions.
-Tracking: regulation about the trim point of the commanded angle of attack; Mach and the
-flight-path angle of the benchmark are scheduling states (their reference is their current
-estimate, so only alpha and q errors drive the control).
+launcher's rigid pitch plane with drift at a flight point of the ascent (the shared
+flight-point model of :mod:`launcher_cli.analyses.flight_point`), or a user plant given by
+expressions.  Tracking: regulation about the trim point of the command (the paper's law),
+optionally with integral action; Mach and the flight-path angle of the benchmark are
+scheduling states (their reference is their current estimate, so only alpha and q errors
+drive the control).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult
-from launcher_cli.analyses.flight_point import grid_fins, lateral_jets
-from launcher_cli.analyses.vehicle_model import beam_at
+from launcher_cli.analyses.flight_point import conditions_at, flight_points, grid_fins
 from launcher_cli.config import LoadedConfig
-from launcher_cli.config.schema import Config, SdreFosSettings
+from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, compile_expression
-from launcher_cli.physics.massprops import mass_properties
-from launcher_cli.physics.plants import ActuatedPlant, LauncherPitch, MissileBenchmark, Plant
+from launcher_cli.physics.pitch_loop import FlightPoint, disperse
+from launcher_cli.physics.plants import ActuatedPlant, LauncherRigid, MissileBenchmark, Plant
 from launcher_cli.physics.sdre import SdreFailure, observability_index, zoh_fast_slow
 from launcher_cli.physics.sdre_sim import (
     ControllerSettings,
@@ -46,6 +48,7 @@ class SdreCase:
     noise: bool
     record: SimRecord
     metrics: dict[str, float]
+    dispersion: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -58,6 +61,8 @@ class SdreResult:
     command_alpha: F
     alpha_index: int | None
     observability_index: int
+    tracking: str = "regulation about the commanded trim point"
+    source: str = ""
 
 
 @dataclass
@@ -68,32 +73,38 @@ class Problem:
     ctl: ControllerSettings
     truth: TruthSettings
     command: Callable[[float], float]
-    alpha_index: int | None
+    alpha_index: int | None      # the tracked state
     state_names: list[str]
     input_names: list[str]
     obs_index: int
+    flight_point: FlightPoint | None = None
+    length: float = 1.0          # vehicle length, for station dispersions [m]
+    source: str = ""             # where the flight condition came from
 
 
-def _launcher_plant(cfg: Config, st: SdreFosSettings, where: Callable[..., str]) -> Plant:
+def _launcher_point(loaded: LoadedConfig, trajectory: Path | None) -> tuple[FlightPoint, str]:
+    cfg = loaded.config
+    st = cfg.analyses.sdre_fos
+    assert st is not None and st.plant.kind == "launcher"
     p = st.plant
-    assert p.kind == "launcher"
+    here = ("analyses", "sdre_fos", "plant")
     v = cfg.vehicle
-    base = ("analyses", "sdre_fos", "plant")
     if v is None or v.aerodynamics is None or v.effectors.grid_fins is None:
-        raise ConfigError(f"{where(*base)}: analyses.sdre_fos.plant: kind 'launcher' needs "
-                          "vehicle.aerodynamics and vehicle.effectors.grid_fins")
-    beam = beam_at(v, p.time_s)
-    mp = mass_properties(beam.segments, beam.points)
-    ae = v.aerodynamics
-    cna = float(np.interp(p.mach, ae.mach, ae.normal_force_slope_per_rad))
-    xcp = float(np.interp(p.mach, ae.mach, ae.centre_of_pressure_station_m))
-    fins = grid_fins(v)
-    assert fins is not None
-    jets = lateral_jets(v) if p.use_jets else None
-    return LauncherPitch(p.dynamic_pressure_Pa, p.velocity_m_s, mp.mass, mp.pitch_inertia,
-                         ae.reference_area_m2, cna, mp.cg - xcp, fins.pitch_area,
-                         fins.arm(mp.cg), 0.0 if jets is None else jets.force,
-                         0.0 if jets is None else -jets.arm(mp.cg))
+        raise ConfigError(f"{loaded.where(*here)}: analyses.sdre_fos.plant: kind 'launcher' "
+                          "needs vehicle.aerodynamics and vehicle.effectors.grid_fins")
+    key = f"{loaded.where(*here)}: analyses.sdre_fos.plant"
+    cond, source = conditions_at(loaded, p.time_s, key, p.flight_points, trajectory)
+    fp = flight_points(cfg, [cond], n_modes=0, slosh=False, where=loaded.where)[0]
+    if fp.phase != "fins":
+        raise ConfigError(f"{key}: at t = {fp.time:g} s the vehicle flies on the jets; the "
+                          "launcher plant is the grid-fin phase (stage-1 burn)")
+    return fp, source
+
+
+def _vehicle_length(loaded: LoadedConfig) -> float:
+    v = loaded.config.vehicle
+    parts = vehicle_parts(v) if v is not None else []
+    return float(max(p[3] for p in parts) - min(p[2] for p in parts)) if parts else 1.0
 
 
 def _matrix(v: list[list[float]] | float | None, diag: list[float] | None, n: int,
@@ -110,7 +121,7 @@ def _matrix(v: list[list[float]] | float | None, diag: list[float] | None, n: in
     return a
 
 
-def build_problem(loaded: LoadedConfig) -> Problem:
+def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Problem:
     """Plant, controller and truth settings from the config; bad input is a ConfigError."""
     cfg = loaded.config
     st = cfg.analyses.sdre_fos
@@ -121,11 +132,26 @@ def build_problem(loaded: LoadedConfig) -> Problem:
     w = loaded.where
     alpha_index: int | None = 0
     nominal: Plant
+    fp: FlightPoint | None = None
+    source = ""
+    act = st.actuator
+    wn, zeta, delay = act.natural_frequency_rad_s, act.damping_ratio, act.delay_s
+    rate_limit = np.radians(act.max_rate_deg_s)
+    umax_cfg: F | None = None
     try:
         if st.plant.kind == "benchmark":
             nominal = MissileBenchmark()
         elif st.plant.kind == "launcher":
-            nominal = _launcher_plant(cfg, st, w)
+            if "actuator" in st.model_fields_set:
+                raise ConfigError(f"{w(*here, 'actuator')}: analyses.sdre_fos.actuator: the "
+                                  "launcher's actuator is the vehicle's (vehicle.effectors."
+                                  "grid_fins: actuator, max_deflection_deg, max_rate_deg_s)")
+            fp, source = _launcher_point(loaded, trajectory)
+            nominal = LauncherRigid.from_flight_point(fp)
+            fins = grid_fins(cfg.vehicle)  # type: ignore[arg-type]
+            assert fins is not None
+            wn, zeta, delay = fp.actuator_frequency, fp.actuator_damping, fp.actuator_delay
+            rate_limit, umax_cfg = fins.max_rate, np.array([fins.max_deflection])
         else:
             ep = st.plant
             nominal = ExpressionPlant.build(ep.states, ep.inputs, ep.constants, ep.f, ep.B,
@@ -135,14 +161,29 @@ def build_problem(loaded: LoadedConfig) -> Problem:
         raise ConfigError(f"{w(*here, 'plant')}: analyses.sdre_fos.plant: {exc}") from None
     truth_base = nominal
     inputs = list(nominal.input_names)
+    truth_names = list(nominal.state_names)
     n_truth, m = len(nominal.state_names), len(inputs)
     problems = []
-    if st.controller_actuator_model:
-        wn = st.actuator.natural_frequency_rad_s
+    if st.command is not None:
+        want = "theta_rad" if st.plant.kind == "launcher" else "alpha_rad"
+        if getattr(st.command, want) is None:
+            problems.append(f"{w(*here, 'command')}: analyses.sdre_fos.command: the "
+                            f"{st.plant.kind} plant tracks {want[:-4]}: give {want}")
+    model = st.controller_actuator_model
+    if model is None:
+        model = wn is not None
+    delay_periods = 0
+    if model:
         if wn is None:
             raise ConfigError(f"{w(*here, 'controller_actuator_model')}: analyses.sdre_fos."
                               "controller_actuator_model needs actuator.natural_frequency_rad_s")
-        nominal = ActuatedPlant(nominal, np.full(m, 2 * st.actuator.damping_ratio / wn))
+        nominal = ActuatedPlant(nominal, np.full(m, float(wn)), np.full(m, float(zeta)))
+        ratio = delay / st.period_s
+        if abs(ratio - round(ratio)) > 1e-9:
+            problems.append(f"{w(*here, 'controller_actuator_model')}: analyses.sdre_fos: the "
+                            f"actuator delay {delay} s is not a whole number of periods "
+                            f"T = {st.period_s} s: the controller predicts over whole periods")
+        delay_periods = int(round(ratio))
     names = list(nominal.state_names)
     n = len(names)
     if len(st.initial_state) != n_truth:
@@ -175,7 +216,8 @@ def build_problem(loaded: LoadedConfig) -> Problem:
         steps = max(1, int(round(ratio)))
     else:
         steps = 5
-    umax = (np.asarray(st.actuator.max_input, dtype=float) if st.actuator.max_input is not None
+    umax = (umax_cfg if umax_cfg is not None else
+            np.asarray(st.actuator.max_input, dtype=float) if st.actuator.max_input is not None
             else np.radians(np.asarray(st.actuator.max_deflection_deg, dtype=float)))
     if len(umax) == 1 and m > 1:
         umax = np.concatenate([umax, np.ones(m - 1)])
@@ -233,16 +275,25 @@ def build_problem(loaded: LoadedConfig) -> Problem:
         if val is not None and len(val) != p_out:
             raise ConfigError(f"{w(*here, 'sensors', key)}: analyses.sdre_fos.sensors.{key} "
                               f"needs one value per output ({p_out})")
-    ctl = ControllerSettings(st.period_s, st.subintervals, q, r, c, umax, q_fn, r_fn)
-    act = st.actuator
-    truth = TruthSettings(steps, act.natural_frequency_rad_s, act.damping_ratio,
-                          np.radians(act.max_rate_deg_s),
+    weight = 0.0
+    track = None
+    if st.integral is not False and alpha_index is not None:
+        weight = float(q[alpha_index, alpha_index]) if st.integral is True else \
+            float(st.integral)
+        track = _track_from_outputs(st.plant.kind, truth_names, list(st.outputs),
+                                    names[alpha_index])
+    ctl = ControllerSettings(st.period_s, st.subintervals, q, r, c, umax, q_fn, r_fn,
+                             integral_weight=weight, track_from_outputs=track,
+                             delay_periods=delay_periods, rate_limit=float(rate_limit),
+                             actuator=(float(wn), float(zeta)) if model and wn else None)
+    truth = TruthSettings(steps, wn, zeta, rate_limit,
                           None if sens.noise_sigma is None else np.asarray(sens.noise_sigma),
                           None if sens.bias is None else np.asarray(sens.bias),
-                          None if sens.quantum is None else np.asarray(sens.quantum), st.seed)
+                          None if sens.quantum is None else np.asarray(sens.quantum), st.seed,
+                          delay)
     if st.command is not None:
         ct = np.asarray(st.command.time_s)
-        ca = np.asarray(st.command.alpha_rad)
+        ca = np.asarray(st.command.values)
         lin = st.command.interpolation == "linear"
 
         def command(t: float) -> float:
@@ -257,7 +308,28 @@ def build_problem(loaded: LoadedConfig) -> Problem:
             return a0
 
     return Problem(nominal, truth_base, x0, ctl, truth, command, alpha_index, names, inputs,
-                   obs)
+                   obs, fp, _vehicle_length(loaded) if fp is not None else 1.0, source)
+
+
+def _track_from_outputs(kind: str, states: list[str], outputs: list[str], tracked: str
+                        ) -> tuple[F, F] | None:
+    """Rows (a, b) with ``tracked = a.y + b.integral(y) + const`` whatever the aerodynamics:
+    the tracked state measured; the launcher's theta from the rate gyro (theta' = q); the
+    benchmark's alpha = theta - gamma with theta' = q.  None: the integral uses the
+    estimate (model-dependent)."""
+    p = len(outputs)
+    a, b = np.zeros(p), np.zeros(p)
+    if tracked in outputs:
+        a[outputs.index(tracked)] = 1.0
+        return a, b
+    if kind == "launcher" and tracked == "theta" and "q" in outputs:
+        b[outputs.index("q")] = 1.0
+        return a, b
+    if kind == "benchmark" and tracked == "alpha" and {"q", "gamma"} <= set(outputs):
+        b[outputs.index("q")] = 1.0
+        a[outputs.index("gamma")] = -1.0
+        return a, b
+    return None
 
 
 def _diag_fn(exprs: list, names: list[str]) -> Callable[[F], F]:
@@ -301,44 +373,90 @@ def case_metrics(rec: SimRecord, alpha_index: int | None, command: Callable[[flo
     return out
 
 
-def compute_sdre(loaded: LoadedConfig, progress: Progress | None = None) -> SdreResult:
-    pb = build_problem(loaded)
+def dispersion_values(loaded: LoadedConfig, n: int, seed: int) -> list[dict[str, float]]:
+    """``n`` seeded draws from ``vehicle.dispersions`` (one generator per case from
+    ``SeedSequence(seed).spawn``, as ``margins`` draws its Monte Carlo cases)."""
+    v = loaded.config.vehicle
+    disp = v.dispersions if v is not None else {}
+    out = []
+    for ss in np.random.SeedSequence(seed).spawn(n):
+        rng = np.random.default_rng(ss)
+        vals = {}
+        for k, d in disp.items():
+            if d.kind == "normal":
+                vals[k] = float(rng.normal(0.0, float(d.sigma_fraction or 0.0)))
+            else:
+                r = float(d.range_fraction or 0.0)
+                vals[k] = float(rng.uniform(-r, r))
+        out.append(vals)
+    return out
+
+
+#: dispersions of vehicle.dispersions the rigid launcher plant carries (the rest act on
+#: bending and slosh, which it has not)
+RIGID_DISPERSIONS = ("mass", "cg", "pitch_inertia", "normal_force_slope", "centre_of_pressure",
+                     "control_effectiveness", "actuator_bandwidth", "delay")
+
+
+def dispersed_truth(pb: Problem, vals: dict[str, float]) -> tuple[Plant, TruthSettings]:
+    """The truth plant and actuator of one dispersion case (:func:`pitch_loop.disperse`)."""
+    assert pb.flight_point is not None
+    fpd = disperse(pb.flight_point, vals, pb.length)
+    tr = pb.truth
+    wn = fpd.actuator_frequency
+    return LauncherRigid.from_flight_point(fpd), replace(
+        tr, actuator_wn=wn, actuator_delay=tr.actuator_delay * (1 + vals.get("delay", 0.0)))
+
+
+def compute_sdre(loaded: LoadedConfig, progress: Progress | None = None,
+                 trajectory: Path | None = None) -> SdreResult:
+    pb = build_problem(loaded, trajectory)
     st = loaded.config.analyses.sdre_fos
     assert st is not None
-    cases = [(name, c.aero_scale, c.noise) for name, c in st.cases.items()]
+    cases: list[tuple[str, float, bool, dict[str, float]]] = [
+        (name, c.aero_scale, c.noise, {}) for name, c in st.cases.items()]
     if st.dispersion.n:
-        rng = np.random.default_rng(st.seed)
-        span = st.dispersion.aero_range_fraction
-        for i in range(st.dispersion.n):
-            cases.append((f"dispersion_{i:03d}", float(1 + rng.uniform(-span, span)), False))
+        v = loaded.config.vehicle
+        if pb.flight_point is None or v is None or not v.dispersions:
+            raise ConfigError(f"{loaded.where('analyses', 'sdre_fos', 'dispersion')}: "
+                              "analyses.sdre_fos.dispersion: the cases are drawn from "
+                              "vehicle.dispersions, for the launcher plant (use cases: "
+                              "{name: {aero_scale}} for the others)")
+        for i, vals in enumerate(dispersion_values(loaded, st.dispersion.n, st.seed)):
+            cases.append((f"dispersion_{i:03d}", 1.0, False,
+                          {k: x for k, x in vals.items() if k in RIGID_DISPERSIONS}))
     change = np.asarray(st.command.time_s[1:]) if st.command is not None else np.zeros(0)
     out = []
-    for i, (name, aero, noise) in enumerate(cases):
-        tr = pb.truth if noise else TruthSettings(pb.truth.steps_per_sub, pb.truth.actuator_wn,
-                                                   pb.truth.actuator_zeta, pb.truth.rate_limit,
-                                                   seed=pb.truth.seed)
+    for i, (name, aero, noise, vals) in enumerate(cases):
+        base, tr = (dispersed_truth(pb, vals) if vals else (pb.truth_base, pb.truth))
+        if not noise:
+            tr = replace(tr, noise_sigma=None, bias=None, quantum=None)
         try:
-            rec = simulate_sdre_fos(pb.truth_base.scaled(aero), pb.nominal, pb.x0, st.duration_s,
+            rec = simulate_sdre_fos(base.scaled(aero), pb.nominal, pb.x0, st.duration_s,
                                     pb.command, pb.ctl, tr, pb.alpha_index)
         except SdreFailure as exc:
             raise AnalysisError(f"SDRE-FOS, case '{name}': {exc}") from None
         out.append(SdreCase(name, aero, noise, rec,
                             case_metrics(rec, pb.alpha_index, pb.command, st.settle_band_rad,
-                                         change)))
+                                         change), vals))
         if progress:
             progress(i + 1, len(cases), f"SDRE-FOS case {name}")
     ct = np.asarray(st.command.time_s) if st.command else np.zeros(1)
-    ca = np.asarray(st.command.alpha_rad) if st.command else np.array([pb.command(0.0)])
+    ca = np.asarray(st.command.values) if st.command else np.array([pb.command(0.0)])
     ct, ca = np.append(ct, st.duration_s), np.append(ca, ca[-1])   # held to the end
+    tracking = "regulation about the commanded trim point" + (
+        " with integral action" if pb.ctl.integral_weight > 0 else "")
     return SdreResult(pb.state_names, pb.input_names, list(st.outputs), out, ct, ca,
-                      pb.alpha_index, pb.obs_index)
+                      pb.alpha_index, pb.obs_index, tracking, pb.source)
 
 
-_UNITS = {"alpha": "rad", "q": "rad s-1", "mach": "1", "gamma": "rad"}
+_UNITS = {"alpha": "rad", "q": "rad s-1", "mach": "1", "gamma": "rad", "theta": "rad",
+          "drift_velocity": "m s-1", "delta_actual": "rad", "delta_rate": "rad s-1"}
 
 
-def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
-    res = compute_sdre(loaded, progress)
+def run(loaded: LoadedConfig, progress: Progress | None = None,
+        trajectory: Path | None = None) -> AnalysisResult:
+    res = compute_sdre(loaded, progress, trajectory)
     out = AnalysisResult("sdre-fos-sim", payload=res)
     out.add("/sim/case_names", [c.name for c in res.cases], "1", "simulated cases")
     out.add("/sim/state_names", res.state_names, "1", "state order")
@@ -347,7 +465,7 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
     out.attributes["/sim"] = {"observability_index": res.observability_index,
                               "state_units": ",".join(_UNITS.get(s, "SI")
                                                       for s in res.state_names),
-                              "tracking": "regulation about the commanded trim point"}
+                              "tracking": res.tracking}
     for c in res.cases:
         g = f"/sim/{c.name}"
         r = c.record
@@ -364,7 +482,8 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
             unit = "s" if k.endswith("_s") else ("rad" if k.endswith("_rad") else "1")
             out.add(f"{g}/metrics/{k}", v, unit, k.replace("_", " "))
         out.attributes[g] = {"aero_scale": c.aero_scale, "noise": int(c.noise),
-                             "newton_fallbacks": r.newton_fallbacks}
+                             "newton_fallbacks": r.newton_fallbacks,
+                             **{f"dispersion_{k}": x for k, x in c.dispersion.items()}}
         msg = ", ".join(f"{k} {v:.4g}" for k, v in c.metrics.items())
         out.summary.append(f"{c.name:>14s} (aero x{c.aero_scale:.2f}): {msg}")
     return out

@@ -499,14 +499,23 @@ class BenchmarkPlant(Strict):
 
 
 class LauncherPlant(Strict):
-    """The vehicle's rigid pitch plane frozen at a flight condition."""
+    """The vehicle's rigid pitch plane with drift (states theta, drift_velocity, q) frozen at
+    a flight point of the ascent; its physics from the shared flight-point model."""
 
     kind: Literal["launcher"]
-    time_s: NonNeg = Field(description="flight time for the mass properties [s]")
-    velocity_m_s: Pos
-    dynamic_pressure_Pa: Pos
-    mach: NonNeg
-    use_jets: bool = Field(True, description="lateral jets as a second input where present")
+    time_s: NonNeg | None = Field(None, description="flight time of the flight point [s]; "
+                                  "give this or 'at'")
+    at: Literal["max_qbar"] | None = Field(None, description="the flight point of maximum "
+                                           "dynamic pressure (default when time_s is absent)")
+    flight_points: FlightPointTable | None = Field(
+        None, description="flight conditions given directly instead of the ascent flown by "
+        "'trajectory' (or a --trajectory results file)")
+
+    @model_validator(mode="after")
+    def _one(self) -> LauncherPlant:
+        if self.time_s is not None and self.at is not None:
+            raise ValueError("give time_s or at, not both")
+        return self
 
 
 class ExpressionPlantConfig(Strict):
@@ -527,15 +536,26 @@ class ExpressionPlantConfig(Strict):
 
 class CommandProfile(Strict):
     time_s: list[NonNeg] = Field(min_length=1)
-    alpha_rad: list[float]
+    alpha_rad: list[float] | None = Field(None, description="commanded angle of attack "
+                                          "(benchmark, expression plants) [rad]")
+    theta_rad: list[float] | None = Field(None, description="commanded pitch attitude "
+                                          "(launcher) [rad]")
     interpolation: Literal["previous", "linear"] = "previous"
 
     @model_validator(mode="after")
     def _n(self) -> CommandProfile:
         _increasing("time_s", self.time_s)
-        if len(self.alpha_rad) != len(self.time_s):
-            raise ValueError("alpha_rad must have one value per time_s entry")
+        if (self.alpha_rad is None) == (self.theta_rad is None):
+            raise ValueError("give alpha_rad or theta_rad (one of them)")
+        if len(self.values) != len(self.time_s):
+            raise ValueError("the command must have one value per time_s entry")
         return self
+
+    @property
+    def values(self) -> list[float]:
+        v = self.alpha_rad if self.alpha_rad is not None else self.theta_rad
+        assert v is not None
+        return v
 
 
 class ActuatorSettings(Strict):
@@ -544,6 +564,7 @@ class ActuatorSettings(Strict):
     max_deflection_deg: list[Pos] = Field(default_factory=lambda: [20.0],
                                           description="one per input [deg]")
     max_rate_deg_s: Pos = 300.0
+    delay_s: NonNeg = Field(0.0, description="pure delay of the actuator [s]")
     max_input: list[Pos] | None = Field(None, description="input limits in SI (rad for "
                                         "fins, 1 for a jet throttle); replaces "
                                         "max_deflection_deg")
@@ -561,8 +582,8 @@ class CaseSettings(Strict):
 
 
 class DispersionCases(Strict):
-    n: Annotated[int, Field(ge=0, le=10000)] = 0
-    aero_range_fraction: NonNeg = 0.3
+    n: Annotated[int, Field(ge=0, le=10000)] = Field(
+        0, description="seeded cases drawn from vehicle.dispersions (launcher plant)")
 
 
 class SdreFosSettings(Strict):
@@ -590,11 +611,17 @@ class SdreFosSettings(Strict):
         "aero_50": CaseSettings(aero_scale=0.5)})
     dispersion: DispersionCases = Field(default_factory=DispersionCases)
     settle_band_rad: Pos = 0.005
-    controller_actuator_model: bool = Field(
-        False, description="the controller's SDC includes a first-order actuator per input "
-        "(tau = 2 zeta / w_n of `actuator`), so FOS estimates the deflection too")
+    controller_actuator_model: bool | None = Field(
+        None, description="the controller's SDC carries the truth's second-order actuator "
+        "(position and rate per input, exactly), so FOS estimates them; default: on where "
+        "the actuator is not ideal")
     actuator_state_weight: NonNeg = Field(1.0, description="Q weight of the modelled "
-                                          "deflection states")
+                                          "actuator states (positions [rad^-2] and rates "
+                                          "[(rad/s)^-2])")
+    integral: bool | Pos = Field(False, description="integral action on the tracked state: "
+                                 "true (weight: the tracked state's Q entry [s^-2]) or the "
+                                 "Q weight of the integral [(unit s)^-2]; false: the paper's "
+                                 "regulation about the trim point")
 
 
 class TrajectorySettings(Strict):

@@ -13,7 +13,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Plant", "MissileBenchmark", "LauncherPitch", "ActuatedPlant", "MISSILE_CONSTANTS"]
+from launcher_cli.physics.pitch_loop import FlightPoint
+
+__all__ = ["Plant", "MissileBenchmark", "LauncherRigid", "ActuatedPlant", "MISSILE_CONSTANTS"]
 
 F = NDArray[np.float64]
 
@@ -122,123 +124,136 @@ class MissileBenchmark:
 
 
 @dataclass(frozen=True)
-class LauncherPitch:
-    """The launcher's rigid pitch plane at a frozen flight condition (short period).
+class LauncherRigid:
+    """The launcher's rigid pitch plane with lateral drift at a frozen flight point: the
+    nonlinear form of :func:`launcher_cli.physics.pitch_loop.rigid_plant` (drift on).
 
-    States ``(alpha [rad], q [rad/s])``; inputs grid-fin deflection ``delta [rad]`` (positive
-    nose up) and, where present, the lateral-jet throttle ``u_jet`` in [-1, 1]:
-    ``alpha' = q - (qbar S C_Na sin(alpha) - qbar k_fin delta + F_jet u_jet) / (m V)``,
-    ``q' = (qbar S C_Na sin(alpha) l_alpha + qbar k_fin l_fin delta + F_jet l_jet u_jet) / I``
-    with ``l_alpha = x_cg - x_cp`` (> 0: aerodynamically unstable), ``l_fin = x_fin - x_cg``,
-    ``l_jet = x_cg - x_jet``, ``k_fin = count A_fin C_N_delta``, ``F_jet = T_jet k``.
+    States ``(theta [rad], drift_velocity z' [m/s], q [rad/s])``, input the fin deflection
+    ``delta [rad]`` (force along +z positive).  With ``alpha = theta + z'/V`` (no wind,
+    README "Conventions"), ``N = qbar S C_N_alpha sin(alpha)``, ``f = qbar k_fin``:
+
+    - ``theta' = q``
+    - ``M z'' = -(T - D_A) sin(theta) - N + f delta``
+    - ``I q' = N (x_cg - x_cp) + (x_e - x_cg) f delta``
+
+    whose linearisation at the origin is ``rigid_plant(fp, drift=True)`` exactly.  ``aero``
+    scales every aerodynamic force of the truth plant (N, the fins' force and D_A).
     """
 
-    qbar: float
     velocity: float
+    thrust: float
+    axial_force: float
     mass: float
     inertia: float
-    s_ref: float
-    cn_alpha: float
-    l_alpha: float
-    k_fin: float
-    l_fin: float
-    f_jet: float = 0.0
-    l_jet: float = 0.0
+    normal_force_slope: float      # qbar S C_N_alpha [N/rad]
+    l_alpha: float                 # x_cg - x_cp [m]
+    fin_force: float               # lateral force per rad, effectiveness included [N/rad]
+    l_fin: float                   # x_e - x_cg [m]
     aero: float = 1.0
+    state_names: tuple[str, ...] = ("theta", "drift_velocity", "q")
+    input_names: tuple[str, ...] = ("delta",)
 
-    @property
-    def state_names(self) -> list[str]:
-        return ["alpha", "q"]
+    @staticmethod
+    def from_flight_point(fp: FlightPoint) -> LauncherRigid:
+        if fp.effector != "fins":
+            raise ValueError(f"the flight point at t = {fp.time} s flies on the jets: the "
+                             "SDRE launcher plant is the fin phase")
+        return LauncherRigid(fp.velocity, fp.thrust, fp.axial_force, fp.mass,
+                             fp.pitch_inertia, fp.normal_force_slope, fp.cg - fp.cp_station,
+                             fp.effector_force * fp.effectiveness, fp.effector_station - fp.cg)
 
-    @property
-    def input_names(self) -> list[str]:
-        return ["delta", "u_jet"] if self.f_jet > 0 else ["delta"]
+    def _alpha(self, x: F) -> float:
+        return float(x[0] + x[1] / self.velocity)
 
     def sdc(self, x: F) -> tuple[F, F]:
-        a = x[0]
-        sinc = np.sinc(a / np.pi)                    # sin(a)/a, regular at 0
-        na = self.qbar * self.s_ref * self.cn_alpha * self.aero
-        kf = self.qbar * self.k_fin * self.aero
-        am = np.array([[-na * sinc / (self.mass * self.velocity), 1.0],
-                       [na * sinc * self.l_alpha / self.inertia, 0.0]])
-        cols = [[kf / (self.mass * self.velocity)], [kf * self.l_fin / self.inertia]]
-        bm = np.array(cols)
-        if self.f_jet > 0:
-            bm = np.hstack([bm, [[-self.f_jet / (self.mass * self.velocity)],
-                                 [self.f_jet * self.l_jet / self.inertia]]])
-        return am, bm
+        """``sin(alpha) = sinc(alpha) (theta + z'/V)``, ``sin(theta) = sinc(theta) theta``."""
+        na = self.normal_force_slope * self.aero * np.sinc(self._alpha(x) / np.pi)
+        tx = (self.thrust - self.axial_force * self.aero) * np.sinc(x[0] / np.pi)
+        m, i, v = self.mass, self.inertia, self.velocity
+        am = np.array([[0.0, 0.0, 1.0],
+                       [(-tx - na) / m, -na / (v * m), 0.0],
+                       [na * self.l_alpha / i, na * self.l_alpha / (v * i), 0.0]])
+        return am, self.b(x)
 
     def f(self, x: F) -> F:
         """Drift from the physical equations (written independently of the SDC)."""
-        a, q = x
-        n = self.qbar * self.s_ref * self.cn_alpha * self.aero * np.sin(a)
-        return np.array([q - n / (self.mass * self.velocity), n * self.l_alpha / self.inertia])
+        n = self.normal_force_slope * self.aero * np.sin(self._alpha(x))
+        tl = (self.thrust - self.axial_force * self.aero) * np.sin(x[0])
+        return np.array([x[2], (-tl - n) / self.mass, n * self.l_alpha / self.inertia])
 
     def b(self, x: F) -> F:
-        kf = self.qbar * self.k_fin * self.aero
-        cols = [[kf / (self.mass * self.velocity)], [kf * self.l_fin / self.inertia]]
-        bm = np.array(cols)
-        if self.f_jet > 0:
-            bm = np.hstack([bm, [[-self.f_jet / (self.mass * self.velocity)],
-                                 [self.f_jet * self.l_jet / self.inertia]]])
-        return bm
+        f = self.fin_force * self.aero
+        return np.array([[0.0], [f / self.mass], [f * self.l_fin / self.inertia]])
 
-    def trim(self, alpha: float, x: F) -> tuple[F, F]:
-        """Moment balance with the fins alone (jets at zero); q from alpha' = 0."""
-        na = self.qbar * self.s_ref * self.cn_alpha * self.aero * np.sin(alpha)
-        kf = self.qbar * self.k_fin * self.aero
-        delta = -na * self.l_alpha / (kf * self.l_fin)
-        q = (na - kf * delta) / (self.mass * self.velocity)
-        u = [delta, 0.0] if self.f_jet > 0 else [delta]
-        return np.array([alpha, q]), np.array(u)
+    def trim(self, theta: float, x: F) -> tuple[F, F]:
+        """Attitude held (q = 0) with no lateral acceleration: from the moment balance
+        ``f delta = -N l_alpha / l_fin``, so ``N (1 + l_alpha / l_fin) = -(T - D_A)
+        sin(theta)`` gives alpha, then ``z' = V (alpha - theta)``."""
+        na = self.normal_force_slope * self.aero
+        tl = (self.thrust - self.axial_force * self.aero) * np.sin(theta)
+        s = -tl / (na * (1.0 + self.l_alpha / self.l_fin))
+        if abs(s) >= 1.0:
+            raise ArithmeticError(f"no trim at theta = {theta} rad: the normal force cannot "
+                                  "balance the thrust's lateral component")
+        alpha = float(np.arcsin(s))
+        delta = -na * np.sin(alpha) * self.l_alpha / (self.l_fin * self.fin_force * self.aero)
+        return np.array([theta, self.velocity * (alpha - theta), 0.0]), np.array([delta])
 
-    def scaled(self, aero: float) -> LauncherPitch:
+    def scaled(self, aero: float) -> LauncherRigid:
         return replace(self, aero=self.aero * aero)
 
 
 @dataclass(frozen=True)
 class ActuatedPlant:
-    """A plant with a first-order actuator per input appended to its state, for a
-    controller that models its actuators: states ``(x, delta)``, input the command,
-    ``delta' = (u - delta) / tau``; the SDC ``[[A(x), B(x)], [0, -1/tau]]`` is exact."""
+    """A plant with the truth's second-order actuator per input appended to its state, for
+    a controller that models its actuators: states ``(x, delta_1..m, rate_1..m)``, input the
+    command, ``delta' = rate``, ``rate' = w_n^2 (u - delta) - 2 zeta w_n rate``.  The SDC
+    ``[[A(x), B(x), 0], [0, 0, I], [0, -w_n^2 I, -2 zeta w_n I]]`` is exact, and the state
+    order is the simulator's truth state (position, then rate), so FOS estimates both."""
 
     base: Plant
-    tau: F
+    wn: F
+    zeta: F
 
     @property
     def state_names(self) -> list[str]:
-        return list(self.base.state_names) + [f"{u}_actual" for u in self.base.input_names]
+        u = list(self.base.input_names)
+        return list(self.base.state_names) + [f"{v}_actual" for v in u] + \
+            [f"{v}_rate" for v in u]
 
     @property
     def input_names(self) -> list[str]:
         return list(self.base.input_names)
 
-    def _split(self, x: F) -> tuple[F, F]:
-        n = len(self.base.state_names)
-        return x[:n], x[n:]
+    def _split(self, x: F) -> tuple[F, F, F]:
+        n, m = len(self.base.state_names), len(self.wn)
+        return x[:n], x[n:n + m], x[n + m:]
 
     def f(self, x: F) -> F:
-        xb, d = self._split(x)
-        return np.concatenate([self.base.f(xb) + self.base.b(xb) @ d, -d / self.tau])
+        xb, d, w = self._split(x)
+        return np.concatenate([self.base.f(xb) + self.base.b(xb) @ d, w,
+                               -self.wn**2 * d - 2 * self.zeta * self.wn * w])
 
     def b(self, x: F) -> F:
-        n, m = len(self.base.state_names), len(self.tau)
-        return np.vstack([np.zeros((n, m)), np.diag(1.0 / self.tau)])
+        n, m = len(self.base.state_names), len(self.wn)
+        return np.vstack([np.zeros((n + m, m)), np.diag(self.wn**2)])
 
     def sdc(self, x: F) -> tuple[F, F]:
-        xb, _ = self._split(x)
+        xb, _, _ = self._split(x)
         a, b = self.base.sdc(xb)
-        n, m = a.shape[0], len(self.tau)
-        am = np.zeros((n + m, n + m))
+        n, m = a.shape[0], len(self.wn)
+        am = np.zeros((n + 2 * m, n + 2 * m))
         am[:n, :n] = a
-        am[:n, n:] = b
-        am[n:, n:] = -np.diag(1.0 / self.tau)
+        am[:n, n:n + m] = b
+        am[n:n + m, n + m:] = np.eye(m)
+        am[n + m:, n:n + m] = -np.diag(self.wn**2)
+        am[n + m:, n + m:] = -np.diag(2 * self.zeta * self.wn)
         return am, self.b(x)
 
     def trim(self, alpha: float, x: F) -> tuple[F, F]:
-        xb, _ = self._split(x)
+        xb, _, _ = self._split(x)
         xr, ur = self.base.trim(alpha, xb)
-        return np.concatenate([xr, ur]), ur
+        return np.concatenate([xr, ur, np.zeros(len(ur))]), ur
 
     def scaled(self, aero: float) -> ActuatedPlant:
-        return ActuatedPlant(self.base.scaled(aero), self.tau)
+        return ActuatedPlant(self.base.scaled(aero), self.wn, self.zeta)

@@ -14,6 +14,9 @@ cases advance together.
   positive-definite P certifies that ``Acl = G - HK`` is Schur stable (discrete Lyapunov
   theorem), hence that (G, H) is stabilisable at that point.  Otherwise, or from a cold
   start, SLICOT's SB02OD (slycot) or scipy's solver gives the stabilising solution.
+- Integral action: a model augmented with integral states (last, not measured) passes
+  through the same exponential; FOS rebuilds the first ``C.shape[-1]`` states from the
+  upper-left blocks (the augmented model is block triangular, so they are the plant's).
 - FOS (ERRATA Eqs. 31-38): ``C0 = [C; Cg; ...; Cg^(N-1)]``, ``D0 = [0; Ch; ...;
   C sum_{j<N-1} g^j h]``, ``Ly = G (C0'C0)^-1 C0'``, ``Lu = H - Ly D0``; the state at kT from
   the N output samples of the previous interval and the previous control.
@@ -81,6 +84,7 @@ class FosMatrices:
 def zoh_fast_slow(a: F, b: F, c: F, delta: float, n_sub: int) -> FosMatrices:
     """ZOH at Delta and T = N Delta from one augmented exponential, with the FOS blocks."""
     n, m = a.shape[-1], b.shape[-1]
+    nf = c.shape[-1]            # FOS rebuilds the first nf states (the rest: integral states)
     batch = a.shape[:-2]
     aug = np.zeros(batch + (n + m, n + m))
     aug[..., :n, :n] = a * delta
@@ -91,12 +95,12 @@ def zoh_fast_slow(a: F, b: F, c: F, delta: float, n_sub: int) -> FosMatrices:
     # rows [C g^j, C sum_{i<j} g^i h] = [C, 0] E^j: one product per sample
     rows = np.empty(batch + (n_sub * p, n + m))
     row = np.zeros(batch + (p, n + m))
-    row[..., :n] = c
+    row[..., :nf] = c
     for j in range(n_sub):
         rows[..., j * p:(j + 1) * p, :] = row
         row = row @ e
     en = _power(e, n_sub)
-    return FosMatrices(g, h, en[..., :n, :n], en[..., :n, n:], rows[..., :n], rows[..., n:])
+    return FosMatrices(g, h, en[..., :n, :n], en[..., :n, n:], rows[..., :nf], rows[..., n:])
 
 
 def _power(e: F, k: int) -> F:
@@ -129,9 +133,11 @@ def observability_index(g: F, c: F, n_max: int = 64) -> int:
 
 
 def fos_gains(fm: FosMatrices) -> tuple[F, F]:
-    """``Ly = G (C0'C0)^-1 C0'`` and ``Lu = H - Ly D0`` (stacked)."""
+    """``Ly = G (C0'C0)^-1 C0'`` and ``Lu = H - Ly D0`` (stacked), for the first
+    ``C0.shape[-1]`` states (G, H of a model augmented with integral states are cut)."""
     c0 = fm.C0
     n = c0.shape[-1]
+    fm = FosMatrices(fm.g, fm.h, fm.G[..., :n, :n], fm.H[..., :n, :], c0, fm.D0)
     if c0.ndim == 2 and c0.shape[0] >= n:
         gram = c0.T @ c0
         chol, info = _dpotrf(gram, lower=1)

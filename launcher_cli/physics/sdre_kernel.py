@@ -3,8 +3,10 @@
 overhead, which dominates for 4 x 4 matrices.
 
 ``fast_step(a, b, c, delta, n_sub, q, r, k_guess)`` returns ``(K, P, Ly, Lu, status,
-residual)``; ``status`` is 0 on success, 1 when the Newton iteration did not settle or P is
-not positive definite (the caller then solves directly), 2 when C0 is rank deficient.
+residual, G, H)``; FOS rebuilds the first ``c.shape[1]`` states (the rest are integral
+states, see :mod:`launcher_cli.physics.sdre`); ``status`` is 0 on success, 1 when the
+Newton iteration did not settle or P is not positive definite (the caller then solves
+directly), 2 when C0 is rank deficient.
 Checked against the numpy implementation in ``tests/test_sdre.py``.
 """
 
@@ -50,13 +52,14 @@ def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compi
     n = a.shape[0]
     m = b.shape[1]
     p_out = c.shape[0]
+    nf = c.shape[1]
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = a * delta
     aug[:n, n:] = b * delta
     e = _expm(aug)
     rows = np.empty((n_sub * p_out, n + m))
     row = np.zeros((p_out, n + m))
-    row[:, :n] = c
+    row[:, :nf] = c
     for j in range(n_sub):
         rows[j * p_out:(j + 1) * p_out, :] = row
         row = row @ e
@@ -65,7 +68,7 @@ def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compi
         en = en @ e
     g = np.ascontiguousarray(en[:n, :n])
     h = np.ascontiguousarray(en[:n, n:])
-    c0 = np.ascontiguousarray(rows[:, :n])
+    c0 = np.ascontiguousarray(rows[:, :nf])
     d0 = np.ascontiguousarray(rows[:, n:])
     # Hewer-Newton from k_guess
     k = k_guess.copy()
@@ -114,14 +117,14 @@ def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compi
     # FOS gains
     c0t = c0.T.copy()
     gram = c0t @ c0
-    ly = np.zeros((n, n_sub * p_out))
-    lu = np.zeros((n, m))
-    if c0.shape[0] < n or np.linalg.cond(gram) > 1e14:
-        return k, p, ly, lu, 2, np.inf
+    ly = np.zeros((nf, n_sub * p_out))
+    lu = np.zeros((nf, m))
+    if c0.shape[0] < nf or np.linalg.cond(gram) > 1e14:
+        return k, p, ly, lu, 2, np.inf, g, h
     pinv = np.ascontiguousarray(np.linalg.solve(gram, c0t))
-    ly = g @ pinv
-    lu = h - ly @ d0
+    ly = np.ascontiguousarray(g[:nf, :nf]) @ pinv
+    lu = np.ascontiguousarray(h[:nf, :]) - ly @ d0
     pg = p @ g
     res = p - g.T.copy() @ (pg - p @ h @ k) - q
     resid = np.sqrt(np.sum(res * res) / np.sum(p * p))
-    return k, p, ly, lu, status, resid
+    return k, p, ly, lu, status, resid, g, h

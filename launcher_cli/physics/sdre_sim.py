@@ -3,10 +3,26 @@
 Timing: the control ``u_k`` is computed at ``t_k = kT`` and held over ``[kT, (k+1)T)``;
 outputs are sampled at ``kT + j Delta`` (j = 0..N-1); at ``(k+1)T`` the FOS estimate
 ``x_hat = Ly y + Lu u_k`` uses those N samples and the matrices of step k.  The initial state
-is known (the paper's assumption).  Tracking: regulation about the trim point of the
-commanded angle of attack, ``u = u_trim - K (x_hat - x_trim)``, the command saturated to the
-actuator limits.  The truth plant (its own, possibly scaled, parameters, plus the actuator:
-second order with rate and position limits) is integrated by RK4 with a fixed number of
+is known (the paper's assumption).
+
+Tracking (the paper's law): regulation about the trim point of the command,
+``u = u_trim - K (x_hat - x_trim)``, the command saturated to the actuator limits.  With
+integral action (``integral_weight > 0``) the controller's model gains the state
+``xi' = y_t - r`` (y_t the tracked state, r the command), the Riccati equation is solved
+for the augmented model and ``u = u_trim - K_x (x_hat - x_trim) - K_i xi``.  ``xi`` is the
+controller's own state, summed at the fast rate from the output samples: ``y_t = a.y +
+b.integral(y) + c`` (``track_from_outputs``; the integral by the trapezoid rule, c from the
+known initial state), so a truth plant whose aerodynamics differ from the model's still
+settles on the command; without such rows, from the estimate.
+
+Actuator delay: the truth's actuator sees the command ``d`` seconds late.  A controller
+that models it (``delay_periods = d / T``, a whole number) feeds FOS the command that
+actually acted over the last interval and predicts the state ``d`` ahead through the
+model's (G, H) with the commands already sent, so both the estimate and the control stay
+exact on a linear plant.
+
+The truth plant (its own, possibly scaled, parameters, plus the actuator: second order
+with rate and position limits, and the delay) is integrated by RK4 with a fixed number of
 steps per Delta; sensors add bias, Gaussian noise (seeded) and quantisation.
 """
 
@@ -23,6 +39,7 @@ from launcher_cli.physics.sdre import (
     SdreFailure,
     dare,
     dare_newton,
+    expm_small,
     fos_gains,
     gain,
     riccati_residual,
@@ -32,7 +49,7 @@ from launcher_cli.physics.sdre import (
 from launcher_cli.physics.sdre_kernel import fast_step
 
 __all__ = ["ControllerSettings", "TruthSettings", "SimRecord", "simulate_sdre_fos",
-           "sdrefos_step", "SdreFosController"]
+           "sdrefos_step", "SdreFosController", "augment_integral"]
 
 F = NDArray[np.float64]
 
@@ -48,6 +65,11 @@ class ControllerSettings:
     q_fn: Callable[[F], F] | None = None
     r_fn: Callable[[F], F] | None = None
     residual_tol: float = 1e-8
+    integral_weight: float = 0.0   # Q weight of the integral state; 0: no integral action
+    track_from_outputs: tuple[F, F] | None = None   # (a, b): y_t = a.y + b.int(y) + c
+    delay_periods: int = 0         # truth actuator delay the controller compensates [T]
+    rate_limit: float = np.inf     # modelled actuator: keep its rate within this [rad/s]
+    actuator: tuple[float, float] | None = None   # modelled actuator (w_n, zeta)
 
 
 @dataclass(frozen=True)
@@ -60,6 +82,7 @@ class TruthSettings:
     bias: F | None = None
     quantum: F | None = None
     seed: int = 0
+    actuator_delay: float = 0.0    # [s]
 
 
 @dataclass
@@ -69,23 +92,25 @@ class SimRecord:
     estimate: F                    # (K, n)
     reference: F                   # (K, n) trim state of the command
     control: F                     # (K, m) commanded
-    gain: F                        # (K, m, n)
+    gain: F                        # (K, m, n [+ 1 with integral action])
     fine_time: F                   # (K N + 1,)
     fine_state: F                  # (K N + 1, n)
     deflection: F                  # (K N + 1, m) actual actuator position
     at_limit: F                    # (K N + 1, m) bool: position or rate limit active
     newton_fallbacks: int = 0
     notes: list[str] = field(default_factory=list)
+    integral: F | None = None      # (K,) integral state xi [tracked unit s]
 
 
 def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
-                 ) -> tuple[F, F, F, F, bool]:
+                 ) -> tuple[F, F, F, F, bool, F, F]:
     """One controller update: ZOH at both rates, Riccati, gain, FOS matrices.
 
-    Returns K, P, Ly, Lu and whether the warm Newton path was used.  The warm path runs
-    compiled (:func:`launcher_cli.physics.sdre_kernel.fast_step`)."""
+    Returns K, P, Ly, Lu, whether the warm Newton path was used, and the slow-rate (G, H).
+    FOS rebuilds the first ``s.c.shape[1]`` states (further states: integral action).
+    The warm path runs compiled (:func:`launcher_cli.physics.sdre_kernel.fast_step`)."""
     if k_prev is not None:
-        k, p, ly, lu, status, res = fast_step(
+        k, p, ly, lu, status, res, gg, hh = fast_step(
             np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float),
             np.ascontiguousarray(s.c, dtype=float), s.period / s.n_sub, s.n_sub,
             np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(r, dtype=float),
@@ -93,7 +118,7 @@ def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
         if status == 2:
             raise SdreFailure("C0 has no full column rank: N is below the observability index")
         if status == 0 and np.isfinite(res) and res <= s.residual_tol:
-            return k, p, ly, lu, True
+            return k, p, ly, lu, True, gg, hh
     # cold start, or the warm Newton did not settle: the direct solution, Newton-polished
     fm = zoh_fast_slow(a, b, s.c, s.period / s.n_sub, s.n_sub)
     p = dare(fm.G, fm.H, q, r)
@@ -109,7 +134,7 @@ def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
         bad = uncontrollable_unstable(fm.G, fm.H)
         raise SdreFailure("(G, H) is not stabilisable" + (f": uncontrollable eigenvalues "
                           f"{np.round(bad, 6).tolist()}" if bad else ""))
-    return k, p, ly, lu, False
+    return k, p, ly, lu, False, fm.G, fm.H
 
 
 class SdreFosController:
@@ -122,14 +147,30 @@ class SdreFosController:
         self.k1: F | None = None
         self.k2: F | None = None
         self.fallbacks = 0
+        self.G: F | None = None
+        self.H: F | None = None
 
     def update(self, a: F, b: F, q: F, r: F) -> tuple[F, F, F]:
         guess = self.k1 if self.k2 is None or self.k1 is None else 2.0 * self.k1 - self.k2
-        k, _, ly, lu, warm = sdrefos_step(a, b, self.s, guess, q, r)
+        k, _, ly, lu, warm, self.G, self.H = sdrefos_step(a, b, self.s, guess, q, r)
         if not warm and self.k1 is not None:
             self.fallbacks += 1
         self.k2, self.k1 = self.k1, k
         return k, ly, lu
+
+
+def augment_integral(a: F, b: F, q: F, track: int, weight: float) -> tuple[F, F, F]:
+    """The model with the integral of the tracked state appended: ``xi' = x_track`` (in
+    deviation from the trim point), ``Q`` with ``weight`` on xi."""
+    n, m = b.shape
+    aa = np.zeros((n + 1, n + 1))
+    aa[:n, :n] = a
+    aa[n, track] = 1.0
+    bb = np.vstack([b, np.zeros((1, m))])
+    qq = np.zeros((n + 1, n + 1))
+    qq[:n, :n] = q
+    qq[n, n] = weight
+    return aa, bb, qq
 
 
 def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
@@ -140,25 +181,35 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
 
     ``x0`` is the truth plant's state.  A controller model with more states than the truth
     (an :class:`~launcher_cli.physics.plants.ActuatedPlant`) sees the truth's actuator
-    positions as its extra states; records are in the controller's coordinates.
+    positions and rates as its extra states; records are in the controller's coordinates.
+    ``alpha_index``: the tracked state (``alpha_cmd`` its command); None: regulation to 0.
     """
     n = len(x0)
     m = ctl.r.shape[0]
     n_ctl = ctl.q.shape[0]
     extra = n_ctl - n
-    if extra not in (0, m):
+    if extra not in (0, 2 * m):
         raise ValueError(f"controller model has {n_ctl} states, truth {n}: the difference "
-                         f"must be 0 or the number of inputs ({m})")
+                         f"must be 0 or twice the number of inputs ({2 * m})")
+    integral = ctl.integral_weight > 0 and alpha_index is not None
     n_steps = int(round(t_end / ctl.period))
-    dt = ctl.period / ctl.n_sub / tr.steps_per_sub
+    delta_t = ctl.period / ctl.n_sub
+    dt = delta_t / tr.steps_per_sub
     rng = np.random.default_rng(tr.seed)
     has_act = tr.actuator_wn is not None
     # truth state: plant, actuator position, actuator rate
-    z = np.concatenate([x0, np.zeros(m) if u0 is None else u0, np.zeros(m)])
+    u_init = np.zeros(m) if u0 is None else np.asarray(u0, dtype=float)
+    z = np.concatenate([x0, u_init, np.zeros(m)])
+    sent: list[F] = []             # commands u_0, u_1, ... (u_k acts from kT + delay)
+
+    def applied(tau: float) -> F:
+        """The command the actuator sees at time tau (the delay included)."""
+        k = int(np.floor((tau - tr.actuator_delay) / ctl.period + 1e-9))
+        return u_init if k < 0 else sent[min(k, len(sent) - 1)]
 
     def deriv(zz: F, u_cmd: F) -> F:
         x, d, w = zz[:n], zz[n:n + m], zz[n + m:]
-        d_eff = np.clip(d, -ctl.u_max, ctl.u_max)
+        d_eff = np.clip(d if has_act else u_cmd, -ctl.u_max, ctl.u_max)
         out = np.empty_like(zz)
         out[:n] = truth.f(x) + truth.b(x) @ d_eff
         if has_act:
@@ -172,7 +223,7 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
 
     def view(zz: F) -> F:
         """The truth state in the controller's coordinates."""
-        return zz[:n] if extra == 0 else np.concatenate([zz[:n], zz[n:n + m]])
+        return zz[:n] if extra == 0 else zz[:n + 2 * m].copy()
 
     def sense(x: F) -> F:
         y = ctl.c @ x
@@ -185,53 +236,96 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
             y = np.where(tr.quantum > 0, np.round(y / qn) * qn, y)
         return y
 
-    rec_t, rec_x, rec_xh, rec_ref, rec_u, rec_k = [], [], [], [], [], []
+    rec_t, rec_x, rec_xh, rec_ref, rec_u, rec_k, rec_xi = [], [], [], [], [], [], []
     fine_t, fine_x, fine_d, fine_lim = [0.0], [view(z).copy()], [z[n:n + m].copy()], \
         [np.zeros(m, dtype=bool)]
     xhat = view(z).copy()
     controller = SdreFosController(ctl)
     ly = lu = None
-    u_prev = np.zeros(m)
     ybuf: list[F] = []
+    jd = ctl.delay_periods
+    # integral action: the tracked state from the outputs, its offset from the known x0
+    xi = 0.0
+    w_int = np.zeros(ctl.c.shape[0])
+    y_last: F | None = None
+    tfo = ctl.track_from_outputs if integral else None
+    c_off = 0.0
+    if tfo is not None and alpha_index is not None:
+        c_off = float(xhat[alpha_index] - tfo[0] @ (ctl.c @ xhat))
     for k in range(n_steps):
         t = k * ctl.period
         if k > 0:
             assert ly is not None and lu is not None
-            xhat = ly @ np.concatenate(ybuf) + lu @ u_prev
+            # the command that acted over the last interval (the delay modelled)
+            u_act = sent[k - 1 - jd] if k - 1 - jd >= 0 else u_init
+            xhat = ly @ np.concatenate(ybuf) + lu @ u_act
+            if integral and alpha_index is not None:
+                if tfo is not None:
+                    for j, yj in enumerate(ybuf):
+                        if y_last is not None:
+                            w_int = w_int + 0.5 * delta_t * (y_last + yj)
+                        y_last = yj
+                        yt = float(tfo[0] @ yj + tfo[1] @ w_int) + c_off
+                        xi += delta_t * (yt - alpha_cmd(t - ctl.period + j * delta_t))
+                else:
+                    xi += ctl.period * (xhat[alpha_index] - alpha_cmd(t - ctl.period))
+        # the state when this command starts to act: predicted over the delay
+        xpred = xhat
+        if jd:
+            nf = len(xhat)
+            if controller.G is None or controller.H is None:
+                fm = zoh_fast_slow(*nominal.sdc(xhat), ctl.c, delta_t, ctl.n_sub)
+                gg, hh = fm.G, fm.H
+            else:
+                gg, hh = controller.G, controller.H
+            for i in range(jd):
+                ui = sent[k - jd + i] if k - jd + i >= 0 else u_init
+                xpred = gg[:nf, :nf] @ xpred + hh[:nf] @ ui
         try:
             if alpha_index is not None:
-                x_ref, u_ref = nominal.trim(alpha_cmd(t), xhat)
+                x_ref, u_ref = nominal.trim(alpha_cmd(t + jd * ctl.period), xpred)
             else:
                 x_ref, u_ref = np.zeros(n_ctl), np.zeros(m)
-            a, b = nominal.sdc(xhat)
-            q = ctl.q_fn(xhat) if ctl.q_fn is not None else ctl.q
-            r = ctl.r_fn(xhat) if ctl.r_fn is not None else ctl.r
+            a, b = nominal.sdc(xpred)
+            q = ctl.q_fn(xpred) if ctl.q_fn is not None else ctl.q
+            r = ctl.r_fn(xpred) if ctl.r_fn is not None else ctl.r
+            if integral and alpha_index is not None:
+                a, b, q = augment_integral(a, b, q, alpha_index, ctl.integral_weight)
             gk, ly, lu = controller.update(a, b, q, r)
-        except (SdreFailure, np.linalg.LinAlgError) as exc:
+        except (SdreFailure, np.linalg.LinAlgError, ArithmeticError) as exc:
             raise SdreFailure(f"at t = {t:.4f} s, x_hat = {np.round(xhat, 6).tolist()}: "
                               f"{exc}") from None
-        u = np.clip(u_ref - gk @ (xhat - x_ref), -ctl.u_max, ctl.u_max)
-        if not has_act:
-            z[n:n + m] = u
+        err = xpred - x_ref
+        if integral:
+            err = np.append(err, xi)
+        u = np.clip(u_ref - gk @ err, -ctl.u_max, ctl.u_max)
+        if ctl.actuator is not None and np.isfinite(ctl.rate_limit):
+            u = _rate_feasible(u, xpred[n_ctl - 2 * m:], ctl, m)
+        sent.append(u)
         rec_t.append(t)
         rec_x.append(view(z).copy())
         rec_xh.append(xhat.copy())
         rec_ref.append(x_ref)
         rec_u.append(u)
         rec_k.append(gk)
+        rec_xi.append(xi)
         ybuf = []
         for j in range(ctl.n_sub):
             ybuf.append(sense(view(z)))
-            for _ in range(tr.steps_per_sub):
-                k1 = deriv(z, u)
-                k2 = deriv(z + 0.5 * dt * k1, u)
-                k3 = deriv(z + 0.5 * dt * k2, u)
-                k4 = deriv(z + dt * k3, u)
+            t_sub = t + j * delta_t
+            for i_s in range(tr.steps_per_sub):
+                ua = applied(t_sub + (i_s + 0.5) * dt)
+                if not has_act:
+                    z[n:n + m] = ua
+                k1 = deriv(z, ua)
+                k2 = deriv(z + 0.5 * dt * k1, ua)
+                k3 = deriv(z + 0.5 * dt * k2, ua)
+                k4 = deriv(z + dt * k3, ua)
                 z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             if not np.all(np.isfinite(z)):
-                raise SdreFailure(f"at t = {t + (j + 1) * ctl.period / ctl.n_sub:.4f} s the "
+                raise SdreFailure(f"at t = {t + (j + 1) * delta_t:.4f} s the "
                                   f"truth state diverged (x = {np.round(z[:n], 4).tolist()})")
-            fine_t.append(t + (j + 1) * ctl.period / ctl.n_sub)
+            fine_t.append(t + (j + 1) * delta_t)
             fine_x.append(view(z).copy())
             d = z[n:n + m]
             fine_d.append(np.clip(d, -ctl.u_max, ctl.u_max))
@@ -239,7 +333,35 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
             if has_act:
                 lim |= np.abs(z[n + m:]) >= tr.rate_limit
             fine_lim.append(lim)
-        u_prev = u
     return SimRecord(np.array(rec_t), np.array(rec_x), np.array(rec_xh), np.array(rec_ref),
                      np.array(rec_u), np.array(rec_k), np.array(fine_t), np.array(fine_x),
-                     np.array(fine_d), np.array(fine_lim), controller.fallbacks)
+                     np.array(fine_d), np.array(fine_lim), controller.fallbacks,
+                     integral=np.array(rec_xi))
+
+
+def _rate_feasible(u: F, act: F, ctl: ControllerSettings, m: int, n_pts: int = 16) -> F:
+    """The command nearest ``u`` whose linear actuator response over the next period keeps
+    the rate within the limit (from the modelled actuator state ``act`` = positions, rates),
+    so the truth's actuator stays linear and the controller's model exact."""
+    assert ctl.actuator is not None
+    wn, zeta = ctl.actuator
+    a = np.array([[0.0, 1.0], [-wn * wn, -2 * zeta * wn]])
+    out = u.copy()
+    lim = ctl.rate_limit * (1 - 1e-6)
+    for j in range(m):
+        lo, hi = -np.inf, np.inf
+        for i in range(1, n_pts + 1):
+            tau = ctl.period * i / n_pts
+            aug = np.zeros((3, 3))
+            aug[:2, :2], aug[:2, 2] = a * tau, np.array([0.0, wn * wn]) * tau
+            e = expm_small(aug)
+            w_free = e[1, :2] @ np.array([act[j], act[m + j]])
+            gam = e[1, 2]
+            if abs(gam) > 1e-12:
+                b1, b2 = (-lim - w_free) / gam, (lim - w_free) / gam
+                lo, hi = max(lo, min(b1, b2)), min(hi, max(b1, b2))
+        if lo <= hi:
+            out[j] = float(np.clip(u[j], lo, hi))
+        else:
+            out[j] = float(0.5 * (lo + hi))
+    return np.clip(out, -ctl.u_max, ctl.u_max)
