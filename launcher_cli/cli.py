@@ -162,11 +162,26 @@ _ANALYSES = [
     ("hopf", "hopf", "hopf", "hopf_plots", "plot_hopf", "Alias of hopf-locus."),
     ("trajectory", "trajectory", "trajectory", "trajectory_plots", "plot_trajectory",
      "6-DOF ascent to orbit and the flight conditions the other analyses use."),
-    ("sdre-fos-sim", "sdre-fos-sim", "sdre_fos", "sdre_plots", "plot_sdre",
-     "Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."),
 ]
 for _name, _sub, _module, _plots, _plotter, _help in _ANALYSES:
     app.command(_name, help=_help)(_analysis_command(_sub, _module, _plots, _plotter))
+
+
+@app.command("sdre-fos-sim")
+def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+                 trajectory: Annotated[Path | None, typer.Option(
+                     "--trajectory", help="the launcher plant's flight point from this "
+                     "trajectory results file (same vehicle and mission)")] = None,
+                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+                 quiet: QuietOpt = False) -> None:
+    """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."""
+    from launcher_cli.analyses import sdre_fos as s
+    from launcher_cli.io.sdre_plots import plot_sdre
+
+    def runner(loaded: Any, progress: Any = None) -> Any:
+        return s.run(loaded, progress, trajectory=trajectory)
+
+    _run("sdre-fos-sim", config, out_dir, sets, no_plots, plot_format, quiet, runner, plot_sdre)
 
 
 @app.command("margins")
