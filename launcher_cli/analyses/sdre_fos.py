@@ -93,7 +93,8 @@ def _launcher_point(loaded: LoadedConfig, trajectory: Path | None) -> tuple[Flig
         raise ConfigError(f"{loaded.where(*here)}: analyses.sdre_fos.plant: kind 'launcher' "
                           "needs vehicle.aerodynamics and vehicle.effectors.grid_fins")
     key = f"{loaded.where(*here)}: analyses.sdre_fos.plant"
-    cond, source = conditions_at(loaded, p.time_s, key, p.flight_points, trajectory)
+    time = None if p.at == "max_qbar" else p.time_s     # neither given: at max qbar
+    cond, source = conditions_at(loaded, time, key, p.flight_points, trajectory)
     fp = flight_points(cfg, [cond], n_modes=0, slosh=False, where=loaded.where)[0]
     if fp.phase != "fins":
         raise ConfigError(f"{key}: at t = {fp.time:g} s the vehicle flies on the jets; the "
@@ -166,7 +167,8 @@ def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Probl
     problems = []
     if st.command is not None:
         want = "theta_rad" if st.plant.kind == "launcher" else "alpha_rad"
-        if getattr(st.command, want) is None:
+        given = st.command.theta_rad if want == "theta_rad" else st.command.alpha_rad
+        if given is None:
             problems.append(f"{w(*here, 'command')}: analyses.sdre_fos.command: the "
                             f"{st.plant.kind} plant tracks {want[:-4]}: give {want}")
     model = st.controller_actuator_model
