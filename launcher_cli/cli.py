@@ -224,7 +224,7 @@ def _preflight(loaded: Any) -> None:
     import importlib
 
     seen = set()
-    for module in [a[2] for a in _ANALYSES] + ["margins"]:
+    for module in [a[2] for a in _ANALYSES] + ["sdre_fos", "margins"]:
         if module in seen or ("analyses", module) not in loaded.locations:
             continue
         seen.add(module)
@@ -327,8 +327,6 @@ _ANALYSES = [
     ("hopf", "hopf", "hopf", "hopf_plots", "plot_hopf", "Alias of hopf-locus."),
     ("trajectory", "trajectory", "trajectory", "trajectory_plots", "plot_trajectory",
      "6-DOF ascent to orbit and the flight conditions the other analyses use."),
-    ("sdre-fos-sim", "sdre-fos-sim", "sdre_fos", "sdre_plots", "plot_sdre",
-     "Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."),
     ("filter-opt", "filter_opt", "filter_opt", "filter_opt_plots", "plot_filter_opt",
      "Bending filters by constrained optimisation over every flight slice and dispersion "
      "(exit 1 when the best design misses a requirement, unless --allow-infeasible).", True),
@@ -336,6 +334,23 @@ _ANALYSES = [
 for _name, _sub, _module, _plots, _plotter, _help, *_gate in _ANALYSES:
     app.command(_name, help=_help, epilog=_epilog(_name, _sub, _module))(
         _analysis_command(_sub, _module, _plots, _plotter, *_gate))
+
+
+@app.command("sdre-fos-sim", epilog=_epilog("sdre-fos-sim", "sdre-fos-sim", "sdre_fos"))
+def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+                 trajectory: Annotated[Path | None, typer.Option(
+                     "--trajectory", help="the launcher plant's flight point from this "
+                     "trajectory results file (same vehicle and mission)")] = None,
+                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+                 quiet: QuietOpt = False) -> None:
+    """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."""
+    run = _lazy("launcher_cli.analyses.sdre_fos", "run")
+
+    def runner(loaded: Any, progress: Any = None) -> Any:
+        return run(loaded, progress, trajectory=trajectory)
+
+    _run("sdre-fos-sim", config, out_dir, sets, no_plots, plot_format, quiet, runner,
+         _lazy("launcher_cli.io.sdre_plots", "plot_sdre"))
 
 
 @app.command("margins", epilog="Example: lvdyn margins configs/launcher.yaml --trajectory "
