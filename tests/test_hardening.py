@@ -453,7 +453,8 @@ def test_hopf_file_opens_as_labelled_arrays(tmp_path):
 
 
 USER = EXPR.replace("F2", "-x1").replace("    outputs: [x1]\n", "    outputs: [x1]\n"
-                                           "    duration_s: 1.0\n")
+                                           "    duration_s: 1.0\n"
+                                           "    controller_actuator_model: false\n")
 
 
 def test_sdre_results_contract(tmp_path):

@@ -93,8 +93,13 @@ def _default_dims(result: AnalysisResult, path: str, data: Any) -> tuple[str | N
 
 def _attach_scales(f: h5py.File, result: AnalysisResult) -> None:
     """Make the datasets named in ``dims`` dimension scales and attach them."""
+    # a dataset another one names as its scale is an axis itself: never default-attached
+    scales = {p for ds in result.datasets.values() if ds.dims for p in ds.dims if p}
     for path, ds in result.datasets.items():
-        dims = ds.dims if ds.dims is not None else _default_dims(result, path, ds.data)
+        if ds.dims is not None:
+            dims = ds.dims
+        else:
+            dims = () if path in scales else _default_dims(result, path, ds.data)
         for axis, scale_path in enumerate(dims):
             if scale_path is None:
                 continue
@@ -107,7 +112,10 @@ def _attach_scales(f: h5py.File, result: AnalysisResult) -> None:
             if not scale.is_scale:
                 scale.make_scale(scale_path.rsplit("/", 1)[-1])
             if scale_path != path:
-                f[path].dims[axis].attach_scale(scale)
+                try:
+                    f[path].dims[axis].attach_scale(scale)
+                except RuntimeError as exc:
+                    raise RuntimeError(f"{path}: attaching {scale_path}: {exc}") from None
 
 
 def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
