@@ -21,6 +21,7 @@ faster with matched crossings within 1e-6.
 
 from __future__ import annotations
 
+import os
 import warnings
 from typing import Any
 
@@ -240,6 +241,7 @@ def main() -> None:
 
     ours()  # warm-up (imports, caches)
     t_ours, res = best_time(ours, 5)
+    t_serial, _ = best_time(lambda: batch_margins(a, b, c, d, workers=1), 5)
     t_ref, ref = best_time(reference, 1)
     cmp = compare(a, b, c, d, res, ref)
     ratio = t_ref / t_ours
@@ -247,6 +249,8 @@ def main() -> None:
         "problem": f"{a.shape[0]} dispersed pitch loops, {a.shape[1]} states: every gain and "
                    "phase crossing", "loops": source,
         "time_ours_s": t_ours, "time_control_s": t_ref, "ratio": ratio,
+        "workers": os.cpu_count(), "time_ours_serial_s": t_serial,
+        "ratio_serial": t_ref / t_serial,
         "target": TARGET, "target_accuracy": TOL, **cmp,
         "note": "agreement_control_polished: the same after three secant steps on python-"
                 "control's own crossings with the exact evaluator (its polynomial roots carry "
