@@ -29,7 +29,8 @@ RULES = [
     ("sdre-fos-sim", "sdre-fos-sim.h5", ("analyses", "sdre_fos")),
 ]
 #: analyses that take --trajectory RESULTS/<stem>/trajectory.h5 after the trajectory run
-FROM_TRAJECTORY = {"margins"}
+#: (their flight points from the same ascent instead of flying it again)
+FROM_TRAJECTORY = {"margins", "sdre-fos-sim"}
 
 
 def _commands() -> set[str]:
@@ -66,8 +67,8 @@ def plan(configs: list[Path]) -> list[tuple[str, str, Path, list[Path]]]:
 
 def takes_trajectory(sub: str, cfg: Path, planned: list[tuple[str, str, Path, list[Path]]]
                      ) -> bool:
-    """margins reads its flight points from the same run's trajectory.h5 (--trajectory)
-    instead of flying the ascent again, when that config gets a trajectory."""
+    """margins and sdre-fos-sim read their flight points from the same run's trajectory.h5
+    (--trajectory) instead of flying the ascent again, when that config gets a trajectory."""
     return sub in FROM_TRAJECTORY and any(p[0] == "trajectory" and p[2] == cfg
                                           for p in planned)
 

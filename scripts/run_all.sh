@@ -16,7 +16,7 @@ while read -r sub cfg from; do
   [[ -n $sub ]] || continue
   stem=$(basename "$cfg" .yaml)
   flags=(--out "$out/$stem" --quiet)
-  # margins takes its flight points from this run's trajectory (scripts/analyses.py)
+  # margins and the launcher SDRE take their flight points from this run's trajectory
   if [[ ${from:-} == trajectory ]]; then flags+=(--trajectory "$out/$stem/trajectory.h5"); fi
   if ((fail_on_violation)) && [[ $(lvdyn "$sub" --help </dev/null) == *--fail-on-violation* ]]
   then
