@@ -236,3 +236,13 @@ def test_bad_input_exit_2(tmp_path, sets, text):
     assert text in r.output and "analyses.filter_opt" in r.output
     assert "line" in r.output or "--set" in r.output
     assert not (tmp_path / "filter_opt.h5").exists()
+
+
+def test_filter_opt_file_opens_as_labelled_arrays(run_dir):
+    """The results contract (issue 11): xarray + h5netcdf open every group of the file."""
+    from .test_hardening import open_groups
+
+    out, _ = run_dir
+    g = open_groups(out / "filter_opt.h5")
+    assert g["/filter_opt/margins_after"]["phase_margin"].dims == ("time", "case_names")
+    assert "/filter_opt/history" in g
