@@ -309,6 +309,53 @@ def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
     return None if a == b else path.lstrip(".")
 
 
+def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F]]:
+    """Time [s] and the histories ``relative_speed`` [m/s], ``dynamic_pressure`` [Pa],
+    ``mach``, ``thrust`` [N] (and the file's flight-condition times as ``fc_time``) of a
+    trajectory results file, after checking that it comes from the config's vehicle and
+    mission (a ConfigError names the first differing key)."""
+    import yaml
+
+    from launcher_cli.io.h5 import open_results
+
+    with open_results(path, "trajectory") as f:
+        stored = f["/provenance/config_yaml"][()]
+        stored = stored.decode() if isinstance(stored, bytes) else str(stored)
+        g = f["/trajectory"]
+        t = g["time"][()]
+        hist = {k: g[k][()] for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")}
+        hist["fc_time"] = g["flight_conditions/time"][()] if "flight_conditions/time" in g \
+            else t
+    now = loaded.config.model_dump(mode="json")
+    then = yaml.safe_load(stored) or {}
+    for part in ("vehicle", "mission"):
+        d = _first_difference(now.get(part), then.get(part), part)
+        if d:
+            raise ConfigError(f"{path}: --trajectory: this file was made from a different "
+                              f"{part} (first difference at '{d}'); re-run 'lvdyn "
+                              f"trajectory' on {loaded.path}")
+    return t, hist
+
+
+def dispersion_draws(dispersions: dict[str, Any], n: int, seed: int
+                     ) -> list[dict[str, float]]:
+    """``n`` seeded draws (fractions) from ``vehicle.dispersions``: normal N(0, sigma) or
+    uniform U(-range, range), one generator per draw from ``SeedSequence(seed).spawn(n)`` so
+    a draw does not depend on how many there are (``margins`` and ``sdre-fos-sim``)."""
+    out = []
+    for ss in np.random.SeedSequence(seed).spawn(n):
+        rng = np.random.default_rng(ss)
+        vals = {}
+        for k, d in dispersions.items():
+            if d.kind == "normal":
+                vals[k] = float(rng.normal(0.0, float(d.sigma_fraction or 0.0)))
+            else:
+                r = float(d.range_fraction or 0.0)
+                vals[k] = float(rng.uniform(-r, r))
+        out.append(vals)
+    return out
+
+
 def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
                   table: FlightPointTable | None = None, trajectory: Path | None = None
                   ) -> tuple[Conditions, str]:
@@ -318,25 +365,7 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
     (as ``margins`` takes its slices).  ``key`` is the config path named in errors."""
     fields = ("velocity", "dynamic_pressure", "mach", "thrust")
     if trajectory is not None:
-        import yaml
-
-        from launcher_cli.io.h5 import open_results
-
-        with open_results(trajectory, "trajectory") as f:
-            stored = f["/provenance/config_yaml"][()]
-            stored = stored.decode() if isinstance(stored, bytes) else str(stored)
-            g = f["/trajectory"]
-            t = g["time"][()]
-            hist = {k: g[k][()] for k in ("relative_speed", "dynamic_pressure", "mach",
-                                          "thrust")}
-        now = loaded.config.model_dump(mode="json")
-        then = yaml.safe_load(stored) or {}
-        for part in ("vehicle", "mission"):
-            d = _first_difference(now.get(part), then.get(part), part)
-            if d:
-                raise ConfigError(f"{trajectory}: --trajectory: this file was made from a "
-                                  f"different {part} (first difference at '{d}'); re-run "
-                                  f"'lvdyn trajectory' on {loaded.path}")
+        t, hist = trajectory_history(loaded, trajectory)
         x = float(t[int(np.argmax(hist["dynamic_pressure"]))]) if time is None else time
         if not float(t[0]) <= x <= float(t[-1]):
             raise ConfigError(f"{key}: t = {x} s is outside the flight in {trajectory}")

@@ -14,14 +14,18 @@ import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
-from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+from launcher_cli.analyses.flight_point import (
+    Conditions,
+    autopilot_at,
+    dispersion_draws,
+    flight_points,
+    trajectory_history,
+)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Config, MarginsSettings, Vehicle
@@ -87,47 +91,11 @@ class MarginsResult:
 
 # ----------------------------------------------------------------------------- flight points
 
-def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in list(a) + [k for k in b if k not in a]:
-            if k not in a or k not in b:
-                return f"{path}.{k}".lstrip(".")
-            d = _first_difference(a[k], b[k], f"{path}.{k}")
-            if d:
-                return d
-        return None
-    if isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            return path.lstrip(".")
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            d = _first_difference(x, y, f"{path}.{i}")
-            if d:
-                return d
-        return None
-    return None if a == b else path.lstrip(".")
-
-
 def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] | None
                           ) -> tuple[list[Conditions], str]:
-    from launcher_cli.io.h5 import open_results
-
-    with open_results(path, "trajectory") as f:
-        stored = f["/provenance/config_yaml"][()]
-        stored = stored.decode() if isinstance(stored, bytes) else str(stored)
-        g = f["/trajectory"]
-        t = g["time"][()]
-        hist = {k: g[k][()] for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")}
-        fc_t = g["flight_conditions/time"][()] if "flight_conditions/time" in g else t
-    now = loaded.config.model_dump(mode="json")
-    then = yaml.safe_load(stored) or {}
-    for key in ("vehicle", "mission"):
-        d = _first_difference(now.get(key), then.get(key), key)
-        if d:
-            raise ConfigError(f"{path}: --trajectory: this file was made from a different "
-                              f"{key} (first difference at '{d}'); re-run 'lvdyn trajectory' "
-                              f"on {loaded.path}")
+    t, hist = trajectory_history(loaded, path)
     if times is None:
-        times = [float(x) for x in fc_t]
+        times = [float(x) for x in hist["fc_time"]]
     lo, hi = float(t[0]), float(t[-1])
     conds = []
     for x in times:
@@ -242,16 +210,7 @@ def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
             cases.append((f"vertex{tag}", {k: s * float(half[k] or 0.0)
                                            for k, s in zip(names, signs, strict=True)}))
     if st.monte_carlo:
-        seeds = np.random.SeedSequence(st.seed).spawn(st.monte_carlo)
-        for i, ss in enumerate(seeds):
-            rng = np.random.default_rng(ss)
-            vals = {}
-            for k, d in disp.items():
-                if d.kind == "normal":
-                    vals[k] = float(rng.normal(0.0, float(d.sigma_fraction or 0.0)))
-                else:
-                    r = float(d.range_fraction or 0.0)
-                    vals[k] = float(rng.uniform(-r, r))
+        for i, vals in enumerate(dispersion_draws(disp, st.monte_carlo, st.seed)):
             cases.append((f"mc{i:05d}", vals))
     return cases
 

@@ -19,7 +19,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult
-from launcher_cli.analyses.flight_point import conditions_at, flight_points, grid_fins
+from launcher_cli.analyses.flight_point import (
+    conditions_at,
+    dispersion_draws,
+    flight_points,
+    grid_fins,
+)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.errors import AnalysisError, ConfigError
@@ -383,22 +388,10 @@ def case_metrics(rec: SimRecord, alpha_index: int | None, command: Callable[[flo
 
 
 def dispersion_values(loaded: LoadedConfig, n: int, seed: int) -> list[dict[str, float]]:
-    """``n`` seeded draws from ``vehicle.dispersions`` (one generator per case from
-    ``SeedSequence(seed).spawn``, as ``margins`` draws its Monte Carlo cases)."""
+    """``n`` seeded draws from ``vehicle.dispersions``, as ``margins`` draws its Monte Carlo
+    cases (:func:`launcher_cli.analyses.flight_point.dispersion_draws`)."""
     v = loaded.config.vehicle
-    disp = v.dispersions if v is not None else {}
-    out = []
-    for ss in np.random.SeedSequence(seed).spawn(n):
-        rng = np.random.default_rng(ss)
-        vals = {}
-        for k, d in disp.items():
-            if d.kind == "normal":
-                vals[k] = float(rng.normal(0.0, float(d.sigma_fraction or 0.0)))
-            else:
-                r = float(d.range_fraction or 0.0)
-                vals[k] = float(rng.uniform(-r, r))
-        out.append(vals)
-    return out
+    return dispersion_draws(v.dispersions if v is not None else {}, n, seed)
 
 
 #: dispersions of vehicle.dispersions the rigid launcher plant carries (the rest act on
