@@ -434,3 +434,36 @@ def test_launcher_dispersion_cases_draw_from_the_vehicle():
     assert {"mass", "normal_force_slope", "control_effectiveness"} <= set(disp[0].dispersion)
     assert "bending_frequency" not in disp[0].dispersion      # no bending in the rigid plant
     assert all(np.all(np.isfinite(c.record.fine_state)) for c in disp)
+
+
+def test_an_ill_conditioned_fos_is_bad_input_before_the_run(tmp_path):
+    """One measured position of a two-state user plant with the modelled second-order
+    actuator (4 states): the observability index passes, but the FOS's stacked samples are
+    too ill-conditioned to rebuild the state. That is a config problem (exit 2, naming the
+    outputs and what to change), found before any step, not a failure mid-run (exit 1)."""
+    from typer.testing import CliRunner
+
+    from launcher_cli.cli import app
+
+    p = tmp_path / "u.yaml"
+    p.write_text("""\
+analyses:
+  sdre_fos:
+    plant:
+      kind: expressions
+      states: [x1, x2]
+      inputs: [u]
+      f: ["x2", "-x1"]
+      B: [["0"], ["1"]]
+      A: [["0", "1"], ["-1", "0"]]
+    initial_state: [0.3, 0.0]
+    Q_diag: [10.0, 1.0]
+    R: 1.0
+    outputs: [x1]
+    duration_s: 1.0
+""")
+    r = CliRunner().invoke(app, ["sdre-fos-sim", str(p), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert "analyses.sdre_fos.outputs ['x1']" in r.output
+    assert "controller_actuator_model: false" in r.output
+    assert not (tmp_path / "o").exists()

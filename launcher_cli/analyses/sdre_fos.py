@@ -31,7 +31,12 @@ from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, compile_expression
 from launcher_cli.physics.pitch_loop import FlightPoint, disperse
 from launcher_cli.physics.plants import ActuatedPlant, LauncherRigid, MissileBenchmark, Plant
-from launcher_cli.physics.sdre import SdreFailure, observability_index, zoh_fast_slow
+from launcher_cli.physics.sdre import (
+    SdreFailure,
+    fos_gains,
+    observability_index,
+    zoh_fast_slow,
+)
 from launcher_cli.physics.sdre_sim import (
     ControllerSettings,
     SimRecord,
@@ -276,6 +281,14 @@ def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Probl
         raise ConfigError(f"{w(*here, 'subintervals')}: analyses.sdre_fos.subintervals = "
                           f"{st.subintervals} is below the observability index {obs} of "
                           f"(g, C) with outputs {st.outputs}: the FOS cannot rebuild the state")
+    try:            # the FOS's own rank test on C0 (stricter than the observability index)
+        fos_gains(fm)
+    except SdreFailure:
+        raise ConfigError(
+            f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs {st.outputs}: the stacked "
+            f"output samples C0 (N = {st.subintervals}) are too ill-conditioned to rebuild "
+            f"the {n} states {names} at the initial state: measure more "
+            "outputs, raise subintervals, or set controller_actuator_model: false") from None
     sens = st.sensors
     p_out = len(st.outputs)
     for key in ("noise_sigma", "bias", "quantum"):
