@@ -321,3 +321,22 @@ def test_batch_threads_give_the_same_arrays():
     two = batch_margins(a, b, c, d, 0.01, workers=2)
     for k in one:
         np.testing.assert_array_equal(one[k], two[k])
+
+
+def test_nyquist_recount_on_a_finer_grid_finds_a_loop_between_two_points():
+    """1 + L winding once around 0 inside one interval of the grid leaves both ends with
+    the same phase, so the count on that grid misses it; the eight-fold grid of the recount
+    (``_report`` retries with it before calling a disagreement) sees it."""
+    from launcher_cli.physics.margins import _nyquist_count, _subdivide
+
+    w0, width = 10.0, 0.05
+
+    def one_plus_l(w):          # one full turn of the phase across w0 +- a few widths
+        w = np.asarray(w, dtype=float)
+        return 2.0 * np.exp(2j * np.pi / (1.0 + np.exp(-(w - w0) / width)))
+
+    coarse = np.array([0.0, 1.0, w0 - 0.5, w0 + 0.5, 1e3])
+    assert _nyquist_count(one_plus_l, coarse, complex(2.0)) == 0      # missed
+    grid = _subdivide(coarse, 8)
+    assert np.all(np.diff(grid) > 0) and set(coarse) <= set(grid)
+    assert _nyquist_count(one_plus_l, grid, complex(2.0)) == 2       # one turn, both halves

@@ -665,11 +665,29 @@ def _disk(ev: Callable[[np.ndarray], np.ndarray], grid: np.ndarray, l_inf: compl
     return best, w_best
 
 
+def _subdivide(grid: np.ndarray, k: int) -> np.ndarray:
+    """``grid`` with ``k - 1`` points inserted in every interval (geometric where > 0)."""
+    w = np.asarray(grid, dtype=float)
+    t = np.linspace(0.0, 1.0, k + 1)[1:-1]
+    lo, hi = w[:-1, None], w[1:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        geo = lo * (hi / lo) ** t
+    mid = np.where(lo > 0, geo, lo + (hi - lo) * t)
+    return np.unique(np.concatenate([w, mid.ravel()]))
+
+
 def _report(s: _Setup, modes: dict[str, float] | None, rigid_crossover: float | None,
             band: float, delay_s: float) -> MarginReport:
     reasons: dict[str, str] = {}
     wg, lg, wp, lp = _find_crossings(s.ev, s.grid, s.l0, s.l_end)
     nyq = _nyquist_count(s.ev_c, s.nyq_grid, s.f_end_c)
+    if s.z_contour != s.p_contour - nyq:
+        # a whole small loop of 1 + L between two grid points leaves both ends with the
+        # same phase: count again with every interval cut in eight before calling it a
+        # disagreement
+        nyq = _nyquist_count(s.ev_c, _subdivide(s.nyq_grid, 8), s.f_end_c)
+        reasons["nyquist"] = "counted on a grid eight times as fine (the first grid missed "\
+            "an encirclement)"
     if s.z_contour != s.p_contour - nyq:
         raise MarginsError(
             f"closed-loop poles give {s.z_contour} unstable, the Nyquist count gives "
