@@ -340,3 +340,26 @@ def test_nyquist_recount_on_a_finer_grid_finds_a_loop_between_two_points():
     grid = _subdivide(coarse, 8)
     assert np.all(np.diff(grid) > 0) and set(coarse) <= set(grid)
     assert _nyquist_count(one_plus_l, grid, complex(2.0)) == 2       # one turn, both halves
+
+
+def test_marginal_closed_loop_pole_does_not_contradict_the_nyquist_count():
+    """A dispersed shipped loop (t = 85 s, vertex--+-, an optimised notch; stored in
+    tests/data) has a slosh pair at Re = +4.9e-8, within the marginal tolerance of the axis:
+    the pole count calls it marginal, the Nyquist count on the axis includes it. Pade orders
+    2-26 (python-control) and a 2e6-point brute-force Nyquist sum agree on that; the verdict
+    is stable with the marginal pair named, not a MarginsError."""
+    from pathlib import Path
+
+    z = np.load(Path(__file__).parent / "data" / "marginal_slosh_loop.npz")
+    delay = float(z["delay"]) * float(z["dscale"])
+    modes = {f"m{i}": float(w) for i, w in enumerate(z["modes"])}
+    rep = loop_margins((z["A"], z["B"], z["C"], z["D"]), delay, modes=modes,
+                       omega_range=(float(z["rng"][0]), float(z["rng"][1])))
+    assert rep.stable and rep.n_unstable_closed_loop == 0
+    assert "stability boundary" in rep.reasons["stable"]
+    num, den = control.pade(delay, 12)
+    cl = control.feedback(control.series(control.ss(control.tf(num, den)),
+                                         control.ss(z["A"], z["B"], z["C"], z["D"])), 1).poles()
+    near = cl[np.abs(cl.real) < 1e-6]
+    assert len(near) == 2 and np.all(np.abs(np.abs(near.imag) - 9.3886) < 1e-3)
+    assert np.all(cl[np.abs(cl.real) >= 1e-6].real < 0)

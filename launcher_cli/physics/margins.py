@@ -48,7 +48,9 @@ open-loop pole lies on the imaginary axis (``|Re| <= 1e-9 max(1, |lambda|_max)``
 ``eps`` is ten times that tolerance, and poles in between count on the stable side in both
 counts.  Hidden (uncontrollable or unobservable) modes enter both ``P`` and the closed-loop
 eigenvalues alike.  Disagreement raises :class:`MarginsError` with both counts.  A pole
-with ``|Re| <= tol`` is marginal: not counted unstable, noted in ``reasons["stable"]``.
+with ``|Re| <= tol`` is marginal: not counted unstable, noted in ``reasons["stable"]``; the
+Nyquist count may include or exclude it (it lies on the contour to that tolerance), so the
+two agree when ``Z`` lies between the unstable count and that count plus the marginal ones.
 Discrete loops use ``z = r e^(j omega dt)`` on the unit circle (``r = 1``, or slightly more
 with poles on the circle) and eigenvalues outside the unit circle.
 
@@ -681,14 +683,20 @@ def _report(s: _Setup, modes: dict[str, float] | None, rigid_crossover: float | 
     reasons: dict[str, str] = {}
     wg, lg, wp, lp = _find_crossings(s.ev, s.grid, s.l0, s.l_end)
     nyq = _nyquist_count(s.ev_c, s.nyq_grid, s.f_end_c)
-    if s.z_contour != s.p_contour - nyq:
+
+    def agree(n: int) -> bool:
+        # a marginal closed-loop pole (|Re| <= tol) lies on either side of the contour:
+        # the Nyquist count may include it or not
+        return s.z_contour <= s.p_contour - n <= s.z_contour + s.marginal
+
+    if not agree(nyq):
         # a whole small loop of 1 + L between two grid points leaves both ends with the
         # same phase: count again with every interval cut in eight before calling it a
         # disagreement
         nyq = _nyquist_count(s.ev_c, _subdivide(s.nyq_grid, 8), s.f_end_c)
         reasons["nyquist"] = "counted on a grid eight times as fine (the first grid missed "\
             "an encirclement)"
-    if s.z_contour != s.p_contour - nyq:
+    if not agree(nyq):
         raise MarginsError(
             f"closed-loop poles give {s.z_contour} unstable, the Nyquist count gives "
             f"Z = P - N = {s.p_contour} - {nyq} = {s.p_contour - nyq}")
