@@ -445,23 +445,10 @@ def test_an_ill_conditioned_fos_is_bad_input_before_the_run(tmp_path):
 
     from launcher_cli.cli import app
 
+    from .test_hardening import EXPR  # the two-state user plant measuring x1
+
     p = tmp_path / "u.yaml"
-    p.write_text("""\
-analyses:
-  sdre_fos:
-    plant:
-      kind: expressions
-      states: [x1, x2]
-      inputs: [u]
-      f: ["x2", "-x1"]
-      B: [["0"], ["1"]]
-      A: [["0", "1"], ["-1", "0"]]
-    initial_state: [0.3, 0.0]
-    Q_diag: [10.0, 1.0]
-    R: 1.0
-    outputs: [x1]
-    duration_s: 1.0
-""")
+    p.write_text(EXPR.replace("F2", "-x1") + "    duration_s: 1.0\n")
     r = CliRunner().invoke(app, ["sdre-fos-sim", str(p), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2, r.output
     assert "analyses.sdre_fos.outputs ['x1']" in r.output
