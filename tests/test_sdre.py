@@ -119,12 +119,14 @@ def test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros():
 
 def test_compiled_step_matches_numpy_implementation():
     """The numba kernel against the numpy path (zoh_fast_slow, dare_newton, fos_gains)."""
+    from launcher_cli.physics.sdre import RANK_TOL, fos_gains_partial
     from launcher_cli.physics.sdre_kernel import fast_step
 
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
     k_ref = gain(fm.G, fm.H, R, dare(fm.G, fm.H, Q, R))
+    every = np.arange(4)
     k, p, ly, lu, status, res, *_ = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, Q, R,
-                                             0.97 * k_ref)
+                                             0.97 * k_ref, 4, every, RANK_TOL)
     assert status == 0 and res < 1e-13
     _, k_np, _ = dare_newton(fm.G, fm.H, Q, R, 0.97 * k_ref)
     ly_np, lu_np = fos_gains(fm)
@@ -132,8 +134,18 @@ def test_compiled_step_matches_numpy_implementation():
     np.testing.assert_allclose(k, k_np, rtol=1e-11)
     np.testing.assert_allclose(ly, ly_np, rtol=1e-9, atol=1e-9 * np.abs(ly_np).max())
     np.testing.assert_allclose(lu, lu_np, rtol=1e-9, atol=1e-9 * np.abs(lu_np).max())
+    # the last state known, the Riccati equation of states 0, 1, 3 only
+    sub = np.array([0, 1, 3])
+    gs, hs, qs = fm.G[np.ix_(sub, sub)], fm.H[sub], Q[np.ix_(sub, sub)]
+    ks_ref = gain(gs, hs, R, dare(gs, hs, qs, R))
+    k, _, ly, lu, status, _, _, _, lk = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, qs, R,
+                                                  0.97 * ks_ref, 3, sub, RANK_TOL)
+    assert status == 0 and k[0, 2] == 0.0
+    np.testing.assert_allclose(k[:, sub], ks_ref, rtol=1e-11)
+    for got, ref in zip((ly, lu, lk), fos_gains_partial(fm, 3), strict=True):
+        np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
     # a rank-deficient C0 is reported, not silently used
-    status = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 1, Q, R, k_ref)[4]
+    status = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 1, Q, R, k_ref, 4, every, RANK_TOL)[4]
     assert status == 2
 
 
@@ -172,11 +184,25 @@ def test_fos_estimate_is_exact_on_noise_free_lti_plant():
     assert np.abs(rec.state[-1]).max() < 0.5 * np.abs(rec.state[0]).max()
 
 
-def test_observability_index():
+def test_observability_index_and_fos_rank_test_are_one_tolerance():
+    """One output of the 4-state plant: rank 4 from N = 4 samples on, but sigma_min /
+    sigma_max of C0 is 7e-9 there (2.5e-8 at 5 ...): the index is the first N whose C0
+    passes RANK_TOL (9, ratio 1.3e-7), and the FOS accepts exactly that N, not N - 1, with
+    the same message as the index check (the tolerances were 1e-10 and 1e-7 before)."""
+    from launcher_cli.physics.sdre import RANK_TOL, SdreFailure, rank_ratio
+
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
     assert observability_index(fm.g, C_LTI) == 2
-    assert observability_index(fm.g, C_LTI[:1]) == 4
-    with pytest.raises(Exception, match="C0 has no full column rank"):
+    n1 = observability_index(fm.g, C_LTI[:1])
+    assert n1 == 9
+    assert rank_ratio(zoh_fast_slow(A_LTI, B_LTI, C_LTI[:1], 0.005, n1 - 1).C0) <= RANK_TOL
+    fos_gains(zoh_fast_slow(A_LTI, B_LTI, C_LTI[:1], 0.005, n1))       # accepted
+    with pytest.raises(SdreFailure, match="C0 cannot rebuild the state") as bad:
+        fos_gains(zoh_fast_slow(A_LTI, B_LTI, C_LTI[:1], 0.005, n1 - 1))
+    with pytest.raises(SdreFailure, match="C0 cannot rebuild the state") as unobs:
+        observability_index(fm.g, C_LTI[:1], n_max=n1 - 1)
+    assert "RANK_TOL" in str(bad.value) and "RANK_TOL" in str(unobs.value)
+    with pytest.raises(SdreFailure, match="C0 cannot rebuild the state"):
         fos_gains(zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 1))
 
 
@@ -260,7 +286,9 @@ def _bench_with(tmp_path, extra: str, replace: tuple[str, str] | None = None):
 @pytest.mark.parametrize("sets, text", [
     (["analyses.sdre_fos.R=-1.0"], "R must be symmetric positive definite"),
     (["analyses.sdre_fos.Q_diag=[100, -1, 23, 100]"], "positive semidefinite"),
-    (["analyses.sdre_fos.subintervals=1"], "below the observability index 3"),
+    (["analyses.sdre_fos.subintervals=1"], "below the observability index 2"),
+    (["analyses.sdre_fos.subintervals=1", "analyses.sdre_fos.fos_actuator_states=outputs"],
+     "below the observability index 3"),
     (["analyses.sdre_fos.integration_step_s=0.0007"], "does not divide"),
     (["analyses.sdre_fos.outputs=[q, mach]"], "not observable"),
     (["analyses.sdre_fos.outputs=[q, beta]"], "are not states"),
@@ -438,9 +466,11 @@ def test_launcher_dispersion_cases_draw_from_the_vehicle():
 
 def test_an_ill_conditioned_fos_is_bad_input_before_the_run(tmp_path):
     """One measured position of a two-state user plant with the modelled second-order
-    actuator (4 states): the observability index passes, but the FOS's stacked samples are
-    too ill-conditioned to rebuild the state. That is a config problem (exit 2, naming the
-    outputs and what to change), found before any step, not a failure mid-run (exit 1)."""
+    actuator (4 states) that FOS is to rebuild from the samples (fos_actuator_states:
+    outputs): the stacked samples are too ill-conditioned to rebuild the state at the rank
+    tolerance. That is a config problem (exit 2, naming the outputs and what to change),
+    found before any step, not a failure mid-run (exit 1); with the actuator's states from
+    the commands (the default) the same plant runs."""
     from typer.testing import CliRunner
 
     from launcher_cli.cli import app
@@ -448,9 +478,61 @@ def test_an_ill_conditioned_fos_is_bad_input_before_the_run(tmp_path):
     from .test_hardening import EXPR  # the two-state user plant measuring x1
 
     p = tmp_path / "u.yaml"
-    p.write_text(EXPR.replace("F2", "-x1") + "    duration_s: 1.0\n")
+    p.write_text(EXPR.replace("F2", "-x1") + "    duration_s: 1.0\n"
+                 "    fos_actuator_states: outputs\n")
     r = CliRunner().invoke(app, ["sdre-fos-sim", str(p), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2, r.output
     assert "analyses.sdre_fos.outputs ['x1']" in r.output
     assert "controller_actuator_model: false" in r.output
+    assert "fos_actuator_states: commands" in r.output and "RANK_TOL" in r.output
     assert not (tmp_path / "o").exists()
+    p.write_text(EXPR.replace("F2", "-x1") + "    duration_s: 0.2\n")
+    r = CliRunner().invoke(app, ["sdre-fos-sim", str(p), "--out", str(tmp_path / "o"),
+                                 "--no-plots"])
+    assert r.exit_code == 0, r.output
+
+
+def _bench_estimate_error(sets: list[str]) -> tuple[float, float]:
+    """Noise-free nominal run of the paper benchmark: the worst alpha estimation error after
+    the first interval as a fraction of alpha's range, and its median [rad]."""
+    from dataclasses import replace
+
+    from launcher_cli.analyses.sdre_fos import build_problem
+
+    pb = build_problem(load_config(CONFIGS / "sdre_benchmark.yaml", sets))
+    tr = replace(pb.truth, noise_sigma=None, bias=None, quantum=None)
+    rec = simulate_sdre_fos(pb.truth_base, pb.nominal, pb.x0, 4.0, pb.command, pb.ctl, tr,
+                            pb.alpha_index)
+    err = np.abs(rec.estimate[1:, 0] - rec.state[1:, 0])
+    return float(err.max() / np.ptp(rec.state[:, 0])), float(np.median(err))
+
+
+def test_benchmark_estimate_with_the_real_actuator_is_as_good_as_with_an_ideal_one():
+    """The issue's goal: with the 150 rad/s, 0.7, 300 deg/s actuator in the truth and in the
+    controller's model, the estimate's worst alpha error is that of an ideal actuator (the
+    SDC model's own error on the nonlinear plant: 1.25 % of alpha's range). Measured:
+    1.263 % against 1.252 %; the margin, 5 %, is the spread the closed-loop trajectory alone
+    moves it by (the same run without the rate limit: 1.291 %). The extra error of the
+    former estimate (2.87 %, fos_actuator_states: outputs) was FOS rebuilding the actuator's
+    two states from the samples: they show in the outputs only through derivatives of q
+    and gamma, so the least squares amplifies the SDC model error; given them from the
+    commands (the actuator model is exact), the plant's four states are rebuilt as well
+    as with an ideal actuator. The former estimate must fail this test."""
+    ideal, ideal_med = _bench_estimate_error(
+        ["analyses.sdre_fos.actuator.natural_frequency_rad_s=null"])
+    real, real_med = _bench_estimate_error([])
+    lifted, _ = _bench_estimate_error(["analyses.sdre_fos.fos_actuator_states=outputs"])
+    assert real <= 1.05 * ideal, (real, ideal)
+    assert real_med <= 1.15 * ideal_med, (real_med, ideal_med)
+    assert lifted > 1.5 * ideal, (lifted, ideal)
+
+
+def test_benchmark_estimate_without_the_actuator_model_is_what_the_readme_says():
+    """README (sdre-fos-sim, measured figures): with the real actuator in the truth but
+    controller_actuator_model: false, the estimate assumes the deflection equals the command
+    over the interval; noise-free nominal run: worst alpha error 96.7 % of alpha's range
+    (at the command step, t = 1.02 s), median 1.84e-4 rad. Margin: 3 % on the worst, 10 %
+    on the median."""
+    worst, med = _bench_estimate_error(["analyses.sdre_fos.controller_actuator_model=false"])
+    assert worst == pytest.approx(0.967, rel=0.03)
+    assert med == pytest.approx(1.84e-4, rel=0.10)

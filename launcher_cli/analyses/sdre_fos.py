@@ -32,8 +32,9 @@ from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, c
 from launcher_cli.physics.pitch_loop import FlightPoint, disperse
 from launcher_cli.physics.plants import ActuatedPlant, LauncherRigid, MissileBenchmark, Plant
 from launcher_cli.physics.sdre import (
+    RANK_TOL,
     SdreFailure,
-    fos_gains,
+    fos_gains_partial,
     observability_index,
     zoh_fast_slow,
 )
@@ -270,25 +271,30 @@ def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Probl
             raise ConfigError(f"{w(*here, 'plant')}: analyses.sdre_fos.plant: the SDC does "
                               f"not reproduce f(x): |A(x) x - f(x)| = {err:.3g} at x = "
                               f"{np.round(x, 6).tolist()}")
+    # FOS rebuilds the plant's states; the modelled actuator's are known from the commands
+    n_est = n_truth if (n > n_truth and st.fos_actuator_states == "commands") else n
     a, b = nominal.sdc(x0_ctl)
     fm = zoh_fast_slow(a, b, c, delta, st.subintervals)
+    rebuilt = names[:n_est]
+    fix = "measure more outputs or raise subintervals" if n_est == n_truth else (
+        "measure more outputs, raise subintervals, set fos_actuator_states: commands or "
+        "controller_actuator_model: false")
     try:
-        obs = observability_index(fm.g, c)
+        obs = observability_index(fm.g, c, n_est=n_est)
     except SdreFailure as exc:
         raise ConfigError(f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs "
-                          f"{st.outputs}: {exc}") from None
+                          f"{st.outputs}: the {n_est} states {rebuilt}: {exc}: {fix}") from None
     if st.subintervals < obs:
         raise ConfigError(f"{w(*here, 'subintervals')}: analyses.sdre_fos.subintervals = "
                           f"{st.subintervals} is below the observability index {obs} of "
-                          f"(g, C) with outputs {st.outputs}: the FOS cannot rebuild the state")
-    try:            # the FOS's own rank test on C0 (stricter than the observability index)
-        fos_gains(fm)
-    except SdreFailure:
-        raise ConfigError(
-            f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs {st.outputs}: the stacked "
-            f"output samples C0 (N = {st.subintervals}) are too ill-conditioned to rebuild "
-            f"the {n} states {names} at the initial state: measure more "
-            "outputs, raise subintervals, or set controller_actuator_model: false") from None
+                          f"(g, C) with outputs {st.outputs}: the FOS cannot rebuild the "
+                          f"states {rebuilt} (rank tolerance RANK_TOL = {RANK_TOL:g})")
+    try:            # the FOS's own rank test on C0 at N: the same test and tolerance
+        fos_gains_partial(fm, n_est)
+    except SdreFailure as exc:
+        raise ConfigError(f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs "
+                          f"{st.outputs}: the {n_est} states {rebuilt} at the initial state "
+                          f"(N = {st.subintervals}): {exc}: {fix}") from None
     sens = st.sensors
     p_out = len(st.outputs)
     for key in ("noise_sigma", "bias", "quantum"):
@@ -303,10 +309,15 @@ def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Probl
             float(st.integral)
         track = _track_from_outputs(st.plant.kind, truth_names, list(st.outputs),
                                     names[alpha_index])
+    # tracking with integral action: the scheduling states (parameters of the SDC) leave
+    # the Riccati model, which then regulates the others and the integral
+    sched = set(getattr(nominal, "scheduling_states", ())) if weight > 0 else set()
+    ric = tuple(i for i, s_ in enumerate(names) if s_ not in sched) if sched else None
     ctl = ControllerSettings(st.period_s, st.subintervals, q, r, c, umax, q_fn, r_fn,
                              integral_weight=weight, track_from_outputs=track,
                              delay_periods=delay_periods, rate_limit=float(rate_limit),
-                             actuator=(float(wn), float(zeta)) if model and wn else None)
+                             actuator=(float(wn), float(zeta)) if model and wn else None,
+                             n_est=n_est if n_est < n else None, riccati_states=ric)
     truth = TruthSettings(steps, wn, zeta, rate_limit,
                           None if sens.noise_sigma is None else np.asarray(sens.noise_sigma),
                           None if sens.bias is None else np.asarray(sens.bias),

@@ -618,13 +618,20 @@ class SdreFosSettings(Strict):
         None, description="the controller's SDC carries the truth's second-order actuator "
         "(position and rate per input, exactly), so FOS estimates them; default: on where "
         "the actuator is not ideal")
+    fos_actuator_states: Literal["commands", "outputs"] = Field(
+        "commands", description="with controller_actuator_model: where the estimate of the "
+        "modelled actuator's states comes from: 'commands' (propagated by the actuator "
+        "model from the commands sent; FOS rebuilds the plant's states from the outputs "
+        "given them) or 'outputs' (FOS rebuilds them from the output samples too)")
     actuator_state_weight: NonNeg = Field(1.0, description="Q weight of the modelled "
                                           "actuator states (positions [rad^-2] and rates "
                                           "[(rad/s)^-2])")
     integral: bool | Pos = Field(False, description="integral action on the tracked state: "
                                  "true (weight: the tracked state's Q entry [s^-2]) or the "
-                                 "Q weight of the integral [(unit s)^-2]; false: the paper's "
-                                 "regulation about the trim point")
+                                 "Q weight of the integral [(unit s)^-2]; the plant's "
+                                 "scheduling states (benchmark: mach, gamma) then leave the "
+                                 "Riccati model; false: the paper's regulation about the "
+                                 "trim point")
 
 
 class TrajectorySettings(Strict):

@@ -60,6 +60,9 @@ class MissileBenchmark:
     aero: float = 1.0
     state_names: tuple[str, ...] = ("alpha", "q", "mach", "gamma")
     input_names: tuple[str, ...] = ("delta",)
+    #: parameters of the SDC, not states to regulate: the alpha and q rows of A(x) have no
+    #: Mach or gamma column, so the (alpha, q) model alone is the Riccati model of tracking
+    scheduling_states: tuple[str, ...] = ("mach", "gamma")
 
     def _k(self) -> dict[str, float]:
         c = dict(MISSILE_CONSTANTS)
@@ -224,6 +227,10 @@ class ActuatedPlant:
     @property
     def input_names(self) -> list[str]:
         return list(self.base.input_names)
+
+    @property
+    def scheduling_states(self) -> tuple[str, ...]:
+        return tuple(getattr(self.base, "scheduling_states", ()))
 
     def _split(self, x: F) -> tuple[F, F, F]:
         n, m = len(self.base.state_names), len(self.wn)

@@ -20,7 +20,16 @@ cases advance together.
   upper-left blocks (the augmented model is block triangular, so they are the plant's).
 - FOS (REFERENCES.md, C-FOS: Eqs. 31-38): ``C0 = [C; Cg; ...; Cg^(N-1)]``, ``D0 = [0; Ch; ...;
   C sum_{j<N-1} g^j h]``, ``Ly = G (C0'C0)^-1 C0'``, ``Lu = H - Ly D0``; the state at kT from
-  the N output samples of the previous interval and the previous control.
+  the N output samples of the previous interval and the previous control.  With known
+  states (the modelled actuator's, which the controller propagates from its own commands),
+  FOS rebuilds only the first ``n_est`` states: ``C0 = [C0e, C0k]``, ``Ly = G[:, e] (C0e'
+  C0e)^-1 C0e'``, ``Lu = H - Ly D0``, ``Lk = G[:, k] - Ly C0k`` and ``x_k = Ly y + Lu u +
+  Lk x_known,k-1`` (:func:`fos_gains_partial`).
+- One rank tolerance, :data:`RANK_TOL`: the stacked samples determine the rebuilt states
+  when ``sigma_min / sigma_max`` of ``C0e`` exceeds it.  The observability index (the
+  smallest N that passes), the FOS gains and the compiled kernel all use this one test, so
+  an N at or above the index does not then fail in the FOS (and if the N actually used
+  fails, it fails with the same test).
 """
 
 from __future__ import annotations
@@ -34,11 +43,21 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 
-__all__ = ["expm_small", "zoh_fast_slow", "FosMatrices", "fos_gains", "dare",
-           "dare_newton", "gain", "riccati_residual", "observability_index",
-           "uncontrollable_unstable", "SdreFailure"]
+__all__ = ["expm_small", "zoh_fast_slow", "FosMatrices", "fos_gains", "fos_gains_partial",
+           "dare", "dare_newton", "gain", "riccati_residual", "observability_index",
+           "uncontrollable_unstable", "SdreFailure", "RANK_TOL", "rank_ratio"]
 
 F = NDArray[np.float64]
+
+#: The one rank tolerance of the stacked output samples: ``sigma_min / sigma_max`` of C0 (its
+#: rebuilt-state columns) must exceed it, i.e. cond(C0) < 1e7.  The least squares of FOS
+#: amplifies a model error in the samples by up to 1 / sigma_min; beyond 1e7 the estimate is
+#: noise (a model error of 1e-9 of the samples already costs 1 %).
+RANK_TOL = 1e-7
+
+_RANK_MSG = ("the stacked output samples C0 cannot rebuild the state: sigma_min / sigma_max "
+             "= {ratio:.2e} <= {tol:g} (RANK_TOL); N is below the observability index or the "
+             "outputs see the state too weakly")
 
 
 class SdreFailure(ArithmeticError):
@@ -118,51 +137,63 @@ def _power(e: F, k: int) -> F:
     return out
 
 
-def observability_index(g: F, c: F, n_max: int = 64) -> int:
-    """Smallest N with rank [C; Cg; ...; Cg^(N-1)] = n (the pair's observability index);
-    raises SdreFailure when (g, C) is unobservable."""
+def rank_ratio(c0: F) -> F:
+    """``sigma_min / sigma_max`` of (stacked) C0; 0 when it has fewer rows than columns.
+    Compared with :data:`RANK_TOL` everywhere."""
+    if c0.shape[-2] < c0.shape[-1]:
+        return np.zeros(c0.shape[:-2])
+    sv = np.linalg.svd(c0, compute_uv=False)
+    return np.asarray(sv[..., -1] / np.maximum(sv[..., 0], 1e-300), dtype=float)
+
+
+def observability_index(g: F, c: F, n_max: int = 64, n_est: int | None = None) -> int:
+    """Smallest N whose stacked samples ``[C; Cg; ...; Cg^(N-1)]`` pass the rank test of
+    :data:`RANK_TOL` on their first ``n_est`` columns (default all: the pair's observability
+    index; with known states, that of the rebuilt states given them); raises SdreFailure
+    when no N up to ``n_max`` passes (numerically unobservable).  Beyond the state
+    dimension the rank no longer grows (Cayley-Hamilton) but the conditioning still does,
+    so the search goes on to ``n_max``."""
     n = g.shape[0]
+    ne = n if n_est is None else n_est
     rows = [c]
-    for k in range(1, min(n_max, n) + 1):
-        o = np.vstack(rows)
-        sv = np.linalg.svd(o, compute_uv=False)
-        if len(sv) >= n and sv[n - 1] > 1e-10 * sv[0]:
+    ratio = 0.0
+    for k in range(1, n_max + 1):
+        ratio = float(rank_ratio(np.vstack(rows)[:, :ne]))
+        if ratio > RANK_TOL:
             return k
         rows.append(rows[-1] @ g)
-    raise SdreFailure("(g, C) is not observable: the measured outputs do not determine "
-                      "the state")
+    raise SdreFailure("(g, C) is not observable at the rank tolerance: " +
+                      _RANK_MSG.format(ratio=ratio, tol=RANK_TOL) + f" (N = {n_max})")
 
 
 def fos_gains(fm: FosMatrices) -> tuple[F, F]:
     """``Ly = G (C0'C0)^-1 C0'`` and ``Lu = H - Ly D0`` (stacked), for the first
     ``C0.shape[-1]`` states (G, H of a model augmented with integral states are cut)."""
-    c0 = fm.C0
-    n = c0.shape[-1]
-    fm = FosMatrices(fm.g, fm.h, fm.G[..., :n, :n], fm.H[..., :n, :], c0, fm.D0)
-    if c0.ndim == 2 and c0.shape[0] >= n:
-        gram = c0.T @ c0
-        chol, info = _dpotrf(gram, lower=1)
-        piv = np.abs(np.diag(chol))
-        if info != 0 or piv.min() <= 1e-7 * piv.max():
-            raise SdreFailure("C0 has no full column rank: N is below the observability "
-                              "index")
-        pinv, _ = _dpotrs(chol, c0.T, lower=1)
-        ly = fm.G @ pinv
-        return ly, fm.H - ly @ fm.D0
-    c0t = np.swapaxes(c0, -1, -2)
-    gram = c0t @ c0
-    # rank test on the Cholesky pivots of C0'C0: (sigma_min / sigma_max)^2 ~ pivot ratio
-    try:
-        chol = np.linalg.cholesky(gram)
-        piv = np.abs(np.diagonal(chol, axis1=-2, axis2=-1))
-        full = c0.shape[-2] >= n and bool(np.all(piv.min(axis=-1) > 1e-7 * piv.max(axis=-1)))
-    except np.linalg.LinAlgError:
-        full = False
-    if not full:
-        raise SdreFailure("C0 has no full column rank: N is below the observability index")
-    pinv = np.linalg.solve(gram, c0t)
-    ly = fm.G @ pinv
-    return ly, fm.H - ly @ fm.D0
+    ly, lu, _ = fos_gains_partial(fm, fm.C0.shape[-1])
+    return ly, lu
+
+
+def fos_gains_partial(fm: FosMatrices, n_est: int) -> tuple[F, F, F]:
+    """FOS gains for the first ``n_est`` of the ``nf = C0.shape[-1]`` states, the others
+    known: ``x_k[:nf] = Ly y + Lu u + Lk x_{k-1}[n_est:nf]`` with ``Ly = G[:nf, :n_est]
+    (C0e'C0e)^-1 C0e'``, ``Lu = H - Ly D0``, ``Lk = G[:nf, n_est:nf] - Ly C0k`` (stacked).
+    Raises SdreFailure when C0e fails the rank test of :data:`RANK_TOL`."""
+    nf = fm.C0.shape[-1]
+    c0e, c0k = fm.C0[..., :n_est], fm.C0[..., n_est:]
+    gg, hh = fm.G[..., :nf, :nf], fm.H[..., :nf, :]
+    ratio = rank_ratio(c0e)
+    if not np.all(ratio > RANK_TOL):
+        raise SdreFailure(_RANK_MSG.format(ratio=float(np.min(ratio)), tol=RANK_TOL))
+    c0t = np.swapaxes(c0e, -1, -2)
+    if c0e.ndim == 2:
+        chol, info = _dpotrf(c0t @ c0e, lower=1)
+        if info != 0:     # cannot happen after the rank test; kept as a guard
+            raise SdreFailure(_RANK_MSG.format(ratio=float(ratio), tol=RANK_TOL))
+        pinv, _ = _dpotrs(chol, c0t, lower=1)
+    else:
+        pinv = np.linalg.solve(c0t @ c0e, c0t)
+    ly = gg[..., :, :n_est] @ pinv
+    return ly, hh - ly @ fm.D0, gg[..., :, n_est:] - ly @ c0k
 
 
 def gain(g: F, h: F, r: F, p: F) -> F:

@@ -2,11 +2,14 @@
 :func:`launcher_cli.physics.sdre_sim.sdrefos_step`'s warm path, without numpy's per-call
 overhead, which dominates for 4 x 4 matrices.
 
-``fast_step(a, b, c, delta, n_sub, q, r, k_guess)`` returns ``(K, P, Ly, Lu, status,
-residual, G, H)``; FOS rebuilds the first ``c.shape[1]`` states (the rest are integral
-states, see :mod:`launcher_cli.physics.sdre`); ``status`` is 0 on success, 1 when the
-Newton iteration did not settle or P is not positive definite (the caller then solves
-directly), 2 when C0 is rank deficient.
+``fast_step(a, b, c, delta, n_sub, q, r, k_guess, n_est, ric, rank_tol)`` returns ``(K,
+P, Ly, Lu, status, residual, G, H, Lk)``; FOS rebuilds the first ``n_est`` of the
+``c.shape[1]`` states, given the others (known: the modelled actuator's) and the rest
+are integral states (see :mod:`launcher_cli.physics.sdre`); the Riccati equation is solved
+for the states ``ric`` (indices; K is zero on the others, the scheduling states), ``q``
+and ``k_guess`` on those states; ``status`` is 0 on success, 1 when the Newton iteration
+did not settle or P is not positive definite (the caller then solves directly), 2 when C0
+fails the rank test (``sigma_min / sigma_max <= rank_tol``).
 Checked against the numpy implementation in ``tests/test_sdre.py``.
 """
 
@@ -48,17 +51,19 @@ def _expm(m: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compiled
-    n = a.shape[0]
+def fast_step(a, b, c, delta, n_sub, q, r, k_guess, n_est, ric,
+              rank_tol):  # pragma: no cover - compiled
+    n_full = a.shape[0]
     m = b.shape[1]
     p_out = c.shape[0]
     nf = c.shape[1]
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = a * delta
-    aug[:n, n:] = b * delta
+    nn = n_full
+    aug = np.zeros((nn + m, nn + m))
+    aug[:nn, :nn] = a * delta
+    aug[:nn, nn:] = b * delta
     e = _expm(aug)
-    rows = np.empty((n_sub * p_out, n + m))
-    row = np.zeros((p_out, n + m))
+    rows = np.empty((n_sub * p_out, nn + m))
+    row = np.zeros((p_out, nn + m))
     row[:, :nf] = c
     for j in range(n_sub):
         rows[j * p_out:(j + 1) * p_out, :] = row
@@ -66,10 +71,18 @@ def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compi
     en = e.copy()
     for _ in range(n_sub - 1):
         en = en @ e
-    g = np.ascontiguousarray(en[:n, :n])
-    h = np.ascontiguousarray(en[:n, n:])
+    g_full = np.ascontiguousarray(en[:nn, :nn])
+    h_full = np.ascontiguousarray(en[:nn, nn:])
     c0 = np.ascontiguousarray(rows[:, :nf])
-    d0 = np.ascontiguousarray(rows[:, n:])
+    d0 = np.ascontiguousarray(rows[:, nn:])
+    # the Riccati model: the states ric of the slow-rate model
+    n = ric.shape[0]
+    g = np.empty((n, n))
+    h = np.empty((n, m))
+    for i in range(n):
+        for j in range(n):
+            g[i, j] = g_full[ric[i], ric[j]]
+        h[i, :] = h_full[ric[i], :]
     # Hewer-Newton from k_guess
     k = k_guess.copy()
     p = np.zeros((n, n))
@@ -114,17 +127,27 @@ def fast_step(a, b, c, delta, n_sub, q, r, k_guess):  # pragma: no cover - compi
                     lchol[i, j] = s / lchol[j, j]
             if status != 0:
                 break
-    # FOS gains
-    c0t = c0.T.copy()
-    gram = c0t @ c0
+    k_full = np.zeros((m, nn))
+    for j in range(n):
+        k_full[:, ric[j]] = k[:, j]
+    # FOS gains: the first n_est states rebuilt, states n_est..nf known
+    c0e = np.ascontiguousarray(c0[:, :n_est])
+    c0k = np.ascontiguousarray(c0[:, n_est:])
     ly = np.zeros((nf, n_sub * p_out))
     lu = np.zeros((nf, m))
-    if c0.shape[0] < nf or np.linalg.cond(gram) > 1e14:
-        return k, p, ly, lu, 2, np.inf, g, h
-    pinv = np.ascontiguousarray(np.linalg.solve(gram, c0t))
-    ly = np.ascontiguousarray(g[:nf, :nf]) @ pinv
-    lu = np.ascontiguousarray(h[:nf, :]) - ly @ d0
+    lk = np.zeros((nf, nf - n_est))
+    if c0e.shape[0] < n_est:
+        return k_full, p, ly, lu, 2, np.inf, g_full, h_full, lk
+    sv = np.linalg.svd(c0e)[1]
+    if not sv[n_est - 1] > rank_tol * sv[0]:
+        return k_full, p, ly, lu, 2, np.inf, g_full, h_full, lk
+    c0t = c0e.T.copy()
+    pinv = np.ascontiguousarray(np.linalg.solve(c0t @ c0e, c0t))
+    gf = np.ascontiguousarray(g_full[:nf, :nf])
+    ly = np.ascontiguousarray(gf[:, :n_est]) @ pinv
+    lu = np.ascontiguousarray(h_full[:nf, :]) - ly @ d0
+    lk = np.ascontiguousarray(gf[:, n_est:]) - ly @ c0k
     pg = p @ g
     res = p - g.T.copy() @ (pg - p @ h @ k) - q
     resid = np.sqrt(np.sum(res * res) / np.sum(p * p))
-    return k, p, ly, lu, status, resid, g, h
+    return k_full, p, ly, lu, status, resid, g_full, h_full, lk

@@ -36,11 +36,12 @@ from numpy.typing import NDArray
 
 from launcher_cli.physics.plants import Plant
 from launcher_cli.physics.sdre import (
+    RANK_TOL,
     SdreFailure,
     dare,
     dare_newton,
     expm_small,
-    fos_gains,
+    fos_gains_partial,
     gain,
     riccati_residual,
     uncontrollable_unstable,
@@ -70,6 +71,13 @@ class ControllerSettings:
     delay_periods: int = 0         # truth actuator delay the controller compensates [T]
     rate_limit: float = np.inf     # modelled actuator: keep its rate within this [rad/s]
     actuator: tuple[float, float] | None = None   # modelled actuator (w_n, zeta)
+    # FOS rebuilds the first n_est states from the output samples; states n_est.. of the
+    # model (the modelled actuator's) are known: propagated from the commands by the model.
+    # None: FOS rebuilds them all
+    n_est: int | None = None
+    # states of the Riccati model (indices into the model, integral state included); the
+    # others (scheduling states) get no gain; an integral state is always in.  None: all
+    riccati_states: tuple[int, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -103,38 +111,52 @@ class SimRecord:
 
 
 def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
-                 ) -> tuple[F, F, F, F, bool, F, F]:
+                 ) -> tuple[F, F, F, F, bool, F, F, F]:
     """One controller update: ZOH at both rates, Riccati, gain, FOS matrices.
 
-    Returns K, P, Ly, Lu, whether the warm Newton path was used, and the slow-rate (G, H).
-    FOS rebuilds the first ``s.c.shape[1]`` states (further states: integral action).
+    Returns K, P, Ly, Lu, whether the warm Newton path was used, the slow-rate (G, H) and
+    Lk (FOS gain on the known states, :func:`~launcher_cli.physics.sdre.fos_gains_partial`).
+    FOS rebuilds the first ``s.n_est`` of the ``s.c.shape[1]`` states (further states:
+    integral action); the Riccati equation is that of ``s.riccati_states`` (K, full size,
+    is zero on the others; P is of those states).
     The warm path runs compiled (:func:`launcher_cli.physics.sdre_kernel.fast_step`)."""
+    n, nq = a.shape[0], s.q.shape[0]
+    ric = np.arange(n) if s.riccati_states is None else np.concatenate(
+        [np.asarray(s.riccati_states, dtype=np.int64), np.arange(nq, n)])   # + integral
+    n_est = s.c.shape[1] if s.n_est is None else s.n_est
+    qr = q[np.ix_(ric, ric)]
     if k_prev is not None:
-        k, p, ly, lu, status, res, gg, hh = fast_step(
+        k, p, ly, lu, status, res, gg, hh, lk = fast_step(
             np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float),
             np.ascontiguousarray(s.c, dtype=float), s.period / s.n_sub, s.n_sub,
-            np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(r, dtype=float),
-            np.ascontiguousarray(k_prev, dtype=float))
+            np.ascontiguousarray(qr, dtype=float), np.ascontiguousarray(r, dtype=float),
+            np.ascontiguousarray(k_prev[:, ric], dtype=float), n_est,
+            ric.astype(np.int64), RANK_TOL)
         if status == 2:
-            raise SdreFailure("C0 has no full column rank: N is below the observability index")
+            fos_gains_partial(zoh_fast_slow(a, b, s.c, s.period / s.n_sub, s.n_sub), n_est)
+            raise SdreFailure("the stacked output samples C0 cannot rebuild the state "
+                              f"(rank tolerance {RANK_TOL:g})")      # pragma: no cover
         if status == 0 and np.isfinite(res) and res <= s.residual_tol:
-            return k, p, ly, lu, True, gg, hh
+            return k, p, ly, lu, True, gg, hh, lk
     # cold start, or the warm Newton did not settle: the direct solution, Newton-polished
     fm = zoh_fast_slow(a, b, s.c, s.period / s.n_sub, s.n_sub)
-    p = dare(fm.G, fm.H, q, r)
-    k = gain(fm.G, fm.H, r, p)
-    p2, k2, ok2 = dare_newton(fm.G, fm.H, q, r, k, max_iter=4)
+    gr, hr = fm.G[np.ix_(ric, ric)], fm.H[ric]
+    p = dare(gr, hr, qr, r)
+    kr = gain(gr, hr, r, p)
+    p2, k2, ok2 = dare_newton(gr, hr, qr, r, kr, max_iter=4)
     if ok2:
-        p, k = p2, k2
-    ly, lu = fos_gains(fm)
-    res = float(riccati_residual(fm.G, fm.H, q, r, p, k))
+        p, kr = p2, k2
+    ly, lu, lk = fos_gains_partial(fm, n_est)
+    res = float(riccati_residual(gr, hr, qr, r, p, kr))
     if not np.isfinite(res) or res > s.residual_tol:
         raise SdreFailure(f"Riccati residual {res:.2e} exceeds {s.residual_tol:g}")
-    if np.any(np.abs(np.linalg.eigvals(fm.G - fm.H @ k)) >= 1.0):
-        bad = uncontrollable_unstable(fm.G, fm.H)
+    if np.any(np.abs(np.linalg.eigvals(gr - hr @ kr)) >= 1.0):
+        bad = uncontrollable_unstable(gr, hr)
         raise SdreFailure("(G, H) is not stabilisable" + (f": uncontrollable eigenvalues "
                           f"{np.round(bad, 6).tolist()}" if bad else ""))
-    return k, p, ly, lu, False, fm.G, fm.H
+    k = np.zeros((b.shape[1], n))
+    k[:, ric] = kr
+    return k, p, ly, lu, False, fm.G, fm.H, lk
 
 
 class SdreFosController:
@@ -149,10 +171,13 @@ class SdreFosController:
         self.fallbacks = 0
         self.G: F | None = None
         self.H: F | None = None
+        self.lk: F | None = None       # FOS gain on the known states (last update)
 
     def update(self, a: F, b: F, q: F, r: F) -> tuple[F, F, F]:
+        """K, Ly, Lu of the model (a, b) (``self.lk``: the gain on the known states)."""
         guess = self.k1 if self.k2 is None or self.k1 is None else 2.0 * self.k1 - self.k2
-        k, _, ly, lu, warm, self.G, self.H = sdrefos_step(a, b, self.s, guess, q, r)
+        k, _, ly, lu, warm, self.G, self.H, self.lk = sdrefos_step(a, b, self.s, guess, q,
+                                                                   r)
         if not warm and self.k1 is not None:
             self.fallbacks += 1
         self.k2, self.k1 = self.k1, k
@@ -244,6 +269,7 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
     ly = lu = None
     ybuf: list[F] = []
     jd = ctl.delay_periods
+    n_est = n_ctl if ctl.n_est is None else ctl.n_est
     # integral action: the tracked state from the outputs, its offset from the known x0
     xi = 0.0
     w_int = np.zeros(ctl.c.shape[0])
@@ -258,7 +284,11 @@ def simulate_sdre_fos(truth: Plant, nominal: Plant, x0: F, t_end: float,
             assert ly is not None and lu is not None
             # the command that acted over the last interval (the delay modelled)
             u_act = sent[k - 1 - jd] if k - 1 - jd >= 0 else u_init
-            xhat = ly @ np.concatenate(ybuf) + lu @ u_act
+            xhat_new = ly @ np.concatenate(ybuf) + lu @ u_act
+            if n_est < len(xhat):      # the known states at the start of the interval
+                assert controller.lk is not None
+                xhat_new = xhat_new + controller.lk @ xhat[n_est:]
+            xhat = xhat_new
             if integral and alpha_index is not None:
                 if tfo is not None:
                     for j, yj in enumerate(ybuf):
