@@ -536,3 +536,26 @@ def test_benchmark_estimate_without_the_actuator_model_is_what_the_readme_says()
     worst, med = _bench_estimate_error(["analyses.sdre_fos.controller_actuator_model=false"])
     assert worst == pytest.approx(0.967, rel=0.03)
     assert med == pytest.approx(1.84e-4, rel=0.10)
+
+
+def test_benchmark_integral_action_settles_the_half_aero_plant_on_the_command():
+    """Integral action on the paper benchmark (Eq. 40-41 weights, integral weight 1e4
+    (rad s)^-2): Mach and gamma are scheduling states, out of the Riccati model (with gamma
+    in it the augmented model is not stabilisable). The x0.5 plant keeps 7.6e-3 rad of
+    steady-state error under the paper's regulation about trim; with integral action it
+    settles on the command: measured 3.3e-5 rad (mean over the last 0.4 s of an 8 s run,
+    5.5 s after the last step; the integral mode is slow, about 1.4 s^-1, so 1.5 s after
+    the step, the paper's 4 s run, it has not settled yet: 2.6e-2 rad). Bound 1e-4 rad."""
+    from launcher_cli.analyses.sdre_fos import compute_sdre
+
+    base = ["analyses.sdre_fos.cases={aero_50: {aero_scale: 0.5}}",
+            "analyses.sdre_fos.duration_s=8.0"]
+    with_i = compute_sdre(load_config(CONFIGS / "sdre_benchmark.yaml",
+                                      base + ["analyses.sdre_fos.integral=1.0e4"]))
+    m = with_i.cases[0].metrics
+    assert m["steady_state_error_rad"] < 1e-4, m
+    assert m["peak_control"] < np.radians(20.0)
+    gains = with_i.cases[0].record.gain[:, 0, :]
+    assert np.all(gains[:, 2:4] == 0.0)            # no gain on Mach and gamma
+    without = compute_sdre(load_config(CONFIGS / "sdre_benchmark.yaml", base))
+    assert without.cases[0].metrics["steady_state_error_rad"] > 1e-3
