@@ -204,6 +204,29 @@ def test_observability_index_and_fos_rank_test_are_one_tolerance():
     assert "RANK_TOL" in str(bad.value) and "RANK_TOL" in str(unobs.value)
     with pytest.raises(SdreFailure, match="C0 cannot rebuild the state"):
         fos_gains(zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 1))
+    # at a fixed period T (Delta = T/N): the index the analysis checks is the N the FOS
+    # accepts, and N - 1 fails with the same test
+    from launcher_cli.physics.sdre import fos_index
+
+    # (T = 20 ms never passes with one output: 1.3e-8 at any N; T = 50 ms does at N = 4)
+    with pytest.raises(SdreFailure, match="not observable over one period"):
+        fos_index(A_LTI, B_LTI, C_LTI[:1], 0.02)
+    nt = fos_index(A_LTI, B_LTI, C_LTI[:1], 0.05)
+    assert nt == 4
+    fos_gains(zoh_fast_slow(A_LTI, B_LTI, C_LTI[:1], 0.05 / nt, nt))
+    with pytest.raises(SdreFailure, match="RANK_TOL"):
+        fos_gains(zoh_fast_slow(A_LTI, B_LTI, C_LTI[:1], 0.05 / (nt - 1), nt - 1))
+
+
+def test_launcher_rate_gyro_alone_is_refused_as_unobservable_over_one_period():
+    """q alone: theta and the drift velocity reach q only through alpha = theta + z'/V;
+    they separate only through the thrust's lateral component in the drift equation, a
+    change of 1e-3 of theta over the 20 ms period, so C0's sigma ratio is 2.5e-9 whatever N
+    (the window, not the count, decides). Bad input: exit 2 naming the outputs."""
+    r = runner.invoke(app, ["validate", str(CONFIGS / "launcher.yaml"), "--set",
+                            LAUNCHER_TABLE, "--set", "analyses.sdre_fos.outputs=[q]"])
+    assert r.exit_code == 2, r.output
+    assert "analyses.sdre_fos.outputs ['q']" in r.output and "not observable" in r.output
 
 
 def test_benchmark_sdc_reproduces_f_on_random_states():

@@ -35,7 +35,7 @@ from launcher_cli.physics.sdre import (
     RANK_TOL,
     SdreFailure,
     fos_gains_partial,
-    observability_index,
+    fos_index,
     zoh_fast_slow,
 )
 from launcher_cli.physics.sdre_sim import (
@@ -276,18 +276,19 @@ def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Probl
     a, b = nominal.sdc(x0_ctl)
     fm = zoh_fast_slow(a, b, c, delta, st.subintervals)
     rebuilt = names[:n_est]
-    fix = "measure more outputs or raise subintervals" if n_est == n_truth else (
-        "measure more outputs, raise subintervals, set fos_actuator_states: commands or "
+    fix = "measure more outputs or lengthen period_s" if n_est == n_truth else (
+        "measure more outputs, set fos_actuator_states: commands or "
         "controller_actuator_model: false")
     try:
-        obs = observability_index(fm.g, c, n_est=n_est)
+        obs = fos_index(a, b, c, st.period_s, n_est=n_est)
     except SdreFailure as exc:
         raise ConfigError(f"{w(*here, 'outputs')}: analyses.sdre_fos.outputs "
                           f"{st.outputs}: the {n_est} states {rebuilt}: {exc}: {fix}") from None
     if st.subintervals < obs:
         raise ConfigError(f"{w(*here, 'subintervals')}: analyses.sdre_fos.subintervals = "
-                          f"{st.subintervals} is below the observability index {obs} of "
-                          f"(g, C) with outputs {st.outputs}: the FOS cannot rebuild the "
+                          f"{st.subintervals} is below the observability index {obs} at "
+                          f"T = {st.period_s} s with outputs {st.outputs}: the FOS cannot "
+                          "rebuild the "
                           f"states {rebuilt} (rank tolerance RANK_TOL = {RANK_TOL:g})")
     try:            # the FOS's own rank test on C0 at N: the same test and tolerance
         fos_gains_partial(fm, n_est)

@@ -45,7 +45,7 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 
 __all__ = ["expm_small", "zoh_fast_slow", "FosMatrices", "fos_gains", "fos_gains_partial",
            "dare", "dare_newton", "gain", "riccati_residual", "observability_index",
-           "uncontrollable_unstable", "SdreFailure", "RANK_TOL", "rank_ratio"]
+           "fos_index", "uncontrollable_unstable", "SdreFailure", "RANK_TOL", "rank_ratio"]
 
 F = NDArray[np.float64]
 
@@ -164,6 +164,24 @@ def observability_index(g: F, c: F, n_max: int = 64, n_est: int | None = None) -
         rows.append(rows[-1] @ g)
     raise SdreFailure("(g, C) is not observable at the rank tolerance: " +
                       _RANK_MSG.format(ratio=ratio, tol=RANK_TOL) + f" (N = {n_max})")
+
+
+def fos_index(a: F, b: F, c: F, period: float, n_est: int | None = None,
+              n_max: int = 64) -> int:
+    """Smallest number of subintervals N of the period T whose FOS (samples at Delta = T/N)
+    passes the rank test of :data:`RANK_TOL` on the first ``n_est`` states: the
+    observability index at this T, the N the FOS itself accepts.  (With T fixed, more
+    samples shorten Delta: the window, not the count, decides what the outputs see.)
+    Raises SdreFailure when no N up to ``n_max`` passes."""
+    ne = c.shape[-1] if n_est is None else n_est
+    ratio = 0.0
+    for k in range(1, n_max + 1):
+        ratio = float(rank_ratio(zoh_fast_slow(a, b, c, period / k, k).C0[:, :ne]))
+        if ratio > RANK_TOL:
+            return k
+    raise SdreFailure(f"(g, C) is not observable over one period T = {period:g} s at the "
+                      "rank tolerance: " +
+                      _RANK_MSG.format(ratio=ratio, tol=RANK_TOL) + f" (N up to {n_max})")
 
 
 def fos_gains(fm: FosMatrices) -> tuple[F, F]:
