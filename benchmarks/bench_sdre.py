@@ -2,7 +2,8 @@
 loop, in one run; and throughput of many Monte Carlo cases advanced together.
 
 Ours: ``SdreFosController.update`` (one small-matrix exponential for both rates and the FOS
-blocks, Hewer-Newton Riccati warm-started from the extrapolated gain, FOS gains).  Obvious: scipy
+blocks, Hewer-Newton Riccati warm-started from the extrapolated gain, FOS gains for the
+plant's states given the modelled actuator's, the rank test of RANK_TOL).  Obvious: scipy
 ``expm`` at T and at Delta, ``solve_discrete_are``, the gain, and the same FOS gains.  Both
 along the same 200 estimated states of a nominal closed-loop run; gains compared to 1e-9.
 Target: >= 10x faster per step.
@@ -19,7 +20,13 @@ from _common import best_time, write
 from launcher_cli.analyses.sdre_fos import build_problem
 from launcher_cli.config import load_config
 from launcher_cli.physics.plants import MissileBenchmark
-from launcher_cli.physics.sdre import FosMatrices, dare_newton, expm_small, fos_gains, gain
+from launcher_cli.physics.sdre import (
+    FosMatrices,
+    dare_newton,
+    expm_small,
+    fos_gains_partial,
+    gain,
+)
 from launcher_cli.physics.sdre_sim import (
     SdreFosController,
     sdrefos_step,
@@ -29,7 +36,7 @@ from launcher_cli.physics.sdre_sim import (
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 
-def obvious_step(a, b, c, q, r, period, n_sub):
+def obvious_step(a, b, c, q, r, period, n_sub, n_est):
     n, m = a.shape[0], b.shape[1]
     aug = np.zeros((n + m, n + m))
     aug[:n, :n], aug[:n, n:] = a, b
@@ -42,8 +49,8 @@ def obvious_step(a, b, c, q, r, period, n_sub):
                             np.zeros((n, m))) for j in range(n_sub)])
     p = sla.solve_discrete_are(gg, hh, q, r)
     k = np.linalg.solve(r + hh.T @ p @ hh, hh.T @ p @ gg)
-    ly, lu = fos_gains(FosMatrices(g, h, gg, hh, c0, d0))
-    return k, ly, lu
+    ly, lu, lk = fos_gains_partial(FosMatrices(g, h, gg, hh, c0, d0), n_est)
+    return k, ly, lu, lk
 
 
 def main() -> None:
@@ -62,7 +69,8 @@ def main() -> None:
         return np.array([c.update(a, b, q, r)[0] for a, b in mats])
 
     def obvious():
-        return np.array([obvious_step(a, b, ctl.c, q, r, ctl.period, ctl.n_sub)[0]
+        n_est = ctl.c.shape[1] if ctl.n_est is None else ctl.n_est
+        return np.array([obvious_step(a, b, ctl.c, q, r, ctl.period, ctl.n_sub, n_est)[0]
                          for a, b in mats])
 
     t_ours, k_ours = best_time(ours, 5)
@@ -102,7 +110,8 @@ def main() -> None:
         print(through[-1])
     write("sdre", {
         "problem": f"SDRE-FOS update, Mracek-Cloutier benchmark with the actuator modelled, "
-                   f"{n} states, 1 input, N = {ctl.n_sub}",
+                   f"{n} states (FOS rebuilds {ctl.n_est or n}, the actuator's from the "
+                   f"commands), 1 input, N = {ctl.n_sub}",
         "steps": steps,
         "time_per_step_ours_s": t_ours / steps,
         "time_per_step_obvious_s": t_obv / steps,
