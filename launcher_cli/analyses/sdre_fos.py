@@ -6,7 +6,7 @@ flight-point model of :mod:`launcher_cli.analyses.flight_point`), or a user plan
 expressions.  Tracking: regulation about the trim point of the command (the paper's law),
 optionally with integral action; Mach and the flight-path angle of the benchmark are
 scheduling states (their reference is their current estimate, so only alpha and q errors
-drive the control).
+drive the control; with integral action they leave the Riccati model).
 """
 
 from __future__ import annotations

@@ -14,6 +14,12 @@ controller's own state, summed at the fast rate from the output samples: ``y_t =
 b.integral(y) + c`` (``track_from_outputs``; the integral by the trapezoid rule, c from the
 known initial state), so a truth plant whose aerodynamics differ from the model's still
 settles on the command; without such rows, from the estimate.
+The Riccati equation is that of ``riccati_states`` (the plant's scheduling states out: K
+is zero on them).
+
+Modelled actuator (``n_est``): FOS rebuilds the plant's states from the samples; the
+actuator's states are known, propagated by the model from the commands that acted
+(``x_k = Ly y + Lu u + Lk x_known,k-1``).
 
 Actuator delay: the truth's actuator sees the command ``d`` seconds late.  A controller
 that models it (``delay_periods = d / T``, a whole number) feeds FOS the command that
