@@ -47,7 +47,8 @@ from launcher_cli.physics.propulsion import G0
 from launcher_cli.physics.slosh import TankGeometry, slosh_split
 
 __all__ = ["Conditions", "conditions_at", "grid_fins", "lateral_jets", "tank_geometry",
-           "pendulum_override", "thrust_of", "phase_at", "flight_points", "autopilot_at"]
+           "pendulum_override", "thrust_of", "phase_at", "flight_points", "autopilot_at",
+           "dispersion_sample", "dispersion_draws", "correlation_matrix"]
 
 F = NDArray[np.float64]
 
@@ -337,23 +338,48 @@ def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F
     return t, hist
 
 
-def dispersion_draws(dispersions: dict[str, Any], n: int, seed: int
-                     ) -> list[dict[str, float]]:
-    """``n`` seeded draws (fractions) from ``vehicle.dispersions``: normal N(0, sigma) or
-    uniform U(-range, range), one generator per draw from ``SeedSequence(seed).spawn(n)`` so
-    a draw does not depend on how many there are (``margins`` and ``sdre-fos-sim``)."""
-    out = []
-    for ss in np.random.SeedSequence(seed).spawn(n):
-        rng = np.random.default_rng(ss)
-        vals = {}
-        for k, d in dispersions.items():
-            if d.kind == "normal":
-                vals[k] = float(rng.normal(0.0, float(d.sigma_fraction or 0.0)))
-            else:
-                r = float(d.range_fraction or 0.0)
-                vals[k] = float(rng.uniform(-r, r))
-        out.append(vals)
+def correlation_matrix(keys: list[str], correlations: Sequence[Any] = ()) -> F:
+    """The correlation matrix (len(keys), len(keys)) of the standard normals behind the
+    dispersions ``keys``, from ``{a, b, rho}`` entries (the schema checks it)."""
+    m = np.eye(len(keys))
+    idx = {k: i for i, k in enumerate(keys)}
+    for c in correlations:
+        m[idx[c.a], idx[c.b]] = m[idx[c.b], idx[c.a]] = float(c.rho)
+    return m
+
+
+def dispersion_sample(dispersions: dict[str, Any], seed: int, index: int,
+                      correlations: Sequence[Any] = (), stream: int | None = None
+                      ) -> dict[str, float]:
+    """Draw ``index`` (fractions) of a seeded set: one generator from
+    ``SeedSequence(seed, spawn_key=(index,))`` (identical to ``SeedSequence(seed).spawn(n)
+    [index]``, so a draw depends neither on how many there are nor on who draws it; with
+    ``stream`` s, ``spawn_key=(index, s)``: an independent stream of the same sample, e.g.
+    the mission's dispersions beside the vehicle's), one
+    standard normal per dispersion in the config's order, correlated through the Cholesky
+    factor of ``correlations``, then each mapped to its own distribution (normal, uniform,
+    truncated normal: :func:`launcher_cli.physics.statistics.from_standard_normal`)."""
+    from launcher_cli.physics.statistics import correlate, from_standard_normal
+
+    keys = list(dispersions)
+    key = (index,) if stream is None else (index, stream)
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
+    z = rng.standard_normal(len(keys))
+    if correlations:
+        z = correlate(z, correlation_matrix(keys, correlations))
+    out = {}
+    for k, zk in zip(keys, z, strict=True):
+        d = dispersions[k]
+        spread = float((d.range_fraction if d.kind == "uniform" else d.sigma_fraction) or 0.0)
+        out[k] = float(from_standard_normal(zk, d.kind, spread, d.truncation_sigmas))
     return out
+
+
+def dispersion_draws(dispersions: dict[str, Any], n: int, seed: int,
+                     correlations: Sequence[Any] = ()) -> list[dict[str, float]]:
+    """``n`` seeded draws (fractions) from ``vehicle.dispersions``
+    (:func:`dispersion_sample` for 0..n-1; ``margins`` and ``sdre-fos-sim``)."""
+    return [dispersion_sample(dispersions, seed, i, correlations) for i in range(n)]
 
 
 def conditions_at(loaded: LoadedConfig, time: float | None, key: str,

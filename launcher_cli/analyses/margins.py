@@ -14,6 +14,7 @@ import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -210,7 +211,8 @@ def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
             cases.append((f"vertex{tag}", {k: s * float(half[k] or 0.0)
                                            for k, s in zip(names, signs, strict=True)}))
     if st.monte_carlo:
-        for i, vals in enumerate(dispersion_draws(disp, st.monte_carlo, st.seed)):
+        for i, vals in enumerate(dispersion_draws(disp, st.monte_carlo, st.seed,
+                                                         v.dispersion_correlations)):
             cases.append((f"mc{i:05d}", vals))
     return cases
 
@@ -599,3 +601,127 @@ def benchmark_loops(n: int, seed: int = 0, pade_order: int = 2,
         mats.append((np.asarray(full.A), np.asarray(full.B), np.asarray(full.C),
                      np.asarray(full.D)))
     return tuple(np.stack([m[i] for m in mats]) for i in range(4))  # type: ignore[return-value]
+
+
+# ----------------------------------------------------------------------------- campaign
+
+def campaign_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | None = None,
+                  progress: Progress | None = None) -> Any:
+    """``lvdyn margins --monte-carlo N``: N dispersed vehicles, each evaluated at every
+    flight slice exactly as :func:`compute_margins` evaluates a case (:func:`evaluate`,
+    :func:`_passes`).  The flight points and autopilots are made once here and sent to the
+    workers with the plan."""
+    from launcher_cli.analyses.campaign import CampaignPlan, Quantity
+    from launcher_cli.analyses.flight_point import dispersion_sample
+
+    cfg = loaded.config
+    v = require_vehicle(cfg, loaded.path, "margins")
+    st = cfg.analyses.margins
+    w = loaded.where
+    if not v.dispersions:
+        raise ConfigError(f"{w('vehicle', 'dispersions')}: vehicle.dispersions: 'lvdyn "
+                          "margins --monte-carlo' draws its samples from the vehicle's "
+                          "dispersions, and there are none")
+    conds, source = conditions_for(loaded, trajectory, progress)
+    pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, w)
+    aps = [autopilot_at(cfg, fp, w) for fp in pts]
+    mode_names = [f"bending_{j + 1}" for j in range(st.n_modes)]
+    tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
+    mode_names += [f"slosh_{tk.name}" for tk in tanks]
+    reqs = requirement_table(st, mode_names)
+    names = list(v.dispersions)
+    params = np.array([[d[k] for k in names] for d in (
+        dispersion_sample(v.dispersions, seed, i, v.dispersion_correlations)
+        for i in range(n))]).reshape(n, len(names))
+    nt, nm, nr = len(pts), len(mode_names), len(reqs)
+    q: dict[str, Quantity] = {}
+    kinds = [("", "")] + ([("discrete_", "sampled loop: ")] if st.discrete else [])
+    for pre, text in kinds:
+        for name, (units, ln) in MARGIN_NAMES.items():
+            q[pre + name] = Quantity(units, text + ln, (nt,), ("time",))
+        q[pre + "stable"] = Quantity("1", text + "closed loop stable (1) or not (0)", (nt,),
+                                     ("time",))
+    q["mode_peak_gain"] = Quantity("dB", "peak open-loop gain near each mode", (nt, nm),
+                                   ("time", "mode_names"))
+    q["pass"] = Quantity("1", "requirement met (1) or not (0) per slice", (nt, nr),
+                         ("time", "requirement_names"))
+    summary: dict[str, int] = {}
+    for name, (units, ln) in MARGIN_NAMES.items():
+        q[f"min_{name}"] = Quantity(units, f"smallest {ln} over the slices")
+        summary[f"min_{name}"] = -1
+    if nm:
+        q["max_mode_peak_gain"] = Quantity("dB", "largest mode peak gain over slices and "
+                                           "modes")
+        summary["max_mode_peak_gain"] = 1
+    requirements = []
+    for name, lim, units in reqs:
+        key = "met_" + name.replace(":", "_")
+        q[key] = Quantity("1", f"{name} met at every slice (1) or not (0)")
+        if name == "stable":
+            text = "closed loop stable at every slice"
+        elif name.startswith("mode:"):
+            text = (f"peak gain at most {lim:g} dB, or phase-stabilised with at least "
+                    f"{st.requirements.mode_phase_margin_deg:g} degree")
+        else:
+            text = f"at least {lim:g} {units} at every slice"
+        requirements.append((name, key, text))
+    times = np.array([fp.time for fp in pts])
+    return CampaignPlan(
+        "margins", n, seed, names, params, q, summary, requirements,
+        recipe=(pts, aps, _vehicle_length(v), st, mode_names),
+        prepare=_campaign_prepare, evaluate=_campaign_evaluate,
+        coordinates={"time": (times, "s", "flight time"),
+                     "mode_names": (mode_names or [""], "1", "bending and slosh modes"),
+                     "requirement_names": ([r[0] for r in reqs], "1", "requirement")},
+        notes=[f"  flight slices from {source}; each sample evaluated as a margins case "
+               "(continuous" + (" and sampled" if st.discrete else "") + " loop)"])
+
+
+def _campaign_prepare(recipe: Any) -> Any:
+    return recipe
+
+
+def _campaign_sample(ctx: Any, vals: dict[str, float]) -> dict[str, Any]:
+    pts, aps, length, st, mode_names = ctx
+    nt = len(pts)
+    reqs = requirement_table(st, mode_names)
+    out: dict[str, Any] = {}
+    kinds = [""] + (["discrete_"] if st.discrete else [])
+    for pre in kinds:
+        for name in MARGIN_NAMES:
+            out[pre + name] = np.full(nt, np.nan)
+        out[pre + "stable"] = np.full(nt, np.nan)
+    out["mode_peak_gain"] = np.full((nt, len(mode_names)), np.nan)
+    out["pass"] = np.zeros((nt, len(reqs)))
+    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+        try:
+            ev = evaluate(fp, ap, vals, length, st, st.drift, st.discrete)
+        except MarginsError as exc:
+            raise AnalysisError(f"t = {fp.time:g} s: the closed-loop poles and the Nyquist "
+                                f"count disagree ({exc})") from None
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise AnalysisError(f"t = {fp.time:g} s: {exc}") from None
+        for pre, rep in (("", ev.report), ("discrete_", ev.discrete)):
+            if rep is None or pre not in kinds:
+                continue
+            for name in MARGIN_NAMES:
+                out[pre + name][k] = float(getattr(rep, name))
+            out[pre + "stable"][k] = float(rep.stable)
+        for j, m in enumerate(mode_names):
+            out["mode_peak_gain"][k, j] = ev.report.mode_peak_gain_db.get(m, np.nan)
+        out["pass"][k] = _passes(ev.report, disperse(fp, vals, length), st, mode_names)
+    for name in MARGIN_NAMES:
+        x = out[name]
+        out[f"min_{name}"] = float(np.nanmin(x)) if np.isfinite(x).any() else np.nan
+    if mode_names:
+        x = out["mode_peak_gain"]
+        out["max_mode_peak_gain"] = float(np.nanmax(x)) if np.isfinite(x).any() else np.nan
+    for j, (name, _, _) in enumerate(reqs):
+        out["met_" + name.replace(":", "_")] = float(out["pass"][:, j].all())
+    return out
+
+
+def _campaign_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
+    from launcher_cli.analyses.campaign import each_sample
+
+    return each_sample(_campaign_sample, ctx, samples)

@@ -404,7 +404,8 @@ def dispersion_values(loaded: LoadedConfig, n: int, seed: int) -> list[dict[str,
     """``n`` seeded draws from ``vehicle.dispersions``, as ``margins`` draws its Monte Carlo
     cases (:func:`launcher_cli.analyses.flight_point.dispersion_draws`)."""
     v = loaded.config.vehicle
-    return dispersion_draws(v.dispersions if v is not None else {}, n, seed)
+    return dispersion_draws(v.dispersions if v is not None else {}, n, seed,
+                            v.dispersion_correlations if v is not None else ())
 
 
 #: dispersions of vehicle.dispersions the rigid launcher plant carries (the rest act on

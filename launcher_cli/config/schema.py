@@ -19,6 +19,7 @@ __all__ = [
     "UpperModule", "Payload", "Fairing", "PointMass", "Aerodynamics", "Effectors", "Sensors",
     "Autopilot", "Vehicle", "Mission", "ModesSettings", "Analyses", "Config",
     "MarginsSettings", "MarginRequirements", "FlightPointTable", "DISPERSION_KEYS",
+    "MISSION_DISPERSION_KEYS", "Correlation", "Dispersion",
     "FilterOptSettings", "FilterOptWeights",
 ]
 
@@ -343,19 +344,69 @@ DISPERSION_KEYS: dict[str, str] = {
 
 
 class Dispersion(Strict):
-    """One dispersed parameter: d ~ N(0, sigma) or U(-range, range), as a fraction."""
+    """One dispersed parameter, as a fraction: d ~ N(0, sigma), U(-range, range), or N(0,
+    sigma) truncated at +-truncation_sigmas sigma."""
 
-    kind: Literal["normal", "uniform"]
-    sigma_fraction: NonNeg | None = None
-    range_fraction: NonNeg | None = None
+    kind: Literal["normal", "uniform", "truncated_normal"]
+    sigma_fraction: NonNeg | None = Field(None, description="normal, truncated_normal [1]")
+    range_fraction: NonNeg | None = Field(None, description="uniform half-width [1]")
+    truncation_sigmas: Pos | None = Field(None, description="truncated_normal: |d| at most "
+                                          "this many sigma [1]")
 
     @model_validator(mode="after")
     def _spread(self) -> Dispersion:
-        if self.kind == "normal" and self.sigma_fraction is None:
-            raise ValueError("a normal dispersion needs sigma_fraction")
+        if self.kind in ("normal", "truncated_normal") and self.sigma_fraction is None:
+            raise ValueError(f"a {self.kind} dispersion needs sigma_fraction")
         if self.kind == "uniform" and self.range_fraction is None:
             raise ValueError("a uniform dispersion needs range_fraction")
+        if self.kind == "truncated_normal" and self.truncation_sigmas is None:
+            raise ValueError("a truncated_normal dispersion needs truncation_sigmas")
         return self
+
+
+class Correlation(Strict):
+    """Correlation coefficient of the standard normals behind two dispersions (a Gaussian
+    copula: each dispersion keeps its own distribution)."""
+
+    a: str = Field(description="a dispersion key")
+    b: str = Field(description="another dispersion key")
+    rho: Annotated[float, Field(gt=-1, lt=1)] = Field(description="correlation [1]")
+
+
+def _check_correlations(keys: list[str], corr: list[Correlation]) -> list[Correlation]:
+    """Every pair names two different dispersions once, and the correlation matrix is
+    positive definite."""
+    import numpy as np
+
+    idx = {k: i for i, k in enumerate(keys)}
+    m = np.eye(len(keys))
+    seen = set()
+    for c in corr:
+        for k in (c.a, c.b):
+            if k not in idx:
+                raise ValueError(f"correlation {c.a}-{c.b}: '{k}' is not a dispersion here "
+                                 f"(dispersions: {', '.join(keys) or 'none'})")
+        pair = frozenset((c.a, c.b))
+        if c.a == c.b or pair in seen:
+            raise ValueError(f"correlation {c.a}-{c.b}: a pair of two different dispersions, "
+                             "given once")
+        seen.add(pair)
+        m[idx[c.a], idx[c.b]] = m[idx[c.b], idx[c.a]] = c.rho
+    if len(keys) and float(np.linalg.eigvalsh(m).min()) <= 1e-12:
+        raise ValueError("the correlation matrix of the dispersions is not positive definite "
+                         f"(smallest eigenvalue {float(np.linalg.eigvalsh(m).min()):.3g}); "
+                         "lower some |rho|")
+    return corr
+
+
+#: Mission dispersions for the ascent (``trajectory``), with what each one scales.
+MISSION_DISPERSION_KEYS: dict[str, str] = {
+    "wind": "wind profile (east and north) x (1 + d)",
+    "thrust": "every solid stage's vacuum thrust x (1 + d), burn time as given (the "
+              "propellant flow, hence the burnt mass, follows the thrust at the given Isp)",
+    "isp": "every solid stage's vacuum Isp x (1 + d) (a thrust computed from the Isp "
+           "scales with it)",
+}
 
 
 class Vehicle(Strict):
@@ -372,6 +423,8 @@ class Vehicle(Strict):
     autopilot: Autopilot = Field(default_factory=Autopilot)
     dispersions: dict[str, Dispersion] = Field(
         default_factory=dict, description="keys: " + ", ".join(DISPERSION_KEYS))
+    dispersion_correlations: list[Correlation] = Field(
+        default_factory=list, description="correlated pairs of vehicle.dispersions")
     structural_damping_ratio: NonNeg = Field(0.005, description="bending modes [1]")
 
 
@@ -383,6 +436,11 @@ class Vehicle(Strict):
             raise ValueError(f"unknown dispersion {', '.join(map(repr, bad))}; the model "
                              f"understands {', '.join(DISPERSION_KEYS)}")
         return v
+
+    @model_validator(mode="after")
+    def _correlations(self) -> Vehicle:
+        _check_correlations(list(self.dispersions), self.dispersion_correlations)
+        return self
 
 
 class LaunchSite(Strict):
@@ -443,6 +501,25 @@ class Mission(Strict):
     guidance: Guidance = Field(default_factory=Guidance)
     attitude_control: AttitudeControl = Field(default_factory=AttitudeControl)
     atmosphere: AtmosphereSettings = Field(default_factory=AtmosphereSettings)
+    dispersions: dict[str, Dispersion] = Field(
+        default_factory=dict, description="ascent dispersions (trajectory --monte-carlo); "
+        "keys: " + ", ".join(MISSION_DISPERSION_KEYS))
+    dispersion_correlations: list[Correlation] = Field(
+        default_factory=list, description="correlated pairs of mission.dispersions")
+
+    @field_validator("dispersions")
+    @classmethod
+    def _known(cls, v: dict[str, Dispersion]) -> dict[str, Dispersion]:
+        bad = [k for k in v if k not in MISSION_DISPERSION_KEYS]
+        if bad:
+            raise ValueError(f"unknown mission dispersion {', '.join(map(repr, bad))}; the "
+                             f"ascent understands {', '.join(MISSION_DISPERSION_KEYS)}")
+        return v
+
+    @model_validator(mode="after")
+    def _correlations(self) -> Mission:
+        _check_correlations(list(self.dispersions), self.dispersion_correlations)
+        return self
 
 
 class ModesSettings(Strict):
