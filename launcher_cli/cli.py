@@ -201,6 +201,76 @@ def _write_plain(text: str) -> None:
     sys.stdout.flush()
 
 
+McOpt = Annotated[int | None, typer.Option(
+    "--monte-carlo", min=1, help="run a Monte Carlo campaign of N dispersed samples into "
+    "OUT/<name>_campaign.h5 (README, 'Monte Carlo campaigns')", show_default=False)]
+WorkersOpt = Annotated[int | None, typer.Option(
+    "--workers", min=1, help="campaign: Dask LocalCluster processes; 1 runs serially in "
+    r"this process \[default: the machine's cores]", show_default=False)]
+SchedulerOpt = Annotated[str | None, typer.Option(
+    "--scheduler", help="campaign: submit to the Dask scheduler at ADDRESS "
+    "(e.g. tcp://host:8786)", show_default=False)]
+ResumeOpt = Annotated[bool, typer.Option(
+    "--resume", help="campaign: continue OUT/<name>_campaign.partial.h5, computing only "
+    "the missing samples")]
+ChunkOpt = Annotated[int | None, typer.Option(
+    "--chunk", min=1, help=r"campaign: samples per task \[default: about 4 tasks per "
+    "worker, at most 32]", show_default=False)]
+
+
+def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | None,
+              no_plots: bool, fmt: PlotFormat, quiet: bool, planner: Callable[..., Any],
+              workers: int | None, scheduler: str | None, resume: bool,
+              chunk: int | None) -> Any:
+    """Load, plan and run a campaign into OUT (incremental file, renamed into place when
+    finished), then plot and summarise; exit 1 after writing everything when a sample
+    failed, 130/143 on an interruption (the partial file is kept for --resume)."""
+    with _guard():
+        from launcher_cli.config import load_config
+        from launcher_cli.io.campaign_h5 import campaign_paths, run_campaign_file
+
+        if out_dir is not None and not str(out_dir).strip():
+            raise ConfigError("--out '': the output directory is empty")
+        target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
+        check_output_dir(target)
+        loaded = load_config(config, sets or [])
+        _warn_unread(loaded)
+        command = "lvdyn " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+        partial = campaign_paths(target, sub)[1]
+        try:
+            with _progress(quiet) as step:
+                plan = planner(loaded, step)
+                outcome = run_campaign_file(plan, target, loaded.resolved_yaml(), command,
+                                            resume, workers, scheduler, chunk, step)
+        except (KeyboardInterrupt, _Terminated) as exc:
+            code = 130 if isinstance(exc, KeyboardInterrupt) else 143
+            if partial.exists():
+                err.print(f"{'interrupted' if code == 130 else 'terminated'}: the samples "
+                          f"done are kept in {partial}; --resume continues", markup=False)
+            else:
+                err.print("interrupted: no output written", markup=False)
+            raise typer.Exit(code) from None
+        written = [outcome.path]
+        if not no_plots:
+            from launcher_cli.io.campaign_plots import plot_campaign
+
+            written += plot_campaign(outcome, target, fmt.value)
+    if not quiet:
+        from launcher_cli.analyses.campaign import summary_lines
+
+        for line in summary_lines(outcome.plan, outcome.stats):
+            out.print(line, markup=False)
+        for p in written:
+            out.print(f"wrote {p}", markup=False)
+    if outcome.n_failed:
+        for i, msg in outcome.errors[:5]:
+            err.print(f"analysis failed: sample {i}: {msg}", markup=False)
+        err.print(f"{outcome.n_failed} of {outcome.plan.n} samples failed (all recorded in "
+                  f"{outcome.path}: /campaign/status, /campaign/error)", markup=False)
+        raise typer.Exit(1)
+    return outcome
+
+
 @app.command(epilog="Example: lvdyn validate configs/launcher.yaml --set "
                     "analyses.modes.n_modes=6 > resolved.yaml\n\n" + _EXIT_CODES)
 def validate(config: ConfigArg, sets: SetOpt = None) -> None:
@@ -332,8 +402,29 @@ _ANALYSES = [
      "(exit 1 when the best design misses a requirement, unless --allow-infeasible).", True),
 ]
 for _name, _sub, _module, _plots, _plotter, _help, *_gate in _ANALYSES:
-    app.command(_name, help=_help, epilog=_epilog(_name, _sub, _module))(
-        _analysis_command(_sub, _module, _plots, _plotter, *_gate))
+    if _name != "trajectory":          # below: with the campaign options
+        app.command(_name, help=_help, epilog=_epilog(_name, _sub, _module))(
+            _analysis_command(_sub, _module, _plots, _plotter, *_gate))
+
+
+@app.command("trajectory", epilog=_epilog("trajectory", "trajectory", "trajectory"))
+def trajectory(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+               monte_carlo: McOpt = None,
+               seed: Annotated[int, typer.Option("--seed", help="campaign seed")] = 0,
+               workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
+               resume: ResumeOpt = False, chunk: ChunkOpt = None,
+               no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
+               quiet: QuietOpt = False) -> None:
+    """6-DOF ascent to orbit and the flight conditions the other analyses use; with
+    --monte-carlo N, N dispersed ascents (mission.dispersions)."""
+    if monte_carlo is None:
+        _analysis_command("trajectory", "trajectory", "trajectory_plots", "plot_trajectory")(
+            config, out_dir, sets, no_plots, plot_format, quiet)
+        return
+    cases = _lazy_module("launcher_cli.analyses.campaign_cases")
+    _campaign("trajectory", config, out_dir, sets, no_plots, plot_format, quiet,
+              lambda loaded, step: cases.trajectory_plan(loaded, monte_carlo, seed),
+              workers, scheduler, resume, chunk)
 
 
 @app.command("sdre-fos-sim", epilog=_epilog("sdre-fos-sim", "sdre-fos-sim", "sdre_fos"))
@@ -341,9 +432,27 @@ def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
                  trajectory: Annotated[Path | None, typer.Option(
                      "--trajectory", help="the launcher plant's flight point from this "
                      "trajectory results file (same vehicle and mission)")] = None,
+                 monte_carlo: McOpt = None,
+                 seed: Annotated[int | None, typer.Option(
+                     "--seed", help="campaign seed [default: analyses.sdre_fos.seed]",
+                     show_default=False)] = None,
+                 workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
+                 resume: ResumeOpt = False, chunk: ChunkOpt = None,
                  no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
                  quiet: QuietOpt = False) -> None:
-    """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants."""
+    """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants;
+    with --monte-carlo N, N dispersed launcher plants (vehicle.dispersions)."""
+    if monte_carlo is not None:
+        cases = _lazy_module("launcher_cli.analyses.campaign_cases")
+
+        def plan(loaded: Any, step: Any) -> Any:
+            st = loaded.config.analyses.sdre_fos
+            s = seed if seed is not None else (st.seed if st is not None else 0)
+            return cases.sdre_plan(loaded, monte_carlo, s, trajectory)
+
+        _campaign("sdre_fos", config, out_dir, sets, no_plots, plot_format, quiet, plan,
+                  workers, scheduler, resume, chunk)
+        return
     run = _lazy("launcher_cli.analyses.sdre_fos", "run")
 
     def runner(loaded: Any, progress: Any = None) -> Any:
@@ -361,24 +470,40 @@ def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
             trajectory: Annotated[Path | None, typer.Option(
                 "--trajectory", help="take the flight points from this trajectory results "
                 "file (it must come from the same vehicle and mission)")] = None,
-            monte_carlo: Annotated[int | None, typer.Option(
-                "--monte-carlo", help="dispersed Monte Carlo cases (analyses.margins."
-                "monte_carlo)", min=0)] = None,
+            monte_carlo: McOpt = None,
             seed: Annotated[int | None, typer.Option(
-                "--seed", help="seed of the Monte Carlo cases")] = None,
+                "--seed", help="campaign seed [default: analyses.margins.seed]",
+                show_default=False)] = None,
+            workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
+            resume: ResumeOpt = False, chunk: ChunkOpt = None,
             fail_on_violation: Annotated[bool, typer.Option(
                 "--fail-on-violation", help="exit 3 when any requirement is missed")] = False,
             no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
             quiet: QuietOpt = False) -> None:
-    """Stability margins of the pitch loop over flight time and dispersions.
+    """Stability margins of the pitch loop over flight time and dispersions; with
+    --monte-carlo N, a campaign of N dispersed vehicles (margins_campaign.h5; the config's
+    analyses.margins.monte_carlo instead adds cases to margins.h5).
 
-    Exit codes: 0 done, 1 numerical failure, 2 bad input, 3 a requirement is missed (with
-    --fail-on-violation).
+    Exit codes: 0 done, 1 numerical failure (or a failed campaign sample), 2 bad input, 3 a
+    requirement is missed (with --fail-on-violation).
     """
     m = _lazy_module("launcher_cli.analyses.margins")
     extra = list(sets or [])
     if monte_carlo is not None:
-        extra.append(f"analyses.margins.monte_carlo={monte_carlo}")
+        def plan(loaded: Any, step: Any) -> Any:
+            s = seed if seed is not None else loaded.config.analyses.margins.seed
+            return m.campaign_plan(loaded, monte_carlo, s, trajectory, step)
+
+        outcome = _campaign("margins", config, out_dir, extra, no_plots, plot_format, quiet,
+                            plan, workers, scheduler, resume, chunk)
+        missed = [name for name, n_met in zip(outcome.stats["requirement_names"][0],
+                                              outcome.stats["n_met"][0], strict=True)
+                  if n_met < outcome.stats["n_ok"][0]]
+        if fail_on_violation and missed:
+            err.print(f"requirements missed by some samples: {', '.join(missed)} "
+                      "(--fail-on-violation)", markup=False)
+            raise typer.Exit(3)
+        return
     if seed is not None:
         extra.append(f"analyses.margins.seed={seed}")
 

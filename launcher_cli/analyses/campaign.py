@@ -36,7 +36,7 @@ from launcher_cli.physics.statistics import (
 )
 
 __all__ = ["Quantity", "CampaignPlan", "execute", "statistics", "chunk_size", "run_chunk",
-           "each_sample", "WORST_SAMPLES", "CONFIDENCE", "MAX_CHUNK"]
+           "each_sample", "summary_lines", "WORST_SAMPLES", "CONFIDENCE", "MAX_CHUNK"]
 
 F = NDArray[np.float64]
 Outcome = dict[str, Any] | str          # a sample's arrays, or its error message
@@ -262,8 +262,7 @@ def statistics(plan: CampaignPlan, arrays: dict[str, F], status: NDArray[np.int8
     return out
 
 
-def summary_lines(plan: CampaignPlan, stats: dict[str, tuple[Any, str, str]],
-                  units: dict[str, str]) -> list[str]:
+def summary_lines(plan: CampaignPlan, stats: dict[str, tuple[Any, str, str]]) -> list[str]:
     """The campaign summary printed after a run."""
     names = stats["quantity_names"][0]
     p = stats["percentiles"][0]
@@ -276,7 +275,7 @@ def summary_lines(plan: CampaignPlan, stats: dict[str, tuple[Any, str, str]],
         if plan.parameter_names and np.isfinite(rho[a]).any():
             b = int(np.nanargmax(np.abs(rho[a])))
             top = f"; most influential {plan.parameter_names[b]} (rho {rho[a, b]:+.2f})"
-        lines.append(f"  {q} [{units.get(q, '1')}]: 5 % {p[a, i5]:.4g}, median "
+        lines.append(f"  {q} [{plan.quantities[q].units}]: 5 % {p[a, i5]:.4g}, median "
                      f"{p[a, i50]:.4g}, 95 % {p[a, i95]:.4g}{top}")
     if "probability" in stats:
         for j, name in enumerate(stats["requirement_names"][0]):
