@@ -1,0 +1,356 @@
+"""Monte Carlo campaigns: sampler, statistics, serial vs Dask, resume, failures, CLI.
+
+Independent references: scipy.stats (binomtest intervals, spearmanr, truncnorm, kstest);
+the Gaussian-copula rank correlation rho_S = 6/pi arcsin(rho/2) (Kruskal 1958); numpy's
+SeedSequence.spawn.  Sampling tolerances are several standard errors of the statistic at
+the sample size used (seeded, so the tests are deterministic)."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from scipy import stats
+from typer.testing import CliRunner
+
+from launcher_cli.analyses import campaign as C
+from launcher_cli.analyses import margins as M
+from launcher_cli.analyses.campaign_cases import (
+    dispersed_ascent_config,
+    sdre_plan,
+    trajectory_plan,
+)
+from launcher_cli.analyses.flight_point import dispersion_draws, dispersion_sample
+from launcher_cli.cli import app
+from launcher_cli.config import load_config
+from launcher_cli.config.schema import Correlation, Dispersion
+from launcher_cli.io.campaign_h5 import campaign_paths, run_campaign_file
+from launcher_cli.physics import statistics as S
+
+from .conftest import CONFIGS
+
+runner = CliRunner()
+# one slice from a table, continuous loop only: a margins sample costs ~0.2 s
+TABLE = ("analyses.margins.flight_points={time_s: [72.0], velocity_m_s: [938.0], "
+         "dynamic_pressure_Pa: [45000.0], mach: [2.9]}")
+CHEAP = [TABLE, "analyses.margins.times_s=null", "analyses.margins.discrete=false"]
+SDRE_TABLE = ("analyses.sdre_fos.plant.flight_points={time_s: [40.0, 51.0, 60.0], "
+              "velocity_m_s: [420.0, 534.47, 640.0], dynamic_pressure_Pa: [45000.0, "
+              "52074.3, 48000.0], mach: [1.4, 1.811, 2.1], thrust_N: [2.3e6, 2255473.0, "
+              "2.2e6]}")
+# a given pitch rate (no apogee shooting) and loose tolerances: an ascent in ~2 s
+ASCENT = ["mission.guidance.upper_pitch_rate_deg_s=-0.18", "analyses.trajectory.rtol=1e-6",
+          "analyses.trajectory.output_interval_s=2.0",
+          "mission.dispersions={thrust: {kind: normal, sigma_fraction: 0.01}, isp: "
+          "{kind: truncated_normal, sigma_fraction: 0.005, truncation_sigmas: 3.0}}"]
+
+
+def _margins_plan(n=6, seed=3):
+    loaded = load_config(CONFIGS / "launcher.yaml", CHEAP)
+    return loaded, M.campaign_plan(loaded, n, seed)
+
+
+def _datasets(path):
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out[name] = np.asarray(obj[()])
+        f.visititems(visit)
+        attrs = {k: f.attrs[k] for k in f.attrs if k not in ("created", "command", "resumed")}
+    return out, attrs
+
+
+def _same_file(a, b):
+    da, aa = _datasets(a)
+    db, ab = _datasets(b)
+    assert sorted(da) == sorted(db)
+    for k in da:
+        if da[k].dtype.kind == "f":
+            assert np.array_equal(da[k], db[k], equal_nan=True), k
+        else:
+            assert np.array_equal(da[k], db[k]), k
+    assert aa == ab
+
+
+# ----------------------------------------------------------------------------- statistics
+
+@pytest.mark.parametrize("k, n", [(0, 20), (3, 20), (19, 20), (20, 20), (57, 400)])
+def test_binomial_intervals_match_scipy_binomtest(k, n):
+    ref = stats.binomtest(k, n)
+    w = ref.proportion_ci(0.95, method="wilson")
+    e = ref.proportion_ci(0.95, method="exact")
+    np.testing.assert_allclose(S.wilson_interval(k, n), (w.low, w.high), atol=1e-12)
+    np.testing.assert_allclose(S.clopper_pearson_interval(k, n), (e.low, e.high), atol=1e-10)
+
+
+def test_spearman_matches_scipy_with_ties_and_nans():
+    rng = np.random.default_rng(1)
+    x = np.round(rng.normal(size=200), 1)          # ties
+    y = x ** 3 + rng.normal(scale=0.5, size=200)
+    y[::17] = np.nan
+    ok = np.isfinite(y)
+    assert S.spearman(x, y) == pytest.approx(stats.spearmanr(x[ok], y[ok]).statistic,
+                                             abs=1e-12)
+
+
+def test_percentiles_of_finite_values():
+    assert S.percentiles(np.array([4.0, np.nan, 1.0, 3.0, 2.0]), (0.0, 50.0, 100.0)) == \
+        pytest.approx([1.0, 2.5, 4.0])
+
+
+# ----------------------------------------------------------------------------- sampler
+
+def test_sample_i_is_spawn_child_i_and_independent_of_n():
+    d = {"a": Dispersion(kind="normal", sigma_fraction=0.1),
+         "b": Dispersion(kind="normal", sigma_fraction=0.2)}
+    ref = np.random.default_rng(np.random.SeedSequence(7).spawn(5)[3]).standard_normal(2)
+    s = dispersion_sample(d, 7, 3)
+    assert [s["a"], s["b"]] == pytest.approx([0.1 * ref[0], 0.2 * ref[1]], abs=0, rel=1e-15)
+    assert dispersion_draws(d, 9, 7)[3] == s == dispersion_draws(d, 4, 7)[3]
+    assert dispersion_sample(d, 7, 3, stream=1) != s     # the mission's own stream
+
+
+def test_truncated_normal_and_uniform_have_their_distributions():
+    n, sig, c, r = 20000, 0.05, 2.0, 0.3
+    d = {"t": Dispersion(kind="truncated_normal", sigma_fraction=sig, truncation_sigmas=c),
+         "u": Dispersion(kind="uniform", range_fraction=r)}
+    x = np.array([[v["t"], v["u"]] for v in dispersion_draws(d, n, 11)])
+    assert np.abs(x[:, 0]).max() <= c * sig
+    crit = 1.95 / np.sqrt(n)            # Kolmogorov-Smirnov, 0.1 % level
+    assert stats.kstest(x[:, 0], stats.truncnorm(-c, c, scale=sig).cdf).statistic < crit
+    assert stats.kstest(x[:, 1], stats.uniform(-r, 2 * r).cdf).statistic < crit
+    tn = stats.truncnorm(-c, c, scale=sig)
+    se = np.sqrt((tn.moment(4) - tn.var() ** 2) / n)
+    assert abs(np.var(x[:, 0]) - tn.var()) < 5 * se
+
+
+def test_correlations_act_on_the_standard_normals():
+    n, rho = 20000, 0.6
+    d = {"a": Dispersion(kind="normal", sigma_fraction=0.1),
+         "b": Dispersion(kind="normal", sigma_fraction=0.3),
+         "u": Dispersion(kind="uniform", range_fraction=0.2)}
+    corr = [Correlation(a="a", b="b", rho=rho), Correlation(a="a", b="u", rho=rho)]
+    x = np.array([[v["a"], v["b"], v["u"]] for v in dispersion_draws(d, n, 5, corr)])
+    se = (1 - rho ** 2) / np.sqrt(n)
+    assert abs(np.corrcoef(x[:, 0], x[:, 1])[0, 1] - rho) < 5 * se
+    # Gaussian copula: Spearman's rho of the uniform against the normal
+    assert abs(stats.spearmanr(x[:, 0], x[:, 2]).statistic
+               - 6 / np.pi * np.arcsin(rho / 2)) < 5 / np.sqrt(n)
+    assert np.std(x[:, 1]) == pytest.approx(0.3, rel=5 / np.sqrt(2 * n))
+
+
+def test_a_non_positive_definite_correlation_is_a_config_error(tmp_path):
+    r = runner.invoke(app, ["validate", str(CONFIGS / "launcher.yaml"), "--set",
+                            "vehicle.dispersion_correlations=[{a: mass, b: normal_force_slope, "
+                            "rho: 0.9}, {a: normal_force_slope, b: control_effectiveness, rho: "
+                            "0.9}, {a: mass, b: control_effectiveness, rho: -0.9}]"])
+    assert r.exit_code == 2
+    assert "not positive definite" in r.output
+    r = runner.invoke(app, ["validate", str(CONFIGS / "launcher.yaml"), "--set",
+                            "vehicle.dispersion_correlations=[{a: mass, b: wind, rho: 0.5}]"])
+    assert r.exit_code == 2 and "'wind' is not a dispersion" in r.output
+
+
+def test_every_ascent_dispersion_changes_the_dispersed_config():
+    loaded = load_config(CONFIGS / "launcher.yaml", [
+        "mission.atmosphere.wind={altitude_m: [0.0, 10000.0], east_m_s: [5.0, 30.0], "
+        "north_m_s: [0.0, 10.0]}"])
+    cfg = loaded.config
+    base = cfg.model_dump()
+    for key, path in (("wind", ("mission", "atmosphere", "wind", "east_m_s")),
+                      ("thrust", ("vehicle", "stages", 0, "motor", "thrust_vac_N", "thrust_N")),
+                      ("isp", ("vehicle", "upper_module", "engine", "isp_s")),
+                      ("normal_force_slope", ("vehicle", "aerodynamics",
+                                              "normal_force_slope_per_rad")),
+                      ("centre_of_pressure", ("vehicle", "aerodynamics",
+                                              "centre_of_pressure_station_m"))):
+        new = dispersed_ascent_config(cfg, {key: 0.1}).model_dump()
+        a, b = base, new
+        for p in path:
+            a, b = a[p], b[p]
+        assert a != b, key
+    # a thrust computed from the Isp is scaled by both
+    s1 = dispersed_ascent_config(cfg, {"isp": 0.1}).vehicle.stages[1].motor
+    s0 = cfg.vehicle.stages[1].motor
+    assert s0.thrust_vac_N is None and s1.isp_vac_s == pytest.approx(1.1 * s0.isp_vac_s)
+    assert cfg.vehicle.stages[1].motor.thrust_vac_N is None       # the original untouched
+
+
+# ----------------------------------------------------------------------------- engine
+
+@pytest.fixture(scope="module")
+def cluster_client():
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    client = Client(cluster)
+    yield client
+    client.close()
+    cluster.close()
+
+
+def test_serial_and_two_worker_cluster_give_identical_files(tmp_path, cluster_client):
+    loaded, plan = _margins_plan(6)
+    yaml = loaded.resolved_yaml()
+    a = run_campaign_file(plan, tmp_path / "serial", yaml, "x", workers=1, chunk=4)
+    b = run_campaign_file(plan, tmp_path / "dask", yaml, "x", client=cluster_client, chunk=1)
+    assert a.n_failed == b.n_failed == 0
+    _same_file(a.path, b.path)
+    with h5py.File(a.path, "r") as f:
+        assert f.attrs["complete"] == 1
+        assert np.all(f["/campaign/status"][()] == 1)
+        pm = f["/campaign/results/phase_margin"][()]
+        assert np.isfinite(pm).sum() >= 3 and np.nanmax(pm) > np.nanmin(pm)   # they differ
+        np.testing.assert_array_equal(f["/campaign/parameters"][()], plan.parameters)
+
+
+def test_a_campaign_sample_is_the_margins_case_of_the_same_draw():
+    """The campaign's sample i equals analyses.margins' Monte Carlo case i (same draw,
+    same evaluation): one model, one sampler."""
+    loaded, plan = _margins_plan(3, seed=4)
+    out = C.run_chunk(plan.prepare, plan.evaluate, "t", plan.recipe, [0, 1, 2],
+                      [plan.values(i) for i in range(3)])[1]
+    ref = M.compute_margins(load_config(CONFIGS / "launcher.yaml", CHEAP + [
+        "analyses.margins.vertices=false", "analyses.margins.monte_carlo=3",
+        "analyses.margins.seed=4"]))
+    for i in range(3):
+        assert ref.case_values[i + 1] == plan.values(i)
+        rep = ref.evaluations[0][i + 1].report
+        for name in M.MARGIN_NAMES:
+            np.testing.assert_equal(out[i][name][0], getattr(rep, name))
+        np.testing.assert_array_equal(out[i]["pass"][0], ref.passed[0, i + 1])
+
+
+class _Stop(KeyboardInterrupt):
+    pass
+
+
+def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, monkeypatch):
+    loaded, plan = _margins_plan(6)
+    yaml = loaded.resolved_yaml()
+    full = run_campaign_file(plan, tmp_path / "full", yaml, "x", workers=1, chunk=2)
+
+    def stop_after_two(done, total, what):
+        if done >= 2:
+            raise _Stop()
+
+    with pytest.raises(_Stop):
+        run_campaign_file(plan, tmp_path / "cut", yaml, "x", workers=1, chunk=2,
+                          progress=stop_after_two)
+    final, partial = campaign_paths(tmp_path / "cut", "margins")
+    assert partial.exists() and not final.exists()
+    with h5py.File(partial, "r") as f:
+        assert f.attrs["complete"] == 0
+        assert list(f["/campaign/status"][()]) == [1, 1, 0, 0, 0, 0]
+    with pytest.raises(Exception, match="unfinished campaign"):
+        run_campaign_file(plan, tmp_path / "cut", yaml, "x", workers=1)
+    calls = []
+    real = M._campaign_sample
+    monkeypatch.setattr(M, "_campaign_sample", lambda ctx, v: calls.append(v) or real(ctx, v))
+    done = run_campaign_file(plan, tmp_path / "cut", yaml, "x", resume=True, workers=1,
+                             chunk=3)
+    assert calls == [plan.values(i) for i in range(2, 6)]   # only the missing ones
+    assert not partial.exists()
+    _same_file(full.path, done.path)
+
+
+def test_resume_of_another_campaign_is_refused(tmp_path):
+    loaded, plan = _margins_plan(4)
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign_file(plan, tmp_path, loaded.resolved_yaml(), "x", workers=1, chunk=1,
+                          progress=lambda d, t, w: (_ for _ in ()).throw(_Stop()) if d else 0)
+    other = M.campaign_plan(loaded, 4, 99)
+    with pytest.raises(Exception, match="different campaign.*seed 3 there, 99 now"):
+        run_campaign_file(other, tmp_path, loaded.resolved_yaml(), "x", resume=True,
+                          workers=1)
+
+
+def test_a_failing_sample_is_recorded_and_the_campaign_exits_1(tmp_path, monkeypatch):
+    _, plan = _margins_plan(5)
+    bad = plan.values(2)
+    real = M._campaign_sample
+
+    def flaky(ctx, vals):
+        if vals == bad:
+            raise np.linalg.LinAlgError("singular matrix in sample two")
+        return real(ctx, vals)
+
+    monkeypatch.setattr(M, "_campaign_sample", flaky)
+    args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path), "--seed", "3",
+            "--monte-carlo", "5", "--workers", "1", "--no-plots"]
+    for s in CHEAP:
+        args += ["--set", s]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 1, r.output
+    assert "sample 2: LinAlgError: singular matrix in sample two" in r.output
+    assert "1 of 5 samples failed" in r.output
+    with h5py.File(tmp_path / "margins_campaign.h5", "r") as f:
+        assert f.attrs["complete"] == 1
+        assert list(f["/campaign/status"][()]) == [1, 1, 2, 1, 1]
+        assert "singular matrix" in f["/campaign/error"][2].decode()
+        assert np.isnan(f["/campaign/results/phase_margin"][2]).all()
+        assert np.isfinite(f["/campaign/results/phase_margin"][3]).all()
+        assert f["/campaign/statistics/n_ok"][()] == 4
+        p = f["/campaign/statistics/probability"][()]
+        assert np.all((p >= 0) & (p <= 1))
+
+
+# ----------------------------------------------------------------------------- analyses
+
+def test_trajectory_campaign_through_the_cli(tmp_path):
+    args = ["trajectory", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
+            "--monte-carlo", "2", "--workers", "1", "--quiet"]
+    for s in ASCENT:
+        args += ["--set", s]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    with h5py.File(tmp_path / "trajectory_campaign.h5", "r") as f:
+        names = [x.decode() for x in f["/campaign/parameter_names"][()]]
+        assert names == ["normal_force_slope", "thrust", "isp"]
+        per = f["/campaign/results/perigee_altitude"][()]
+        q = f["/campaign/results/max_dynamic_pressure"][()]
+        assert np.all(f["/campaign/status"][()] == 1)
+        assert abs(per[0] - per[1]) > 1e3 and np.all((q > 2e4) & (q < 1e5))
+        assert f["/campaign/statistics/percentiles"].shape == (9, len(S.PERCENTILES))
+    assert sorted(p.name for p in tmp_path.glob("*.png"))[0].startswith("trajectory_campaign")
+
+
+def test_wind_dispersion_without_a_wind_profile_is_bad_input(tmp_path):
+    r = runner.invoke(app, ["trajectory", str(CONFIGS / "launcher.yaml"), "--out",
+                            str(tmp_path), "--monte-carlo", "2", "--set",
+                            "mission.dispersions={wind: {kind: normal, sigma_fraction: 0.2}}"])
+    assert r.exit_code == 2 and "no wind profile" in r.output
+    assert not list(tmp_path.glob("*.h5"))
+
+
+def test_sdre_campaign_samples_are_the_analysis_dispersion_cases():
+    """Sample i: the vehicle draw of margins' sample i, simulated as sdre-fos-sim's own
+    dispersion case i (compute_sdre, the analysis path) gives the same metrics."""
+    from launcher_cli.analyses.sdre_fos import compute_sdre
+
+    sets = [SDRE_TABLE, "analyses.sdre_fos.duration_s=1.0", "analyses.sdre_fos.command=null",
+            "analyses.sdre_fos.seed=3"]
+    plan = sdre_plan(load_config(CONFIGS / "launcher.yaml", sets), 2, 3)
+    _, mplan = _margins_plan(2, seed=3)
+    for i in range(2):
+        mv = mplan.values(i)
+        assert plan.values(i) == {k: mv[k] for k in plan.parameter_names}
+    assert "bending_frequency" not in plan.parameter_names
+    outs = C.run_chunk(plan.prepare, plan.evaluate, "s", plan.recipe, [0, 1],
+                       [plan.values(0), plan.values(1)])[1]
+    ref = compute_sdre(load_config(CONFIGS / "launcher.yaml", sets + [
+        "analyses.sdre_fos.cases={nominal: {}}", "analyses.sdre_fos.dispersion.n=2"]))
+    for i in range(2):
+        case = ref.cases[i + 1]
+        assert case.dispersion == plan.values(i)
+        for k, x in outs[i].items():
+            np.testing.assert_equal(x, case.metrics.get(k, np.nan), err_msg=k)
+    assert outs[0]["peak_control"] != outs[1]["peak_control"]
+
+
+def test_trajectory_plan_needs_ascent_dispersions():
+    loaded = load_config(CONFIGS / "launcher.yaml", ["vehicle.dispersions={}"])
+    with pytest.raises(Exception, match="needs ascent dispersions"):
+        trajectory_plan(loaded, 2, 0)
