@@ -1,0 +1,103 @@
+"""Monte Carlo campaign throughput: serial in-process against a Dask LocalCluster.
+
+A margins campaign of the shipped launcher (three flight slices from a table, continuous
+and sampled loops, the vehicle's four dispersions) is run twice on the same plan: serially
+(``--workers 1``, no Dask) and on a LocalCluster of one single-threaded worker process per
+core.  Both after a warm-up (numba compilation, imports) on the same process/cluster;
+the cluster's start-up is timed separately.  ``ratio`` = serial time / cluster time,
+target 0.8 x the core count (reachable only on idle cores: the load average and the
+serial run's CPU time are recorded to tell contention from overhead); ``agreement`` =
+largest difference between the two files' result arrays (must be 0: the workers compute
+the same numbers)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import write  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLE = ("analyses.margins.flight_points={time_s: [30.0, 72.0, 100.0], velocity_m_s: "
+         "[300.0, 938.0, 1600.0], dynamic_pressure_Pa: [30000.0, 45000.0, 20000.0], "
+         "mach: [0.9, 2.9, 5.0]}")
+N = int(os.environ.get("BENCH_CAMPAIGN_N", "24"))
+
+
+def main() -> None:
+    from dask.distributed import Client, LocalCluster
+
+    from launcher_cli.analyses.margins import campaign_plan
+    from launcher_cli.config import load_config
+    from launcher_cli.io.campaign_h5 import run_campaign_file
+
+    loaded = load_config(ROOT / "configs" / "launcher.yaml",
+                         [TABLE, "analyses.margins.times_s=null"])
+    yaml = loaded.resolved_yaml()
+    plan = campaign_plan(loaded, N, 1)
+    warm = campaign_plan(loaded, 4, 2)
+    cores = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        run_campaign_file(warm, out / "warm_serial", yaml, "bench", workers=1)
+        load = os.getloadavg()[0]
+        t, c = time.perf_counter(), time.process_time()
+        a = run_campaign_file(plan, out / "serial", yaml, "bench", workers=1)
+        t_serial = time.perf_counter() - t
+        cpu_serial = time.process_time() - c
+        t = time.perf_counter()
+        cluster = LocalCluster(n_workers=cores, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+        t_start = time.perf_counter() - t
+        try:
+            run_campaign_file(warm, out / "warm_dask", yaml, "bench", client=client, chunk=1)
+            t = time.perf_counter()
+            b = run_campaign_file(plan, out / "dask", yaml, "bench", client=client)
+            t_dask = time.perf_counter() - t
+        finally:
+            client.close()
+            cluster.close()
+        diff = 0.0
+        with h5py.File(a.path, "r") as fa, h5py.File(b.path, "r") as fb:
+            for q in fa["/campaign/results"]:
+                x, y = fa[f"/campaign/results/{q}"][()], fb[f"/campaign/results/{q}"][()]
+                if not np.array_equal(np.isnan(x), np.isnan(y)):
+                    diff = float("inf")
+                    continue
+                ok = ~np.isnan(x)
+                if ok.any():
+                    diff = max(diff, float(np.max(np.abs(x[ok] - y[ok]))))
+            same_status = bool(np.array_equal(fa["/campaign/status"][()],
+                                              fb["/campaign/status"][()]))
+    write("campaigns", {
+        "what": f"margins campaign, {N} samples x 3 slices (continuous + sampled loop), "
+                "serial vs Dask LocalCluster",
+        "cores": cores,
+        "samples": N,
+        "serial_s": t_serial,
+        "cluster_s": t_dask,
+        "cluster_start_s": t_start,
+        "serial_cpu_s": cpu_serial,
+        "load_average_1min_at_start": load,
+        "load_average_1min_at_end": os.getloadavg()[0],
+        "serial_samples_per_s": N / t_serial,
+        "cluster_samples_per_s": N / t_dask,
+        "ratio": t_serial / t_dask,
+        "ratio_with_start": t_serial / (t_dask + t_start),
+        "target": 0.8 * cores,
+        "agreement": diff,
+        "same_status": same_status,
+        "failed_samples": a.n_failed,
+    })
+
+
+if __name__ == "__main__":
+    main()
