@@ -317,6 +317,15 @@ def test_trajectory_campaign_through_the_cli(tmp_path):
     assert sorted(p.name for p in tmp_path.glob("*.png"))[0].startswith("trajectory_campaign")
 
 
+def test_resume_without_a_partial_campaign_is_bad_input(tmp_path):
+    args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
+            "--monte-carlo", "2", "--workers", "1", "--resume"]
+    for s in CHEAP:
+        args += ["--set", s]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2 and "no partial campaign to resume" in r.output
+
+
 def test_wind_dispersion_without_a_wind_profile_is_bad_input(tmp_path):
     r = runner.invoke(app, ["trajectory", str(CONFIGS / "launcher.yaml"), "--out",
                             str(tmp_path), "--monte-carlo", "2", "--set",

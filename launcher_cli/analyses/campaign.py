@@ -211,6 +211,8 @@ def statistics(plan: CampaignPlan, arrays: dict[str, F], status: NDArray[np.int8
     out: dict[str, tuple[Any, str, str]] = {}
     out["percentile"] = (np.array(PERCENTILES), "percent", "percentile")
     out["quantity_names"] = (names, "1", "summarised quantity")
+    out["quantity_units"] = ([plan.quantities[q].units for q in names], "1",
+                             "units of each summarised quantity (UDUNITS)")
     out["parameter_names"] = (plan.parameter_names or [""], "1", "dispersed parameter")
     p = np.array([percentiles(arrays[q][ok]) for q in names]).reshape(len(names),
                                                                        len(PERCENTILES))

@@ -125,6 +125,9 @@ def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
     if "wind" in cfg.mission.dispersions and cfg.mission.atmosphere.wind is None:
         raise ConfigError(f"{w('mission', 'dispersions', 'wind')}: mission.dispersions.wind "
                           "scales mission.atmosphere.wind, and there is no wind profile")
+    from launcher_cli.analyses.trajectory import build_mission
+
+    build_mission(cfg, w)            # the ascent's own checks, before any sample runs
     vkeys = {k: d for k, d in v.dispersions.items() if k in ASCENT_VEHICLE_KEYS}
     if vkeys and v.aerodynamics is None:
         vkeys = {}
