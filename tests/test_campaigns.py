@@ -223,6 +223,26 @@ def test_a_campaign_sample_is_the_margins_case_of_the_same_draw():
         np.testing.assert_array_equal(out[i]["pass"][0], ref.passed[0, i + 1])
 
 
+def test_the_batched_engine_agrees_with_the_exact_one():
+    """campaign_engine: batched (batch_margins + batch_unstable on a chunk) against the
+    per-sample exact evaluation (loop_margins, Nyquist cross-check): margins within 1e-9,
+    the same stability and rigid-body requirement verdicts, mode peaks within 1e-4 dB."""
+    loaded = load_config(CONFIGS / "launcher.yaml", CHEAP + [
+        "analyses.margins.campaign_engine=batched"])
+    plan = M.campaign_plan(loaded, 6, 3)
+    samples = [plan.values(i) for i in range(6)]
+    b = M._campaign_evaluate(plan.recipe, samples)
+    e = [M._campaign_sample(plan.recipe, v) for v in samples]
+    for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
+                 "stable"):
+        np.testing.assert_allclose([o[name] for o in b], [o[name] for o in e], rtol=1e-9,
+                                   atol=1e-12, err_msg=name)
+    np.testing.assert_allclose([o["mode_peak_gain"] for o in b],
+                               [o["mode_peak_gain"] for o in e], atol=1e-4)
+    np.testing.assert_array_equal([o["pass"][:, :5] for o in b], [o["pass"][:, :5] for o in e])
+    assert np.isnan([o["disk_margin"] for o in b]).all()
+
+
 class _Stop(KeyboardInterrupt):
     pass
 
@@ -295,6 +315,21 @@ def test_a_failing_sample_is_recorded_and_the_campaign_exits_1(tmp_path, monkeyp
         assert f["/campaign/statistics/n_ok"][()] == 4
         p = f["/campaign/statistics/probability"][()]
         assert np.all((p >= 0) & (p <= 1))
+
+
+def _raises_outside_the_sample_guard(ctx, samples):
+    raise RuntimeError("the whole chunk broke")
+
+
+def test_a_chunk_that_raises_fails_its_samples_not_the_campaign(tmp_path, cluster_client):
+    loaded, plan = _margins_plan(4)
+    plan.evaluate = _raises_outside_the_sample_guard
+    for kw in ({"workers": 1}, {"client": cluster_client}):
+        out = run_campaign_file(plan, tmp_path / str(len(kw)) / next(iter(kw)),
+                                loaded.resolved_yaml(), "x", chunk=2, **kw)
+        assert out.n_failed == 4
+        assert all("task failed: RuntimeError: the whole chunk broke" in m
+                   for _, m in out.errors)
 
 
 # ----------------------------------------------------------------------------- analyses

@@ -166,8 +166,12 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
         return done, failed
     if client is None and scheduler is None and n_workers == 1:
         for idx in chunks:
-            report(*run_chunk(plan.prepare, plan.evaluate, token, plan.recipe, idx,
-                              [plan.values(i) for i in idx]))
+            try:
+                res = run_chunk(plan.prepare, plan.evaluate, token, plan.recipe, idx,
+                                [plan.values(i) for i in idx])
+            except Exception as exc:          # escaped the per-sample guard: the chunk fails
+                res = (idx, [f"task failed: {_message(exc)}"] * len(idx))
+            report(*res)
         return done, failed
     from dask.distributed import Client, LocalCluster, as_completed
 
@@ -183,13 +187,19 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
                 client = Client(cluster)
             own.insert(0, client)
         recipe = client.scatter(plan.recipe, broadcast=True)
-        futures = [client.submit(run_chunk, plan.prepare, plan.evaluate, token, recipe, idx,
-                                 [plan.values(i) for i in idx], pure=False) for idx in chunks]
+        futures = {client.submit(run_chunk, plan.prepare, plan.evaluate, token, recipe, idx,
+                                 [plan.values(i) for i in idx], pure=False): idx
+                   for idx in chunks}
         try:
-            for fut in as_completed(futures):
-                report(*fut.result())
+            for fut in as_completed(list(futures)):
+                try:
+                    res = fut.result()
+                except Exception as exc:      # the task raised, or its worker died
+                    idx = futures[fut]
+                    res = (idx, [f"task failed: {_message(exc)}"] * len(idx))
+                report(*res)
         finally:
-            client.cancel(futures)
+            client.cancel(list(futures))
     finally:
         for obj in own:
             obj.close()

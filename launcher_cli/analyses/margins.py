@@ -250,16 +250,23 @@ def evaluate(fp: FlightPoint, ap: Autopilot, values: dict[str, float], length: f
     rng = _omega_range(fpd, ap, modes)
     rep = loop_margins((sys.A, sys.B, sys.C, sys.D), sys.delay, modes=modes, band=st.mode_band,
                        omega_range=rng)
-    drep = None
-    if discrete and ap.sample_rate > 0:
-        apd = ap
-        if values.get("delay"):
-            apd = Autopilot(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter,
-                            ap.sample_rate, ap.computation_delay * (1 + values["delay"]))
-        dsys = discrete_loop(fpd, apd, drift)
-        drep = discrete_loop_margins((dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt, modes=modes,
-                                     band=st.mode_band)
+    drep = _discrete_report(fpd, ap, values, st, drift, modes) if discrete else None
     return Evaluation(rep, drep, sys, modes, rng)
+
+
+def _discrete_report(fpd: FlightPoint, ap: Autopilot, values: dict[str, float],
+                     st: MarginsSettings, drift: bool, modes: dict[str, float]
+                     ) -> MarginReport | None:
+    """Margins of the exact sampled loop of a dispersed flight point (None: no sampling)."""
+    if ap.sample_rate <= 0:
+        return None
+    apd = ap
+    if values.get("delay"):
+        apd = Autopilot(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter,
+                        ap.sample_rate, ap.computation_delay * (1 + values["delay"]))
+    dsys = discrete_loop(fpd, apd, drift)
+    return discrete_loop_margins((dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt, modes=modes,
+                                 band=st.mode_band)
 
 
 def requirement_table(st: MarginsSettings, mode_names: list[str]) -> list[tuple[str, float, str]]:
@@ -274,19 +281,30 @@ def requirement_table(st: MarginsSettings, mode_names: list[str]) -> list[tuple[
 
 def _passes(rep: MarginReport, fp: FlightPoint, st: MarginsSettings, mode_names: list[str]
             ) -> list[bool]:
+    return _passes_values(bool(rep.stable), float(rep.aero_gain_margin),
+                          float(rep.rigid_gain_margin), float(rep.phase_margin),
+                          float(rep.delay_margin), rep.mode_peak_gain_db,
+                          rep.mode_phase_margin_deg, fp.mu_alpha, st, mode_names)
+
+
+def _passes_values(stable: bool, aero: float, rigid: float, phase: float, delay: float,
+                   peaks: dict[str, float], mode_pms: dict[str, float], mu_alpha: float,
+                   st: MarginsSettings, mode_names: list[str]) -> list[bool]:
+    """The requirement check of one loop (the one rule, for a MarginReport or the batched
+    engine's arrays)."""
     r = st.requirements
 
     def at_least(x: float, lim: float, missing_ok: bool) -> bool:
         return missing_ok if not np.isfinite(x) else bool(x >= lim)
 
-    out = [bool(rep.stable),
-           at_least(rep.aero_gain_margin, r.aero_gain_margin_db, fp.mu_alpha <= 0),
-           at_least(rep.rigid_gain_margin, r.rigid_gain_margin_db, True),
-           at_least(rep.phase_margin, r.phase_margin_deg, False),
-           at_least(rep.delay_margin, r.delay_margin_s, True)]
+    out = [bool(stable),
+           at_least(aero, r.aero_gain_margin_db, mu_alpha <= 0),
+           at_least(rigid, r.rigid_gain_margin_db, True),
+           at_least(phase, r.phase_margin_deg, False),
+           at_least(delay, r.delay_margin_s, True)]
     for m in mode_names:
-        peak = rep.mode_peak_gain_db.get(m, np.nan)
-        pm = rep.mode_phase_margin_deg.get(m, np.nan)
+        peak = peaks.get(m, np.nan)
+        pm = mode_pms.get(m, np.nan)
         if not np.isfinite(peak):
             out.append(True)           # the mode is absent at this slice
         elif peak <= r.mode_peak_gain_db:
@@ -683,16 +701,9 @@ def _campaign_prepare(recipe: Any) -> Any:
 
 def _campaign_sample(ctx: Any, vals: dict[str, float]) -> dict[str, Any]:
     pts, aps, length, st, mode_names = ctx
-    nt = len(pts)
     reqs = requirement_table(st, mode_names)
-    out: dict[str, Any] = {}
     kinds = [""] + (["discrete_"] if st.discrete else [])
-    for pre in kinds:
-        for name in MARGIN_NAMES:
-            out[pre + name] = np.full(nt, np.nan)
-        out[pre + "stable"] = np.full(nt, np.nan)
-    out["mode_peak_gain"] = np.full((nt, len(mode_names)), np.nan)
-    out["pass"] = np.zeros((nt, len(reqs)))
+    out = _empty_sample(len(pts), mode_names, reqs, st.discrete)
     for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
         try:
             ev = evaluate(fp, ap, vals, length, st, st.drift, st.discrete)
@@ -710,6 +721,86 @@ def _campaign_sample(ctx: Any, vals: dict[str, float]) -> dict[str, Any]:
         for j, m in enumerate(mode_names):
             out["mode_peak_gain"][k, j] = ev.report.mode_peak_gain_db.get(m, np.nan)
         out["pass"][k] = _passes(ev.report, disperse(fp, vals, length), st, mode_names)
+    _campaign_summary(out, reqs, mode_names)
+    return out
+
+
+def _campaign_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
+    from launcher_cli.analyses.campaign import each_sample
+
+    st = ctx[3]
+    if st.campaign_engine == "batched" and len(samples) > 1:
+        try:
+            return _campaign_batched(ctx, samples)
+        except (MarginsError, ArithmeticError, np.linalg.LinAlgError, ValueError):
+            pass                       # the chunk again, one sample at a time (exact)
+    return each_sample(_campaign_sample, ctx, samples)
+
+
+def _campaign_batched(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
+    """A chunk through the batched engine (:class:`~launcher_cli.physics.filter_design.
+    CaseStack`: ``batch_margins`` on every sample's loop at once, stability from
+    ``batch_unstable`` with a Pade delay), per slice; the sampled loop (when ``discrete``)
+    and the requirement check as :func:`_campaign_sample`.  No disk margin (NaN)."""
+    from launcher_cli.physics.filter_design import CaseStack
+    from launcher_cli.physics.pitch_loop import open_plant
+
+    pts, aps, length, st, mode_names = ctx
+    nt, ns = len(pts), len(samples)
+    reqs = requirement_table(st, mode_names)
+    outs = [_empty_sample(nt, mode_names, reqs, st.discrete) for _ in samples]
+    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+        fpds = [disperse(fp, vals, length) for vals in samples]
+        modes = [_mode_frequencies(f) for f in fpds]
+        rng = np.array([_omega_range(f, ap, m) for f, m in zip(fpds, modes, strict=True)])
+        plants = [open_plant(f, st.drift) for f in fpds]
+        dsc = np.array([1.0 + vals.get("delay", 0.0) for vals in samples])
+        delays = (np.array([p.delay for p in plants]) + ap.computation_delay
+                  + (0.5 / ap.sample_rate if ap.sample_rate else 0.0)) * dsc
+        order = int(min(12, max(2, np.ceil(0.5 * float(np.max(rng[:, 1] * delays))) + 2)))
+        stack = CaseStack(plants, np.zeros(ns, dtype=np.int64), dsc,
+                          np.array([[m.get(n, np.nan) for n in mode_names] for m in modes]
+                                   ).reshape(ns, len(mode_names)), rng, st.mode_band, order)
+        r = stack.evaluate([ap])
+        for i, vals in enumerate(samples):
+            o = outs[i]
+            vals_k = {"aero_gain_margin": r.aero_gain_margin[i],
+                      "rigid_gain_margin": r.rigid_gain_margin[i],
+                      "phase_margin": r.phase_margin[i], "delay_margin": r.delay_margin[i]}
+            for name, x in vals_k.items():
+                o[name][k] = float(x)
+            o["stable"][k] = float(r.n_unstable[i] == 0)
+            peaks = {m: float(r.mode_peak_gain_db[i, j]) for j, m in enumerate(mode_names)}
+            pms = {m: float(r.mode_phase_margin_deg[i, j]) for j, m in enumerate(mode_names)}
+            o["mode_peak_gain"][k] = [peaks[m] for m in mode_names]
+            o["pass"][k] = _passes_values(r.n_unstable[i] == 0, *vals_k.values(), peaks, pms,
+                                          fpds[i].mu_alpha, st, mode_names)
+            if st.discrete:
+                rep = _discrete_report(fpds[i], ap, vals, st, st.drift, modes[i])
+                if rep is not None:
+                    for name in MARGIN_NAMES:
+                        o["discrete_" + name][k] = float(getattr(rep, name))
+                    o["discrete_stable"][k] = float(rep.stable)
+    for o in outs:
+        _campaign_summary(o, reqs, mode_names)
+    return outs
+
+
+def _empty_sample(nt: int, mode_names: list[str], reqs: list[tuple[str, float, str]],
+                  discrete: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for pre in [""] + (["discrete_"] if discrete else []):
+        for name in MARGIN_NAMES:
+            out[pre + name] = np.full(nt, np.nan)
+        out[pre + "stable"] = np.full(nt, np.nan)
+    out["mode_peak_gain"] = np.full((nt, len(mode_names)), np.nan)
+    out["pass"] = np.zeros((nt, len(reqs)))
+    return out
+
+
+def _campaign_summary(out: dict[str, Any], reqs: list[tuple[str, float, str]],
+                      mode_names: list[str]) -> None:
+    """The per-sample scalars: worst margin over the slices, requirement met everywhere."""
     for name in MARGIN_NAMES:
         x = out[name]
         out[f"min_{name}"] = float(np.nanmin(x)) if np.isfinite(x).any() else np.nan
@@ -718,10 +809,3 @@ def _campaign_sample(ctx: Any, vals: dict[str, float]) -> dict[str, Any]:
         out["max_mode_peak_gain"] = float(np.nanmax(x)) if np.isfinite(x).any() else np.nan
     for j, (name, _, _) in enumerate(reqs):
         out["met_" + name.replace(":", "_")] = float(out["pass"][:, j].all())
-    return out
-
-
-def _campaign_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
-    from launcher_cli.analyses.campaign import each_sample
-
-    return each_sample(_campaign_sample, ctx, samples)

@@ -769,6 +769,10 @@ class MarginsSettings(Strict):
     monte_carlo: Annotated[int, Field(ge=0, le=100000)] = Field(
         0, description="dispersed Monte Carlo cases")
     seed: int = Field(0, description="seed of the Monte Carlo cases")
+    campaign_engine: Literal["exact", "batched"] = Field(
+        "exact", description="margins --monte-carlo: 'exact' evaluates each sample as a "
+        "margins case; 'batched' each chunk's loops at once (batch_margins, stability from a "
+        "Pade delay, no disk margin)")
     mode_band: Annotated[float, Field(gt=0, le=1)] = Field(
         0.25, description="a crossing within a factor (1 + band) of a mode's frequency "
         "belongs to that mode")
