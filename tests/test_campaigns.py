@@ -306,6 +306,7 @@ def test_a_failing_sample_is_recorded_and_the_campaign_exits_1(tmp_path, monkeyp
     assert r.exit_code == 1, r.output
     assert "sample 2: LinAlgError: singular matrix in sample two" in r.output
     assert "1 of 5 samples failed" in r.output
+    assert "P(stable) = " in r.output and "worst sample" in r.output
     with h5py.File(tmp_path / "margins_campaign.h5", "r") as f:
         assert f.attrs["complete"] == 1
         assert list(f["/campaign/status"][()]) == [1, 1, 2, 1, 1]

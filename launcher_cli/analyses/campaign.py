@@ -287,6 +287,10 @@ def summary_lines(plan: CampaignPlan, stats: dict[str, tuple[Any, str, str]]) ->
         if plan.parameter_names and np.isfinite(rho[a]).any():
             b = int(np.nanargmax(np.abs(rho[a])))
             top = f"; most influential {plan.parameter_names[b]} (rho {rho[a, b]:+.2f})"
+        worst = stats["worst_samples"][0][a]
+        if worst[0] >= 0:
+            vals = ", ".join(f"{k} {x:+.3g}" for k, x in plan.values(int(worst[0])).items())
+            top += f"; worst sample {int(worst[0])}" + (f" ({vals})" if vals else "")
         lines.append(f"  {q} [{plan.quantities[q].units}]: 5 % {p[a, i5]:.4g}, median "
                      f"{p[a, i50]:.4g}, 95 % {p[a, i95]:.4g}{top}")
     if "probability" in stats:
