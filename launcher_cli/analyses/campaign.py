@@ -70,7 +70,8 @@ class CampaignPlan:
     parameter_names: list[str]
     parameters: F                        # (n, n_parameters) dispersion fractions [1]
     quantities: dict[str, Quantity]
-    #: scalar quantities summarised, with the direction that is worse (+1 larger, -1 smaller)
+    #: scalar quantities summarised, with the direction that is worse (+1 larger, -1
+    #: smaller, 0 larger magnitude)
     summary: dict[str, int]
     #: (name, 0/1 scalar quantity, limit text): probability of meeting each
     requirements: list[tuple[str, str, str]]
@@ -244,7 +245,9 @@ def statistics(plan: CampaignPlan, arrays: dict[str, F], status: NDArray[np.int8
     k = min(WORST_SAMPLES, n_ok)
     worst = np.full((len(names), WORST_SAMPLES), -1, dtype=np.int64)
     for a, q in enumerate(names):
-        x = np.where(ok, arrays[q], np.nan) * plan.summary[q]
+        sign = plan.summary[q]
+        x = np.where(ok, arrays[q], np.nan)
+        x = np.abs(x) if sign == 0 else x * sign
         good = np.flatnonzero(np.isfinite(x))
         order = good[np.argsort(-x[good], kind="stable")][:k]
         worst[a, :len(order)] = order

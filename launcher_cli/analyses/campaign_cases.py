@@ -104,12 +104,12 @@ def _draws(dispersions: dict[str, Any], correlations: Any, n: int, seed: int,
 # ----------------------------------------------------------------------------- trajectory
 
 _ASCENT_QUANTITIES = {
-    "perigee_altitude": ("m", "perigee altitude of the final orbit", 1),
-    "apogee_altitude": ("m", "apogee altitude of the final orbit", 1),
+    "perigee_altitude": ("m", "perigee altitude of the final orbit", -1),
+    "apogee_altitude": ("m", "apogee altitude of the final orbit", -1),
     "inclination": ("rad", "inclination of the final orbit", 1),
-    "perigee_error": ("m", "perigee altitude - target", 1),
-    "apogee_error": ("m", "apogee altitude - target", 1),
-    "inclination_error": ("rad", "inclination - target", 1),
+    "perigee_error": ("m", "perigee altitude - target", 0),
+    "apogee_error": ("m", "apogee altitude - target", 0),
+    "inclination_error": ("rad", "inclination - target", 0),
     "max_dynamic_pressure": ("Pa", "maximum dynamic pressure", 1),
     "max_dynamic_pressure_time": ("s", "time of maximum dynamic pressure", 1),
     "pitch_rate": ("degree s-1", "pitch programme rate (solved or given)", 1),
