@@ -39,6 +39,13 @@ from launcher_cli.physics.atmosphere import us76
 from launcher_cli.physics.earth import MU, OMEGA_E, enu_basis, launch_state, orbit_elements
 from launcher_cli.physics.flight import FlightModel, dcm_to_quat, derived, quat_to_dcm, rhs
 from launcher_cli.physics.flight_fast import CompiledFlight, compile_flight
+from launcher_cli.physics.flight_integrator import (
+    EVENT_APOGEE,
+    EVENT_CIRCULAR,
+    EVENT_NONE,
+    STATUS_TOO_SMALL,
+    dop853,
+)
 from launcher_cli.physics.guidance import (
     AscentLaw,
     CircularisationLaw,
@@ -369,6 +376,7 @@ class _Flight:
     method: str
     max_step: float
     reference: bool
+    integrator: str = "compiled"
     counter: _Counter = field(default_factory=_Counter)
 
     def model(self, law: GuidanceLaw, tables, thrust: _Thrust, fins: bool = True) -> Model:
@@ -380,7 +388,7 @@ class _Flight:
                   events=None, rtol: float | None = None, dense: bool = True):
         return _integrate(fm, t0, t1, y0, self.rtol if rtol is None else rtol, self.atol,
                           self.max_step if max_step is None else max_step, self.counter,
-                          events, self.method, dense)
+                          events, self.method, dense, self.integrator)
 
 
 def _ground_event(fm: Model):
@@ -399,25 +407,40 @@ def _ground_event(fm: Model):
 
 def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
                atol: float | F | None, max_step: float, counter: _Counter, events=None,
-               method: str = "DOP853", dense: bool = True):
+               method: str = "DOP853", dense: bool = True, integrator: str = "compiled"):
     """One span; ``atol`` None: rtol times :data:`ATOL_SCALE`; ``dense``: keep the dense
-    output (not needed by the shooting runs)."""
+    output (not needed by the shooting runs).  A compiled model with ``method`` "DOP853"
+    and ``integrator`` "compiled" is flown by :func:`physics.flight_integrator.dop853`
+    (the loop compiled too); anything else by ``scipy.integrate.solve_ivp``, the
+    reference."""
     atol = np.maximum(rtol * ATOL_SCALE, 1e-15) if atol is None else atol
-    if isinstance(fm, CompiledFlight):
-        frhs = fm.rhs
-
-        def f(t: float, y: F) -> F:
-            counter.n += 1
-            return frhs(t, y)
+    events = events or []
+    if isinstance(fm, CompiledFlight) and method == "DOP853" and integrator == "compiled":
+        if len(events) > 1:
+            raise ValueError("the compiled integrator locates one phase event")
+        ev = events[0] if events else None
+        sol = dop853(fm, t0, t1, y0, rtol, np.broadcast_to(np.asarray(atol, float), (15,)),
+                     max_step, EVENT_NONE if ev is None else ev.kind, GROUND_MARGIN_M,
+                     getattr(ev, "normal", None), getattr(ev, "cutoff", 0.0), dense)
+        counter.n += sol.nfev
+        failed = sol.status == STATUS_TOO_SMALL
     else:
-        def f(t: float, y: F) -> F:
-            counter.n += 1
-            return rhs(t, y, fm)
+        if isinstance(fm, CompiledFlight):
+            frhs = fm.rhs
 
-    evs = [_ground_event(fm)] + (events or [])
-    sol = solve_ivp(f, (t0, t1), y0, method=method, rtol=rtol, atol=atol, max_step=max_step,
-                    dense_output=dense, events=evs)
-    if sol.status == -1:
+            def f(t: float, y: F) -> F:
+                counter.n += 1
+                return frhs(t, y)
+        else:
+            def f(t: float, y: F) -> F:
+                counter.n += 1
+                return rhs(t, y, fm)
+
+        sol = solve_ivp(f, (t0, t1), y0, method=method, rtol=rtol, atol=atol,
+                        max_step=max_step, dense_output=dense,
+                        events=[_ground_event(fm)] + events)
+        failed = sol.status == -1
+    if failed:
         raise AnalysisError(f"trajectory: the integrator failed at t = {sol.t[-1]:.3f} s "
                             f"({sol.message})")
     if len(sol.t_events[0]):
@@ -428,9 +451,14 @@ def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
     return sol, y
 
 
-def _terminal(fn, direction: int = -1):
+def _terminal(fn, kind: int, direction: int = -1, **par):
+    """A terminal event: ``fn`` for scipy, ``kind`` (and ``par``: ``normal``, ``cutoff``)
+    for the compiled integrator (the same function, :mod:`physics.flight_integrator`)."""
     fn.terminal = True
     fn.direction = direction
+    fn.kind = kind
+    for k, v in par.items():
+        setattr(fn, k, v)
     return fn
 
 
@@ -566,7 +594,7 @@ def _fly_coast(fl: _Flight, y: F) -> tuple[_Phase, float]:
         return _Phase([], y, ev + [("apogee", ms.t_last)], [
             "the last solid burn-out is past apogee: the upper module burns at once"]), \
             ms.t_last
-    apogee = _terminal(lambda t, yy: float(yy[0:3] @ yy[3:6]))
+    apogee = _terminal(lambda t, yy: float(yy[0:3] @ yy[3:6]), EVENT_APOGEE)
     sol, yy = fl.integrate(fm, ms.t_last, ms.t_last + period, y, MAX_STEP_COAST_S, [apogee])
     t_apo = float(sol.t[-1])
     return _Phase([Segment("coast", sol.t, yy.T, sol.sol, fm)], yy[:, -1],
@@ -614,7 +642,8 @@ def _fly_circularisation(fl: _Flight, t_start: float, t_burn: float, dv_need: fl
                                  np.array([thrust_n, thrust_n]))])
     fm = fl.model(CircularisationLaw(normal), tab, thrust, fins=False)
     circular = _terminal(lambda t, yy: float(np.linalg.norm(v_go(yy[0:3], yy[3:6], normal)))
-                         - CUTOFF_V_GO_M_S)
+                         - CUTOFF_V_GO_M_S, EVENT_CIRCULAR, normal=np.asarray(normal, float),
+                         cutoff=CUTOFF_V_GO_M_S)
     sol, yy = fl.integrate(fm, t_start, t_off, y, MAX_STEP_BURN_S, [circular])
     cut = "circular" if len(sol.t_events[1]) else "propellant depleted"
     t_cut = float(sol.t[-1])
@@ -626,15 +655,22 @@ def _fly_circularisation(fl: _Flight, t_start: float, t_burn: float, dv_need: fl
 
 def fly(loaded: LoadedConfig, progress: Progress | None = None,
         rtol: float | None = None, method: str = "DOP853", stop_at_last_burnout: bool = False,
-        atol: float | None = None, reference: bool = False) -> TrajectoryResult:
+        atol: float | None = None, reference: bool = False,
+        integrator: str = "compiled") -> TrajectoryResult:
     """Fly the mission (module docstring: the phases).  ``reference``: with the readable
-    Python right-hand side instead of the compiled one (same physics; slow)."""
+    Python right-hand side instead of the compiled one (same physics; slow).
+    ``integrator``: "compiled" (DOP853 in compiled code, :mod:`physics.flight_integrator`)
+    or "scipy" (``solve_ivp``, the reference); ``method`` other than "DOP853" (an RK45,
+    LSODA, ... name or an ``OdeSolver`` class) always goes to scipy."""
     cfg = loaded.config
     require_vehicle(cfg, loaded.path, "trajectory")
     st = cfg.analyses.trajectory
     ms = build_mission(cfg, loaded.where)
     g = cfg.mission.guidance
-    fl = _Flight(ms, st.rtol if rtol is None else rtol, atol, method, st.max_step_s, reference)
+    if integrator not in ("compiled", "scipy"):
+        raise ValueError(f"integrator must be 'compiled' or 'scipy', not {integrator!r}")
+    fl = _Flight(ms, st.rtol if rtol is None else rtol, atol, method, st.max_step_s, reference,
+                 integrator)
     law = AscentLaw(g.vertical_rise_s, g.vertical_rise_s + g.kick_duration_s,
                     float(np.radians(g.pitch_kick_deg)), ms.y_plane)
     t_rel, y0 = _release(ms)
