@@ -503,3 +503,139 @@ def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
     for t in np.linspace(-1.0, ms.t_last + 5.0, 5001):
         assert _thrust(t, tab.thrust_seg, tab.thrust_t, tab.thrust_f, tab.thrust_n) == \
             ms.thrust(float(t))
+
+
+# ----------------------------------------------------------------------------- integrator
+
+def _kepler(r0, v0, ts):
+    """Two-body positions at the times ts from (r0, v0): Kepler's equation by Newton in the
+    perifocal frame (Vallado, Fundamentals of Astrodynamics, Algorithm 2), and the time of
+    the next apogee (eccentric anomaly pi)."""
+    h = np.cross(r0, v0)
+    e_vec = np.cross(v0, h) / MU - r0 / np.linalg.norm(r0)
+    e = np.linalg.norm(e_vec)
+    p_hat = e_vec / e
+    q_hat = np.cross(h, p_hat) / np.linalg.norm(h)
+    a = 1.0 / (2.0 / np.linalg.norm(r0) - v0 @ v0 / MU)
+    n = np.sqrt(MU / a**3)
+    e0 = np.arctan2((r0 @ v0) / (e * np.sqrt(MU * a)), (1 - np.linalg.norm(r0) / a) / e)
+    m0 = e0 - e * np.sin(e0)
+    out = []
+    for t in ts:
+        m = m0 + n * t
+        ecc = m
+        for _ in range(50):
+            ecc -= (ecc - e * np.sin(ecc) - m) / (1 - e * np.cos(ecc))
+        out.append(a * (np.cos(ecc) - e) * p_hat + a * np.sqrt(1 - e * e) * np.sin(ecc) * q_hat)
+    return np.array(out), ((np.pi - m0) % (2 * np.pi)) / n
+
+
+def _kepler_case():
+    from launcher_cli.physics.flight_fast import compile_flight as cf
+
+    rows = np.array([[1000.0, 5.0, 200.0, 3000.0]] * 2)
+    fm = cf([(0.0, 1e7, np.array([0.0, 1e7]), rows)], [], None, None, CoastLaw().packed(),
+            s_ref=1.0, wn=0.0, zeta=0.8, wn_roll=0.0, gravity=True, atmosphere=False, j2=False)
+    r = R_EQ + 700e3
+    vc = np.sqrt(MU / r)
+    return fm, y0(r=(r, 0, 0), v=(0.1 * vc, 0.8 * vc, 0.7 * vc), w=(0.01, 0.02, 0.0))
+
+
+def test_compiled_dop853_flies_a_kepler_orbit_and_finds_its_apogee():
+    """Spherical gravity, e = 0.15, one and a half periods at rtol 1e-11 (atol rtol x
+    ATOL_SCALE): the dense output at 500 times within 1e-5 m of the two-body solution (a
+    tolerance of 1e-11 x 7e6 m = 7e-5 m per step; observed 1.8e-7 m over 650 steps), the
+    apogee event within 1e-8 s of the analytic time of eccentric anomaly pi (observed
+    1.4e-11 s)."""
+    from launcher_cli.physics import flight_integrator as fi
+
+    fm, s0 = _kepler_case()
+    rtol = 1e-11
+    atol = rtol * traj.ATOL_SCALE
+    _, t_apo = _kepler(s0[0:3], s0[3:6], [0.0])
+    period = 2 * np.pi * np.sqrt((1.0 / (2 / np.linalg.norm(s0[0:3]) -
+                                         s0[3:6] @ s0[3:6] / MU)) ** 3 / MU)
+    run = fi.dop853(fm, 0.0, 1.5 * period, s0, rtol, atol, 60.0)
+    assert run.status == fi.STATUS_FINISHED and run.t[-1] == 1.5 * period
+    ts = np.linspace(0.0, 1.5 * period, 500)
+    exact, _ = _kepler(s0[0:3], s0[3:6], ts)
+    err = np.linalg.norm(run.sol(ts)[0:3].T - exact, axis=1)
+    assert err.max() < 1e-5, err.max()
+    assert np.linalg.norm(run.y[0:3, -1] - exact[-1]) < 1e-5
+    ev = fi.dop853(fm, 0.0, 1.5 * period, s0, rtol, atol, 60.0, fi.EVENT_APOGEE)
+    assert ev.status == fi.STATUS_EVENT and ev.t[-1] == ev.t_events[1][0]
+    assert abs(ev.t[-1] - t_apo) < 1e-8, (ev.t[-1], t_apo)
+    assert abs(ev.y[0:3, -1] @ ev.y[3:6, -1]) < 1e-3 * np.linalg.norm(ev.y[0:3, -1])
+    # the event's last step keeps its whole interpolant: the state at the event is it
+    np.testing.assert_allclose(ev.sol(ev.t[-1]), ev.y[:, -1], rtol=0, atol=1e-9)
+
+
+def test_compiled_dop853_is_scipys_dop853():
+    """The same algorithm as scipy's solve_ivp(method='DOP853') on the same compiled
+    right-hand side: the same number of evaluations and steps, the steps' times within 1e-4
+    relative (after the first, tiny, steps the error estimate is ~2.5e-9 m, a few ulps of a
+    7e6 m position: its rounding depends on the summation order of the stages, and sets the
+    next step through err^(-1/8); observed 1.5e-5), the state and the dense output within
+    1e-6 m, the apogee within 1e-9 s."""
+    from launcher_cli.physics import flight_integrator as fi
+
+    fm, s0 = _kepler_case()
+    rtol = 1e-9
+    atol = rtol * traj.ATOL_SCALE
+    calls = [0]
+
+    def f(t, y):
+        calls[0] += 1
+        return fm.rhs(t, y)
+
+    def apogee(t, y):
+        return y[0:3] @ y[3:6]
+
+    apogee.terminal, apogee.direction = True, -1
+    ref = solve_ivp(f, (0.0, 9000.0), s0, method="DOP853", rtol=rtol, atol=atol,
+                    max_step=60.0, dense_output=True, events=[apogee])
+    ours = fi.dop853(fm, 0.0, 9000.0, s0, rtol, atol, 60.0, fi.EVENT_APOGEE)
+    assert ours.nfev == calls[0] and len(ours.t) == len(ref.t)
+    np.testing.assert_allclose(ours.t, ref.t, rtol=1e-4)
+    assert abs(ours.t_events[1][0] - ref.t_events[0][0]) < 1e-9
+    assert np.abs(ours.y[0:3, -1] - ref.y[0:3, -1]).max() < 1e-6
+    tq = np.linspace(0.0, ref.t[-1], 301)
+    assert np.abs(ours.sol(tq)[0:3] - ref.sol(tq)[0:3]).max() < 1e-6
+
+
+def test_compiled_integrator_flies_the_scipy_ascent():
+    """The shipped ascent to the last solid burn-out (rate fixed at the shipped solution),
+    compiled DOP853 loop against scipy's DOP853, both at rtol 1e-8 on the compiled
+    right-hand side: each within 1 m (the benchmark's accuracy target) of an rtol 1e-12
+    flight (observed 0.04 m and 0.01 m), so within 2 m of each other, and about the same
+    work (their step sequences differ by rounding only: evaluations within 5 %, observed
+    1.2 %)."""
+    lc = load_config(CONFIGS / "launcher.yaml",
+                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1894"])
+    ours = traj.fly(lc, rtol=1e-8, stop_at_last_burnout=True)
+    sci = traj.fly(lc, rtol=1e-8, stop_at_last_burnout=True, integrator="scipy")
+    best = traj.fly(lc, rtol=1e-12, stop_at_last_burnout=True)
+    a, b, c = (r.segments[-1].y[-1] for r in (ours, sci, best))
+    assert np.linalg.norm(a[0:3] - c[0:3]) < 1.0 and np.linalg.norm(b[0:3] - c[0:3]) < 1.0
+    assert np.linalg.norm(a[0:3] - b[0:3]) < 2.0
+    assert abs(ours.rhs_evaluations - sci.rhs_evaluations) < 0.05 * sci.rhs_evaluations
+    # the same dense output through the segments (history at 1 s), within 2 m
+    ha, hb = traj.history(ours, 1.0), traj.history(sci, 1.0)
+    np.testing.assert_array_equal(ha.time, hb.time)
+    assert np.abs(ha.position_eci - hb.position_eci).max() < 2.0
+
+
+def test_compiled_integrator_stops_at_the_ground_like_scipy():
+    """A 75 deg pitch kick flies into the ground: both integrators stop there with the same
+    message (exit 1 in the CLI), at the same time to the 0.01 s printed."""
+    from launcher_cli.errors import AnalysisError
+
+    lc = load_config(CONFIGS / "launcher.yaml",
+                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1894",
+                      "mission.guidance.pitch_kick_deg=75.0"])
+    msgs = []
+    for integrator in ("compiled", "scipy"):
+        with pytest.raises(AnalysisError, match="hit the ground at t = ") as e:
+            traj.fly(lc, rtol=1e-8, stop_at_last_burnout=True, integrator=integrator)
+        msgs.append(str(e.value))
+    assert msgs[0] == msgs[1]
