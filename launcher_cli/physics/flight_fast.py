@@ -98,16 +98,60 @@ def _cross(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _interp(x, xp, fp):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` for a scalar x, the same arithmetic as numpy's C code
+    (``arr_interp``: the last node at or below x, ``slope (x - xp[j]) + fp[j]``, the ends
+    held), so the reference's tables and these agree to the bit; smaller and faster to
+    compile than numba's generic ``np.interp``."""
+    n = xp.shape[0]
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1            # xp[lo] <= x < xp[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    if xp[lo] == x:
+        return fp[lo]
+    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
+    res = slope * (x - xp[lo]) + fp[lo]
+    if math.isnan(res):
+        res = slope * (x - xp[lo + 1]) + fp[lo + 1]
+        if math.isnan(res) and fp[lo] == fp[lo + 1]:
+            res = fp[lo]
+    return res
+
+
+@njit(cache=True)
 def _clip(x, lo, hi):  # pragma: no cover - compiled
     return lo if x < lo else (hi if x > hi else x)
 
 
+# Small vector helpers written out element by element: the arithmetic of numpy's array
+# expressions (same operation order, IEEE division as numpy's), without numba compiling a
+# ufunc kernel for each expression (those kernels were much of the cold compile time).
+
+@njit(cache=True, error_model="numpy")
+def _div3(a, d):  # pragma: no cover - compiled
+    return np.array([a[0] / d, a[1] / d, a[2] / d])
+
+
+@njit(cache=True)
+def _comb2(a, u, b, v):  # pragma: no cover - compiled
+    """a u + b v."""
+    return np.array([a * u[0] + b * v[0], a * u[1] + b * v[1], a * u[2] + b * v[2]])
+
+
 @njit(cache=True)
 def _frame(x, y_hint):  # pragma: no cover - compiled
-    x = x / _norm3(x)
+    x = _div3(x, _norm3(x))
     d = y_hint[0] * x[0] + y_hint[1] * x[1] + y_hint[2] * x[2]
-    y = y_hint - d * x
-    y = y / _norm3(y)
+    y = np.array([y_hint[0] - d * x[0], y_hint[1] - d * x[1], y_hint[2] - d * x[2]])
+    y = _div3(y, _norm3(y))
     z = _cross(x, y)
     c = np.empty((3, 3))
     for i in range(3):
@@ -117,10 +161,11 @@ def _frame(x, y_hint):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _v_go(r, v, normal):  # pragma: no cover - compiled
-    up = r / _norm3(r)
+    up = _div3(r, _norm3(r))
     h = _cross(normal, up)
-    h = h / _norm3(h)
-    return math.sqrt(MU / _norm3(r)) * h - v
+    h = _div3(h, _norm3(h))
+    s = math.sqrt(MU / _norm3(r))
+    return np.array([s * h[0] - v[0], s * h[1] - v[1], s * h[2] - v[2]])
 
 
 @njit(cache=True)
@@ -134,16 +179,17 @@ def _command(t, r, v, mode, g):  # pragma: no cover - compiled
         if _norm3(vg) > 1e-6:
             return _frame(vg, _cross(r, vg))
         return _frame(vg, normal)
-    up = r / _norm3(r)
+    up = _div3(r, _norm3(r))
     if g[6] != 0.0 and t >= g[7]:
         th = _clip(g[8] + g[9] * (t - g[7]), PITCH_MIN, PITCH_MAX)
         normal = g[10:13]
         h = _cross(normal, up)
-        h = h / _norm3(h)
+        h = _div3(h, _norm3(h))
         to_gain = max(V_ORBIT - _norm3(v), TO_GAIN_MIN)
         vn = v[0] * normal[0] + v[1] * normal[1] + v[2] * normal[2]
         yaw = _clip(-vn / to_gain, -YAW_MAX, YAW_MAX)
-        x = math.cos(th) * h + math.sin(th) * up + yaw * normal
+        x = _comb2(math.cos(th), h, math.sin(th), up)
+        x = np.array([x[0] + yaw * normal[0], x[1] + yaw * normal[1], x[2] + yaw * normal[2]])
         return _frame(x, _cross(h, up))
     t_kick, t_kick_end, kick = g[0], g[1], g[2]
     y0 = g[3:6]
@@ -152,13 +198,13 @@ def _command(t, r, v, mode, g):  # pragma: no cover - compiled
     h = _cross(up, y0)
     if t < t_kick_end:
         th = math.pi / 2 - kick * (t - t_kick) / (t_kick_end - t_kick)
-        return _frame(math.cos(th) * h + math.sin(th) * up, y0)
+        return _frame(_comb2(math.cos(th), h, math.sin(th), up), y0)
     th_hold = math.pi / 2 - kick
     vrel = np.array([v[0] + OMEGA_E * r[1], v[1] - OMEGA_E * r[0], v[2]])
     s = (vrel[0] * up[0] + vrel[1] * up[1] + vrel[2] * up[2]) / _norm3(vrel)
     fpa = math.asin(_clip(s, -1.0, 1.0))
     if fpa > th_hold:
-        return _frame(math.cos(th_hold) * h + math.sin(th_hold) * up, y0)
+        return _frame(_comb2(math.cos(th_hold), h, math.sin(th_hold), up), y0)
     return _frame(vrel, y0)
 
 
@@ -223,8 +269,8 @@ def _mass_props(t, m_ab, m_t, m_rows, m_n):  # pragma: no cover - compiled
             break
     n = m_n[k]
     ts = m_t[k, :n]
-    return (np.interp(t, ts, m_rows[k, :n, 0]), np.interp(t, ts, m_rows[k, :n, 1]),
-            np.interp(t, ts, m_rows[k, :n, 2]), np.interp(t, ts, m_rows[k, :n, 3]))
+    return (_interp(t, ts, m_rows[k, :n, 0]), _interp(t, ts, m_rows[k, :n, 1]),
+            _interp(t, ts, m_rows[k, :n, 2]), _interp(t, ts, m_rows[k, :n, 3]))
 
 
 @njit(cache=True)
@@ -232,7 +278,7 @@ def _thrust(t, th_seg, th_t, th_f, th_n):  # pragma: no cover - compiled
     for i in range(th_seg.shape[0]):
         if th_seg[i, 0] <= t < th_seg[i, 1]:
             n = th_n[i]
-            return np.interp(t - th_seg[i, 0], th_t[i, :n], th_f[i, :n]), th_seg[i, 2]
+            return _interp(t - th_seg[i, 0], th_t[i, :n], th_f[i, :n]), th_seg[i, 2]
     return 0.0, 0.0
 
 
@@ -261,8 +307,8 @@ def _derive(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind):
         p_a, rho, a_s = 0.0, 0.0, 340.0
     v_rel = np.array([y[3] + OMEGA_E * y[1], y[4] - OMEGA_E * y[0], y[5]])
     if p[I_HAS_WIND] != 0.0 and alt < TOP:
-        we = np.interp(alt, wind[0], wind[1])
-        wno = np.interp(alt, wind[0], wind[2])
+        we = _interp(alt, wind[0], wind[1])
+        wno = _interp(alt, wind[0], wind[2])
         if we != 0.0 or wno != 0.0:
             sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
             w0 = we * -so + wno * (-sl * co)
@@ -291,9 +337,9 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     fb = np.array([thrust, 0.0, 0.0])
     mb = np.zeros(3)
     if p[I_HAS_AERO] != 0.0 and qbar > 0:
-        c_a = np.interp(mach, aero[0], aero[1])
-        c_na = np.interp(mach, aero[0], aero[2])
-        xcp = np.interp(mach, aero[0], aero[3])
+        c_a = _interp(mach, aero[0], aero[1])
+        c_na = _interp(mach, aero[0], aero[2])
+        xcp = _interp(mach, aero[0], aero[3])
         cross = math.hypot(vb[1], vb[2])
         at = math.atan2(cross, vb[0])
         s_ref = p[I_S_REF]
@@ -315,10 +361,13 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     for i in range(3):
         for j in range(3):
             e[i, j] = c[0, i] * cc[0, j] + c[1, i] * cc[1, j] + c[2, i] * cc[2, j]
-    phi = 0.5 * np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
+    phi = np.array([0.5 * (e[2, 1] - e[1, 2]), 0.5 * (e[0, 2] - e[2, 0]),
+                    0.5 * (e[1, 0] - e[0, 1])])
     inertia = np.array([ix, it, it])
     wn = np.array([p[I_WN_ROLL], p[I_WN], p[I_WN]])
-    m_des = inertia * (wn * wn * phi - 2 * p[I_ZETA] * wn * w)
+    m_des = np.empty(3)
+    for i in range(3):
+        m_des[i] = inertia[i] * (wn[i] * wn[i] * phi[i] - 2 * p[I_ZETA] * wn[i] * w[i])
     dp, dy = y[13], y[14]
     l_fin = xcg - p[I_FIN_STATION]
     fin_force = qbar * p[I_FIN_K]
@@ -334,7 +383,8 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     fb[1] += ff1
     fb[2] += ff2
     m_fin = np.array([0.0, -l_fin * ff2, l_fin * ff1])
-    mb += m_fin
+    for i in range(3):
+        mb[i] += m_fin[i]
     jet_force, jet_roll = p[I_JET_FORCE], p[I_JET_ROLL]
     if jet_force > 0 or jet_roll > 0:
         l_jet = abs(xcg - p[I_JET_STATION])
@@ -362,7 +412,7 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         out[3] += f * x * (1 + k * (1 - 5 * zr2))
         out[4] += f * yy * (1 + k * (1 - 5 * zr2))
         out[5] += f * z * (1 + k * (3 - 5 * zr2))
-    iw = inertia * w
+    iw = np.array([inertia[0] * w[0], inertia[1] * w[1], inertia[2] * w[2]])
     gyro = _cross(w, iw)
     for i in range(3):
         out[10 + i] = (mb[i] - gyro[i]) / inertia[i]

@@ -77,6 +77,32 @@ def _rms(x):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _put(a, r, v):  # pragma: no cover - compiled
+    """a[r] = v for a 2-D a, as a loop (numba compiles a shape check for every
+    array-to-slice assignment, most of this module's cold compile time otherwise)."""
+    for i in range(v.shape[0]):
+        a[r, i] = v[i]
+
+
+@njit(cache=True)
+def _put2(a, r, v):  # pragma: no cover - compiled
+    """a[r] = v for a 3-D a."""
+    for i in range(v.shape[0]):
+        for j in range(v.shape[1]):
+            a[r, i, j] = v[i, j]
+
+
+@njit(cache=True)
+def _stage_point(k, s, y, h, out):  # pragma: no cover - compiled
+    """out = y + h sum_j<s A[s, j] k[j] (scipy's rk_step: ``y + (K[:s].T @ a[:s]) h``)."""
+    for i in range(y.shape[0]):
+        dy = 0.0
+        for j in range(s):
+            dy += k[j, i] * _A[s, j]
+        out[i] = y[i] + dy * h
+
+
+@njit(cache=True)
 def _event(which, kind, t, y, ev):  # pragma: no cover - compiled
     """which 0: the ground (altitude + margin); 1: the phase's event of ``kind``."""
     if which == 0:
@@ -149,7 +175,7 @@ def _brentq(which, kind, ev, xa, xb, t_old, h, y_old, fq):  # pragma: no cover -
     return xcur
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _dop853(t0, t1, y0, rtol, atol, max_step, kind, ev, dense,
             p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     # pragma: no cover - compiled
@@ -163,20 +189,34 @@ def _dop853(t0, t1, y0, rtol, atol, max_step, kind, ev, dense,
     ys = np.empty((cap, n))
     fqs = np.zeros((cap, N_POLY, n))
     args = (p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind)
-    y = y0.copy()
+    # array arithmetic is written as loops throughout: numba compiles a kernel for every
+    # array expression, and those dominated the cold compile time
+    y = np.empty(n)
+    for i in range(n):
+        y[i] = y0[i]
     t = t0
     f = _f(t, y, *args)
     nfev = 1
     # initial step (select_initial_step, order 7)
     interval = abs(t1 - t0)
-    scale = atol + np.abs(y) * rtol
-    d0 = _rms(y / scale)
-    d1 = _rms(f / scale)
+    scale = np.empty(n)
+    w1 = np.empty(n)
+    w2 = np.empty(n)
+    for i in range(n):
+        scale[i] = atol[i] + abs(y[i]) * rtol
+        w1[i] = y[i] / scale[i]
+        w2[i] = f[i] / scale[i]
+    d0 = _rms(w1)
+    d1 = _rms(w2)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, interval)
-    f1 = _f(t + h0, y + h0 * f, *args)
+    for i in range(n):
+        w1[i] = y[i] + h0 * f[i]
+    f1 = _f(t + h0, w1, *args)
     nfev += 1
-    d2 = _rms((f1 - f) / scale) / h0
+    for i in range(n):
+        w2[i] = (f1[i] - f[i]) / scale[i]
+    d2 = _rms(w2) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
@@ -185,7 +225,7 @@ def _dop853(t0, t1, y0, rtol, atol, max_step, kind, ev, dense,
     g_ground = _event(0, kind, t, y, ev)
     g_phase = _event(1, kind, t, y, ev)
     ts[0] = t
-    ys[0] = y
+    _put(ys, 0, y)
     count = 1
     status = STATUS_FINISHED
     t_event = np.nan
@@ -214,24 +254,20 @@ def _dop853(t0, t1, y0, rtol, atol, max_step, kind, ev, dense,
                 t_new = t1
             h = t_new - t
             h_abs = abs(h)
-            k[0] = f
+            _put(k, 0, f)
             for s in range(1, N_STAGES):
-                dy = np.zeros(n)
-                for j in range(s):
-                    a = _A[s, j]
-                    if a != 0.0:
-                        for i in range(n):
-                            dy[i] += k[j, i] * a
-                k[s] = _f(t + _C[s] * h, y + dy * h, *args)
+                _stage_point(k, s, y, h, w1)
+                _put(k, s, _f(t + _C[s] * h, w1, *args))
             nfev += N_STAGES - 1
-            acc = np.zeros(n)
-            for j in range(N_STAGES):
-                for i in range(n):
-                    acc[i] += k[j, i] * _B[j]
-            y_new = y + h * acc
+            y_new = np.empty(n)
+            for i in range(n):
+                acc = 0.0
+                for j in range(N_STAGES):
+                    acc += k[j, i] * _B[j]
+                y_new[i] = y[i] + h * acc
             f_new = _f(t + h, y_new, *args)
             nfev += 1
-            k[N_STAGES] = f_new
+            _put(k, N_STAGES, f_new)
             e5 = 0.0
             e3 = 0.0
             for i in range(n):
@@ -268,13 +304,8 @@ def _dop853(t0, t1, y0, rtol, atol, max_step, kind, ev, dense,
         have_fq = False
         if dense or hit_ground or hit_phase:
             for s in range(N_STAGES + 1, N_EXT):
-                dy = np.zeros(n)
-                for j in range(s):
-                    a = _A[s, j]
-                    if a != 0.0:
-                        for i in range(n):
-                            dy[i] += k[j, i] * a
-                k[s] = _f(t_old + _C[s] * h, y_old + dy * h, *args)
+                _stage_point(k, s, y_old, h, w1)
+                _put(k, s, _f(t_old + _C[s] * h, w1, *args))
             nfev += N_EXT - N_STAGES - 1
             for i in range(n):
                 dlt = y[i] - y_old[i]
@@ -293,12 +324,13 @@ def _dop853(t0, t1, y0, rtol, atol, max_step, kind, ev, dense,
             ts2 = np.empty(cap)
             ys2 = np.empty((cap, n))
             fq2 = np.zeros((cap, N_POLY, n))
-            ts2[:count] = ts[:count]
-            ys2[:count] = ys[:count]
-            fq2[:count] = fqs[:count]
+            for r in range(count):
+                ts2[r] = ts[r]
+                _put(ys2, r, ys[r])
+                _put2(fq2, r, fqs[r])
             ts, ys, fqs = ts2, ys2, fq2
         if have_fq:
-            fqs[count - 1] = fq
+            _put2(fqs, count - 1, fq)
         t_root = np.inf
         if hit_ground:
             t_root = _brentq(0, kind, ev, t_old, t, t_old, h, y_old, fq)
@@ -311,11 +343,11 @@ def _dop853(t0, t1, y0, rtol, atol, max_step, kind, ev, dense,
         if hit_ground or hit_phase:
             t_event = t_root
             ts[count] = t_root
-            ys[count] = _dense_eval(t_root, t_old, h, y_old, fq)
+            _put(ys, count, _dense_eval(t_root, t_old, h, y_old, fq))
             count += 1
             break
         ts[count] = t
-        ys[count] = y
+        _put(ys, count, y)
         count += 1
         g_ground, g_phase = gn_ground, gn_phase
     return (status, count, ts[:count], ys[:count], fqs[:max(count - 1, 0)], nfev, t_event,
@@ -332,7 +364,7 @@ def _dense_many(tq, ts, hs, ys, fqs):  # pragma: no cover - compiled
     for k in range(tq.shape[0]):
         i = np.searchsorted(ts, tq[k], side="left") - 1
         i = min(max(i, 0), m - 1)
-        out[k] = _dense_eval(tq[k], ts[i], hs[i], ys[i], fqs[i])
+        _put(out, k, _dense_eval(tq[k], ts[i], hs[i], ys[i], fqs[i]))
     return out
 
 

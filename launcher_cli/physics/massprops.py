@@ -10,6 +10,10 @@ from launcher_cli.physics.beam import PointMasses, Segments
 
 __all__ = ["MassProperties", "mass_properties"]
 
+# 3-point Gauss-Legendre nodes and weights on [-1, 1] (computed once: the trajectory builds
+# its mass tables from a few hundred beams)
+_GX, _GW = np.polynomial.legendre.leggauss(3)
+
 
 @dataclass(frozen=True)
 class MassProperties:
@@ -33,7 +37,7 @@ def mass_properties(seg: Segments, points: PointMasses) -> MassProperties:
         raise ValueError("the beam has no mass")
     cg = float((mom1.sum() + (points.m * points.x).sum()) / mass)
     # second moment about cg by 3-point Gauss (exact for cubic integrand)
-    gx, gw = np.polynomial.legendre.leggauss(3)
+    gx, gw = _GX, _GW
     s = 0.5 * (gx + 1.0)
     xs = seg.x0[:, None] + h[:, None] * s[None, :]
     ms = m0[:, None] * (1 - s[None, :]) + m1[:, None] * s[None, :]
