@@ -101,7 +101,7 @@ def _law_of(fm):
     return CoastLaw() if mode == MODE_COAST else CircularisationLaw(g[10:13])
 
 
-def _bisect_1m(run, err, method: str, integrator: str) -> dict:
+def _bisect_1m(run, err, method: str, integrator: str, integration_s: list[float]) -> dict:
     """The largest rtol giving <= TARGET_M at the last solid burn-out (module docstring)."""
     tried: list[dict] = []
 
@@ -130,8 +130,8 @@ def _bisect_1m(run, err, method: str, integrator: str) -> dict:
             hi = mid
     pos, n, wall = run(10.0**lo, method, integrator=integrator, repeat=3)
     return {"method": method, "integrator": integrator, "rtol": 10.0**lo,
-            "rhs_evaluations": n, "wall_s": wall, "position_error_m": err(pos),
-            "bisection": tried}
+            "rhs_evaluations": n, "wall_s": wall, "integration_s": integration_s[-1],
+            "position_error_m": err(pos), "bisection": tried}
 
 
 def full_run(repeat: int = 3) -> dict:
@@ -190,15 +190,36 @@ def main() -> None:
                      [f"mission.guidance.upper_pitch_rate_deg_s={rate!r}"])
     shipped = lc.config.analyses.trajectory.rtol
 
+    spent = [0.0]
+    inner = traj._integrate
+
+    def timed(*a, **k):
+        t0 = time.perf_counter()
+        try:
+            return inner(*a, **k)
+        finally:
+            spent[0] += time.perf_counter() - t0
+
     def run(rtol: float, method: str = "DOP853", atol: float | None = None,
             reference: bool = False, repeat: int = 1, integrator: str = "compiled"):
-        best = np.inf
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            res = traj.fly(lc, rtol=rtol, method=method, stop_at_last_burnout=True,
-                           atol=atol, reference=reference, integrator=integrator)
-            best = min(best, time.perf_counter() - t0)
+        """(position at the last solid burn-out, evaluations, best wall of ``fly``); the
+        best time inside the integrators alone goes to ``integration_s[-1]``."""
+        best, best_int = np.inf, np.inf
+        traj._integrate = timed
+        try:
+            for _ in range(repeat):
+                spent[0] = 0.0
+                t0 = time.perf_counter()
+                res = traj.fly(lc, rtol=rtol, method=method, stop_at_last_burnout=True,
+                               atol=atol, reference=reference, integrator=integrator)
+                best = min(best, time.perf_counter() - t0)
+                best_int = min(best_int, spent[0])
+        finally:
+            traj._integrate = inner
+        integration_s.append(best_int)
         return res.segments[-1].y[-1][0:3], res.rhs_evaluations, best
+
+    integration_s: list[float] = []
 
     cost = rhs_cost(lc)
     ref, n_ref, _ = run(1e-12)
@@ -233,9 +254,9 @@ def main() -> None:
             "rhs_evaluations": n, "wall_s": wall, "position_error_m": err(pos)}
     print(rk45)
 
-    at_1m = {"DOP853 compiled": _bisect_1m(run, err, "DOP853", "compiled")}
+    at_1m = {"DOP853 compiled": _bisect_1m(run, err, "DOP853", "compiled", integration_s)}
     for method in ("DOP853", "RK45", "LSODA"):
-        at_1m[f"{method} scipy"] = _bisect_1m(run, err, method, "scipy")
+        at_1m[f"{method} scipy"] = _bisect_1m(run, err, method, "scipy", integration_s)
     for k, v in at_1m.items():
         print(k, "at 1 m", {kk: vv for kk, vv in v.items() if kk != "bisection"})
     ours = at_1m["DOP853 compiled"]["wall_s"]
@@ -243,6 +264,9 @@ def main() -> None:
     shipped_row = next(r for r in rows if r["shipped"])
     whole = full_run()
     ratio = at_1m[best]["wall_s"] / ours
+    best_int = min((m for m in at_1m if m != "DOP853 compiled"),
+                   key=lambda m: at_1m[m]["integration_s"])
+    ratio_int = at_1m[best_int]["integration_s"] / at_1m["DOP853 compiled"]["integration_s"]
     write("trajectory", {
         "problem": "6-DOF ascent of configs/launcher.yaml to the last solid burn-out",
         "reference": {"method": "DOP853", "integrator": "compiled", "rtol": 1e-12,
@@ -258,7 +282,11 @@ def main() -> None:
         "ratio": ratio,
         "ratio_note": f"best competitor ({best}) wall time at 1 m / the shipped path's "
                       "(compiled DOP853 loop) wall time at 1 m, all on the compiled "
-                      "right-hand side",
+                      "right-hand side; wall = the whole fly() to the last solid burn-out "
+                      "(mission tables built from the beam model, ~0.1-0.2 s, included)",
+        "ratio_integration_only": ratio_int,
+        "ratio_integration_only_note": f"best competitor ({best_int}) / ours, the time "
+                                       "inside the integrators alone",
         "target": 2.0,
         "agreement": shipped_row["position_error_m"],
         "met": bool(shipped_row["position_error_m"] < TARGET_M and ratio >= 2.0 and

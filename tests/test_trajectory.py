@@ -639,3 +639,19 @@ def test_compiled_integrator_stops_at_the_ground_like_scipy():
             traj.fly(lc, rtol=1e-8, stop_at_last_burnout=True, integrator=integrator)
         msgs.append(str(e.value))
     assert msgs[0] == msgs[1]
+
+
+def test_mission_tables_are_rebuilt_for_another_vehicle():
+    """The solid phases' mass tables are cached per vehicle: the same config reuses them
+    (read-only), a dispersed payload mass gets its own (the lift-off mass moves by the
+    payload difference, checked against the beam model directly)."""
+    lc = load_config(CONFIGS / "launcher.yaml")
+    a = traj.build_mission(lc.config, lc.where)
+    b = traj.build_mission(lc.config, lc.where)
+    assert a.tables[0][3] is b.tables[0][3] and not a.tables[0][3].flags.writeable
+    m_pay = lc.config.vehicle.payload.mass_kg
+    lc2 = load_config(CONFIGS / "launcher.yaml", [f"vehicle.payload.mass_kg={m_pay + 100.0}"])
+    c = traj.build_mission(lc2.config, lc2.where)
+    assert c.tables[0][3][0, 0] == pytest.approx(a.tables[0][3][0, 0] + 100.0, rel=1e-12)
+    direct = traj._props(lc2.config.vehicle, 0.0, None, c.diam)
+    assert c.tables[0][3][0, 0] == direct[0]

@@ -20,6 +20,7 @@ benchmark).
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 
@@ -190,6 +191,30 @@ def _aero_of(v: Vehicle):
 ThrustTableRows = list[tuple[float, float, float, F, F]]
 
 
+# The solid phases' mass tables of the last few vehicles flown (key: the vehicle's JSON
+# and the phase edges): a campaign dispersing anything but the vehicle's masses, and the
+# benchmark's repeated ascents, build them once (250 beam models, ~0.1-0.2 s).
+_SOLID_TABLES: OrderedDict[tuple[str, tuple[float, ...]], list] = OrderedDict()
+SOLID_TABLES_KEPT = 8
+
+
+def _solid_tables(v: Vehicle, edges: list[float], diam) -> list:
+    """(a, b, nodes, rows) of every solid phase [a, b) (read-only arrays; cached)."""
+    key = (v.model_dump_json(), tuple(edges))
+    if key in _SOLID_TABLES:
+        _SOLID_TABLES.move_to_end(key)
+        return list(_SOLID_TABLES[key])
+    tables = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        ts, rows = _table(v, a, b, NODES_SOLID, diam)
+        ts.flags.writeable = rows.flags.writeable = False
+        tables.append((a, b, ts, rows))
+    _SOLID_TABLES[key] = tables
+    while len(_SOLID_TABLES) > SOLID_TABLES_KEPT:
+        _SOLID_TABLES.popitem(last=False)
+    return list(tables)
+
+
 def _thrust_table(v: Vehicle, thrust: Callable[[float], tuple[float, float]]
                   ) -> ThrustTableRows:
     """``thrust_of(v)`` as per-stage node tables for the compiled path: the nodes of each
@@ -272,11 +297,8 @@ def build_mission(cfg: Config, where: Callable[..., str]) -> Mission:
         raise ConfigError(f"{where('mission', 'guidance')}: mission.guidance: the pitch kick "
                           "must start before stage-1 burn-out")
     diam = _part_diameters(v)
-    tables = []
     edges = sorted({t for t, _ in bps if t <= t_last} | {t_last})
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        ts, rows = _table(v, a, b, NODES_SOLID, diam)
-        tables.append((a, b, ts, rows))
+    tables = _solid_tables(v, edges, diam)
     thrust = thrust_of(v)
     ae = v.aerodynamics
     aero_table = None if ae is None else tuple(np.asarray(x, float) for x in (
