@@ -98,16 +98,14 @@ def _cross(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _interp(x, xp, fp):  # pragma: no cover - compiled
-    """``np.interp(x, xp, fp)`` for a scalar x, the same arithmetic as numpy's C code
-    (``arr_interp``: the last node at or below x, ``slope (x - xp[j]) + fp[j]``, the ends
-    held), so the reference's tables and these agree to the bit; smaller and faster to
-    compile than numba's generic ``np.interp``."""
+def _locate(x, xp):  # pragma: no cover - compiled
+    """The interval of x in the nodes xp for :func:`_interp_at`: -1 below the first node,
+    n - 1 at or above the last, else the last node at or below x."""
     n = xp.shape[0]
     if x < xp[0]:
-        return fp[0]
+        return -1
     if x >= xp[n - 1]:
-        return fp[n - 1]
+        return n - 1
     lo, hi = 0, n - 1            # xp[lo] <= x < xp[hi]
     while hi - lo > 1:
         mid = (lo + hi) >> 1
@@ -115,15 +113,35 @@ def _interp(x, xp, fp):  # pragma: no cover - compiled
             lo = mid
         else:
             hi = mid
-    if xp[lo] == x:
-        return fp[lo]
-    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
-    res = slope * (x - xp[lo]) + fp[lo]
+    return lo
+
+
+@njit(cache=True)
+def _interp_at(x, xp, fp, j):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` with x in interval j (:func:`_locate`), the same arithmetic
+    as numpy's C code (``arr_interp``: ``slope (x - xp[j]) + fp[j]``, the ends held), so
+    the reference's tables and these agree to the bit; one search serves every column of a
+    table."""
+    n = xp.shape[0]
+    if j < 0:
+        return fp[0]
+    if j >= n - 1:
+        return fp[n - 1]
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    res = slope * (x - xp[j]) + fp[j]
     if math.isnan(res):
-        res = slope * (x - xp[lo + 1]) + fp[lo + 1]
-        if math.isnan(res) and fp[lo] == fp[lo + 1]:
-            res = fp[lo]
+        res = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(res) and fp[j] == fp[j + 1]:
+            res = fp[j]
     return res
+
+
+@njit(cache=True)
+def _interp(x, xp, fp):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` for a scalar x (:func:`_interp_at`)."""
+    return _interp_at(x, xp, fp, _locate(x, xp))
 
 
 @njit(cache=True)
@@ -269,8 +287,9 @@ def _mass_props(t, m_ab, m_t, m_rows, m_n):  # pragma: no cover - compiled
             break
     n = m_n[k]
     ts = m_t[k, :n]
-    return (_interp(t, ts, m_rows[k, :n, 0]), _interp(t, ts, m_rows[k, :n, 1]),
-            _interp(t, ts, m_rows[k, :n, 2]), _interp(t, ts, m_rows[k, :n, 3]))
+    j = _locate(t, ts)
+    return (_interp_at(t, ts, m_rows[k, :n, 0], j), _interp_at(t, ts, m_rows[k, :n, 1], j),
+            _interp_at(t, ts, m_rows[k, :n, 2], j), _interp_at(t, ts, m_rows[k, :n, 3], j))
 
 
 @njit(cache=True)
@@ -307,8 +326,9 @@ def _derive(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind):
         p_a, rho, a_s = 0.0, 0.0, 340.0
     v_rel = np.array([y[3] + OMEGA_E * y[1], y[4] - OMEGA_E * y[0], y[5]])
     if p[I_HAS_WIND] != 0.0 and alt < TOP:
-        we = _interp(alt, wind[0], wind[1])
-        wno = _interp(alt, wind[0], wind[2])
+        j = _locate(alt, wind[0])
+        we = _interp_at(alt, wind[0], wind[1], j)
+        wno = _interp_at(alt, wind[0], wind[2], j)
         if we != 0.0 or wno != 0.0:
             sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
             w0 = we * -so + wno * (-sl * co)
@@ -334,12 +354,14 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     # pragma: no cover - compiled
     (c, q, m, xcg, ix, it, lat, lon, alt, rho, p_a, mach, qbar, speed, vb, thrust,
      v_rel) = _derive(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind)
-    fb = np.array([thrust, 0.0, 0.0])
-    mb = np.zeros(3)
+    # forces and moments as scalars (fb*, mb*: body axes): no small arrays per evaluation
+    fb0, fb1, fb2 = thrust, 0.0, 0.0
+    mb0, mb1, mb2 = 0.0, 0.0, 0.0
     if p[I_HAS_AERO] != 0.0 and qbar > 0:
-        c_a = _interp(mach, aero[0], aero[1])
-        c_na = _interp(mach, aero[0], aero[2])
-        xcp = _interp(mach, aero[0], aero[3])
+        j = _locate(mach, aero[0])
+        c_a = _interp_at(mach, aero[0], aero[1], j)
+        c_na = _interp_at(mach, aero[0], aero[2], j)
+        xcp = _interp_at(mach, aero[0], aero[3], j)
         cross = math.hypot(vb[1], vb[2])
         at = math.atan2(cross, vb[0])
         s_ref = p[I_S_REF]
@@ -348,26 +370,27 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
             cn = qbar * s_ref * c_na * math.sin(at)
             fa1 = -cn * vb[1] / cross
             fa2 = -cn * vb[2] / cross
-        fb[0] += fa0
-        fb[1] += fa1
-        fb[2] += fa2
+        fb0 += fa0
+        fb1 += fa1
+        fb2 += fa2
         la = xcg - xcp
-        mb[1] += -la * fa2
-        mb[2] += la * fa1
+        mb1 += -la * fa2
+        mb2 += la * fa1
     # attitude control
     r, v, w = y[0:3], y[3:6], y[10:13]
     cc = _command(t, r, v, int(p[I_MODE]), p[I_GUIDANCE:])
-    e = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            e[i, j] = c[0, i] * cc[0, j] + c[1, i] * cc[1, j] + c[2, i] * cc[2, j]
-    phi = np.array([0.5 * (e[2, 1] - e[1, 2]), 0.5 * (e[0, 2] - e[2, 0]),
-                    0.5 * (e[1, 0] - e[0, 1])])
-    inertia = np.array([ix, it, it])
-    wn = np.array([p[I_WN_ROLL], p[I_WN], p[I_WN]])
-    m_des = np.empty(3)
-    for i in range(3):
-        m_des[i] = inertia[i] * (wn[i] * wn[i] * phi[i] - 2 * p[I_ZETA] * wn[i] * w[i])
+    # e = c^T cc: only its off-diagonal terms enter phi
+    e21 = c[0, 2] * cc[0, 1] + c[1, 2] * cc[1, 1] + c[2, 2] * cc[2, 1]
+    e12 = c[0, 1] * cc[0, 2] + c[1, 1] * cc[1, 2] + c[2, 1] * cc[2, 2]
+    e02 = c[0, 0] * cc[0, 2] + c[1, 0] * cc[1, 2] + c[2, 0] * cc[2, 2]
+    e20 = c[0, 2] * cc[0, 0] + c[1, 2] * cc[1, 0] + c[2, 2] * cc[2, 0]
+    e10 = c[0, 1] * cc[0, 0] + c[1, 1] * cc[1, 0] + c[2, 1] * cc[2, 0]
+    e01 = c[0, 0] * cc[0, 1] + c[1, 0] * cc[1, 1] + c[2, 0] * cc[2, 1]
+    phi0, phi1, phi2 = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+    wr, wp, zeta2 = p[I_WN_ROLL], p[I_WN], 2 * p[I_ZETA]
+    m_des0 = ix * (wr * wr * phi0 - zeta2 * wr * w[0])
+    m_des1 = it * (wp * wp * phi1 - zeta2 * wp * w[1])
+    m_des2 = it * (wp * wp * phi2 - zeta2 * wp * w[2])
     dp, dy = y[13], y[14]
     l_fin = xcg - p[I_FIN_STATION]
     fin_force = qbar * p[I_FIN_K]
@@ -377,20 +400,22 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         fin_force = 0.0
     fin_max = p[I_FIN_MAX]
     if fin_force > 0 and abs(l_fin) > 1e-6:
-        dp_cmd = _clip(-m_des[1] / l_fin / fin_force, -fin_max, fin_max)
-        dy_cmd = _clip(m_des[2] / l_fin / fin_force, -fin_max, fin_max)
+        dp_cmd = _clip(-m_des1 / l_fin / fin_force, -fin_max, fin_max)
+        dy_cmd = _clip(m_des2 / l_fin / fin_force, -fin_max, fin_max)
     ff1, ff2 = fin_force * dy, fin_force * dp
-    fb[1] += ff1
-    fb[2] += ff2
-    m_fin = np.array([0.0, -l_fin * ff2, l_fin * ff1])
-    for i in range(3):
-        mb[i] += m_fin[i]
+    fb1 += ff1
+    fb2 += ff2
+    m_fin1, m_fin2 = -l_fin * ff2, l_fin * ff1
+    mb0 += 0.0
+    mb1 += m_fin1
+    mb2 += m_fin2
     jet_force, jet_roll = p[I_JET_FORCE], p[I_JET_ROLL]
     if jet_force > 0 or jet_roll > 0:
         l_jet = abs(xcg - p[I_JET_STATION])
-        lim = np.array([jet_roll, jet_force * l_jet, jet_force * l_jet])
-        for i in range(3):
-            mb[i] += _clip(m_des[i] - m_fin[i], -lim[i], lim[i])
+        lim_pitch = jet_force * l_jet
+        mb0 += _clip(m_des0 - 0.0, -jet_roll, jet_roll)
+        mb1 += _clip(m_des1 - m_fin1, -lim_pitch, lim_pitch)
+        mb2 += _clip(m_des2 - m_fin2, -lim_pitch, lim_pitch)
     if fins_active:
         tau, rate = p[I_FIN_TAU], p[I_FIN_RATE]
         ddp = _clip((dp_cmd - dp) / tau, -rate, rate)
@@ -400,7 +425,7 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     out = np.empty(15)
     for i in range(3):
         out[i] = v[i]
-        out[3 + i] = (c[i, 0] * fb[0] + c[i, 1] * fb[1] + c[i, 2] * fb[2]) / m
+        out[3 + i] = (c[i, 0] * fb0 + c[i, 1] * fb1 + c[i, 2] * fb2) / m
     if p[I_GRAVITY] != 0.0:
         j2 = J2 if p[I_J2ON] != 0.0 else 0.0
         x, yy, z = r[0], r[1], r[2]
@@ -412,10 +437,10 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         out[3] += f * x * (1 + k * (1 - 5 * zr2))
         out[4] += f * yy * (1 + k * (1 - 5 * zr2))
         out[5] += f * z * (1 + k * (3 - 5 * zr2))
-    iw = np.array([inertia[0] * w[0], inertia[1] * w[1], inertia[2] * w[2]])
-    gyro = _cross(w, iw)
-    for i in range(3):
-        out[10 + i] = (mb[i] - gyro[i]) / inertia[i]
+    iw0, iw1, iw2 = ix * w[0], it * w[1], it * w[2]
+    out[10] = (mb0 - (w[1] * iw2 - w[2] * iw1)) / ix
+    out[11] = (mb1 - (w[2] * iw0 - w[0] * iw2)) / it
+    out[12] = (mb2 - (w[0] * iw1 - w[1] * iw0)) / it
     w1, x1, y1, z1 = q[0], q[1], q[2], q[3]
     x2, y2, z2 = w[0], w[1], w[2]
     out[6] = 0.5 * (-x1 * x2 - y1 * y2 - z1 * z2)
