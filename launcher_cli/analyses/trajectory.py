@@ -15,7 +15,9 @@ its segments and end state:
 The guidance laws are :mod:`launcher_cli.physics.guidance`; the right-hand side is the
 compiled :mod:`launcher_cli.physics.flight_fast` (``reference=True``: the readable
 :func:`launcher_cli.physics.flight.rhs`, the same physics, kept for the tests and the
-benchmark).
+benchmark), flown by the compiled DOP853 loop of
+:mod:`launcher_cli.physics.flight_integrator` (``integrator="scipy"``: scipy's
+``solve_ivp``, the reference integrator).
 """
 
 from __future__ import annotations
