@@ -655,3 +655,21 @@ def test_mission_tables_are_rebuilt_for_another_vehicle():
     assert c.tables[0][3][0, 0] == pytest.approx(a.tables[0][3][0, 0] + 100.0, rel=1e-12)
     direct = traj._props(lc2.config.vehicle, 0.0, None, c.diam)
     assert c.tables[0][3][0, 0] == direct[0]
+
+
+def test_numba_cache_of_the_integrator_is_dropped_when_its_dependencies_change(tmp_path):
+    """numba checks only a function's own file: the integrator compiles in flight_fast's
+    right-hand side, so its cache (and flight_fast's) is dropped when the sources it
+    depends on hash differently from the stamp, and kept when they do not."""
+    from launcher_cli.physics import flight_integrator as fi
+
+    files = ["flight_integrator._dop853-1.py311.nbi", "flight_fast._rhs-2.py311.1.nbc",
+             "sdre_kernel.step-3.py311.nbi"]
+    for n in files:
+        (tmp_path / n).write_text("x")
+    (tmp_path / "flight_integrator.dependencies").write_text("an older source")
+    assert fi.drop_stale_cache(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "flight_integrator.dependencies", "sdre_kernel.step-3.py311.nbi"]
+    (tmp_path / files[0]).write_text("x")
+    assert not fi.drop_stale_cache(tmp_path) and (tmp_path / files[0]).exists()

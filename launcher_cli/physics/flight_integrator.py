@@ -26,7 +26,9 @@ the integrator's own error level only (tests/test_trajectory.py).
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -58,6 +60,43 @@ BRENT_MAXITER = 100
 EVENT_NONE, EVENT_APOGEE, EVENT_CIRCULAR = 0, 1, 2
 STATUS_FINISHED, STATUS_EVENT, STATUS_GROUND, STATUS_TOO_SMALL = 0, 1, 2, -1
 N_EVENT_PARAMS = 5      # ground margin [m], target-plane normal (3), v_go cut-off [m/s]
+
+
+# The kernels below compile in code and constants of other modules (flight_fast's
+# right-hand side, guidance's and earth's constants), but numba's cache=True checks only the
+# defining file's time stamp: after an edit of one of those, the cached integrator (and
+# flight_fast's own kernels, which compile in guidance's constants) would run the old
+# physics.  A hash of those sources is kept beside the cache; when it changes, both
+# modules' cache entries are dropped before anything is loaded.
+CACHE_DEPENDENCIES = ("flight_fast.py", "guidance.py", "earth.py", "atmosphere.py", "flight.py")
+
+
+def drop_stale_cache(where: Path | None = None) -> bool:
+    """Remove this module's and flight_fast's numba cache files if the sources they compile
+    in changed since they were written (True if removed).  ``where``: the cache directory
+    (default ``__pycache__`` beside this file; a NUMBA_CACHE_DIR elsewhere is not
+    handled); a read-only install is left alone."""
+    here = Path(__file__).resolve()
+    cache = where if where is not None else here.parent / "__pycache__"
+    try:
+        digest = hashlib.sha256(b"".join(here.with_name(n).read_bytes()
+                                         for n in CACHE_DEPENDENCIES)).hexdigest()
+        stamp = cache / "flight_integrator.dependencies"
+        if stamp.exists() and stamp.read_text() == digest:
+            return False
+        removed = False
+        for pattern in ("flight_integrator.*.nb[ic]", "flight_fast.*.nb[ic]"):
+            for f in cache.glob(pattern):
+                f.unlink(missing_ok=True)
+                removed = True
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+        return removed
+    except OSError:
+        return False
+
+
+drop_stale_cache()
 
 
 # ----------------------------------------------------------------------------- kernels
