@@ -98,16 +98,78 @@ def _cross(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _locate(x, xp):  # pragma: no cover - compiled
+    """The interval of x in the nodes xp for :func:`_interp_at`: -1 below the first node,
+    n - 1 at or above the last, else the last node at or below x."""
+    n = xp.shape[0]
+    if x < xp[0]:
+        return -1
+    if x >= xp[n - 1]:
+        return n - 1
+    lo, hi = 0, n - 1            # xp[lo] <= x < xp[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def _interp_at(x, xp, fp, j):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` with x in interval j (:func:`_locate`), the same arithmetic
+    as numpy's C code (``arr_interp``: ``slope (x - xp[j]) + fp[j]``, the ends held), so
+    the reference's tables and these agree to the bit; one search serves every column of a
+    table."""
+    n = xp.shape[0]
+    if j < 0:
+        return fp[0]
+    if j >= n - 1:
+        return fp[n - 1]
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    res = slope * (x - xp[j]) + fp[j]
+    if math.isnan(res):
+        res = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(res) and fp[j] == fp[j + 1]:
+            res = fp[j]
+    return res
+
+
+@njit(cache=True)
+def _interp(x, xp, fp):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` for a scalar x (:func:`_interp_at`)."""
+    return _interp_at(x, xp, fp, _locate(x, xp))
+
+
+@njit(cache=True)
 def _clip(x, lo, hi):  # pragma: no cover - compiled
     return lo if x < lo else (hi if x > hi else x)
 
 
+# Small vector helpers written out element by element: the arithmetic of numpy's array
+# expressions (same operation order, IEEE division as numpy's), without numba compiling a
+# ufunc kernel for each expression (those kernels were much of the cold compile time).
+
+@njit(cache=True, error_model="numpy")
+def _div3(a, d):  # pragma: no cover - compiled
+    return np.array([a[0] / d, a[1] / d, a[2] / d])
+
+
+@njit(cache=True)
+def _comb2(a, u, b, v):  # pragma: no cover - compiled
+    """a u + b v."""
+    return np.array([a * u[0] + b * v[0], a * u[1] + b * v[1], a * u[2] + b * v[2]])
+
+
 @njit(cache=True)
 def _frame(x, y_hint):  # pragma: no cover - compiled
-    x = x / _norm3(x)
+    x = _div3(x, _norm3(x))
     d = y_hint[0] * x[0] + y_hint[1] * x[1] + y_hint[2] * x[2]
-    y = y_hint - d * x
-    y = y / _norm3(y)
+    y = np.array([y_hint[0] - d * x[0], y_hint[1] - d * x[1], y_hint[2] - d * x[2]])
+    y = _div3(y, _norm3(y))
     z = _cross(x, y)
     c = np.empty((3, 3))
     for i in range(3):
@@ -117,10 +179,11 @@ def _frame(x, y_hint):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _v_go(r, v, normal):  # pragma: no cover - compiled
-    up = r / _norm3(r)
+    up = _div3(r, _norm3(r))
     h = _cross(normal, up)
-    h = h / _norm3(h)
-    return math.sqrt(MU / _norm3(r)) * h - v
+    h = _div3(h, _norm3(h))
+    s = math.sqrt(MU / _norm3(r))
+    return np.array([s * h[0] - v[0], s * h[1] - v[1], s * h[2] - v[2]])
 
 
 @njit(cache=True)
@@ -134,16 +197,17 @@ def _command(t, r, v, mode, g):  # pragma: no cover - compiled
         if _norm3(vg) > 1e-6:
             return _frame(vg, _cross(r, vg))
         return _frame(vg, normal)
-    up = r / _norm3(r)
+    up = _div3(r, _norm3(r))
     if g[6] != 0.0 and t >= g[7]:
         th = _clip(g[8] + g[9] * (t - g[7]), PITCH_MIN, PITCH_MAX)
         normal = g[10:13]
         h = _cross(normal, up)
-        h = h / _norm3(h)
+        h = _div3(h, _norm3(h))
         to_gain = max(V_ORBIT - _norm3(v), TO_GAIN_MIN)
         vn = v[0] * normal[0] + v[1] * normal[1] + v[2] * normal[2]
         yaw = _clip(-vn / to_gain, -YAW_MAX, YAW_MAX)
-        x = math.cos(th) * h + math.sin(th) * up + yaw * normal
+        x = _comb2(math.cos(th), h, math.sin(th), up)
+        x = np.array([x[0] + yaw * normal[0], x[1] + yaw * normal[1], x[2] + yaw * normal[2]])
         return _frame(x, _cross(h, up))
     t_kick, t_kick_end, kick = g[0], g[1], g[2]
     y0 = g[3:6]
@@ -152,13 +216,13 @@ def _command(t, r, v, mode, g):  # pragma: no cover - compiled
     h = _cross(up, y0)
     if t < t_kick_end:
         th = math.pi / 2 - kick * (t - t_kick) / (t_kick_end - t_kick)
-        return _frame(math.cos(th) * h + math.sin(th) * up, y0)
+        return _frame(_comb2(math.cos(th), h, math.sin(th), up), y0)
     th_hold = math.pi / 2 - kick
     vrel = np.array([v[0] + OMEGA_E * r[1], v[1] - OMEGA_E * r[0], v[2]])
     s = (vrel[0] * up[0] + vrel[1] * up[1] + vrel[2] * up[2]) / _norm3(vrel)
     fpa = math.asin(_clip(s, -1.0, 1.0))
     if fpa > th_hold:
-        return _frame(math.cos(th_hold) * h + math.sin(th_hold) * up, y0)
+        return _frame(_comb2(math.cos(th_hold), h, math.sin(th_hold), up), y0)
     return _frame(vrel, y0)
 
 
@@ -223,8 +287,9 @@ def _mass_props(t, m_ab, m_t, m_rows, m_n):  # pragma: no cover - compiled
             break
     n = m_n[k]
     ts = m_t[k, :n]
-    return (np.interp(t, ts, m_rows[k, :n, 0]), np.interp(t, ts, m_rows[k, :n, 1]),
-            np.interp(t, ts, m_rows[k, :n, 2]), np.interp(t, ts, m_rows[k, :n, 3]))
+    j = _locate(t, ts)
+    return (_interp_at(t, ts, m_rows[k, :n, 0], j), _interp_at(t, ts, m_rows[k, :n, 1], j),
+            _interp_at(t, ts, m_rows[k, :n, 2], j), _interp_at(t, ts, m_rows[k, :n, 3], j))
 
 
 @njit(cache=True)
@@ -232,7 +297,7 @@ def _thrust(t, th_seg, th_t, th_f, th_n):  # pragma: no cover - compiled
     for i in range(th_seg.shape[0]):
         if th_seg[i, 0] <= t < th_seg[i, 1]:
             n = th_n[i]
-            return np.interp(t - th_seg[i, 0], th_t[i, :n], th_f[i, :n]), th_seg[i, 2]
+            return _interp(t - th_seg[i, 0], th_t[i, :n], th_f[i, :n]), th_seg[i, 2]
     return 0.0, 0.0
 
 
@@ -261,8 +326,9 @@ def _derive(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind):
         p_a, rho, a_s = 0.0, 0.0, 340.0
     v_rel = np.array([y[3] + OMEGA_E * y[1], y[4] - OMEGA_E * y[0], y[5]])
     if p[I_HAS_WIND] != 0.0 and alt < TOP:
-        we = np.interp(alt, wind[0], wind[1])
-        wno = np.interp(alt, wind[0], wind[2])
+        j = _locate(alt, wind[0])
+        we = _interp_at(alt, wind[0], wind[1], j)
+        wno = _interp_at(alt, wind[0], wind[2], j)
         if we != 0.0 or wno != 0.0:
             sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
             w0 = we * -so + wno * (-sl * co)
@@ -288,12 +354,14 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     # pragma: no cover - compiled
     (c, q, m, xcg, ix, it, lat, lon, alt, rho, p_a, mach, qbar, speed, vb, thrust,
      v_rel) = _derive(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind)
-    fb = np.array([thrust, 0.0, 0.0])
-    mb = np.zeros(3)
+    # forces and moments as scalars (fb*, mb*: body axes): no small arrays per evaluation
+    fb0, fb1, fb2 = thrust, 0.0, 0.0
+    mb0, mb1, mb2 = 0.0, 0.0, 0.0
     if p[I_HAS_AERO] != 0.0 and qbar > 0:
-        c_a = np.interp(mach, aero[0], aero[1])
-        c_na = np.interp(mach, aero[0], aero[2])
-        xcp = np.interp(mach, aero[0], aero[3])
+        j = _locate(mach, aero[0])
+        c_a = _interp_at(mach, aero[0], aero[1], j)
+        c_na = _interp_at(mach, aero[0], aero[2], j)
+        xcp = _interp_at(mach, aero[0], aero[3], j)
         cross = math.hypot(vb[1], vb[2])
         at = math.atan2(cross, vb[0])
         s_ref = p[I_S_REF]
@@ -302,23 +370,27 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
             cn = qbar * s_ref * c_na * math.sin(at)
             fa1 = -cn * vb[1] / cross
             fa2 = -cn * vb[2] / cross
-        fb[0] += fa0
-        fb[1] += fa1
-        fb[2] += fa2
+        fb0 += fa0
+        fb1 += fa1
+        fb2 += fa2
         la = xcg - xcp
-        mb[1] += -la * fa2
-        mb[2] += la * fa1
+        mb1 += -la * fa2
+        mb2 += la * fa1
     # attitude control
     r, v, w = y[0:3], y[3:6], y[10:13]
     cc = _command(t, r, v, int(p[I_MODE]), p[I_GUIDANCE:])
-    e = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            e[i, j] = c[0, i] * cc[0, j] + c[1, i] * cc[1, j] + c[2, i] * cc[2, j]
-    phi = 0.5 * np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
-    inertia = np.array([ix, it, it])
-    wn = np.array([p[I_WN_ROLL], p[I_WN], p[I_WN]])
-    m_des = inertia * (wn * wn * phi - 2 * p[I_ZETA] * wn * w)
+    # e = c^T cc: only its off-diagonal terms enter phi
+    e21 = c[0, 2] * cc[0, 1] + c[1, 2] * cc[1, 1] + c[2, 2] * cc[2, 1]
+    e12 = c[0, 1] * cc[0, 2] + c[1, 1] * cc[1, 2] + c[2, 1] * cc[2, 2]
+    e02 = c[0, 0] * cc[0, 2] + c[1, 0] * cc[1, 2] + c[2, 0] * cc[2, 2]
+    e20 = c[0, 2] * cc[0, 0] + c[1, 2] * cc[1, 0] + c[2, 2] * cc[2, 0]
+    e10 = c[0, 1] * cc[0, 0] + c[1, 1] * cc[1, 0] + c[2, 1] * cc[2, 0]
+    e01 = c[0, 0] * cc[0, 1] + c[1, 0] * cc[1, 1] + c[2, 0] * cc[2, 1]
+    phi0, phi1, phi2 = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+    wr, wp, zeta2 = p[I_WN_ROLL], p[I_WN], 2 * p[I_ZETA]
+    m_des0 = ix * (wr * wr * phi0 - zeta2 * wr * w[0])
+    m_des1 = it * (wp * wp * phi1 - zeta2 * wp * w[1])
+    m_des2 = it * (wp * wp * phi2 - zeta2 * wp * w[2])
     dp, dy = y[13], y[14]
     l_fin = xcg - p[I_FIN_STATION]
     fin_force = qbar * p[I_FIN_K]
@@ -328,19 +400,22 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         fin_force = 0.0
     fin_max = p[I_FIN_MAX]
     if fin_force > 0 and abs(l_fin) > 1e-6:
-        dp_cmd = _clip(-m_des[1] / l_fin / fin_force, -fin_max, fin_max)
-        dy_cmd = _clip(m_des[2] / l_fin / fin_force, -fin_max, fin_max)
+        dp_cmd = _clip(-m_des1 / l_fin / fin_force, -fin_max, fin_max)
+        dy_cmd = _clip(m_des2 / l_fin / fin_force, -fin_max, fin_max)
     ff1, ff2 = fin_force * dy, fin_force * dp
-    fb[1] += ff1
-    fb[2] += ff2
-    m_fin = np.array([0.0, -l_fin * ff2, l_fin * ff1])
-    mb += m_fin
+    fb1 += ff1
+    fb2 += ff2
+    m_fin1, m_fin2 = -l_fin * ff2, l_fin * ff1
+    mb0 += 0.0
+    mb1 += m_fin1
+    mb2 += m_fin2
     jet_force, jet_roll = p[I_JET_FORCE], p[I_JET_ROLL]
     if jet_force > 0 or jet_roll > 0:
         l_jet = abs(xcg - p[I_JET_STATION])
-        lim = np.array([jet_roll, jet_force * l_jet, jet_force * l_jet])
-        for i in range(3):
-            mb[i] += _clip(m_des[i] - m_fin[i], -lim[i], lim[i])
+        lim_pitch = jet_force * l_jet
+        mb0 += _clip(m_des0 - 0.0, -jet_roll, jet_roll)
+        mb1 += _clip(m_des1 - m_fin1, -lim_pitch, lim_pitch)
+        mb2 += _clip(m_des2 - m_fin2, -lim_pitch, lim_pitch)
     if fins_active:
         tau, rate = p[I_FIN_TAU], p[I_FIN_RATE]
         ddp = _clip((dp_cmd - dp) / tau, -rate, rate)
@@ -350,7 +425,7 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     out = np.empty(15)
     for i in range(3):
         out[i] = v[i]
-        out[3 + i] = (c[i, 0] * fb[0] + c[i, 1] * fb[1] + c[i, 2] * fb[2]) / m
+        out[3 + i] = (c[i, 0] * fb0 + c[i, 1] * fb1 + c[i, 2] * fb2) / m
     if p[I_GRAVITY] != 0.0:
         j2 = J2 if p[I_J2ON] != 0.0 else 0.0
         x, yy, z = r[0], r[1], r[2]
@@ -362,10 +437,10 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         out[3] += f * x * (1 + k * (1 - 5 * zr2))
         out[4] += f * yy * (1 + k * (1 - 5 * zr2))
         out[5] += f * z * (1 + k * (3 - 5 * zr2))
-    iw = inertia * w
-    gyro = _cross(w, iw)
-    for i in range(3):
-        out[10 + i] = (mb[i] - gyro[i]) / inertia[i]
+    iw0, iw1, iw2 = ix * w[0], it * w[1], it * w[2]
+    out[10] = (mb0 - (w[1] * iw2 - w[2] * iw1)) / ix
+    out[11] = (mb1 - (w[2] * iw0 - w[0] * iw2)) / it
+    out[12] = (mb2 - (w[0] * iw1 - w[1] * iw0)) / it
     w1, x1, y1, z1 = q[0], q[1], q[2], q[3]
     x2, y2, z2 = w[0], w[1], w[2]
     out[6] = 0.5 * (-x1 * x2 - y1 * y2 - z1 * z2)
