@@ -82,8 +82,11 @@ def test_signal_during_the_analysis_leaves_nothing(tmp_path, sig, rc, word):
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("a file the user had there")
+    # a shell that starts pytest in the background without job control leaves SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler: give the child the default one
     p = subprocess.Popen([sys.executable, "-m", "launcher_cli", "hopf", AVUM, "--out", str(out),
-                          "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120     # a hang guard, not a timing assertion
     while not any(n.startswith(".hopf.") for n in listing(out)):
         assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
