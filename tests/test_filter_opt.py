@@ -138,7 +138,7 @@ SMALL = ["--set", TABLE, "--set", "analyses.margins.times_s=null",
                   "range_fraction: 0.15}}",
          "--set", "analyses.filter_opt={popsize: 3, maxiter: 2, polish_maxiter: 2, "
                   "pareto_weights: [0.5], bending_sweep_points: 2, check_cases: "
-                  "[{bending_frequency: 0.3}]}"]
+                  "[{bending_frequency: 0.3}], free_gains: true}"]
 
 
 @pytest.fixture(scope="module")
@@ -189,13 +189,29 @@ def test_c1_c2_hold_from_the_returned_poles_and_zeros(run_dir):
 
 
 def test_filters_yaml_closes_the_loop_through_lvdyn_margins(run_dir, tmp_path):
-    """``lvdyn margins`` with the written filters reproduces filter-opt's margins_after."""
+    """``lvdyn margins`` with the written filters and gain schedule (free_gains) reproduces
+    filter-opt's margins_after."""
     out, _ = run_dir
     filt = yaml.safe_load((out / "filters.yaml").read_text())
     flow = yaml.safe_dump(filt, default_flow_style=True, width=10_000).strip()
+    gains = yaml.safe_load((out / "gains.yaml").read_text())
+    shipped = yaml.safe_load((CONFIGS / "vehicles" / "small_solid.yaml").read_text())
+    shipped = shipped["autopilot"]["gains"]
+    # the two slices (30 s, 72 s) sit on schedule points 1 and 5: exactly those are free
+    with h5py.File(out / "filter_opt.h5") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["/filter_opt/x_names"][()]]
+        np.testing.assert_array_equal(f["/filter_opt/gains/attitude"][()], gains["attitude"])
+    assert sorted(n for n in names if n.startswith("gains.")) == [
+        "gains.1.attitude", "gains.1.rate", "gains.5.attitude", "gains.5.rate"]
+    for k in ("attitude", "rate"):
+        moved = [i for i, (a, b) in enumerate(zip(gains[k], shipped[k], strict=True)) if a != b]
+        assert set(moved) <= {1, 5}
+    assert gains != {k: shipped[k] for k in gains}            # the design moved some gain
+    gflow = yaml.safe_dump(gains, default_flow_style=True, width=10_000).strip()
     r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
                             "--quiet", "--no-plots", *SMALL[:8],
-                            "--set", f"vehicle.autopilot.filters={flow}"])
+                            "--set", f"vehicle.autopilot.filters={flow}",
+                            "--set", f"vehicle.autopilot.gains={gflow}"])
     assert r.exit_code == 0, r.output
     with h5py.File(out / "filter_opt.h5") as f, h5py.File(tmp_path / "margins.h5") as g:
         for name in (*M.MARGIN_NAMES, "mode_peak_gain"):
@@ -226,6 +242,10 @@ def test_check_cases_table_is_printed_and_infeasible_exits_1(run_dir, tmp_path):
     (["analyses.filter_opt.bounds={attitude.0.wn_rad_s: [40.0, 60.0]}"],
      "outside its bounds"),
     (["analyses.filter_opt.check_cases=[{bendy: 0.1}]"], "unknown key"),
+    (["analyses.filter_opt.free=[gains.9.rate]"], "nor a schedule gain (gains.0..8"),
+    (["analyses.filter_opt.free=[gains.1.integral]"], "is not a filter parameter"),
+    (["analyses.filter_opt.bounds={gains.1.rate: [10.0, 20.0]}",
+      "analyses.filter_opt.free_gains=true"], "gains.rate[1] = 4.32 is outside its bounds"),
 ])
 def test_bad_input_exit_2(tmp_path, sets, text):
     args = ["filter-opt", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path), "--quiet"]

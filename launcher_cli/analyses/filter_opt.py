@@ -29,6 +29,7 @@ from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.physics.filter_design import (
+    GAIN_PARAMS,
     PARAMS,
     BatchResult,
     CaseStack,
@@ -68,16 +69,43 @@ class Problem:
     length: float
     lo: F = field(default_factory=lambda: np.zeros(0))   # scaling of the search variables
     hi: F = field(default_factory=lambda: np.zeros(0))
+    gain_times: F = field(default_factory=lambda: np.zeros(0))   # schedule time_s [s]
+
+    @property
+    def free_gains(self) -> bool:
+        return any(n.startswith("gains.") for n in self.space.names)
 
     def autopilots_for(self, x: F) -> list[Autopilot]:
+        """Every slice's flight computer with design ``x``: its filters, and where gains are
+        free, the fin-phase gains interpolated in the schedule as ``autopilot_at`` does."""
         att, rate = self.space.decode(x)
-        return [replace(ap, attitude_filter=att, rate_filter=rate) for ap in self.autopilots]
+        aps = [replace(ap, attitude_filter=att, rate_filter=rate) for ap in self.autopilots]
+        if not self.free_gains:
+            return aps
+        g = self.space.decode_gains(x)
+        out = []
+        for fp, ap in zip(self.points, aps, strict=True):
+            if fp.phase == "fins":
+                ka, kr, ki = (float(np.interp(fp.time, self.gain_times, g[:, j]))
+                              for j in range(3))
+                ap = replace(ap, attitude_gain=ka, rate_gain=kr,
+                             integral_gain=ki if ap.integral_gain or ki else 0.0)
+            out.append(ap)
+        return out
+
+    def schedule_for(self, x: F) -> F:
+        """The gain schedule (n_points, K_a K_r K_i) of design ``x``."""
+        return self.space.decode_gains(x)
 
 
-def _bounds_for(name: str, fo: FilterOptSettings) -> list[float]:
+def _bounds_for(name: str, fo: FilterOptSettings, gains: F) -> list[float]:
     if name in fo.bounds:
         return list(fo.bounds[name])
-    p = name.split(".")[-1]
+    which, idx, p = name.split(".")
+    if which == "gains":
+        g0 = float(gains[int(idx), GAIN_PARAMS.index(p)])
+        a, b = (f * g0 for f in fo.gain_bounds_factor)
+        return [min(a, b), max(a, b)]
     if p in ("wn_rad_s", "wd_rad_s"):
         return list(fo.frequency_bounds_rad_s)
     return list(fo.zeta_n_bounds if p == "zeta_n" else fo.zeta_d_bounds)
@@ -105,6 +133,16 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
         secs[which] = given + [_UNIT] * (n[which] - len(given))
     every = [f"{which}.{i}.{p}" for which in ("attitude", "rate") for i in range(n[which])
              for p in PARAMS]
+    sched = v.autopilot.gains
+    gains = np.zeros((0, 3))
+    gain_names: list[str] = []
+    if sched is not None:
+        gains = np.array([sched.attitude, sched.rate,
+                          sched.integral or [0.0] * len(sched.time_s)], dtype=float).T
+        gain_names = [f"gains.{i}.{p}" for i in range(len(sched.time_s)) for p in GAIN_PARAMS
+                      if p != "integral" or sched.integral is not None]
+    filter_names = every
+    every = filter_names + gain_names
     problems = []
     for k, name in enumerate(fo.bounds):
         lo_hi = fo.bounds[name]
@@ -123,13 +161,25 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
         if lo_hi[0] > lo_hi[1]:
             problems.append(f"{w('analyses', 'filter_opt', key)}: analyses.filter_opt.{key}: "
                             f"x_l = {lo_hi[0]} > x_u = {lo_hi[1]}")
-    free = fo.free if fo.free is not None else every
+    free = list(fo.free if fo.free is not None else filter_names)
+    gain_help = (" (no vehicle.autopilot.gains)" if sched is None else
+                 f" (gains.0..{len(sched.time_s) - 1}, each "
+                 + ", ".join(sorted({g.split('.')[2] for g in gain_names},
+                                    key=GAIN_PARAMS.index)) + ")")
     for i, name in enumerate(free):
         if name not in every:
             problems.append(f"{w('analyses', 'filter_opt', 'free', i)}: analyses.filter_opt."
                             f"free[{i}]: '{name}' is not a filter parameter (N = "
                             f"{fo.n_sections}: attitude.0..{n['attitude'] - 1}, rate.0.."
-                            f"{n['rate'] - 1}, each {', '.join(PARAMS)})")
+                            f"{n['rate'] - 1}, each {', '.join(PARAMS)}) nor a schedule "
+                            f"gain{gain_help}")
+    if fo.free_gains:
+        if sched is None:
+            problems.append(f"{w('analyses', 'filter_opt', 'free_gains')}: analyses."
+                            "filter_opt.free_gains: the vehicle has no vehicle.autopilot.gains")
+        else:
+            used = _used_points(loaded, sched.time_s)
+            free += [g for g in gain_names if int(g.split(".")[1]) in used and g not in free]
     for i, case in enumerate(fo.check_cases):
         bad = [k for k in case if k not in DISPERSION_KEYS]
         if bad:
@@ -138,13 +188,19 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
                             f"{', '.join(DISPERSION_KEYS)}")
     if problems:
         raise ConfigError(problems)
-    lower = np.array([_bounds_for(x, fo)[0] for x in free])
-    upper = np.array([_bounds_for(x, fo)[1] for x in free])
-    space = DesignSpace(tuple(free), lower, upper, tuple(secs["attitude"]), tuple(secs["rate"]))
+    lower = np.array([_bounds_for(x, fo, gains)[0] for x in free])
+    upper = np.array([_bounds_for(x, fo, gains)[1] for x in free])
+    space = DesignSpace(tuple(free), lower, upper, tuple(secs["attitude"]), tuple(secs["rate"]),
+                        gains)
     x0 = space.encode(space.attitude, space.rate)
     for name, x, lo, hi in zip(free, x0, lower, upper, strict=True):
         if not lo <= x <= hi:
             which, idx, p = name.split(".")
+            if which == "gains":
+                problems.append(f"{w('vehicle', 'autopilot', 'gains', p, int(idx))}: vehicle."
+                                f"autopilot.gains.{p}[{idx}] = {x:g} is outside its bounds "
+                                f"[{lo:g}, {hi:g}] (analyses.filter_opt)")
+                continue
             loc = (w(*ikey, which, int(idx), p) if int(idx) < len(getattr(init, which))
                    else w("analyses", "filter_opt", "n_sections"))
             problems.append(f"{loc}: {'.'.join(ikey)}.{which}[{idx}].{p} = {x:g} is outside "
@@ -152,6 +208,23 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
     if problems:
         raise ConfigError(problems)
     return space
+
+
+def _used_points(loaded: LoadedConfig, times: list[float]) -> set[int]:
+    """The gain-schedule points a design slice interpolates (every point if the slice
+    times come from the ascent and are not known before it is flown)."""
+    st = loaded.config.analyses.margins
+    ts = st.times_s if st.times_s is not None else (
+        st.flight_points.time_s if st.flight_points is not None else None)
+    if ts is None:
+        return set(range(len(times)))
+    used = set()
+    for i in range(len(times)):
+        unit = np.zeros(len(times))
+        unit[i] = 1.0
+        if np.any(np.interp(ts, times, unit) > 0):
+            used.add(i)
+    return used
 
 
 def _sweep(loaded: LoadedConfig) -> F:
@@ -188,7 +261,21 @@ def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
     mode_names = [f"bending_{j + 1}" for j in range(st.n_modes)]
     tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
     mode_names += [f"slosh_{tk.name}" for tk in tanks]
-    return assemble(space, pts, aps, base, _sweep(loaded), mode_names, st, fo, length)
+    prob = assemble(space, pts, aps, base, _sweep(loaded), mode_names, st, fo, length)
+    if v.autopilot.gains is not None:
+        prob.gain_times = np.array(v.autopilot.gains.time_s, dtype=float)
+    if prob.free_gains:
+        fins = [fp.time for fp in pts if fp.phase == "fins"]
+        for name in space.names:
+            if name.startswith("gains."):
+                i = int(name.split(".")[1])
+                unit = np.zeros(len(prob.gain_times))
+                unit[i] = 1.0
+                if not fins or not np.any(np.interp(fins, prob.gain_times, unit) > 0):
+                    raise ConfigError(f"{w('analyses', 'filter_opt')}: analyses.filter_opt: "
+                                      f"'{name}' (t = {prob.gain_times[i]:g} s) is used by no "
+                                      "fin-phase design slice: it cannot change the result")
+    return prob
 
 
 def assemble(space: DesignSpace, pts: list[FlightPoint], aps: list[Autopilot],
@@ -420,15 +507,21 @@ class FilterOptResult:
     misses: list[str]
     nichols: dict[str, tuple[str, F, NDArray[np.complex128]]]
     source: str
+    gains: dict[str, list[float]] | None = None     # the designed schedule (free gains)
 
 
-def _with_filters(loaded: LoadedConfig, att: tuple[Section, ...], rate: tuple[Section, ...]
-                  ) -> LoadedConfig:
+def _with_filters(loaded: LoadedConfig, att: tuple[Section, ...], rate: tuple[Section, ...],
+                  gains: dict[str, list[float]] | None = None) -> LoadedConfig:
+    """The config with the designed filters (and gain schedule, if free)."""
     cfg = loaded.config
     v = cfg.vehicle
     assert v is not None
     filt = v.autopilot.filters.model_validate(filters_dict(att, rate))
-    ap = v.autopilot.model_copy(update={"filters": filt})
+    upd: dict[str, Any] = {"filters": filt}
+    if gains is not None:
+        assert v.autopilot.gains is not None
+        upd["gains"] = v.autopilot.gains.model_validate(gains)
+    ap = v.autopilot.model_copy(update=upd)
     return replace(loaded, config=cfg.model_copy(update={"vehicle": v.model_copy(
         update={"autopilot": ap})}))
 
@@ -438,6 +531,28 @@ def filters_dict(att: tuple[Section, ...], rate: tuple[Section, ...]) -> dict[st
         return {"wn_rad_s": float(s.wn), "zeta_n": float(s.zeta_n), "wd_rad_s": float(s.wd),
                 "zeta_d": float(s.zeta_d)}
     return {"attitude": [one(s) for s in att], "rate": [one(s) for s in rate]}
+
+
+def gains_dict(prob: Problem, x: F) -> dict[str, list[float]] | None:
+    """The gain schedule of design ``x`` in ``vehicle.autopilot.gains`` form (None: the gains
+    are not free)."""
+    if not prob.free_gains:
+        return None
+    g = prob.schedule_for(x)
+    d = {"time_s": [float(t) for t in prob.gain_times],
+         "attitude": [float(a) for a in g[:, 0]], "rate": [float(a) for a in g[:, 1]]}
+    if any(n.endswith(".integral") for n in prob.space.names) or np.any(g[:, 2]):
+        d["integral"] = [float(a) for a in g[:, 2]]
+    return d
+
+
+def gains_yaml(gains: dict[str, list[float]], header: str) -> str:
+    flow = yaml.safe_dump(gains, default_flow_style=True, width=10_000).strip()
+    lines = [f"# {h}" for h in header.splitlines()]
+    lines += ["# include it as  vehicle.autopilot.gains: gains.yaml  or pass",
+              f"#   --set 'vehicle.autopilot.gains={flow}'"]
+    return "\n".join(lines) + "\n" + yaml.safe_dump(gains, sort_keys=False,
+                                                     default_flow_style=None)
 
 
 def filters_yaml(att: tuple[Section, ...], rate: tuple[Section, ...], header: str) -> str:
@@ -457,7 +572,8 @@ def _pareto_metrics(s: Score) -> dict[str, float]:
     nb = len(bend)
     return {"rigid_excess": float(np.max(s.worst[rig])),
             "mode_excess": float(np.max(s.worst[mod])) if mod else math.nan,
-            "worst_phase_margin_deg": float(np.nanmin(s.batch.phase_margin)),
+            "worst_phase_margin_deg": float(np.nanmin(s.batch.phase_margin)) if np.isfinite(
+                s.batch.phase_margin).any() else math.nan,
             "worst_bending_peak_db": float(np.nanmax(pk[:, :nb])) if nb and np.isfinite(
                 pk[:, :nb]).any() else math.nan,
             "feasible": float(s.n_unstable_cases == 0 and np.all(s.worst <= 0)
@@ -475,7 +591,8 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None) -> FilterOpt
     opt = optimise(prob, x0, progress)
     att, rate = prob.space.decode(opt.x)
     before = M.compute_margins(loaded, conditions=(conds, source))
-    after_loaded = _with_filters(loaded, att, rate)
+    gains = gains_dict(prob, opt.x)
+    after_loaded = _with_filters(loaded, att, rate, gains)
     after = M.compute_margins(after_loaded, conditions=(conds, source))
     st = cfg.analyses.margins
     # every design case of the final design by the single-loop path (checked stability)
@@ -519,7 +636,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None) -> FilterOpt
                         ev.loop.response(omega))
     del v
     return FilterOptResult(prob, x0, opt, initial, before, after, att, rate, exact, ep, checks,
-                           pareto, misses, nichols, source)
+                           pareto, misses, nichols, source, gains)
 
 
 def _misses(prob: Problem, opt: Optimum, after: M.MarginsResult, ep: NDArray[np.bool_],
@@ -585,7 +702,7 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
 def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> None:
     g = "/filter_opt"
     prob, opt = res.problem, res.optimum
-    out.add(f"{g}/x", opt.x, "1", "free filter parameters (SI: rad s-1 or 1, see names)")
+    out.add(f"{g}/x", opt.x, "1", "free parameters (SI: rad s-1, 1, s or rad rad-1, see names)")
     out.add(f"{g}/x_initial", res.x0, "1", "initial design")
     out.add(f"{g}/x_names", list(prob.space.names), "1", "free parameter")
     out.add(f"{g}/x_lower", prob.space.lower, "1", "lower bounds x_l")
@@ -680,6 +797,17 @@ def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> N
               f"{opt.score.objective:.4g}, "
               + ("meets every requirement" if not res.misses else "MISSES requirements"))
     out.files["filters.yaml"] = filters_yaml(res.attitude, res.rate, header)
+    if res.gains is not None:
+        out.files["gains.yaml"] = gains_yaml(res.gains, header)
+        gg = f"{g}/gains"
+        g0 = prob.space.gains
+        out.add(f"{gg}/time_s", np.array(res.gains["time_s"]), "s", "schedule time")
+        for j, (k, units) in enumerate((("attitude", "rad rad-1"), ("rate", "s"),
+                                        ("integral", "s-1"))):
+            if k in res.gains or j < 2:
+                out.add(f"{gg}/{k}", np.array(res.gains.get(k, [0.0] * len(g0))), units,
+                        f"designed {k} gain per schedule point")
+                out.add(f"{gg}/{k}_before", g0[:, j], units, f"initial {k} gain")
     _summary(res, out)
 
 
@@ -694,6 +822,12 @@ def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
     out.summary.append(f"  C2: phase lag {opt.score.phase_lag_deg:.2f} deg (limit "
                        f"{prob.fo.max_phase_lag_deg:g}), gain change "
                        f"{opt.score.gain_change_db:.2f} dB (limit {prob.fo.max_gain_change_db:g})")
+    if res.gains is not None:
+        for k in ("attitude", "rate", "integral"):
+            if k in res.gains:
+                out.summary.append(f"  gains.{k}: " + ", ".join(
+                    f"{t:g} s: {a:.3g}" for t, a in zip(res.gains["time_s"], res.gains[k],
+                                                          strict=True)))
     for which, secs in (("attitude", res.attitude), ("rate", res.rate)):
         out.summary.append(f"  F_{which}: " + "; ".join(
             f"wn {s.wn:.3g} rad/s zn {s.zeta_n:.3g} wd {s.wd:.3g} rad/s zd {s.zeta_d:.3g}"
@@ -726,7 +860,8 @@ def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
         out.summary += [f"  {m}" for m in res.misses]
     else:
         out.summary.append("the optimised filters meet every requirement on every design case")
-    out.summary.append("filters: filters.yaml beside the results file")
+    out.summary.append("filters: filters.yaml beside the results file"
+                       + ("; gain schedule: gains.yaml" if res.gains is not None else ""))
 
 
 def _sweep_of(prob: Problem) -> list[str]:

@@ -727,7 +727,14 @@ class FilterOptSettings(Strict):
     initial: Filters | None = Field(None, description="start design; default "
                                     "vehicle.autopilot.filters (padded with unit sections)")
     free: list[str] | None = Field(None, description="free parameters, e.g. "
-                                   "'attitude.0.wn_rad_s'; default every coefficient")
+                                   "'attitude.0.wn_rad_s' or 'gains.3.rate'; default every "
+                                   "filter coefficient")
+    free_gains: bool = Field(False, description="also free the attitude, rate (and integral, "
+                             "if scheduled) gains of every vehicle.autopilot.gains point a "
+                             "design slice interpolates")
+    gain_bounds_factor: list[Pos] = Field(
+        [0.5, 2.0], min_length=2, max_length=2, description="bounds of a free gain without "
+        "its own: [x_l, x_u] times its initial (shipped) value [1]")
     frequency_bounds_rad_s: list[Pos] = Field([5.0, 200.0], min_length=2, max_length=2,
                                               description="bounds of every w_n, w_d [rad/s]")
     zeta_n_bounds: list[Pos] = Field([0.005, 1.5], min_length=2, max_length=2,

@@ -6,7 +6,10 @@ sections' coefficients ``(w_n, zeta_n, w_d, zeta_d)`` are the design vector.
 
 - :class:`DesignSpace` maps a vector ``x`` of the free parameters onto the two filters (the
   fixed ones keep their initial values); names are ``attitude.<i>.<param>`` and
-  ``rate.<i>.<param>``, ``param`` one of :data:`PARAMS`.
+  ``rate.<i>.<param>``, ``param`` one of :data:`PARAMS`.  Optionally the autopilot's gain
+  schedule is free too (the issue's "optionally the PD gains"): ``gains.<i>.<gain>``,
+  ``gain`` one of :data:`GAIN_PARAMS`, the value at schedule point ``i``
+  (:meth:`DesignSpace.decode_gains`; the loop takes them through ``pitch_loop.Autopilot``).
 - C1 (every section stable and minimum phase) is enforced by the bounds (frequencies > 0,
   damping ratios > 0) and checked independently from the sections' poles and zeros
   (:func:`roots`); C2 (the filters leave the rigid body alone) by :func:`rigid_effect`, the
@@ -38,23 +41,27 @@ from launcher_cli.physics.pitch_loop import (
     sections_response,
 )
 
-__all__ = ["PARAMS", "DesignSpace", "roots", "rigid_effect", "CaseStack", "BatchResult"]
+__all__ = ["PARAMS", "GAIN_PARAMS", "DesignSpace", "roots", "rigid_effect", "CaseStack",
+           "BatchResult"]
 
 F = NDArray[np.float64]
 
 #: The four coefficients of an Eq. 20 section, in config-key spelling.
 PARAMS = ("wn_rad_s", "zeta_n", "wd_rad_s", "zeta_d")
+#: The gains of one schedule point: K_a [rad/rad], K_r [s], K_i [1/s] (config spelling).
+GAIN_PARAMS = ("attitude", "rate", "integral")
 
 
 @dataclass(frozen=True)
 class DesignSpace:
-    """The free filter coefficients, their bounds, and the fixed rest of the two filters."""
+    """The free filter coefficients (and schedule gains), their bounds, and the fixed rest."""
 
     names: tuple[str, ...]                  # free parameters, "attitude.0.wn_rad_s", ...
     lower: F
     upper: F
     attitude: tuple[Section, ...]           # initial (and fixed-parameter) design
     rate: tuple[Section, ...]
+    gains: F = field(default_factory=lambda: np.zeros((0, 3)))   # (n_points, GAIN_PARAMS)
 
     def decode(self, x: F) -> tuple[tuple[Section, ...], tuple[Section, ...]]:
         """The two filters with the free parameters set from ``x``."""
@@ -62,17 +69,32 @@ class DesignSpace:
                 "rate": [list(_tup(s)) for s in self.rate]}
         for name, xv in zip(self.names, np.asarray(x, dtype=float), strict=True):
             which, idx, param = name.split(".")
-            vals[which][int(idx)][PARAMS.index(param)] = float(xv)
+            if which != "gains":
+                vals[which][int(idx)][PARAMS.index(param)] = float(xv)
         return (tuple(Section(*v) for v in vals["attitude"]),
                 tuple(Section(*v) for v in vals["rate"]))
 
-    def encode(self, attitude: tuple[Section, ...], rate: tuple[Section, ...]) -> F:
-        """The free parameters of the given filters, as a vector."""
+    def decode_gains(self, x: F) -> F:
+        """The gain schedule (n_points, K_a K_r K_i) with the free gains set from ``x``."""
+        g = np.array(self.gains, dtype=float, copy=True)
+        for name, xv in zip(self.names, np.asarray(x, dtype=float), strict=True):
+            which, idx, param = name.split(".")
+            if which == "gains":
+                g[int(idx), GAIN_PARAMS.index(param)] = float(xv)
+        return g
+
+    def encode(self, attitude: tuple[Section, ...], rate: tuple[Section, ...],
+               gains: F | None = None) -> F:
+        """The free parameters of the given filters (and gain schedule), as a vector."""
         secs = {"attitude": attitude, "rate": rate}
+        g = self.gains if gains is None else gains
         out = []
         for name in self.names:
             which, idx, param = name.split(".")
-            out.append(_tup(secs[which][int(idx)])[PARAMS.index(param)])
+            if which == "gains":
+                out.append(float(g[int(idx), GAIN_PARAMS.index(param)]))
+            else:
+                out.append(_tup(secs[which][int(idx)])[PARAMS.index(param)])
         return np.array(out, dtype=float)
 
 
