@@ -1,24 +1,35 @@
-"""filter-opt: time to a design meeting every requirement, lvdyn's batched inner evaluation
+"""filter-opt on the shipped vehicle: time to the design, lvdyn's batched inner evaluation
 versus the same optimisation with python-control's ``stability_margins`` inside.
 
-REDUCED problem (said so in the record): the single-bending-mode loop of
-``tests/test_filter_opt.py`` (rigid vehicle, PD gains, a 30 rad/s mode the rate gyro sees at
-+9 dB, three bending frequencies over +-5 %), four free filter frequencies, a notch far from
-the mode as the start.  The shipped vehicle's full problem (216 design cases) does not reach a
-design meeting every requirement with filters alone (README "lvdyn filter-opt"), so "time to a
-feasible design" is measured where one exists.
+The problem is the shipped one: ``configs/launcher.yaml`` (every ``analyses.margins`` slice,
+every dispersion vertex, the bending-frequency sweep, the shipped ``analyses.filter_opt``
+settings, seed included), built by :func:`filter_opt.build_problem` exactly as
+``lvdyn filter-opt`` builds it.  Ours: :func:`filter_opt.optimise` run to the end (the design
+``lvdyn filter-opt`` reports), every candidate design it evaluates recorded in order.
 
-Both runs are the same :func:`launcher_cli.analyses.filter_opt.optimise` (differential
-evolution, seed 3, then SLSQP), the same objective (:func:`filter_opt.score`); only
-``CaseStack.evaluate`` differs.  The alternative evaluates each design case by
-``control.stability_margins(sys, returnall=True)`` for the crossings (classified by the same
-rule), ``control.frequency_response`` on 2,000 points per mode band for the peak, and
-``control.feedback(sys).poles()`` for stability (the loop has no delay: no Pade needed).
-Agreement: same final design (max relative difference of x) and objective.
+python-control run to the end would take hours, so the alternative is MEASURED on the first
+``K`` candidates of that same sequence (the same seed gives the same sequence as long as the
+objective values agree, which is what is checked) and EXTRAPOLATED: its mean time per
+evaluation x the number of evaluations of our run.  Its inner evaluation replaces
+``CaseStack.evaluate`` only: each design case's loop ``ss(A, B, C, D)`` in series with a Pade
+approximant of the loop delay (``control.pade``, the order ours uses for stability),
+``control.stability_margins(returnall=True)`` for every crossing (classified by the same rule,
+``physics.margins._classify``), ``control.frequency_response`` on 2,000 points per mode band
+for the mode peaks, and ``control.feedback(sys).poles()`` for closed-loop stability.
+Agreement: the objective of each of the K candidates by both evaluations (max relative
+difference), and whether both pick the same best candidate among them.
+
+Environment: ``BENCH_FILTER_OPT_K`` (default 4) candidates for python-control;
+``BENCH_FILTER_OPT_MAXITER`` and ``BENCH_FILTER_OPT_POLISH`` (default: the config's)
+differential-evolution generations and SLSQP iterations of our run (fewer: a shorter run,
+recorded in the JSON; the ratio is then that of the same problem's evaluations);
+``BENCH_FILTER_OPT_RESULTS`` a ``filter_opt.h5`` of ``lvdyn filter-opt`` on the same config
+with the same budgets: our design must equal its ``/filter_opt/x`` (same seed, same result).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import warnings
@@ -28,40 +39,49 @@ import control
 import numpy as np
 from _common import write
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from launcher_cli.analyses import filter_opt as FO  # noqa: E402
-from launcher_cli.config.schema import FilterOptSettings  # noqa: E402
+from launcher_cli.analyses import margins as M  # noqa: E402
+from launcher_cli.config import load_config  # noqa: E402
 from launcher_cli.physics import margins as PM  # noqa: E402
 from launcher_cli.physics.filter_design import BatchResult, CaseStack  # noqa: E402
-from tests.test_filter_opt import _exact_pass, _single_mode_problem  # noqa: E402
 
 TARGET = 10.0
+CONFIG = ROOT / "configs" / "launcher.yaml"
 
 
 def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
+    """``CaseStack.evaluate`` on python-control (see the module docstring)."""
     nc, nm = len(self.plants), self.mode_omega.shape[1]
     nan = np.full(nc, np.nan)
     res = BatchResult(np.zeros(nc, np.int64), nan.copy(), nan.copy(), nan.copy(), nan.copy(),
                       nan.copy(), np.full((nc, nm), np.nan), np.full((nc, nm), np.nan))
     for idx, a, b, c, d, tau in self.loops(autopilots):
-        assert not np.any(tau), "the reduced problem has no delay"
         for i, case in enumerate(idx):
             sys_ = control.ss(a[i], b[i], c[i], d[i])
+            if tau[i] > 0:
+                num, den = control.pade(float(tau[i]), self.pade_order)
+                sys_ = control.series(sys_, control.ss(control.tf(num, den)))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 gm, pm, _, wpc, wgc, _ = control.stability_margins(sys_, returnall=True)
             wg, pmg = np.atleast_1d(np.asarray(wgc, float)), np.atleast_1d(np.asarray(pm, float))
             wp, gmv = np.atleast_1d(np.asarray(wpc, float)), np.atleast_1d(np.asarray(gm, float))
-            okg, okp = np.isfinite(wg) & (wg > 0), np.isfinite(wp) & np.isfinite(gmv)
+            lo, hi = self.omega_range[case]
+            okg = np.isfinite(wg) & (wg > 0) & (wg >= lo) & (wg <= hi)
+            okp = np.isfinite(wp) & np.isfinite(gmv) & (wp >= lo) & (wp <= hi) & (gmv > 0)
             wg, pmg, wp, gmv = wg[okg], pmg[okg], wp[okp], gmv[okp]
             pmg = (pmg + 180.0) % 360.0 - 180.0
             dm = np.where(pmg >= 0, np.radians(pmg), np.radians(pmg) + 2 * np.pi) / wg
             pad = max(len(wg), len(wp), 1)
-            def row(x, n=pad):
+
+            def row(x: np.ndarray, n: int = pad) -> np.ndarray:
                 out = np.full((1, n), np.nan)
                 out[0, :len(x)] = x
                 return out
+
             cls = PM._classify(row(wg), row(pmg), row(dm), row(wp), row(-20 * np.log10(gmv)),
                                self.mode_omega[case], None, self.band)
             for k in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
@@ -69,6 +89,8 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
                 getattr(res, k)[case] = cls[k][0]
             for j in range(nm):
                 w0 = self.mode_omega[case, j]
+                if not np.isfinite(w0):
+                    continue
                 grid = np.geomspace(w0 / (1 + self.band), w0 * (1 + self.band), 2000)
                 fr = control.frequency_response(sys_, grid)
                 res.mode_peak_gain_db[case, j] = 20 * np.log10(np.abs(
@@ -82,38 +104,94 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
     return res
 
 
-def _run(evaluate) -> tuple[float, FO.Optimum, FO.Problem]:
-    fo = FilterOptSettings(popsize=5, maxiter=15, polish_maxiter=5, seed=3)
-    prob = _single_mode_problem(fo)
-    old = CaseStack.evaluate
-    CaseStack.evaluate = evaluate  # type: ignore[method-assign]
+def main() -> None:
+    k_pc = int(os.environ.get("BENCH_FILTER_OPT_K", "4"))
+    loaded = load_config(CONFIG)
+    conds, _ = M.conditions_for(loaded)            # the ascent: not timed (same for both)
+    prob = FO.build_problem(loaded, conds)
+    for key, env in (("maxiter", "BENCH_FILTER_OPT_MAXITER"),
+                     ("polish_maxiter", "BENCH_FILTER_OPT_POLISH")):
+        if os.environ.get(env):
+            prob.fo = prob.fo.model_copy(update={key: int(os.environ[env])})
+    x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
+    FO.score(prob, x0)                             # compile / warm the kernels once
+
+    seen: list[tuple[np.ndarray, float]] = []
+    real_score = FO.score
+
+    def recording(p: FO.Problem, x: np.ndarray, rigid_weight: float = 0.5) -> FO.Score:
+        s = real_score(p, x, rigid_weight)
+        seen.append((np.array(x, dtype=float), s.objective))
+        return s
+
+    FO.score = recording                           # type: ignore[assignment]
     try:
-        x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
         t = time.perf_counter()
         opt = FO.optimise(prob, x0)
-        dt = time.perf_counter() - t
+        t_ours = time.perf_counter() - t
     finally:
-        CaseStack.evaluate = old  # type: ignore[method-assign]
-    return dt, opt, prob
+        FO.score = real_score                      # type: ignore[assignment]
+    n_eval = len(seen)
 
+    # python-control on the first K candidates of the same sequence
+    sub = seen[:k_pc]
+    t_ours_k = time.perf_counter()
+    for x, _ in sub:
+        FO.score(prob, x)
+    t_ours_k = time.perf_counter() - t_ours_k
+    old = CaseStack.evaluate
+    CaseStack.evaluate = _pc_evaluate              # type: ignore[method-assign]
+    try:
+        t = time.perf_counter()
+        pc_obj = [FO.score(prob, x).objective for x, _ in sub]
+        t_pc_k = time.perf_counter() - t
+    finally:
+        CaseStack.evaluate = old                   # type: ignore[method-assign]
+    ours_obj = np.array([o for _, o in sub])
+    pc = np.array(pc_obj)
+    rel = np.abs(pc - ours_obj) / np.maximum(np.abs(ours_obj), 1.0)
+    per_pc = t_pc_k / len(sub)
+    t_pc_extrapolated = per_pc * n_eval
+    s = opt.score
+    feasible = bool(s.n_unstable_cases == 0 and np.all(s.worst <= 0) and s.c2_excess <= 0)
+    fo = prob.fo
+    same_as_cli = None
+    if os.environ.get("BENCH_FILTER_OPT_RESULTS"):
+        import h5py
 
-def main() -> None:
-    _run(CaseStack.evaluate)                      # compile the kernels once
-    t_ours, ours, prob = _run(CaseStack.evaluate)
-    t_pc, theirs, _ = _run(_pc_evaluate)
-    feasible = bool(_exact_pass(prob, ours.x).all())
-    rel = float(np.max(np.abs(ours.x - theirs.x) / np.abs(ours.x)))
+        with h5py.File(os.environ["BENCH_FILTER_OPT_RESULTS"]) as f:
+            same_as_cli = bool(np.array_equal(f["/filter_opt/x"][()], opt.x))
     write("filter_opt", {
-        "problem": "REDUCED: single bending mode, 1 slice x 3 bending frequencies, 4 free "
-                   "filter frequencies (the shipped vehicle has no feasible design with "
-                   "filters alone)",
-        "seed": 3, "evaluations_ours": ours.evaluations, "evaluations_python_control":
-        theirs.evaluations, "time_ours_s": t_ours, "time_python_control_s": t_pc,
-        "ratio": t_pc / t_ours, "target": TARGET,
-        "agreement": {"max_relative_difference_x": rel,
-                      "objective_ours": ours.score.objective,
-                      "objective_python_control": theirs.score.objective,
-                      "final_design_meets_every_requirement": feasible}})
+        "problem": f"SHIPPED vehicle ({CONFIG.relative_to(ROOT)}): {len(prob.points)} slices, "
+                   f"{len(prob.cases)} design cases, {len(prob.space.names)} free parameters "
+                   f"(free_gains {fo.free_gains}), N = {fo.n_sections}",
+        "method": "ours: filter_opt.optimise run to the end (differential_evolution seed "
+                  f"{fo.seed}, popsize {fo.popsize}, maxiter {fo.maxiter}, then SLSQP "
+                  f"{fo.polish_maxiter}), every candidate recorded; python-control: the same "
+                  f"objective with CaseStack.evaluate on control.stability_margins (Pade order "
+                  f"{prob.stack.pade_order} of the delay), MEASURED on the first {len(sub)} "
+                  "candidates of that sequence and EXTRAPOLATED as time per evaluation x our "
+                  "number of evaluations (a full python-control run would take hours)",
+        "seed": fo.seed, "evaluations_ours": n_eval, "time_ours_s": t_ours,
+        "time_per_evaluation_ours_s": t_ours / n_eval,
+        "time_ours_first_k_s": t_ours_k,
+        "k_python_control": len(sub), "time_python_control_first_k_s": t_pc_k,
+        "time_per_evaluation_python_control_s": per_pc,
+        "time_python_control_extrapolated_s": t_pc_extrapolated,
+        "ratio": t_pc_extrapolated / t_ours,
+        "ratio_per_evaluation_first_k": t_pc_k / t_ours_k,
+        "target": TARGET,
+        "agreement": {"max_relative_difference_objective_first_k": float(rel.max()),
+                      "objectives_ours_first_k": ours_obj.tolist(),
+                      "objectives_python_control_first_k": pc.tolist(),
+                      "same_best_candidate_first_k": bool(np.argmin(pc) == np.argmin(ours_obj)),
+                      "design_equals_lvdyn_filter_opt_run": same_as_cli},
+        "design": {"objective": s.objective, "feasible": feasible,
+                   "unstable_design_cases": s.n_unstable_cases,
+                   "worst_excess": dict(zip(s.req_names, s.worst.tolist(), strict=True)),
+                   "c2_phase_lag_deg": s.phase_lag_deg, "c2_gain_change_db": s.gain_change_db},
+        "met": bool(t_pc_extrapolated / t_ours >= TARGET and rel.max() < 1e-3),
+    })
 
 
 if __name__ == "__main__":
