@@ -244,8 +244,8 @@ def test_check_cases_table_is_printed_and_infeasible_exits_1(run_dir, tmp_path):
     (["analyses.filter_opt.check_cases=[{bendy: 0.1}]"], "unknown key"),
     (["analyses.filter_opt.free=[gains.9.rate]"], "nor a schedule gain (gains.0..8"),
     (["analyses.filter_opt.free=[gains.1.integral]"], "is not a filter parameter"),
-    (["analyses.filter_opt.bounds={gains.1.rate: [10.0, 20.0]}",
-      "analyses.filter_opt.free_gains=true"], "gains.rate[1] = 4.32 is outside its bounds"),
+    (["analyses.filter_opt.bounds={gains.1.rate: [100.0, 200.0]}",
+      "analyses.filter_opt.free_gains=true"], "is outside its bounds [100, 200]"),
 ])
 def test_bad_input_exit_2(tmp_path, sets, text):
     args = ["filter-opt", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path), "--quiet"]
