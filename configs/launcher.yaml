@@ -16,13 +16,6 @@ analyses:
   margins:                      # stage-1 slices on the fins (max qbar 52 kPa at 51 s)
     times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
     n_modes: 2
-  filter_opt:                   # bending filters and fin gains (lvdyn filter-opt; README)
-    free_gains: true            # the gains points the margins slices use (20-100 s)
-    gain_bounds_factor: [0.25, 2.0]   # x the shipped gains: the crossover may drop to ~1.5 rad/s
-    popsize: 4                  # per free parameter (28: 12 filter coefficients, 16 gains)
-    maxiter: 20
-    polish_maxiter: 10
-    pareto_weights: [0.2, 0.8]  # the chosen design is w = 0.5
   modes:
     times_s: [0.0, 72.0, 110.0, 191.0, 320.0]   # lift-off, max qbar, burn-outs
     n_modes: 4
