@@ -164,7 +164,11 @@ def test_every_ascent_dispersion_changes_the_dispersed_config():
                       ("normal_force_slope", ("vehicle", "aerodynamics",
                                               "normal_force_slope_per_rad")),
                       ("centre_of_pressure", ("vehicle", "aerodynamics",
-                                              "centre_of_pressure_station_m"))):
+                                              "centre_of_pressure_station_m")),
+                      ("control_effectiveness", ("vehicle", "effectors", "grid_fins",
+                                                 "normal_force_slope_per_rad")),
+                      ("control_effectiveness", ("vehicle", "effectors", "lateral_jets",
+                                                 "thrust_N"))):
         new = dispersed_ascent_config(cfg, {key: 0.1}).model_dump()
         a, b = base, new
         for p in path:
@@ -399,3 +403,20 @@ def test_trajectory_plan_needs_ascent_dispersions():
     loaded = load_config(CONFIGS / "launcher.yaml", ["vehicle.dispersions={}"])
     with pytest.raises(Exception, match="needs ascent dispersions"):
         trajectory_plan(loaded, 2, 0)
+
+
+def test_control_effectiveness_changes_the_ascent():
+    """The fins fly stage 1 closed loop: 30 % more fin force must move the burn-out state
+    (a dispersion key the ascent reads changes its result; the pitch rate is solved again,
+    so the burn-out point moves by kilometres)."""
+    from launcher_cli.analyses.trajectory import fly
+    from launcher_cli.config import LoadedConfig
+
+    loaded = load_config(CONFIGS / "launcher.yaml", [])
+    ends = []
+    for d in (0.0, 0.3):
+        cfg = dispersed_ascent_config(loaded.config, {"control_effectiveness": d})
+        res = fly(LoadedConfig(cfg, loaded.path, loaded.locations), stop_at_last_burnout=True)
+        ends.append(res.state_at(res.segments[-1].t[-1]))
+    moved = float(np.linalg.norm(ends[1][:3] - ends[0][:3]))
+    assert moved > 1.0, moved

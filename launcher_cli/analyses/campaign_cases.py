@@ -37,7 +37,7 @@ __all__ = ["trajectory_plan", "sdre_plan", "dispersed_ascent_config", "ASCENT_VE
 MISSION_STREAM = 1
 #: vehicle.dispersions that the 6-DOF ascent carries (the others act on the linear loop's
 #: bending, slosh, actuator and delay, which the ascent does not model)
-ASCENT_VEHICLE_KEYS = ("normal_force_slope", "centre_of_pressure")
+ASCENT_VEHICLE_KEYS = ("normal_force_slope", "centre_of_pressure", "control_effectiveness")
 
 
 def _scaled(xs: list[float], f: float) -> list[float]:
@@ -49,7 +49,9 @@ def dispersed_ascent_config(cfg: Config, vals: dict[str, float]) -> Config:
     mission ``wind`` (profile x (1 + d)), ``thrust`` (every solid stage's vacuum thrust x
     (1 + d); a thrust the schema computes from the Isp is made explicit first), ``isp``
     (solid stages' and the upper module's Isp x (1 + d)); vehicle ``normal_force_slope``
-    (C_N_alpha table x (1 + d)) and ``centre_of_pressure`` (stations + d x vehicle length)."""
+    (C_N_alpha table x (1 + d)), ``centre_of_pressure`` (stations + d x vehicle length) and
+    ``control_effectiveness`` (the delivered effector force x (1 + d), as ``margins`` applies
+    it to mu_c: the grid fins' C_N_delta and the lateral jets' thrust)."""
     v = cfg.vehicle
     assert v is not None
     mission = cfg.mission
@@ -91,6 +93,17 @@ def dispersed_ascent_config(cfg: Config, vals: dict[str, float]) -> Config:
                                                   1.0 + vals.get("normal_force_slope", 0.0)),
             "centre_of_pressure_station_m": [float(x) + dx for x in
                                              ae.centre_of_pressure_station_m]})
+    if "control_effectiveness" in vals:
+        fc = 1.0 + vals["control_effectiveness"]
+        ef = v.effectors
+        eu: dict[str, Any] = {}
+        if ef.grid_fins is not None:
+            eu["grid_fins"] = ef.grid_fins.model_copy(update={
+                "normal_force_slope_per_rad": ef.grid_fins.normal_force_slope_per_rad * fc})
+        if ef.lateral_jets is not None:
+            eu["lateral_jets"] = ef.lateral_jets.model_copy(update={
+                "thrust_N": ef.lateral_jets.thrust_N * fc})
+        upd["effectors"] = ef.model_copy(update=eu)
     return cfg.model_copy(update={"vehicle": v.model_copy(update=upd), "mission": mission})
 
 
