@@ -218,6 +218,18 @@ ChunkOpt = Annotated[int | None, typer.Option(
     "worker, at most 32]", show_default=False)]
 
 
+def _campaign_flags_need_monte_carlo(workers: int | None, scheduler: str | None,
+                                     resume: bool, chunk: int | None) -> None:
+    """The campaign options mean nothing without --monte-carlo: bad input (exit 2), not a
+    silently ignored flag."""
+    given = [f for f, v in (("--workers", workers), ("--scheduler", scheduler),
+                            ("--resume", resume or None), ("--chunk", chunk)) if v is not None]
+    if given:
+        err.print(f"config error: {', '.join(given)} need --monte-carlo N (a campaign)",
+                  markup=False)
+        raise typer.Exit(2)
+
+
 def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | None,
               no_plots: bool, fmt: PlotFormat, quiet: bool, planner: Callable[..., Any],
               workers: int | None, scheduler: str | None, resume: bool,
@@ -418,6 +430,7 @@ def trajectory(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     """6-DOF ascent to orbit and the flight conditions the other analyses use; with
     --monte-carlo N, N dispersed ascents (mission.dispersions)."""
     if monte_carlo is None:
+        _campaign_flags_need_monte_carlo(workers, scheduler, resume, chunk)
         _analysis_command("trajectory", "trajectory", "trajectory_plots", "plot_trajectory")(
             config, out_dir, sets, no_plots, plot_format, quiet)
         return
@@ -434,7 +447,8 @@ def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
                      "trajectory results file (same vehicle and mission)")] = None,
                  monte_carlo: McOpt = None,
                  seed: Annotated[int | None, typer.Option(
-                     "--seed", help="campaign seed [default: analyses.sdre_fos.seed]",
+                     "--seed", help="seed (analyses.sdre_fos.seed; of the campaign with "
+                     "--monte-carlo) [default: analyses.sdre_fos.seed]",
                      show_default=False)] = None,
                  workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
                  resume: ResumeOpt = False, chunk: ChunkOpt = None,
@@ -453,6 +467,9 @@ def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
         _campaign("sdre_fos", config, out_dir, sets, no_plots, plot_format, quiet, plan,
                   workers, scheduler, resume, chunk)
         return
+    _campaign_flags_need_monte_carlo(workers, scheduler, resume, chunk)
+    if seed is not None:                  # the seed of the analysis' noise and dispersions
+        sets = [*(sets or []), f"analyses.sdre_fos.seed={seed}"]
     run = _lazy("launcher_cli.analyses.sdre_fos", "run")
 
     def runner(loaded: Any, progress: Any = None) -> Any:
@@ -504,6 +521,7 @@ def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
                       "(--fail-on-violation)", markup=False)
             raise typer.Exit(3)
         return
+    _campaign_flags_need_monte_carlo(workers, scheduler, resume, chunk)
     if seed is not None:
         extra.append(f"analyses.margins.seed={seed}")
 

@@ -178,6 +178,9 @@ def test_every_ascent_dispersion_changes_the_dispersed_config():
     s1 = dispersed_ascent_config(cfg, {"isp": 0.1}).vehicle.stages[1].motor
     s0 = cfg.vehicle.stages[1].motor
     assert s0.thrust_vac_N is None and s1.isp_vac_s == pytest.approx(1.1 * s0.isp_vac_s)
+    st = cfg.vehicle.stages[1]          # the schema's default: propellant Isp g0 / burn time
+    assert float(s1.thrust_vac_N) == pytest.approx(
+        st.propellant_mass_kg * 1.1 * s0.isp_vac_s * 9.80665 / s0.burn_time_s, rel=1e-12)
     assert cfg.vehicle.stages[1].motor.thrust_vac_N is None       # the original untouched
 
 
@@ -245,6 +248,14 @@ def test_the_batched_engine_agrees_with_the_exact_one():
                                [o["mode_peak_gain"] for o in e], atol=1e-4)
     np.testing.assert_array_equal([o["pass"][:, :5] for o in b], [o["pass"][:, :5] for o in e])
     assert np.isnan([o["disk_margin"] for o in b]).all()
+    # a sample's numbers do not depend on its chunk: one at a time and in chunks of 2 and 6
+    # give identical arrays (the Pade order is the slice's, each loop evaluated alone)
+    for size in (1, 2):
+        c = [o for k in range(0, 6, size)
+             for o in M._campaign_evaluate(plan.recipe, samples[k:k + size])]
+        for name in b[0]:
+            np.testing.assert_array_equal([o[name] for o in c], [o[name] for o in b],
+                                          err_msg=f"{name}, chunks of {size}")
 
 
 class _Stop(KeyboardInterrupt):
@@ -340,15 +351,19 @@ def test_a_chunk_that_raises_fails_its_samples_not_the_campaign(tmp_path, cluste
 # ----------------------------------------------------------------------------- analyses
 
 def test_trajectory_campaign_through_the_cli(tmp_path):
+    # the mission's dispersions only: the shipped stage-1 pitch kick drives the fins to
+    # their 20 deg limit, and a few per cent less fin force or more C_N_alpha loses the
+    # vehicle (a finding of this campaign, README); that the vehicle's keys act on the
+    # ascent is tested above
     args = ["trajectory", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
-            "--monte-carlo", "2", "--workers", "1", "--quiet"]
+            "--monte-carlo", "2", "--workers", "1", "--quiet", "--set", "vehicle.dispersions={}"]
     for s in ASCENT:
         args += ["--set", s]
     r = runner.invoke(app, args)
     assert r.exit_code == 0, r.output
     with h5py.File(tmp_path / "trajectory_campaign.h5", "r") as f:
         names = [x.decode() for x in f["/campaign/parameter_names"][()]]
-        assert names == ["normal_force_slope", "thrust", "isp"]
+        assert names == ["thrust", "isp"]
         per = f["/campaign/results/perigee_altitude"][()]
         q = f["/campaign/results/max_dynamic_pressure"][()]
         assert np.all(f["/campaign/status"][()] == 1)
@@ -408,7 +423,7 @@ def test_trajectory_plan_needs_ascent_dispersions():
 def test_control_effectiveness_changes_the_ascent():
     """The fins fly stage 1 closed loop: 30 % more fin force must move the burn-out state
     (a dispersion key the ascent reads changes its result; the pitch rate is solved again,
-    so the burn-out point moves by kilometres)."""
+    so the burn-out point moves, by about 23 km here)."""
     from launcher_cli.analyses.trajectory import fly
     from launcher_cli.config import LoadedConfig
 
@@ -419,4 +434,46 @@ def test_control_effectiveness_changes_the_ascent():
         res = fly(LoadedConfig(cfg, loaded.path, loaded.locations), stop_at_last_burnout=True)
         ends.append(res.state_at(res.segments[-1].t[-1]))
     moved = float(np.linalg.norm(ends[1][:3] - ends[0][:3]))
-    assert moved > 1.0, moved
+    assert moved > 1e3, moved
+
+
+def test_a_bad_scheduler_address_is_bad_input_and_writes_nothing(tmp_path):
+    """A malformed --scheduler is exit 2 naming the flag, before any partial file exists
+    (a partial file would block the next run)."""
+    args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path / "o"),
+            "--monte-carlo", "2", "--scheduler", "notaurl", "--no-plots"]
+    for s in CHEAP:
+        args += ["--set", s]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2 and "--scheduler 'notaurl'" in r.output, r.output
+    assert not list(tmp_path.rglob("*.h5"))
+
+
+@pytest.mark.parametrize("flag", [["--workers", "2"], ["--resume"], ["--chunk", "3"],
+                                  ["--scheduler", "tcp://127.0.0.1:1"]])
+def test_campaign_flags_without_monte_carlo_are_bad_input(tmp_path, flag):
+    r = runner.invoke(app, ["trajectory", str(CONFIGS / "launcher.yaml"), "--out",
+                            str(tmp_path), *flag])
+    assert r.exit_code == 2 and "need --monte-carlo" in r.output, r.output
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_truncated_normal_vertex_stays_inside_its_support():
+    """margins' vertices and filter-opt's bending sweep: +-min(normal_vertex_sigmas,
+    truncation_sigmas) sigma (the support of the truncated normal ends there)."""
+    from launcher_cli.analyses.flight_point import vertex_half_width
+
+    t = Dispersion(kind="truncated_normal", sigma_fraction=0.02, truncation_sigmas=2.0)
+    n = Dispersion(kind="normal", sigma_fraction=0.02)
+    u = Dispersion(kind="uniform", range_fraction=0.3)
+    assert vertex_half_width(t, 3.0) == pytest.approx(0.04)
+    assert vertex_half_width(t, 1.5) == pytest.approx(0.03)
+    assert vertex_half_width(n, 3.0) == pytest.approx(0.06)
+    assert vertex_half_width(u, 3.0) == pytest.approx(0.3)
+    loaded = load_config(CONFIGS / "launcher.yaml", [
+        *CHEAP, "vehicle.dispersions={mass: {kind: truncated_normal, sigma_fraction: 0.02, "
+        "truncation_sigmas: 2.0}}"])
+    cases = M.design_cases(loaded.config.vehicle, loaded.config.analyses.margins,
+                           loaded.where)
+    assert sorted(c[1]["mass"] for c in cases if c[0].startswith("vertex")) == \
+        pytest.approx([-0.04, 0.04])

@@ -135,6 +135,29 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def connect(scheduler: str, timeout_s: float = 10.0) -> Any:
+    """A ``dask.distributed.Client`` on the scheduler at ``scheduler``; an address that is
+    malformed or does not answer within ``timeout_s`` is bad input naming ``--scheduler``
+    (exit 2), raised before anything is written."""
+    from dask.distributed import Client
+
+    from launcher_cli.errors import ConfigError
+
+    try:
+        return Client(scheduler, timeout=timeout_s)
+    except (OSError, ValueError, TimeoutError) as exc:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        raise ConfigError(f"--scheduler '{scheduler}': cannot connect ({msg})") from None
+
+
+def cluster_workers(client: Any) -> int:
+    """The number of workers the client's scheduler has now (at least 1)."""
+    try:
+        return max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception:           # an old or unusual client: fall back to this machine
+        return default_workers()
+
+
 def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | None = None,
             scheduler: str | None = None, chunk: int | None = None,
             progress: Progress | None = None, client: Any = None,
@@ -146,7 +169,14 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
     ``workers`` single-threaded processes (default: one per core).  ``already``: (done,
     failed) before this call (a resume).  Returns (done, failed) after it."""
     todo = sorted(int(i) for i in todo)
-    n_workers = workers or default_workers()
+    if scheduler is not None and client is None:
+        client = connect(scheduler)
+        own_client = True
+    else:
+        own_client = False
+    # a remote cluster's size, not this machine's, sizes the chunks
+    n_workers = workers or (cluster_workers(client) if client is not None else
+                            default_workers())
     size = chunk_size(len(todo), n_workers, chunk)
     chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
     token = uuid.uuid4().hex
@@ -176,16 +206,13 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
         return done, failed
     from dask.distributed import Client, LocalCluster, as_completed
 
-    own: list[Any] = []
+    own: list[Any] = [client] if own_client else []
     try:
         if client is None:
-            if scheduler is not None:
-                client = Client(scheduler)
-            else:
-                cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
-                own.append(cluster)
-                client = Client(cluster)
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+            own.append(cluster)
+            client = Client(cluster)
             own.insert(0, client)
         recipe = client.scatter(plan.recipe, broadcast=True)
         futures = {client.submit(run_chunk, plan.prepare, plan.evaluate, token, recipe, idx,

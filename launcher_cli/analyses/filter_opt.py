@@ -24,7 +24,12 @@ from scipy.optimize import differential_evolution, minimize
 
 from launcher_cli.analyses import margins as M
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
-from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+from launcher_cli.analyses.flight_point import (
+    Conditions,
+    autopilot_at,
+    flight_points,
+    vertex_half_width,
+)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
 from launcher_cli.errors import AnalysisError, ConfigError
@@ -236,10 +241,8 @@ def _sweep(loaded: LoadedConfig) -> F:
         d = v.dispersions.get("bending_frequency")
         if d is None:
             b = 0.15
-        elif d.kind == "uniform":
-            b = float(d.range_fraction or 0.0)
         else:
-            b = loaded.config.analyses.margins.normal_vertex_sigmas * float(d.sigma_fraction or 0)
+            b = vertex_half_width(d, loaded.config.analyses.margins.normal_vertex_sigmas)
     return np.linspace(-b, b, fo.bending_sweep_points) if fo.bending_sweep_points > 1 \
         else np.zeros(1)
 

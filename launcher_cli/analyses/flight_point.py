@@ -375,6 +375,18 @@ def dispersion_sample(dispersions: dict[str, Any], seed: int, index: int,
     return out
 
 
+def vertex_half_width(d: Any, normal_vertex_sigmas: float) -> float:
+    """The vertex of one dispersion (a fraction): a uniform's range; a normal's
+    ``normal_vertex_sigmas`` sigma; a truncated normal's the same, but never beyond its
+    truncation (its support ends there)."""
+    if d.kind == "uniform":
+        return float(d.range_fraction or 0.0)
+    k = float(normal_vertex_sigmas)
+    if d.kind == "truncated_normal" and d.truncation_sigmas is not None:
+        k = min(k, float(d.truncation_sigmas))
+    return k * float(d.sigma_fraction or 0.0)
+
+
 def dispersion_draws(dispersions: dict[str, Any], n: int, seed: int,
                      correlations: Sequence[Any] = ()) -> list[dict[str, float]]:
     """``n`` seeded draws (fractions) from ``vehicle.dispersions``

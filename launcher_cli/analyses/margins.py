@@ -26,6 +26,7 @@ from launcher_cli.analyses.flight_point import (
     dispersion_draws,
     flight_points,
     trajectory_history,
+    vertex_half_width,
 )
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
@@ -203,9 +204,7 @@ def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
                               f"analyses.margins.max_vertices: {len(names)} dispersions have "
                               f"{2 ** len(names)} vertices (limit {st.max_vertices}); raise "
                               "the limit, or set vertices: false and use monte_carlo")
-        half = {k: (d.range_fraction if d.kind == "uniform" else
-                    st.normal_vertex_sigmas * float(d.sigma_fraction or 0.0))
-                for k, d in disp.items()}
+        half = {k: vertex_half_width(d, st.normal_vertex_sigmas) for k, d in disp.items()}
         for signs in itertools.product((-1.0, 1.0), repeat=len(names)):
             tag = "".join("+" if s > 0 else "-" for s in signs)
             cases.append((f"vertex{tag}", {k: s * float(half[k] or 0.0)
@@ -729,11 +728,16 @@ def _campaign_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
     from launcher_cli.analyses.campaign import each_sample
 
     st = ctx[3]
-    if st.campaign_engine == "batched" and len(samples) > 1:
-        try:
-            return _campaign_batched(ctx, samples)
-        except (MarginsError, ArithmeticError, np.linalg.LinAlgError, ValueError):
-            pass                       # the chunk again, one sample at a time (exact)
+    if st.campaign_engine == "batched":
+        # every sample's numbers are its own (loops are evaluated independently and the Pade
+        # order is the slice's, not the chunk's), so a chunk that fails is redone one
+        # sample at a time on the same engine and only the failing sample is recorded
+        if len(samples) > 1:
+            try:
+                return _campaign_batched(ctx, samples)
+            except (MarginsError, ArithmeticError, np.linalg.LinAlgError, ValueError):
+                pass
+        return each_sample(lambda c, vals: _campaign_batched(c, [vals])[0], ctx, samples)
     return each_sample(_campaign_sample, ctx, samples)
 
 
@@ -755,9 +759,12 @@ def _campaign_batched(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
         rng = np.array([_omega_range(f, ap, m) for f, m in zip(fpds, modes, strict=True)])
         plants = [open_plant(f, st.drift) for f in fpds]
         dsc = np.array([1.0 + vals.get("delay", 0.0) for vals in samples])
-        delays = (np.array([p.delay for p in plants]) + ap.computation_delay
-                  + (0.5 / ap.sample_rate if ap.sample_rate else 0.0)) * dsc
-        order = int(min(12, max(2, np.ceil(0.5 * float(np.max(rng[:, 1] * delays))) + 2)))
+        # the Pade order of the slice, not of the chunk: from the nominal loop's search range
+        # and delay, with room for the largest dispersion the rule must cover (x 1.5)
+        nom_rng = _omega_range(fp, ap, _mode_frequencies(fp))[1]
+        nom_delay = (open_plant(fp, st.drift).delay + ap.computation_delay
+                     + (0.5 / ap.sample_rate if ap.sample_rate else 0.0))
+        order = int(min(12, max(2, np.ceil(0.75 * nom_rng * nom_delay) + 2)))
         stack = CaseStack(plants, np.zeros(ns, dtype=np.int64), dsc,
                           np.array([[m.get(n, np.nan) for n in mode_names] for m in modes]
                                    ).reshape(ns, len(mode_names)), rng, st.mode_band, order)

@@ -194,8 +194,9 @@ ThrustTableRows = list[tuple[float, float, float, F, F]]
 
 
 # The solid phases' mass tables of the last few vehicles flown (key: the vehicle's JSON
-# and the phase edges): a campaign dispersing anything but the vehicle's masses, and the
-# benchmark's repeated ascents, build them once (250 beam models, ~0.1-0.2 s).
+# and the phase edges): repeated ascents of one vehicle (the shooting's, the benchmark's)
+# build them once (250 beam models, ~0.1-0.2 s).  A campaign's dispersed vehicles differ in
+# their JSON, so each sample builds its own.
 _SOLID_TABLES: OrderedDict[tuple[str, tuple[float, ...]], list] = OrderedDict()
 SOLID_TABLES_KEPT = 8
 

@@ -402,10 +402,10 @@ def _check_correlations(keys: list[str], corr: list[Correlation]) -> list[Correl
 #: Mission dispersions for the ascent (``trajectory``), with what each one scales.
 MISSION_DISPERSION_KEYS: dict[str, str] = {
     "wind": "wind profile (east and north) x (1 + d)",
-    "thrust": "every solid stage's vacuum thrust x (1 + d), burn time as given (the "
-              "propellant flow, hence the burnt mass, follows the thrust at the given Isp)",
-    "isp": "every solid stage's vacuum Isp x (1 + d) (a thrust computed from the Isp "
-           "scales with it)",
+    "thrust": "every solid stage's vacuum thrust x (1 + d); propellant and burn time as "
+              "given (the burnt mass follows the burn time): a total-impulse scatter",
+    "isp": "every solid stage's and the upper module's vacuum Isp x (1 + d) (a solid "
+           "thrust computed from the Isp scales with it; a thrust table does not)",
 }
 
 

@@ -28,7 +28,7 @@ import h5py
 import numpy as np
 
 from launcher_cli import __version__
-from launcher_cli.analyses.campaign import CampaignPlan, Outcome, execute, statistics
+from launcher_cli.analyses.campaign import CampaignPlan, Outcome, connect, execute, statistics
 from launcher_cli.errors import ConfigError
 from launcher_cli.io.h5 import FORMAT_VERSION
 
@@ -221,9 +221,17 @@ def run_campaign_file(plan: CampaignPlan, out_dir: Path, config_yaml: str, comma
     if not resume and partial.exists():
         raise ConfigError(f"{partial}: an unfinished campaign is here: continue it with "
                           "--resume, or delete the file to start again")
-    cf = CampaignFile(partial, plan, config_yaml, command, resume)
+    own = None
+    if scheduler is not None and client is None:   # a bad address: exit 2, nothing written
+        client = own = connect(scheduler)
     try:
-        execute(plan, cf.todo(), cf.write_chunk, workers, scheduler, chunk, progress, client,
+        cf = CampaignFile(partial, plan, config_yaml, command, resume)
+    except BaseException:
+        if own is not None:
+            own.close()
+        raise
+    try:
+        execute(plan, cf.todo(), cf.write_chunk, workers, None, chunk, progress, client,
                 already=cf.counts())
         stats = statistics(plan, cf.arrays(), cf.status)
         err = cf.f[f"{G}/error"][()]
@@ -232,4 +240,6 @@ def run_campaign_file(plan: CampaignPlan, out_dir: Path, config_yaml: str, comma
         path = cf.finish(stats, final)
     finally:
         cf.close()
+        if own is not None:
+            own.close()
     return CampaignOutcome(plan, path, stats, errors)
