@@ -8,12 +8,15 @@ mission:
   # pad's 463 m/s eastward velocity against ~7.5 km/s -> 348.3 deg
   target_orbit: {apogee_altitude_m: 700.0e3, perigee_altitude_m: 700.0e3,
                  inclination_deg: 98.2}
-  guidance: {vertical_rise_s: 8.0, pitch_kick_deg: 14.0, kick_duration_s: 6.0,
+  # pitch-over at 1.09 deg/s: the fin loop (vehicle.autopilot.gains, rate gain 8.6 s at
+  # lift-off) peaks at 12.7 deg of the fins' 20 deg at its onset (14 deg in 6 s saturated
+  # them for 7 s); 24 deg in all gives the gravity turn that reaches the target orbit
+  guidance: {vertical_rise_s: 8.0, pitch_kick_deg: 24.0, kick_duration_s: 22.0,
              pitch_rate_bounds_deg_s: [-0.6, 0.1]}   # rate solved for the target apogee
-  attitude_control: {natural_frequency_rad_s: 3.0, damping_ratio: 0.8}
+  attitude_control: {natural_frequency_rad_s: 3.0, damping_ratio: 0.8}   # jet phase
 
 analyses:
-  margins:                      # stage-1 slices on the fins (max qbar 52 kPa at 51 s)
+  margins:                      # stage-1 slices on the fins (max qbar 51.4 kPa at 51 s)
     times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
     n_modes: 2
   modes:

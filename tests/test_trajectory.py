@@ -447,7 +447,7 @@ def test_the_compiled_path_flies_the_reference_ascent():
     same integrator steps, lift-off to the last solid burn-out (stage 1 on the fins, the
     pitch programme on the jets, at the shipped solved rate): 1e-6 m and 1e-9 rad."""
     lc = load_config(CONFIGS / "launcher.yaml",
-                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1894"])
+                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1909"])
     fast = traj.fly(lc, method=_RK4, stop_at_last_burnout=True)
     ref = traj.fly(lc, method=_RK4, stop_at_last_burnout=True, reference=True)
     assert fast.rhs_evaluations == ref.rhs_evaluations
@@ -503,6 +503,77 @@ def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
     for t in np.linspace(-1.0, ms.t_last + 5.0, 5001):
         assert _thrust(t, tab.thrust_seg, tab.thrust_t, tab.thrust_f, tab.thrust_n) == \
             ms.thrust(float(t))
+
+
+def test_stage1_fins_fly_the_margins_autopilot():
+    """One model of the vehicle: while the fins are active the trajectory's fin command (both
+    right-hand sides) is the margins loop's law at the same t, ``autopilot_at`` gains and
+    pitch_loop's ``delta = -(K_a theta + K_r q)`` (theta nose up; in yaw psi nose right, the
+    mirror image, effectors.py's +y force aft giving a negative yaw moment: ``K_a psi + K_r
+    r``).  The state's fins are set to that command: the actuator rate must be zero (tau
+    (ddelta/dt) below 1e-6 rad: the 6-DOF's error is sin(theta), K_a theta^3/6 <= 3e-7 rad
+    at 5 mrad and K_a <= 15), and moving
+    them by 0.01 rad gives -0.01/tau.  The jets carry no pitch or yaw then (roll only)."""
+    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+    from launcher_cli.physics.guidance import AscentLaw
+
+    lc = load_config(CONFIGS / "launcher.yaml")
+    cfg = lc.config
+    ms = traj.build_mission(cfg, lc.where)
+    g = cfg.mission.guidance
+    law = AscentLaw(g.vertical_rise_s, g.vertical_rise_s + g.kick_duration_s,
+                    np.radians(g.pitch_kick_deg), ms.y_plane)
+    t_rel, s0 = traj._release(ms)
+    ref = traj._model(ms, law.command, ms.tables, ms.thrust, True)
+    fast = traj._compiled_model(ms, law, ms.tables, ms.thrust_table, True)
+    tau = ref.fin_tau
+    rng = np.random.default_rng(7)
+    for t in (5.0, 25.0, 45.5, 90.0):              # before, inside and after the schedule
+        fp = flight_points(cfg, [Conditions(t, 300.0, 20e3, 0.9)], n_modes=0, slosh=False)[0]
+        ap = autopilot_at(cfg, fp)
+        assert fp.phase == "fins"
+        y = s0.copy()
+        y[0:3] *= 1 + 5e3 / np.linalg.norm(y[0:3])   # 5 km up: qbar > 0
+        y[3:6] = 400.0 * y[0:3] / np.linalg.norm(y[0:3]) + rng.normal(0, 30.0, 3)
+        c_ci = law.command(t, y[0:3], y[3:6])
+        theta, psi = rng.uniform(-5e-3, 5e-3, 2)
+        rot = Rotation.from_rotvec([0.0, theta, 0.0]) * Rotation.from_rotvec([0, 0, psi])
+        y[6:10] = dcm_to_quat(c_ci @ rot.as_matrix())
+        y[10:13] = rng.normal(0, 5e-3, 3)
+        q, r = y[11], y[12]
+        want_p = -(ap.attitude_gain * theta + ap.rate_gain * q)
+        want_y = ap.attitude_gain * psi + ap.rate_gain * r
+        assert max(abs(want_p), abs(want_y)) < np.radians(20.0)     # not at the limit
+        assert abs(want_p) > 1e-3
+        y[13], y[14] = want_p, want_y
+        for f in (fast.rhs, lambda tt, yy: rhs(tt, yy, ref)):
+            d = f(t, y)
+            assert abs(d[13]) * tau < 1e-6 and abs(d[14]) * tau < 1e-6, (t, d[13:15])
+            y2 = y.copy()
+            y2[13] += 0.01
+            assert f(t, y2)[13] == pytest.approx(-0.01 / tau, rel=1e-4)
+        # no pitch/yaw jet moment: the pitch acceleration is the fins' and aerodynamics' only
+        no_jets = traj._model(ms, law.command, ms.tables, ms.thrust, True)
+        no_jets = type(no_jets)(**{**no_jets.__dict__, "jet_force": 0.0})
+        np.testing.assert_allclose(rhs(t, y, no_jets)[11:13], rhs(t, y, ref)[11:13],
+                                   rtol=1e-12, atol=1e-15)
+
+
+def test_stage1_fin_schedule_the_trajectory_cannot_fly_is_bad_input():
+    """An integral gain (no integrator state in the 6-DOF) or no schedule with grid fins:
+    a ConfigError naming the key, before anything is flown."""
+    from launcher_cli.errors import ConfigError
+
+    n = len(load_config(CONFIGS / "launcher.yaml").config.vehicle.autopilot.gains.time_s)
+    lc = load_config(CONFIGS / "launcher.yaml",
+                     [f"vehicle.autopilot.gains.integral={[0.0] * (n - 1) + [0.5]}"])
+    with pytest.raises(ConfigError, match="gains.integral: 'lvdyn trajectory' flies"):
+        traj.build_mission(lc.config, lc.where)
+    lc = load_config(CONFIGS / "launcher.yaml", [f"vehicle.autopilot.gains.integral={[0.0] * n}"])
+    assert traj.build_mission(lc.config, lc.where).fin_gains is not None
+    lc = load_config(CONFIGS / "launcher.yaml", ["vehicle.autopilot.gains=null"])
+    with pytest.raises(ConfigError, match="vehicle.autopilot.gains: the trajectory"):
+        traj.build_mission(lc.config, lc.where)
 
 
 # ----------------------------------------------------------------------------- integrator
@@ -611,7 +682,7 @@ def test_compiled_integrator_flies_the_scipy_ascent():
     work (their step sequences differ by rounding only: evaluations within 5 %, observed
     1.2 %)."""
     lc = load_config(CONFIGS / "launcher.yaml",
-                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1894"])
+                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1909"])
     ours = traj.fly(lc, rtol=1e-8, stop_at_last_burnout=True)
     sci = traj.fly(lc, rtol=1e-8, stop_at_last_burnout=True, integrator="scipy")
     best = traj.fly(lc, rtol=1e-12, stop_at_last_burnout=True)
@@ -631,7 +702,7 @@ def test_compiled_integrator_stops_at_the_ground_like_scipy():
     from launcher_cli.errors import AnalysisError
 
     lc = load_config(CONFIGS / "launcher.yaml",
-                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1894",
+                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1909",
                       "mission.guidance.pitch_kick_deg=75.0"])
     msgs = []
     for integrator in ("compiled", "scipy"):

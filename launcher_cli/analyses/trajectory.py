@@ -266,6 +266,7 @@ class Mission:
     thrust_table: ThrustTableRows = field(default_factory=list)
     aero_table: tuple[F, F, F, F] | None = None
     wind_table: tuple[F, F, F] | None = None
+    fin_gains: tuple[F, F, F] | None = None      # vehicle.autopilot.gains (time, K_a, K_r)
 
 
 def build_mission(cfg: Config, where: Callable[..., str]) -> Mission:
@@ -312,7 +313,24 @@ def build_mission(cfg: Config, where: Callable[..., str]) -> Mission:
         wind.altitude_m, wind.east_m_s, wind.north_m_s))
     return Mission(cfg, v, r0, v0, q0, y_plane, bps, times[0].burnout, t_last, diam,
                    thrust, _aero_of(v), tables, _thrust_table(v, thrust),
-                   aero_table, wind_table)  # type: ignore[arg-type]
+                   aero_table, wind_table, _fin_gains(v, where))  # type: ignore[arg-type]
+
+
+def _fin_gains(v: Vehicle, where: Callable[..., str]) -> tuple[F, F, F] | None:
+    """The fin loop's gain schedule, as margins flies it (``flight_point.autopilot_at``):
+    while the fins are active the trajectory's fins fly the same law and gains."""
+    if v.effectors.grid_fins is None:
+        return None
+    g = v.autopilot.gains
+    if g is None:
+        raise ConfigError(f"{where('vehicle', 'autopilot')}: vehicle.autopilot.gains: the "
+                          "trajectory's stage 1 flies the grid fins on the gain schedule")
+    if g.integral is not None and any(k != 0.0 for k in g.integral):
+        raise ConfigError(f"{where('vehicle', 'autopilot', 'gains', 'integral')}: vehicle."
+                          "autopilot.gains.integral: 'lvdyn trajectory' flies the fin loop "
+                          "without an integrator state (attitude and rate gains only); "
+                          "remove the integral gains or set them to 0")
+    return tuple(np.asarray(x, float) for x in (g.time_s, g.attitude, g.rate))  # type: ignore
 
 
 def _props_from_tables(tables, t: float) -> tuple[float, float, float, float]:
@@ -329,7 +347,7 @@ def _props_from_tables(tables, t: float) -> tuple[float, float, float, float]:
             float(np.interp(t, ts, rows[:, 2])), float(np.interp(t, ts, rows[:, 3])))
 
 
-def _control(ms: Mission, fins_on: bool) -> dict[str, float | bool]:
+def _control(ms: Mission, fins_on: bool) -> dict[str, object]:
     """Attitude-control and effector parameters of the flight model (both paths)."""
     v = ms.vehicle
     ac = ms.cfg.mission.attitude_control
@@ -348,7 +366,7 @@ def _control(ms: Mission, fins_on: bool) -> dict[str, float | bool]:
         jet_force=jets.force if jets else 0.0,
         jet_station=jets.station if jets else 0.0,
         jet_roll_moment=jets.roll_moment if jets else 0.0,
-        fins_active=bool(fins) and fins_on)
+        fins_active=bool(fins) and fins_on, fin_gains=ms.fin_gains)
 
 
 def _model(ms: Mission, command, tables, thrust, fins: bool = True) -> FlightModel:

@@ -16,7 +16,16 @@ choice for translation).  Moments: aerodynamic at the centre of pressure, fins a
 station, jets up to ``T_jet k l`` in pitch and yaw and ``2 T_jet l_roll k`` in roll (Eq. 8).
 Attitude control: the commanded moment ``I (w_n^2 phi - 2 zeta w_n omega)`` with ``phi`` the
 small rotation from the body to the commanded frame, allocated to the fins first (position
-and rate limited, first-order actuator) and the jets for the rest.
+and rate limited, first-order actuator) and the jets for the rest.  With a fin gain schedule
+(``fin_gains``: the margins analysis's ``vehicle.autopilot.gains``) the fins fly the fin
+loop of :mod:`launcher_cli.physics.pitch_loop` instead, ``delta_c = -(K_a theta + K_r q)``
+with the gains interpolated at t (``np.interp``) and the pitch-loop signs (positive
+deflection: force along +z, :mod:`launcher_cli.physics.effectors`): in pitch the attitude
+error is ``theta = -phi_y``, so ``delta_p = K_a phi_y - K_r omega_y``; in yaw the same law
+mirrored (``delta_y = -(K_a phi_z - K_r omega_z)``, a +y force aft gives a negative yaw
+moment); the jets then carry roll only while the fins are active (the fin loop margins
+analyses has no jets).  The schedule's filters, sample rate and computation delay are not
+flown (unit DC gain; the rigid 6-DOF has no bending to filter).
 
 This module is the readable reference; :mod:`launcher_cli.physics.flight_fast` is the same
 right-hand side compiled (numba) on pre-sampled tables, which ``lvdyn trajectory`` flies.
@@ -33,7 +42,7 @@ from numpy.typing import NDArray
 from launcher_cli.physics.atmosphere import TOP, us76
 from launcher_cli.physics.earth import J2, OMEGA_E, enu_basis, gravity_j2
 
-__all__ = ["FlightModel", "rhs", "quat_to_dcm", "dcm_to_quat", "quat_multiply",
+__all__ = ["FlightModel", "rhs", "fin_command", "quat_to_dcm", "dcm_to_quat", "quat_multiply",
            "geodetic_fast", "derived", "WGS84_A", "WGS84_F"]
 
 F = NDArray[np.float64]
@@ -129,6 +138,20 @@ class FlightModel:
     atmosphere: bool = True
     j2: bool = True
     fins_active: bool = True         # off: fins stay where they are (out of the atmosphere)
+    # fin gain schedule (time [s], attitude gain [rad/rad], rate gain [s]); None: the
+    # commanded-moment law above for the fins too
+    fin_gains: tuple[F, F, F] | None = None
+
+
+def fin_command(t: float, phi: F, w: F, gains: tuple[F, F, F], fin_max: float
+                ) -> tuple[float, float]:
+    """(pitch, yaw) fin deflection command [rad] of the fin loop (module docstring), held
+    at +-fin_max."""
+    ts, ka_s, kr_s = gains
+    ka, kr = float(np.interp(t, ts, ka_s)), float(np.interp(t, ts, kr_s))
+    dp = float(np.clip(ka * phi[1] - kr * w[1], -fin_max, fin_max))
+    dy = float(np.clip(-(ka * phi[2] - kr * w[2]), -fin_max, fin_max))
+    return dp, dy
 
 
 def derived(t: float, y: F, fm: FlightModel) -> dict[str, float | F]:
@@ -203,7 +226,11 @@ def rhs(t: float, y: F, fm: FlightModel) -> F:
     dp_cmd = dy_cmd = 0.0
     if not fm.fins_active:
         fin_force = 0.0
-    if fin_force > 0 and abs(l_fin) > 1e-6:
+    gain_law = fm.fin_gains is not None and fin_force > 0
+    if gain_law:
+        assert fm.fin_gains is not None
+        dp_cmd, dy_cmd = fin_command(t, phi, w, fm.fin_gains, fm.fin_max)
+    elif fin_force > 0 and abs(l_fin) > 1e-6:
         # M_y = -l F_z, M_z = l F_y; fins push F = qbar k delta along z (pitch), y (yaw)
         dp_cmd = float(np.clip(-m_des[1] / l_fin / fin_force, -fm.fin_max, fm.fin_max))
         dy_cmd = float(np.clip(m_des[2] / l_fin / fin_force, -fm.fin_max, fm.fin_max))
@@ -214,6 +241,8 @@ def rhs(t: float, y: F, fm: FlightModel) -> F:
     if fm.jet_force > 0 or fm.jet_roll_moment > 0:
         l_jet = abs(xcg - fm.jet_station)
         rest = m_des - m_fin
+        if gain_law:                 # the fin loop alone in pitch and yaw
+            rest[1:] = 0.0
         lim = np.array([fm.jet_roll_moment, fm.jet_force * l_jet, fm.jet_force * l_jet])
         mb = mb + np.clip(rest, -lim, lim)
     if fm.fins_active:

@@ -15,7 +15,10 @@ is the same (``tests/test_trajectory.py``: 1e-6 m and 1e-9 rad at the last solid
 - US76 in closed form (the formulas and layer constants of ``fluids.ATMOSPHERE_1976``,
   which :func:`launcher_cli.physics.atmosphere.us76` calls), zero above ``TOP``;
 - the guidance laws of :mod:`launcher_cli.physics.guidance` by mode number and parameter
-  vector (``packed()``).
+  vector (``packed()``);
+- the fin gain schedule (``FlightModel.fin_gains``: time, attitude and rate gains) at the
+  end of the parameter vector (``params[I_GAIN_N]`` nodes from ``N_PARAMS``), interpolated
+  as the reference does; no nodes: the commanded-moment law for the fins too.
 
 :class:`CompiledFlight` holds the arrays; ``rhs(t, y)``, ``altitude(t, y)`` and
 ``outputs(ts, ys)`` (the named derived quantities of :data:`OUTPUTS` per sample) evaluate
@@ -75,7 +78,8 @@ I_JET_FORCE, I_JET_STATION, I_JET_ROLL = 9, 10, 11
 I_GRAVITY, I_ATMOSPHERE, I_J2ON, I_FINS_ACTIVE, I_HAS_AERO, I_HAS_WIND = 12, 13, 14, 15, 16, 17
 I_MODE = 18
 I_GUIDANCE = 19          # guidance.N_GUIDANCE_PARAMS values from here
-N_PARAMS = I_GUIDANCE + N_GUIDANCE_PARAMS
+I_GAIN_N = I_GUIDANCE + N_GUIDANCE_PARAMS   # nodes n of the fin gain schedule (0: none)
+N_PARAMS = I_GAIN_N + 1  # then n times, n attitude gains [rad/rad], n rate gains [s]
 
 
 #: columns of ``CompiledFlight.outputs``
@@ -378,7 +382,7 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         mb2 += la * fa1
     # attitude control
     r, v, w = y[0:3], y[3:6], y[10:13]
-    cc = _command(t, r, v, int(p[I_MODE]), p[I_GUIDANCE:])
+    cc = _command(t, r, v, int(p[I_MODE]), p[I_GUIDANCE:I_GAIN_N])
     # e = c^T cc: only its off-diagonal terms enter phi
     e21 = c[0, 2] * cc[0, 1] + c[1, 2] * cc[1, 1] + c[2, 2] * cc[2, 1]
     e12 = c[0, 1] * cc[0, 2] + c[1, 1] * cc[1, 2] + c[2, 1] * cc[2, 2]
@@ -399,7 +403,17 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     if not fins_active:
         fin_force = 0.0
     fin_max = p[I_FIN_MAX]
-    if fin_force > 0 and abs(l_fin) > 1e-6:
+    n_gain = int(p[I_GAIN_N])
+    gain_law = n_gain > 0 and fin_force > 0
+    if gain_law:
+        # the fin loop (flight.fin_command): delta_p = K_a phi_y - K_r w_y, yaw mirrored
+        gt = p[N_PARAMS:N_PARAMS + n_gain]
+        j = _locate(t, gt)
+        ka = _interp_at(t, gt, p[N_PARAMS + n_gain:N_PARAMS + 2 * n_gain], j)
+        kr = _interp_at(t, gt, p[N_PARAMS + 2 * n_gain:N_PARAMS + 3 * n_gain], j)
+        dp_cmd = _clip(ka * phi1 - kr * w[1], -fin_max, fin_max)
+        dy_cmd = _clip(-(ka * phi2 - kr * w[2]), -fin_max, fin_max)
+    elif fin_force > 0 and abs(l_fin) > 1e-6:
         dp_cmd = _clip(-m_des1 / l_fin / fin_force, -fin_max, fin_max)
         dy_cmd = _clip(m_des2 / l_fin / fin_force, -fin_max, fin_max)
     ff1, ff2 = fin_force * dy, fin_force * dp
@@ -414,8 +428,9 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         l_jet = abs(xcg - p[I_JET_STATION])
         lim_pitch = jet_force * l_jet
         mb0 += _clip(m_des0 - 0.0, -jet_roll, jet_roll)
-        mb1 += _clip(m_des1 - m_fin1, -lim_pitch, lim_pitch)
-        mb2 += _clip(m_des2 - m_fin2, -lim_pitch, lim_pitch)
+        if not gain_law:             # with the fin loop the jets carry roll only
+            mb1 += _clip(m_des1 - m_fin1, -lim_pitch, lim_pitch)
+            mb2 += _clip(m_des2 - m_fin2, -lim_pitch, lim_pitch)
     if fins_active:
         tau, rate = p[I_FIN_TAU], p[I_FIN_RATE]
         ddp = _clip((dp_cmd - dp) / tau, -rate, rate)
@@ -540,12 +555,14 @@ def compile_flight(mass: list[tuple[float, float, F, F]],
                    jet_force: float = 0.0, jet_station: float = 0.0,
                    jet_roll_moment: float = 0.0, gravity: bool = True,
                    atmosphere: bool = True, j2: bool = True,
-                   fins_active: bool = True) -> CompiledFlight:
+                   fins_active: bool = True,
+                   fin_gains: tuple[F, F, F] | None = None) -> CompiledFlight:
     """``mass``: (a, b, nodes, rows (m, x_cg, I_x, I_t)) per phase; ``thrust``: (t_ignition,
     t_burn-out, A_exit, nodes of t - t_ignition, vacuum thrust) per stage; ``aero``: (Mach,
     C_A, C_N_alpha, x_cp); ``wind``: (altitude, east, north); ``guidance``: a law's
     ``packed()``; the rest as :class:`launcher_cli.physics.flight.FlightModel`."""
-    p = np.zeros(N_PARAMS)
+    n_gain = 0 if fin_gains is None else len(fin_gains[0])
+    p = np.zeros(N_PARAMS + 3 * n_gain)
     p[I_S_REF], p[I_WN], p[I_ZETA], p[I_WN_ROLL] = s_ref, wn, zeta, wn_roll
     p[I_FIN_K], p[I_FIN_STATION], p[I_FIN_MAX] = fin_k, fin_station, fin_max
     p[I_FIN_RATE], p[I_FIN_TAU] = fin_rate, fin_tau
@@ -555,7 +572,10 @@ def compile_flight(mass: list[tuple[float, float, F, F]],
         wind is not None
     mode, g = guidance
     p[I_MODE] = mode
-    p[I_GUIDANCE:] = g
+    p[I_GUIDANCE:I_GAIN_N] = g
+    p[I_GAIN_N] = n_gain
+    if fin_gains is not None:
+        p[N_PARAMS:] = np.concatenate([np.asarray(x, float) for x in fin_gains])
     m_ab = np.array([[a, b] for a, b, _, _ in mass], dtype=float).reshape(-1, 2)
     m_t, m_rows, m_n = _pad([(np.asarray(ts, float), np.asarray(rows, float))
                              for _, _, ts, rows in mass])
