@@ -226,7 +226,7 @@ def rhs(t: float, y: F, fm: FlightModel) -> F:
     dp_cmd = dy_cmd = 0.0
     if not fm.fins_active:
         fin_force = 0.0
-    gain_law = fm.fin_gains is not None and fin_force > 0
+    gain_law = fm.fin_gains is not None and fm.fins_active
     if gain_law:
         assert fm.fin_gains is not None
         dp_cmd, dy_cmd = fin_command(t, phi, w, fm.fin_gains, fm.fin_max)

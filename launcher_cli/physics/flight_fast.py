@@ -404,7 +404,7 @@ def _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
         fin_force = 0.0
     fin_max = p[I_FIN_MAX]
     n_gain = int(p[I_GAIN_N])
-    gain_law = n_gain > 0 and fin_force > 0
+    gain_law = n_gain > 0 and fins_active
     if gain_law:
         # the fin loop (flight.fin_command): delta_p = K_a phi_y - K_r w_y, yaw mirrored
         gt = p[N_PARAMS:N_PARAMS + n_gain]
