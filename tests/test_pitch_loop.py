@@ -97,7 +97,9 @@ def test_trajectory_pitch_moment_per_fin_deflection_equals_the_linear_model(laun
 
     cfg = launcher.config
     ms = build_mission(cfg, launcher.where)
-    t = 38.0                 # a node of the trajectory's mass-property table (14 + 6 x 4 s)
+    # a node of the trajectory's mass-property tables (the beam model exactly), near 38 s
+    nodes = np.concatenate([ts for _, _, ts, _ in ms.tables])
+    t = float(nodes[np.argmin(np.abs(nodes - 38.0))])
     # the jets off: trajectory's allocation would give them the fins' moment error
     fm = replace(_model(ms, lambda *_: np.eye(3), ms.tables, ms.thrust), jet_force=0.0,
                  jet_roll_moment=0.0)
