@@ -409,6 +409,17 @@ MISSION_DISPERSION_KEYS: dict[str, str] = {
 }
 
 
+def _known_dispersions(v: dict[str, Dispersion], keys: dict[str, str], what: str,
+                       who: str) -> dict[str, Dispersion]:
+    """``v`` unless it names a dispersion ``keys`` does not list (then a ValueError that
+    lists the keys ``who`` understands)."""
+    bad = [k for k in v if k not in keys]
+    if bad:
+        raise ValueError(f"unknown {what} {', '.join(map(repr, bad))}; {who} understands "
+                         f"{', '.join(keys)}")
+    return v
+
+
 class Vehicle(Strict):
     name: str
     stages: list[Stage] = Field(default_factory=list, description="first entry burns first "
@@ -431,11 +442,7 @@ class Vehicle(Strict):
     @field_validator("dispersions")
     @classmethod
     def _known(cls, v: dict[str, Dispersion]) -> dict[str, Dispersion]:
-        bad = [k for k in v if k not in DISPERSION_KEYS]
-        if bad:
-            raise ValueError(f"unknown dispersion {', '.join(map(repr, bad))}; the model "
-                             f"understands {', '.join(DISPERSION_KEYS)}")
-        return v
+        return _known_dispersions(v, DISPERSION_KEYS, "dispersion", "the model")
 
     @model_validator(mode="after")
     def _correlations(self) -> Vehicle:
@@ -510,11 +517,8 @@ class Mission(Strict):
     @field_validator("dispersions")
     @classmethod
     def _known(cls, v: dict[str, Dispersion]) -> dict[str, Dispersion]:
-        bad = [k for k in v if k not in MISSION_DISPERSION_KEYS]
-        if bad:
-            raise ValueError(f"unknown mission dispersion {', '.join(map(repr, bad))}; the "
-                             f"ascent understands {', '.join(MISSION_DISPERSION_KEYS)}")
-        return v
+        return _known_dispersions(v, MISSION_DISPERSION_KEYS, "mission dispersion",
+                                  "the ascent")
 
     @model_validator(mode="after")
     def _correlations(self) -> Mission:
