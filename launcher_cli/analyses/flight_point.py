@@ -217,6 +217,16 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
         fill = list(c.tank_fill) if c.tank_fill is not None else [tk.fill_fraction
                                                                     for tk in tanks]
         beam = beam_at(v, c.time, tank_fill=fill if tanks else None)
+        lo, hi = beam.x_range
+        for key, sensor in (("imu", imu), ("rate_gyro", gyro)):
+            if not lo - 1e-9 <= sensor.station_m <= hi + 1e-9:
+                key = key if getattr(v.sensors, key) is not None else \
+                    ("rate_gyro" if key == "imu" else "imu")
+                raise ConfigError(
+                    f"{w('vehicle', 'sensors', key, 'station_m')}: vehicle.sensors.{key}."
+                    f"station_m = {sensor.station_m:g} m is off the vehicle at t = "
+                    f"{c.time:g} s (the parts still attached span {lo:g}..{hi:g} m): a "
+                    "sensor must ride on a part that is attached at every analysed time")
         mp = mass_properties(beam.segments, beam.points)
         if c.thrust is not None:
             t_n = c.thrust
