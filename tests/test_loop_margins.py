@@ -265,7 +265,7 @@ def test_batch_equals_loop_margins_on_random_loops():
                 assert abs(gm - x.margin) <= 1e-9 * max(1.0, abs(x.margin))
             n_total += len(ref)
         for key in ["aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
-                    "crossover_omega"]:
+                    "rigid_delay_margin", "crossover_omega"]:
             x, y = float(out[key][i]), getattr(rep, key)
             assert (math.isnan(x) and math.isnan(y)) or abs(x - y) <= 1e-9 * max(1.0, abs(y))
     assert n_total > 100
@@ -363,3 +363,39 @@ def test_marginal_closed_loop_pole_does_not_contradict_the_nyquist_count():
     near = cl[np.abs(cl.real) < 1e-6]
     assert len(near) == 2 and np.all(np.abs(np.abs(near.imag) - 9.3886) < 1e-3)
     assert np.all(cl[np.abs(cl.real) >= 1e-6].real < 0)
+
+
+def test_rigid_delay_margin_leaves_out_a_phase_stabilised_mode():
+    # a mode whose slope sign stabilises it (kb > 0) crosses 0 dB in its band: it is
+    # phase-stabilised.  Reference: the gain crossings of the loop found independently (a
+    # 400,001-point grid of control's frequency response, each sign change of |L| - 1 refined
+    # by brentq to 1e-13), classified by hand (within a factor 1.25 of the mode: the mode's),
+    # each with DM = PM / w.  delay_margin is the smallest of all, rigid_delay_margin the
+    # smallest of the rigid ones, both to 1e-8; the mode's is the smaller, so the two differ.
+    wb, zb, kb = 25.0, 0.005, 2.0
+    loop = (KA + KR * S) * ACT * (MU_C / (S**2 - MU_A) + kb / (S**2 + 2 * zb * wb * S + wb**2))
+    tau = 0.02
+    rep = loop_margins(loop, delay=tau, modes={"bending1": wb})
+
+    def lj(w):
+        return complex(np.asarray(control.frequency_response(loop, [w]).complex).ravel()[0]
+                       * np.exp(-1j * w * tau))
+
+    grid = np.geomspace(0.01, 1000.0, 400_001)
+    mag = np.abs(np.asarray(control.frequency_response(loop, grid).complex).ravel())
+    f = np.log(mag)
+    idx = np.nonzero(np.sign(f[:-1]) != np.sign(f[1:]))[0]
+    ws = [brentq(lambda w: math.log(abs(lj(w))), grid[i], grid[i + 1], xtol=1e-13)
+          for i in idx]
+    dms = []
+    for w in ws:
+        pm = _pm(lj(w))
+        dms.append((math.radians(pm if pm >= 0 else pm + 360.0) / w,
+                    abs(math.log(w / wb)) <= math.log(1.25)))
+    mode_dm = [d for d, in_band in dms if in_band]
+    rigid_dm = [d for d, in_band in dms if not in_band]
+    assert mode_dm and rigid_dm
+    assert min(mode_dm) < min(rigid_dm)
+    assert rep.delay_margin == pytest.approx(min(d for d, _ in dms), rel=1e-8)
+    assert rep.rigid_delay_margin == pytest.approx(min(rigid_dm), rel=1e-8)
+    assert math.isfinite(rep.mode_phase_margin_deg["bending1"])

@@ -49,7 +49,7 @@ from launcher_cli.physics.pitch_loop import (
 
 __all__ = ["MarginsResult", "nominal_loop", "conditions_for", "design_cases", "evaluate",
            "compute_margins", "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table",
-           "worst_cases", "write_margins"]
+           "worst_cases", "write_margins", "delay_requirement"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -59,7 +59,8 @@ MARGIN_NAMES: dict[str, tuple[str, str]] = {
     "aero_gain_margin": ("dB", "aerodynamic gain margin (gain reduction)"),
     "rigid_gain_margin": ("dB", "rigid-body gain margin (gain increase)"),
     "phase_margin": ("degree", "rigid-body phase margin"),
-    "delay_margin": ("s", "delay margin"),
+    "delay_margin": ("s", "delay margin over every gain crossing"),
+    "rigid_delay_margin": ("s", "rigid-body delay margin (rigid-band and drift gain crossings)"),
     "disk_margin": ("1", "symmetric disk margin alpha"),
 }
 
@@ -273,16 +274,24 @@ def requirement_table(st: MarginsSettings, mode_names: list[str]) -> list[tuple[
     rows = [("stable", 1.0, "1"), ("aero_gain_margin", r.aero_gain_margin_db, "dB"),
             ("rigid_gain_margin", r.rigid_gain_margin_db, "dB"),
             ("phase_margin", r.phase_margin_deg, "degree"),
-            ("delay_margin", r.delay_margin_s, "s")]
+            (delay_requirement(st), r.delay_margin_s, "s")]
     rows += [(f"mode:{m}", r.mode_peak_gain_db, "dB") for m in mode_names]
     return rows
+
+
+def delay_requirement(st: MarginsSettings) -> str:
+    """The margin the delay requirement judges: ``rigid_delay_margin`` (the rigid-band and
+    drift crossings, default) or ``delay_margin`` (every crossing), by
+    ``requirements.delay_margin_crossings``."""
+    return "delay_margin" if st.requirements.delay_margin_crossings == "all" \
+        else "rigid_delay_margin"
 
 
 def _passes(rep: MarginReport, fp: FlightPoint, st: MarginsSettings, mode_names: list[str]
             ) -> list[bool]:
     return _passes_values(bool(rep.stable), float(rep.aero_gain_margin),
                           float(rep.rigid_gain_margin), float(rep.phase_margin),
-                          float(rep.delay_margin), rep.mode_peak_gain_db,
+                          float(getattr(rep, delay_requirement(st))), rep.mode_peak_gain_db,
                           rep.mode_phase_margin_deg, fp.mu_alpha, st, mode_names)
 
 
@@ -519,20 +528,22 @@ def _fmt(x: float, f: str = ".1f") -> str:
 def _summary(res: MarginsResult, out: AnalysisResult) -> None:
     nt, nc, nr = res.passed.shape
     out.summary.append(f"margins: {nt} flight slices x {nc} cases from {res.source}")
+    dname = next((q[0] for q in res.requirements if q[0].endswith("delay_margin")),
+                 "delay_margin")
     for k, row in enumerate(res.evaluations):
         r = row[0].report
         fails = [res.requirements[j][0] for j in range(nr) if not res.passed[k, :, j].all()]
         out.summary.append(
             f"  t = {res.times[k]:7.2f} s ({res.points[k].phase}): aero GM "
             f"{_fmt(r.aero_gain_margin)} dB, rigid GM {_fmt(r.rigid_gain_margin)} dB, PM "
-            f"{_fmt(r.phase_margin)} deg, delay {_fmt(r.delay_margin, '.3f')} s, "
+            f"{_fmt(r.phase_margin)} deg, delay {_fmt(getattr(r, dname), '.3f')} s, "
             f"{'stable' if r.stable else 'UNSTABLE'}"
             + (f"; fails: {', '.join(fails)}" if fails else "; all requirements met"))
     bad = int((~res.passed.all(axis=2)).sum())
     out.summary.append(f"requirements: {bad} of {nt * nc} slice-cases miss at least one")
     # pass/fail table: per slice and requirement, how many of the cases fail
     short = {"aero_gain_margin": "aero_GM", "rigid_gain_margin": "rigid_GM",
-             "phase_margin": "PM", "delay_margin": "delay"}
+             "phase_margin": "PM", "delay_margin": "delay", "rigid_delay_margin": "delay"}
     names = [short.get(r[0], r[0].removeprefix("mode:")) for r in res.requirements]
     widths = [max(len(n), len(f"{nc}/{nc}")) + 2 for n in names]
     out.summary.append("  failing cases per slice and requirement:")
@@ -773,15 +784,19 @@ def _campaign_batched(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
             o = outs[i]
             vals_k = {"aero_gain_margin": r.aero_gain_margin[i],
                       "rigid_gain_margin": r.rigid_gain_margin[i],
-                      "phase_margin": r.phase_margin[i], "delay_margin": r.delay_margin[i]}
+                      "phase_margin": r.phase_margin[i], "delay_margin": r.delay_margin[i],
+                      "rigid_delay_margin": r.rigid_delay_margin[i]}
             for name, x in vals_k.items():
                 o[name][k] = float(x)
             o["stable"][k] = float(r.n_unstable[i] == 0)
             peaks = {m: float(r.mode_peak_gain_db[i, j]) for j, m in enumerate(mode_names)}
             pms = {m: float(r.mode_phase_margin_deg[i, j]) for j, m in enumerate(mode_names)}
             o["mode_peak_gain"][k] = [peaks[m] for m in mode_names]
-            o["pass"][k] = _passes_values(r.n_unstable[i] == 0, *vals_k.values(), peaks, pms,
-                                          fpds[i].mu_alpha, st, mode_names)
+            o["pass"][k] = _passes_values(
+                r.n_unstable[i] == 0, float(vals_k["aero_gain_margin"]),
+                float(vals_k["rigid_gain_margin"]), float(vals_k["phase_margin"]),
+                float(vals_k[delay_requirement(st)]), peaks, pms, fpds[i].mu_alpha, st,
+                mode_names)
             if st.discrete:
                 rep = _discrete_report(fpds[i], ap, vals, st, st.drift, modes[i])
                 if rep is not None:

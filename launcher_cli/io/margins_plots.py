@@ -50,7 +50,12 @@ def plot_margins(res: MarginsResult, out: Path, fmt: str) -> list[Path]:
     paths = []
     t = res.times
     fig, axes = new_figure(2, 2, 11.0, 7.0, sharex=True)
+    delay = next((q[0] for q in res.requirements if q[0].endswith("delay_margin")),
+                 "delay_margin")
     for ax, (name, lab, _) in zip(axes.ravel(), _PANELS, strict=True):
+        if name == "delay_margin":
+            name = delay
+            lab = "rigid-body delay margin [s]" if delay.startswith("rigid") else lab
         vals = _grid(res, name)
         _envelope(ax, t, vals, "dispersion envelope")
         ax.plot(t, vals[:, 0], "o-", color="tab:blue", ms=3, label="nominal")

@@ -27,8 +27,8 @@ __all__ = ["READERS", "ORBIT_TOLERANCE", "MARGIN_NAMES"]
 # figures); the config gives the target only
 ORBIT_TOLERANCE = {"altitude_m": 15.0e3, "inclination_deg": 0.15}
 
-MARGIN_NAMES = ["aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
-                "disk_margin"]
+MARGIN_NAMES = ["aero_gain_margin", "rigid_gain_margin", "phase_margin", "rigid_delay_margin",
+                "delay_margin", "disk_margin"]
 _DPI = 90
 
 

@@ -128,10 +128,11 @@ class BatchResult:
     aero_gain_margin: F
     rigid_gain_margin: F
     phase_margin: F
-    delay_margin: F
+    delay_margin: F                         # every gain crossing
     crossover_omega: F
     mode_peak_gain_db: F                    # (n_cases, n_modes)
     mode_phase_margin_deg: F                # (n_cases, n_modes), NaN: gain-stabilised
+    rigid_delay_margin: F = field(default_factory=lambda: np.zeros(0))  # rigid-band, drift
 
 
 @dataclass
@@ -193,14 +194,14 @@ class CaseStack:
         nan = np.full(nc, np.nan)
         res = BatchResult(np.zeros(nc, np.int64), nan.copy(), nan.copy(), nan.copy(),
                           nan.copy(), nan.copy(), np.full((nc, nm), np.nan),
-                          np.full((nc, nm), np.nan))
+                          np.full((nc, nm), np.nan), nan.copy())
         for idx, a, b, c, d, tau in self.loops(autopilots):
             r = batch_margins(a, b, c, d, tau, self.omega_range[idx], band=self.band,
                               mode_omega=self.mode_omega[idx], mode_peaks=True,
                               modes={f"m{j}": 1.0 for j in range(nm)})
             res.n_unstable[idx] = batch_unstable(a, b, c, d, tau, self.pade_order)
             for k in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
-                      "crossover_omega"):
+                      "rigid_delay_margin", "crossover_omega"):
                 getattr(res, k)[idx] = r[k]
             res.mode_peak_gain_db[idx] = r["mode_peak_gain_db"]
             src, pm = r["gain_source"], r["pm"]

@@ -77,7 +77,10 @@ mode; their delay margins still count in ``delay_margin``).
   crossings above the crossover with ``|L| < 1``.
 * Without a rigid-band gain crossing these two take every rigid-band phase crossing with
   ``|L| > 1``, respectively ``|L| < 1``, and ``phase_margin`` is NaN.
-* ``phase_margin``: PM at the crossover; ``delay_margin``: min over every gain crossing.
+* ``phase_margin``: PM at the crossover; ``delay_margin``: min over every gain crossing
+  (as MATLAB's ``allmargin`` reports it); ``rigid_delay_margin``: min over the rigid-band
+  and drift gain crossings only (the rigid-body delay margin of the field's conventions, a
+  phase-stabilised mode being judged by its own phase margin; REFERENCES.md, D-CASES).
 * ``mode_peak_gain_db[name]``: max ``20 log10 |L|`` over ``[w / (1 + band), w (1 + band)]``
   (dense grid, then bounded scalar refinement); ``mode_phase_margin_deg[name]``: min ``|PM|``
   over the gain crossings of that mode, NaN (gain-stabilised) if there are none.
@@ -159,6 +162,7 @@ class MarginReport:
     reasons: dict[str, str]
     pade_order: int = 0
     closed_loop_poles: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    rigid_delay_margin: float = math.nan
 
 
 # --------------------------------------------------------------------------------------
@@ -496,6 +500,9 @@ def _classify(wg: np.ndarray, pmg: np.ndarray, dmg: np.ndarray, wp: np.ndarray,
         src_g = np.where(rig & (wg < _DRIFT * wc[:, None]), _DRIFT_CODE, src_g)
     dm = np.where(valid_g, dmg, np.inf).min(axis=1) if wg.shape[1] else np.full(nl, np.inf)
     dm = np.where(np.isfinite(dm), dm, np.nan)
+    body = valid_g & ((src_g == _RIGID) | (src_g == _DRIFT_CODE))
+    dmr = np.where(body, dmg, np.inf).min(axis=1) if wg.shape[1] else np.full(nl, np.inf)
+    dmr = np.where(np.isfinite(dmr), dmr, np.nan)
     rigp = valid_p & (src_p == _RIGID)
     has_c = np.isfinite(wc)[:, None]
     with np.errstate(invalid="ignore"):
@@ -508,6 +515,7 @@ def _classify(wg: np.ndarray, pmg: np.ndarray, dmg: np.ndarray, wp: np.ndarray,
     return {"gain_source": np.where(valid_g, src_g, _RIGID),
             "phase_source": np.where(valid_p, src_p, _RIGID),
             "crossover_omega": wc, "phase_margin": pm, "delay_margin": dm,
+            "rigid_delay_margin": dmr,
             "aero_gain_margin": np.where(np.isfinite(aero), aero, np.nan),
             "rigid_gain_margin": np.where(np.isfinite(rgm), rgm, np.nan)}
 
@@ -736,6 +744,9 @@ def _report(s: _Setup, modes: dict[str, float] | None, rigid_crossover: float | 
     dm = float(cls["delay_margin"][0])
     if not np.isfinite(dm):
         reasons["delay_margin"] = "no gain crossing: |L| never equals 1 in the frequency range"
+    dmr = float(cls["rigid_delay_margin"][0])
+    if not np.isfinite(dmr):
+        reasons["rigid_delay_margin"] = "no rigid-band or drift gain crossing"
     peaks = _mode_peaks(s.ev, modes, band, s.roots_c, float(s.grid[-1]) * 1.5)
     mpm: dict[str, float] = {}
     for k, nm in enumerate(names):
@@ -763,7 +774,8 @@ def _report(s: _Setup, modes: dict[str, float] | None, rigid_crossover: float | 
         disk_gain_margin_db=dgm, disk_phase_margin_deg=dpm, crossover_omega=wc,
         stable=stable, n_unstable_closed_loop=s.n_cl, n_unstable_open_loop=s.n_ol,
         nyquist_encirclements=nyq, mode_peak_gain_db=peaks, mode_phase_margin_deg=mpm,
-        reasons=reasons, pade_order=s.pade_order, closed_loop_poles=s.cl_poles)
+        reasons=reasons, pade_order=s.pade_order, closed_loop_poles=s.cl_poles,
+        rigid_delay_margin=dmr)
 
 
 def _tol(lam: np.ndarray) -> float:
@@ -1169,7 +1181,8 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         ``w180`` [rad/s], ``gm`` [dB] (= -20 log10 |L|), ``phase_gain_db`` of the phase
         crossings, ``gain_source`` / ``phase_source`` (-1 rigid, -2 drift, k >= 0 the k-th
         entry of ``modes``); per loop the classified ``aero_gain_margin``,
-        ``rigid_gain_margin`` [dB], ``phase_margin`` [deg], ``delay_margin`` [s],
+        ``rigid_gain_margin`` [dB], ``phase_margin`` [deg], ``delay_margin`` [s] (every
+        gain crossing), ``rigid_delay_margin`` [s] (rigid-band and drift crossings),
         ``crossover_omega`` [rad/s].  Crossings are sorted by frequency.
 
     Notes
