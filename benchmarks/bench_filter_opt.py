@@ -4,8 +4,11 @@ versus the same optimisation with python-control's ``stability_margins`` inside.
 The problem is the shipped one: ``configs/launcher.yaml`` (every ``analyses.margins`` slice,
 every dispersion vertex, the bending-frequency sweep, the shipped ``analyses.filter_opt``
 settings, seed included), built by :func:`filter_opt.build_problem` exactly as
-``lvdyn filter-opt`` builds it.  Ours: :func:`filter_opt.optimise` run to the end (the design
-``lvdyn filter-opt`` reports), every candidate design it evaluates recorded in order.
+``lvdyn filter-opt`` builds it.  Ours: :func:`filter_opt.optimise` with
+``stop_when_feasible`` (the global stage ends at the first generation whose best design meets
+every requirement), every candidate design it evaluates recorded in order; timed to the first
+candidate that meets every requirement and C2 (the issue's "time to a design meeting every
+requirement").
 
 python-control run to the end would take hours, so the alternative is MEASURED on the first
 ``K`` candidates of that same sequence (the same seed gives the same sequence as long as the
@@ -23,6 +26,7 @@ Environment: ``BENCH_FILTER_OPT_K`` (default 4) candidates for python-control;
 ``BENCH_FILTER_OPT_MAXITER`` and ``BENCH_FILTER_OPT_POLISH`` (default: the config's)
 differential-evolution generations and SLSQP iterations of our run (fewer: a shorter run,
 recorded in the JSON; the ratio is then that of the same problem's evaluations);
+``BENCH_FILTER_OPT_FULL=1`` runs the whole budget (no ``stop_when_feasible``);
 ``BENCH_FILTER_OPT_RESULTS`` a ``filter_opt.h5`` of ``lvdyn filter-opt`` on the same config
 with the same budgets: our design must equal its ``/filter_opt/x`` (same seed, same result).
 """
@@ -57,7 +61,8 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
     nc, nm = len(self.plants), self.mode_omega.shape[1]
     nan = np.full(nc, np.nan)
     res = BatchResult(np.zeros(nc, np.int64), nan.copy(), nan.copy(), nan.copy(), nan.copy(),
-                      nan.copy(), np.full((nc, nm), np.nan), np.full((nc, nm), np.nan))
+                      nan.copy(), np.full((nc, nm), np.nan), np.full((nc, nm), np.nan),
+                      nan.copy())
     for idx, a, b, c, d, tau in self.loops(autopilots):
         for i, case in enumerate(idx):
             sys_ = control.ss(a[i], b[i], c[i], d[i])
@@ -85,7 +90,7 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
             cls = PM._classify(row(wg), row(pmg), row(dm), row(wp), row(-20 * np.log10(gmv)),
                                self.mode_omega[case], None, self.band)
             for k in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
-                      "crossover_omega"):
+                      "rigid_delay_margin", "crossover_omega"):
                 getattr(res, k)[case] = cls[k][0]
             for j in range(nm):
                 w0 = self.mode_omega[case, j]
@@ -116,22 +121,32 @@ def main() -> None:
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     FO.score(prob, x0)                             # compile / warm the kernels once
 
+    if os.environ.get("BENCH_FILTER_OPT_FULL") != "1":
+        # the time to a design meeting every requirement: the global stage ends at the first
+        # feasible generation (the polish that follows is not timed)
+        prob.fo = prob.fo.model_copy(update={"stop_when_feasible": True})
     seen: list[tuple[np.ndarray, float]] = []
+    first_feasible: list[tuple[float, int]] = []
     real_score = FO.score
+    t0 = [0.0]
 
     def recording(p: FO.Problem, x: np.ndarray, rigid_weight: float = 0.5) -> FO.Score:
         s = real_score(p, x, rigid_weight)
         seen.append((np.array(x, dtype=float), s.objective))
+        if not first_feasible and FO.feasible(s):
+            first_feasible.append((time.perf_counter() - t0[0], len(seen)))
         return s
 
     FO.score = recording                           # type: ignore[assignment]
     try:
-        t = time.perf_counter()
+        t0[0] = t = time.perf_counter()
         opt = FO.optimise(prob, x0)
-        t_ours = time.perf_counter() - t
+        t_run = time.perf_counter() - t
     finally:
         FO.score = real_score                      # type: ignore[assignment]
-    n_eval = len(seen)
+    # ours: the time (and evaluations) to the first candidate meeting every requirement and
+    # C2; without one, the whole run (and the benchmark is not met)
+    t_ours, n_eval = first_feasible[0] if first_feasible else (t_run, len(seen))
 
     # python-control on the first K candidates of the same sequence
     sub = seen[:k_pc]
@@ -153,7 +168,7 @@ def main() -> None:
     per_pc = t_pc_k / len(sub)
     t_pc_extrapolated = per_pc * n_eval
     s = opt.score
-    feasible = bool(s.n_unstable_cases == 0 and np.all(s.worst <= 0) and s.c2_excess <= 0)
+    feasible = FO.feasible(s)
     fo = prob.fo
     same_as_cli = None
     if os.environ.get("BENCH_FILTER_OPT_RESULTS"):
@@ -165,14 +180,19 @@ def main() -> None:
         "problem": f"SHIPPED vehicle ({CONFIG.relative_to(ROOT)}): {len(prob.points)} slices, "
                    f"{len(prob.cases)} design cases, {len(prob.space.names)} free parameters "
                    f"(free_gains {fo.free_gains}), N = {fo.n_sections}",
-        "method": "ours: filter_opt.optimise run to the end (differential_evolution seed "
-                  f"{fo.seed}, popsize {fo.popsize}, maxiter {fo.maxiter}, then SLSQP "
-                  f"{fo.polish_maxiter}), every candidate recorded; python-control: the same "
+        "method": "ours: filter_opt.optimise (differential_evolution seed "
+                  f"{fo.seed}, popsize {fo.popsize}, maxiter {fo.maxiter}, stop_when_feasible "
+                  f"{fo.stop_when_feasible}, then SLSQP {fo.polish_maxiter}), every candidate "
+                  "recorded, timed to the FIRST CANDIDATE MEETING EVERY REQUIREMENT and C2 "
+                  "(the whole run if none does); python-control: the same "
                   f"objective with CaseStack.evaluate on control.stability_margins (Pade order "
                   f"{prob.stack.pade_order} of the delay), MEASURED on the first {len(sub)} "
                   "candidates of that sequence and EXTRAPOLATED as time per evaluation x our "
-                  "number of evaluations (a full python-control run would take hours)",
+                  "number of evaluations to that candidate (a full python-control run would "
+                  "take hours)",
         "seed": fo.seed, "evaluations_ours": n_eval, "time_ours_s": t_ours,
+        "reached_a_feasible_design": bool(first_feasible),
+        "evaluations_ours_whole_run": len(seen), "time_ours_whole_run_s": t_run,
         "time_per_evaluation_ours_s": t_ours / n_eval,
         "time_ours_first_k_s": t_ours_k,
         "k_python_control": len(sub), "time_python_control_first_k_s": t_pc_k,
@@ -190,7 +210,8 @@ def main() -> None:
                    "unstable_design_cases": s.n_unstable_cases,
                    "worst_excess": dict(zip(s.req_names, s.worst.tolist(), strict=True)),
                    "c2_phase_lag_deg": s.phase_lag_deg, "c2_gain_change_db": s.gain_change_db},
-        "met": bool(t_pc_extrapolated / t_ours >= TARGET and rel.max() < 1e-3),
+        "met": bool(first_feasible and t_pc_extrapolated / t_ours >= TARGET
+                    and rel.max() < 1e-3),
     })
 
 

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from launcher_cli.analyses import filter_opt as FO
 from launcher_cli.analyses import margins as M
 from launcher_cli.cli import app
-from launcher_cli.config.schema import FilterOptSettings, MarginsSettings
+from launcher_cli.config.schema import FilterOptSettings, MarginRequirements, MarginsSettings
 from launcher_cli.physics.filter_design import DesignSpace
 from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Mode, Section, disperse
 
@@ -25,7 +25,7 @@ runner = CliRunner()
 # PD gains for w = 2 rad/s, zeta = 0.7, ideal actuator and computer (no delay), and one
 # bending mode at 30 rad/s (zeta 0.005) that the rate gyro sees at +9 dB open loop: the
 # rigid margins are fine, the mode must be gain-stabilised (-6 dB) for the requirements and
-# the delay margin; a notch at the mode is the known answer.
+# the delay margin over every crossing; a notch at the mode is the known answer.
 W_MODE = 30.0
 
 
@@ -50,7 +50,11 @@ def _single_mode_problem(fo: FilterOptSettings) -> FO.Problem:
              "rate.0.wd_rad_s")
     space = DesignSpace(names, np.full(4, 10.0), np.full(4, 100.0), (poor,), (poor, unit))
     ap = Autopilot(ka, kr, space.attitude, space.rate)
-    st = MarginsSettings(drift=False)
+    # the delay margin judged at every crossing: a phase-stabilised mode would fail it, so
+    # the mode must be gain-stabilised (with the default rigid-body rule the poor start's
+    # mode is phase-stabilised by 30 deg or more and already passes)
+    st = MarginsSettings(drift=False,
+                         requirements=MarginRequirements(delay_margin_crossings="all"))
     return FO.assemble(space, [fp], [ap], [("nominal", {})], np.linspace(-0.05, 0.05, 3),
                        ["bending_1"], st, fo, 10.0)
 
@@ -94,6 +98,24 @@ def test_worst_case_objective_improves_and_history_is_monotone(single_mode):
     assert opt.score.objective < FO.score(prob, x0).objective
     h = [x[2] for x in opt.history]
     assert all(b <= a for a, b in zip(h, h[1:], strict=False))
+
+
+def test_stop_when_feasible_ends_the_global_stage_at_the_first_feasible_generation():
+    # reference: the same seeded run to its full budget; the stopped run is a prefix of it
+    # (its history equals the full run's up to the stop), its design meets every requirement
+    # by the single-loop path, and it costs fewer evaluations
+    kw = {"popsize": 5, "maxiter": 15, "polish_maxiter": 0, "seed": 3}
+    full_p = _single_mode_problem(FilterOptSettings(**kw))
+    stop_p = _single_mode_problem(FilterOptSettings(**kw, stop_when_feasible=True))
+    x0 = full_p.space.encode(full_p.space.attitude, full_p.space.rate)
+    full, stop = FO.optimise(full_p, x0), FO.optimise(stop_p, x0)
+    de_full = [h for h in full.history if h[0] == "differential_evolution"]
+    de_stop = [h for h in stop.history if h[0] == "differential_evolution"]
+    assert 0 < len(de_stop) < len(de_full)
+    assert de_stop == de_full[:len(de_stop)]
+    assert FO.feasible(stop.score) and _exact_pass(stop_p, stop.x).all()
+    assert not FO.feasible(FO.score(stop_p, x0))
+    assert stop.evaluations < full.evaluations
 
 
 def test_same_seed_same_result():

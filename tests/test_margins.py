@@ -41,7 +41,7 @@ def test_results_contract(run_dir):
         assert nc == 17
         for k, units in (("aero_gain_margin", "dB"), ("rigid_gain_margin", "dB"),
                          ("phase_margin", "degree"), ("delay_margin", "s"),
-                         ("disk_margin", "1"), ("stable", "1")):
+                         ("rigid_delay_margin", "s"), ("disk_margin", "1"), ("stable", "1")):
             assert f[f"/margins/{k}"].shape == (nt, nc)
             assert f[f"/margins/{k}"].attrs["units"] == units
             assert f[f"/margins/discrete/{k}"].shape == (nt, nc)
@@ -68,12 +68,61 @@ def test_stored_loop_reproduces_the_stored_margins(run_dir):
                                float(s["delay"][()]), modes=modes, band=s.attrs["mode_band"],
                                omega_range=(float(lo), float(hi)))
             for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin",
-                         "delay_margin", "disk_margin"):
+                         "delay_margin", "rigid_delay_margin", "disk_margin"):
                 stored = f[f"/margins/{name}"][k, 0]
                 got = getattr(rep, name)
                 if np.isfinite(stored):
                     assert got == pytest.approx(stored, rel=1e-9, abs=1e-9)
             assert bool(rep.stable) == bool(f["/margins/stable"][k, 0])
+
+
+def test_delay_requirement_judges_the_configured_crossings(run_dir):
+    """``requirements.delay_margin_crossings``: the default judges the rigid-body delay margin
+    (rigid-band and drift crossings); the pass flags stored in the file follow it exactly,
+    and never the every-crossing minimum where the two differ (reference: the stored
+    crossings, each with DM = PM / w, classified by their stored source)."""
+    with h5py.File(run_dir / "margins.h5") as f:
+        g = f["/margins"]
+        names = [n.decode() if isinstance(n, bytes) else n for n in g["requirement_names"][()]]
+        assert "rigid_delay_margin" in names and "delay_margin" not in names
+        j = names.index("rigid_delay_margin")
+        lim = float(g["requirements/limit"][j])
+        rigid, every = g["rigid_delay_margin"][()], g["delay_margin"][()]
+        ok = np.where(np.isfinite(rigid), rigid >= lim, True)
+        np.testing.assert_array_equal(g["pass"][:, :, j], ok)
+        cr = g["crossings"]
+        src = [x.decode() if isinstance(x, bytes) else x for x in cr["source"][()]]
+        kind = [x.decode() if isinstance(x, bytes) else x for x in cr["kind"][()]]
+        sl, ca, dm = cr["slice"][()], cr["case"][()], cr["delay_margin"][()]
+        differ = 0
+        for k in range(rigid.shape[0]):
+            for c in range(rigid.shape[1]):
+                sel = [i for i in range(len(sl)) if sl[i] == k and ca[i] == c
+                       and kind[i] == "gain"]
+                body = [dm[i] for i in sel if src[i] in ("rigid", "drift")]
+                if body:
+                    assert rigid[k, c] == pytest.approx(min(body), rel=1e-12)
+                if sel:
+                    assert every[k, c] == pytest.approx(min(dm[i] for i in sel), rel=1e-12)
+                differ += int(np.isfinite(rigid[k, c]) and every[k, c] < rigid[k, c])
+        assert differ > 0          # the shipped vehicle has mode crossings: the rule matters
+
+
+def test_delay_requirement_over_every_crossing(tmp_path):
+    r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
+                            "--set", TABLE, "--set", NO_TIMES, "--set",
+                            "analyses.margins.vertices=false", "--set",
+                            "analyses.margins.discrete=false", "--set",
+                            "analyses.margins.requirements.delay_margin_crossings=all",
+                            "--no-plots", "--quiet"])
+    assert r.exit_code == 0, r.output
+    with h5py.File(tmp_path / "margins.h5") as f:
+        g = f["/margins"]
+        names = [n.decode() if isinstance(n, bytes) else n for n in g["requirement_names"][()]]
+        j = names.index("delay_margin")
+        every = g["delay_margin"][()]
+        ok = np.where(np.isfinite(every), every >= float(g["requirements/limit"][j]), True)
+        np.testing.assert_array_equal(g["pass"][:, :, j], ok)
 
 
 def test_fail_on_violation_exit_3_and_relaxed_requirements_exit_0(tmp_path):
@@ -157,6 +206,9 @@ def test_discrete_margins_converge_to_the_continuous_ones():
 
 @pytest.mark.parametrize("sets, text", [
     (["analyses.margins.times_s=[500.0]"], "outside analyses.margins.flight_points"),
+    (["vehicle.sensors.rate_gyro.station_m=17.0", "analyses.margins.flight_points={time_s: "
+      "[250.0], velocity_m_s: [4000.0], dynamic_pressure_Pa: [10.0], mach: [12.0]}"],
+     "vehicle.sensors.rate_gyro.station_m = 17 m is off the vehicle at t = 250 s"),
     (["vehicle.dispersions.wobble={kind: uniform, range_fraction: 0.1}"],
      "unknown dispersion 'wobble'; the model understands mass"),
     (["vehicle.dispersions.mass={kind: normal, sigma_fraction: -0.1}"], "sigma_fraction"),

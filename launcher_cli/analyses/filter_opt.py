@@ -52,7 +52,8 @@ F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
 
 #: The rigid-body requirements (one side of the Pareto trade); the modes are the other.
-RIGID_REQS = ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin")
+RIGID_REQS = ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
+              "rigid_delay_margin")
 _UNIT = Section(100.0, 0.7, 100.0, 0.7)       # a unit section (F = 1) to pad a filter
 
 
@@ -346,8 +347,9 @@ def excess_table(prob: Problem, r: BatchResult) -> tuple[F, list[str]]:
                          np.where(prob.mu_alpha <= 0, ok, bad)))
     cols.append(at_least(r.rigid_gain_margin, q.rigid_gain_margin_db, ok))
     cols.append(at_least(r.phase_margin, q.phase_margin_deg, bad))
-    cols.append(at_least(r.delay_margin, q.delay_margin_s, ok))
-    names += list(RIGID_REQS)
+    dname = M.delay_requirement(prob.st_m)
+    cols.append(at_least(getattr(r, dname), q.delay_margin_s, ok))
+    names += list(RIGID_REQS[:3]) + [dname]
     for j, m in enumerate(prob.mode_names):
         pk, pm = r.mode_peak_gain_db[:, j], r.mode_phase_margin_deg[:, j]
         eg = (pk - q.mode_peak_gain_db) / max(abs(q.mode_peak_gain_db), 1e-9)
@@ -370,7 +372,8 @@ def score(prob: Problem, x: F, rigid_weight: float = 0.5) -> Score:
     e, names = excess_table(prob, r)
     unstable = r.n_unstable > 0
     worst = e.max(axis=0)          # an unstable case's margins still guide the search
-    per = np.array([getattr(wt, n) * 2 * rigid_weight if n in RIGID_REQS
+    per = np.array([getattr(wt, n.removeprefix("rigid_") if n == "rigid_delay_margin"
+                            else n) * 2 * rigid_weight if n in RIGID_REQS
                     else wt.modes * 2 * (1 - rigid_weight) for n in names])
     j = float(np.sum(per * (wt.violation * np.maximum(worst, 0.0)
                             + np.maximum(worst, -fo.surplus_cap))))
@@ -412,6 +415,7 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     lo, span = prob.lo, np.maximum(prob.hi - prob.lo, 1e-300)
     cache: dict[bytes, Score] = {}
     best = [math.inf, np.asarray(x0, dtype=float)]
+    best_score: list[Score | None] = [None]
     count = [0]
     history: list[tuple[str, int, float]] = []
 
@@ -430,7 +434,7 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
                              None)  # type: ignore[arg-type]
             cache[key] = s
             if s.objective < best[0]:
-                best[0], best[1] = s.objective, x
+                best[0], best[1], best_score[0] = s.objective, x, s
         return cache[key]
 
     def f(u: F) -> float:
@@ -446,12 +450,14 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     if global_stage and n_de > 0 and len(u0):
         gen = [0]
 
-        def cb(intermediate_result: Any) -> None:
+        def cb(intermediate_result: Any) -> bool:
             gen[0] += 1
             history.append(("differential_evolution", count[0], best[0]))
             if progress:
                 progress(gen[0], total, f"filter-opt: generation {gen[0]}, best objective "
                          f"{best[0]:.4g}")
+            b = best_score[0]
+            return bool(fo.stop_when_feasible and b is not None and feasible(b))
 
         de = differential_evolution(f, [(0.0, 1.0)] * len(u0), maxiter=n_de,
                                     popsize=fo.popsize, tol=fo.tol, rng=fo.seed,
@@ -579,8 +585,12 @@ def _pareto_metrics(s: Score) -> dict[str, float]:
                 s.batch.phase_margin).any() else math.nan,
             "worst_bending_peak_db": float(np.nanmax(pk[:, :nb])) if nb and np.isfinite(
                 pk[:, :nb]).any() else math.nan,
-            "feasible": float(s.n_unstable_cases == 0 and np.all(s.worst <= 0)
-                              and s.c2_excess <= 0)}
+            "feasible": float(feasible(s))}
+
+
+def feasible(s: Score) -> bool:
+    """Every design case closed-loop stable, every requirement met, C2 met."""
+    return bool(s.n_unstable_cases == 0 and np.all(s.worst <= 0) and s.c2_excess <= 0)
 
 
 def compute(loaded: LoadedConfig, progress: Progress | None = None) -> FilterOptResult:

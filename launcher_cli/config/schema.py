@@ -754,6 +754,10 @@ class MarginRequirements(Strict):
     rigid_gain_margin_db: float = Field(6.0, description="rigid-body gain increase [dB]")
     phase_margin_deg: float = Field(30.0, description="rigid-body phase margin [deg]")
     delay_margin_s: float = Field(0.1, description="extra loop delay tolerated [s]")
+    delay_margin_crossings: Literal["rigid", "all"] = Field(
+        "rigid", description="which gain crossings the delay margin is judged at: 'rigid' "
+        "the rigid-body and drift crossings (a phase-stabilised slosh or bending mode is "
+        "judged by mode_phase_margin_deg), 'all' every crossing")
     mode_peak_gain_db: float = Field(-6.0, description="gain-stabilised mode peak |L| at "
                                      "most [dB]")
     mode_phase_margin_deg: float = Field(30.0, description="phase-stabilised mode phase "
@@ -857,6 +861,10 @@ class FilterOptSettings(Strict):
     polish_maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(
         30, description="SLSQP iterations of the polish (and of each Pareto point)")
     tol: Pos = Field(1e-3, description="differential_evolution relative tolerance")
+    stop_when_feasible: bool = Field(
+        False, description="end the global stage at the first generation whose best design "
+        "meets every requirement and C2 (the polish still follows); the time to a feasible "
+        "design, as the benchmark measures it")
     check_cases: list[dict[str, float]] = Field(
         [{"bending_frequency": -0.3}, {"bending_frequency": 0.3}],
         description="cases outside the design set (dispersion key -> fraction), evaluated on "
