@@ -100,9 +100,8 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
                 fr = control.frequency_response(sys_, grid)
                 res.mode_peak_gain_db[case, j] = 20 * np.log10(np.abs(
                     np.asarray(fr.complex).ravel()).max())
-                sel = [abs(p) for w, p, s in zip(row(wg)[0], row(pmg)[0],
-                                                  cls["gain_source"][0], strict=True)
-                       if np.isfinite(w) and s == j]
+                sel = [abs(p) for w, p in zip(wg, pmg, strict=True)
+                       if abs(np.log(w / w0)) <= np.log1p(self.band)]
                 res.mode_phase_margin_deg[case, j] = min(sel) if sel else np.nan
             cl = control.feedback(sys_, 1).poles()
             res.n_unstable[case] = int((cl.real > 1e-9 * max(1.0, np.abs(cl).max())).sum())

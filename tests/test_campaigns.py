@@ -241,7 +241,7 @@ def test_the_batched_engine_agrees_with_the_exact_one():
     b = M._campaign_evaluate(plan.recipe, samples)
     e = [M._campaign_sample(plan.recipe, v) for v in samples]
     for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
-                 "stable"):
+                 "rigid_delay_margin", "stable"):
         np.testing.assert_allclose([o[name] for o in b], [o[name] for o in e], rtol=1e-9,
                                    atol=1e-12, err_msg=name)
     np.testing.assert_allclose([o["mode_peak_gain"] for o in b],

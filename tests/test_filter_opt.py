@@ -140,13 +140,17 @@ def test_batched_inner_evaluation_equals_the_single_loop_margins(single_mode):
                              False).report
             assert (r.n_unstable[c] == 0) == rep.stable
             for name in ("phase_margin", "rigid_gain_margin", "delay_margin",
-                         "crossover_omega"):
+                         "rigid_delay_margin", "crossover_omega"):
                 a, b = getattr(rep, name), getattr(r, name)[c]
                 assert np.isfinite(a) == np.isfinite(b)
                 if np.isfinite(a):
                     assert b == pytest.approx(a, rel=1e-7, abs=1e-9)
             assert r.mode_peak_gain_db[c, 0] == pytest.approx(
                 rep.mode_peak_gain_db["bending_1"], abs=0.02)
+            a, b = rep.mode_phase_margin_deg["bending_1"], r.mode_phase_margin_deg[c, 0]
+            assert np.isfinite(a) == np.isfinite(b)
+            if np.isfinite(a):
+                assert b == pytest.approx(a, abs=1e-6)
 
 
 # ----------------------------------------------------------------------------- the CLI run

@@ -365,6 +365,41 @@ def test_marginal_closed_loop_pole_does_not_contradict_the_nyquist_count():
     assert np.all(cl[np.abs(cl.real) >= 1e-6].real < 0)
 
 
+def _gain_crossings(loop, tau):
+    """Independent gain crossings of ``loop e^(-s tau)``: a 400,001-point grid of control's
+    frequency response, each sign change of ln|L| refined by brentq (1e-13); (w, PM [deg])."""
+    def lj(w):
+        return complex(np.asarray(control.frequency_response(loop, [w]).complex).ravel()[0]
+                       * np.exp(-1j * w * tau))
+
+    grid = np.geomspace(0.01, 1000.0, 400_001)
+    f = np.log(np.abs(np.asarray(control.frequency_response(loop, grid).complex).ravel()))
+    idx = np.nonzero(np.sign(f[:-1]) != np.sign(f[1:]))[0]
+    ws = [brentq(lambda w: math.log(abs(lj(w))), grid[i], grid[i + 1], xtol=1e-13)
+          for i in idx]
+    return [(w, _pm(lj(w))) for w in ws]
+
+
+def test_two_modes_with_overlapping_bands_share_their_crossings():
+    # two phase-stabilised modes 6 % apart (two tanks' slosh): each crossing is classified to
+    # the nearer mode, but each mode's phase margin is the smallest |PM| of every gain
+    # crossing in its own band (reference: _gain_crossings, banded by hand; 1e-6 deg)
+    w1, w2, band = 25.0, 26.5, 0.25
+    plant = (MU_C / (S**2 - MU_A) + 2.0 / (S**2 + 2 * 0.005 * w1 * S + w1**2)
+             + 1.5 / (S**2 + 2 * 0.005 * w2 * S + w2**2))
+    loop = (KA + KR * S) * ACT * plant
+    rep = loop_margins(loop, delay=0.02, modes={"m1": w1, "m2": w2}, band=band)
+    cr = _gain_crossings(loop, 0.02)
+    own = {c.source for c in rep.crossings if c.kind == "gain"}
+    for name, w0 in (("m1", w1), ("m2", w2)):
+        ref = [abs(p) for w, p in cr if abs(math.log(w / w0)) <= math.log1p(band)]
+        assert ref
+        assert rep.mode_phase_margin_deg[name] == pytest.approx(min(ref), abs=1e-6)
+    assert {"m1", "m2"} - own or min(
+        abs(c.margin) for c in rep.crossings if c.kind == "gain" and c.source == "m1") != min(
+        abs(c.margin) for c in rep.crossings if c.kind == "gain" and c.source == "m2")
+
+
 def test_rigid_delay_margin_leaves_out_a_phase_stabilised_mode():
     # a mode whose slope sign stabilises it (kb > 0) crosses 0 dB in its band: it is
     # phase-stabilised.  Reference: the gain crossings of the loop found independently (a

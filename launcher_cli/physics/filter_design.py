@@ -204,8 +204,12 @@ class CaseStack:
                       "rigid_delay_margin", "crossover_omega"):
                 getattr(res, k)[idx] = r[k]
             res.mode_peak_gain_db[idx] = r["mode_peak_gain_db"]
-            src, pm = r["gain_source"], r["pm"]
+            wgc, pm = r["wc"], r["pm"]
+            mw = self.mode_omega[idx]
             for j in range(nm):
-                sel = np.where(np.isfinite(pm) & (src == j), np.abs(pm), np.inf).min(axis=1)
+                # every gain crossing in the mode's band (as loop_margins counts them)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    inb = np.abs(np.log(wgc / mw[:, j:j + 1])) <= np.log1p(self.band)
+                sel = np.where(np.isfinite(pm) & inb, np.abs(pm), np.inf).min(axis=1)
                 res.mode_phase_margin_deg[idx, j] = np.where(np.isfinite(sel), sel, np.nan)
         return res

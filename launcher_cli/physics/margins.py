@@ -83,7 +83,8 @@ mode; their delay margins still count in ``delay_margin``).
   phase-stabilised mode being judged by its own phase margin; REFERENCES.md, D-CASES).
 * ``mode_peak_gain_db[name]``: max ``20 log10 |L|`` over ``[w / (1 + band), w (1 + band)]``
   (dense grid, then bounded scalar refinement); ``mode_phase_margin_deg[name]``: min ``|PM|``
-  over the gain crossings of that mode, NaN (gain-stabilised) if there are none.
+  over the gain crossings in that band (a crossing nearer to a neighbouring mode whose band
+  overlaps counts for both), NaN (gain-stabilised) if there are none.
 
 A margin that does not exist is NaN with the reason in ``reasons[<field name>]`` (per mode:
 ``reasons["mode_phase_margin_deg:<name>"]``).
@@ -750,7 +751,10 @@ def _report(s: _Setup, modes: dict[str, float] | None, rigid_crossover: float | 
     peaks = _mode_peaks(s.ev, modes, band, s.roots_c, float(s.grid[-1]) * 1.5)
     mpm: dict[str, float] = {}
     for k, nm in enumerate(names):
-        sel = [abs(c.margin) for c in crossings if c.kind == "gain" and c.source == nm]
+        # every gain crossing in the mode's band (the band its peak is taken over), also one
+        # that lies nearer to a neighbouring mode (two tanks' slosh share one resonance band)
+        sel = [abs(c.margin) for c in crossings if c.kind == "gain"
+               and abs(math.log(c.omega / modes[nm])) <= math.log1p(band)]
         mpm[nm] = min(sel) if sel else math.nan
         if not sel:
             reasons[f"mode_phase_margin_deg:{nm}"] = "no gain crossing in band: gain-stabilised"
