@@ -143,7 +143,10 @@ def test_fail_on_violation_exit_3_and_relaxed_requirements_exit_0(tmp_path):
     r = runner.invoke(app, loose)
     with h5py.File(tmp_path / "b" / "margins.h5") as f:
         stable = f["/margins/stable"][()]
-    assert r.exit_code == (0 if stable.all() else 3), r.output
+        crossover = np.isfinite(f["/margins/phase_margin"][()])
+    # what no limit relaxes: closed-loop stability and a rigid-body crossover to take the
+    # phase margin at (a missing one fails, README "Requirements")
+    assert r.exit_code == (0 if stable.all() and crossover.all() else 3), r.output
 
 
 def test_vertices_and_monte_carlo_cases_are_seeded_and_stable():
@@ -206,9 +209,10 @@ def test_discrete_margins_converge_to_the_continuous_ones():
 
 @pytest.mark.parametrize("sets, text", [
     (["analyses.margins.times_s=[500.0]"], "outside analyses.margins.flight_points"),
-    (["vehicle.sensors.rate_gyro.station_m=17.0", "analyses.margins.flight_points={time_s: "
+    (["vehicle.sensors.imu.station_m=5.8", "analyses.margins.flight_points={time_s: "
       "[250.0], velocity_m_s: [4000.0], dynamic_pressure_Pa: [10.0], mach: [12.0]}"],
-     "vehicle.sensors.rate_gyro.station_m = 17 m is off the vehicle at t = 250 s"),
+     "vehicle.sensors.rate_gyro.station_m = 17 m is off the vehicle at t = 250 s (the parts "
+     "still attached span 5.5..11.2 m)"),
     (["vehicle.dispersions.wobble={kind: uniform, range_fraction: 0.1}"],
      "unknown dispersion 'wobble'; the model understands mass"),
     (["vehicle.dispersions.mass={kind: normal, sigma_fraction: -0.1}"], "sigma_fraction"),

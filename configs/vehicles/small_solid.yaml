@@ -86,9 +86,14 @@ effectors:
   lateral_jets: {station_m: 6.9, thrust_N: 300.0, interaction_factor: 0.9, roll_arm_m: 1.0,
                  time_constant_s: 0.02, delay_s: 0.01}
 
-sensors:
-  imu: {station_m: 5.8}
-  rate_gyro: {station_m: 5.8, bandwidth_rad_s: 300.0}
+sensors:                        # the fin-phase autopilot's attitude reference and rate gyro
+  # on stage 2's aft skirt, near the first bending mode's slope node (16.9 m at 20 s, 15.9 m
+  # at 100 s; lvdyn modes on this beam): the first mode's slope there is -0.002..+0.020 rad/m
+  # over the fin phase, against -0.09 at the AVUM (5.8 m), where it peaked at +28..+35 dB
+  # open loop (REFERENCES.md, D-CASES). They leave with stage 2 (an analysis after its
+  # separation is exit 2).
+  imu: {station_m: 17.0}
+  rate_gyro: {station_m: 17.0, bandwidth_rad_s: 300.0}
 
 autopilot:
   upper_module:                 # jets aft of the CG (as in upper_composite.yaml)
@@ -97,17 +102,26 @@ autopilot:
     actuator_time_constant_s: 0.1
   sample_rate_hz: 50.0
   computation_delay_s: 0.01
-  # rigid-body design on the shipped ascent's mu_alpha(t), mu_c(t) (lvdyn trajectory):
-  # K_a = (w^2 + mu_alpha) / mu_c (capped at 15), K_r = 2 zeta sqrt(K_a mu_c - mu_alpha) / mu_c
-  # with w = 2.5 rad/s, zeta = 0.7; the attitude gain exceeds mu_alpha / mu_c (REFERENCES.md)
+  # rigid-body design on the shipped ascent's mu_alpha(t), mu_c(t) (lvdyn trajectory): the
+  # pole placement K_a = (w^2 + mu_alpha) / mu_c (capped at 15), K_r = 2 zeta sqrt(K_a mu_c -
+  # mu_alpha) / mu_c (w = 2.5 rad/s, zeta = 0.7), then per slice scaled (by x0.25..x2 steps)
+  # to the gains that keep aero and rigid GM >= 6 dB and PM >= 30 deg at the nominal and both
+  # aerodynamic corners with the most room for a bending filter
+  # (scripts/filter_opt_bound.py, REFERENCES.md C-BODE); 105 s takes the 100 s scaling.
+  # The attitude gain exceeds mu_alpha / mu_c (REFERENCES.md, D-PITCH).
   gains:
     time_s:   [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0, 105.0]
-    attitude: [15.0, 9.22, 6.47, 5.46, 5.72, 7.12, 11.44, 15.0, 15.0]
-    rate:     [8.61, 4.32, 2.78, 2.19, 2.34, 3.17, 5.74, 10.79, 13.08]
+    attitude: [7.5, 7.32, 6.47, 6.88, 7.21, 5.65, 4.54, 3.75, 3.75]
+    rate:     [6.83, 4.32, 3.5, 2.76, 2.95, 3.17, 4.56, 5.4, 6.54]
+  # lvdyn filter-opt's best design on this vehicle (configs/launcher.yaml, N = 1, seed 0,
+  # the default budgets, started from unit filters; README "lvdyn filter-opt"): every
+  # margins case closed-loop stable, but it still misses the first bending mode's and the
+  # slosh requirements and C2 (13.1 deg of lag at a rigid crossover, 10 allowed): not a
+  # feasible design, the best one found
   filters:
-    attitude: [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5}]
-    rate:     [{wn_rad_s: 30.0, zeta_n: 0.05, wd_rad_s: 30.0, zeta_d: 0.5},
-               {wn_rad_s: 60.0, zeta_n: 0.1, wd_rad_s: 60.0, zeta_d: 0.6}]
+    attitude: [{wn_rad_s: 69.1234, zeta_n: 0.186469, wd_rad_s: 54.7865, zeta_d: 1.27429}]
+    rate:     [{wn_rad_s: 46.8394, zeta_n: 0.451595, wd_rad_s: 160.889, zeta_d: 1.00496},
+               {wn_rad_s: 95.3636, zeta_n: 0.467832, wd_rad_s: 107.907, zeta_d: 0.601298}]
 
 dispersions:                    # REFERENCES.md, D-CASES [approx]
   mass: {kind: normal, sigma_fraction: 0.02}
