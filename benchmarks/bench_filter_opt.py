@@ -26,7 +26,8 @@ Environment: ``BENCH_FILTER_OPT_K`` (default 4) candidates for python-control;
 ``BENCH_FILTER_OPT_MAXITER`` and ``BENCH_FILTER_OPT_POLISH`` (default: the config's)
 differential-evolution generations and SLSQP iterations of our run (fewer: a shorter run,
 recorded in the JSON; the ratio is then that of the same problem's evaluations);
-``BENCH_FILTER_OPT_FULL=1`` runs the whole budget (no ``stop_when_feasible``);
+``BENCH_FILTER_OPT_FULL=1`` runs the whole budget (no ``stop_when_feasible``, as also with
+``BENCH_FILTER_OPT_RESULTS``, so that the run equals the CLI's);
 ``BENCH_FILTER_OPT_RESULTS`` a ``filter_opt.h5`` of ``lvdyn filter-opt`` on the same config
 with the same budgets: our design must equal its ``/filter_opt/x`` (same seed, same result).
 """
@@ -120,7 +121,8 @@ def main() -> None:
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     FO.score(prob, x0)                             # compile / warm the kernels once
 
-    if os.environ.get("BENCH_FILTER_OPT_FULL") != "1":
+    if os.environ.get("BENCH_FILTER_OPT_FULL") != "1" and not os.environ.get(
+            "BENCH_FILTER_OPT_RESULTS"):
         # the time to a design meeting every requirement: the global stage ends at the first
         # feasible generation (the polish that follows is not timed)
         prob.fo = prob.fo.model_copy(update={"stop_when_feasible": True})

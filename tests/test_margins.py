@@ -120,9 +120,12 @@ def test_delay_requirement_over_every_crossing(tmp_path):
         g = f["/margins"]
         names = [n.decode() if isinstance(n, bytes) else n for n in g["requirement_names"][()]]
         j = names.index("delay_margin")
-        every = g["delay_margin"][()]
-        ok = np.where(np.isfinite(every), every >= float(g["requirements/limit"][j]), True)
+        every, rigid = g["delay_margin"][()], g["rigid_delay_margin"][()]
+        lim = float(g["requirements/limit"][j])
+        ok = np.where(np.isfinite(every), every >= lim, True)
         np.testing.assert_array_equal(g["pass"][:, :, j], ok)
+        # a case the rigid-body rule would pass fails here (a mode crossing's delay margin)
+        assert (~ok & (rigid >= lim)).any()
 
 
 def test_fail_on_violation_exit_3_and_relaxed_requirements_exit_0(tmp_path):

@@ -90,8 +90,8 @@ sensors:                        # the fin-phase autopilot's attitude reference a
   # on stage 2's aft skirt, near the first bending mode's slope node (16.9 m at 20 s, 15.9 m
   # at 100 s; lvdyn modes on this beam): the first mode's slope there is -0.002..+0.020 rad/m
   # over the fin phase, against -0.09 at the AVUM (5.8 m), where it peaked at +28..+35 dB
-  # open loop (REFERENCES.md, D-CASES). They leave with stage 2 (an analysis after its
-  # separation is exit 2).
+  # open loop (REFERENCES.md, D-CASES). They leave with stage 2: a pitch loop (margins,
+  # filter-opt) after its separation is exit 2.
   imu: {station_m: 17.0}
   rate_gyro: {station_m: 17.0, bandwidth_rad_s: 300.0}
 
@@ -115,9 +115,9 @@ autopilot:
     rate:     [6.83, 4.32, 3.5, 2.76, 2.95, 3.17, 4.56, 5.4, 6.54]
   # lvdyn filter-opt's best design on this vehicle (configs/launcher.yaml, N = 1, seed 0,
   # the default budgets, started from unit filters; README "lvdyn filter-opt"): every
-  # margins case closed-loop stable, but it still misses the first bending mode's and the
-  # slosh requirements and C2 (13.1 deg of lag at a rigid crossover, 10 allowed): not a
-  # feasible design, the best one found
+  # margins case closed-loop stable with every rigid-body requirement met, but it still
+  # misses the requirements of both bending modes and of the slosh (at 100 s) and C2 (13.1
+  # deg of lag at a rigid crossover, 10 allowed): not a feasible design, the best one found
   filters:
     attitude: [{wn_rad_s: 69.1234, zeta_n: 0.186469, wd_rad_s: 54.7865, zeta_d: 1.27429}]
     rate:     [{wn_rad_s: 46.8394, zeta_n: 0.451595, wd_rad_s: 160.889, zeta_d: 1.00496},

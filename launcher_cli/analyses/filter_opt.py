@@ -590,7 +590,8 @@ def _pareto_metrics(s: Score) -> dict[str, float]:
 
 def feasible(s: Score) -> bool:
     """Every design case closed-loop stable, every requirement met, C2 met."""
-    return bool(s.n_unstable_cases == 0 and np.all(s.worst <= 0) and s.c2_excess <= 0)
+    return bool(s.batch is not None and s.worst.size > 0 and s.n_unstable_cases == 0
+                and np.all(s.worst <= 0) and s.c2_excess <= 0)
 
 
 def compute(loaded: LoadedConfig, progress: Progress | None = None) -> FilterOptResult:

@@ -24,6 +24,7 @@ from launcher_cli.analyses.flight_point import (
     dispersion_draws,
     flight_points,
     grid_fins,
+    phase_at,
 )
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
@@ -107,10 +108,10 @@ def _launcher_point(loaded: LoadedConfig, trajectory: Path | None) -> tuple[Flig
     key = f"{loaded.where(*here)}: analyses.sdre_fos.plant"
     time = None if p.at == "max_qbar" else p.time_s     # neither given: at max qbar
     cond, source = conditions_at(loaded, time, key, p.flight_points, trajectory)
-    fp = flight_points(cfg, [cond], n_modes=0, slosh=False, where=loaded.where)[0]
-    if fp.phase != "fins":
-        raise ConfigError(f"{key}: at t = {fp.time:g} s the vehicle flies on the jets; the "
+    if phase_at(v, cond.time) != "fins":        # before the flight point (and its sensors)
+        raise ConfigError(f"{key}: at t = {cond.time:g} s the vehicle flies on the jets; the "
                           "launcher plant is the grid-fin phase (stage-1 burn)")
+    fp = flight_points(cfg, [cond], n_modes=0, slosh=False, where=loaded.where)[0]
     return fp, source
 
 

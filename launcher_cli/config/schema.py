@@ -808,7 +808,8 @@ class FilterOptWeights(Strict):
     aero_gain_margin: NonNeg = 1.0
     rigid_gain_margin: NonNeg = 1.0
     phase_margin: NonNeg = 1.0
-    delay_margin: NonNeg = 1.0
+    delay_margin: NonNeg = Field(1.0, description="the delay requirement, whichever margin "
+                                 "it judges (rigid_delay_margin or delay_margin)")
     modes: NonNeg = Field(1.0, description="every bending and slosh mode's requirement")
     violation: Pos = Field(10.0, description="factor on a missed requirement over a surplus")
     stability: Pos = Field(100.0, description="per unstable design case, as a fraction")
