@@ -54,6 +54,9 @@ Progress = Callable[[int, int, str], None]
 #: The rigid-body requirements (one side of the Pareto trade); the modes are the other.
 RIGID_REQS = ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
               "rigid_delay_margin")
+#: the weight a requirement takes when its name is not a weight's (the delay requirement
+#: is weighted by ``weights.delay_margin`` whichever margin it judges)
+_WEIGHT_OF = {"rigid_delay_margin": "delay_margin"}
 _UNIT = Section(100.0, 0.7, 100.0, 0.7)       # a unit section (F = 1) to pad a filter
 
 
@@ -372,8 +375,7 @@ def score(prob: Problem, x: F, rigid_weight: float = 0.5) -> Score:
     e, names = excess_table(prob, r)
     unstable = r.n_unstable > 0
     worst = e.max(axis=0)          # an unstable case's margins still guide the search
-    per = np.array([getattr(wt, n.removeprefix("rigid_") if n == "rigid_delay_margin"
-                            else n) * 2 * rigid_weight if n in RIGID_REQS
+    per = np.array([getattr(wt, _WEIGHT_OF.get(n, n)) * 2 * rigid_weight if n in RIGID_REQS
                     else wt.modes * 2 * (1 - rigid_weight) for n in names])
     j = float(np.sum(per * (wt.violation * np.maximum(worst, 0.0)
                             + np.maximum(worst, -fo.surplus_cap))))

@@ -49,7 +49,8 @@ from launcher_cli.physics.pitch_loop import (
 
 __all__ = ["MarginsResult", "nominal_loop", "conditions_for", "design_cases", "evaluate",
            "compute_margins", "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table",
-           "worst_cases", "write_margins", "delay_requirement"]
+           "worst_cases", "write_margins", "delay_requirement",
+           "delay_requirement_of"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -285,6 +286,11 @@ def delay_requirement(st: MarginsSettings) -> str:
     ``requirements.delay_margin_crossings``."""
     return "delay_margin" if st.requirements.delay_margin_crossings == "all" \
         else "rigid_delay_margin"
+
+
+def delay_requirement_of(requirements: list[tuple[str, float, str]]) -> str:
+    """The delay requirement's name in a requirement table (the margin it judges)."""
+    return next((q[0] for q in requirements if q[0].endswith("delay_margin")), "delay_margin")
 
 
 def _passes(rep: MarginReport, fp: FlightPoint, st: MarginsSettings, mode_names: list[str]
@@ -528,8 +534,7 @@ def _fmt(x: float, f: str = ".1f") -> str:
 def _summary(res: MarginsResult, out: AnalysisResult) -> None:
     nt, nc, nr = res.passed.shape
     out.summary.append(f"margins: {nt} flight slices x {nc} cases from {res.source}")
-    dname = next((q[0] for q in res.requirements if q[0].endswith("delay_margin")),
-                 "delay_margin")
+    dname = delay_requirement_of(res.requirements)
     for k, row in enumerate(res.evaluations):
         r = row[0].report
         fails = [res.requirements[j][0] for j in range(nr) if not res.passed[k, :, j].all()]

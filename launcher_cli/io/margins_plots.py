@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from launcher_cli.analyses.margins import MarginsResult, plot_grid
+from launcher_cli.analyses.margins import MarginsResult, delay_requirement_of, plot_grid
 from launcher_cli.io.plots import new_figure, save_figure
 
 __all__ = ["plot_margins"]
@@ -50,8 +50,7 @@ def plot_margins(res: MarginsResult, out: Path, fmt: str) -> list[Path]:
     paths = []
     t = res.times
     fig, axes = new_figure(2, 2, 11.0, 7.0, sharex=True)
-    delay = next((q[0] for q in res.requirements if q[0].endswith("delay_margin")),
-                 "delay_margin")
+    delay = delay_requirement_of(res.requirements)
     for ax, (name, lab, _) in zip(axes.ravel(), _PANELS, strict=True):
         if name == "delay_margin":
             name = delay
