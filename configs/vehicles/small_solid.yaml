@@ -87,7 +87,7 @@ effectors:
                  time_constant_s: 0.02, delay_s: 0.01}
 
 sensors:                        # the fin-phase autopilot's attitude reference and rate gyro
-  # on stage 2's aft skirt, near the first bending mode's slope node (16.9 m at 20 s, 15.9 m
+  # on stage 2's aft skirt, near the first bending mode's slope node (17.1 m at 20 s, 15.8 m
   # at 100 s; lvdyn modes on this beam): the first mode's slope there is -0.002..+0.020 rad/m
   # over the fin phase, against -0.09 at the AVUM (5.8 m), where it peaked at +28..+35 dB
   # open loop (REFERENCES.md, D-CASES). They leave with stage 2: a pitch loop (margins,
