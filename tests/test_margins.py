@@ -214,8 +214,10 @@ def test_discrete_margins_converge_to_the_continuous_ones():
     (["analyses.margins.times_s=[500.0]"], "outside analyses.margins.flight_points"),
     (["vehicle.sensors.imu.station_m=5.8", "analyses.margins.flight_points={time_s: "
       "[250.0], velocity_m_s: [4000.0], dynamic_pressure_Pa: [10.0], mach: [12.0]}"],
-     "vehicle.sensors.rate_gyro.station_m = 17 m is off the vehicle at t = 250 s (the parts "
+     "vehicle.sensors.rate_gyro.station_m = 19 m is off the vehicle at t = 250 s (the parts "
      "still attached span 5.5..11.2 m)"),
+    (["vehicle.sensors.rate_gyro.blend.weight=[0.3]"], "weight has 1 values for 8 times"),
+    (["vehicle.sensors.rate_gyro.blend.station_m=40.0"], "the blended rate gyro"),
     (["vehicle.dispersions.wobble={kind: uniform, range_fraction: 0.1}"],
      "unknown dispersion 'wobble'; the model understands mass"),
     (["vehicle.dispersions.mass={kind: normal, sigma_fraction: -0.1}"], "sigma_fraction"),
@@ -286,3 +288,34 @@ def test_margins_file_opens_as_labelled_arrays(run_dir):
     assert str(m["case_names"].values[0]) == "nominal"
     assert m["delay_margin"].attrs["units"] == "s"
     assert g["/margins/discrete"]["stable"].shape == m["stable"].shape
+
+
+def test_blended_rate_gyros_cancel_the_first_mode_at_the_slices():
+    """``vehicle.sensors.rate_gyro.blend``: the loop's gyro slope is (1 - w) Z'(x_gyro) +
+    w Z'(x_blend), w interpolated in the schedule.  Reference: each mode's slope at the two
+    stations by central differences of the nodal mode shape of ``lvdyn modes`` (np.gradient,
+    interpolated; 2 % of the larger slope), not its Hermite slope field; the shipped schedule
+    cancels the first mode's blended slope to 5 % of the single gyro's at every margins
+    slice."""
+    from launcher_cli.analyses.flight_point import Conditions, flight_points
+    from launcher_cli.analyses.modes import compute_modes
+
+    loaded = load_config(CONFIGS / "launcher.yaml")
+    cfg = loaded.config
+    g = cfg.vehicle.sensors.rate_gyro
+    assert g is not None and g.blend is not None
+    times = [20.0, 51.0, 66.0, 100.0]              # 66 s lies between schedule points
+    conds = [Conditions(t, 500.0, 30000.0, 1.5) for t in times]
+    pts = flight_points(cfg, conds, n_modes=2, slosh=False)
+    res = compute_modes(cfg.vehicle, times, 2, cfg.analyses.margins.element_length_m)
+    for k, (t, fp) in enumerate(zip(times, pts, strict=True)):
+        sl = res.slices[k]
+        w = float(np.interp(t, g.blend.time_s, g.blend.weight))
+        for j, m in enumerate(fp.modes):
+            def slope(x, j=j, sl=sl):
+                return float(np.interp(x, sl.nodes, np.gradient(sl.shape[j], sl.nodes)))
+            ref = (1 - w) * slope(g.station_m) + w * slope(g.blend.station_m)
+            scale = max(abs(slope(g.station_m)), abs(slope(g.blend.station_m)))
+            assert abs(m.gyro_slope - ref) <= 0.02 * scale, (t, j)
+            if j == 0 and t in g.blend.time_s:
+                assert abs(m.gyro_slope) <= 0.05 * abs(slope(g.station_m)), t

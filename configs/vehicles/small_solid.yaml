@@ -86,14 +86,24 @@ effectors:
   lateral_jets: {station_m: 6.9, thrust_N: 300.0, interaction_factor: 0.9, roll_arm_m: 1.0,
                  time_constant_s: 0.02, delay_s: 0.01}
 
-sensors:                        # the fin-phase autopilot's attitude reference and rate gyro
-  # on stage 2's aft skirt, near the first bending mode's slope node (17.1 m at 20 s, 15.8 m
-  # at 100 s; lvdyn modes on this beam): the first mode's slope there is -0.002..+0.020 rad/m
-  # over the fin phase, against -0.09 at the AVUM (5.8 m), where it peaked at +28..+35 dB
-  # open loop (REFERENCES.md, D-CASES). They leave with stage 2: a pitch loop (margins,
-  # filter-opt) after its separation is exit 2.
+sensors:                        # the fin-phase autopilot's sensors (REFERENCES.md, D-CASES)
+  # the attitude reference on stage 2's aft skirt, near the first bending mode's slope node
+  # (17.1 m at 20 s, 15.8 m at 100 s; lvdyn modes on this beam): the first mode's slope there
+  # is -0.002..+0.020 rad/m over the fin phase, against -0.09 at the AVUM (5.8 m), where it
+  # peaked at +28..+35 dB open loop. The sensors leave with stages 1 and 2: a pitch loop
+  # (margins, filter-opt) after stage-1 separation is exit 2.
   imu: {station_m: 17.0}
-  rate_gyro: {station_m: 17.0, bandwidth_rad_s: 300.0}
+  # two rate gyros, on stage 1's forward adapter (19.0 m) and stage 2's forward skirt
+  # (12.0 m), blended so that the first mode's slopes cancel at every margins slice:
+  # w = Z1'(19.0) / (Z1'(19.0) - Z1'(12.0)) from lvdyn modes on this beam (the second
+  # mode's blended slope is then +0.012..+0.014 rad/m, against +0.055 at 17.0 m)
+  rate_gyro:
+    station_m: 19.0
+    bandwidth_rad_s: 300.0
+    blend:
+      station_m: 12.0
+      time_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
+      weight: [0.292, 0.302, 0.313, 0.325, 0.338, 0.358, 0.391, 0.462]
 
 autopilot:
   upper_module:                 # jets aft of the CG (as in upper_composite.yaml)
@@ -115,13 +125,13 @@ autopilot:
     rate:     [6.83, 4.32, 3.5, 2.76, 2.95, 3.17, 4.56, 5.4, 6.54]
   # lvdyn filter-opt's best design on this vehicle (configs/launcher.yaml, N = 1, seed 0,
   # the default budgets, started from unit filters; README "lvdyn filter-opt"): every
-  # margins case closed-loop stable with every rigid-body requirement met, but it still
-  # misses the requirements of both bending modes and of the slosh (at 100 s) and C2 (13.1
-  # deg of lag at a rigid crossover, 10 allowed): not a feasible design, the best one found
+  # margins case closed-loop stable and C2 met (7.4 deg of lag), but it still misses
+  # requirements of both bending modes, the slosh at 100 s and the rigid gain margin in
+  # two corners: not a feasible design, the best one found
   filters:
-    attitude: [{wn_rad_s: 69.1234, zeta_n: 0.186469, wd_rad_s: 54.7865, zeta_d: 1.27429}]
-    rate:     [{wn_rad_s: 46.8394, zeta_n: 0.451595, wd_rad_s: 160.889, zeta_d: 1.00496},
-               {wn_rad_s: 95.3636, zeta_n: 0.467832, wd_rad_s: 107.907, zeta_d: 0.601298}]
+    attitude: [{wn_rad_s: 169.784, zeta_n: 0.777762, wd_rad_s: 63.4042, zeta_d: 1.03338}]
+    rate:     [{wn_rad_s: 52.1074, zeta_n: 1.11208, wd_rad_s: 145.972, zeta_d: 1.37280},
+               {wn_rad_s: 88.5013, zeta_n: 1.08478, wd_rad_s: 95.3465, zeta_d: 0.447318}]
 
 dispersions:                    # REFERENCES.md, D-CASES [approx]
   mass: {kind: normal, sigma_fraction: 0.02}

@@ -149,19 +149,25 @@ def phase_at(v: Vehicle, t: float) -> str:
     return "upper_module"
 
 
-def _modes_at(slice_, stations: dict[str, float], x_cp: float, zeta: float
-              ) -> tuple[Mode, ...]:
-    """Mode data at the effector, centre of pressure and sensors from a ModeSlice."""
+def _modes_at(slice_, stations: dict[str, float], x_cp: float, zeta: float,
+              blend: tuple[float, float] | None = None) -> tuple[Mode, ...]:
+    """Mode data at the effector, centre of pressure and sensors from a ModeSlice.
+
+    ``blend`` ``(x, w)``: a second rate gyro at ``x`` blended with weight ``w``; the gyro
+    slope is then ``(1 - w) Z'(x_gyro) + w Z'(x)``."""
     vec = np.empty((2 * len(slice_.nodes), len(slice_.frequency_hz)))
     vec[0::2, :], vec[1::2, :] = slice_.shape.T, slice_.slope.T
-    xs = np.array([stations["effector"], x_cp, stations["imu"], stations["gyro"]])
+    xs = np.array([stations["effector"], x_cp, stations["imu"], stations["gyro"]]
+                  + ([blend[0]] if blend is not None else []))
     lo, hi = slice_.nodes[0], slice_.nodes[-1]
     d, s = hermite_field(slice_.nodes, vec, np.clip(xs, lo, hi))
     out = []
     for j in range(len(slice_.frequency_hz)):
+        gyro = float(s[3, j]) if blend is None else float(
+            (1.0 - blend[1]) * s[3, j] + blend[1] * s[4, j])
         out.append(Mode(f"bending_{j + 1}", float(2 * np.pi * slice_.frequency_hz[j]), zeta,
                         float(slice_.generalized_mass[j]), float(d[0, j]), float(d[1, j]),
-                        float(s[2, j]), float(s[3, j])))
+                        float(s[2, j]), gyro))
     return tuple(out)
 
 
@@ -179,6 +185,7 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
     imu = v.sensors.imu or v.sensors.rate_gyro
     gyro = v.sensors.rate_gyro or v.sensors.imu
     assert imu is not None and gyro is not None
+    blend = v.sensors.rate_gyro.blend if v.sensors.rate_gyro is not None else None
     fins, jets = grid_fins(v), lateral_jets(v)
     thrust = thrust_of(v)
     modes_res = None
@@ -218,13 +225,16 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
                                                                     for tk in tanks]
         beam = beam_at(v, c.time, tank_fill=fill if tanks else None)
         lo, hi = beam.x_range
-        for key, sensor in (("imu", imu), ("rate_gyro", gyro)):
-            if not lo - 1e-9 <= sensor.station_m <= hi + 1e-9:
-                key = key if getattr(v.sensors, key) is not None else \
-                    ("rate_gyro" if key == "imu" else "imu")
+        placed = [("imu", imu.station_m), ("rate_gyro", gyro.station_m)]
+        if blend is not None:
+            placed.append(("rate_gyro.blend", blend.station_m))
+        for key, x in placed:
+            if not lo - 1e-9 <= x <= hi + 1e-9:
+                if key in ("imu", "rate_gyro") and getattr(v.sensors, key) is None:
+                    key = "rate_gyro" if key == "imu" else "imu"
                 raise ConfigError(
-                    f"{w('vehicle', 'sensors', key, 'station_m')}: vehicle.sensors.{key}."
-                    f"station_m = {sensor.station_m:g} m is off the vehicle at t = "
+                    f"{w('vehicle', 'sensors', *key.split('.'), 'station_m')}: "
+                    f"vehicle.sensors.{key}.station_m = {x:g} m is off the vehicle at t = "
                     f"{c.time:g} s (the parts still attached span {lo:g}..{hi:g} m): a "
                     "sensor must ride on a part that is attached at every analysed time")
         mp = mass_properties(beam.segments, beam.points)
@@ -263,7 +273,10 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
         modes: tuple[Mode, ...] = ()
         if modes_res is not None:
             stations = {"effector": station, "imu": imu.station_m, "gyro": gyro.station_m}
-            modes = _modes_at(modes_res.slices[k], stations, x_cp, v.structural_damping_ratio)
+            bl = None if blend is None else (blend.station_m, float(
+                np.interp(c.time, blend.time_s, blend.weight)))
+            modes = _modes_at(modes_res.slices[k], stations, x_cp, v.structural_damping_ratio,
+                              bl)
         out.append(FlightPoint(
             c.time, c.velocity, c.dynamic_pressure, c.mach, t_n, d_a, mp.mass, mp.cg,
             mp.pitch_inertia, body[0], body[1], body[2], c.dynamic_pressure * s_ref * c_na,

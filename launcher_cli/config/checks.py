@@ -118,4 +118,8 @@ def physical_problems(cfg: Config) -> list[tuple[tuple, str]]:
         s = getattr(v.sensors, key)
         if s is not None:
             inside(s.station_m, ("vehicle", "sensors", key, "station_m"), key)
+    gyro = v.sensors.rate_gyro
+    if gyro is not None and gyro.blend is not None:
+        inside(gyro.blend.station_m, ("vehicle", "sensors", "rate_gyro", "blend", "station_m"),
+               "the blended rate gyro")
     return out

@@ -264,14 +264,40 @@ class Effectors(Strict):
     lateral_jets: LateralJets | None = None
 
 
+class GyroBlend(Strict):
+    """A second rate gyro blended with the first: the measured rate is
+    ``(1 - w(t)) q(x_gyro) + w(t) q(x_blend)``, ``w`` interpolated in ``time_s`` (held
+    beyond its ends), the flight software's blending schedule."""
+
+    station_m: float = Field(description="the second gyro's station [m, from the nose]")
+    time_s: list[NonNeg] = Field(min_length=1, description="schedule times [s]")
+    weight: list[float] = Field(min_length=1, description="w of the second gyro [1]")
+
+    @field_validator("time_s")
+    @classmethod
+    def _times(cls, v: list[float]) -> list[float]:
+        return _increasing("time_s", v)
+
+    @model_validator(mode="after")
+    def _lengths(self) -> GyroBlend:
+        if len(self.weight) != len(self.time_s):
+            raise ValueError(f"weight has {len(self.weight)} values for {len(self.time_s)} "
+                             "times")
+        return self
+
+
 class Sensor(Strict):
     station_m: float
     bandwidth_rad_s: Pos | None = None
 
 
+class RateGyro(Sensor):
+    blend: GyroBlend | None = Field(None, description="a second gyro blended with this one")
+
+
 class Sensors(Strict):
     imu: Sensor | None = None
-    rate_gyro: Sensor | None = None
+    rate_gyro: RateGyro | None = None
 
 
 class FilterSection(Strict):
