@@ -62,8 +62,8 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
     nc, nm = len(self.plants), self.mode_omega.shape[1]
     nan = np.full(nc, np.nan)
     res = BatchResult(np.zeros(nc, np.int64), nan.copy(), nan.copy(), nan.copy(), nan.copy(),
-                      nan.copy(), np.full((nc, nm), np.nan), np.full((nc, nm), np.nan),
-                      nan.copy())
+                      nan.copy(), nan.copy(), np.full((nc, nm), np.nan),
+                      np.full((nc, nm), np.nan))
     for idx, a, b, c, d, tau in self.loops(autopilots):
         for i, case in enumerate(idx):
             sys_ = control.ss(a[i], b[i], c[i], d[i])

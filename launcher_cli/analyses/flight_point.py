@@ -186,6 +186,12 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
     gyro = v.sensors.rate_gyro or v.sensors.imu
     assert imu is not None and gyro is not None
     blend = v.sensors.rate_gyro.blend if v.sensors.rate_gyro is not None else None
+    # every configured sensor station, by its config key (checked on the vehicle at each t)
+    placed = [(key, s.station_m) for key, s in (("imu", v.sensors.imu),
+                                                 ("rate_gyro", v.sensors.rate_gyro))
+              if s is not None]
+    if blend is not None:
+        placed.append(("rate_gyro.blend", blend.station_m))
     fins, jets = grid_fins(v), lateral_jets(v)
     thrust = thrust_of(v)
     modes_res = None
@@ -225,13 +231,8 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
                                                                     for tk in tanks]
         beam = beam_at(v, c.time, tank_fill=fill if tanks else None)
         lo, hi = beam.x_range
-        placed = [("imu", imu.station_m), ("rate_gyro", gyro.station_m)]
-        if blend is not None:
-            placed.append(("rate_gyro.blend", blend.station_m))
         for key, x in placed:
             if not lo - 1e-9 <= x <= hi + 1e-9:
-                if key in ("imu", "rate_gyro") and getattr(v.sensors, key) is None:
-                    key = "rate_gyro" if key == "imu" else "imu"
                 raise ConfigError(
                     f"{w('vehicle', 'sensors', *key.split('.'), 'station_m')}: "
                     f"vehicle.sensors.{key}.station_m = {x:g} m is off the vehicle at t = "

@@ -129,10 +129,10 @@ class BatchResult:
     rigid_gain_margin: F
     phase_margin: F
     delay_margin: F                         # every gain crossing
+    rigid_delay_margin: F                   # the rigid-band and drift gain crossings
     crossover_omega: F
     mode_peak_gain_db: F                    # (n_cases, n_modes)
     mode_phase_margin_deg: F                # (n_cases, n_modes), NaN: gain-stabilised
-    rigid_delay_margin: F = field(default_factory=lambda: np.zeros(0))  # rigid-band, drift
 
 
 @dataclass
@@ -193,8 +193,8 @@ class CaseStack:
         nc, nm = len(self.plants), self.mode_omega.shape[1]
         nan = np.full(nc, np.nan)
         res = BatchResult(np.zeros(nc, np.int64), nan.copy(), nan.copy(), nan.copy(),
-                          nan.copy(), nan.copy(), np.full((nc, nm), np.nan),
-                          np.full((nc, nm), np.nan), nan.copy())
+                          nan.copy(), nan.copy(), nan.copy(), np.full((nc, nm), np.nan),
+                          np.full((nc, nm), np.nan))
         for idx, a, b, c, d, tau in self.loops(autopilots):
             r = batch_margins(a, b, c, d, tau, self.omega_range[idx], band=self.band,
                               mode_omega=self.mode_omega[idx], mode_peaks=True,
