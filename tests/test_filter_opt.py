@@ -118,6 +118,36 @@ def test_stop_when_feasible_ends_the_global_stage_at_the_first_feasible_generati
     assert stop.evaluations < full.evaluations
 
 
+def test_the_returned_design_is_the_best_feasible_candidate(monkeypatch):
+    """Deb's feasibility rule: the design returned is, among every candidate the run
+    evaluated (recorded independently of the optimiser's bookkeeping), the feasible one with
+    the lowest objective; an infeasible candidate with a lower objective (the polish's line
+    search finds them: surpluses elsewhere can outweigh a small miss) is never returned.  To
+    make such candidates certain, ``feasible`` is replaced by a rule under which the 30 %
+    lowest objectives are infeasible; the same seeded run (its sequence depends on the
+    objective only) must then return the lowest objective above that threshold."""
+    fo = FilterOptSettings(popsize=5, maxiter=6, polish_maxiter=4, seed=3)
+    prob = _single_mode_problem(fo)
+    x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
+    seen: list[float] = []
+    real = FO.score
+
+    def recording(p, x, rigid_weight=0.5):
+        s = real(p, x, rigid_weight)
+        seen.append(s.objective)
+        return s
+
+    monkeypatch.setattr(FO, "score", recording)
+    free = FO.optimise(prob, x0)
+    thr = float(np.quantile(seen, 0.3))
+    assert free.score.objective < thr                  # unconstrained: the lowest objective
+    seen.clear()
+    monkeypatch.setattr(FO, "feasible", lambda s: s.batch is not None and s.objective > thr)
+    opt = FO.optimise(_single_mode_problem(fo), x0)
+    ok = [o for o in seen if o > thr]
+    assert ok and opt.score.objective == pytest.approx(min(ok), rel=1e-12)
+
+
 def test_same_seed_same_result():
     fo = FilterOptSettings(popsize=3, maxiter=3, polish_maxiter=2, seed=11)
     a = FO.optimise(_single_mode_problem(fo), _single_mode_problem(fo).space.encode(

@@ -412,11 +412,14 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
              maxiter: int | None = None, polish_maxiter: int | None = None) -> Optimum:
     """Differential evolution over the bounds (scaled to [0, 1], seeded, the initial design
     in the first population), then an SLSQP polish with C2 as inequality constraints at the
-    design cases' crossovers; the polish is kept only if it lowers the objective."""
+    design cases' crossovers.  The design returned is the best candidate evaluated, feasible
+    before infeasible (a design meeting every requirement and C2 is never traded for a lower
+    objective that misses one; Deb's feasibility rule), then by the objective."""
     fo = prob.fo
     lo, span = prob.lo, np.maximum(prob.hi - prob.lo, 1e-300)
     cache: dict[bytes, Score] = {}
     best = [math.inf, np.asarray(x0, dtype=float)]
+    best_key: list[tuple[bool, float]] = [(True, math.inf)]
     best_score: list[Score | None] = [None]
     count = [0]
     history: list[tuple[str, int, float]] = []
@@ -435,7 +438,9 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
                 return Score(1e6, np.zeros((0, 0)), [], np.zeros(0), 0, 0, 0, 0,
                              None)  # type: ignore[arg-type]
             cache[key] = s
-            if s.objective < best[0]:
+            rank = (not feasible(s), s.objective)
+            if rank < best_key[0]:
+                best_key[0] = rank
                 best[0], best[1], best_score[0] = s.objective, x, s
         return cache[key]
 
@@ -606,7 +611,10 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None) -> FilterOpt
     initial = score(prob, x0)
     opt = optimise(prob, x0, progress)
     att, rate = prob.space.decode(opt.x)
-    before = M.compute_margins(loaded, conditions=(conds, source))
+    # before: the start design (analyses.filter_opt.initial, or the vehicle's filters)
+    att0, rate0 = prob.space.decode(x0)
+    before = M.compute_margins(_with_filters(loaded, att0, rate0, gains_dict(prob, x0)),
+                               conditions=(conds, source))
     gains = gains_dict(prob, opt.x)
     after_loaded = _with_filters(loaded, att, rate, gains)
     after = M.compute_margins(after_loaded, conditions=(conds, source))
