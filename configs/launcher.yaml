@@ -8,8 +8,8 @@ mission:
   # pad's 463 m/s eastward velocity against ~7.5 km/s -> 348.3 deg
   target_orbit: {apogee_altitude_m: 700.0e3, perigee_altitude_m: 700.0e3,
                  inclination_deg: 98.2}
-  # pitch-over at 1.09 deg/s: the fin loop (vehicle.autopilot.gains, rate gain 6.83 s at
-  # lift-off) peaks at 9.4 deg of the fins' 20 deg at t = 14 s (14 deg in 6 s saturated
+  # pitch-over at 1.09 deg/s: the fin loop (vehicle.autopilot.gains, rate gain 9.07 s at
+  # lift-off) peaks at 8.2 deg of the fins' 20 deg at t = 30.5 s (14 deg in 6 s saturated
   # them for 7 s); 24 deg in all gives the gravity turn that reaches the target orbit
   guidance: {vertical_rise_s: 8.0, pitch_kick_deg: 24.0, kick_duration_s: 22.0,
              pitch_rate_bounds_deg_s: [-0.6, 0.1]}   # rate solved for the target apogee
@@ -18,7 +18,19 @@ mission:
 analyses:
   margins:                      # stage-1 slices on the fins (max qbar 51.4 kPa at 51 s)
     times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
-    n_modes: 2
+    n_modes: 4
+  filter_opt:                   # the design run of the shipped filters (README, lvdyn filter-opt)
+    # start: the filters of the previous design (the four-mode free-gains run on the former
+    # sensor pair, 19.0/12.0 m, whose gains the vehicle flies); the filters only are free, so
+    # the ascent the design sees is the one the vehicle flies
+    initial:
+      attitude: [{wn_rad_s: 194.14, zeta_n: 0.783227, wd_rad_s: 146.933, zeta_d: 1.3118}]
+      rate:     [{wn_rad_s: 167.235, zeta_n: 0.411764, wd_rad_s: 179.611, zeta_d: 1.37232},
+                 {wn_rad_s: 98.2908, zeta_n: 0.138959, wd_rad_s: 144.337, zeta_d: 1.21165}]
+    popsize: 6
+    maxiter: 25
+    polish_maxiter: 10
+    stop_when_feasible: true      # the design problem: the first design meeting every requirement
   modes:
     times_s: [0.0, 72.0, 110.0, 191.0, 320.0]   # lift-off, max qbar, burn-outs
     n_modes: 4

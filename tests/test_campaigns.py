@@ -329,7 +329,10 @@ def test_a_failing_sample_is_recorded_and_the_campaign_exits_1(tmp_path, monkeyp
         assert list(f["/campaign/status"][()]) == [1, 1, 2, 1, 1]
         assert "singular matrix" in f["/campaign/error"][2].decode()
         assert np.isnan(f["/campaign/results/phase_margin"][2]).all()
-        assert np.isfinite(f["/campaign/results/phase_margin"][3]).all()
+        # a computed sample has its margins (the aero GM exists for every sample here; a
+        # dispersed crossover inside a mode band leaves the rigid PM undefined, as margins says)
+        assert np.isnan(f["/campaign/results/aero_gain_margin"][2]).all()
+        assert np.isfinite(f["/campaign/results/aero_gain_margin"][3]).all()
         assert f["/campaign/statistics/n_ok"][()] == 4
         p = f["/campaign/statistics/probability"][()]
         assert np.all((p >= 0) & (p <= 1))

@@ -54,8 +54,10 @@ def test_modes_end_to_end_results_contract(configs, tmp_path):
         x = f["/modes/x"][()]
         assert np.isnan(f["/modes/shape"][1, 0, x > 19.0]).all()
         assert np.isfinite(f["/modes/shape"][0]).all()
-        for name in ("imu", "rate_gyro", "grid_fins", "lateral_jets"):
+        for name in ("imu", "rate_gyro", "imu_blend", "rate_gyro_blend", "grid_fins",
+                     "lateral_jets"):
             assert f[f"/modes/stations/{name}/displacement"].shape == (2, 4)
+        assert f["/modes/stations/imu_blend"].attrs["station_m"] == 11.5     # the config's
         assert np.isnan(f["/modes/stations/grid_fins/slope"][1]).all()
         for k in ("x", "mass_per_length", "EI", "point_mass_x", "point_mass", "point_inertia"):
             assert f"/modes/beam/1/{k}" in f

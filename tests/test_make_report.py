@@ -19,10 +19,11 @@ ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
 
 PLAN = {("modes", "avum"), ("hopf", "avum"), ("modes", "launcher"),
-        ("trajectory", "launcher"), ("margins", "launcher"), ("sdre-fos-sim", "launcher"),
-        ("sdre-fos-sim", "sdre_benchmark")}
+        ("trajectory", "launcher"), ("margins", "launcher"), ("filter-opt", "launcher"),
+        ("sdre-fos-sim", "launcher"), ("sdre-fos-sim", "sdre_benchmark")}
 FILES = {"modes": "modes.h5", "hopf": "hopf.h5", "trajectory": "trajectory.h5",
-         "margins": "margins.h5", "sdre-fos-sim": "sdre-fos-sim.h5"}
+         "margins": "margins.h5", "filter-opt": "filter_opt.h5",
+         "sdre-fos-sim": "sdre-fos-sim.h5"}
 
 
 @pytest.fixture
@@ -80,7 +81,7 @@ def test_make_report_reruns_only_what_a_changed_config_feeds(tree):
     # an included vehicle file: the configs that include it, directly or not
     assert make_plan(cfg, results, str(cfg / "vehicles" / "small_solid.yaml"))[0] == {
         ("modes", "launcher"), ("trajectory", "launcher"), ("margins", "launcher"),
-        ("sdre-fos-sim", "launcher")}
+        ("filter-opt", "launcher"), ("sdre-fos-sim", "launcher")}
     assert make_plan(cfg, results, str(cfg / "vehicles" / "avum_module.yaml"))[0] == \
         PLAN - {("sdre-fos-sim", "sdre_benchmark")}          # in both vehicles
     # a changed modification time, as `touch` leaves it

@@ -109,8 +109,12 @@ def test_delay_requirement_judges_the_configured_crossings(run_dir):
 
 
 def test_delay_requirement_over_every_crossing(tmp_path):
+    # the shipped vehicle near its ascent's 60 s point, where the slosh is phase-stabilised
+    # with a delay margin below 0.1 s while the rigid-body crossing has more
+    at_60 = ("analyses.margins.flight_points={time_s: [60.0], velocity_m_s: [680.6], "
+             "dynamic_pressure_Pa: [42700.0], mach: [2.3]}")
     r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
-                            "--set", TABLE, "--set", NO_TIMES, "--set",
+                            "--set", at_60, "--set", NO_TIMES, "--set",
                             "analyses.margins.vertices=false", "--set",
                             "analyses.margins.discrete=false", "--set",
                             "analyses.margins.requirements.delay_margin_crossings=all",
@@ -198,7 +202,7 @@ def test_discrete_margins_converge_to_the_continuous_ones():
     fp = flight_points(cfg, [Conditions(100.0, 1600.0, 20000.0, 5.0)], n_modes=0,
                        slosh=False)[0]
     diffs = []
-    for rate in (50.0, 200.0, 800.0):
+    for rate in (50.0, 200.0, 800.0, 3200.0):
         ap = autopilot_at(cfg, fp)
         ap = type(ap)(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter, rate,
                       ap.computation_delay)
@@ -206,18 +210,31 @@ def test_discrete_margins_converge_to_the_continuous_ones():
         d_sys = discrete_loop(fp, ap)
         d = discrete_loop_margins((d_sys.A, d_sys.B, d_sys.C, d_sys.D), d_sys.dt)
         diffs.append(abs(c.phase_margin - d.phase_margin))
-    assert diffs[2] < diffs[1] < diffs[0]
-    assert diffs[2] < 0.1                          # degrees
+    # second order in dt (the half-sample delay is the first-order term): each 4x faster
+    # sampling divides the difference by about 16 (measured 6.7, 14, 16); at least 5 here
+    assert all(b < a / 5 for a, b in zip(diffs, diffs[1:], strict=False)), diffs
+    assert diffs[-1] < 0.1                         # degrees
 
 
 @pytest.mark.parametrize("sets, text", [
     (["analyses.margins.times_s=[500.0]"], "outside analyses.margins.flight_points"),
     (["vehicle.sensors.imu.station_m=5.8", "analyses.margins.flight_points={time_s: "
       "[250.0], velocity_m_s: [4000.0], dynamic_pressure_Pa: [10.0], mach: [12.0]}"],
-     "vehicle.sensors.rate_gyro.station_m = 19 m is off the vehicle at t = 250 s (the parts "
+     "vehicle.sensors.imu.blend.station_m = 11.5 m is off the vehicle at t = 250 s (the parts "
      "still attached span 5.5..11.2 m)"),
+    (["vehicle.sensors.imu={station_m: 5.8}", "analyses.margins.flight_points={time_s: "
+      "[250.0], velocity_m_s: [4000.0], dynamic_pressure_Pa: [10.0], mach: [12.0]}"],
+     "vehicle.sensors.rate_gyro.station_m = 20.25 m is off the vehicle at t = 250 s"),
     (["vehicle.sensors.rate_gyro.blend.weight=[0.3]"], "weight has 1 values for 8 times"),
     (["vehicle.sensors.rate_gyro.blend.station_m=40.0"], "the blended rate gyro"),
+    (["vehicle.sensors.imu.blend.station_m=-1.0"], "the blended IMU"),
+    (["vehicle.sensors.imu.blend.time_s=[20.0, 20.0]"],
+     "time_s must be strictly increasing (20.0 is followed by 20.0)"),
+    (["vehicle.sensors.imu={station_m: 5.8}", "vehicle.sensors.rate_gyro={station_m: 5.8, "
+      "blend: {station_m: 12.0, time_s: [250.0], weight: [0.5]}}",
+      "analyses.margins.flight_points={time_s: [250.0], velocity_m_s: [4000.0], "
+      "dynamic_pressure_Pa: [10.0], mach: [12.0]}"],
+     "vehicle.sensors.rate_gyro.blend.station_m = 12 m is off the vehicle at t = 250 s"),
     (["vehicle.dispersions.wobble={kind: uniform, range_fraction: 0.1}"],
      "unknown dispersion 'wobble'; the model understands mass"),
     (["vehicle.dispersions.mass={kind: normal, sigma_fraction: -0.1}"], "sigma_fraction"),
@@ -290,32 +307,44 @@ def test_margins_file_opens_as_labelled_arrays(run_dir):
     assert g["/margins/discrete"]["stable"].shape == m["stable"].shape
 
 
-def test_blended_rate_gyros_cancel_the_first_mode_at_the_slices():
-    """``vehicle.sensors.rate_gyro.blend``: the loop's gyro slope is (1 - w) Z'(x_gyro) +
-    w Z'(x_blend), w interpolated in the schedule.  Reference: each mode's slope at the two
-    stations by central differences of the nodal mode shape of ``lvdyn modes`` (np.gradient,
-    interpolated; 2 % of the larger slope), not its Hermite slope field; the shipped schedule
-    cancels the first mode's blended slope to 5 % of the single gyro's at every margins
+@pytest.mark.parametrize("sets", [
+    [],                                            # shipped: both blended alike
+    ["vehicle.sensors.rate_gyro.blend={station_m: 14.0, time_s: [20.0, 100.0], "
+     "weight: [0.6, 0.2]}"],                       # each channel its own partner and schedule
+    ["vehicle.sensors.imu.blend=null"],
+    ["vehicle.sensors.imu=null"],                  # the rate gyro (and its blend) is the IMU
+    ["vehicle.sensors.rate_gyro=null"],            # the IMU (and its blend) gives the rate
+])
+def test_blended_sensors_slopes_against_the_nodal_shape(sets):
+    """``vehicle.sensors.<imu|rate_gyro>.blend``: a sensor's slope is (1 - w) Z'(x_sensor) +
+    w Z'(x_blend), w interpolated in the schedule; a sensor standing in for a missing one
+    brings its blend.  Reference: each mode's slope at the stations by central differences of
+    the nodal mode shape of ``lvdyn modes`` (np.gradient, interpolated), not its Hermite slope
+    field; tolerance 2 % of the largest slope at the stations involved.  The shipped schedule
+    cancels the first mode's blended slope to 5 % of the single sensor's at every margins
     slice."""
     from launcher_cli.analyses.flight_point import Conditions, flight_points
     from launcher_cli.analyses.modes import compute_modes
 
-    loaded = load_config(CONFIGS / "launcher.yaml")
-    cfg = loaded.config
-    g = cfg.vehicle.sensors.rate_gyro
-    assert g is not None and g.blend is not None
+    cfg = load_config(CONFIGS / "launcher.yaml", sets).config
+    sens = cfg.vehicle.sensors
+    channels = {"imu_slope": sens.imu or sens.rate_gyro,
+                "gyro_slope": sens.rate_gyro or sens.imu}
     times = [20.0, 51.0, 66.0, 100.0]              # 66 s lies between schedule points
     conds = [Conditions(t, 500.0, 30000.0, 1.5) for t in times]
     pts = flight_points(cfg, conds, n_modes=2, slosh=False)
     res = compute_modes(cfg.vehicle, times, 2, cfg.analyses.margins.element_length_m)
     for k, (t, fp) in enumerate(zip(times, pts, strict=True)):
         sl = res.slices[k]
-        w = float(np.interp(t, g.blend.time_s, g.blend.weight))
         for j, m in enumerate(fp.modes):
             def slope(x, j=j, sl=sl):
                 return float(np.interp(x, sl.nodes, np.gradient(sl.shape[j], sl.nodes)))
-            ref = (1 - w) * slope(g.station_m) + w * slope(g.blend.station_m)
-            scale = max(abs(slope(g.station_m)), abs(slope(g.blend.station_m)))
-            assert abs(m.gyro_slope - ref) <= 0.02 * scale, (t, j)
-            if j == 0 and t in g.blend.time_s:
-                assert abs(m.gyro_slope) <= 0.05 * abs(slope(g.station_m)), t
+            for field, g in channels.items():
+                xs = [g.station_m] + ([g.blend.station_m] if g.blend is not None else [])
+                w = 0.0 if g.blend is None else float(np.interp(t, g.blend.time_s,
+                                                                g.blend.weight))
+                ref = (1 - w) * slope(xs[0]) + w * slope(xs[-1])
+                scale = max(abs(slope(x)) for x in xs)
+                assert abs(getattr(m, field) - ref) <= 0.02 * scale, (field, t, j)
+                if not sets and j == 0 and t in g.blend.time_s:
+                    assert abs(getattr(m, field)) <= 0.05 * abs(slope(g.station_m)), t

@@ -87,23 +87,29 @@ effectors:
                  time_constant_s: 0.02, delay_s: 0.01}
 
 sensors:                        # the fin-phase autopilot's sensors (REFERENCES.md, D-CASES)
-  # the attitude reference on stage 2's aft skirt, near the first bending mode's slope node
-  # (17.1 m at 20 s, 15.8 m at 100 s; lvdyn modes on this beam): the first mode's slope there
-  # is -0.002..+0.020 rad/m over the fin phase, against -0.09 at the AVUM (5.8 m), where it
-  # peaked at +28..+35 dB open loop. The sensors leave with stages 1 and 2: a pitch loop
+  # two inertial units, on stage 1's case (20.25 m, 1.55 m aft of its forward end) and
+  # stage 2's forward skirt (11.5 m), blended so that the first bending mode's slopes cancel
+  # at every margins slice: w = Z1'(20.25) / (Z1'(20.25) - Z1'(11.5)) from lvdyn modes on
+  # this beam. Of the station pairs on the parts attached through the fin phase, this one's
+  # blend leaves the least second-mode slope (at most 0.0018 rad/m; a single unit at the
+  # first mode's slope node, 17.0 m, saw 0.055 and the first mode at -0.002..+0.020). The
+  # flight software blends attitude and rate with the same schedule (the attitude is the
+  # integral of the blended rate). The sensors leave with stages 1 and 2: a pitch loop
   # (margins, filter-opt) after stage-1 separation is exit 2.
-  imu: {station_m: 17.0}
-  # two rate gyros, on stage 1's forward adapter (19.0 m) and stage 2's forward skirt
-  # (12.0 m), blended so that the first mode's slopes cancel at every margins slice:
-  # w = Z1'(19.0) / (Z1'(19.0) - Z1'(12.0)) from lvdyn modes on this beam (the second
-  # mode's blended slope is then +0.012..+0.014 rad/m, against +0.055 at 17.0 m)
+  imu:
+    station_m: 20.25
+    blend:
+      station_m: 11.5
+      time_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
+      weight: [0.317, 0.324, 0.333, 0.343, 0.353, 0.37, 0.397, 0.46]
+  # the rate gyros of the same two units, blended alike
   rate_gyro:
-    station_m: 19.0
+    station_m: 20.25
     bandwidth_rad_s: 300.0
     blend:
-      station_m: 12.0
+      station_m: 11.5
       time_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
-      weight: [0.292, 0.302, 0.313, 0.325, 0.338, 0.358, 0.391, 0.462]
+      weight: [0.317, 0.324, 0.333, 0.343, 0.353, 0.37, 0.397, 0.46]
 
 autopilot:
   upper_module:                 # jets aft of the CG (as in upper_composite.yaml)
@@ -112,26 +118,26 @@ autopilot:
     actuator_time_constant_s: 0.1
   sample_rate_hz: 50.0
   computation_delay_s: 0.01
-  # rigid-body design on the shipped ascent's mu_alpha(t), mu_c(t) (lvdyn trajectory): the
-  # pole placement K_a = (w^2 + mu_alpha) / mu_c (capped at 15), K_r = 2 zeta sqrt(K_a mu_c -
-  # mu_alpha) / mu_c (w = 2.5 rad/s, zeta = 0.7), then per slice scaled (by x0.25..x2 steps)
-  # to the gains that keep aero and rigid GM >= 6 dB and PM >= 30 deg at the nominal and both
-  # aerodynamic corners with the most room for a bending filter
-  # (scripts/filter_opt_bound.py, REFERENCES.md C-BODE); 105 s takes the 100 s scaling.
-  # The attitude gain exceeds mu_alpha / mu_c (REFERENCES.md, D-PITCH).
+  # the gain schedule and filters lvdyn filter-opt designed for this vehicle (README "lvdyn
+  # filter-opt"): every margins case with four bending modes and every filter-opt design
+  # case (slices x dispersion vertices x bending sweep) meets every requirement, and C2
+  # holds (8.4 deg of lag at the rigid crossovers, 0.11 dB). The gains come from the
+  # free-gains runs (their first start: the pole placement K_a = (w^2 + mu_alpha) / mu_c,
+  # K_r = 2 zeta sqrt(K_a mu_c - mu_alpha) / mu_c, w = 2.5 rad/s, zeta = 0.7, on the
+  # ascent's mu_alpha(t), mu_c(t), rescaled per slice for bending-filter room:
+  # scripts/filter_opt_bound.py, REFERENCES.md C-BODE), the 51 s attitude gain +1 % for the
+  # aero gain margin; 105 s (no design slice) holds the 100 s values. The filters are the
+  # result of configs/launcher.yaml's analyses.filter_opt design run (lvdyn filter-opt
+  # configs/launcher.yaml repeats it). The attitude gain exceeds mu_alpha / mu_c
+  # (REFERENCES.md, D-PITCH).
   gains:
     time_s:   [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0, 105.0]
-    attitude: [7.5, 7.32, 6.47, 6.88, 7.21, 5.65, 4.54, 3.75, 3.75]
-    rate:     [6.83, 4.32, 3.5, 2.76, 2.95, 3.17, 4.56, 5.4, 6.54]
-  # lvdyn filter-opt's best design on this vehicle (configs/launcher.yaml, N = 1, seed 0,
-  # the default budgets, started from unit filters; README "lvdyn filter-opt"): every
-  # margins case closed-loop stable and C2 met (7.4 deg of lag), but it still misses
-  # requirements of both bending modes, the slosh at 100 s and the rigid gain margin in
-  # two corners: not a feasible design, the best one found
+    attitude: [7.11897, 6.92723, 7.03286, 6.20145, 6.73172, 9.10576, 4.86386, 7.4228, 7.4228]
+    rate:     [9.0716, 3.57152, 2.70962, 2.35083, 2.66635, 3.58513, 6.12706, 8.43142, 8.43142]
   filters:
-    attitude: [{wn_rad_s: 169.784, zeta_n: 0.777762, wd_rad_s: 63.4042, zeta_d: 1.03338}]
-    rate:     [{wn_rad_s: 52.1074, zeta_n: 1.11208, wd_rad_s: 145.972, zeta_d: 1.37280},
-               {wn_rad_s: 88.5013, zeta_n: 1.08478, wd_rad_s: 95.3465, zeta_d: 0.447318}]
+    attitude: [{wn_rad_s: 193.68, zeta_n: 0.803275, wd_rad_s: 146.009, zeta_d: 1.32139}]
+    rate:     [{wn_rad_s: 143.99, zeta_n: 0.271573, wd_rad_s: 168.423, zeta_d: 1.41631},
+               {wn_rad_s: 98.0279, zeta_n: 0.439357, wd_rad_s: 124.179, zeta_d: 1.31102}]
 
 dispersions:                    # REFERENCES.md, D-CASES [approx]
   mass: {kind: normal, sigma_fraction: 0.02}

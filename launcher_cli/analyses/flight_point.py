@@ -150,24 +150,31 @@ def phase_at(v: Vehicle, t: float) -> str:
 
 
 def _modes_at(slice_, stations: dict[str, float], x_cp: float, zeta: float,
-              blend: tuple[float, float] | None = None) -> tuple[Mode, ...]:
+              blends: dict[str, tuple[float, float]] | None = None) -> tuple[Mode, ...]:
     """Mode data at the effector, centre of pressure and sensors from a ModeSlice.
 
-    ``blend`` ``(x, w)``: a second rate gyro at ``x`` blended with weight ``w``; the gyro
-    slope is then ``(1 - w) Z'(x_gyro) + w Z'(x)``."""
+    ``blends`` maps ``"imu"`` or ``"gyro"`` to ``(x, w)``: a second sensor at ``x``
+    blended with weight ``w``; that sensor's slope is then ``(1 - w) Z'(x_sensor) +
+    w Z'(x)``."""
+    blends = blends or {}
     vec = np.empty((2 * len(slice_.nodes), len(slice_.frequency_hz)))
     vec[0::2, :], vec[1::2, :] = slice_.shape.T, slice_.slope.T
+    keys = ("imu", "gyro")
     xs = np.array([stations["effector"], x_cp, stations["imu"], stations["gyro"]]
-                  + ([blend[0]] if blend is not None else []))
+                  + [blends[k][0] for k in keys if k in blends])
     lo, hi = slice_.nodes[0], slice_.nodes[-1]
     d, s = hermite_field(slice_.nodes, vec, np.clip(xs, lo, hi))
+    sensed = {k: s[2 + i] for i, k in enumerate(keys)}
+    row = 4
+    for k in keys:
+        if k in blends:
+            sensed[k] = (1.0 - blends[k][1]) * sensed[k] + blends[k][1] * s[row]
+            row += 1
     out = []
     for j in range(len(slice_.frequency_hz)):
-        gyro = float(s[3, j]) if blend is None else float(
-            (1.0 - blend[1]) * s[3, j] + blend[1] * s[4, j])
         out.append(Mode(f"bending_{j + 1}", float(2 * np.pi * slice_.frequency_hz[j]), zeta,
                         float(slice_.generalized_mass[j]), float(d[0, j]), float(d[1, j]),
-                        float(s[2, j]), gyro))
+                        float(sensed["imu"][j]), float(sensed["gyro"][j])))
     return tuple(out)
 
 
@@ -185,13 +192,13 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
     imu = v.sensors.imu or v.sensors.rate_gyro
     gyro = v.sensors.rate_gyro or v.sensors.imu
     assert imu is not None and gyro is not None
-    blend = v.sensors.rate_gyro.blend if v.sensors.rate_gyro is not None else None
     # every configured sensor station, by its config key (checked on the vehicle at each t)
-    placed = [(key, s.station_m) for key, s in (("imu", v.sensors.imu),
-                                                 ("rate_gyro", v.sensors.rate_gyro))
-              if s is not None]
-    if blend is not None:
-        placed.append(("rate_gyro.blend", blend.station_m))
+    placed = []
+    for key, sensor in (("imu", v.sensors.imu), ("rate_gyro", v.sensors.rate_gyro)):
+        if sensor is not None:
+            placed.append((key, sensor.station_m))
+            if sensor.blend is not None:
+                placed.append((f"{key}.blend", sensor.blend.station_m))
     fins, jets = grid_fins(v), lateral_jets(v)
     thrust = thrust_of(v)
     modes_res = None
@@ -274,8 +281,9 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
         modes: tuple[Mode, ...] = ()
         if modes_res is not None:
             stations = {"effector": station, "imu": imu.station_m, "gyro": gyro.station_m}
-            bl = None if blend is None else (blend.station_m, float(
-                np.interp(c.time, blend.time_s, blend.weight)))
+            bl = {key: (sensor.blend.station_m, float(
+                np.interp(c.time, sensor.blend.time_s, sensor.blend.weight)))
+                for key, sensor in (("imu", imu), ("gyro", gyro)) if sensor.blend is not None}
             modes = _modes_at(modes_res.slices[k], stations, x_cp, v.structural_damping_ratio,
                               bl)
         out.append(FlightPoint(

@@ -64,6 +64,8 @@ def station_table(v: Vehicle) -> dict[str, float]:
         s = getattr(v.sensors, key)
         if s is not None:
             out[key] = s.station_m
+            if s.blend is not None:
+                out[f"{key}_blend"] = s.blend.station_m
     for key in ("grid_fins", "lateral_jets"):
         e = getattr(v.effectors, key)
         if e is not None:

@@ -114,12 +114,11 @@ def physical_problems(cfg: Config) -> list[tuple[tuple, str]]:
         e = getattr(v.effectors, key)
         if e is not None:
             inside(e.station_m, ("vehicle", "effectors", key, "station_m"), key)
-    for key in ("imu", "rate_gyro"):
+    for key, name in (("imu", "IMU"), ("rate_gyro", "rate gyro")):
         s = getattr(v.sensors, key)
         if s is not None:
             inside(s.station_m, ("vehicle", "sensors", key, "station_m"), key)
-    gyro = v.sensors.rate_gyro
-    if gyro is not None and gyro.blend is not None:
-        inside(gyro.blend.station_m, ("vehicle", "sensors", "rate_gyro", "blend", "station_m"),
-               "the blended rate gyro")
+            if s.blend is not None:
+                inside(s.blend.station_m, ("vehicle", "sensors", key, "blend", "station_m"),
+                       f"the blended {name}")
     return out

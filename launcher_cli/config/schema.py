@@ -264,14 +264,14 @@ class Effectors(Strict):
     lateral_jets: LateralJets | None = None
 
 
-class GyroBlend(Strict):
-    """A second rate gyro blended with the first: the measured rate is
-    ``(1 - w(t)) q(x_gyro) + w(t) q(x_blend)``, ``w`` interpolated in ``time_s`` (held
-    beyond its ends), the flight software's blending schedule."""
+class SensorBlend(Strict):
+    """A second sensor of the same kind blended with the first: the measured attitude (or
+    rate) is ``(1 - w(t)) m(x_sensor) + w(t) m(x_blend)``, ``w`` interpolated in ``time_s``
+    (held beyond its ends), the flight software's blending schedule."""
 
-    station_m: float = Field(description="the second gyro's station [m, from the nose]")
+    station_m: float = Field(description="the second sensor's station [m, from the nose]")
     time_s: list[NonNeg] = Field(min_length=1, description="schedule times [s]")
-    weight: list[float] = Field(min_length=1, description="w of the second gyro [1]")
+    weight: list[float] = Field(min_length=1, description="w of the second sensor [1]")
 
     @field_validator("time_s")
     @classmethod
@@ -279,7 +279,7 @@ class GyroBlend(Strict):
         return _increasing("time_s", v)
 
     @model_validator(mode="after")
-    def _lengths(self) -> GyroBlend:
+    def _lengths(self) -> SensorBlend:
         if len(self.weight) != len(self.time_s):
             raise ValueError(f"weight has {len(self.weight)} values for {len(self.time_s)} "
                              "times")
@@ -289,15 +289,13 @@ class GyroBlend(Strict):
 class Sensor(Strict):
     station_m: float
     bandwidth_rad_s: Pos | None = None
-
-
-class RateGyro(Sensor):
-    blend: GyroBlend | None = Field(None, description="a second gyro blended with this one")
+    blend: SensorBlend | None = Field(None, description="a second sensor blended with this "
+                                      "one")
 
 
 class Sensors(Strict):
     imu: Sensor | None = None
-    rate_gyro: RateGyro | None = None
+    rate_gyro: Sensor | None = None
 
 
 class FilterSection(Strict):

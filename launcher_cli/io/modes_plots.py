@@ -12,6 +12,8 @@ from launcher_cli.io.plots import new_figure, save_figure
 __all__ = ["plot_modes"]
 
 _MARK = {"imu": ("IMU", "tab:green"), "rate_gyro": ("rate gyro", "tab:olive"),
+         "imu_blend": ("blended IMU", "tab:cyan"),
+         "rate_gyro_blend": ("blended rate gyro", "tab:brown"),
          "grid_fins": ("grid fins", "tab:red"), "lateral_jets": ("lateral jets", "tab:purple")}
 
 

@@ -37,7 +37,9 @@ the model is ``theta/delta = mu_c / (s^2 - mu_alpha)``.
 
 Sensors: the IMU reads ``theta + sum Z_j'(x_imu) eta_j`` (with x aft and Z along +z a
 positive slope is a nose-up local rotation), the rate gyro ``theta' + sum Z_j'(x_g) eta_j'``,
-each through a first-order lag where a bandwidth is given.
+each through a first-order lag where a bandwidth is given; a blended pair of sensors is one
+sensor whose slope is the weighted sum of the two stations' slopes (``Mode.imu_slope``,
+``Mode.gyro_slope``).
 
 Flight computer: ``u = -(K_a F_att(s) theta_m + K_r F_rate(s) q_m)``, F the products of
 the Eq. 20 second-order sections normalised to unit DC gain.  The loop is broken at the
@@ -82,8 +84,8 @@ class Mode:
     generalized_mass: float      # [kg] of the normalised shape
     effector_displacement: float  # Z(x_e) [1]
     cp_displacement: float       # Z(x_cp) [1]
-    imu_slope: float             # Z'(x_imu) [1/m]
-    gyro_slope: float            # Z'(x_gyro) [1/m]
+    imu_slope: float             # Z'(x_imu) [1/m] (blended: (1 - w) Z'(x_imu) + w Z'(x_b))
+    gyro_slope: float            # Z'(x_gyro) [1/m] (likewise)
 
 
 @dataclass(frozen=True)
