@@ -20,13 +20,10 @@ analyses:
     times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
     n_modes: 4
   filter_opt:                   # the design run of the shipped filters (README, lvdyn filter-opt)
-    # start: the filters of the previous design (the four-mode free-gains run on the former
-    # sensor pair, 19.0/12.0 m, whose gains the vehicle flies); the filters only are free, so
-    # the ascent the design sees is the one the vehicle flies
-    initial:
-      attitude: [{wn_rad_s: 194.14, zeta_n: 0.783227, wd_rad_s: 146.933, zeta_d: 1.3118}]
-      rate:     [{wn_rad_s: 167.235, zeta_n: 0.411764, wd_rad_s: 179.611, zeta_d: 1.37232},
-                 {wn_rad_s: 98.2908, zeta_n: 0.138959, wd_rad_s: 144.337, zeta_d: 1.21165}]
+    # from unit filters (every section w_n = w_d, zeta_n = zeta_d; unfiltered, 73 of the 136
+    # margins slice-cases fail, 10 unstable) to the first design meeting every requirement;
+    # the filters only are free, so the ascent the design sees is the one the vehicle flies
+    initial: {attitude: [], rate: []}   # padded with unit sections to N = 1
     popsize: 6
     maxiter: 25
     polish_maxiter: 10

@@ -121,7 +121,7 @@ autopilot:
   # the gain schedule and filters lvdyn filter-opt designed for this vehicle (README "lvdyn
   # filter-opt"): every margins case with four bending modes and every filter-opt design
   # case (slices x dispersion vertices x bending sweep) meets every requirement, and C2
-  # holds (8.4 deg of lag at the rigid crossovers, 0.11 dB). The gains come from the
+  # holds (0.8 deg of lag at the rigid crossovers, 0.32 dB). The gains come from the
   # free-gains runs (their first start: the pole placement K_a = (w^2 + mu_alpha) / mu_c,
   # K_r = 2 zeta sqrt(K_a mu_c - mu_alpha) / mu_c, w = 2.5 rad/s, zeta = 0.7, on the
   # ascent's mu_alpha(t), mu_c(t), rescaled per slice for bending-filter room:
@@ -135,9 +135,9 @@ autopilot:
     attitude: [7.11897, 6.92723, 7.03286, 6.20145, 6.73172, 9.10576, 4.86386, 7.4228, 7.4228]
     rate:     [9.0716, 3.57152, 2.70962, 2.35083, 2.66635, 3.58513, 6.12706, 8.43142, 8.43142]
   filters:
-    attitude: [{wn_rad_s: 193.68, zeta_n: 0.803275, wd_rad_s: 146.009, zeta_d: 1.32139}]
-    rate:     [{wn_rad_s: 143.99, zeta_n: 0.271573, wd_rad_s: 168.423, zeta_d: 1.41631},
-               {wn_rad_s: 98.0279, zeta_n: 0.439357, wd_rad_s: 124.179, zeta_d: 1.31102}]
+    attitude: [{wn_rad_s: 143.274, zeta_n: 0.940608, wd_rad_s: 129.897, zeta_d: 0.636259}]
+    rate:     [{wn_rad_s: 96.3809, zeta_n: 0.72376, wd_rad_s: 182.04, zeta_d: 1.34744},
+               {wn_rad_s: 106.899, zeta_n: 0.975166, wd_rad_s: 28.5894, zeta_d: 0.285725}]
 
 dispersions:                    # REFERENCES.md, D-CASES [approx]
   mass: {kind: normal, sigma_fraction: 0.02}
