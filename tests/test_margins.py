@@ -109,12 +109,14 @@ def test_delay_requirement_judges_the_configured_crossings(run_dir):
 
 
 def test_delay_requirement_over_every_crossing(tmp_path):
-    # the shipped vehicle near its ascent's 60 s point, where the slosh is phase-stabilised
-    # with a delay margin below 0.1 s while the rigid-body crossing has more
-    at_60 = ("analyses.margins.flight_points={time_s: [60.0], velocity_m_s: [680.6], "
-             "dynamic_pressure_Pa: [42700.0], mach: [2.3]}")
+    # the shipped vehicle at its ascent's 72 s point, where the phase-stabilised slosh
+    # crossing has a delay margin of 0.095 s and the rigid-body crossing 0.179 s: a 0.13 s
+    # requirement lies between them with room on both sides
+    at_72 = ("analyses.margins.flight_points={time_s: [72.0], velocity_m_s: [927.8], "
+             "dynamic_pressure_Pa: [25900.0], mach: [3.13]}")
     r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
-                            "--set", at_60, "--set", NO_TIMES, "--set",
+                            "--set", at_72, "--set", NO_TIMES, "--set",
+                            "analyses.margins.requirements.delay_margin_s=0.13", "--set",
                             "analyses.margins.vertices=false", "--set",
                             "analyses.margins.discrete=false", "--set",
                             "analyses.margins.requirements.delay_margin_crossings=all",
