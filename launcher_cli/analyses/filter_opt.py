@@ -419,8 +419,7 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     lo, span = prob.lo, np.maximum(prob.hi - prob.lo, 1e-300)
     cache: dict[bytes, Score] = {}
     best = [math.inf, np.asarray(x0, dtype=float)]
-    best_key: list[tuple[bool, float]] = [(True, math.inf)]
-    best_score: list[Score | None] = [None]
+    best_score: list[Score | None] = [None]     # the candidate behind best (None: none yet)
     count = [0]
     history: list[tuple[str, int, float]] = []
 
@@ -438,9 +437,8 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
                 return Score(1e6, np.zeros((0, 0)), [], np.zeros(0), 0, 0, 0, 0,
                              None)  # type: ignore[arg-type]
             cache[key] = s
-            rank = (not feasible(s), s.objective)
-            if rank < best_key[0]:
-                best_key[0] = rank
+            b = best_score[0]
+            if (not feasible(s), s.objective) < (b is None or not feasible(b), best[0]):
                 best[0], best[1], best_score[0] = s.objective, x, s
         return cache[key]
 
