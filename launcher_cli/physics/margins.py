@@ -224,35 +224,50 @@ class _Hess:
             with np.errstate(divide="ignore", invalid="ignore"):
                 return (np.sum(res[None, :] / (flat[:, None] - lam[None, :]), axis=1)
                         + self.d).reshape(s.shape)
-        chunk = max(1, 4_000_000 // (self.n * self.n))
-        for i in range(0, flat.size, chunk):
-            out[i:i + chunk] = self._solve(flat[i:i + chunk])
-        return out.reshape(s.shape)
+        return self._solve(flat).reshape(s.shape)
 
     def _solve(self, s: np.ndarray) -> np.ndarray:
-        n, m = self.n, s.size
-        mat = np.broadcast_to(-self.h.astype(complex), (m, n, n)).copy()
-        idx = np.arange(n)
-        mat[:, idx, idx] += s[:, None]
-        rhs = np.broadcast_to(self.b, (m, n)).copy()
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for k in range(n - 1):
-                piv = np.abs(mat[:, k + 1, k]) > np.abs(mat[:, k, k])
-                if piv.any():
-                    top = mat[piv, k, k:].copy()
-                    mat[piv, k, k:] = mat[piv, k + 1, k:]
-                    mat[piv, k + 1, k:] = top
-                    rt = rhs[piv, k].copy()
-                    rhs[piv, k] = rhs[piv, k + 1]
-                    rhs[piv, k + 1] = rt
-                l = mat[:, k + 1, k] / mat[:, k, k]
-                mat[:, k + 1, k + 1:] -= l[:, None] * mat[:, k, k + 1:]
-                rhs[:, k + 1] -= l * rhs[:, k]
-            x = np.empty((m, n), complex)
-            for k in range(n - 1, -1, -1):
-                acc = rhs[:, k] - np.einsum("ij,ij->i", mat[:, k, k + 1:], x[:, k + 1:])
-                x[:, k] = acc / mat[:, k, k]
-        return x @ self.c + self.d
+        return _hess_solve(self.h, self.b, self.c, self.d, np.ascontiguousarray(s))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _hess_solve(h, b, c, d, s):  # pragma: no cover - compiled
+    """``c (s I - h)^-1 b + d`` for upper Hessenberg ``h`` at each ``s``: Gaussian elimination
+    of the one subdiagonal with partial pivoting between neighbouring rows, then back
+    substitution, O(n^2) per frequency."""
+    n, m = h.shape[0], s.shape[0]
+    out = np.empty(m, np.complex128)
+    mat = np.empty((n, n), np.complex128)
+    rhs = np.empty(n, np.complex128)
+    x = np.empty(n, np.complex128)
+    for i in range(m):
+        for r in range(n):
+            rhs[r] = b[r]
+            for q in range(n):
+                mat[r, q] = -h[r, q]
+            mat[r, r] += s[i]
+        for k in range(n - 1):
+            if abs(mat[k + 1, k]) > abs(mat[k, k]):
+                for q in range(k, n):
+                    t = mat[k, q]
+                    mat[k, q] = mat[k + 1, q]
+                    mat[k + 1, q] = t
+                t = rhs[k]
+                rhs[k] = rhs[k + 1]
+                rhs[k + 1] = t
+            l = mat[k + 1, k] / mat[k, k]
+            for q in range(k + 1, n):
+                mat[k + 1, q] -= l * mat[k, q]
+            rhs[k + 1] -= l * rhs[k]
+        acc_out = d + 0j
+        for k in range(n - 1, -1, -1):
+            acc = rhs[k]
+            for q in range(k + 1, n):
+                acc -= mat[k, q] * x[q]
+            x[k] = acc / mat[k, k]
+            acc_out += x[k] * c[k]
+        out[i] = acc_out
+    return out
 
 
 def frequency_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
