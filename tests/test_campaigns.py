@@ -191,7 +191,8 @@ def cluster_client():
     from dask.distributed import Client, LocalCluster
 
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0")
     client = Client(cluster)
     yield client
     client.close()

@@ -400,7 +400,7 @@ class _RK4(OdeSolver):
     trajectory to rounding (an adaptive integrator's step choice amplifies an ulp to its
     own error level across the control law's switches)."""
 
-    h = 0.05
+    h = 0.1
 
     def __init__(self, fun, t0, y0, t_bound, vectorized=False, **_):
         super().__init__(fun, t0, y0, t_bound, vectorized)

@@ -210,7 +210,8 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
     try:
         if client is None:
             cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
+                                   processes=True, host="127.0.0.1",
+                                   dashboard_address="127.0.0.1:0")
             own.append(cluster)
             client = Client(cluster)
             own.insert(0, client)
