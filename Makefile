@@ -62,8 +62,16 @@ report: $(RESULTS)/report/index.html
 $(RESULTS)/report/index.html: $(ANALYSIS_H5) $(REPORT_SRC) | $(STAMP)
 	$(LVDYN) report $(RESULTS) --out $@ --summary $(RESULTS)/summary.json
 
+# The benchmarks run under the machine's best BLAS: where OPENBLAS_CORETYPE or
+# OPENBLAS_L2_SIZE are set (to work around old OpenBLAS builds), both are unset for the
+# benchmark command alone, and each record says so (`blas` in its JSON).
 bench: $(STAMP)
-	@set -e; for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done
+	@if [ -n "$${OPENBLAS_CORETYPE:-}$${OPENBLAS_L2_SIZE:-}" ]; then \
+	  echo "bench: OPENBLAS_CORETYPE='$${OPENBLAS_CORETYPE:-}' OPENBLAS_L2_SIZE='$${OPENBLAS_L2_SIZE:-}' unset for the benchmarks"; fi
+	@set -e; for b in benchmarks/bench_*.py; do echo "== $$b"; \
+	  LVDYN_BENCH_ENV_OPENBLAS_CORETYPE="$${OPENBLAS_CORETYPE:-}" \
+	  LVDYN_BENCH_ENV_OPENBLAS_L2_SIZE="$${OPENBLAS_L2_SIZE:-}" \
+	  env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(BIN)/python $$b; done
 
 clean:
 	rm -rf $(VENV) results/*/ results/bench results/.make results/summary.json
