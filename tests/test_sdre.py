@@ -1,6 +1,36 @@
 """SDRE-FOS: Riccati and gains against scipy/python-control, FOS exactness, the benchmark's
 SDC, zero-order hold against scipy.signal, the seed example, integration convergence, and
-bad input."""
+bad input.
+
+Tolerances against a reference (u = machine epsilon; a third party's accuracy is never
+asserted, only used, as its own residual computed here allows):
+
+- test_expm_small_matches_scipy: scipy.linalg.expm; 2 x 16 n max(kappa_exp, 1) u relative,
+  kappa_exp from scipy.linalg.expm_cond (each result's error ~ condition x backward error).
+- test_zoh_matches_scipy_cont2discrete_at_both_rates: scipy.signal.cont2discrete; the same
+  expm bound on [g h], x (N + 1) at the slow rate (ours is the N-th power).
+- test_fos_blocks_are_the_errata_definitions: the blocks from numpy matrix powers;
+  componentwise 2 N (n + 1) u |C| |g|^j (|h|) (rounding of both product orders).
+- test_sdre_gain_on_lti_plant_equals_discrete_lqr, test_compiled_step_matches_numpy_
+  implementation, test_batched_newton_matches_scipy, test_integral_gain_on_lti_plant_equals_
+  lqr_of_the_augmented_system: scipy.linalg.solve_discrete_are, control.dlqr, SLICOT SB02OD
+  (``dare``); P and K within the sum of both solutions' first-order error bounds, each
+  ||res||_F / sep (sep: smallest singular value of I - kron(Acl', Acl'), computed here),
+  x 2 (``_same_dare_solution``).  Ours: its residual within the rounding of the residual's
+  own evaluation (4 n u |G'||P||G| ..., Higham 2002, 3.5).
+- test_compiled_step_matches_numpy_implementation (FOS gains): kernel against the numpy path,
+  8 cond(C0)^2 u relative (normal equations, Higham 2002, 20.4).
+- test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros: numpy eig of
+  the lifted loop against eig(G - HK) and zeros; kappa(lambda) ||big|| u (cond(C0)^2 + n^2),
+  kappa from left and right eigenvectors (the spectral projector for the semisimple zero).
+- test_benchmark_sdc_reproduces_f_on_random_states: A(x) x = f(x) exactly in exact
+  arithmetic; 256 u (|A| |x| + |f|) componentwise (measured at most 31 u).
+- test_observability_index_and_fos_rank_test_are_one_tolerance: integer indices decided by
+  sigma_min / sigma_max against RANK_TOL = 1e-7; the nearest ratios are 8.9e-8 (N = 8) and
+  1.3e-7 (N = 9), 11 % and 30 % from it, while rounding moves a ratio by ~u / ratio (2e-9).
+- The closed-loop runs (estimates, settling, README figures) are lvdyn's own results; each
+  docstring states its measured value and margin.
+"""
 
 from __future__ import annotations
 
@@ -43,22 +73,82 @@ B_LTI = np.array([[0.0], [1.0], [0.0], [0.5]])
 C_LTI = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 Q = np.diag([100.0, 100.0, 23.0, 100.0])
 R = np.array([[6e3]])
+EPS = np.finfo(float).eps
+
+
+def _dare_residual(g, h, q, r, p):
+    """``G'PG - G'PH (R + H'PH)^-1 H'PG + Q - P`` written out here (not lvdyn's
+    riccati_residual), and the rounding of its own evaluation (Higham 2002, 3.5:
+    ``|fl(AB) - AB| <= n u |A| |B|``, summed over the terms) [Frobenius norms]."""
+    n = g.shape[0]
+    hp = h.T @ p
+    k = np.linalg.solve(r + hp @ h, hp @ g)
+    res = g.T @ p @ g - g.T @ p @ h @ k + q - p
+    ag, ap = np.abs(g), np.abs(p)
+    rounding = 4 * n * EPS * (np.linalg.norm(ag.T @ ap @ ag)
+                              + np.linalg.norm(ag.T @ ap @ np.abs(h) @ np.abs(k))
+                              + np.linalg.norm(q) + np.linalg.norm(p))
+    return np.linalg.norm(res), rounding
+
+
+def _dare_error(g, h, q, r, p):
+    """First-order bounds on the distance of an approximate DARE solution ``p`` (any
+    solver's) from the stabilising solution, computed from its own residual:
+    ``(||P - P*||_F, ||K(P) - K*||_F)``.  The residual's derivative at ``P*`` is ``dP ->
+    Acl' dP Acl - dP`` (``Acl = G - HK``), so ``||P - P*|| <= ||res|| / sep`` with ``sep`` the
+    smallest singular value of ``I - kron(Acl', Acl')``; ``dK = (R + H'PH)^-1 H' dP Acl``.
+    The residual is floored at its evaluation's rounding (what a solution at round-off
+    shows)."""
+    n = g.shape[0]
+    m = r + h.T @ p @ h
+    k = np.linalg.solve(m, h.T @ p @ g)
+    acl = g - h @ k
+    sep = np.linalg.svd(np.eye(n * n) - np.kron(acl.T, acl.T), compute_uv=False)[-1]
+    res, rounding = _dare_residual(g, h, q, r, p)
+    dp = max(res, rounding) / sep
+    dk = (np.linalg.norm(np.linalg.solve(m, h.T), 2) * dp * np.linalg.norm(acl, 2)
+          + 4 * n * EPS * np.linalg.cond(m) * np.linalg.norm(k))
+    return dp, dk
+
+
+def _same_dare_solution(g, h, q, r, p1, p2, k1=None, k2=None):
+    """P1 and P2 (and their gains K1, K2, if given) are the same stabilising solution within
+    the sum of their own first-order error bounds (x 2 for the second-order terms and for
+    evaluating sep at a computed Acl)."""
+    e1, e2 = _dare_error(g, h, q, r, p1), _dare_error(g, h, q, r, p2)
+    tol_p, tol_k = 2 * (e1[0] + e2[0]), 2 * (e1[1] + e2[1])
+    assert np.linalg.norm(p1 - p2) <= tol_p, (np.linalg.norm(p1 - p2), tol_p)
+    if k1 is not None and k2 is not None:
+        assert np.linalg.norm(k1 - k2) <= tol_k, (np.linalg.norm(k1 - k2), tol_k)
 
 
 def test_expm_small_matches_scipy():
+    """Ours and scipy's expm each have a relative error of order kappa_exp(m) n u (the
+    condition number, scipy.linalg.expm_cond, computed here, times the backward error of
+    scaling and squaring; Higham 2008, ch. 10); the two within 2 x 16 n max(kappa, 1) u
+    (measured 14 kappa u at scale 40, where kappa = 199: a fixed 1e-12 was 0.6 used)."""
     rng = np.random.default_rng(3)
     for scale in (1e-3, 0.3, 5.0, 40.0):
         m = scale * rng.standard_normal((5, 5))
         ref = sla.expm(m)
-        assert np.linalg.norm(expm_small(m) - ref) < 1e-12 * np.linalg.norm(ref)
+        tol = 2 * 16 * 5 * max(sla.expm_cond(m), 1.0) * EPS
+        assert np.linalg.norm(expm_small(m) - ref) <= tol * np.linalg.norm(ref), scale
 
 
 def test_zoh_matches_scipy_cont2discrete_at_both_rates():
+    """Both are the exponential of the augmented matrix [[A, B], [0, 0]] dt (scipy's at
+    each rate, ours at Delta and its N-th power for T): [g h] within the expm bound of
+    test_expm_small_matches_scipy, 2 x 16 n max(kappa_exp, 1) u of ||E||, times N + 1 for
+    the powers' products (measured 5e-17 and 1.9e-16 of ||E||)."""
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
-    for dt, (g, h) in ((0.005, (fm.g, fm.h)), (0.02, (fm.G, fm.H))):
+    for dt, n_pow, (g, h) in ((0.005, 1, (fm.g, fm.h)), (0.02, 4, (fm.G, fm.H))):
         gd, hd, *_ = cont2discrete((A_LTI, B_LTI, C_LTI, np.zeros((2, 1))), dt, "zoh")
-        np.testing.assert_allclose(g, gd, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(h, hd, rtol=1e-12, atol=1e-15)
+        aug = np.zeros((5, 5))
+        aug[:4, :4], aug[:4, 4:] = A_LTI * dt, B_LTI * dt
+        e_ref = np.block([[gd, hd], [np.zeros((1, 4)), np.eye(1)]])
+        tol = (n_pow + 1) * 2 * 16 * 5 * max(sla.expm_cond(aug), 1.0) * EPS
+        err = np.linalg.norm(np.hstack([g, h]) - np.hstack([gd, hd]))
+        assert err <= tol * np.linalg.norm(e_ref), (dt, err, tol)
 
 
 def test_fos_blocks_are_the_errata_definitions():
@@ -67,31 +157,38 @@ def test_fos_blocks_are_the_errata_definitions():
     c0 = np.vstack([C_LTI @ np.linalg.matrix_power(g, j) for j in range(4)])
     d0 = np.vstack([C_LTI @ sum((np.linalg.matrix_power(g, i) @ h for i in range(j)),
                                 np.zeros((4, 1))) for j in range(4)])
-    np.testing.assert_allclose(fm.C0, c0, rtol=1e-13, atol=1e-15)
-    np.testing.assert_allclose(fm.D0, d0, rtol=1e-12, atol=1e-16)
+    # the same g, h products in another order: componentwise within the rounding of both,
+    # 2 N (n + 1) u |C| |g|^j (|h|) (Higham 2002, 3.5; measured: identical)
+    ag, ah = np.abs(g), np.abs(h)
+    s_c0 = np.vstack([np.abs(C_LTI) @ np.linalg.matrix_power(ag, j) for j in range(4)])
+    s_d0 = np.vstack([np.abs(C_LTI) @ sum((np.linalg.matrix_power(ag, i) @ ah for i in range(j)),
+                                          np.zeros((4, 1))) for j in range(4)])
+    tol = 2 * 4 * (4 + 1) * EPS
+    assert np.all(np.abs(fm.C0 - c0) <= tol * s_c0)
+    assert np.all(np.abs(fm.D0 - d0) <= tol * s_d0)
 
 
 def test_sdre_gain_on_lti_plant_equals_discrete_lqr():
-    """scipy's solve_discrete_are (Riccati residual 7.5e-13 here) as the reference to 1e-10.
-    python-control's dlqr agrees to 1e-7 only: its own residual is 1.5e-9 on this plant,
-    ours is at round-off after the Newton polish (both residuals checked)."""
-    from launcher_cli.physics.sdre import riccati_residual
-
+    """The cold (direct solve, Newton-polished) and warm (compiled Newton) paths against
+    scipy's solve_discrete_are and python-control's dlqr, each reference trusted to what its
+    own Riccati residual allows (``_same_dare_solution``: ||dP|| <= ||res|| / sep; on this
+    plant sep = 8.0e-3, scipy's relative residual 3e-13..7e-13 and python-control's
+    4e-9..2e-8 depending on the BLAS kernel).  Ours must be at round-off: its residual
+    within the rounding of the residual's own evaluation (measured 2.4e-16 relative)."""
     ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([1.0]))
     k_cold, p, ly, lu, warm, *_ = sdrefos_step(A_LTI, B_LTI, ctl, None, Q, R)
     assert not warm
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
+    res, rounding = _dare_residual(fm.G, fm.H, Q, R, p)
+    assert res <= rounding, (res, rounding)
     p_scipy = sla.solve_discrete_are(fm.G, fm.H, Q, R)
     k_scipy = np.linalg.solve(R + fm.H.T @ p_scipy @ fm.H, fm.H.T @ p_scipy @ fm.G)
-    np.testing.assert_allclose(p, p_scipy, rtol=1e-10)
-    np.testing.assert_allclose(k_cold, k_scipy, rtol=1e-10)
+    _same_dare_solution(fm.G, fm.H, Q, R, p, p_scipy, k_cold, k_scipy)
     k_ref, s_ref, _ = control.dlqr(fm.G, fm.H, Q, R)
-    np.testing.assert_allclose(k_cold, k_ref, rtol=1e-7)
-    assert riccati_residual(fm.G, fm.H, Q, R, p) < 1e-14
-    assert riccati_residual(fm.G, fm.H, Q, R, s_ref) > 1e-12
-    k_warm, _, _, _, warm, *_ = sdrefos_step(A_LTI, B_LTI, ctl, 0.9 * k_cold, Q, R)
+    _same_dare_solution(fm.G, fm.H, Q, R, p, s_ref, k_cold, k_ref)
+    k_warm, p_warm, _, _, warm, *_ = sdrefos_step(A_LTI, B_LTI, ctl, 0.9 * k_cold, Q, R)
     assert warm
-    np.testing.assert_allclose(k_warm, k_scipy, rtol=1e-10)
+    _same_dare_solution(fm.G, fm.H, Q, R, p_warm, p_scipy, k_warm, k_scipy)
 
 
 def test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros():
@@ -113,43 +210,75 @@ def test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros():
     ev = np.sort_complex(np.linalg.eigvals(big))
     ref = np.sort_complex(np.concatenate([np.linalg.eigvals(fm.G - fm.H @ k),
                                           np.zeros(n + 1)]))
-    np.testing.assert_allclose(np.sort(np.abs(ev)), np.sort(np.abs(ref)), atol=1e-9)
+    # an eigenvalue moves by at most kappa times a perturbation of the matrix (computed
+    # here: ||x|| ||y|| / |y'x| for the simple ones, the norm of the spectral projector for
+    # the semisimple zero, rank(big) = rank(big^2) = n): the FOS identities Ly C0 = G and
+    # Ly D0 + Lu = H hold to the normal equations' cond(C0)^2 u (Higham 2002, 20.4), and
+    # each eigensolver is backward stable to about n u ||big|| (measured 5e-13, tol 1.5e-9)
+    w, vl, vr = sla.eig(big, left=True, right=True)
+    simple = np.abs(w) > 1e-3
+    yx = np.sum(vl.conj() * vr, axis=0)[simple]
+    kappa = np.max(np.linalg.norm(vl[:, simple], axis=0) * np.linalg.norm(vr[:, simple], axis=0)
+                   / np.abs(yx))
+    proj = (vr[:, simple] / yx) @ vl[:, simple].conj().T
+    kappa = max(kappa, np.linalg.norm(np.eye(2 * n + 1) - proj, 2))
+    tol = kappa * np.linalg.norm(big) * EPS * (np.linalg.cond(fm.C0) ** 2 + big.shape[0] ** 2)
+    np.testing.assert_allclose(np.sort(np.abs(ev)), np.sort(np.abs(ref)), rtol=0, atol=tol)
     assert np.all(np.abs(np.linalg.eigvals(fm.G - fm.H @ k)) < 1)
 
 
 def test_compiled_step_matches_numpy_implementation():
-    """The numba kernel against the numpy path (zoh_fast_slow, dare_newton, fos_gains)."""
+    """The numba kernel against the numpy path (zoh_fast_slow, dare_newton, fos_gains).
+    Riccati: every solution (kernel, numpy Newton, SLICOT's SB02OD through ``dare``) within
+    the sum of their own residual bounds (``_same_dare_solution``), the kernel's reported
+    residual at round-off (< 1e-13; measured 1e-16).  FOS gains: two evaluations of the
+    normal equations, each within ``cond(C0)^2 u`` relative (Higham 2002, 20.4; x 8), the
+    gains built on them (Lu = H - Ly D0, Lk = G - Ly C0k) within that times |Ly| |D0|
+    (|C0k|) absolute."""
     from launcher_cli.physics.sdre import RANK_TOL, fos_gains_partial
     from launcher_cli.physics.sdre_kernel import fast_step
 
+    def fos_close(got, ref, c0e, ly_ref, rhs):
+        tol = 8 * (np.linalg.cond(c0e) ** 2 + 4 * 4) * EPS
+        err = np.linalg.norm(got - ref)
+        assert err <= tol * (np.linalg.norm(ref) + np.linalg.norm(ly_ref) *
+                             np.linalg.norm(rhs)), (err, tol)
+
     fm = zoh_fast_slow(A_LTI, B_LTI, C_LTI, 0.005, 4)
-    k_ref = gain(fm.G, fm.H, R, dare(fm.G, fm.H, Q, R))
+    p_ref = dare(fm.G, fm.H, Q, R)
+    k_ref = gain(fm.G, fm.H, R, p_ref)
     every = np.arange(4)
     k, p, ly, lu, status, res, *_ = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, Q, R,
                                              0.97 * k_ref, 4, every, RANK_TOL)
     assert status == 0 and res < 1e-13
-    _, k_np, _ = dare_newton(fm.G, fm.H, Q, R, 0.97 * k_ref)
+    p_np, k_np, _ = dare_newton(fm.G, fm.H, Q, R, 0.97 * k_ref)
     ly_np, lu_np = fos_gains(fm)
-    np.testing.assert_allclose(k, k_ref, rtol=1e-11)
-    np.testing.assert_allclose(k, k_np, rtol=1e-11)
-    np.testing.assert_allclose(ly, ly_np, rtol=1e-9, atol=1e-9 * np.abs(ly_np).max())
-    np.testing.assert_allclose(lu, lu_np, rtol=1e-9, atol=1e-9 * np.abs(lu_np).max())
+    _same_dare_solution(fm.G, fm.H, Q, R, p, p_ref, k, k_ref)
+    _same_dare_solution(fm.G, fm.H, Q, R, p, p_np, k, k_np)
+    fos_close(ly, ly_np, fm.C0, ly_np, np.zeros(1))
+    fos_close(lu, lu_np, fm.C0, ly_np, fm.D0)
     # the last state known, the Riccati equation of states 0, 1, 3 only
     sub = np.array([0, 1, 3])
     gs, hs, qs = fm.G[np.ix_(sub, sub)], fm.H[sub], Q[np.ix_(sub, sub)]
-    ks_ref = gain(gs, hs, R, dare(gs, hs, qs, R))
-    k, _, ly, lu, status, _, _, _, lk = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, qs, R,
-                                                  0.97 * ks_ref, 3, sub, RANK_TOL)
+    ps_ref = dare(gs, hs, qs, R)
+    ks_ref = gain(gs, hs, R, ps_ref)
+    k, ps, ly, lu, status, _, _, _, lk = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 4, qs, R,
+                                                   0.97 * ks_ref, 3, sub, RANK_TOL)
     assert status == 0 and k[0, 2] == 0.0
-    np.testing.assert_allclose(k[:, sub], ks_ref, rtol=1e-11)
-    for got, ref in zip((ly, lu, lk), fos_gains_partial(fm, 3), strict=True):
-        np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    _same_dare_solution(gs, hs, qs, R, ps, ps_ref, k[:, sub], ks_ref)
+    ly_r, lu_r, lk_r = fos_gains_partial(fm, 3)
+    c0e = fm.C0[:, :3]
+    fos_close(ly, ly_r, c0e, ly_r, np.zeros(1))
+    fos_close(lu, lu_r, c0e, ly_r, fm.D0)
+    fos_close(lk, lk_r, c0e, ly_r, fm.C0[:, 3:])
     # a rank-deficient C0 is reported, not silently used
     status = fast_step(A_LTI, B_LTI, C_LTI, 0.005, 1, Q, R, k_ref, 4, every, RANK_TOL)[4]
     assert status == 2
 
 
 def test_batched_newton_matches_scipy():
+    """Eight perturbed plants at once; each P against scipy's solve_discrete_are within the
+    sum of both residual bounds (``_same_dare_solution``), not a fixed 1e-10."""
     rng = np.random.default_rng(5)
     gs, hs, ks = [], [], []
     for _ in range(8):
@@ -163,7 +292,7 @@ def test_batched_newton_matches_scipy():
     assert ok.all()
     for i in range(8):
         ref = sla.solve_discrete_are(g[i], h[i], Q, R)
-        assert np.linalg.norm(p[i] - ref) < 1e-10 * np.linalg.norm(ref)   # norm-wise
+        _same_dare_solution(g[i], h[i], Q, R, p[i], ref, k[i], gain(g[i], h[i], R, ref))
 
 
 def lti_plant():
@@ -237,7 +366,9 @@ def test_benchmark_sdc_reproduces_f_on_random_states():
                       rng.uniform(-0.5, 0.5)])
         a, b = p.sdc(x)
         fx = p.f(x)
-        np.testing.assert_allclose(a @ x, fx, rtol=1e-13, atol=1e-14)
+        # exact in exact arithmetic: the rounding of f, of the SDC entries' own formulas and
+        # of the product, 256 u of |A| |x| + |f| (measured at most 31 u)
+        assert np.all(np.abs(a @ x - fx) <= 256 * EPS * (np.abs(a) @ np.abs(x) + np.abs(fx)))
         np.testing.assert_allclose(b, p.b(x), rtol=1e-15, atol=0)
 
 
@@ -420,15 +551,19 @@ def test_fos_estimate_exact_with_a_second_order_actuator(delay):
 
 
 def test_integral_gain_on_lti_plant_equals_lqr_of_the_augmented_system():
+    """The gain of the augmented (integral) model against scipy's ZOH and DARE, within both
+    solutions' residual bounds (``_same_dare_solution``; was a fixed 1e-9)."""
     from launcher_cli.physics.sdre_sim import augment_integral
 
     aa, bb, qq = augment_integral(A_LTI, B_LTI, Q, 0, 50.0)
     ctl = ControllerSettings(0.02, 4, Q, R, C_LTI, np.array([1.0]), integral_weight=50.0)
-    k, *_ = sdrefos_step(aa, bb, ctl, None, qq, R)
+    k, p_ours, *_ = sdrefos_step(aa, bb, ctl, None, qq, R)
     gd, hd, *_ = cont2discrete((aa, bb, np.eye(5), np.zeros((5, 1))), 0.02, "zoh")
     p = sla.solve_discrete_are(gd, hd, qq, R)
-    np.testing.assert_allclose(k, np.linalg.solve(R + hd.T @ p @ hd, hd.T @ p @ gd),
-                               rtol=1e-9)
+    # both in the equation of scipy's ZOH: ours' residual there also holds the two ZOHs'
+    # difference (rounding), so the residual bounds cover it
+    _same_dare_solution(gd, hd, qq, R, p_ours, p, k,
+                        np.linalg.solve(R + hd.T @ p @ hd, hd.T @ p @ gd))
     assert k.shape == (1, 5)
 
 
