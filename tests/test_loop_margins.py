@@ -3,6 +3,45 @@
 Each test names its reference and tolerance.  The rigid pitch loop throughout:
 theta/delta = mu_c / (s^2 - mu_alpha) (aerodynamically unstable), a second-order actuator
 (70 rad/s, zeta 0.7) and a PD law Ka + Kr s, negative feedback.
+
+How each tolerance against a third party or a reference is derived (u = machine epsilon;
+the loop matrices come from python-control's realization, whose rounding-size entries
+count as a perturbation of the loop):
+
+- test_frequency_response_matches_closed_form: the closed form; 8 n u cond(w) relative per
+  frequency, cond the normwise condition of C (jwI - A)^-1 B + D (``_evaluation_cond``).
+- test_rigid_loop_closed_form: the closed form and brentq (xtol 1e-14); the DC margin to
+  8 n u cond(0) in dB; crossings 1e-10 relative and margins 1e-8 (ours refined to machine
+  precision: the error is the evaluation's, cond u |L| / |dL/dw|, below 1e-13; measured
+  ratios to the tolerance at most 1e-4).
+- test_rigid_loop_against_python_control: control.stability_margins; twice the sum of its
+  own error (the Newton step of Im L or |L| - 1 at its frequency, and its margin's
+  difference from the closed form there plus slope x frequency error) and ours (1e-10, 1e-8).
+- test_delay_margin_puts_a_pole_on_the_axis: control.pade + control.feedback poles; twice
+  the sum of the pole's Newton step on 1 + L Pade (evaluated by hand), the Pade's shift of
+  the root, ours |1 + L e^(-sT)| / slope and the rounding of those evaluations.
+- test_disk_margin_closed_form_and_python_control: the closed form (1e-10); control.
+  disk_margins on a grid: the grid's missed maximum |f''| h^2 / 8 (x 2, f'' from the
+  closed form) plus 8 n u cond at the peak, carried to the disk gain and phase margins by
+  their derivatives.
+- test_discrete_margins_converge_to_half_sample_delay: control.c2d (scipy expm); the DC
+  margin within the first-order propagation of expm's 16 (n + 1) max(kappa_exp, 1) u and
+  of our 8 n u cond(0) (2e-10..6e-10 dB); the convergence rate is a property of the limit.
+- test_bending_mode_peak_and_stability, test_marginal_closed_loop_pole_does_not_contradict_
+  the_nyquist_count, test_pade_order (test_margins.py): python-control's closed-loop poles
+  only counted by sign; the nearest to the axis (0.096; 4.9e-8 against the next at 1.7e-3,
+  window 1e-6) lie orders of magnitude beyond the poles' own errors (Newton steps of
+  1 + L Pade at each pole: at most 4e-9).
+- test_two_modes_with_overlapping_bands_share_their_crossings, test_rigid_delay_margin_
+  leaves_out_a_phase_stabilised_mode: crossings of control.frequency_response refined by
+  brentq (1e-13); 1e-6 deg and 1e-8 relative, 10^6 above the measured differences (the
+  tf polynomials' Horner evaluation is accurate to ~1e-14 relative at these frequencies).
+- test_batch_equals_loop_margins_on_random_loops: our two engines (Hessenberg solve against
+  eigen-decomposition, cond(V) < 1e5 kept modal): 1e-9, above 1e5 u and 2500 x the
+  measured differences.
+- test_batch_threads_give_the_same_arrays: exact equality: the same process runs the same
+  per-loop operations (stacked eig/solve call LAPACK per matrix, the kernel loops per
+  loop); the threads only partition the loops.
 """
 
 from __future__ import annotations
@@ -12,6 +51,7 @@ import math
 import control
 import numpy as np
 import pytest
+import scipy.linalg as sla
 from scipy.optimize import brentq, minimize_scalar
 
 from launcher_cli.physics.margins import (
@@ -43,12 +83,48 @@ def _pm(l_value: complex) -> float:
     return 180.0 - (-math.degrees(np.angle(l_value))) % 360.0
 
 
+EPS = np.finfo(float).eps
+
+
+def l_of_s(s: complex) -> complex:
+    """The rigid loop's L(s) at any complex s, written out by hand."""
+    return (KA + KR * s) * W_A**2 / (s * s + 2 * Z_A * W_A * s + W_A**2) * MU_C / (s * s - MU_A)
+
+
+def _newton_step(f, x: float) -> float:
+    """|f(x) / f'(x)|: how far x is from a simple root of f (a reference's own error,
+    computed from an independent evaluation of f; central difference for f')."""
+    h = 1e-6 * max(abs(x), 1.0)
+    return abs(f(x) / ((f(x + h) - f(x - h)) / (2 * h)))
+
+
+def _evaluation_cond(sys, w: np.ndarray) -> np.ndarray:
+    """Normwise relative condition of L(jw) = C (jwI - A)^-1 B + D in A, B, C, D (what a
+    backward-stable evaluation, or a realization rounded to u, moves L by, per u)."""
+    a, b, c, d = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+    n = a.shape[0]
+    na, nb, nc = np.linalg.norm(a, 2), np.linalg.norm(b), np.linalg.norm(c)
+    out = []
+    for wi in np.atleast_1d(w):
+        r = np.linalg.inv(1j * wi * np.eye(n) - a)
+        x, y = r @ b, c @ r
+        num = (np.linalg.norm(y) * na * np.linalg.norm(x) + nc * np.linalg.norm(x)
+               + np.linalg.norm(y) * nb + abs(d[0, 0]))
+        out.append(num / abs((c @ x + d)[0, 0]))
+    return np.array(out)
+
+
 def test_frequency_response_matches_closed_form():
-    # reference: the hand-written L(jw); tolerance 1e-12 relative
+    # reference: the hand-written L(jw); tolerance per frequency 8 n u cond(w), cond the
+    # evaluation's condition number (_evaluation_cond: python-control's realization holds
+    # rounding-size entries, and our solve is backward stable): 2e-13 at low frequency, up
+    # to 1.5e-9 at 1e4 rad/s where |L| ~ w^-3 (measured at most 0.25 u cond)
     sys = control.ss(RIGID)
     w = np.geomspace(1e-3, 1e4, 500)
     got = frequency_response(sys.A, sys.B, sys.C, sys.D, w, delay=0.02)
-    np.testing.assert_allclose(got, l_closed_form(w, 0.02), rtol=1e-12)
+    ref = l_closed_form(w, 0.02)
+    tol = 8 * sys.A.shape[0] * EPS * _evaluation_cond(sys, w)
+    assert np.all(np.abs(got - ref) <= tol * np.abs(ref))
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.02])
@@ -58,9 +134,11 @@ def test_rigid_loop_closed_form(delay):
     # Im L = 0 (both 1e-10 relative), the margins from L there (1e-8 deg / dB)
     rep = loop_margins(RIGID, delay=delay)
     aero = 20 * math.log10(KA * MU_C / MU_A)
-    assert rep.aero_gain_margin == pytest.approx(aero, abs=1e-12)
+    # L(0) from python-control's realization: 8 n u cond(0) relative, in dB (20 / ln 10)
+    tol_db = 20 / math.log(10) * 8 * 4 * EPS * float(_evaluation_cond(control.ss(RIGID), 0.0)[0])
+    assert rep.aero_gain_margin == pytest.approx(aero, abs=tol_db)
     dc = [c for c in _kinds(rep, "phase") if c.omega == 0.0]
-    assert len(dc) == 1 and dc[0].margin == pytest.approx(-aero, abs=1e-12)
+    assert len(dc) == 1 and dc[0].margin == pytest.approx(-aero, abs=tol_db)
     wc = brentq(lambda w: abs(l_closed_form(w, delay)) - 1.0, 0.5, 10.0, xtol=1e-14)
     gains = _kinds(rep, "gain")
     assert len(gains) == 1
@@ -88,19 +166,43 @@ def test_rigid_loop_closed_form(delay):
 
 
 def test_rigid_loop_against_python_control():
-    # reference: control.stability_margins(returnall=True) on the delay-free loop, 1e-6 rel
+    # reference: control.stability_margins(returnall=True) on the delay-free loop.  Its own
+    # error, from the closed form: a crossing's frequency is off by the Newton step of Im L
+    # (phase) or |L| - 1 (gain) there, a margin by its difference from the closed form at
+    # that frequency plus the margin's slope times the frequency's error.  Ours is within
+    # 1e-10 relative (frequency) and 1e-8 (dB, deg) of the closed form
+    # (test_rigid_loop_closed_form); the tolerance is twice the sum.
     rep = loop_margins(RIGID)
     gm, pm, _sm, w180, wc, _ws = control.stability_margins(RIGID, returnall=True)
+
+    def check(w_ours, m_ours, w_ref, m_ref, root_of, margin_at):
+        dw = _newton_step(root_of, w_ref)
+        h = 1e-6 * max(w_ref, 1.0)
+        slope = abs(margin_at(w_ref + h) - margin_at(w_ref - h)) / (2 * h)
+        dm = abs(m_ref - margin_at(w_ref)) + slope * dw
+        assert abs(w_ours - w_ref) <= 2 * (dw + 1e-10 * w_ref), (w_ours, w_ref, dw)
+        assert abs(m_ours - m_ref) <= 2 * (dm + 1e-8), (m_ours, m_ref, dm)
+
+    def phase_margin_at(w):
+        return _pm(complex(l_closed_form(w)))
+
+    def gain_margin_at(w):
+        return -20 * math.log10(abs(l_closed_form(w)))
+
     ph = _kinds(rep, "phase")
-    np.testing.assert_allclose([c.omega for c in ph], np.sort(w180), rtol=1e-6, atol=1e-12)
-    np.testing.assert_allclose([c.margin for c in ph], 20 * np.log10(gm[np.argsort(w180)]),
-                               rtol=1e-6)
+    order = np.argsort(w180)
+    assert len(ph) == len(w180)
+    for c, w, g_lin in zip(ph, w180[order], gm[order], strict=True):
+        check(c.omega, c.margin, float(w), 20 * math.log10(g_lin),
+              lambda x: float(l_closed_form(x).imag), gain_margin_at)
     g = _kinds(rep, "gain")
-    np.testing.assert_allclose([c.omega for c in g], wc, rtol=1e-6)
-    np.testing.assert_allclose([c.margin for c in g], pm, rtol=1e-6)
+    assert len(g) == len(wc)
+    for c, w, p_ref in zip(g, wc, pm, strict=True):
+        check(c.omega, c.margin, float(w), float(p_ref),
+              lambda x: float(abs(l_closed_form(x))) - 1.0, phase_margin_at)
     gm1, pm1, _, _, wc1, _ = control.stability_margins(RIGID)
-    assert rep.phase_margin == pytest.approx(pm1, rel=1e-6)
-    assert rep.crossover_omega == pytest.approx(wc1, rel=1e-6)
+    check(rep.crossover_omega, rep.phase_margin, float(wc1), float(pm1),
+          lambda x: float(abs(l_closed_form(x))) - 1.0, phase_margin_at)
 
 
 def test_conditionally_stable_reports_aero_and_rigid_margins():
@@ -158,8 +260,12 @@ def test_bending_mode_peak_and_stability(notch):
 
 
 def test_delay_margin_puts_a_pole_on_the_axis():
-    # reference: 1 + L(jwc) e^(-jwc (tau + DM)) = 0 (1e-9), and the closed loop with a
-    # 12th-order Pade (control.pade) has a pole within 1e-6 of the imaginary axis at wc
+    # reference: 1 + L(jwc) e^(-jwc (tau + DM)) = 0 (1e-9: ours, the crossing refined to
+    # machine precision, measured 6.5e-15), and the closed loop with a 12th-order Pade
+    # (control.pade) has a pole at jwc: within twice the sum of python-control's pole error
+    # (the Newton step of 1 + L(s) Pade(s), evaluated here by hand), the Pade's own shift of
+    # the root (|L| |e^(-jwT) - Pade(jw)| over the slope) and ours (|1 + L e^(-jwT)| over
+    # the slope), each floored at the rounding of the evaluation [was: a fixed 1e-6]
     tau = 0.02
     rep = loop_margins(RIGID, delay=tau)
     wc, dm = rep.crossover_omega, rep.delay_margin
@@ -167,7 +273,27 @@ def test_delay_margin_puts_a_pole_on_the_axis():
     num, den = control.pade(tau + dm, 12)
     cl = control.feedback(RIGID * control.tf(num, den), 1).poles()
     k = int(np.argmin(np.abs(cl - 1j * wc)))
-    assert abs(cl[k].real) < 1e-6 and cl[k].imag == pytest.approx(wc, rel=1e-6)
+
+    def pade(s):
+        return np.polyval(num, s) / np.polyval(den, s)
+
+    def one_plus(s, delay_factor):
+        return 1 + l_of_s(s) * delay_factor(s)
+
+    def step(f, s):
+        h = 1e-6 * abs(s)
+        return abs(f(s) / ((f(s + h) - f(s - h)) / (2 * h)))
+
+    s0 = 1j * wc
+    slope = abs((one_plus(s0 + 1e-6 * wc, pade) - one_plus(s0 - 1e-6 * wc, pade)) / (2e-6 * wc))
+    ref_err = step(lambda s: one_plus(s, pade), cl[k])
+    pade_err = abs(l_of_s(s0)) * abs(np.exp(-s0 * (tau + dm)) - pade(s0)) / slope
+    ours_err = abs(one_plus(s0, lambda s: np.exp(-s * (tau + dm)))) / slope
+    # and the rounding of these evaluations themselves (Horner: 2 x 12 u sum |c_i| |s|^i)
+    horner = sum(np.polyval(np.abs(c), abs(s0)) / abs(np.polyval(c, s0)) for c in (num, den))
+    rounding = EPS * (1 + abs(l_of_s(s0)) * (2 * 12 * horner + 16)) / slope
+    tol = 2 * (ref_err + pade_err + ours_err + rounding)
+    assert abs(cl[k] - s0) <= tol, (cl[k], s0, ref_err, pade_err, ours_err)
 
 
 def test_disk_margin_closed_form_and_python_control():
@@ -182,20 +308,37 @@ def test_disk_margin_closed_form_and_python_control():
     assert rep.disk_phase_margin_deg == pytest.approx(math.degrees(2 * math.atan(a / 2)),
                                                       rel=1e-10)
     assert rep.stable and rep.n_unstable_open_loop == 0 and rep.nyquist_encirclements == 0
-    # python-control disk_margins (skew 0) on a dense grid: ours (refined maximum) is at most
-    # the grid value and within 1e-5 of it
+    # python-control disk_margins (skew 0) on a dense grid: the grid's maximum of
+    # f = |(1 - L) / (2 (1 + L))| is at most the true one, so its alpha = 1 / max f is at
+    # least ours (refined maximum), up to the rounding of evaluating f (8 n u cond at the
+    # peak, _evaluation_cond), and above it by at most the grid's error: a maximum missed by
+    # at most half a spacing h, |f''| h^2 / 8 (f'' from the closed form on that grid, x 2
+    # for the higher-order terms).  The disk gain and phase margins follow alpha's error
+    # through their derivatives.  [Was: 1e-12, 1e-5, 1e-4 relative.]
     r2 = loop_margins(RIGID)
-    dm, dgm, dpm = control.disk_margins(RIGID, np.linspace(0.5, 6.0, 3001))
-    assert r2.disk_margin <= dm * (1 + 1e-12)
-    assert r2.disk_margin == pytest.approx(dm, rel=1e-5)
-    assert r2.disk_gain_margin_db == pytest.approx(dgm, rel=1e-4)
-    assert r2.disk_phase_margin_deg == pytest.approx(dpm, rel=1e-4)
+    grid = np.linspace(0.5, 6.0, 3001)
+    dm, dgm, dpm = control.disk_margins(RIGID, grid)
+    lg = l_closed_form(grid)
+    f = np.abs((1 - lg) / (2 * (1 + lg)))
+    k = int(np.argmax(f))
+    h = grid[1] - grid[0]
+    f2 = abs(f[k + 1] - 2 * f[k] + f[k - 1]) / h**2
+    rounding = 8 * 4 * EPS * float(_evaluation_cond(control.ss(RIGID), grid[k:k + 1])[0])
+    d_alpha = dm * (2 * f2 * h**2 / 8 / f[k] + rounding)
+    assert r2.disk_margin <= dm * (1 + rounding)
+    assert abs(r2.disk_margin - dm) <= d_alpha, (r2.disk_margin, dm, d_alpha)
+    a = r2.disk_margin
+    dgm_da = 20 / math.log(10) * (0.5 / (1 + a / 2) + 0.5 / (1 - a / 2))
+    dpm_da = math.degrees(1 / (1 + a * a / 4))
+    assert abs(r2.disk_gain_margin_db - dgm) <= 2 * dgm_da * d_alpha
+    assert abs(r2.disk_phase_margin_deg - dpm) <= 2 * dpm_da * d_alpha
 
 
 def test_discrete_margins_converge_to_half_sample_delay():
     # reference: the continuous loop with a half-sample delay; the ZOH-discretised loop's
     # crossover, phase margin and rigid GM approach it as dt shrinks (each error falls by at
-    # least 2.5x per halving of dt); the DC aero margin is exact (ZOH keeps the DC gain)
+    # least 2.5x per halving of dt); the DC aero margin is exact (ZOH keeps the DC gain), to
+    # the rounding of both DC gains (2e-10..6e-10 dB here)
     plant = control.ss(ACT * MU_C / (S**2 - MU_A))
     a, b = plant.A, plant.B
     c_theta = plant.C
@@ -208,7 +351,20 @@ def test_discrete_margins_converge_to_half_sample_delay():
         rc = loop_margins(control.ss(a, b, k, 0), delay=dt / 2)
         assert rd.stable and rc.stable
         assert rd.n_unstable_closed_loop == rd.n_unstable_open_loop - rd.nyquist_encirclements
-        assert rd.aero_gain_margin == pytest.approx(rc.aero_gain_margin, abs=1e-9)
+        # the DC gain C (I - Phi)^-1 Gamma of python-control's ZOH (scipy's expm: [Phi
+        # Gamma] within 16 (n + 1) max(kappa_exp, 1) u of ||E||) against ours -C A^-1 B (8 n
+        # u cond(0)): first-order propagation of both, in dB
+        n = a.shape[0]
+        aug = np.zeros((n + 1, n + 1))
+        aug[:n, :n], aug[:n, n:] = a * dt, b * dt
+        e_norm = np.linalg.norm(np.block([[d_sys.A, d_sys.B], [np.zeros((1, n)), np.eye(1)]]))
+        d_e = 16 * (n + 1) * max(sla.expm_cond(aug), 1.0) * EPS * e_norm
+        y = k @ np.linalg.inv(np.eye(n) - d_sys.A)
+        x = np.linalg.solve(np.eye(n) - d_sys.A, d_sys.B)
+        rel = np.linalg.norm(y) * d_e * (np.linalg.norm(x) + 1) / abs((y @ d_sys.B)[0, 0])
+        rel += 8 * n * EPS * float(_evaluation_cond(control.ss(a, b, k, 0), [0.0])[0])
+        assert rd.aero_gain_margin == pytest.approx(rc.aero_gain_margin,
+                                                    abs=20 / math.log(10) * rel)
         errs.append([abs(rd.crossover_omega / rc.crossover_omega - 1),
                      abs(rd.phase_margin - rc.phase_margin),
                      abs(rd.rigid_gain_margin - rc.rigid_gain_margin)])
