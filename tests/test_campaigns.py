@@ -3,7 +3,29 @@
 Independent references: scipy.stats (binomtest intervals, spearmanr, truncnorm, kstest);
 the Gaussian-copula rank correlation rho_S = 6/pi arcsin(rho/2) (Kruskal 1958); numpy's
 SeedSequence.spawn.  Sampling tolerances are several standard errors of the statistic at
-the sample size used (seeded, so the tests are deterministic)."""
+the sample size used (seeded, so the tests are deterministic).
+
+Tolerances and equalities:
+
+- test_binomial_intervals_match_scipy_binomtest: scipy.stats.binomtest; Wilson 1e-12 (a
+  closed form: rounding of a few operations on numbers <= 1, measured 5e-21) and
+  Clopper-Pearson 1e-10 (beta quantiles by root finding: scipy's and ours each converge to
+  ~1e-14, measured 2.5e-15).
+- test_spearman_matches_scipy_with_ties_and_nans: scipy.stats.spearmanr; 1e-12 absolute on a
+  correlation in [-1, 1] built from ranks (rounding of sums over 200 terms, measured 1e-16).
+- test_sample_i_is_spawn_child_i_and_independent_of_n: SeedSequence.spawn; 1e-15 relative
+  (a scaling by sigma_fraction).
+- test_serial_and_two_worker_cluster_give_identical_files: not bit-identical (the workers
+  are other processes with another BLAS thread count); floats within the margin engine's
+  accuracy rtol 1e-9 / atol 1e-12, everything else (samples, statuses, verdicts) exactly.
+- test_resume_after_an_interruption_gives_the_uninterrupted_file, test_a_campaign_sample_
+  is_the_margins_case_of_the_same_draw, test_the_batched_engine_agrees_with_the_exact_one
+  (chunks), test_sdre_campaign_samples_are_the_analysis_dispersion_cases: bit-identical,
+  provably: the same process runs the same per-sample sequence of operations (serial
+  workers; the chunk only groups samples whose loops are evaluated one by one).
+- test_the_batched_engine_agrees_with_the_exact_one (engines): our two margin engines, 1e-9
+  (both refine crossings to machine precision), mode peaks 0.01 dB (see its docstring).
+"""
 
 from __future__ import annotations
 
@@ -61,13 +83,20 @@ def _datasets(path):
     return out, attrs
 
 
-def _same_file(a, b):
+def _same_file(a, b, rtol=0.0, atol=0.0):
+    """Every dataset and attribute equal; floats bit-identical by default, else within
+    ``rtol``/``atol`` (NaN where NaN).  Non-floats are always compared exactly, and so are
+    the verdicts stored as 0/1 floats (a flip differs by 1, far beyond any tolerance)."""
     da, aa = _datasets(a)
     db, ab = _datasets(b)
     assert sorted(da) == sorted(db)
     for k in da:
         if da[k].dtype.kind == "f":
-            assert np.array_equal(da[k], db[k], equal_nan=True), k
+            if rtol == 0.0 and atol == 0.0:
+                assert np.array_equal(da[k], db[k], equal_nan=True), k
+            else:
+                np.testing.assert_allclose(da[k], db[k], rtol=rtol, atol=atol,
+                                           equal_nan=True, err_msg=k)
         else:
             assert np.array_equal(da[k], db[k]), k
     assert aa == ab
@@ -199,12 +228,19 @@ def cluster_client():
 
 
 def test_serial_and_two_worker_cluster_give_identical_files(tmp_path, cluster_client):
+    """The same samples (drawn in this process), statuses, verdicts and counts exactly; the
+    margins and statistics within the margin engine's accuracy (rtol 1e-9, atol 1e-12: the
+    agreement of our two engines, test_the_batched_engine_agrees_with_the_exact_one).  The
+    workers are other processes, whose BLAS/LAPACK may run another thread count (Dask sets
+    OPENBLAS_NUM_THREADS=1 there) and so round differently: bit-identity is not a property
+    of the campaign.  A verdict could only flip for a margin within rounding of its limit;
+    the nearest here is 1.9e-3 dB from it (bending_1 of sample 0)."""
     loaded, plan = _margins_plan(6)
     yaml = loaded.resolved_yaml()
     a = run_campaign_file(plan, tmp_path / "serial", yaml, "x", workers=1, chunk=4)
     b = run_campaign_file(plan, tmp_path / "dask", yaml, "x", client=cluster_client, chunk=1)
     assert a.n_failed == b.n_failed == 0
-    _same_file(a.path, b.path)
+    _same_file(a.path, b.path, rtol=1e-9, atol=1e-12)
     with h5py.File(a.path, "r") as f:
         assert f.attrs["complete"] == 1
         assert np.all(f["/campaign/status"][()] == 1)
@@ -265,6 +301,8 @@ class _Stop(KeyboardInterrupt):
 
 
 def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, monkeypatch):
+    """Serial runs in this process: each sample is the same sequence of operations whatever
+    the chunking and the interruption, so the files are bit-identical."""
     loaded, plan = _margins_plan(6)
     yaml = loaded.resolved_yaml()
     full = run_campaign_file(plan, tmp_path / "full", yaml, "x", workers=1, chunk=2)
