@@ -1,6 +1,34 @@
-"""Beam finite elements against analytic and independent (transfer-matrix) solutions."""
+"""Beam finite elements against analytic and independent (transfer-matrix) solutions.
+
+Tolerances against a reference (u = machine epsilon):
+
+- test_uniform_free_free_first_three_modes_to_1e6, test_rigid_modes_are_excluded: Blevins'
+  closed form; 1e-6, the Hermite elements' h^4 discretization error at these meshes
+  (measured 2.9e-8, 2.0e-7, 7.9e-7 at 60 elements: a property of the mesh, 10^5 above
+  rounding).  Rigid modes: sqrt of rounding-size eigenvalues (measured 1.1e-3 rad/s),
+  100 x below the 1e-3 omega_1 limit.
+- test_hermite_convergence_rate_is_h4: the rate of errors 2e-8..1.5e-4, all far above
+  rounding (1e-12), so a property of the discretization (measured rates 3.87..3.98).
+- test_fine_mesh_keeps_full_accuracy: the closed form (brentq, 1e-15 relative); 1e-9, our
+  claim for the curvature Ritz step at 2,000 elements (measured 7.5e-12).
+- test_non_uniform_beam_against_transfer_matrix, test_timoshenko_with_rotary_inertia_against_
+  transfer_matrix: the transfer-matrix roots (scipy expm, brentq to 1e-13); 1e-5, our mesh's
+  discretization error (measured 5e-10 and 3.3e-6), the reference's own error ~1e-12.
+- test_orthogonality_and_generalized_mass: v' M v and v' K v evaluated exactly here
+  (Dekker's TwoProduct and math.fsum: a BLAS dot of v' K v loses up to n u |v|'|K||v| /
+  v'Kv = 3e-5 to cancellation, measured 7e-10..2.4e-9 depending on the kernel); our
+  generalized mass to 1e-12 (its own rounding bound n u |v|'|M||v| / v'Mv is 9e-14) and
+  omega^2 to 1e-8 (the Ritz step's 1e-9 on omega, x 2, x 5; measured 3.4e-10);
+  M-orthogonality 1e-9 of the diagonal (measured 4e-16).
+- test_mode_slopes_match_finite_differences_of_shapes: central differences, h = 1e-5:
+  truncation h^2 |d3Z/dx3| and rounding u / h, both below 1e-10; 1e-7.
+- test_rigid_link_point_mass_equals_stiff_massless_extension: 2e-4, the 1000x stiffer
+  extension's own flexibility (measured 3.3e-5).
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import scipy.linalg as sla
@@ -144,6 +172,23 @@ def test_timoshenko_with_rotary_inertia_against_transfer_matrix():
     assert np.all(sol.modes.omega < eb.modes.omega), "shear flexibility lowers frequencies"
 
 
+def _two_product(a, b):
+    """a * b = p + e exactly (Dekker's split)."""
+    p = a * b
+    ca, cb = 134217729.0 * a, 134217729.0 * b
+    ah, bh = ca - (ca - a), cb - (cb - b)
+    al, bl = a - ah, b - bh
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+def _quad_form(v, a):
+    """v' A v correctly rounded (A sparse): every product exact, summed by math.fsum."""
+    c = a.tocoo()
+    p1, e1 = _two_product(c.data, v[c.col])
+    terms = [x for part in (p1, e1) for x in _two_product(v[c.row], part)]
+    return math.fsum(np.concatenate(terms))
+
+
 def test_orthogonality_and_generalized_mass():
     seg, pts = stepped_segments(), stepped_points()
     mesh = make_mesh(seg, 0.05, pts.x)
@@ -151,11 +196,12 @@ def test_orthogonality_and_generalized_mass():
     sol = beam_modes(seg, pts, 5, 0.05)
     v = sol.modes.vectors
     gm = v.T @ (m @ v)
-    np.testing.assert_allclose(np.diag(gm), sol.modes.generalized_mass, rtol=1e-12)
+    exact_m = np.array([_quad_form(v[:, j], m) for j in range(v.shape[1])])
+    exact_k = np.array([_quad_form(v[:, j], k) for j in range(v.shape[1])])
+    np.testing.assert_allclose(exact_m, sol.modes.generalized_mass, rtol=1e-12)
     off = gm - np.diag(np.diag(gm))
     assert np.max(np.abs(off)) < 1e-9 * np.max(np.diag(gm))
-    kk = v.T @ (k @ v)
-    np.testing.assert_allclose(np.diag(kk), sol.modes.generalized_mass * sol.modes.omega**2,
+    np.testing.assert_allclose(exact_k, sol.modes.generalized_mass * sol.modes.omega**2,
                                rtol=1e-8)
     # normalised to max |Z| = 1 with a positive nose displacement
     np.testing.assert_allclose(np.max(np.abs(v[0::2]), axis=0), 1.0, rtol=1e-14)
