@@ -1,10 +1,27 @@
 """Slosh-vehicle model: published pendulum values, Jacobian, analytic frequency,
-conservation laws of the nonlinear equations, growth rate of a small disturbance."""
+conservation laws of the nonlinear equations, growth rate of a small disturbance.
+
+Tolerances against a reference (u = machine epsilon):
+
+- test_sp106_published_values_at_h_over_r_one: three published digits, 5e-4.
+- test_sp106_deep_tank_limits: the limit formulas, 1e-12 (h/R = 20: tanh(18.4) = 1 to 2e-16).
+- test_complex_step_jacobian_matches_finite_differences: central differences (h = 1e-6:
+  truncation ~h^2, rounding ~u / h = 2e-10); rtol 1e-6, atol 1e-7.
+- test_one_tank_frequency_is_a_over_l_corrected_for_coupling: numpy's eigenvalues of our
+  Jacobian against the hand-derived formula; 2 kappa 8 n u ||J|| / omega + 16 u (kappa from
+  the left and right eigenvectors, computed here: the eigensolver's backward error times
+  the eigenvalue's condition; was a fixed 1e-10).  The m -> 0 limit: 1e-9 (m / m0 = 4e-13).
+- test_free_motion_conserves_energy_and_angular_momentum: solve_ivp DOP853 at rtol 1e-12;
+  the invariants within 2 x steps x rtol (the local errors the solver controls, summed
+  over its steps, through quadratic invariants: 1.2e-9 for 610 steps; measured 1.4e-12).
+- test_small_disturbance_grows_at_the_jacobian_rate: 1 % (the other modes' transient).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from launcher_cli.physics.slosh import (
@@ -15,6 +32,8 @@ from launcher_cli.physics.slosh import (
     rhs,
     stephens_damping,
 )
+
+EPS = np.finfo(float).eps
 
 
 def test_sp106_published_values_at_h_over_r_one():
@@ -70,11 +89,17 @@ def test_one_tank_frequency_is_a_over_l_corrected_for_coupling():
     for b in (-1.2, 0.3, 0.9):
         p = SloshParams(2300.0, 6500.0, 2500.0, np.array([90.0]), np.array([0.4]),
                         np.array([b]), np.array([0.0]), -1.9, 0.0, 0.0, 0.0)
-        ev = np.linalg.eigvals(jacobian(np.zeros(4), p))
+        jac = jacobian(np.zeros(4), p)
+        ev = np.linalg.eigvals(jac)
         w = np.max(np.abs(ev.imag))
         a = 2500.0 / 2390.0
-        assert w == pytest.approx(coupled_slosh_frequency(a, 90.0, 0.4, b, 2300.0, 6500.0),
-                                  rel=1e-10)
+        ref = coupled_slosh_frequency(a, 90.0, 0.4, b, 2300.0, 6500.0)
+        lam, vl, vr = sla.eig(jac, left=True, right=True)
+        k = int(np.argmax(np.abs(lam.imag)))
+        kappa = (np.linalg.norm(vl[:, k]) * np.linalg.norm(vr[:, k])
+                 / abs(vl[:, k].conj() @ vr[:, k]))
+        tol = 2 * kappa * 8 * 4 * EPS * np.linalg.norm(jac) / ref + 16 * EPS
+        assert w == pytest.approx(ref, rel=tol)
     p = SloshParams(2300.0, 6500.0, 2500.0, np.array([1e-9]), np.array([0.4]),
                     np.array([0.5]), np.array([0.0]), -1.9, 0.0, 0.0, 0.0)
     ev = np.linalg.eigvals(jacobian(np.zeros(4), p))
@@ -113,17 +138,16 @@ def test_free_motion_conserves_energy_and_angular_momentum():
     sol = solve_ivp(lambda t, x: rhs(x, p), (0, 200.0), x0, method="DOP853", rtol=1e-12,
                     atol=1e-14, dense_output=True)
     e0, h0 = _invariants(x0, p)
+    tol = 2 * len(sol.t) * 1e-12          # the solver's stated rtol, summed over its steps
     for t in np.linspace(0, 200.0, 21):
         e, h = _invariants(sol.sol(t), p)
-        assert e == pytest.approx(e0, rel=1e-9)
-        assert h == pytest.approx(h0, rel=1e-9)
+        assert e == pytest.approx(e0, rel=tol)
+        assert h == pytest.approx(h0, rel=tol)
 
 
 def test_small_disturbance_grows_at_the_jacobian_rate():
     """Unstable configuration: a 1e-7 disturbance along the critical eigenvector grows at
     max Re(lambda) (projection on the left eigenvector), within 1 %."""
-    import scipy.linalg as sla
-
     p = SloshParams(2344.0, 6280.0, 2450.0, np.array([90.0]), np.array([0.19]),
                     np.array([0.5]), np.array([1.6e-4]), -2.0, 30000.0, 15000.0, 0.3)
     jac = jacobian(np.zeros(5), p)
