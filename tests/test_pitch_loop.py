@@ -1,4 +1,23 @@
-"""The flight-point model and the linear pitch loop, against independent references."""
+"""The flight-point model and the linear pitch loop, against independent references.
+
+Tolerances against a reference (u = machine epsilon; ``_tf`` evaluates C (sI - A)^-1 B + D
+by numpy's LU solve, backward stable, so its error is ~u cond(sI - A), below 1e-15 at the
+points used):
+
+- test_rigid_limit_is_mu_c_over_s2_minus_mu_alpha, test_drift_model_against_the_closed_form,
+  test_filter_state_space_equals_the_section_product: closed forms; 1e-12 (1e-11 with the
+  drift's extra pole), 10^3..10^4 above the measured 6e-16.
+- test_bending_generalised_force_and_sensor_slopes: the model's own inputs; exact or 1e-9.
+- test_trajectory_pitch_moment_per_fin_deflection_equals_the_linear_model: central
+  differences of the 6-DOF right-hand side (h = 1e-4: truncation ~h^2 = 1e-8); 1e-6, and
+  1e-4 for the tilt (its own second-order terms).
+- test_upper_module_loop_reproduces_the_hopf_model: two of our models' eigenvalues (numpy
+  eig and the complex-step Jacobian's); 1e-8 of max(1, |lambda|), measured 3e-15.
+- test_zoh_with_fractional_delay_against_quadrature: quad_vec's own error estimate (x 2)
+  plus expm's 16 (n + 1) max(kappa_exp, 1) u; Phi against scipy's expm by the same bound.
+- test_prewarped_tustin_is_exact_at_the_notch: an identity of the bilinear map, 1e-12
+  (rounding of a 2-state solve, measured 7e-16).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +26,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy.integrate import quad_vec
-from scipy.linalg import expm
+from scipy.linalg import expm, expm_cond
 
 from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
 from launcher_cli.config import load_config
@@ -168,20 +187,29 @@ def test_upper_module_loop_reproduces_the_hopf_model():
 
 def test_zoh_with_fractional_delay_against_quadrature():
     """Gamma blocks of the delayed zero-order hold against direct quadrature of
-    int e^(A (T - s)) B over the interval where each input sample acts (1e-10)."""
+    int e^(A (T - s)) B over the interval where each input sample acts.  Tolerances: the
+    quadrature's own error estimate (quad_vec's, x 2; ~7e-16 here) plus the exponential's
+    16 (n + 1) max(kappa_exp, 1) u (expm_cond, computed here); Phi against scipy's expm
+    within 2 x 16 n max(kappa_exp, 1) u (was: fixed 1e-12)."""
     rng = np.random.default_rng(3)
     a = rng.normal(size=(4, 4))
     b = rng.normal(size=(4, 1))
     dt = 0.02
+    eps = np.finfo(float).eps
+    kappa = max(expm_cond(a * dt), 1.0)
     for delay in (0.0, 0.3 * dt, dt, 1.7 * dt):
         phi, g0, gam = _zoh_with_delay(a, b, dt, delay)
-        np.testing.assert_allclose(phi, expm(a * dt), rtol=1e-12)
+        ref = expm(a * dt)
+        assert np.linalg.norm(phi - ref) <= 2 * 16 * 4 * kappa * eps * np.linalg.norm(ref)
         nd = int(np.floor(delay / dt + 1e-12))
         frac = delay - nd * dt
-        want_rest = quad_vec(lambda s: expm(a * (dt - s)) @ b, frac, dt)[0]
-        want_frac = quad_vec(lambda s: expm(a * (dt - s)) @ b, 0.0, frac)[0] if frac else 0 * b
-        np.testing.assert_allclose(gam[nd], want_rest, atol=1e-12)
-        np.testing.assert_allclose(gam[nd + 1], want_frac, atol=1e-12)
+        want_rest, err_rest = quad_vec(lambda s: expm(a * (dt - s)) @ b, frac, dt)
+        want_frac, err_frac = (quad_vec(lambda s: expm(a * (dt - s)) @ b, 0.0, frac) if frac
+                               else (0 * b, 0.0))
+        for got, want, err in ((gam[nd], want_rest, err_rest),
+                               (gam[nd + 1], want_frac, err_frac)):
+            tol = 2 * err + 16 * 5 * kappa * eps * np.abs(want).max(initial=0.0)
+            np.testing.assert_allclose(got, want, rtol=0, atol=tol)
         assert g0 is gam[0]
 
 
