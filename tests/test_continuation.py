@@ -1,4 +1,12 @@
-"""Pseudo-arclength continuation on curves with known geometry."""
+"""Pseudo-arclength continuation on curves with known geometry.
+
+Tolerances against the exact geometry: the corrector converges |g| = |d.d - r^2| to 1e-12,
+so a point is within 1e-12 / (2 r) of the circle and an exit within that of its exact
+crossing of the edge (assert_allclose's atol 1e-12 with its default rtol 1e-7; measured
+errors at most 6e-17 and 4e-14); the turning points' extremes are sampled points, within
+a step's sagitta of the exact top (1e-3, 2e-3).  2 x 2 solves only: nothing depends on
+the BLAS kernel.
+"""
 
 from __future__ import annotations
 
