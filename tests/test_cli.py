@@ -1,4 +1,9 @@
-"""End-to-end: commands, exit codes, results-file contract, atomic writing."""
+"""End-to-end: commands, exit codes, results-file contract, atomic writing.
+
+test_same_inputs_same_numbers asserts bit-identical frequencies: both runs are in this
+process (CliRunner), the same sequence of operations on the same inputs, which holds on
+any machine (across processes or machines only the modes' accuracy would be comparable).
+"""
 
 from __future__ import annotations
 

@@ -1,7 +1,12 @@
 """lvdyn report and lvdyn compare: the page from the shipped configs' results (reduced fast
 settings), synthetic margins and filter-opt files in their documented layout, verdicts,
 embedded images, HTML structure, missing analyses; compare on a run against itself and
-against a perturbed copy."""
+against a perturbed copy.
+
+``compare`` exit 0 on a run against itself holds on any machine: the same files on both
+sides.  The perturbed copy's reported change (1e-4) is checked to 1e-6 relative (x (1 +
+1e-4) and back: rounding only).  Synthetic verdict values are exact.
+"""
 
 from __future__ import annotations
 

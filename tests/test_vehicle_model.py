@@ -1,4 +1,12 @@
-"""Mass distribution versus flight time, checked against the config's own totals."""
+"""Mass distribution versus flight time, checked against the config's own totals.
+
+Tolerances: 1 % against the config's totals summed here by hand (the beam model's mass
+distribution; measured 1.1e-4 and 6e-5); 1e-8 on the
+burned fraction against a 200,001-point trapezoid of the same piecewise-linear thrust (the
+trapezoid is exact on each linear piece; measured 8e-14); 1e-12 and pytest.approx's 1e-6
+on closed forms (a rod and a point mass, a triangle: rounding only).  No BLAS or
+third-party numerics involved.
+"""
 
 from __future__ import annotations
 
