@@ -2,7 +2,39 @@
 US76 against published values, attitude algebra against scipy, geodetic against pymap3d,
 the shipped ascent, bad input; the physics tests run on both right-hand sides (the readable
 reference ``physics.flight.rhs`` and the compiled ``physics.flight_fast``), and the compiled
-path flies the reference's ascent."""
+path flies the reference's ascent.
+
+Tolerances against a reference (u = machine epsilon):
+
+- test_rocket_equation_..., test_torque_free_axisymmetric_body, test_point_mass_orbit_...,
+  test_attitude_kinematics_...: scipy's DOP853 at rtol 1e-12 on our right-hand sides
+  against closed forms; the stated rtol per step accumulates over the 9..1188 steps to
+  ~N rtol (at most 1.2e-9); 1e-9 relative (1e-8 absolute on w, 1e-9 on the DCM); measured
+  at most 2e-11.
+- test_j2_nodal_regression_...: 1 %, the first-order secular J2 rate against the
+  orbit-averaged drift of the integrated orbit (measured 1.5e-4).
+- test_us76_against_published_table, test_compiled_us76_...: the table's printed digits,
+  1e-3 (speed of sound 1e-4).
+- test_compiled_us76_and_geodetic_match_the_reference: the same formulas compiled by numba
+  (libm) and run by numpy (its own SIMD exp/log/power, chosen by the CPU): a few ulps times
+  the exponents (<= 34), below 1e-14; 1e-13.
+- test_quaternion_algebra_against_scipy_rotation: scipy's Rotation, products of unit
+  quaternion components (a few u); atol 1e-14 (with assert_allclose's default rtol 1e-7).
+- test_fast_geodetic_matches_pymap3d: pymap3d's forward map is a closed form (error ~u R =
+  1e-9 m, 1e-16 rad), so the tolerances (1e-9 deg, 1 mm) are our closed-form inverse's.
+- test_pymap3d_against_published_wgs84_values: the published constants' digits (1e-4 m, and
+  1e-6 m for a); pymap3d's inverse at the pole (iterative, used by physics.earth) to the 1 mm
+  the trajectory needs, not to its last digits (measured 1.8e-7 m).
+- test_the_compiled_path_flies_the_reference_ascent: fixed-step RK4, so the step times do
+  not depend on the right-hand side: exactly equal on any machine; states 1e-6 m, 1e-9 rad
+  (the two right-hand sides agree to rounding, amplified by the ascent).
+- test_compiled_dop853_is_scipys_dop853: the same algorithm: equal evaluation counts as
+  long as no step's error norm lies within the estimate's rounding of the acceptance
+  threshold 1 (the step times differ by 1.3e-5 relative, i.e. error norms by ~1e-4; the
+  nearest norm to 1 is 1.6e-2 away, measured); times 1e-4, states 1e-6 m.
+- test_compiled_integrator_stops_at_the_ground_like_scipy: the ground times (54.234151,
+  54.234149 s) differ by 2.6e-6 s, 8.5e-4 s from a 0.01 s rounding boundary of the message.
+"""
 
 from __future__ import annotations
 
@@ -265,7 +297,7 @@ def test_pymap3d_against_published_wgs84_values():
     assert pymap3d.geodetic2ecef(90.0, 0.0, 0.0)[2] == pytest.approx(6356752.314245, abs=1e-4)
     assert pymap3d.geodetic2ecef(0.0, 0.0, 0.0)[0] == pytest.approx(6378137.0, abs=1e-6)
     lat, lon, h = pymap3d.ecef2geodetic(0.0, 0.0, 6356752.314245 + 1000.0)
-    assert lat == pytest.approx(90.0) and h == pytest.approx(1000.0, abs=1e-6)
+    assert lat == pytest.approx(90.0) and h == pytest.approx(1000.0, abs=1e-3)
 
 
 def test_launch_pad_rotates_with_the_earth():
