@@ -1,4 +1,22 @@
-"""``lvdyn margins`` end to end: results contract, cases, requirements, bad input."""
+"""``lvdyn margins`` end to end: results contract, cases, requirements, bad input.
+
+Tolerances and equalities:
+
+- test_stored_loop_reproduces_the_stored_margins: our engine on the stored matrices against
+  the stored margins; 1e-9 relative / absolute, the engine's accuracy (crossings refined to
+  machine precision; our two engines agree to it, test_loop_margins.py), what another
+  tool's evaluation of the same loop may differ by (here the same computation in the same
+  process: measured identical).
+- test_delay_requirement_judges_the_configured_crossings: the stored crossings' minimum;
+  1e-12 (a minimum of the same stored numbers: exact, measured identical).
+- test_pade_order_follows_the_band_with_loop_gain: python-control's Pade-12 closed-loop
+  poles, counted by sign: the nearest to the axis is at Re = -2.1e-3, its own error (Newton
+  step of 1 + L Pade, evaluated by hand) 2e-15.
+- test_discrete_margins_converge_to_the_continuous_ones: a convergence rate (differences
+  91 down to 6.6e-3 deg, far above the engine's rounding).
+- test_blended_sensors_slopes_against_the_nodal_shape: np.gradient of the nodal shape (a
+  first-order difference between nodes); 2 % of the largest slope.
+"""
 
 from __future__ import annotations
 
@@ -213,7 +231,7 @@ def test_discrete_margins_converge_to_the_continuous_ones():
         d = discrete_loop_margins((d_sys.A, d_sys.B, d_sys.C, d_sys.D), d_sys.dt)
         diffs.append(abs(c.phase_margin - d.phase_margin))
     # second order in dt (the half-sample delay is the first-order term): each 4x faster
-    # sampling divides the difference by about 16 (measured 6.7, 14, 16); at least 5 here
+    # sampling divides the difference by about 16 (measured 48, 18, 16); at least 5 here
     assert all(b < a / 5 for a, b in zip(diffs, diffs[1:], strict=False)), diffs
     assert diffs[-1] < 0.1                         # degrees
 
