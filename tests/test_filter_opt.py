@@ -1,5 +1,25 @@
 """``lvdyn filter-opt``: known answer, C1/C2 from poles and zeros, reproducibility, closing
-the design loop through ``lvdyn margins``, validation outside the design set, bad input."""
+the design loop through ``lvdyn margins``, validation outside the design set, bad input.
+
+Tolerances and equalities:
+
+- test_batched_inner_evaluation_equals_the_single_loop_margins: our batched engine against
+  loop_margins; 1e-7 relative / 1e-9 absolute on margins (both refine crossings to machine
+  precision; measured 2e-15 relative), 1e-6 deg on a mode's phase margin (measured
+  2e-13), 0.02 dB on a mode's peak (the batched engine's zoom on a sharp resonance: up to
+  2.4e-3 dB on the shipped blended gyros, test_campaigns.py; measured 4e-8 dB here).
+- test_single_mode_notch_is_found_from_a_poor_start, test_stop_when_feasible_...: verdicts
+  of the exact engine on the optimum; its worst normalised requirement excess is -0.59,
+  far from the 0 boundary, so rounding cannot flip them (the optimiser's path itself may
+  differ between machines; only properties of any feasible optimum are asserted).
+- test_filters_yaml_closes_the_loop_through_lvdyn_margins: ``lvdyn margins`` with the
+  written filters against filter-opt's margins_after; the same computation on the same
+  numbers (YAML writes floats by repr, an exact round trip) in the same process, so equal
+  to rounding (measured identical); 1e-9 is the engine's accuracy.  Verdicts exactly.
+- test_same_seed_same_result, test_stop_when_feasible_... (history prefix), test_the_
+  returned_design_is_the_best_feasible_candidate: exact equality, provably: the same
+  process runs the same seeded sequence of operations twice.
+"""
 
 from __future__ import annotations
 
