@@ -28,8 +28,13 @@ asserted, only used, as its own residual computed here allows):
 - test_observability_index_and_fos_rank_test_are_one_tolerance: integer indices decided by
   sigma_min / sigma_max against RANK_TOL = 1e-7; the nearest ratios are 8.9e-8 (N = 8) and
   1.3e-7 (N = 9), 11 % and 30 % from it, while rounding moves a ratio by ~u / ratio (2e-9).
-- The closed-loop runs (estimates, settling, README figures) are lvdyn's own results; each
-  docstring states its measured value and margin.
+- test_fos_estimate_is_exact_on_noise_free_lti_plant, test_fos_estimate_exact_with_a_
+  second_order_actuator: against the RK4 truth; 1e-10 absolute (measured 1.2e-14) and 1e-8
+  of each state's range: the truth's own RK4 truncation at 10 steps per Delta with the
+  60 rad/s actuator (measured 6.56e-9, the same to five digits on every BLAS kernel tried:
+  truncation, not rounding).
+- The other closed-loop runs (settling, README figures) are lvdyn's own results; their
+  docstrings state the measured values and margins.
 """
 
 from __future__ import annotations
