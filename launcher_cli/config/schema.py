@@ -116,20 +116,21 @@ class Motor(Strict):
 
 
 class Grain(Strict):
-    forward_station_m: float
-    aft_station_m: float
+    forward_station_m: float = Field(description=(
+        "x of the grain's forward end, from the nose tip [m]"))
+    aft_station_m: float = Field(description="x of the grain's aft end, from the nose tip [m]")
 
 
 class Stage(Strict):
-    name: str
+    name: str = Field(description="the stage's name, used by point_masses[i].part and in messages")
     forward_station_m: NonNeg = Field(description="x of the stage's forward end [m]")
-    length_m: Pos
-    diameter_m: Pos
-    inert_mass_kg: Pos = Field(description="checked against structure + point masses (1 %)")
-    propellant_mass_kg: NonNeg
+    length_m: Pos = Field(description="length along the axis, from forward_station_m aft [m]")
+    diameter_m: Pos = Field(description="outer diameter [m]")
+    inert_mass_kg: Pos = Field(description="checked against structure + point masses (1 %) [kg]")
+    propellant_mass_kg: NonNeg = Field(description="solid propellant at ignition [kg]")
     grain: Grain | None = Field(None, description="propellant extent; default the whole stage")
-    motor: Motor
-    structure: StructureTable
+    motor: Motor = Field(description="the solid motor")
+    structure: StructureTable = Field(description="beam properties of the stage's inert structure")
 
     @property
     def aft_station_m(self) -> float:
@@ -139,11 +140,13 @@ class Stage(Strict):
 class PendulumTable(Strict):
     """Equivalent-pendulum parameters given directly, versus fill fraction (interpolated)."""
 
-    fill_fraction: list[Fraction] = Field(min_length=1)
-    mass_kg: list[NonNeg]
-    length_m: list[Pos]
-    hinge_station_m: list[float]
-    damping_ratio: list[NonNeg]
+    fill_fraction: list[Fraction] = Field(min_length=1,
+        description="fill fractions epsilon of the table, increasing [1]")
+    mass_kg: list[NonNeg] = Field(description="pendulum (sloshing) mass at each fill [kg]")
+    length_m: list[Pos] = Field(description="pendulum length at each fill [m]")
+    hinge_station_m: list[float] = Field(description=(
+        "x of the hinge at each fill, from the nose tip [m]"))
+    damping_ratio: list[NonNeg] = Field(description="slosh damping ratio at each fill [1]")
 
     @model_validator(mode="after")
     def _n(self) -> PendulumTable:
@@ -157,32 +160,37 @@ class PendulumTable(Strict):
 class Tank(Strict):
     """Upright cylindrical tank; liquid settles aft (towards +x) under thrust."""
 
-    name: str
-    radius_m: Pos
-    height_m: Pos = Field(description="cylindrical length; fill fraction = depth / height")
+    name: str = Field(description="the tank's name (slosh states and results are named after it)")
+    radius_m: Pos = Field(description="radius [m]")
+    height_m: Pos = Field(description="cylindrical length; fill fraction = depth / height [m]")
     bottom_station_m: float = Field(description="x of the aft (bottom) end [m]")
-    density_kg_m3: Pos
-    kinematic_viscosity_m2_s: Pos
+    density_kg_m3: Pos = Field(description="liquid density [kg/m^3]")
+    kinematic_viscosity_m2_s: Pos = Field(
+        description="liquid kinematic viscosity, for the smooth-wall damping [m^2/s]")
     fill_fraction: Fraction = Field(1.0, description="epsilon at lift-off [1]")
     baffle_damping_ratio: NonNeg | None = Field(
         None, description="replaces the smooth-wall (Stephens) damping when given [1]")
-    pendulum: PendulumTable | None = None
+    pendulum: PendulumTable | None = Field(
+        None, description=(
+        "pendulum parameters given directly versus fill, instead of the SP-106 formulas"))
 
 
 class Engine(Strict):
-    thrust_N: Pos
-    isp_s: Pos
+    thrust_N: Pos = Field(description="vacuum thrust of the upper module's engine [N]")
+    isp_s: Pos = Field(description="vacuum specific impulse [s]")
 
 
 class UpperModule(Strict):
-    name: str = "AVUM"
-    forward_station_m: NonNeg
-    length_m: Pos
-    diameter_m: Pos
-    dry_mass_kg: Pos = Field(description="checked against structure + point masses (1 %)")
-    engine: Engine
-    tanks: list[Tank] = Field(default_factory=list)
-    structure: StructureTable
+    name: str = Field("AVUM", description="the module's name, used by point_masses[i].part")
+    forward_station_m: NonNeg = Field(description=(
+        "x of the module's forward end, from the nose tip [m]"))
+    length_m: Pos = Field(description="length along the axis [m]")
+    diameter_m: Pos = Field(description="outer diameter [m]")
+    dry_mass_kg: Pos = Field(description="checked against structure + point masses (1 %) [kg]")
+    engine: Engine = Field(description="the liquid engine")
+    tanks: list[Tank] = Field(default_factory=list,
+        description="the propellant tanks (tank 1 is the first entry)")
+    structure: StructureTable = Field(description="beam properties of the module's dry structure")
 
     @property
     def aft_station_m(self) -> float:
@@ -190,16 +198,18 @@ class UpperModule(Strict):
 
 
 class Payload(Strict):
-    mass_kg: Pos
-    cg_station_m: float
-    pitch_inertia_kg_m2: NonNeg = Field(0.0, description="about the payload's own CG")
-    roll_inertia_kg_m2: NonNeg = 0.0
+    mass_kg: Pos = Field(description="payload mass [kg]")
+    cg_station_m: float = Field(description="x of the payload's CG, from the nose tip [m]")
+    pitch_inertia_kg_m2: NonNeg = Field(0.0, description="about the payload's own CG [kg m^2]")
+    roll_inertia_kg_m2: NonNeg = Field(0.0, description=(
+        "roll inertia about the payload's own CG [kg m^2]"))
 
 
 class Fairing(Strict):
-    mass_kg: Pos = Field(description="checked against its structure table (1 %)")
-    jettison_time_s: NonNeg
-    structure: StructureTable
+    mass_kg: Pos = Field(description="checked against its structure table (1 %) [kg]")
+    jettison_time_s: NonNeg = Field(description="flight time of the fairing jettison [s]")
+    structure: StructureTable = Field(description=(
+        "beam properties of the fairing (starts at the nose, x = 0)"))
 
     @property
     def aft_station_m(self) -> float:
@@ -207,22 +217,27 @@ class Fairing(Strict):
 
 
 class PointMass(Strict):
-    name: str
+    name: str = Field(description="the point mass's name")
     part: str = Field(description="stage name, the upper module's name, 'payload' or 'fairing'; "
                       "the mass goes when its part is jettisoned")
-    station_m: float
-    mass_kg: Pos
-    rotary_inertia_kg_m2: NonNeg = 0.0
+    station_m: float = Field(description="x of the point mass, from the nose tip [m]")
+    mass_kg: Pos = Field(description="mass [kg]")
+    rotary_inertia_kg_m2: NonNeg = Field(
+        0.0, description="rotary (pitch) inertia about its own station [kg m^2]")
 
 
 class Aerodynamics(Strict):
-    reference_area_m2: Pos
+    reference_area_m2: Pos = Field(description="reference area of the coefficients [m^2]")
     reference_length_m: Pos | None = Field(None, description="[m]; read by no analysis (the "
                                            "centre of pressure carries the moment)")
-    mach: list[NonNeg] = Field(min_length=2)
-    axial_coefficient: list[NonNeg]
-    normal_force_slope_per_rad: list[NonNeg]
-    centre_of_pressure_station_m: list[float]
+    mach: list[NonNeg] = Field(min_length=2,
+        description="Mach numbers of the table, increasing [1]")
+    axial_coefficient: list[NonNeg] = Field(description=(
+        "axial-force coefficient C_A at each Mach number [1]"))
+    normal_force_slope_per_rad: list[NonNeg] = Field(
+        description="normal-force slope C_N_alpha at each Mach number [1/rad]")
+    centre_of_pressure_station_m: list[float] = Field(
+        description="x of the centre of pressure at each Mach number, from the nose tip [m]")
 
     @model_validator(mode="after")
     def _n(self) -> Aerodynamics:
@@ -235,33 +250,35 @@ class Aerodynamics(Strict):
 
 
 class SecondOrderActuator(Strict):
-    natural_frequency_rad_s: Pos
-    damping_ratio: Pos
-    delay_s: NonNeg = 0.0
+    natural_frequency_rad_s: Pos = Field(description="natural frequency [rad/s]")
+    damping_ratio: Pos = Field(description="damping ratio [1]")
+    delay_s: NonNeg = Field(0.0, description="pure delay [s]")
 
 
 class GridFins(Strict):
-    station_m: float
-    count: Annotated[int, Field(ge=1)] = 4
+    station_m: float = Field(description="x of the fins, from the nose tip [m]")
+    count: Annotated[int, Field(ge=1)] = Field(
+        4, description="fins of the cruciform; count / 2 act in pitch [1]")
     area_m2: Pos = Field(description="planform area of one fin [m^2]")
     normal_force_slope_per_rad: Pos = Field(description="per fin, on its own area [1/rad]")
-    max_deflection_deg: Pos = 20.0
-    max_rate_deg_s: Pos = 60.0
-    actuator: SecondOrderActuator | None = None
+    max_deflection_deg: Pos = Field(20.0, description="deflection limit [deg]")
+    max_rate_deg_s: Pos = Field(60.0, description="deflection-rate limit [deg/s]")
+    actuator: SecondOrderActuator | None = Field(
+        None, description="second-order actuator with delay; none: ideal")
 
 
 class LateralJets(Strict):
-    station_m: float
+    station_m: float = Field(description="x of the jets, from the nose tip [m]")
     thrust_N: Pos = Field(description="one jet's thrust [N]")
     interaction_factor: Pos = Field(1.0, description="k of Eq. 8 [1]")
     roll_arm_m: NonNeg = Field(0.0, description="roll moment arm of the roll jet pair [m]")
-    time_constant_s: NonNeg = 0.0
-    delay_s: NonNeg = 0.0
+    time_constant_s: NonNeg = Field(0.0, description="first-order lag of the jets' valve [s]")
+    delay_s: NonNeg = Field(0.0, description="pure delay of the jets' valve [s]")
 
 
 class Effectors(Strict):
-    grid_fins: GridFins | None = None
-    lateral_jets: LateralJets | None = None
+    grid_fins: GridFins | None = Field(None, description="the grid fins (stage 1)")
+    lateral_jets: LateralJets | None = Field(None, description="the lateral jets")
 
 
 class SensorBlend(Strict):
@@ -287,31 +304,35 @@ class SensorBlend(Strict):
 
 
 class Sensor(Strict):
-    station_m: float
-    bandwidth_rad_s: Pos | None = None
+    station_m: float = Field(description="x of the sensor, from the nose tip [m]")
+    bandwidth_rad_s: Pos | None = Field(None, description=(
+        "bandwidth of the sensor's lag; none: ideal [rad/s]"))
     blend: SensorBlend | None = Field(None, description="a second sensor blended with this "
                                       "one")
 
 
 class Sensors(Strict):
-    imu: Sensor | None = None
-    rate_gyro: Sensor | None = None
+    imu: Sensor | None = Field(None, description="the inertial unit (attitude)")
+    rate_gyro: Sensor | None = Field(None, description="the rate gyro (rate)")
 
 
 class FilterSection(Strict):
-    wn_rad_s: Pos
-    zeta_n: NonNeg
-    wd_rad_s: Pos
-    zeta_d: Pos
+    wn_rad_s: Pos = Field(description="numerator natural frequency w_n [rad/s]")
+    zeta_n: NonNeg = Field(description="numerator damping ratio zeta_n [1]")
+    wd_rad_s: Pos = Field(description="denominator natural frequency w_d [rad/s]")
+    zeta_d: Pos = Field(description="denominator damping ratio zeta_d [1]")
 
 
 class Filters(Strict):
-    attitude: list[FilterSection] = Field(default_factory=list)
-    rate: list[FilterSection] = Field(default_factory=list)
+    attitude: list[FilterSection] = Field(default_factory=list,
+        description="second-order sections of the attitude filter F_att (Eq. 20)")
+    rate: list[FilterSection] = Field(default_factory=list,
+        description="second-order sections of the rate filter F_rate (Eq. 20)")
 
 
 class GainSchedule(Strict):
-    time_s: list[NonNeg] = Field(min_length=1)
+    time_s: list[NonNeg] = Field(min_length=1,
+        description="flight times of the schedule points, increasing [s]")
     attitude: list[float] = Field(description="fin deflection per attitude error [rad/rad]")
     rate: list[float] = Field(description="[rad/(rad/s)] = [s]")
     integral: list[float] | None = Field(None, description="[1/s]")
@@ -334,19 +355,24 @@ class UpperModuleControl(Strict):
     (``L_c`` the jet station's distance forward of the CG), through a first-order lag.
     """
 
-    attitude_gain_N_m_per_rad: NonNeg
-    rate_gain_N_m_s_per_rad: NonNeg
+    attitude_gain_N_m_per_rad: NonNeg = Field(
+        description="k_theta, commanded moment per attitude error [N m/rad]")
+    rate_gain_N_m_s_per_rad: NonNeg = Field(description=(
+        "k_q, commanded moment per rate error [N m s/rad]"))
     actuator_time_constant_s: NonNeg = Field(0.0, description="first-order lag of M_c [s]")
     disturbance_moment_N_m: float = Field(0.0, description="constant moment, e.g. from a "
                                           "thrust offset [N m]")
 
 
 class Autopilot(Strict):
-    sample_rate_hz: Pos = 50.0
-    computation_delay_s: NonNeg = 0.0
-    gains: GainSchedule | None = None
-    filters: Filters = Field(default_factory=Filters)
-    upper_module: UpperModuleControl | None = None
+    sample_rate_hz: Pos = Field(50.0, description="flight computer sample rate [Hz]")
+    computation_delay_s: NonNeg = Field(0.0, description=(
+        "computation delay of the flight computer [s]"))
+    gains: GainSchedule | None = Field(None, description="fin gain schedule versus flight time")
+    filters: Filters = Field(default_factory=Filters,
+        description="bending filters of the attitude and rate channels")
+    upper_module: UpperModuleControl | None = Field(None, description=(
+        "the upper module's jet attitude law"))
 
 
 #: Dispersion keys the linear model understands, with what each one scales or shifts.
@@ -371,7 +397,8 @@ class Dispersion(Strict):
     """One dispersed parameter, as a fraction: d ~ N(0, sigma), U(-range, range), or N(0,
     sigma) truncated at +-truncation_sigmas sigma."""
 
-    kind: Literal["normal", "uniform", "truncated_normal"]
+    kind: Literal["normal", "uniform", "truncated_normal"] = Field(
+        description="distribution of the fraction d: normal, uniform or truncated_normal")
     sigma_fraction: NonNeg | None = Field(None, description="normal, truncated_normal [1]")
     range_fraction: NonNeg | None = Field(None, description="uniform half-width [1]")
     truncation_sigmas: Pos | None = Field(None, description="truncated_normal: |d| at most "
@@ -445,17 +472,21 @@ def _known_dispersions(v: dict[str, Dispersion], keys: dict[str, str], what: str
 
 
 class Vehicle(Strict):
-    name: str
+    name: str = Field(description="the vehicle's name")
     stages: list[Stage] = Field(default_factory=list, description="first entry burns first "
                                 "(bottom stage); stations still from the nose")
-    upper_module: UpperModule | None = None
-    payload: Payload | None = None
-    fairing: Fairing | None = None
-    point_masses: list[PointMass] = Field(default_factory=list)
-    aerodynamics: Aerodynamics | None = None
-    effectors: Effectors = Field(default_factory=Effectors)
-    sensors: Sensors = Field(default_factory=Sensors)
-    autopilot: Autopilot = Field(default_factory=Autopilot)
+    upper_module: UpperModule | None = Field(None, description="the liquid upper module")
+    payload: Payload | None = Field(None, description="the payload")
+    fairing: Fairing | None = Field(None, description="the fairing")
+    point_masses: list[PointMass] = Field(default_factory=list,
+        description="concentrated masses, each removed with its part")
+    aerodynamics: Aerodynamics | None = Field(None, description=(
+        "aerodynamic coefficients versus Mach number"))
+    effectors: Effectors = Field(default_factory=Effectors,
+        description="grid fins and lateral jets")
+    sensors: Sensors = Field(default_factory=Sensors, description="inertial unit and rate gyro")
+    autopilot: Autopilot = Field(default_factory=Autopilot,
+        description="flight computer, gains and filters")
     dispersions: dict[str, Dispersion] = Field(
         default_factory=dict, description="keys: " + ", ".join(DISPERSION_KEYS))
     dispersion_correlations: list[Correlation] = Field(
@@ -475,16 +506,20 @@ class Vehicle(Strict):
 
 
 class LaunchSite(Strict):
-    latitude_deg: Annotated[float, Field(ge=-90, le=90)] = 5.236
-    longitude_deg: Annotated[float, Field(ge=-180, le=360)] = -52.775
-    altitude_m: float = 0.0
-    azimuth_deg: Annotated[float, Field(ge=0, le=360)] = 352.0
+    latitude_deg: Annotated[float, Field(ge=-90, le=90)] = Field(
+        5.236, description="geodetic latitude of the pad [deg]")
+    longitude_deg: Annotated[float, Field(ge=-180, le=360)] = Field(
+        -52.775, description="longitude of the pad, east positive [deg]")
+    altitude_m: float = Field(0.0, description="altitude of the pad [m]")
+    azimuth_deg: Annotated[float, Field(ge=0, le=360)] = Field(
+        352.0, description="launch azimuth, Earth-relative, from north towards east [deg]")
 
 
 class TargetOrbit(Strict):
-    apogee_altitude_m: Pos = 700e3
-    perigee_altitude_m: Pos = 700e3
-    inclination_deg: Annotated[float, Field(ge=0, le=180)] = 98.2
+    apogee_altitude_m: Pos = Field(700e3, description="apogee altitude [m]")
+    perigee_altitude_m: Pos = Field(700e3, description="perigee altitude [m]")
+    inclination_deg: Annotated[float, Field(ge=0, le=180)] = Field(98.2, description=(
+        "inclination [deg]"))
 
 
 class Guidance(Strict):
@@ -493,24 +528,30 @@ class Guidance(Strict):
     burn-out, whose rate is solved for the target apogee unless given."""
 
     vertical_rise_s: NonNeg = Field(8.0, description="from lift-off [s]")
-    pitch_kick_deg: NonNeg = 3.0
-    kick_duration_s: Pos = 6.0
+    pitch_kick_deg: NonNeg = Field(3.0, description="pitch-over angle of the kick [deg]")
+    kick_duration_s: Pos = Field(6.0, description="duration of the kick [s]")
     upper_pitch_rate_deg_s: float | None = Field(
         None, description="pitch rate of the programme [deg/s]; null: solved for apogee")
     pitch_rate_bounds_deg_s: list[float] = Field(default_factory=lambda: [-1.0, 0.3],
-                                                 min_length=2, max_length=2)
+                                                 min_length=2, max_length=2,
+        description="bracket of the solved programme pitch rate [deg/s]")
 
 
 class AttitudeControl(Strict):
-    natural_frequency_rad_s: Pos = Field(3.0, description="pitch and yaw attitude loop")
-    damping_ratio: Pos = 0.8
-    roll_natural_frequency_rad_s: Pos = 2.0
+    natural_frequency_rad_s: Pos = Field(3.0, description="pitch and yaw attitude loop [rad/s]")
+    damping_ratio: Pos = Field(0.8, description=(
+        "damping ratio of the pitch and yaw attitude loop [1]"))
+    roll_natural_frequency_rad_s: Pos = Field(2.0, description=(
+        "natural frequency of the roll loop [rad/s]"))
 
 
 class Wind(Strict):
-    altitude_m: list[float] = Field(min_length=2)
-    east_m_s: list[float]
-    north_m_s: list[float]
+    altitude_m: list[float] = Field(min_length=2,
+        description="altitudes of the profile, increasing [m]")
+    east_m_s: list[float] = Field(description=(
+        "east component of the wind velocity at each altitude [m/s]"))
+    north_m_s: list[float] = Field(description=(
+        "north component of the wind velocity at each altitude [m/s]"))
 
     @model_validator(mode="after")
     def _n(self) -> Wind:
@@ -522,16 +563,19 @@ class Wind(Strict):
 
 
 class AtmosphereSettings(Strict):
-    model: Literal["us76"] = "us76"
-    wind: Wind | None = None
+    model: Literal["us76"] = Field("us76", description="the atmosphere model (US76)")
+    wind: Wind | None = Field(None, description="wind versus altitude; none: still air")
 
 
 class Mission(Strict):
-    launch_site: LaunchSite = Field(default_factory=LaunchSite)
-    target_orbit: TargetOrbit = Field(default_factory=TargetOrbit)
-    guidance: Guidance = Field(default_factory=Guidance)
-    attitude_control: AttitudeControl = Field(default_factory=AttitudeControl)
-    atmosphere: AtmosphereSettings = Field(default_factory=AtmosphereSettings)
+    launch_site: LaunchSite = Field(default_factory=LaunchSite,
+        description="the pad and launch azimuth")
+    target_orbit: TargetOrbit = Field(default_factory=TargetOrbit, description="the target orbit")
+    guidance: Guidance = Field(default_factory=Guidance, description="the ascent guidance")
+    attitude_control: AttitudeControl = Field(default_factory=AttitudeControl,
+        description="the PD attitude law of the jet phases")
+    atmosphere: AtmosphereSettings = Field(default_factory=AtmosphereSettings,
+        description="atmosphere and wind")
     dispersions: dict[str, Dispersion] = Field(
         default_factory=dict, description="ascent dispersions (trajectory --monte-carlo); "
         "keys: " + ", ".join(MISSION_DISPERSION_KEYS))
@@ -556,9 +600,12 @@ class ModesSettings(Strict):
     times_from: Literal["trajectory"] | None = Field(
         None, description="'trajectory': fly the ascent and take the flight-condition times "
         "(analyses.trajectory) instead of times_s")
-    n_modes: Annotated[int, Field(ge=1, le=50)] = 4
+    n_modes: Annotated[int, Field(ge=1, le=50)] = Field(4, description=(
+        "bending modes per time slice [1]"))
     element_length_m: Pos = Field(0.15, description="target element length [m]")
-    theory: Literal["euler-bernoulli", "timoshenko"] = "euler-bernoulli"
+    theory: Literal["euler-bernoulli", "timoshenko"] = Field(
+        "euler-bernoulli", description=(
+        "beam theory: euler-bernoulli or timoshenko (needs shear_stiffness_N)"))
 
     @field_validator("times_s")
     @classmethod
@@ -569,7 +616,7 @@ class ModesSettings(Strict):
 class PathPoint(Strict):
     eps: list[float] = Field(min_length=2, max_length=2,
                              description="fill fractions (epsilon_1, epsilon_2) [1]")
-    duration_s: NonNeg = Field(0.0, description="time to reach this point from the previous")
+    duration_s: NonNeg = Field(0.0, description="time to reach this point from the previous [s]")
 
     @field_validator("eps")
     @classmethod
@@ -584,14 +631,14 @@ class HopfSettings(Strict):
     """Slosh-vehicle stability over the fill fractions of the two tanks."""
 
     grid: Annotated[int, Field(ge=5, le=401)] = Field(
-        41, description="stability-map points per axis")
+        41, description="stability-map points per axis [1]")
     seed_grid: Annotated[int, Field(ge=3, le=201)] = Field(
-        21, description="coarse scan (boundary and interior lines) for seeding branches")
+        21, description="coarse scan (boundary and interior lines) for seeding branches [1]")
     step: Pos = Field(0.02, description="initial continuation step in epsilon [1]")
-    max_step: Pos = 0.05
-    min_step: Pos = 1e-5
-    tolerance: Pos = Field(1e-9, description="|Re lambda| < tolerance |lambda| at each point")
-    max_points: Annotated[int, Field(ge=10)] = 4000
+    max_step: Pos = Field(0.05, description="largest continuation step in epsilon [1]")
+    min_step: Pos = Field(1e-5, description="smallest continuation step in epsilon [1]")
+    tolerance: Pos = Field(1e-9, description="|Re lambda| < tolerance |lambda| at each point [1]")
+    max_points: Annotated[int, Field(ge=10)] = Field(4000, description="most points per branch [1]")
     eps_floor: Annotated[float, Field(gt=0, lt=0.5)] = Field(
         0.01, description="below it the SP-106 pendulum geometry is frozen [1]")
     time_s: NonNeg | None = Field(None, description="flight time of the upper-module phase "
@@ -599,18 +646,20 @@ class HopfSettings(Strict):
     path: list[PathPoint] = Field(default_factory=list, description="drain-out path")
     initial_slosh_rad: list[float] = Field(default_factory=lambda: [0.01, 0.01],
                                            description="slosh angles at t = 0 [rad]")
-    simulation_points: Annotated[int, Field(ge=10)] = 4000
+    simulation_points: Annotated[int, Field(ge=10)] = Field(
+        4000, description="output points of the drain-out simulation [1]")
 
 
 class BenchmarkPlant(Strict):
-    kind: Literal["benchmark"]
+    kind: Literal["benchmark"] = Field(description=(
+        "'benchmark': the Mracek-Cloutier pitch-plane benchmark"))
 
 
 class LauncherPlant(Strict):
     """The vehicle's rigid pitch plane with drift (states theta, drift_velocity, q) frozen at
     a flight point of the ascent; its physics from the shared flight-point model."""
 
-    kind: Literal["launcher"]
+    kind: Literal["launcher"] = Field(description="'launcher': the vehicle's rigid pitch plane")
     time_s: NonNeg | None = Field(None, description="flight time of the flight point [s]; "
                                   "give this or 'at'")
     at: Literal["max_qbar"] | None = Field(None, description="the flight point of maximum "
@@ -629,13 +678,15 @@ class LauncherPlant(Strict):
 class ExpressionPlantConfig(Strict):
     """A user plant: drift f(x), input matrix B(x) and SDC A(x) as expressions."""
 
-    kind: Literal["expressions"]
-    states: list[str] = Field(min_length=1)
-    inputs: list[str] = Field(min_length=1)
-    constants: dict[str, float] = Field(default_factory=dict)
-    f: list[str]
-    B: list[list[str]]
-    A: list[list[str]]
+    kind: Literal["expressions"] = Field(description="'expressions': a user plant")
+    states: list[str] = Field(min_length=1, description="state names")
+    inputs: list[str] = Field(min_length=1, description="input names")
+    constants: dict[str, float] = Field(default_factory=dict,
+        description="named constants of the expressions (SI) [SI]")
+    f: list[str] = Field(description="drift f(x), one expression per state")
+    B: list[list[str]] = Field(description="input matrix B(x), expressions (states x inputs)")
+    A: list[list[str]] = Field(description=(
+        "SDC matrix A(x) with A(x) x = f(x), expressions (states x states)"))
     aero_constants: list[str] = Field(default_factory=list, description="constants that "
                                       "the cases' aero_scale multiplies in the truth plant")
     alpha_state: str | None = Field(None, description="state tracked by the command; none: "
@@ -643,12 +694,14 @@ class ExpressionPlantConfig(Strict):
 
 
 class CommandProfile(Strict):
-    time_s: list[NonNeg] = Field(min_length=1)
+    time_s: list[NonNeg] = Field(min_length=1,
+        description="times of the command steps, increasing [s]")
     alpha_rad: list[float] | None = Field(None, description="commanded angle of attack "
                                           "(benchmark, expression plants) [rad]")
     theta_rad: list[float] | None = Field(None, description="commanded pitch attitude "
                                           "(launcher) [rad]")
-    interpolation: Literal["previous", "linear"] = "previous"
+    interpolation: Literal["previous", "linear"] = Field(
+        "previous", description="between command times: 'previous' (steps) or 'linear'")
 
     @model_validator(mode="after")
     def _n(self) -> CommandProfile:
@@ -667,58 +720,68 @@ class CommandProfile(Strict):
 
 
 class ActuatorSettings(Strict):
-    natural_frequency_rad_s: Pos | None = Field(150.0, description="null: ideal actuator")
-    damping_ratio: Pos = 0.7
+    natural_frequency_rad_s: Pos | None = Field(150.0, description="null: ideal actuator [rad/s]")
+    damping_ratio: Pos = Field(0.7, description="damping ratio [1]")
     max_deflection_deg: list[Pos] = Field(default_factory=lambda: [20.0],
                                           description="one per input [deg]")
-    max_rate_deg_s: Pos = 300.0
+    max_rate_deg_s: Pos = Field(300.0, description="rate limit [deg/s]")
     delay_s: NonNeg = Field(0.0, description="pure delay of the actuator [s]")
     max_input: list[Pos] | None = Field(None, description="input limits in SI (rad for "
                                         "fins, 1 for a jet throttle); replaces "
-                                        "max_deflection_deg")
+                                        "max_deflection_deg [rad or 1]")
 
 
 class SensorSettings(Strict):
-    noise_sigma: list[NonNeg] | None = Field(None, description="per output, SI units")
-    bias: list[float] | None = None
-    quantum: list[NonNeg] | None = None
+    noise_sigma: list[NonNeg] | None = Field(None, description="per output, SI units [SI unit "
+                                             "of each output]")
+    bias: list[float] | None = Field(None, description="bias per output [SI unit of each output]")
+    quantum: list[NonNeg] | None = Field(
+        None, description="quantisation step per output [SI unit of each output]")
 
 
 class CaseSettings(Strict):
     aero_scale: Pos = Field(1.0, description="truth-plant aerodynamics / nominal [1]")
-    noise: bool = False
+    noise: bool = Field(False, description="sensor noise on in this case")
 
 
 class DispersionCases(Strict):
     n: Annotated[int, Field(ge=0, le=10000)] = Field(
-        0, description="seeded cases drawn from vehicle.dispersions (launcher plant)")
+        0, description="seeded cases drawn from vehicle.dispersions (launcher plant) [1]")
 
 
 class SdreFosSettings(Strict):
     plant: BenchmarkPlant | LauncherPlant | ExpressionPlantConfig = Field(
-        discriminator="kind")
-    initial_state: list[float]
-    duration_s: Pos = 4.0
+        discriminator="kind", description="the plant: benchmark, launcher or expressions (by kind)")
+    initial_state: list[float] = Field(description="initial state, SI per state [SI]")
+    duration_s: Pos = Field(4.0, description="simulated time [s]")
     period_s: Pos = Field(0.02, description="control period T [s]")
     subintervals: Annotated[int, Field(ge=1, le=100)] = Field(
-        4, description="FOS samples per period N")
+        4, description="FOS samples per period N [1]")
     integration_step_s: Pos | None = Field(None, description="RK4 step of the truth plant; "
-                                           "default Delta / 5; Delta must be a multiple")
+                                           "default Delta / 5; Delta must be a multiple [s]")
     outputs: list[str] = Field(min_length=1, description="measured states")
-    Q_diag: list[float] | None = None
-    Q: list[list[float]] | None = None
-    R: list[list[float]] | float = 6.0e3
+    Q_diag: list[float] | None = Field(
+        None, description="diagonal of the state weight Q [(SI unit of each state)^-2]")
+    Q: list[list[float]] | None = Field(None, description=(
+        "state weight matrix Q [(SI unit of each state)^-2]"))
+    R: list[list[float]] | float = Field(
+        6.0e3, description="input weight R, scalar or matrix [(SI unit of each input)^-2]")
     Q_diag_expr: list[str] | None = Field(None, description="state-dependent diagonal Q(x)")
-    R_diag_expr: list[str] | None = None
-    command: CommandProfile | None = None
-    actuator: ActuatorSettings = Field(default_factory=ActuatorSettings)
-    sensors: SensorSettings = Field(default_factory=SensorSettings)
-    seed: int = 0
+    R_diag_expr: list[str] | None = Field(
+        None, description="state-dependent diagonal R(x), one expression per input")
+    command: CommandProfile | None = Field(None, description=(
+        "the commanded profile; none: regulation"))
+    actuator: ActuatorSettings = Field(default_factory=ActuatorSettings,
+        description="the truth plant's actuator")
+    sensors: SensorSettings = Field(default_factory=SensorSettings,
+        description="the truth plant's sensor errors")
+    seed: int = Field(0, description="seed of the sensor noise and dispersion cases [1]")
     cases: dict[str, CaseSettings] = Field(default_factory=lambda: {
         "nominal": CaseSettings(), "aero_150": CaseSettings(aero_scale=1.5),
-        "aero_50": CaseSettings(aero_scale=0.5)})
-    dispersion: DispersionCases = Field(default_factory=DispersionCases)
-    settle_band_rad: Pos = 0.005
+        "aero_50": CaseSettings(aero_scale=0.5)}, description="truth-plant cases by name")
+    dispersion: DispersionCases = Field(default_factory=DispersionCases,
+        description="dispersed cases drawn from vehicle.dispersions")
+    settle_band_rad: Pos = Field(0.005, description="settling band of the tracked state [rad]")
     controller_actuator_model: bool | None = Field(
         None, description="the controller's SDC carries the truth's second-order actuator "
         "(position and rate per input, exactly), so FOS estimates them; default: on where "
@@ -741,13 +804,14 @@ class SdreFosSettings(Strict):
 
 class TrajectorySettings(Strict):
     rtol: Pos = Field(1e-9, description="DOP853 relative tolerance; the absolute tolerances "
-                      "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad")
-    max_step_s: Pos = 2.0
-    shooting_rtol: Pos = Field(1e-7, description="tolerance of the apogee-shooting runs")
+                      "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad [1]")
+    max_step_s: Pos = Field(2.0, description="largest integration step [s]")
+    shooting_rtol: Pos = Field(1e-7, description="tolerance of the apogee-shooting runs [1]")
     flight_condition_times_s: list[NonNeg] | None = Field(
         None, description="default: every flight_condition_interval_s to stage-1 burn-out, "
-        "and max qbar")
-    flight_condition_interval_s: Pos = 5.0
+        "and max qbar [s]")
+    flight_condition_interval_s: Pos = Field(
+        5.0, description="interval of the default flight-condition times [s]")
     output_interval_s: Pos = Field(0.5, description="time-history sampling [s]")
 
 
@@ -797,28 +861,30 @@ class MarginsSettings(Strict):
     flight_points: FlightPointTable | None = Field(
         None, description="conditions given directly instead of flying the ascent")
     n_modes: Annotated[int, Field(ge=0, le=20)] = Field(
-        2, description="bending modes in the loop")
+        2, description="bending modes in the loop [1]")
     element_length_m: Pos = Field(0.15, description="beam element length for the modes [m]")
     slosh: bool = Field(True, description="slosh pendulums of the upper-module tanks")
     drift: bool = Field(True, description="lateral drift z' in the rigid body")
     vertices: bool = Field(True, description="the vertex corners of vehicle.dispersions")
-    max_vertices: Annotated[int, Field(ge=1, le=4096)] = 256
+    max_vertices: Annotated[int, Field(ge=1, le=4096)] = Field(256, description=(
+        "most dispersion vertices [1]"))
     normal_vertex_sigmas: Pos = Field(3.0, description="a normal dispersion's vertex at "
-                                      "+-this many sigma")
+                                      "+-this many sigma [1]")
     monte_carlo: Annotated[int, Field(ge=0, le=100000)] = Field(
-        0, description="dispersed Monte Carlo cases")
-    seed: int = Field(0, description="seed of the Monte Carlo cases")
+        0, description="dispersed Monte Carlo cases [1]")
+    seed: int = Field(0, description="seed of the Monte Carlo cases [1]")
     campaign_engine: Literal["exact", "batched"] = Field(
         "exact", description="margins --monte-carlo: 'exact' evaluates each sample as a "
         "margins case; 'batched' each chunk's loops at once (batch_margins, stability from a "
         "Pade delay, no disk margin)")
     mode_band: Annotated[float, Field(gt=0, le=1)] = Field(
         0.25, description="a crossing within a factor (1 + band) of a mode's frequency "
-        "belongs to that mode")
+        "belongs to that mode [1]")
     discrete: bool = Field(True, description="also the exact sampled-loop margins")
     plot_times_s: list[NonNeg] | None = Field(
         None, description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
-    requirements: MarginRequirements = Field(default_factory=MarginRequirements)
+    requirements: MarginRequirements = Field(default_factory=MarginRequirements,
+        description="the stability-margin requirements")
 
     @field_validator("times_s")
     @classmethod
@@ -829,22 +895,25 @@ class MarginsSettings(Strict):
 class FilterOptWeights(Strict):
     """Weights of the normalised requirement excesses in the scalarised objective [1]."""
 
-    aero_gain_margin: NonNeg = 1.0
-    rigid_gain_margin: NonNeg = 1.0
-    phase_margin: NonNeg = 1.0
+    aero_gain_margin: NonNeg = Field(1.0, description=(
+        "weight of the aerodynamic gain margin requirement [1]"))
+    rigid_gain_margin: NonNeg = Field(1.0, description=(
+        "weight of the rigid-body gain margin requirement [1]"))
+    phase_margin: NonNeg = Field(1.0, description=(
+        "weight of the rigid-body phase margin requirement [1]"))
     delay_margin: NonNeg = Field(1.0, description="the delay requirement, whichever margin "
-                                 "it judges (rigid_delay_margin or delay_margin)")
-    modes: NonNeg = Field(1.0, description="every bending and slosh mode's requirement")
-    violation: Pos = Field(10.0, description="factor on a missed requirement over a surplus")
-    stability: Pos = Field(100.0, description="per unstable design case, as a fraction")
-    rigid_effect: Pos = Field(10.0, description="C2 (phase lag, gain change) excess")
+                                 "it judges (rigid_delay_margin or delay_margin) [1]")
+    modes: NonNeg = Field(1.0, description="every bending and slosh mode's requirement [1]")
+    violation: Pos = Field(10.0, description="factor on a missed requirement over a surplus [1]")
+    stability: Pos = Field(100.0, description="per unstable design case, as a fraction [1]")
+    rigid_effect: Pos = Field(10.0, description="C2 (phase lag, gain change) excess [1]")
 
 
 class FilterOptSettings(Strict):
     """Bending-filter design by constrained optimisation (paper Sec. VI-A, Eqs. 20-21)."""
 
     n_sections: Annotated[int, Field(ge=0, le=6)] = Field(
-        1, description="N: F_att has N sections, F_rate N + 1")
+        1, description="N: F_att has N sections, F_rate N + 1 [1]")
     initial: Filters | None = Field(None, description="start design; default "
                                     "vehicle.autopilot.filters (padded with unit sections)")
     free: list[str] | None = Field(None, description="free parameters, e.g. "
@@ -870,22 +939,24 @@ class FilterOptSettings(Strict):
     max_gain_change_db: NonNeg = Field(1.0, description="C2: |filter gain| there at most [dB]")
     bending_sweep_fraction: NonNeg | None = Field(
         None, description="every bending frequency swept over +-this fraction; default the "
-        "bending_frequency dispersion's vertex (0.15 without one)")
-    bending_sweep_points: Annotated[int, Field(ge=1, le=21)] = 3
-    weights: FilterOptWeights = Field(default_factory=FilterOptWeights)
+        "bending_frequency dispersion's vertex (0.15 without one) [1]")
+    bending_sweep_points: Annotated[int, Field(ge=1, le=21)] = Field(
+        3, description="bending frequencies per design case over the sweep [1]")
+    weights: FilterOptWeights = Field(default_factory=FilterOptWeights,
+        description="weights of the objective")
     surplus_cap: NonNeg = Field(0.5, description="a normalised surplus beyond this earns "
                                 "nothing [1]")
     pareto_weights: list[Fraction] = Field(
         [0.2, 0.5, 0.8], description="weight on the rigid-body margins (1 - w on the modes) "
-        "of each point of the Pareto sweep")
-    seed: int = 0
+        "of each point of the Pareto sweep [1]")
+    seed: int = Field(0, description="seed of differential_evolution [1]")
     popsize: Annotated[int, Field(ge=2, le=100)] = Field(
-        6, description="differential_evolution population per free parameter")
+        6, description="differential_evolution population per free parameter [1]")
     maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(
-        40, description="differential_evolution generations")
+        40, description="differential_evolution generations [1]")
     polish_maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(
-        30, description="SLSQP iterations of the polish (and of each Pareto point)")
-    tol: Pos = Field(1e-3, description="differential_evolution relative tolerance")
+        30, description="SLSQP iterations of the polish (and of each Pareto point) [1]")
+    tol: Pos = Field(1e-3, description="differential_evolution relative tolerance [1]")
     stop_when_feasible: bool = Field(
         False, description="end the global stage at the first generation whose best design "
         "meets every requirement and C2 (the polish still follows); the time to a feasible "
@@ -893,19 +964,27 @@ class FilterOptSettings(Strict):
     check_cases: list[dict[str, float]] = Field(
         [{"bending_frequency": -0.3}, {"bending_frequency": 0.3}],
         description="cases outside the design set (dispersion key -> fraction), evaluated on "
-        "the final design at every slice")
+        "the final design at every slice [1]")
 
 
 class Analyses(Strict):
-    modes: ModesSettings = Field(default_factory=ModesSettings)
-    trajectory: TrajectorySettings = Field(default_factory=TrajectorySettings)
-    hopf: HopfSettings = Field(default_factory=HopfSettings)
-    sdre_fos: SdreFosSettings | None = None
-    margins: MarginsSettings = Field(default_factory=MarginsSettings)
-    filter_opt: FilterOptSettings = Field(default_factory=FilterOptSettings)
+    modes: ModesSettings = Field(default_factory=ModesSettings,
+        description="settings of lvdyn modes")
+    trajectory: TrajectorySettings = Field(default_factory=TrajectorySettings,
+        description="settings of lvdyn trajectory")
+    hopf: HopfSettings = Field(default_factory=HopfSettings,
+        description="settings of lvdyn hopf-locus")
+    sdre_fos: SdreFosSettings | None = Field(
+        None, description="settings of lvdyn sdre-fos-sim (required by it)")
+    margins: MarginsSettings = Field(default_factory=MarginsSettings,
+        description="settings of lvdyn margins")
+    filter_opt: FilterOptSettings = Field(default_factory=FilterOptSettings,
+        description="settings of lvdyn filter-opt")
 
 
 class Config(Strict):
-    vehicle: Vehicle | None = None
-    mission: Mission = Field(default_factory=Mission)
-    analyses: Analyses = Field(default_factory=Analyses)
+    vehicle: Vehicle | None = Field(
+        None, description="the vehicle (often an include: vehicle: vehicles/NAME.yaml)")
+    mission: Mission = Field(default_factory=Mission,
+        description="launch site, target orbit, guidance, atmosphere")
+    analyses: Analyses = Field(default_factory=Analyses, description="one section per analysis")
