@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test report bench lint clean upgrade-deps
+.PHONY: test report bench lint clean upgrade-deps docs
 
 # Every target installs the exact versions of constraints.txt (transitive included; the build
 # backend too), so a new release upstream cannot break a fresh clone.  `make upgrade-deps`
@@ -15,7 +15,7 @@ PIP_LOCKED := $(BIN)/pip install --quiet --disable-pip-version-check -c $(LOCK)
 $(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
 	$(PIP_LOCKED) pip
-	$(PIP_LOCKED) --build-constraint $(LOCK) -e '.[test]'
+	$(PIP_LOCKED) --build-constraint $(LOCK) -e '.[test,docs]'
 	touch $(STAMP)
 
 lint: $(STAMP)
@@ -24,8 +24,13 @@ lint: $(STAMP)
 
 # pytest over every core (pytest-xdist; each test module stays on one worker, so its
 # module-scoped fixtures are computed once); the ten slowest tests are listed at the end.
-test: lint
+test: lint docs
 	$(BIN)/pytest -q -n auto --dist loadscope --durations=10
+
+# The documentation site (docs/, Sphinx): docs/_build/html/index.html.  Warnings are errors,
+# so a config field without a unit, a broken link or a docstring that does not parse fails.
+docs: $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 
 upgrade-deps:
 	PY=$(PY) scripts/lock_deps.sh
