@@ -359,7 +359,7 @@ def test_a_chunk_that_raises_fails_its_samples_not_the_campaign(tmp_path, cluste
 def test_trajectory_campaign_through_the_cli(tmp_path):
     # the mission's dispersions only (the parameter names checked below); that the
     # vehicle's keys act on the ascent is tested above, and the shipped vehicle's
-    # dispersions fly (README "Monte Carlo campaigns": 8 of 8 samples reach orbit)
+    # dispersions fly (docs/campaigns.md: 8 of 8 samples reach orbit)
     args = ["trajectory", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
             "--monte-carlo", "2", "--workers", "1", "--quiet", "--set", "vehicle.dispersions={}"]
     for s in ASCENT:

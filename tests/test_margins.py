@@ -279,19 +279,17 @@ def test_pade_order_follows_the_band_with_loop_gain():
 
 
 def test_readme_margins_examples_run(monkeypatch):
-    """The README's Python examples of the margins section run as written."""
+    """The Python examples of the margins page (docs/margins.md) run as written."""
     import re
 
     from .conftest import ROOT
 
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## `lvdyn margins`"):]
-    section = section[:section.index("\n## ", 5)]
+    section = (ROOT / "docs" / "margins.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
     assert len(blocks) >= 2
     monkeypatch.chdir(ROOT)
     for code in blocks:
-        exec(compile(code, "README.md", "exec"), {"print": lambda *a, **k: None})
+        exec(compile(code, "docs/margins.md", "exec"), {"print": lambda *a, **k: None})
 
 
 def test_margins_file_opens_as_labelled_arrays(run_dir):
