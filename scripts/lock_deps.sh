@@ -10,7 +10,7 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$PY" -m venv "$tmp/venv"
 "$tmp/venv/bin/pip" install --quiet --upgrade pip setuptools
-"$tmp/venv/bin/pip" install --quiet -e '.[test]'
+"$tmp/venv/bin/pip" install --quiet -e '.[test,docs]'
 {
   echo "# Exact versions that 'make test' passed with; every make target that builds .venv"
   echo "# installs with '-c constraints.txt'.  Regenerate with 'make upgrade-deps' (never by hand)."
