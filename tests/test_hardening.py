@@ -446,7 +446,10 @@ def test_modes_file_opens_as_labelled_arrays(tmp_path):
 def test_hopf_file_opens_as_labelled_arrays(tmp_path):
     assert lvdyn("hopf", AVUM, "--out", str(tmp_path), "--no-plots",
                  "--set", "analyses.hopf.grid=5", "--set", "analyses.hopf.seed_grid=5",
-                 "--set", "analyses.hopf.simulation_points=200").returncode == 0
+                 "--set", "analyses.hopf.simulation_points=200",
+                 # a 20 s stretch of the drain-out (the layout, not the crossings, is checked)
+                 "--set", "analyses.hopf.path=[{eps: [0.9, 0.9]}, "
+                          "{eps: [0.9, 0.85], duration_s: 20.0}]").returncode == 0
     g = open_groups(tmp_path / "hopf.h5")
     assert g["/hopf/map"]["max_real"].dims == ("eps2", "eps1")
     assert g["/hopf/locus"]["unstable_normal"].dims == ("point", "tank")
