@@ -34,6 +34,7 @@ steps per Delta; sensors add bias, Gaussian noise (seeded) and quantisation.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -116,6 +117,33 @@ class SimRecord:
     integral: F | None = None      # (K,) integral state xi [tracked unit s]
 
 
+def _f64(x: F) -> F:
+    """x as a C-contiguous float array, without a copy when it already is one."""
+    if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(x, dtype=float)
+
+
+_RIC_CACHE: dict[tuple[tuple[int, ...] | None, int, int], tuple[NDArray[np.int64], bool]] = {}
+
+
+def _riccati_index(s: ControllerSettings, n: int) -> tuple[NDArray[np.int64], bool]:
+    """The states of the Riccati model (``s.riccati_states`` plus the integral states
+    ``s.q.shape[0]..n``) and whether they are all ``n`` states in order (cached: the
+    controller asks every period)."""
+    key = (None if s.riccati_states is None else tuple(s.riccati_states), s.q.shape[0], n)
+    hit = _RIC_CACHE.get(key)
+    if hit is None:
+        nq = s.q.shape[0]
+        ric = np.arange(n) if s.riccati_states is None else np.concatenate(
+            [np.asarray(s.riccati_states, dtype=np.int64), np.arange(nq, n)])   # + integral
+        ric = ric.astype(np.int64)
+        ric.flags.writeable = False
+        hit = (ric, bool(len(ric) == n and np.array_equal(ric, np.arange(n))))
+        _RIC_CACHE[key] = hit
+    return hit
+
+
 def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
                  ) -> tuple[F, F, F, F, bool, F, F, F]:
     """One controller update: ZOH at both rates, Riccati, gain, FOS matrices.
@@ -126,23 +154,19 @@ def sdrefos_step(a: F, b: F, s: ControllerSettings, k_prev: F | None, q: F, r: F
     integral action); the Riccati equation is that of ``s.riccati_states`` (K, full size,
     is zero on the others; P is of those states).
     The warm path runs compiled (:func:`launcher_cli.physics.sdre_kernel.fast_step`)."""
-    n, nq = a.shape[0], s.q.shape[0]
-    ric = np.arange(n) if s.riccati_states is None else np.concatenate(
-        [np.asarray(s.riccati_states, dtype=np.int64), np.arange(nq, n)])   # + integral
+    n = a.shape[0]
+    ric, every = _riccati_index(s, n)
     n_est = s.c.shape[1] if s.n_est is None else s.n_est
-    qr = q[np.ix_(ric, ric)]
+    qr = q if every else q[np.ix_(ric, ric)]
     if k_prev is not None:
         k, p, ly, lu, status, res, gg, hh, lk = fast_step(
-            np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float),
-            np.ascontiguousarray(s.c, dtype=float), s.period / s.n_sub, s.n_sub,
-            np.ascontiguousarray(qr, dtype=float), np.ascontiguousarray(r, dtype=float),
-            np.ascontiguousarray(k_prev[:, ric], dtype=float), n_est,
-            ric.astype(np.int64), RANK_TOL)
+            _f64(a), _f64(b), _f64(s.c), s.period / s.n_sub, s.n_sub, _f64(qr), _f64(r),
+            _f64(k_prev if every else k_prev[:, ric]), n_est, ric, RANK_TOL)
         if status == 2:
             fos_gains_partial(zoh_fast_slow(a, b, s.c, s.period / s.n_sub, s.n_sub), n_est)
             raise SdreFailure("the stacked output samples C0 cannot rebuild the state "
                               f"(rank tolerance {RANK_TOL:g})")      # pragma: no cover
-        if status == 0 and np.isfinite(res) and res <= s.residual_tol:
+        if status == 0 and math.isfinite(res) and res <= s.residual_tol:
             return k, p, ly, lu, True, gg, hh, lk
     # cold start, or the warm Newton did not settle: the direct solution, Newton-polished
     fm = zoh_fast_slow(a, b, s.c, s.period / s.n_sub, s.n_sub)
