@@ -19,11 +19,17 @@ Elements
 
 Eigen-solution
 --------------
-``K phi = lambda M phi`` with ``lambda = omega^2`` by Lanczos in shift-invert mode
-(``scipy.sparse.linalg.eigsh``) about a negative shift: ``K - sigma M`` is then positive
-definite although ``K`` is singular (two rigid modes), and the banded factorisation costs
-O(n).  The rigid modes (translation ``w = 1``, rotation ``w = x - x_ref``) are identified by
-their mass-weighted projection on the rigid subspace and excluded.
+``K phi = lambda M phi`` with ``lambda = omega^2`` by block subspace iteration in
+shift-invert mode about a negative shift: ``K - sigma M`` is then positive definite although
+``K`` is singular (two rigid modes), and its banded Cholesky factorisation and solves cost
+O(n) (compiled, :mod:`launcher_cli.physics.beam_band`; node-ordered dofs give a
+half-bandwidth of 3).  The rigid modes (translation ``w = 1``, rotation ``w = x - x_ref``)
+are known exactly: the iteration runs in their mass-orthogonal complement.  It starts from
+the uniform free-free beam's modes (the right end conditions for any free beam), makes a
+Rayleigh-Ritz step each iteration (the projected ``K - sigma M`` from ``Y' M X``, without a
+product by the badly conditioned K), and ends with one more inverse iteration and a
+Rayleigh-Ritz step on the reduced stiffness from element strains
+(:func:`strain_energy_matrix`).
 """
 
 from __future__ import annotations
@@ -245,9 +251,6 @@ def strain_energy_matrix(seg: Segments, mesh: Mesh, vectors: F, timoshenko: bool
     xg = x[:-1, None] + h[:, None] * _GAUSS_X[None, :]
     w = h[:, None] * _GAUSS_W[None, :]
     ei = _interp(seg, seg.ei0, seg.ei1, idx, xg)
-    ne = len(h)
-    dofs = 2 * np.arange(ne)[:, None] + np.arange(4)[None, :]
-    ve = vectors[dofs, :]                                     # (n_e, 4, k)
     if timoshenko:
         assert seg.ga0 is not None and seg.ga1 is not None
         ga = _interp(seg, seg.ga0, seg.ga1, idx, xg)
@@ -255,17 +258,31 @@ def strain_energy_matrix(seg: Segments, mesh: Mesh, vectors: F, timoshenko: bool
         phi = 12.0 * _interp(seg, seg.ei0, seg.ei1, idx, xm)[:, 0] / (
             _interp(seg, seg.ga0, seg.ga1, idx, xm)[:, 0] * h**2)
         nw, dnw, nt, dnt = _shape(_GAUSS_X, h, phi)
-        kap = np.einsum("egi,eik->egk", dnt, ve)
-        gam = np.einsum("egi,eik->egk", dnw - nt, ve)
-        return np.einsum("eg,egk,egl->kl", w * ei, kap, kap) + np.einsum(
-            "eg,egk,egl->kl", w * ga, gam, gam)
+        return _weighted_gram(w * ei, dnt, vectors) + _weighted_gram(w * ga, dnw - nt,
+                                                                       vectors)
     # Hermite second derivatives, written so that each term is O(1/h^2)
     xi = _GAUSS_X[None, :]
     hh = h[:, None]
     d2 = np.stack([(12 * xi - 6) / hh**2, (6 * xi - 4) / hh,
                    (6 - 12 * xi) / hh**2, (6 * xi - 2) / hh], axis=-1)
-    kap = np.einsum("egi,eik->egk", d2, ve)
-    return np.einsum("eg,egk,egl->kl", w * ei, kap, kap)
+    return _weighted_gram(w * ei, d2, vectors)
+
+
+def _weighted_gram(wg: F, shape: F, vectors: F) -> F:
+    """``sum_eg wg[e, g] f[e, g, k] f[e, g, l]`` with ``f = sum_i shape[e, g, i]
+    vectors[2 e + i, k]`` the field of the nodal vectors (n_dof, k) at the elements' Gauss
+    points (``wg >= 0``: quadrature weights times a stiffness).  The field, scaled by
+    sqrt(wg), comes from a compiled loop (einsum over gathered element dofs cost several
+    times the arithmetic), the sum from one symmetric matrix product."""
+    from launcher_cli.physics.beam_band import gauss_field
+
+    shape = np.ascontiguousarray(shape, dtype=float)
+    vectors = np.ascontiguousarray(vectors, dtype=float)
+    if np.all(wg >= 0.0):
+        f = gauss_field(shape, vectors, np.sqrt(wg))
+        return np.asarray(f.T @ f)
+    f = gauss_field(shape, vectors, np.ones_like(wg))
+    return np.asarray((f * wg.reshape(-1, 1)).T @ f)
 
 
 def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
@@ -273,79 +290,122 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
                     energy: Callable[[F], F] | None = None) -> ModeSet:
     """The first ``n_modes`` elastic modes of a free-free beam, rigid modes excluded.
 
-    Shift-invert Lanczos about a negative ``shift`` [rad^2/s^2] (default: a twentieth of a
-    Rayleigh-quotient estimate of the first bending eigenvalue) gives the subspace; the
-    rigid pair is replaced by the exact rigid vectors and projected out (mass-orthogonal
-    complement); one block inverse iteration and a Rayleigh-Ritz step with the reduced
-    stiffness from ``energy(V) = V' K V`` (pass :func:`strain_energy_matrix` for full
-    accuracy on fine meshes) give the eigenpairs.
+    Block shift-invert subspace iteration about a negative ``shift`` [rad^2/s^2] (default:
+    a twentieth of a Rayleigh-quotient estimate of the first bending eigenvalue), in the
+    mass-orthogonal complement of the exact rigid vectors, with a Rayleigh-Ritz step each
+    iteration, until the wanted Ritz values change by less than :data:`_RITZ_TOL`
+    (relative); then a Rayleigh-Ritz step with the reduced stiffness from ``energy(V) = V' K
+    V`` (pass :func:`strain_energy_matrix` for full accuracy on fine meshes) gives the
+    eigenpairs.  The block holds ``n_modes + _GUARD`` vectors; small models start from the
+    dense solution.
     """
+    from launcher_cli.physics import beam_band as bb
+
     ndof = k.shape[0]
+    kc, mc = sp.csc_matrix(k), sp.csc_matrix(m)
+    u = max(int(bb.csc_half_bandwidth(kc.indptr, kc.indices, ndof)),
+            int(bb.csc_half_bandwidth(mc.indptr, mc.indices, ndof)))
+    kb = bb.csc_upper_band(kc.indptr, kc.indices, kc.data.astype(float), ndof, u)
+    mb = bb.csc_upper_band(mc.indptr, mc.indices, mc.data.astype(float), ndof, u)
     r = rigid_body_vectors(nodes, float(nodes[0]))
-    if shift is None:
-        shift = -0.05 * _first_eigen_estimate(k, m, nodes)
-    nev = min(n_modes + 4, ndof - 1)
-    solve = _banded_spd_solver(k - shift * m)
-    opinv = spla.LinearOperator(k.shape, matvec=solve, matmat=solve, dtype=float)
-    # a fixed start vector: ARPACK's default is random, which breaks bit-reproducibility
-    v0 = np.cos(np.linspace(0.0, 7.0, ndof)) + 0.5
-    vals, vecs = spla.eigsh(k, k=nev, M=m, sigma=shift, which="LM", OPinv=opinv, v0=v0)
-    mr = m @ r
+    mr = bb.band_symv(mb, r)
     g = r.T @ mr
-    proj = vecs.T @ mr
-    frac = np.einsum("ij,jk,ik->i", proj, np.linalg.inv(g), proj) / np.einsum(
-        "ij,ij->j", vecs, m @ vecs)
-    n_rigid = int((frac > 0.5).sum())
-    if n_rigid != 2:
-        raise ArithmeticError(f"expected two rigid modes, found {n_rigid} "
-                              f"(rigid projections {np.round(frac, 3)})")
-    # project the rigid subspace out exactly, refine once, Rayleigh-Ritz
-    v = vecs[:, frac <= 0.5]
+    # free-free: the rigid vectors carry no strain (K r = 0 to round-off)
+    k_r = bb.band_symv(kb, r)
+    if np.max(np.abs(k_r)) > 1e-8 * (2 * u + 1) * np.max(np.abs(kb)) * np.max(np.abs(r)):
+        raise ArithmeticError("the rigid-body vectors strain the beam: not a free-free model")
+    if shift is None:
+        shift = -0.05 * _first_eigen_estimate(kb, mb, nodes, r, mr, g)
+    solve = _shifted_solver(kb, mb, float(shift), kc, mc)
 
-    def deflate(a: F) -> F:
-        return a - r @ np.linalg.solve(g, mr.T @ a)
+    def deflate(a: F, copy: bool = False) -> F:
+        return np.asarray(bb.project_out(np.ascontiguousarray(a, dtype=float), r, mr, g,
+                                         copy))
 
-    v = deflate(v)
-    v = deflate(solve(np.asarray(m @ v)))
+    n_free = ndof - 2
+    p = min(n_modes + _GUARD, n_free)
+    n_nodes = len(nodes)
+    if 2 * (p + 2) < n_nodes:
+        # start: the uniform free-free beam's modes over the beam's length
+        length = float(nodes[-1] - nodes[0])
+        x = bb.beam_function_block((nodes - nodes[0]) / length, length, p)
+    else:
+        # a small model: the dense solution as the start (its low modes are accurate)
+        _, vd = sla.eigh(k.toarray(), m.toarray())
+        x = vd[:, 2:p + 2]
+    x = deflate(x, copy=True)
+    mx = bb.band_symv(mb, x)
+    lam_old = None
+    for _ in range(_MAX_ITER):
+        y = deflate(solve(mx))
+        my = bb.band_symv(mb, y)
+        ka, ma = y.T @ mx, y.T @ my          # y'(K - shift M) y = y' M x: no K product
+        theta, z = sla.eigh(0.5 * (ka + ka.T), 0.5 * (ma + ma.T))
+        order = np.argsort(np.abs(theta))
+        theta, z = theta[order], z[:, order]
+        mx = my @ z
+        lam = theta[:n_modes] + shift
+        if lam_old is not None and np.all(
+                np.abs(lam - lam_old) <= _RITZ_TOL * np.abs(lam)):
+            break
+        lam_old = lam
+    else:
+        raise ArithmeticError(f"the subspace iteration did not converge in {_MAX_ITER} "
+                              "iterations")
+    # one more block inverse iteration from the Ritz vectors, then the accurate Ritz step
+    v = deflate(solve(mx))
     kr = energy(v) if energy is not None else v.T @ (k @ v)
-    mrr = v.T @ (m @ v)
+    mrr = v.T @ bb.band_symv(mb, v)
     kr = 0.5 * (kr + kr.T)
     mrr = 0.5 * (mrr + mrr.T)
-    ev, y = sla.eigh(kr, mrr)
-    ev, y = ev[:n_modes], y[:, :n_modes]
-    vec = v @ y
+    ev, yv = sla.eigh(kr, mrr)
+    ev, yv = ev[:n_modes], yv[:, :n_modes]
+    vec = v @ yv
     wdisp = vec[0::2, :]
     idx = np.argmax(np.abs(wdisp), axis=0)
-    vec = vec / wdisp[idx, np.arange(vec.shape[1])] * np.sign(
-        wdisp[idx, np.arange(vec.shape[1])])
+    scale = 1.0 / np.abs(wdisp[idx, np.arange(vec.shape[1])])
     sign = np.sign(vec[0, :])
     sign[sign == 0] = 1.0
-    vec = vec * sign
-    gm = np.einsum("ij,ij->j", vec, m @ vec)
-    rigid_omega = np.sqrt(np.abs(np.sort(vals[frac > 0.5])))
+    scale = scale * sign
+    vec = vec * scale
+    # generalized masses from the projected mass matrix (yv' mrr yv = I)
+    gm = scale**2 * np.einsum("ij,ij->j", yv, mrr @ yv)
+    # the rigid pair's Ritz values (round-off size)
+    krig = r.T @ k_r
+    rigid = sla.eigvalsh(0.5 * (krig + krig.T), g)
+    rigid_omega = np.sqrt(np.abs(np.sort(rigid)))
     return ModeSet(np.sqrt(np.clip(ev, 0.0, None)), vec, gm, rigid_omega)
 
 
-def _banded_spd_solver(a: sp.spmatrix) -> Callable[[F], F]:
-    """Solve with a symmetric positive-definite banded matrix by LAPACK ``pbtrf``/``pbtrs``.
-
-    Node-ordered beam dofs give a half-bandwidth of 3; the banded Cholesky factor costs O(n)
-    and each solve is a few microseconds per thousand dofs.
-    """
-    coo = sp.triu(a).tocoo()
-    u = int(np.max(coo.col - coo.row)) if coo.nnz else 0
-    ab = np.zeros((u + 1, a.shape[0]))
-    ab[u + coo.row - coo.col, coo.col] += coo.data
-    try:
-        c = sla.cholesky_banded(ab, lower=False)
-    except np.linalg.LinAlgError:
-        lu = spla.splu(sp.csc_matrix(a))
-        return lambda b: lu.solve(np.asarray(b))
-    return lambda b: sla.cho_solve_banded((c, False), np.asarray(b), check_finite=False)
+#: Block size beyond the wanted modes: the wanted Ritz vectors converge by about
+#: ((lambda_n - shift) / (lambda_{n + guard + 1} - shift)) per iteration.
+_GUARD = 10
+#: Relative change of the wanted Ritz values that ends the iteration (their error is then
+#: far smaller: it falls by the square of the factor above per iteration).
+_RITZ_TOL = 1e-10
+_MAX_ITER = 200
 
 
-def _first_eigen_estimate(k: sp.spmatrix, m: sp.spmatrix, nodes: F) -> float:
-    """Rayleigh quotient of the static shape of a uniform free-free first mode."""
+def _shifted_solver(kb: F, mb: F, shift: float, k: sp.spmatrix, m: sp.spmatrix
+                    ) -> Callable[[F], F]:
+    """Solve with ``K - shift M``: banded Cholesky (compiled, O(n) per vector; node-ordered
+    beam dofs give a half-bandwidth of 3), or a sparse LU when that is not positive
+    definite (a shift above the first eigenvalue)."""
+    from launcher_cli.physics import beam_band as bb
+
+    c, ok = bb.band_cholesky(kb - shift * mb)
+    if ok:
+        return lambda b: bb.band_solve(c, np.ascontiguousarray(b, dtype=float))
+    lu = spla.splu(sp.csc_matrix(k - shift * m))
+    return lambda b: lu.solve(np.asarray(b))
+
+
+def _first_eigen_estimate(kb: F, mb: F, nodes: F, r: F, mr: F, g: F) -> float:
+    """Rayleigh quotient of the static shape of a uniform free-free first mode (K, M as
+    bands of :mod:`launcher_cli.physics.beam_band`; r the rigid vectors, ``mr = M r``, ``g =
+    r' M r``), its rigid part removed."""
+    from launcher_cli.physics.beam_band import band_symv
+
     length = float(nodes[-1] - nodes[0])
     s = (nodes - nodes[0]) / length
     b = UNIFORM_BETA_L[0]
@@ -353,12 +413,10 @@ def _first_eigen_estimate(k: sp.spmatrix, m: sp.spmatrix, nodes: F) -> float:
     c = (np.cosh(b) - np.cos(b)) / (np.sinh(b) - np.sin(b))
     w = np.cosh(bx) + np.cos(bx) - c * (np.sinh(bx) + np.sin(bx))
     th = (b / length) * (np.sinh(bx) - np.sin(bx) - c * (np.cosh(bx) + np.cos(bx)))
-    v = np.empty(2 * len(nodes))
-    v[0::2], v[1::2] = w, th
-    r = rigid_body_vectors(nodes, float(nodes[0]))
-    mr = m @ r
-    v = v - r @ np.linalg.solve(r.T @ mr, mr.T @ v)
-    return float((v @ (k @ v)) / (v @ (m @ v)))
+    v = np.empty((2 * len(nodes), 1))
+    v[0::2, 0], v[1::2, 0] = w, th
+    v = v - r @ np.linalg.solve(g, mr.T @ v)
+    return float((v.T @ band_symv(kb, v))[0, 0] / (v.T @ band_symv(mb, v))[0, 0])
 
 
 def hermite_field(nodes: F, vectors: F, x: F) -> tuple[F, F]:
