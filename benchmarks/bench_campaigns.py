@@ -96,6 +96,7 @@ def main() -> None:
         "agreement": diff,
         "same_status": same_status,
         "failed_samples": a.n_failed,
+        "met": bool(t_serial / t_dask >= 0.8 * cores and diff == 0.0 and same_status),
     })
 
 
