@@ -7,6 +7,13 @@ plant's states given the modelled actuator's, the rank test of RANK_TOL).  Obvio
 ``expm`` at T and at Delta, ``solve_discrete_are``, the gain, and the same FOS gains.  Both
 along the same 200 estimated states of a nominal closed-loop run; gains compared to 1e-9.
 Target: >= 10x faster per step.
+
+Each side is timed under the machine's default BLAS threads and under one thread and taken at
+its best (``ratio``): the obvious loop is LAPACK calls on 6 x 6 matrices, which a threaded
+OpenBLAS can run many times slower than a single thread (thread wake-ups, worse on a loaded
+machine); both settings are recorded (``per_threads``), with the BLAS in use
+(``environment``, see ``_common.py``).  Ours calls no BLAS in its warm step (the compiled
+kernel is explicit loops) but its cold first step does (slycot).
 """
 
 from __future__ import annotations
@@ -15,7 +22,7 @@ import time
 
 import numpy as np
 import scipy.linalg as sla
-from _common import best_time, write
+from _common import best_time, best_time_threads, write
 
 from launcher_cli.analyses.sdre_fos import build_problem
 from launcher_cli.config import load_config
@@ -73,8 +80,10 @@ def main() -> None:
         return np.array([obvious_step(a, b, ctl.c, q, r, ctl.period, ctl.n_sub, n_est)[0]
                          for a, b in mats])
 
-    t_ours, k_ours = best_time(ours, 5)
-    t_obv, k_obv = best_time(obvious, 3)
+    ours()                                   # warm-up (numba's compiled kernel loaded)
+    tim_ours, k_ours = best_time_threads(ours, 15)
+    tim_obv, k_obv = best_time_threads(obvious, 3)
+    t_ours, t_obv = tim_ours["best_s"], tim_obv["best_s"]
     steps = len(mats)
     agreement = float(np.max(np.abs(k_ours - k_obv) / np.abs(k_obv).max()))
 
@@ -116,6 +125,12 @@ def main() -> None:
         "time_per_step_ours_s": t_ours / steps,
         "time_per_step_obvious_s": t_obv / steps,
         "ratio": t_obv / t_ours,
+        "threads_ours": tim_ours["best_threads"],
+        "threads_obvious": tim_obv["best_threads"],
+        "per_threads": {lab: {"time_per_step_ours_s": tim_ours["seconds"][lab] / steps,
+                              "time_per_step_obvious_s": tim_obv["seconds"][lab] / steps,
+                              "ratio": tim_obv["seconds"][lab] / tim_ours["seconds"][lab]}
+                        for lab in tim_ours["seconds"]},
         "target": 10.0,
         "agreement": agreement,
         "agreement_target": 1e-9,
