@@ -106,6 +106,7 @@ class ModeSet:
     vectors: F               # (n_dof, n), dofs (w, theta) per node, max |w| = 1
     generalized_mass: F      # [kg], (n,)
     rigid_omega: F           # [rad/s] of the two rigid modes (round-off size)
+    iterations: int = 0      # subspace iterations of the solver
 
 
 def make_mesh(seg: Segments, element_length: float, extra_points: F | None = None) -> Mesh:
@@ -336,7 +337,9 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
     x = deflate(x, copy=True)
     mx = bb.band_symv(mb, x)
     lam_old = None
+    iterations = 0
     for _ in range(_MAX_ITER):
+        iterations += 1
         y = deflate(solve(mx))
         my = bb.band_symv(mb, y)
         ka, ma = y.T @ mx, y.T @ my          # y'(K - shift M) y = y' M x: no K product
@@ -374,7 +377,7 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
     krig = r.T @ k_r
     rigid = sla.eigvalsh(0.5 * (krig + krig.T), g)
     rigid_omega = np.sqrt(np.abs(np.sort(rigid)))
-    return ModeSet(np.sqrt(np.clip(ev, 0.0, None)), vec, gm, rigid_omega)
+    return ModeSet(np.sqrt(np.clip(ev, 0.0, None)), vec, gm, rigid_omega, iterations)
 
 
 #: Block size beyond the wanted modes: the wanted Ritz vectors converge by about
