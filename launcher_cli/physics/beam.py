@@ -298,7 +298,7 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
     (relative); then a Rayleigh-Ritz step with the reduced stiffness from ``energy(V) = V' K
     V`` (pass :func:`strain_energy_matrix` for full accuracy on fine meshes) gives the
     eigenpairs.  The block holds ``n_modes + _GUARD`` vectors; small models start from the
-    dense solution.
+    dense solution (its modes then go straight to the last two steps).
     """
     from launcher_cli.physics import beam_band as bb
 
@@ -325,43 +325,48 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
 
     n_free = ndof - 2
     p = min(n_modes + _GUARD, n_free)
-    n_nodes = len(nodes)
-    if 2 * (p + 2) < n_nodes:
+    small = 2 * (p + 2) >= len(nodes)
+    if not small:
         # start: the uniform free-free beam's modes over the beam's length
         length = float(nodes[-1] - nodes[0])
         x = bb.beam_function_block((nodes - nodes[0]) / length, length, p)
     else:
-        # a small model: the dense solution as the start (its low modes are accurate)
+        # a small model: the dense solution's modes, refined below as the iterates are
         _, vd = sla.eigh(k.toarray(), m.toarray())
         x = vd[:, 2:p + 2]
     x = deflate(x, copy=True)
     mx = bb.band_symv(mb, x)
-    lam_old = None
     iterations = 0
-    for _ in range(_MAX_ITER):
+    lam_old, change_old = None, np.inf
+    while not small:
         iterations += 1
+        if iterations > _MAX_ITER:
+            raise ArithmeticError(f"the subspace iteration did not converge in {_MAX_ITER} "
+                                  "iterations")
         y = deflate(solve(mx))
         my = bb.band_symv(mb, y)
         ka, ma = y.T @ mx, y.T @ my          # y'(K - shift M) y = y' M x: no K product
-        theta, z = sla.eigh(0.5 * (ka + ka.T), 0.5 * (ma + ma.T))
+        theta, z = _ritz(ka, ma)
         order = np.argsort(np.abs(theta))
         theta, z = theta[order], z[:, order]
+        if len(theta) < n_modes:
+            raise ArithmeticError(f"the subspace of {p} vectors lost its independence: "
+                                  f"{len(theta)} left for {n_modes} modes")
         mx = my @ z
         lam = theta[:n_modes] + shift
-        if lam_old is not None and np.all(
-                np.abs(lam - lam_old) <= _RITZ_TOL * np.abs(lam)):
-            break
+        if lam_old is not None:
+            change = float(np.max(np.abs(lam - lam_old) / np.abs(lam)))
+            # converged; or at the round-off floor (a small change that no longer shrinks:
+            # converging, it shrinks by the square of the factor of _GUARD's comment)
+            if change <= _RITZ_TOL or (change < _RITZ_FLOOR and change > 0.5 * change_old):
+                break
+            change_old = change
         lam_old = lam
-    else:
-        raise ArithmeticError(f"the subspace iteration did not converge in {_MAX_ITER} "
-                              "iterations")
     # one more block inverse iteration from the Ritz vectors, then the accurate Ritz step
     v = deflate(solve(mx))
     kr = energy(v) if energy is not None else v.T @ (k @ v)
     mrr = v.T @ bb.band_symv(mb, v)
-    kr = 0.5 * (kr + kr.T)
-    mrr = 0.5 * (mrr + mrr.T)
-    ev, yv = sla.eigh(kr, mrr)
+    ev, yv = _ritz(kr, mrr)
     ev, yv = ev[:n_modes], yv[:, :n_modes]
     vec = v @ yv
     wdisp = vec[0::2, :]
@@ -386,7 +391,31 @@ _GUARD = 10
 #: Relative change of the wanted Ritz values that ends the iteration (their error is then
 #: far smaller: it falls by the square of the factor above per iteration).
 _RITZ_TOL = 1e-10
+#: Below this, a change of the Ritz values that no longer shrinks is their round-off (which
+#: an ill-conditioned mesh, e.g. a tiny element beside a long one, raises above _RITZ_TOL).
+_RITZ_FLOOR = 1e-8
 _MAX_ITER = 200
+
+
+def _ritz(a: F, b: F) -> tuple[F, F]:
+    """Eigenpairs of the projected pencil (a, b), b positive semi-definite, with the basis
+    columns first scaled to unit b-norm: the iterates' norms spread as the eigenvalues do
+    (1 / (lambda - shift) per iteration), which would otherwise square into b's
+    conditioning.  A basis dependent to round-off (b singular: a block far wider than the
+    modes its mesh resolves) loses those directions: fewer columns come back."""
+    d = 1.0 / np.sqrt(np.diag(b))
+    a = d[:, None] * a * d[None, :]
+    b = d[:, None] * b * d[None, :]
+    a, b = 0.5 * (a + a.T), 0.5 * (b + b.T)
+    try:
+        w, z = sla.eigh(a, b)
+    except np.linalg.LinAlgError:
+        lb, u = np.linalg.eigh(b)
+        keep = lb > 1e-12 * lb[-1]
+        q = u[:, keep] / np.sqrt(lb[keep])
+        w, zq = np.linalg.eigh(q.T @ a @ q)
+        z = q @ zq
+    return w, d[:, None] * z
 
 
 def _shifted_solver(kb: F, mb: F, shift: float, k: sp.spmatrix, m: sp.spmatrix
