@@ -331,9 +331,15 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
         length = float(nodes[-1] - nodes[0])
         x = bb.beam_function_block((nodes - nodes[0]) / length, length, p)
     else:
-        # a small model: the dense solution's modes, refined below as the iterates are
-        _, vd = sla.eigh(k.toarray(), m.toarray())
-        x = vd[:, 2:p + 2]
+        # a small model: the dense solution's modes, refined below as the iterates are; as
+        # mu = 1 / (lambda - shift) of (M, K - shift M), which a singular M (a massless
+        # segment) does not break: the rigid pair first, then the lowest modes
+        try:
+            mu, vd = sla.eigh(m.toarray(), (k - shift * m).toarray())
+        except np.linalg.LinAlgError:            # K - shift M indefinite: a positive shift
+            mu, vd = sla.eigh(k.toarray(), m.toarray())
+            mu = 1.0 / (mu - shift)
+        x = vd[:, np.argsort(-np.abs(mu))[2:p + 2]]
     x = deflate(x, copy=True)
     mx = bb.band_symv(mb, x)
     iterations = 0
