@@ -631,12 +631,19 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     # every design case of the final design by the single-loop path (checked stability)
     aps = prob.autopilots_for(opt.x)
     exact, exact_pass = [], []
+    # the design cases, then every slice of each check case (M.evaluate_all: in
+    # $LVDYN_MARGINS_WORKERS processes if set)
+    jobs: list[M.Job] = [(prob.points[k], aps[k], vals, prob.length, st, st.drift, False)
+                         for k, _, vals in prob.cases]
+    jobs += [(fp, aps[k], dict(vals), prob.length, st, st.drift, False)
+             for vals in cfg.analyses.filter_opt.check_cases
+             for k, fp in enumerate(prob.points)]
+    results = M.evaluate_all(jobs)
     for k, name, vals in prob.cases:
-        try:
-            ev = M.evaluate(prob.points[k], aps[k], vals, prob.length, st, st.drift, False)
-        except (MarginsError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        ev = next(results)
+        if not isinstance(ev, M.Evaluation):
             raise AnalysisError(f"filter-opt: final design at t = {prob.points[k].time:g} s, "
-                                f"case '{name}': {exc}") from None
+                                f"case '{name}': {ev}") from None
         exact.append(ev.report)
         exact_pass.append(M._passes(ev.report, disperse(prob.points[k], vals, prob.length), st,
                                     prob.mode_names))
@@ -644,8 +651,10 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     checks = []
     for vals in cfg.analyses.filter_opt.check_cases:
         rows = []
-        for k, fp in enumerate(prob.points):
-            ev = M.evaluate(fp, aps[k], dict(vals), prob.length, st, st.drift, False)
+        for fp in prob.points:
+            ev = next(results)
+            if not isinstance(ev, M.Evaluation):
+                raise ev                # as M.evaluate raised it
             rows.append(M._passes(ev.report, disperse(fp, dict(vals), prob.length), st,
                                   prob.mode_names))
         checks.append((", ".join(f"{k}={x:+g}" for k, x in vals.items()), dict(vals),

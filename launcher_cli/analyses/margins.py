@@ -15,7 +15,7 @@ import itertools
 import os
 import pickle
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -308,6 +308,47 @@ def evaluate(fp: FlightPoint, ap: Autopilot, values: dict[str, float], length: f
     return Evaluation(rep, drep, sys, modes, rng)
 
 
+#: Processes that share the loops of :func:`evaluate_all` (unset or 1: this one).
+WORKERS_ENV = "LVDYN_MARGINS_WORKERS"
+#: one loop to evaluate: (fp, ap, values, length, settings, drift, discrete)
+Job = tuple[FlightPoint, Autopilot, dict[str, float], float, MarginsSettings, bool, bool]
+
+
+def _workers() -> int:
+    text = os.environ.get(WORKERS_ENV, "").strip()
+    if not text:
+        return 1
+    if not text.isdigit() or int(text) < 1:
+        raise ConfigError(f"{WORKERS_ENV}={text!r}: give a number of processes (1 or more)")
+    return int(text)
+
+
+def _evaluate_job(job: Job) -> Evaluation | ArithmeticError | np.linalg.LinAlgError:
+    try:
+        return evaluate(*job)
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:     # MarginsError included
+        return exc
+
+
+def evaluate_all(jobs: list[Job]) -> Iterator[Evaluation | ArithmeticError |
+                                              np.linalg.LinAlgError]:
+    """:func:`evaluate` of every job, in order; a numerical failure comes as its exception,
+    for the caller to name (stop at the first).  With ``$LVDYN_MARGINS_WORKERS`` above 1 the
+    jobs are shared by that many processes: the same numbers (each loop is evaluated alone,
+    by the same code), in about 1/N of the time when the cores are free."""
+    n = _workers()
+    if n <= 1 or len(jobs) < 2 * n:
+        for job in jobs:
+            yield _evaluate_job(job)
+        return
+    import multiprocessing
+
+    # spawn, not fork: nothing of this process (threads, open files) is inherited; leaving
+    # the block early (an error, Ctrl-C) terminates the workers
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        yield from pool.imap(_evaluate_job, jobs)
+
+
 def _discrete_report(fpd: FlightPoint, ap: Autopilot, values: dict[str, float],
                      st: MarginsSettings, drift: bool, modes: dict[str, float]
                      ) -> MarginReport | None:
@@ -403,17 +444,18 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
     evals: list[list[Evaluation]] = []
     passed = np.zeros((len(pts), len(cases), len(reqs)), dtype=bool)
     done = 0
-    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+    results = evaluate_all([(fp, ap, vals, length, st, st.drift, st.discrete)
+                            for fp, ap in zip(pts, aps, strict=True) for _, vals in cases])
+    for k, fp in enumerate(pts):
         row = []
         for c, (name, vals) in enumerate(cases):
-            try:
-                ev = evaluate(fp, ap, vals, length, st, st.drift, st.discrete)
-            except MarginsError as exc:
+            ev = next(results)
+            if isinstance(ev, MarginsError):
                 raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': the "
-                                    f"closed-loop poles and the Nyquist count disagree ({exc})"
+                                    f"closed-loop poles and the Nyquist count disagree ({ev})"
                                     ) from None
-            except (ArithmeticError, np.linalg.LinAlgError) as exc:
-                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': {exc}"
+            if not isinstance(ev, Evaluation):
+                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': {ev}"
                                     ) from None
             row.append(ev)
             passed[k, c] = _passes(ev.report, disperse(fp, vals, length), st, mode_names)
