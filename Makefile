@@ -24,7 +24,8 @@ test: lint
 # $(RESULTS)/report/index.html and $(RESULTS)/summary.json from the results files.  Two
 # analyses at a time (REPORT_JOBS; a -j on the command line wins), each rule printing its
 # "[time] ANALYSIS CONFIG: N s"; filter-opt finds the loops margins evaluated in the margins
-# cache ($(RESULTS)/.make/margins-cache, content-addressed: a changed input is a new entry).
+# cache ($(RESULTS)/.make/margins-cache, content-addressed: a changed input is a new entry),
+# and both share their loops among REPORT_JOBS processes (LVDYN_MARGINS_WORKERS).
 RESULTS ?= results
 CONFIG_DIR ?= configs
 LVDYN := $(abspath $(BIN))/lvdyn
@@ -41,6 +42,7 @@ ifneq ($(filter report,$(MAKECMDGOALS)),)
 -include $(DEPS_MK)
 MAKEFLAGS += -j$(REPORT_JOBS) --output-sync=target
 export LVDYN_MARGINS_CACHE := $(abspath $(RESULTS))/.make/margins-cache
+export LVDYN_MARGINS_WORKERS ?= $(REPORT_JOBS)
 endif
 
 $(DEPS_MK): $(shell find $(CONFIG_DIR) -name '*.yaml' -o -name '*.yml') scripts/analyses.py \
