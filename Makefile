@@ -40,9 +40,14 @@ DEPS_MK := $(RESULTS)/.make/analyses.mk
 
 ifneq ($(filter report,$(MAKECMDGOALS)),)
 -include $(DEPS_MK)
-MAKEFLAGS += -j$(REPORT_JOBS) --output-sync=target
 export LVDYN_MARGINS_CACHE := $(abspath $(RESULTS))/.make/margins-cache
 export LVDYN_MARGINS_WORKERS ?= $(REPORT_JOBS)
+ifeq ($(strip $(MAKECMDGOALS)),report)          # not beside another goal (make test report)
+MAKEFLAGS += -j$(REPORT_JOBS)
+ifneq ($(filter output-sync,$(.FEATURES)),)      # GNU make 4: each job's lines together
+MAKEFLAGS += --output-sync=target
+endif
+endif
 endif
 
 $(DEPS_MK): $(shell find $(CONFIG_DIR) -name '*.yaml' -o -name '*.yml') scripts/analyses.py \
