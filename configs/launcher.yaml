@@ -23,12 +23,14 @@ analyses:
     # initial: null starts from vehicle.autopilot.filters, the design the run found; with no
     # generation and no polish the run returns that start bit for bit (filters.yaml equals
     # the shipped filters) after checking it on every design case (slices x vertices x
-    # bending sweep), the check cases and the margins slice-cases: the loop closes in about
-    # a minute instead of ten.  The design run itself, from unit filters (every section
-    # w_n = w_d, zeta_n = zeta_d; unfiltered, 73 of the 136 margins slice-cases fail, 10
-    # unstable) to the first design meeting every requirement, with its Pareto sweep
-    # (README, lvdyn filter-opt; the filters only are free, so the ascent the design sees is
-    # the one the vehicle flies):
+    # bending sweep), the check cases and the margins slice-cases (in make report 42-45 s of
+    # CPU: those slice-cases and 136 of the 216 design cases are loops margins evaluated,
+    # found in its cache; the design run took 10 min there).  The design run itself, from
+    # unit filters (every section w_n = w_d, zeta_n = zeta_d; unfiltered, 73 of the 136
+    # margins slice-cases fail, 10 unstable) to the first design meeting every requirement,
+    # with its Pareto sweep (README, lvdyn filter-opt; the filters only are free, so the
+    # ascent the design sees is the one the vehicle flies), to the same results file as
+    # before the warm start:
     #   lvdyn filter-opt configs/launcher.yaml --set 'analyses.filter_opt={initial:
     #     {attitude: [], rate: []}, popsize: 6, maxiter: 25, polish_maxiter: 10,
     #     stop_when_feasible: true}'
