@@ -25,7 +25,8 @@ test: lint
 # analyses at a time (REPORT_JOBS; a -j on the command line wins), each rule printing its
 # "[time] ANALYSIS CONFIG: N s"; filter-opt finds the loops margins evaluated in the margins
 # cache ($(RESULTS)/.make/margins-cache, content-addressed: a changed input is a new entry),
-# and both share their loops among REPORT_JOBS processes (LVDYN_MARGINS_WORKERS).
+# and both share their loops among REPORT_JOBS processes (LVDYN_MARGINS_WORKERS); filter-opt's
+# design run is warm-started from its result (REPORT_SETS in scripts/analyses.py).
 RESULTS ?= results
 CONFIG_DIR ?= configs
 LVDYN := $(abspath $(BIN))/lvdyn

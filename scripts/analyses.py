@@ -17,7 +17,9 @@ no rerun follows from them): ``filter-opt`` runs after the same config's ``margi
 then finds the margin reports of the loops ``margins`` evaluated in ``$LVDYN_MARGINS_CACHE``
 instead of evaluating them again), and one ``sdre-fos-sim`` after the other (the first
 compiles the SDRE kernel into numba's cache, the next loads it).  Each rule prints how long
-its analysis took (``time``).
+its analysis took (``time``).  ``REPORT_SETS``: the overrides make report gives an analysis
+(filter-opt's design run warm-started from its result); ``list`` (the batch script) runs the
+configs as written.
 """
 
 from __future__ import annotations
@@ -43,6 +45,16 @@ FROM_TRAJECTORY = {"margins", "filter-opt", "sdre-fos-sim"}
 #: analysis -> the analysis of the same config it runs after, when both are to run (order
 #: only: the first one's results are not an input)
 AFTER = {"filter-opt": "margins"}
+#: what make report sets on an analysis' command line (``--set``; the rest of the config as
+#: written).  filter-opt: the design run of ``analyses.filter_opt`` (``lvdyn filter-opt`` and
+#: the benchmark run it as written, ten minutes on the shipped launcher) warm-started from
+#: its result, the vehicle's filters, with no generation, no polish and no Pareto sweep
+#: (each point a polish): the run returns its start bit for bit (filters.yaml equals the
+#: vehicle's filters) after evaluating it on every design case, the check cases and every
+#: margins slice-case, the numbers of the report's filter-opt section.
+REPORT_SETS = {"filter-opt": ["analyses.filter_opt.initial=null", "analyses.filter_opt.maxiter=0",
+                              "analyses.filter_opt.polish_maxiter=0",
+                              "analyses.filter_opt.pareto_weights=[]"]}
 #: analyses that run one config after another (order only): the first compiles the numba
 #: kernels (the SDRE update) into the cache, the others load them instead of compiling them
 #: at the same time; the ones that wait for no trajectory come first
@@ -154,6 +166,7 @@ def main(argv: list[str]) -> int:
         label = shlex.quote(f"{sub} {cfg}")
         print(f"{target}: {' '.join(str(d) for d in deps)}{extra} $(ANALYSIS_SRC) | $(STAMP)"
               f"{order}")
+        more += "".join(f" --set {shlex.quote(x)}" for x in REPORT_SETS.get(sub, []))
         print(f"\t$(TIMED) {label} $(LVDYN) {sub} {shlex.quote(str(cfg))} --out "
               f"{shlex.quote(out_dir)}{more} --quiet $(LVDYN_FLAGS)")
     first = {t: FIRST.index(p[0]) for t, p in zip(targets, planned, strict=True)
