@@ -22,7 +22,10 @@ analyses:
   filter_opt:                   # the design run of the shipped filters (README, lvdyn filter-opt)
     # from unit filters (every section w_n = w_d, zeta_n = zeta_d; unfiltered, 73 of the 136
     # margins slice-cases fail, 10 unstable) to the first design meeting every requirement;
-    # the filters only are free, so the ascent the design sees is the one the vehicle flies
+    # the filters only are free, so the ascent the design sees is the one the vehicle flies.
+    # lvdyn filter-opt (and benchmarks/bench_filter_opt.py) run it as written; make report
+    # warm-starts it from its result, the vehicle's filters, with no search (REPORT_SETS in
+    # scripts/analyses.py): the shipped filters come back bit for bit, checked on every case
     initial: {attitude: [], rate: []}   # padded with unit sections to N = 1
     popsize: 6
     maxiter: 25

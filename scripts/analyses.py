@@ -3,21 +3,32 @@
 
     python scripts/analyses.py list CONFIG...          # "SUBCOMMAND CONFIG" per line
     python scripts/analyses.py make RESULTS CONFIG...  # Make rules, one per results file
+    python scripts/analyses.py time LABEL COMMAND...   # run it, then "[time] LABEL: 4.2 s ..."
 
 A config gets an analysis when its top-level file has the key of ``RULES`` (as the batch
 script always did: a vehicle gets its modes, a mission its trajectory, ``analyses.hopf``
 the Hopf locus ...), and only if this lvdyn has the command. A results file's
 prerequisites are the config, every file it includes (read by the config loader, so
 nested includes count) and the package's analysis sources (``$(ANALYSIS_SRC)``).
+
+The rules are safe for ``make -j``: every analysis writes its own files (through a private
+stage), the ones that read a trajectory run after it, and two orders save work (order only,
+no rerun follows from them): ``filter-opt`` runs after the same config's ``margins`` (it
+then finds the margin reports of the loops ``margins`` evaluated in ``$LVDYN_MARGINS_CACHE``
+instead of evaluating them again), and one ``sdre-fos-sim`` after the other (the first
+compiles the SDRE kernel into numba's cache, the next loads it).  Each rule prints how long
+its analysis took (``time``).  ``REPORT_SETS``: the overrides make report gives an analysis
+(filter-opt's design run warm-started from its result); ``list`` (the batch script) runs the
+configs as written.
 """
 
 from __future__ import annotations
 
 import shlex
+import subprocess
 import sys
+import time
 from pathlib import Path
-
-from launcher_cli.config.loader import load_yaml_tree
 
 # (subcommand, results file, key path in the top-level config file)
 RULES = [
@@ -30,7 +41,28 @@ RULES = [
 ]
 #: analyses that take --trajectory RESULTS/<stem>/trajectory.h5 after the trajectory run
 #: (their flight points from the same ascent instead of flying it again)
-FROM_TRAJECTORY = {"margins", "sdre-fos-sim"}
+FROM_TRAJECTORY = {"margins", "filter-opt", "sdre-fos-sim"}
+#: analysis -> the analysis of the same config it runs after, when both are to run (order
+#: only: the first one's results are not an input)
+AFTER = {"filter-opt": "margins"}
+#: what make report sets on an analysis' command line (``--set``; the rest of the config as
+#: written).  filter-opt: the design run of ``analyses.filter_opt`` (``lvdyn filter-opt`` and
+#: the benchmark run it as written, ten minutes on the shipped launcher) warm-started from
+#: its result, the vehicle's filters, with no generation, no polish and no Pareto sweep
+#: (each point a polish): the run returns its start bit for bit (filters.yaml equals the
+#: vehicle's filters) after evaluating it on every design case, the check cases and every
+#: margins slice-case, the numbers of the report's filter-opt section.
+REPORT_SETS = {"filter-opt": ["analyses.filter_opt.initial=null", "analyses.filter_opt.maxiter=0",
+                              "analyses.filter_opt.polish_maxiter=0",
+                              "analyses.filter_opt.pareto_weights=[]"]}
+#: analyses that run one config after another (order only): the first compiles the numba
+#: kernels (the SDRE update) into the cache, the others load them instead of compiling them
+#: at the same time; the ones that wait for no trajectory come first
+ONE_AT_A_TIME = {"sdre-fos-sim"}
+#: the order ``make -j`` starts them in (the others after, in plan order): the trajectory
+#: first (margins, filter-opt and the launcher's SDRE wait for it), then the longest that
+#: wait for nothing
+FIRST = ("trajectory", "hopf", "sdre-fos-sim")
 
 
 def _commands() -> set[str]:
@@ -50,6 +82,8 @@ def _raw_keys(cfg: Path) -> dict:
 
 def plan(configs: list[Path]) -> list[tuple[str, str, Path, list[Path]]]:
     """(subcommand, results file, config, [config and its includes]) per analysis to run."""
+    from launcher_cli.config.loader import load_yaml_tree
+
     have = _commands()
     out = []
     for cfg in configs:
@@ -73,11 +107,36 @@ def takes_trajectory(sub: str, cfg: Path, planned: list[tuple[str, str, Path, li
                                           for p in planned)
 
 
+def timed(label: str, command: list[str]) -> int:
+    """Run ``command``; print ``[time] LABEL: 12.3 s (CPU 11.9 s)`` (wall time, and the
+    processor time it used, which a machine shared with other work leaves comparable) and
+    return its exit code."""
+    import resource
+
+    def cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return r.ru_utime + r.ru_stime
+
+    t0, c0 = time.perf_counter(), cpu()
+    child = subprocess.Popen(command)
+    while True:
+        try:
+            rc = child.wait()
+            break
+        except KeyboardInterrupt:      # the command had the Ctrl-C too: wait for its cleanup
+            continue
+    print(f"[time] {label}: {time.perf_counter() - t0:.1f} s (CPU {cpu() - c0:.1f} s)"
+          + ("" if rc == 0 else f" (exit {rc})"), flush=True)
+    return rc
+
+
 def main(argv: list[str]) -> int:
-    if len(argv) < 2 or argv[0] not in ("list", "make") or (argv[0] == "make"
-                                                            and len(argv) < 3):
+    if len(argv) < 2 or argv[0] not in ("list", "make", "time") or (
+            argv[0] in ("make", "time") and len(argv) < 3):
         print(__doc__, file=sys.stderr)
         return 2
+    if argv[0] == "time":
+        return timed(argv[1], argv[2:])
     if argv[0] == "list":
         planned = plan([Path(c) for c in argv[1:]])
         for sub, _, cfg, _ in planned:
@@ -87,7 +146,13 @@ def main(argv: list[str]) -> int:
     targets = []
     print("# generated by scripts/analyses.py: one rule per results file")
     planned = plan([Path(c) for c in argv[2:]])
-    for sub, fname, cfg, deps in planned:
+    before: dict[int, str] = {}             # plan index -> the target it runs after
+    for sub in ONE_AT_A_TIME:
+        chain = sorted((i for i, p in enumerate(planned) if p[0] == sub),
+                       key=lambda i: takes_trajectory(sub, planned[i][2], planned))
+        for a, b in zip(chain, chain[1:], strict=False):
+            before[b] = f"{results}/{planned[a][2].stem}/{planned[a][1]}"
+    for i, (sub, fname, cfg, deps) in enumerate(planned):
         out_dir = f"{results}/{cfg.stem}"
         target = f"{out_dir}/{fname}"
         targets.append(target)
@@ -95,9 +160,18 @@ def main(argv: list[str]) -> int:
         if takes_trajectory(sub, cfg, planned):
             extra = f" {out_dir}/trajectory.h5"
             more = f" --trajectory {shlex.quote(out_dir + '/trajectory.h5')}"
-        print(f"{target}: {' '.join(str(d) for d in deps)}{extra} $(ANALYSIS_SRC) | $(STAMP)")
-        print(f"\t$(LVDYN) {sub} {shlex.quote(str(cfg))} --out {shlex.quote(out_dir)}{more} "
-              f"--quiet $(LVDYN_FLAGS)")
+        order = "".join(f" {out_dir}/{p[1]}" for p in planned
+                        if p[2] == cfg and p[0] == AFTER.get(sub))
+        order += f" {before[i]}" if i in before else ""
+        label = shlex.quote(f"{sub} {cfg}")
+        print(f"{target}: {' '.join(str(d) for d in deps)}{extra} $(ANALYSIS_SRC) | $(STAMP)"
+              f"{order}")
+        more += "".join(f" --set {shlex.quote(x)}" for x in REPORT_SETS.get(sub, []))
+        print(f"\t$(TIMED) {label} $(LVDYN) {sub} {shlex.quote(str(cfg))} --out "
+              f"{shlex.quote(out_dir)}{more} --quiet $(LVDYN_FLAGS)")
+    first = {t: FIRST.index(p[0]) for t, p in zip(targets, planned, strict=True)
+             if p[0] in FIRST}
+    targets.sort(key=lambda t: first.get(t, len(FIRST)))       # stable: plan order after
     print(f"ANALYSIS_H5 := {' '.join(targets)}")
     return 0
 

@@ -10,8 +10,12 @@ built (:mod:`launcher_cli.physics.pitch_loop`) and its margins evaluated
 
 from __future__ import annotations
 
+import hashlib
 import itertools
-from collections.abc import Callable
+import os
+import pickle
+import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -220,6 +224,55 @@ def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
 
 # ----------------------------------------------------------------------------- evaluation
 
+#: A directory for the margin reports of the loops evaluated (unset: none is kept).  ``make
+#: report`` sets it, so that ``filter-opt`` finds the loops ``margins`` evaluated (the same
+#: vehicle with the same filters at the same flight points) instead of evaluating them again.
+CACHE_ENV = "LVDYN_MARGINS_CACHE"
+_CODE: list[bytes] = []
+
+
+def _code_digest() -> bytes:
+    """What a margin report depends on besides its arguments: this package's sources, the
+    numerical libraries' versions and the interpreter."""
+    if not _CODE:
+        import scipy
+
+        h = hashlib.sha256(f"{sys.version}|{np.__version__}|{scipy.__version__}".encode())
+        root = Path(__file__).resolve().parents[1]
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+        _CODE.append(h.digest())
+    return _CODE[0]
+
+
+def _memo(fn: Callable[..., MarginReport], *args: Any, **kw: Any) -> MarginReport:
+    """``fn(*args, **kw)``, kept under ``$LVDYN_MARGINS_CACHE`` by the pickled arguments:
+    an entry is found again only for byte-identical arguments (array values, dtypes,
+    shapes and layouts, the order of a dict) and the same code, so it is the report the
+    call would return.  A failed call is not kept; an unreadable entry is recomputed."""
+    where = os.environ.get(CACHE_ENV)
+    if not where:
+        return fn(*args, **kw)
+    key = hashlib.sha256(_code_digest() + pickle.dumps(
+        (fn.__module__, fn.__qualname__, args, sorted(kw.items())), protocol=4)).hexdigest()
+    path = Path(where) / key[:2] / f"{key}.pkl"
+    try:
+        rep = pickle.loads(path.read_bytes())
+        if isinstance(rep, MarginReport):
+            return rep
+    except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ValueError):
+        pass
+    rep = fn(*args, **kw)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(pickle.dumps(rep, protocol=4))
+        os.replace(tmp, path)          # whole or absent, for a concurrent reader
+    except OSError:
+        pass
+    return rep
+
+
 def _mode_frequencies(fp: FlightPoint) -> dict[str, float]:
     out = {m.name: m.omega for m in fp.modes}
     for p in fp.pendulums:
@@ -249,10 +302,51 @@ def evaluate(fp: FlightPoint, ap: Autopilot, values: dict[str, float], length: f
     sys.delay *= 1.0 + values.get("delay", 0.0)
     modes = _mode_frequencies(fpd)
     rng = _omega_range(fpd, ap, modes)
-    rep = loop_margins((sys.A, sys.B, sys.C, sys.D), sys.delay, modes=modes, band=st.mode_band,
-                       omega_range=rng)
+    rep = _memo(loop_margins, (sys.A, sys.B, sys.C, sys.D), sys.delay, modes=modes,
+                band=st.mode_band, omega_range=rng)
     drep = _discrete_report(fpd, ap, values, st, drift, modes) if discrete else None
     return Evaluation(rep, drep, sys, modes, rng)
+
+
+#: Processes that share the loops of :func:`evaluate_all` (unset or 1: this one).
+WORKERS_ENV = "LVDYN_MARGINS_WORKERS"
+#: one loop to evaluate: (fp, ap, values, length, settings, drift, discrete)
+Job = tuple[FlightPoint, Autopilot, dict[str, float], float, MarginsSettings, bool, bool]
+
+
+def _workers() -> int:
+    text = os.environ.get(WORKERS_ENV, "").strip()
+    if not text:
+        return 1
+    if not text.isdigit() or int(text) < 1:
+        raise ConfigError(f"{WORKERS_ENV}={text!r}: give a number of processes (1 or more)")
+    return int(text)
+
+
+def _evaluate_job(job: Job) -> Evaluation | ArithmeticError | np.linalg.LinAlgError:
+    try:
+        return evaluate(*job)
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:     # MarginsError included
+        return exc
+
+
+def evaluate_all(jobs: list[Job]) -> Iterator[Evaluation | ArithmeticError |
+                                              np.linalg.LinAlgError]:
+    """:func:`evaluate` of every job, in order; a numerical failure comes as its exception,
+    for the caller to name (stop at the first).  With ``$LVDYN_MARGINS_WORKERS`` above 1 the
+    jobs are shared by that many processes: the same numbers (each loop is evaluated alone,
+    by the same code), in about 1/N of the time when the cores are free."""
+    n = _workers()
+    if n <= 1 or len(jobs) < 2 * n:
+        for job in jobs:
+            yield _evaluate_job(job)
+        return
+    import multiprocessing
+
+    # spawn, not fork: nothing of this process (threads, open files) is inherited; leaving
+    # the block early (an error, Ctrl-C) terminates the workers
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        yield from pool.imap(_evaluate_job, jobs)
 
 
 def _discrete_report(fpd: FlightPoint, ap: Autopilot, values: dict[str, float],
@@ -266,8 +360,8 @@ def _discrete_report(fpd: FlightPoint, ap: Autopilot, values: dict[str, float],
         apd = Autopilot(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter,
                         ap.sample_rate, ap.computation_delay * (1 + values["delay"]))
     dsys = discrete_loop(fpd, apd, drift)
-    return discrete_loop_margins((dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt, modes=modes,
-                                 band=st.mode_band)
+    return _memo(discrete_loop_margins, (dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt,
+                 modes=modes, band=st.mode_band)
 
 
 def requirement_table(st: MarginsSettings, mode_names: list[str]) -> list[tuple[str, float, str]]:
@@ -350,17 +444,18 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
     evals: list[list[Evaluation]] = []
     passed = np.zeros((len(pts), len(cases), len(reqs)), dtype=bool)
     done = 0
-    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+    results = evaluate_all([(fp, ap, vals, length, st, st.drift, st.discrete)
+                            for fp, ap in zip(pts, aps, strict=True) for _, vals in cases])
+    for k, fp in enumerate(pts):
         row = []
         for c, (name, vals) in enumerate(cases):
-            try:
-                ev = evaluate(fp, ap, vals, length, st, st.drift, st.discrete)
-            except MarginsError as exc:
+            ev = next(results)
+            if isinstance(ev, MarginsError):
                 raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': the "
-                                    f"closed-loop poles and the Nyquist count disagree ({exc})"
+                                    f"closed-loop poles and the Nyquist count disagree ({ev})"
                                     ) from None
-            except (ArithmeticError, np.linalg.LinAlgError) as exc:
-                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': {exc}"
+            if not isinstance(ev, Evaluation):
+                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': {ev}"
                                     ) from None
             row.append(ev)
             passed[k, c] = _passes(ev.report, disperse(fp, vals, length), st, mode_names)
