@@ -355,12 +355,21 @@ def _analysis_command(sub: str, module: str, plots: str, plotter: str,
     """A Typer command for an analysis: ``launcher_cli.analyses.<module>.run`` and
     ``launcher_cli.io.<plots>.<plotter>`` (imported on call, to keep start-up light).
     ``infeasible``: the command takes ``--allow-infeasible`` and otherwise exits 1 (after
-    writing its results) when the module's ``infeasible(result)`` lists missed requirements."""
+    writing its results) when the module's ``infeasible(result)`` lists missed requirements,
+    and takes ``--trajectory FILE`` (the flight points from that trajectory results file, the
+    module's ``run(..., trajectory=FILE)``) instead of flying the ascent again."""
 
     def command(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-                quiet: QuietOpt = False, allow_infeasible: bool = True) -> None:
-        run = _lazy(f"launcher_cli.analyses.{module}", "run")
+                quiet: QuietOpt = False, allow_infeasible: bool = True,
+                trajectory: Path | None = None) -> None:
+        analysis = _lazy(f"launcher_cli.analyses.{module}", "run")
+
+        def run(loaded: Any, progress: Any = None) -> Any:
+            if trajectory is None:
+                return analysis(loaded, progress)
+            return analysis(loaded, progress, trajectory=trajectory)
+
         plot = _lazy(f"launcher_cli.io.{plots}", plotter)
         result = _run(sub, config, out_dir, sets, no_plots, plot_format, quiet, run, plot)
         misses = _lazy(f"launcher_cli.analyses.{module}", "infeasible")(result) \
@@ -380,12 +389,16 @@ def _analysis_command(sub: str, module: str, plots: str, plotter: str,
         return plain
 
     def gated(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
+              trajectory: Annotated[Path | None, typer.Option(
+                  "--trajectory", help="take the flight points from this trajectory results "
+                  "file (same vehicle and mission) instead of flying the ascent")] = None,
               allow_infeasible: Annotated[bool, typer.Option(
                   "--allow-infeasible", help="exit 0 even when the best design misses a "
                   "requirement")] = False,
               no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
               quiet: QuietOpt = False) -> None:
-        command(config, out_dir, sets, no_plots, plot_format, quiet, allow_infeasible)
+        command(config, out_dir, sets, no_plots, plot_format, quiet, allow_infeasible,
+                trajectory)
     return gated
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -599,11 +600,14 @@ def feasible(s: Score) -> bool:
                 and np.all(s.worst <= 0) and s.c2_excess <= 0)
 
 
-def compute(loaded: LoadedConfig, progress: Progress | None = None) -> FilterOptResult:
+def compute(loaded: LoadedConfig, progress: Progress | None = None,
+            trajectory: Path | None = None) -> FilterOptResult:
+    """``trajectory``: the flight points from that trajectory results file (as ``margins
+    --trajectory``) instead of flying the ascent again."""
     cfg = loaded.config
     v = require_vehicle(cfg, loaded.path, "filter-opt")
     design_space(loaded)                         # bad input before any flight is flown
-    conds, source = M.conditions_for(loaded, None, progress)
+    conds, source = M.conditions_for(loaded, trajectory, progress)
     prob = build_problem(loaded, conds)
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     initial = score(prob, x0)
@@ -714,8 +718,9 @@ def infeasible(result: AnalysisResult) -> list[str]:
     return list(result.payload.misses)
 
 
-def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
-    res = compute(loaded, progress)
+def run(loaded: LoadedConfig, progress: Progress | None = None,
+        trajectory: Path | None = None) -> AnalysisResult:
+    res = compute(loaded, progress, trajectory)
     out = AnalysisResult("filter_opt", payload=res)
     _write(res, out, loaded)
     return out
