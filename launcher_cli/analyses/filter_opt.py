@@ -424,11 +424,16 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     count = [0]
     history: list[tuple[str, int, float]] = []
 
+    u0 = np.clip((np.asarray(x0, dtype=float) - lo) / span, 0.0, 1.0)
+    # the start design as given, not lo + u0 span (a last-bit round trip): a run that keeps
+    # it (a warm start from a design meeting every requirement) returns it bit for bit
+    exact_x = {u0.tobytes(): np.asarray(x0, dtype=float)}
+
     def sc(u: F) -> Score:
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         key = u.tobytes()
         if key not in cache:
-            x = lo + u * span
+            x = exact_x.get(key, lo + u * span)
             try:
                 s = score(prob, x, rigid_weight)
             except (MarginsError, ArithmeticError, np.linalg.LinAlgError, ValueError):
@@ -446,7 +451,6 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     def f(u: F) -> float:
         return sc(u).objective
 
-    u0 = np.clip((np.asarray(x0, dtype=float) - lo) / span, 0.0, 1.0)
     f(u0)
     history.append(("initial", count[0], best[0]))
     n_de = fo.maxiter if maxiter is None else maxiter
@@ -618,8 +622,11 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     before = M.compute_margins(_with_filters(loaded, att0, rate0, gains_dict(prob, x0)),
                                conditions=(conds, source))
     gains = gains_dict(prob, opt.x)
-    after_loaded = _with_filters(loaded, att, rate, gains)
-    after = M.compute_margins(after_loaded, conditions=(conds, source))
+    if (att, rate, gains) == (att0, rate0, gains_dict(prob, x0)):
+        after = before                 # the design kept the start: the same margins
+    else:
+        after = M.compute_margins(_with_filters(loaded, att, rate, gains),
+                                  conditions=(conds, source))
     st = cfg.analyses.margins
     # every design case of the final design by the single-loop path (checked stability)
     aps = prob.autopilots_for(opt.x)
