@@ -10,7 +10,11 @@ built (:mod:`launcher_cli.physics.pitch_loop`) and its margins evaluated
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import os
+import pickle
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -220,6 +224,55 @@ def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
 
 # ----------------------------------------------------------------------------- evaluation
 
+#: A directory for the margin reports of the loops evaluated (unset: none is kept).  ``make
+#: report`` sets it, so that ``filter-opt`` finds the loops ``margins`` evaluated (the same
+#: vehicle with the same filters at the same flight points) instead of evaluating them again.
+CACHE_ENV = "LVDYN_MARGINS_CACHE"
+_CODE: list[bytes] = []
+
+
+def _code_digest() -> bytes:
+    """What a margin report depends on besides its arguments: this package's sources, the
+    numerical libraries' versions and the interpreter."""
+    if not _CODE:
+        import scipy
+
+        h = hashlib.sha256(f"{sys.version}|{np.__version__}|{scipy.__version__}".encode())
+        root = Path(__file__).resolve().parents[1]
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+        _CODE.append(h.digest())
+    return _CODE[0]
+
+
+def _memo(fn: Callable[..., MarginReport], *args: Any, **kw: Any) -> MarginReport:
+    """``fn(*args, **kw)``, kept under ``$LVDYN_MARGINS_CACHE`` by the pickled arguments:
+    an entry is found again only for byte-identical arguments (array values, dtypes,
+    shapes and layouts, the order of a dict) and the same code, so it is the report the
+    call would return.  A failed call is not kept; an unreadable entry is recomputed."""
+    where = os.environ.get(CACHE_ENV)
+    if not where:
+        return fn(*args, **kw)
+    key = hashlib.sha256(_code_digest() + pickle.dumps(
+        (fn.__module__, fn.__qualname__, args, sorted(kw.items())), protocol=4)).hexdigest()
+    path = Path(where) / key[:2] / f"{key}.pkl"
+    try:
+        rep = pickle.loads(path.read_bytes())
+        if isinstance(rep, MarginReport):
+            return rep
+    except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ValueError):
+        pass
+    rep = fn(*args, **kw)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(pickle.dumps(rep, protocol=4))
+        os.replace(tmp, path)          # whole or absent, for a concurrent reader
+    except OSError:
+        pass
+    return rep
+
+
 def _mode_frequencies(fp: FlightPoint) -> dict[str, float]:
     out = {m.name: m.omega for m in fp.modes}
     for p in fp.pendulums:
@@ -249,8 +302,8 @@ def evaluate(fp: FlightPoint, ap: Autopilot, values: dict[str, float], length: f
     sys.delay *= 1.0 + values.get("delay", 0.0)
     modes = _mode_frequencies(fpd)
     rng = _omega_range(fpd, ap, modes)
-    rep = loop_margins((sys.A, sys.B, sys.C, sys.D), sys.delay, modes=modes, band=st.mode_band,
-                       omega_range=rng)
+    rep = _memo(loop_margins, (sys.A, sys.B, sys.C, sys.D), sys.delay, modes=modes,
+                band=st.mode_band, omega_range=rng)
     drep = _discrete_report(fpd, ap, values, st, drift, modes) if discrete else None
     return Evaluation(rep, drep, sys, modes, rng)
 
@@ -266,8 +319,8 @@ def _discrete_report(fpd: FlightPoint, ap: Autopilot, values: dict[str, float],
         apd = Autopilot(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter,
                         ap.sample_rate, ap.computation_delay * (1 + values["delay"]))
     dsys = discrete_loop(fpd, apd, drift)
-    return discrete_loop_margins((dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt, modes=modes,
-                                 band=st.mode_band)
+    return _memo(discrete_loop_margins, (dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt,
+                 modes=modes, band=st.mode_band)
 
 
 def requirement_table(st: MarginsSettings, mode_names: list[str]) -> list[tuple[str, float, str]]:
