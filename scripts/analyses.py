@@ -3,21 +3,28 @@
 
     python scripts/analyses.py list CONFIG...          # "SUBCOMMAND CONFIG" per line
     python scripts/analyses.py make RESULTS CONFIG...  # Make rules, one per results file
+    python scripts/analyses.py time LABEL COMMAND...   # run COMMAND, then "[time] LABEL: 4.2 s"
 
 A config gets an analysis when its top-level file has the key of ``RULES`` (as the batch
 script always did: a vehicle gets its modes, a mission its trajectory, ``analyses.hopf``
 the Hopf locus ...), and only if this lvdyn has the command. A results file's
 prerequisites are the config, every file it includes (read by the config loader, so
 nested includes count) and the package's analysis sources (``$(ANALYSIS_SRC)``).
+
+The rules are safe for ``make -j``: every analysis writes its own files (through a private
+stage), the ones that read a trajectory run after it, and ``filter-opt`` runs after the same
+config's ``margins`` (order only: it then finds the margin reports of the loops ``margins``
+evaluated in ``$LVDYN_MARGINS_CACHE`` instead of evaluating them again).  Each rule prints
+how long its analysis took (``time``).
 """
 
 from __future__ import annotations
 
 import shlex
+import subprocess
 import sys
+import time
 from pathlib import Path
-
-from launcher_cli.config.loader import load_yaml_tree
 
 # (subcommand, results file, key path in the top-level config file)
 RULES = [
@@ -30,7 +37,14 @@ RULES = [
 ]
 #: analyses that take --trajectory RESULTS/<stem>/trajectory.h5 after the trajectory run
 #: (their flight points from the same ascent instead of flying it again)
-FROM_TRAJECTORY = {"margins", "sdre-fos-sim"}
+FROM_TRAJECTORY = {"margins", "filter-opt", "sdre-fos-sim"}
+#: analysis -> the analysis of the same config it runs after, when both are to run (order
+#: only: the first one's results are not an input)
+AFTER = {"filter-opt": "margins"}
+#: the order ``make -j`` starts them in (the others after, in plan order): the trajectory
+#: first (margins, filter-opt and the launcher's SDRE wait for it), then the longest that
+#: waits for nothing
+FIRST = ("trajectory", "hopf")
 
 
 def _commands() -> set[str]:
@@ -50,6 +64,8 @@ def _raw_keys(cfg: Path) -> dict:
 
 def plan(configs: list[Path]) -> list[tuple[str, str, Path, list[Path]]]:
     """(subcommand, results file, config, [config and its includes]) per analysis to run."""
+    from launcher_cli.config.loader import load_yaml_tree
+
     have = _commands()
     out = []
     for cfg in configs:
@@ -73,11 +89,25 @@ def takes_trajectory(sub: str, cfg: Path, planned: list[tuple[str, str, Path, li
                                           for p in planned)
 
 
+def timed(label: str, command: list[str]) -> int:
+    """Run ``command``; print ``[time] LABEL: 12.3 s`` (wall time) and return its exit code."""
+    t0 = time.perf_counter()
+    try:
+        rc = subprocess.call(command)
+    except KeyboardInterrupt:          # the command had the Ctrl-C too: its own exit code
+        rc = 130
+    print(f"[time] {label}: {time.perf_counter() - t0:.1f} s"
+          + ("" if rc == 0 else f" (exit {rc})"), flush=True)
+    return rc
+
+
 def main(argv: list[str]) -> int:
-    if len(argv) < 2 or argv[0] not in ("list", "make") or (argv[0] == "make"
-                                                            and len(argv) < 3):
+    if len(argv) < 2 or argv[0] not in ("list", "make", "time") or (
+            argv[0] in ("make", "time") and len(argv) < 3):
         print(__doc__, file=sys.stderr)
         return 2
+    if argv[0] == "time":
+        return timed(argv[1], argv[2:])
     if argv[0] == "list":
         planned = plan([Path(c) for c in argv[1:]])
         for sub, _, cfg, _ in planned:
@@ -95,9 +125,16 @@ def main(argv: list[str]) -> int:
         if takes_trajectory(sub, cfg, planned):
             extra = f" {out_dir}/trajectory.h5"
             more = f" --trajectory {shlex.quote(out_dir + '/trajectory.h5')}"
-        print(f"{target}: {' '.join(str(d) for d in deps)}{extra} $(ANALYSIS_SRC) | $(STAMP)")
-        print(f"\t$(LVDYN) {sub} {shlex.quote(str(cfg))} --out {shlex.quote(out_dir)}{more} "
-              f"--quiet $(LVDYN_FLAGS)")
+        order = "".join(f" {out_dir}/{p[1]}" for p in planned
+                        if p[2] == cfg and p[0] == AFTER.get(sub))
+        label = shlex.quote(f"{sub} {cfg}")
+        print(f"{target}: {' '.join(str(d) for d in deps)}{extra} $(ANALYSIS_SRC) | $(STAMP)"
+              f"{order}")
+        print(f"\t$(TIMED) {label} $(LVDYN) {sub} {shlex.quote(str(cfg))} --out "
+              f"{shlex.quote(out_dir)}{more} --quiet $(LVDYN_FLAGS)")
+    first = {t: FIRST.index(p[0]) for t, p in zip(targets, planned, strict=True)
+             if p[0] in FIRST}
+    targets.sort(key=lambda t: first.get(t, len(FIRST)))       # stable: plan order after
     print(f"ANALYSIS_H5 := {' '.join(targets)}")
     return 0
 

@@ -10,13 +10,15 @@ cd "$(dirname "$0")/.."
 fail_on_violation=0
 if [[ ${1:-} == --fail-on-violation ]]; then fail_on_violation=1; shift; fi
 out=${1:-results}
+# filter-opt finds the margin reports of the loops margins evaluated (as make report does)
+export LVDYN_MARGINS_CACHE=${LVDYN_MARGINS_CACHE:-$out/.make/margins-cache}
 plan=$(python3 scripts/analyses.py list configs/*.yaml) || {
   echo "FAILED: scripts/analyses.py (is the lvdyn venv's bin first on PATH?)" >&2; exit 2; }
 while read -r sub cfg from; do
   [[ -n $sub ]] || continue
   stem=$(basename "$cfg" .yaml)
   flags=(--out "$out/$stem" --quiet)
-  # margins and the launcher SDRE take their flight points from this run's trajectory
+  # margins, filter-opt and the launcher's SDRE take their flight points from this run's trajectory
   if [[ ${from:-} == trajectory ]]; then flags+=(--trajectory "$out/$stem/trajectory.h5"); fi
   if ((fail_on_violation)) && [[ $(lvdyn "$sub" --help </dev/null) == *--fail-on-violation* ]]
   then

@@ -143,10 +143,10 @@ def test_run_all_passes_fail_on_violation_and_stops_at_the_first_failure(tmp_pat
         assert f"--out {out}/{stem}" in c
         # passed through to the analyses that take it, and only to them
         assert ("--fail-on-violation" in c) == c.startswith("hopf ")
-        # margins and the launcher's SDRE plant read this run's trajectory instead of flying
-        # the ascent again
-        assert ("--trajectory " in c) == (c.startswith("margins ") or c.startswith(
-            "sdre-fos-sim configs/launcher.yaml"))
+        # margins, filter-opt and the launcher's SDRE plant read this run's trajectory
+        # instead of flying the ascent again
+        assert ("--trajectory " in c) == (c.startswith(("margins ", "filter-opt ")) or
+                                          c.startswith("sdre-fos-sim configs/launcher.yaml"))
     rc, calls = run_all(tmp_path, out)
     assert rc == 0 and not any("--fail-on-violation" in c for c in calls)
     rc, calls = run_all(tmp_path, out, fail_at="modes configs/launcher.yaml")
