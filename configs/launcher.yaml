@@ -19,15 +19,23 @@ analyses:
   margins:                      # stage-1 slices on the fins (max qbar 51.4 kPa at 51 s)
     times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
     n_modes: 4
-  filter_opt:                   # the design run of the shipped filters (README, lvdyn filter-opt)
-    # from unit filters (every section w_n = w_d, zeta_n = zeta_d; unfiltered, 73 of the 136
-    # margins slice-cases fail, 10 unstable) to the first design meeting every requirement;
-    # the filters only are free, so the ascent the design sees is the one the vehicle flies
-    initial: {attitude: [], rate: []}   # padded with unit sections to N = 1
-    popsize: 6
-    maxiter: 25
-    polish_maxiter: 10
-    stop_when_feasible: true      # the design problem: the first design meeting every requirement
+  filter_opt:                   # the shipped filters' design run, warm-started from its result
+    # initial: null starts from vehicle.autopilot.filters, the design the run found; with no
+    # generation and no polish the run returns that start bit for bit (filters.yaml equals
+    # the shipped filters) after checking it on every design case (slices x vertices x
+    # bending sweep), the check cases and the margins slice-cases: the loop closes in about
+    # a minute instead of ten.  The design run itself, from unit filters (every section
+    # w_n = w_d, zeta_n = zeta_d; unfiltered, 73 of the 136 margins slice-cases fail, 10
+    # unstable) to the first design meeting every requirement, with its Pareto sweep
+    # (README, lvdyn filter-opt; the filters only are free, so the ascent the design sees is
+    # the one the vehicle flies):
+    #   lvdyn filter-opt configs/launcher.yaml --set 'analyses.filter_opt={initial:
+    #     {attitude: [], rate: []}, popsize: 6, maxiter: 25, polish_maxiter: 10,
+    #     stop_when_feasible: true}'
+    initial: null
+    maxiter: 0                    # no differential_evolution generation
+    polish_maxiter: 0             # no SLSQP polish
+    pareto_weights: []            # no Pareto sweep (each point is a polish from the design)
   modes:
     times_s: [0.0, 72.0, 110.0, 191.0, 320.0]   # lift-off, max qbar, burn-outs
     n_modes: 4
