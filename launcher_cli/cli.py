@@ -268,7 +268,7 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
 
             written += plot_campaign(outcome, target, fmt.value)
     if not quiet:
-        from launcher_cli.analyses.campaign import summary_lines
+        from launcher_cli.model.campaign import summary_lines
 
         for line in summary_lines(outcome.plan, outcome.stats):
             out.print(line, markup=False)

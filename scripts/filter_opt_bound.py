@@ -29,8 +29,9 @@ from dataclasses import replace
 import numpy as np
 
 from launcher_cli.analyses import margins as M
-from launcher_cli.analyses.flight_point import autopilot_at, flight_points
 from launcher_cli.config import load_config
+from launcher_cli.model.flight_point import flight_points
+from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.pitch_loop import disperse, loop
 
 CORNERS = [{}, {"normal_force_slope": 0.3, "control_effectiveness": -0.3},

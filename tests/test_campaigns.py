@@ -35,18 +35,18 @@ import pytest
 from scipy import stats
 from typer.testing import CliRunner
 
-from launcher_cli.analyses import campaign as C
 from launcher_cli.analyses import margins as M
 from launcher_cli.analyses.campaign_cases import (
     dispersed_ascent_config,
     sdre_plan,
     trajectory_plan,
 )
-from launcher_cli.analyses.flight_point import dispersion_draws, dispersion_sample
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
 from launcher_cli.config.schema import Correlation, Dispersion
 from launcher_cli.io.campaign_h5 import campaign_paths, run_campaign_file
+from launcher_cli.model import campaign as C
+from launcher_cli.model.dispersions import dispersion_draws, dispersion_sample
 from launcher_cli.physics import statistics as S
 
 from .conftest import CONFIGS
@@ -504,7 +504,7 @@ def test_campaign_flags_without_monte_carlo_are_bad_input(tmp_path, flag):
 def test_a_truncated_normal_vertex_stays_inside_its_support():
     """margins' vertices and filter-opt's bending sweep: +-min(normal_vertex_sigmas,
     truncation_sigmas) sigma (the support of the truncated normal ends there)."""
-    from launcher_cli.analyses.flight_point import vertex_half_width
+    from launcher_cli.model.dispersions import vertex_half_width
 
     t = Dispersion(kind="truncated_normal", sigma_fraction=0.02, truncation_sigmas=2.0)
     n = Dispersion(kind="normal", sigma_fraction=0.02)

@@ -195,8 +195,9 @@ def test_vertices_and_monte_carlo_cases_are_seeded_and_stable():
 
 def test_every_dispersion_key_changes_the_loop():
     """Each key the model understands moves the nominal loop's frequency response."""
-    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
     from launcher_cli.config.schema import DISPERSION_KEYS
+    from launcher_cli.model.flight_point import Conditions, flight_points
+    from launcher_cli.model.vehicle import autopilot_at
     from launcher_cli.physics.pitch_loop import disperse, loop
 
     cfg = load_config(CONFIGS / "launcher.yaml").config
@@ -214,7 +215,8 @@ def test_every_dispersion_key_changes_the_loop():
 def test_discrete_margins_converge_to_the_continuous_ones():
     """At a rising sample rate the exact sampled loop's margins approach those of the
     continuous loop with its half-sample delay (difference shrinking with dt)."""
-    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+    from launcher_cli.model.flight_point import Conditions, flight_points
+    from launcher_cli.model.vehicle import autopilot_at
     from launcher_cli.physics.margins import discrete_loop_margins
     from launcher_cli.physics.pitch_loop import discrete_loop, loop
 
@@ -279,7 +281,8 @@ def test_pade_order_follows_the_band_with_loop_gain():
     the converged one (checked here against order 12 with python-control)."""
     import control
 
-    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+    from launcher_cli.model.flight_point import Conditions, flight_points
+    from launcher_cli.model.vehicle import autopilot_at
     from launcher_cli.physics.pitch_loop import disperse, loop
 
     cfg = load_config(CONFIGS / "launcher.yaml").config
@@ -341,8 +344,8 @@ def test_blended_sensors_slopes_against_the_nodal_shape(sets):
     field; tolerance 2 % of the largest slope at the stations involved.  The shipped schedule
     cancels the first mode's blended slope to 5 % of the single sensor's at every margins
     slice."""
-    from launcher_cli.analyses.flight_point import Conditions, flight_points
     from launcher_cli.analyses.modes import compute_modes
+    from launcher_cli.model.flight_point import Conditions, flight_points
 
     cfg = load_config(CONFIGS / "launcher.yaml", sets).config
     sens = cfg.vehicle.sensors

@@ -28,8 +28,9 @@ import pytest
 from scipy.integrate import quad_vec
 from scipy.linalg import expm, expm_cond
 
-from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
 from launcher_cli.config import load_config
+from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.pitch_loop import (
     FlightPoint,
     Section,

@@ -579,7 +579,7 @@ LAUNCHER_TABLE = ("analyses.sdre_fos.plant.flight_points={time_s: [40.0, 51.0, 6
 
 
 def test_launcher_linearisation_is_the_rigid_margins_model():
-    from launcher_cli.analyses.flight_point import Conditions, flight_points
+    from launcher_cli.model.flight_point import Conditions, flight_points
     from launcher_cli.physics.pitch_loop import rigid_plant
     from launcher_cli.physics.plants import LauncherRigid
 

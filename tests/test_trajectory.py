@@ -546,7 +546,8 @@ def test_stage1_fins_fly_the_margins_autopilot():
     (ddelta/dt) below 1e-6 rad: the 6-DOF's error is sin(theta), K_a theta^3/6 <= 3e-7 rad
     at 5 mrad and K_a <= 15), and moving
     them by 0.01 rad gives -0.01/tau.  The jets carry no pitch or yaw then (roll only)."""
-    from launcher_cli.analyses.flight_point import Conditions, autopilot_at, flight_points
+    from launcher_cli.model.flight_point import Conditions, flight_points
+    from launcher_cli.model.vehicle import autopilot_at
     from launcher_cli.physics.guidance import AscentLaw
 
     lc = load_config(CONFIGS / "launcher.yaml")

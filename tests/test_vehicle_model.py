@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from launcher_cli.analyses.vehicle_model import beam_at, stage_times
 from launcher_cli.config import load_config
+from launcher_cli.model.mass import beam_at, stage_times
 from launcher_cli.physics.beam import PointMasses, Segments
 from launcher_cli.physics.massprops import mass_properties
 from launcher_cli.physics.propulsion import burned_fraction, stage_sequence
@@ -91,3 +91,11 @@ def test_mass_properties_analytic():
     mp = mass_properties(tri, PointMasses())
     assert mp.cg == pytest.approx(2.0) and mp.mass == pytest.approx(9.0)
     assert mp.pitch_inertia == pytest.approx(9.0 * 3.0**2 / 18.0)
+
+
+def test_trajectory_reader_reads_the_formats_io_writes():
+    """The model layer's h5py reader of trajectory files accepts what io.h5 reads."""
+    from launcher_cli.io.h5 import READABLE_MAJORS
+    from launcher_cli.model.conditions import READABLE_MAJORS as MODEL_MAJORS
+
+    assert MODEL_MAJORS == READABLE_MAJORS

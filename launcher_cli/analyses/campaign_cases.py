@@ -21,13 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from launcher_cli.analyses.campaign import CampaignPlan, Quantity, each_sample
 from launcher_cli.analyses.common import require_vehicle
-from launcher_cli.analyses.flight_point import dispersion_sample
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Config, ThrustTable
 from launcher_cli.errors import ConfigError
+from launcher_cli.model.campaign import CampaignPlan, Quantity, each_sample
+from launcher_cli.model.dispersions import dispersion_sample
 from launcher_cli.physics.propulsion import G0
 
 __all__ = ["trajectory_plan", "sdre_plan", "dispersed_ascent_config", "ASCENT_VEHICLE_KEYS",

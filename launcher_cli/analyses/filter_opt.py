@@ -25,15 +25,12 @@ from scipy.optimize import differential_evolution, minimize
 
 from launcher_cli.analyses import margins as M
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
-from launcher_cli.analyses.flight_point import (
-    Conditions,
-    autopilot_at,
-    flight_points,
-    vertex_half_width,
-)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
 from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.dispersions import vertex_half_width
+from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.filter_design import (
     GAIN_PARAMS,
     PARAMS,

@@ -13,11 +13,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult
-from launcher_cli.analyses.flight_point import lateral_jets, pendulum_override, tank_geometry
-from launcher_cli.analyses.vehicle_model import beam_at, stage_times
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Config, HopfSettings
 from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.mass import beam_at, stage_times
+from launcher_cli.model.vehicle import lateral_jets, pendulum_override, tank_geometry
 from launcher_cli.physics.continuation import ContinuationError
 from launcher_cli.physics.hopf import (
     HopfCounter,

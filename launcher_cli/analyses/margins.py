@@ -24,18 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
-from launcher_cli.analyses.flight_point import (
-    Conditions,
-    autopilot_at,
-    dispersion_draws,
-    flight_points,
-    trajectory_history,
-    vertex_half_width,
-)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Config, MarginsSettings, Vehicle
 from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.conditions import conditions_for
+from launcher_cli.model.dispersions import dispersion_draws, vertex_half_width
+from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.margins import (
     MarginReport,
     MarginsError,
@@ -98,68 +94,6 @@ class MarginsResult:
 
 
 # ----------------------------------------------------------------------------- flight points
-
-def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] | None
-                          ) -> tuple[list[Conditions], str]:
-    t, hist = trajectory_history(loaded, path)
-    if times is None:
-        times = [float(x) for x in hist["fc_time"]]
-    lo, hi = float(t[0]), float(t[-1])
-    conds = []
-    for x in times:
-        if not lo <= x <= hi:
-            raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
-                              f"analyses.margins.times_s: t = {x} s is outside the flight in "
-                              f"{path} ({lo:.1f} to {hi:.1f} s)")
-        conds.append(Conditions(float(x), *(float(np.interp(x, t, hist[k])) for k in (
-            "relative_speed", "dynamic_pressure", "mach", "thrust"))))
-    return conds, f"trajectory file {path}"
-
-
-def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
-                   progress: Progress | None = None) -> tuple[list[Conditions], str]:
-    """Flight conditions of every slice, and a line saying where they came from."""
-    cfg = loaded.config
-    st = cfg.analyses.margins
-    if trajectory is not None:
-        return _from_trajectory_file(loaded, trajectory, st.times_s)
-    if st.flight_points is not None:
-        fp = st.flight_points
-        idx = list(range(len(fp.time_s)))
-        if st.times_s is not None:
-            conds = []
-            for x in st.times_s:
-                if not fp.time_s[0] <= x <= fp.time_s[-1]:
-                    raise ConfigError(
-                        f"{loaded.where('analyses', 'margins', 'times_s')}: analyses.margins."
-                        f"times_s: t = {x} s is outside analyses.margins.flight_points "
-                        f"({fp.time_s[0]} to {fp.time_s[-1]} s)")
-                conds.append(Conditions(
-                    x, *(float(np.interp(x, fp.time_s, vals)) for vals in (
-                        fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach)),
-                    None if fp.thrust_N is None else float(np.interp(x, fp.time_s,
-                                                                     fp.thrust_N))))
-            return conds, "analyses.margins.flight_points"
-        return [Conditions(fp.time_s[i], fp.velocity_m_s[i], fp.dynamic_pressure_Pa[i],
-                           fp.mach[i], None if fp.thrust_N is None else fp.thrust_N[i])
-                for i in idx], "analyses.margins.flight_points"
-    from launcher_cli.analyses.trajectory import flight_conditions, fly
-
-    if progress:
-        progress(0, 1, "margins: flying the ascent for the flight points")
-    res = fly(loaded)
-    if st.times_s is not None:
-        for x in st.times_s:
-            if not 0.0 <= x <= res.t_end:
-                raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
-                                  f"analyses.margins.times_s: t = {x} s is outside the flight "
-                                  f"(0 to {res.t_end:.1f} s)")
-    fc = flight_conditions(loaded, res, st.times_s)
-    return [Conditions(float(fc["time"][i]), float(fc["velocity"][i]),
-                       float(fc["dynamic_pressure"][i]), float(fc["mach"][i]),
-                       float(fc["thrust"][i])) for i in range(len(fc["time"]))], \
-        "the ascent flown by trajectory"
-
 
 def nominal_loop(cfg: Config, conditions: Conditions, n_modes: int | None = None,
                  slosh: bool | None = None, drift: bool | None = None) -> LinearSystem:
@@ -697,8 +631,8 @@ def campaign_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | No
     flight slice exactly as :func:`compute_margins` evaluates a case (:func:`evaluate`,
     :func:`_passes`).  The flight points and autopilots are made once here and sent to the
     workers with the plan."""
-    from launcher_cli.analyses.campaign import CampaignPlan, Quantity
-    from launcher_cli.analyses.flight_point import dispersion_sample
+    from launcher_cli.model.campaign import CampaignPlan, Quantity
+    from launcher_cli.model.dispersions import dispersion_sample
 
     cfg = loaded.config
     v = require_vehicle(cfg, loaded.path, "margins")
@@ -794,7 +728,7 @@ def _campaign_sample(ctx: Any, vals: dict[str, float]) -> dict[str, Any]:
 
 
 def _campaign_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
-    from launcher_cli.analyses.campaign import each_sample
+    from launcher_cli.model.campaign import each_sample
 
     st = ctx[3]
     if st.campaign_engine == "batched":

@@ -1,93 +1,36 @@
 """``lvdyn modes``: free-free bending modes of the vehicle at flight-time slices.
 
-Call :func:`compute_modes` from other analyses (margins, filter design) for the modal data;
-:func:`run` builds the results-file content.
+The modal data itself is :func:`launcher_cli.model.bending.compute_modes` (the other
+analyses use it from there); :func:`run` builds the results-file content.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
-from launcher_cli.analyses.vehicle_model import BeamModel, beam_at, default_mode_times
 from launcher_cli.config import LoadedConfig
-from launcher_cli.config.schema import Vehicle
-from launcher_cli.errors import AnalysisError, ConfigError
-from launcher_cli.physics.beam import beam_modes, hermite_field, make_mesh
-from launcher_cli.physics.massprops import MassProperties, mass_properties
+from launcher_cli.errors import ConfigError
+from launcher_cli.model.bending import (
+    MAX_ELEMENTS,
+    ModeSlice,
+    ModesResult,
+    compute_modes,
+    mesh_check,
+    modes_check,
+    station_table,
+)
+from launcher_cli.model.mass import BeamModel, beam_at, default_mode_times
+from launcher_cli.physics.beam import hermite_field, make_mesh
 
 __all__ = ["ModeSlice", "ModesResult", "compute_modes", "station_table", "check", "run",
            "MAX_ELEMENTS"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
-# Mesh bound: 20,000 elements solve in about a second; a finer mesh gains nothing (the
-# frequencies converge as h^4, 1e-9 already at 2,000 elements) and costs memory and time.
-MAX_ELEMENTS = 20_000
-_KEY = "analyses.modes"
-
-
-@dataclass(frozen=True)
-class ModeSlice:
-    """Modes of the vehicle at one flight time."""
-
-    time: float                       # [s]
-    beam: BeamModel
-    mass: MassProperties
-    nodes: F                          # [m] this slice's mesh
-    frequency_hz: F                   # (n_modes,)
-    shape: F                          # (n_modes, n_nodes) displacement, max |Z| = 1
-    slope: F                          # (n_modes, n_nodes) [1/m]
-    generalized_mass: F               # (n_modes,) [kg]
-    stations: dict[str, tuple[F, F]]  # name -> (displacement, slope [1/m]) per mode
-
-    @property
-    def omega(self) -> F:
-        return 2 * np.pi * self.frequency_hz
-
-
-@dataclass(frozen=True)
-class ModesResult:
-    slices: list[ModeSlice]
-    station_x: dict[str, float]       # name -> station [m]
-    theory: str
-
-
-def station_table(v: Vehicle) -> dict[str, float]:
-    """Sensor and actuator stations [m] named in the vehicle config."""
-    out = {}
-    for key in ("imu", "rate_gyro"):
-        s = getattr(v.sensors, key)
-        if s is not None:
-            out[key] = s.station_m
-            if s.blend is not None:
-                out[f"{key}_blend"] = s.blend.station_m
-    for key in ("grid_fins", "lateral_jets"):
-        e = getattr(v.effectors, key)
-        if e is not None:
-            out[key] = e.station_m
-    return out
-
-
-def _mesh_check(length: float, element_length: float) -> None:
-    n = length / element_length
-    if n > MAX_ELEMENTS:
-        raise ConfigError(f"{_KEY}.element_length_m = {element_length:g} m: the {length:.2f} m "
-                          f"vehicle would need {n:,.0f} elements, more than the limit of "
-                          f"{MAX_ELEMENTS:,}; use element_length_m >= "
-                          f"{np.ceil(length / MAX_ELEMENTS * 1e4) / 1e4:g} m")
-
-
-def _modes_check(n_modes: int, n_nodes: int, t: float, element_length: float) -> None:
-    available = 2 * n_nodes - 3          # degrees of freedom less the rigid pair, less one
-    if n_modes > available:
-        raise ConfigError(f"{_KEY}.n_modes = {n_modes}: the mesh at t = {t:g} s has "
-                          f"{n_nodes} nodes, which give at most {available} elastic modes; "
-                          f"reduce n_modes or element_length_m (now {element_length:g} m)")
 
 
 def check(loaded: LoadedConfig) -> None:
@@ -100,60 +43,15 @@ def check(loaded: LoadedConfig) -> None:
     beam = beam_at(cfg.vehicle, 0.0)
     x0, x1 = beam.x_range
     try:
-        _mesh_check(x1 - x0, st.element_length_m)
+        mesh_check(x1 - x0, st.element_length_m)
     except ConfigError as exc:
         raise ConfigError(f"{loaded.where('analyses', 'modes', 'element_length_m')}: {exc}") \
             from None
     nodes = len(make_mesh(beam.segments, st.element_length_m, beam.points.x).nodes)
     try:
-        _modes_check(st.n_modes, nodes, 0.0, st.element_length_m)
+        modes_check(st.n_modes, nodes, 0.0, st.element_length_m)
     except ConfigError as exc:
         raise ConfigError(f"{loaded.where('analyses', 'modes', 'n_modes')}: {exc}") from None
-
-
-def compute_modes(v: Vehicle, times: list[float], n_modes: int = 4,
-                  element_length: float = 0.15, theory: str = "euler-bernoulli",
-                  progress: Progress | None = None) -> ModesResult:
-    """Bending modes at each flight time [s]; all slices share the lift-off mesh nodes."""
-    timo = theory == "timoshenko"
-    stations = station_table(v)
-    sx = np.array(list(stations.values()), dtype=float)
-    slices: list[ModeSlice] = []
-    nodes0 = None
-    for k, t in enumerate(times):
-        beam = beam_at(v, t)
-        lo, hi = beam.x_range
-        _mesh_check(hi - lo, element_length)
-        if nodes0 is None:
-            n_nodes = len(make_mesh(beam.segments, element_length, beam.points.x).nodes)
-        else:
-            n_nodes = int(np.count_nonzero((nodes0 >= lo - 1e-9) & (nodes0 <= hi + 1e-9)))
-        _modes_check(n_modes, n_nodes, float(t), element_length)
-        if timo and beam.segments.ga0 is None:
-            raise AnalysisError(f"modes at t = {t} s: Timoshenko theory needs "
-                                "shear_stiffness_N in every structure table")
-        try:
-            sol = beam_modes(beam.segments, beam.points, n_modes, element_length, sx, timo,
-                             nodes=nodes0)
-        except (ArithmeticError, RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
-            raise AnalysisError(f"modes at t = {t} s: the eigen-solution failed ({exc})") \
-                from None
-        if nodes0 is None:
-            nodes0 = sol.mesh.nodes
-        vec = sol.modes.vectors
-        shape = vec[0::2, :].T
-        slope = vec[1::2, :].T
-        st = {}
-        if len(sx):
-            d, s = hermite_field(sol.mesh.nodes, vec, sx)
-            for i, name in enumerate(stations):
-                st[name] = (d[i], s[i])
-        slices.append(ModeSlice(float(t), beam, mass_properties(beam.segments, beam.points),
-                                sol.mesh.nodes, sol.modes.omega / (2 * np.pi), shape, slope,
-                                sol.modes.generalized_mass, st))
-        if progress:
-            progress(k + 1, len(times), f"modes at t = {t:g} s")
-    return ModesResult(slices, stations, theory)
 
 
 def _beam_stations(beam: BeamModel) -> tuple[F, F, F]:

@@ -19,16 +19,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult
-from launcher_cli.analyses.flight_point import (
-    conditions_at,
-    dispersion_draws,
-    flight_points,
-    grid_fins,
-    phase_at,
-)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.conditions import conditions_at
+from launcher_cli.model.dispersions import dispersion_draws
+from launcher_cli.model.flight_point import flight_points
+from launcher_cli.model.vehicle import grid_fins, phase_at
 from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, compile_expression
 from launcher_cli.physics.pitch_loop import FlightPoint, disperse
 from launcher_cli.physics.plants import ActuatedPlant, LauncherRigid, MissileBenchmark, Plant

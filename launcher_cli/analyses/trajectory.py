@@ -32,12 +32,12 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
-from launcher_cli.analyses.flight_point import grid_fins, lateral_jets, thrust_of
-from launcher_cli.analyses.vehicle_model import beam_at, stage_times
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Config, ThrustTable, Vehicle
 from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.mass import beam_at, stage_times
+from launcher_cli.model.vehicle import grid_fins, lateral_jets, thrust_of
 from launcher_cli.physics.atmosphere import us76
 from launcher_cli.physics.earth import MU, OMEGA_E, enu_basis, launch_state, orbit_elements
 from launcher_cli.physics.flight import FlightModel, dcm_to_quat, derived, quat_to_dcm, rhs

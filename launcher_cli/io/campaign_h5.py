@@ -28,9 +28,9 @@ import h5py
 import numpy as np
 
 from launcher_cli import __version__
-from launcher_cli.analyses.campaign import CampaignPlan, Outcome, connect, execute, statistics
 from launcher_cli.errors import ConfigError
 from launcher_cli.io.h5 import FORMAT_VERSION
+from launcher_cli.model.campaign import CampaignPlan, Outcome, connect, execute, statistics
 
 __all__ = ["CampaignFile", "run_campaign_file", "campaign_paths", "CampaignOutcome"]
 

@@ -1,0 +1,203 @@
+"""Flight conditions, from the source the caller hands in: a trajectory results file
+(``--trajectory``), a table in the config (``flight_points``), or else the ascent flown by
+:mod:`launcher_cli.model.ascent` (as ``trajectory`` flies it).
+
+The trajectory file is read here with h5py (the model layer does not use ``io``): the same
+file-type and format checks as :func:`launcher_cli.io.h5.open_results`, then a check that the
+file comes from the config's vehicle and mission.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from launcher_cli.config import LoadedConfig
+from launcher_cli.config.schema import FlightPointTable
+from launcher_cli.errors import ConfigError
+from launcher_cli.model.flight_point import Conditions
+
+__all__ = ["trajectory_history", "conditions_at", "conditions_for", "READABLE_MAJORS"]
+
+F = NDArray[np.float64]
+Progress = Callable[[int, int, str], None]
+
+#: Major format versions of a results file this reader reads (the same as
+#: :data:`launcher_cli.io.h5.READABLE_MAJORS`; a test keeps them equal).
+READABLE_MAJORS = ("1", "2")
+
+
+def _open_trajectory(path: str | Path) -> h5py.File:
+    """Open a trajectory results file, checking its file type and format version."""
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"{p}: file not found")
+    if p.is_dir():
+        raise ConfigError(f"{p}: is a directory, not a results file")
+    try:
+        f = h5py.File(p, "r")
+    except OSError:
+        raise ConfigError(f"{p}: not an HDF5 file (lvdyn results files are HDF5, e.g. "
+                          "results/launcher/modes.h5)") from None
+    ft = str(f.attrs.get("filetype", ""))
+    if ft != "lvdyn/trajectory":
+        f.close()
+        raise ConfigError(f"{p}: not an lvdyn trajectory results file (filetype '{ft}')")
+    major = str(f.attrs.get("format_version", "0")).split(".")[0]
+    if major not in READABLE_MAJORS:
+        f.close()
+        raise ConfigError(f"{p}: format version {f.attrs.get('format_version')} is not "
+                          f"readable by this lvdyn (reads {', '.join(READABLE_MAJORS)}.x)")
+    return f
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{path}.{k}")
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return path.lstrip(".")
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            d = _first_difference(x, y, f"{path}.{i}")
+            if d:
+                return d
+        return None
+    return None if a == b else path.lstrip(".")
+
+
+def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F]]:
+    """Time [s] and the histories ``relative_speed`` [m/s], ``dynamic_pressure`` [Pa],
+    ``mach``, ``thrust`` [N] (and the file's flight-condition times as ``fc_time``) of a
+    trajectory results file, after checking that it comes from the config's vehicle and
+    mission (a ConfigError names the first differing key)."""
+    with _open_trajectory(path) as f:
+        stored = f["/provenance/config_yaml"][()]
+        stored = stored.decode() if isinstance(stored, bytes) else str(stored)
+        g = f["/trajectory"]
+        t = g["time"][()]
+        hist = {k: g[k][()] for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")}
+        hist["fc_time"] = g["flight_conditions/time"][()] if "flight_conditions/time" in g \
+            else t
+    now = loaded.config.model_dump(mode="json")
+    then = yaml.safe_load(stored) or {}
+    for part in ("vehicle", "mission"):
+        d = _first_difference(now.get(part), then.get(part), part)
+        if d:
+            raise ConfigError(f"{path}: --trajectory: this file was made from a different "
+                              f"{part} (first difference at '{d}'); re-run 'lvdyn "
+                              f"trajectory' on {loaded.path}")
+    return t, hist
+
+
+def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] | None
+                          ) -> tuple[list[Conditions], str]:
+    t, hist = trajectory_history(loaded, path)
+    if times is None:
+        times = [float(x) for x in hist["fc_time"]]
+    lo, hi = float(t[0]), float(t[-1])
+    conds = []
+    for x in times:
+        if not lo <= x <= hi:
+            raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
+                              f"analyses.margins.times_s: t = {x} s is outside the flight in "
+                              f"{path} ({lo:.1f} to {hi:.1f} s)")
+        conds.append(Conditions(float(x), *(float(np.interp(x, t, hist[k])) for k in (
+            "relative_speed", "dynamic_pressure", "mach", "thrust"))))
+    return conds, f"trajectory file {path}"
+
+
+def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
+                   progress: Progress | None = None) -> tuple[list[Conditions], str]:
+    """Flight conditions of every slice, and a line saying where they came from."""
+    cfg = loaded.config
+    st = cfg.analyses.margins
+    if trajectory is not None:
+        return _from_trajectory_file(loaded, trajectory, st.times_s)
+    if st.flight_points is not None:
+        fp = st.flight_points
+        idx = list(range(len(fp.time_s)))
+        if st.times_s is not None:
+            conds = []
+            for x in st.times_s:
+                if not fp.time_s[0] <= x <= fp.time_s[-1]:
+                    raise ConfigError(
+                        f"{loaded.where('analyses', 'margins', 'times_s')}: analyses.margins."
+                        f"times_s: t = {x} s is outside analyses.margins.flight_points "
+                        f"({fp.time_s[0]} to {fp.time_s[-1]} s)")
+                conds.append(Conditions(
+                    x, *(float(np.interp(x, fp.time_s, vals)) for vals in (
+                        fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach)),
+                    None if fp.thrust_N is None else float(np.interp(x, fp.time_s,
+                                                                     fp.thrust_N))))
+            return conds, "analyses.margins.flight_points"
+        return [Conditions(fp.time_s[i], fp.velocity_m_s[i], fp.dynamic_pressure_Pa[i],
+                           fp.mach[i], None if fp.thrust_N is None else fp.thrust_N[i])
+                for i in idx], "analyses.margins.flight_points"
+    from launcher_cli.analyses.trajectory import flight_conditions, fly
+
+    if progress:
+        progress(0, 1, "margins: flying the ascent for the flight points")
+    res = fly(loaded)
+    if st.times_s is not None:
+        for x in st.times_s:
+            if not 0.0 <= x <= res.t_end:
+                raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
+                                  f"analyses.margins.times_s: t = {x} s is outside the flight "
+                                  f"(0 to {res.t_end:.1f} s)")
+    fc = flight_conditions(loaded, res, st.times_s)
+    return [Conditions(float(fc["time"][i]), float(fc["velocity"][i]),
+                       float(fc["dynamic_pressure"][i]), float(fc["mach"][i]),
+                       float(fc["thrust"][i])) for i in range(len(fc["time"]))], \
+        "the ascent flown by trajectory"
+
+
+def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
+                  table: FlightPointTable | None = None, trajectory: Path | None = None
+                  ) -> tuple[Conditions, str]:
+    """The flight conditions at ``time`` [s] (None: at maximum dynamic pressure), and where
+    they came from: a ``--trajectory`` results file (which must come from the same vehicle
+    and mission), a table given in the config, or else the ascent flown by ``trajectory``
+    (as ``margins`` takes its slices).  ``key`` is the config path named in errors."""
+    fields = ("velocity", "dynamic_pressure", "mach", "thrust")
+    if trajectory is not None:
+        t, hist = trajectory_history(loaded, trajectory)
+        x = float(t[int(np.argmax(hist["dynamic_pressure"]))]) if time is None else time
+        if not float(t[0]) <= x <= float(t[-1]):
+            raise ConfigError(f"{key}: t = {x} s is outside the flight in {trajectory}")
+        return Conditions(x, *(float(np.interp(x, t, hist[k])) for k in (
+            "relative_speed", "dynamic_pressure", "mach", "thrust"))), \
+            f"trajectory file {trajectory}"
+    if table is not None:
+        tt = table.time_s
+        if time is None:
+            i = int(np.argmax(table.dynamic_pressure_Pa))
+            x = tt[i]
+        else:
+            x = time
+            if not tt[0] <= x <= tt[-1]:
+                raise ConfigError(f"{key}: t = {x} s is outside the flight_points table "
+                                  f"({tt[0]} to {tt[-1]} s)")
+        vals = [float(np.interp(x, tt, v)) for v in (table.velocity_m_s,
+                                                     table.dynamic_pressure_Pa, table.mach)]
+        thrust = None if table.thrust_N is None else float(np.interp(x, tt, table.thrust_N))
+        return Conditions(float(x), *vals, thrust), "the flight_points table"
+    from launcher_cli.analyses.trajectory import flight_conditions, fly
+
+    res = fly(loaded)
+    if time is not None and not 0.0 <= time <= res.t_end:
+        raise ConfigError(f"{key}: t = {time} s is outside the flight (0 to "
+                          f"{res.t_end:.1f} s)")
+    fc = flight_conditions(loaded, res, None if time is None else [time])
+    i = int(np.argmax(fc["dynamic_pressure"])) if time is None else 0
+    return Conditions(float(fc["time"][i]), *(float(fc[k][i]) for k in fields)), \
+        "the ascent flown by trajectory"

@@ -1,0 +1,252 @@
+"""The vehicle frozen at flight points: flight conditions in, the physics layer's
+:class:`~launcher_cli.physics.pitch_loop.FlightPoint` out.
+
+:func:`flight_points` takes the :class:`Conditions` (from a source the caller chooses:
+:mod:`launcher_cli.model.conditions`) and the :class:`~launcher_cli.model.vehicle.
+VehicleModel`, and gives the mass at time t, the slosh pendulums at the current fill and the
+bending modes at that time (:mod:`launcher_cli.model.bending`).  A flight point is put
+together from named records (:class:`Body`, :class:`Aerodynamics`, :class:`Effector`,
+:class:`Sensors`, the pendulums and the modes) by :func:`assemble`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from launcher_cli.config.schema import Config
+from launcher_cli.errors import ConfigError
+from launcher_cli.model.bending import compute_modes
+from launcher_cli.model.vehicle import VehicleModel
+from launcher_cli.physics.beam import hermite_field
+from launcher_cli.physics.massprops import mass_properties
+from launcher_cli.physics.pitch_loop import FlightPoint, Mode, Pendulum
+from launcher_cli.physics.slosh import slosh_split
+
+__all__ = ["Conditions", "Body", "Aerodynamics", "Effector", "Sensors", "assemble",
+           "modes_at", "flight_points"]
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """Flight conditions at one time (SI): what the ascent gives the frozen-time models."""
+
+    time: float                # [s]
+    velocity: float            # air-relative [m/s]
+    dynamic_pressure: float    # [Pa]
+    mach: float                # [1]
+    thrust: float | None = None  # [N]; None: vacuum thrust of the burning stage
+    tank_fill: tuple[float, ...] | None = None  # None: as loaded
+
+
+@dataclass(frozen=True)
+class Body:
+    """Mass properties: the whole vehicle with the liquids frozen, and the non-sloshing body
+    (what remains when the pendulum masses are taken out)."""
+
+    mass: float                  # [kg]
+    cg: float                    # [m]
+    pitch_inertia: float         # [kg m^2]
+    body_mass: float             # [kg]
+    body_cg: float               # [m]
+    body_inertia: float          # [kg m^2]
+
+
+@dataclass(frozen=True)
+class Aerodynamics:
+    """The aerodynamic loads at the flight condition."""
+
+    axial_force: float           # D_A = qbar S C_A [N]
+    normal_force_slope: float    # N_alpha = qbar S C_N_alpha [N/rad]
+    cp_station: float            # [m]
+
+
+@dataclass(frozen=True)
+class Effector:
+    """The effector flying the loop and its actuator."""
+
+    kind: str                    # "fins" or "jets"
+    station: float               # [m]
+    force: float                 # fins: lateral force per rad [N/rad]; jets: T k [N]
+    actuator_kind: str           # "second" (w_n, zeta) or "first" (tau)
+    actuator_frequency: float | None  # [rad/s]; None: ideal
+    actuator_damping: float      # [1]
+    actuator_time_constants: tuple[float, ...]   # first-order lags in series [s]
+    actuator_delay: float        # [s]
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Where the attitude and rate sensors sit and their bandwidths."""
+
+    imu_station: float           # [m]
+    gyro_station: float          # [m]
+    imu_bandwidth: float | None  # [rad/s]
+    gyro_bandwidth: float | None  # [rad/s]
+
+
+def assemble(conditions: Conditions, *, thrust: float, body: Body, aero: Aerodynamics,
+             effector: Effector, sensors: Sensors, pendulums: tuple[Pendulum, ...] = (),
+             modes: tuple[Mode, ...] = (), phase: str = "") -> FlightPoint:
+    """The physics layer's flight point from the named records."""
+    c = conditions
+    return FlightPoint(
+        time=c.time, velocity=c.velocity, dynamic_pressure=c.dynamic_pressure, mach=c.mach,
+        thrust=thrust, axial_force=aero.axial_force, mass=body.mass, cg=body.cg,
+        pitch_inertia=body.pitch_inertia, body_mass=body.body_mass, body_cg=body.body_cg,
+        body_inertia=body.body_inertia, normal_force_slope=aero.normal_force_slope,
+        cp_station=aero.cp_station, effector=effector.kind,
+        effector_station=effector.station, effector_force=effector.force,
+        actuator_kind=effector.actuator_kind, actuator_frequency=effector.actuator_frequency,
+        actuator_damping=effector.actuator_damping,
+        actuator_time_constants=effector.actuator_time_constants,
+        actuator_delay=effector.actuator_delay, imu_station=sensors.imu_station,
+        gyro_station=sensors.gyro_station, imu_bandwidth=sensors.imu_bandwidth,
+        gyro_bandwidth=sensors.gyro_bandwidth, pendulums=pendulums, modes=modes,
+        phase=phase)
+
+
+def modes_at(slice_, stations: dict[str, float], x_cp: float, zeta: float,
+              blends: dict[str, tuple[float, float]] | None = None) -> tuple[Mode, ...]:
+    """Mode data at the effector, centre of pressure and sensors from a ModeSlice.
+
+    ``blends`` maps ``"imu"`` or ``"gyro"`` to ``(x, w)``: a second sensor at ``x``
+    blended with weight ``w``; that sensor's slope is then ``(1 - w) Z'(x_sensor) +
+    w Z'(x)``."""
+    blends = blends or {}
+    vec = np.empty((2 * len(slice_.nodes), len(slice_.frequency_hz)))
+    vec[0::2, :], vec[1::2, :] = slice_.shape.T, slice_.slope.T
+    keys = ("imu", "gyro")
+    xs = np.array([stations["effector"], x_cp, stations["imu"], stations["gyro"]]
+                  + [blends[k][0] for k in keys if k in blends])
+    lo, hi = slice_.nodes[0], slice_.nodes[-1]
+    d, s = hermite_field(slice_.nodes, vec, np.clip(xs, lo, hi))
+    sensed = {k: s[2 + i] for i, k in enumerate(keys)}
+    row = 4
+    for k in keys:
+        if k in blends:
+            sensed[k] = (1.0 - blends[k][1]) * sensed[k] + blends[k][1] * s[row]
+            row += 1
+    out = []
+    for j in range(len(slice_.frequency_hz)):
+        out.append(Mode(f"bending_{j + 1}", float(2 * np.pi * slice_.frequency_hz[j]), zeta,
+                        float(slice_.generalized_mass[j]), float(d[0, j]), float(d[1, j]),
+                        float(sensed["imu"][j]), float(sensed["gyro"][j])))
+    return tuple(out)
+
+
+def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
+                  element_length: float = 0.15, slosh: bool = True,
+                  where: Callable[..., str] | None = None) -> list[FlightPoint]:
+    """The frozen vehicle at each flight condition (see the module docstring)."""
+    v = cfg.vehicle
+    w = where or (lambda *p: "config")
+    if v is None:
+        raise ConfigError(f"{w()}: vehicle: the linear model needs a vehicle")
+    if v.sensors.imu is None and v.sensors.rate_gyro is None:
+        raise ConfigError(f"{w('vehicle')}: vehicle.sensors: the pitch loop needs an imu "
+                          "(and a rate_gyro; without one the imu gives the rate)")
+    imu = v.sensors.imu or v.sensors.rate_gyro
+    gyro = v.sensors.rate_gyro or v.sensors.imu
+    assert imu is not None and gyro is not None
+    # every configured sensor station, by its config key (checked on the vehicle at each t)
+    placed = []
+    for key, sensor in (("imu", v.sensors.imu), ("rate_gyro", v.sensors.rate_gyro)):
+        if sensor is not None:
+            placed.append((key, sensor.station_m))
+            if sensor.blend is not None:
+                placed.append((f"{key}.blend", sensor.blend.station_m))
+    vm = VehicleModel(v)
+    fins, jets = vm.fins, vm.jets
+    thrust = vm.thrust
+    modes_res = None
+    if n_modes > 0:
+        modes_res = compute_modes(v, [c.time for c in conds], n_modes, element_length)
+    tanks = vm.tanks
+    geo = vm.tank_geometry
+    override = vm.pendulum_override
+    eps_floor = cfg.analyses.hopf.eps_floor
+    out = []
+    for k, c in enumerate(conds):
+        phase = vm.phase_at(c.time)
+        if phase == "fins":
+            assert fins is not None
+            eff, station, force = "fins", fins.station, fins.pitch_force_per_rad(
+                c.dynamic_pressure)
+            act = fins.actuator
+            a_kind, a_w, a_z, a_taus, a_d = "second", act.natural_frequency, \
+                act.damping_ratio, (), act.delay
+        else:
+            if jets is None:
+                raise ConfigError(f"{w('vehicle', 'effectors')}: vehicle.effectors."
+                                  f"lateral_jets: the loop at t = {c.time} s flies on the "
+                                  "lateral jets")
+            eff, station, force = "jets", jets.station, jets.force
+            a_kind, a_w, a_z, a_d = "first", None, 0.0, jets.actuator.delay
+            a_taus = (jets.actuator.time_constant,)
+            if phase == "upper_module":
+                um = v.autopilot.upper_module
+                if um is None:
+                    raise ConfigError(f"{w('vehicle', 'autopilot')}: vehicle.autopilot."
+                                      f"upper_module: needed for the loop at t = {c.time} s")
+                a_taus = (um.actuator_time_constant_s, jets.actuator.time_constant)
+        fill = list(c.tank_fill) if c.tank_fill is not None else [tk.fill_fraction
+                                                                    for tk in tanks]
+        beam = vm.beam_at(c.time, tank_fill=fill if tanks else None)
+        lo, hi = beam.x_range
+        for key, x in placed:
+            if not lo - 1e-9 <= x <= hi + 1e-9:
+                raise ConfigError(
+                    f"{w('vehicle', 'sensors', *key.split('.'), 'station_m')}: "
+                    f"vehicle.sensors.{key}.station_m = {x:g} m is off the vehicle at t = "
+                    f"{c.time:g} s (the parts still attached span {lo:g}..{hi:g} m): a "
+                    "sensor must ride on a part that is attached at every analysed time")
+        mp = mass_properties(beam.segments, beam.points)
+        if c.thrust is not None:
+            t_n = c.thrust
+        elif phase == "upper_module":
+            t_n = v.upper_module.engine.thrust_N if v.upper_module else 0.0
+        else:
+            t_n = thrust(c.time)[0]
+        if vm.aero is not None and v.aerodynamics is not None:
+            c_a, c_na, x_cp = vm.aero(c.mach)
+            s_ref = v.aerodynamics.reference_area_m2
+        else:
+            c_a = c_na = s_ref = 0.0
+            x_cp = mp.cg
+        d_a = c.dynamic_pressure * s_ref * c_a
+        accel = (t_n - d_a) / mp.mass
+        body = (mp.mass, mp.cg, mp.pitch_inertia)
+        pend: list[Pendulum] = []
+        if slosh and geo is not None and accel > 0:
+            dry_beam = vm.beam_at(c.time, tank_fill=[0.0] * len(tanks))
+            dry = mass_properties(dry_beam.segments, dry_beam.points)
+            sp = slosh_split(dry.mass, dry.cg, dry.pitch_inertia, geo, np.asarray(fill),
+                             accel, eps_floor, override)
+            body = (float(sp["m0"]), float(sp["x0"]), float(sp["i0"]))
+            m1 = np.asarray(sp["m1"])
+            for i, tk in enumerate(tanks):
+                if m1[i] > 0:
+                    pend.append(Pendulum(tk.name, float(m1[i]),
+                                         float(np.asarray(sp["length"])[i]),
+                                         float(np.asarray(sp["x_hinge"])[i]),
+                                         float(np.asarray(sp["zeta"])[i])))
+        modes: tuple[Mode, ...] = ()
+        if modes_res is not None:
+            stations = {"effector": station, "imu": imu.station_m, "gyro": gyro.station_m}
+            bl = {key: (sensor.blend.station_m, float(
+                np.interp(c.time, sensor.blend.time_s, sensor.blend.weight)))
+                for key, sensor in (("imu", imu), ("gyro", gyro)) if sensor.blend is not None}
+            modes = modes_at(modes_res.slices[k], stations, x_cp, v.structural_damping_ratio,
+                              bl)
+        out.append(assemble(
+            c, thrust=t_n, phase=phase,
+            body=Body(mp.mass, mp.cg, mp.pitch_inertia, body[0], body[1], body[2]),
+            aero=Aerodynamics(d_a, c.dynamic_pressure * s_ref * c_na, x_cp),
+            effector=Effector(eff, station, force, a_kind, a_w, a_z, a_taus, a_d),
+            sensors=Sensors(imu.station_m, gyro.station_m, imu.bandwidth_rad_s,
+                            gyro.bandwidth_rad_s),
+            pendulums=tuple(pend), modes=modes))
+    return out
