@@ -40,6 +40,7 @@ from _common import best_time, write
 
 from launcher_cli.analyses import trajectory as traj
 from launcher_cli.config import load_config
+from launcher_cli.model import flight_model as FM
 from launcher_cli.physics import flight_fast as traj_fast
 from launcher_cli.physics.flight import rhs
 
@@ -56,7 +57,7 @@ def rhs_cost(lc, repeats: int = 3) -> dict:
         fm = s.model
         assert isinstance(fm, traj_fast.CompiledFlight)
         law = _law_of(fm)
-        ref = traj._model(ms, law.command, ms.tables, ms.thrust,
+        ref = FM.reference_model(ms, law.command, ms.tables, ms.thrust,
                           bool(fm.params[traj_fast.I_FINS_ACTIVE]))
         for t in np.linspace(s.t[0], s.t[-1], 20):
             cases.append((float(t), np.asarray(s.sol(t)), ref, fm))  # type: ignore[operator]
@@ -141,7 +142,7 @@ def full_run(repeat: int = 3) -> dict:
     process) with an empty numba cache (cold: everything compiled) and then warm."""
     lc = load_config(ROOT / "configs" / "launcher.yaml")
     calls: list[tuple[float, float, float, float]] = []
-    inner = traj._integrate
+    inner = FM._integrate
 
     def counted(fm, t0, t1, y0, rtol, *a, **k):
         s = time.perf_counter()
@@ -150,11 +151,11 @@ def full_run(repeat: int = 3) -> dict:
         return out
 
     wall, res = best_time(lambda: traj.run(lc), repeat)
-    traj._integrate = counted
+    FM._integrate = counted
     try:
         traj.run(lc)
     finally:
-        traj._integrate = inner
+        FM._integrate = inner
     shoot = lc.config.analyses.trajectory.shooting_rtol
     shooting = [c for c in calls if c[2] == shoot]
     t_bo1 = res.payload[0].mission.t_bo1
@@ -191,7 +192,7 @@ def main() -> None:
     shipped = lc.config.analyses.trajectory.rtol
 
     spent = [0.0]
-    inner = traj._integrate
+    inner = FM._integrate
 
     def timed(*a, **k):
         t0 = time.perf_counter()
@@ -205,7 +206,7 @@ def main() -> None:
         """(position at the last solid burn-out, evaluations, best wall of ``fly``); the
         best time inside the integrators alone goes to ``integration_s[-1]``."""
         best, best_int = np.inf, np.inf
-        traj._integrate = timed
+        FM._integrate = timed
         try:
             for _ in range(repeat):
                 spent[0] = 0.0
@@ -215,7 +216,7 @@ def main() -> None:
                 best = min(best, time.perf_counter() - t0)
                 best_int = min(best_int, spent[0])
         finally:
-            traj._integrate = inner
+            FM._integrate = inner
         integration_s.append(best_int)
         return res.segments[-1].y[-1][0:3], res.rhs_evaluations, best
 

@@ -112,7 +112,8 @@ def test_trajectory_pitch_moment_per_fin_deflection_equals_the_linear_model(laun
     """The 6-DOF right-hand side of ``trajectory`` and the flight-point model give the same
     fin force and pitch moment per radian, and the same aerodynamic moment per alpha, at the
     same state (finite differences of trajectory's rhs; 1e-6)."""
-    from launcher_cli.analyses.trajectory import _model, build_mission
+    from launcher_cli.model.flight_model import build_mission
+    from launcher_cli.model.flight_model import reference_model as _model
     from launcher_cli.physics.flight import derived, rhs
 
     cfg = launcher.config

@@ -47,6 +47,9 @@ from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
 import launcher_cli.analyses.trajectory as traj
+import launcher_cli.model.ascent as ASC
+import launcher_cli.model.flight_model as FM
+import launcher_cli.model.mass_tables as MT
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
 from launcher_cli.physics.atmosphere import us76
@@ -373,10 +376,10 @@ def test_bad_input_exit_2(tmp_path, sets, text):
 def test_modes_take_their_time_slices_from_the_trajectory(tmp_path, monkeypatch):
     """modes with times_from: trajectory uses the flight-condition times (here patched to
     a short list so the test does not fly the ascent twice)."""
-    import launcher_cli.analyses.trajectory as traj
+    import launcher_cli.model.ascent_history as AH
 
-    monkeypatch.setattr(traj, "fly", lambda loaded: None)
-    monkeypatch.setattr(traj, "flight_conditions",
+    monkeypatch.setattr(ASC, "fly", lambda loaded: None)
+    monkeypatch.setattr(AH, "flight_conditions",
                         lambda loaded, res: {"time": np.array([0.0, 51.0])})
     r = runner.invoke(app, ["modes", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
                             "--quiet", "--no-plots",
@@ -505,7 +508,7 @@ def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
 
     lc = load_config(CONFIGS / "launcher.yaml")
     ms = traj.build_mission(lc.config, lc.where)
-    t_rel, s0 = traj._release(ms)
+    t_rel, s0 = ASC.release(ms)
     n = np.array([0.1, -0.9, 0.3]) / np.linalg.norm([0.1, -0.9, 0.3])
     ascent = AscentLaw(8.0, 14.0, np.radians(14.0), ms.y_plane)
     laws = [(ascent, True, (0.0, ms.t_bo1)),
@@ -515,8 +518,8 @@ def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
             (CircularisationLaw(n), False, (ms.t_last, ms.t_last + 600.0))]
     rng = np.random.default_rng(3)
     for law, fins, (t0, t1) in laws:
-        ref = traj._model(ms, law.command, ms.tables, ms.thrust, fins)
-        fast = traj._compiled_model(ms, law, ms.tables, ms.thrust_table, fins)
+        ref = FM.reference_model(ms, law.command, ms.tables, ms.thrust, fins)
+        fast = FM.compiled_model(ms, law, ms.tables, ms.thrust_table, fins)
         for _ in range(200):
             t = rng.uniform(t0, t1)
             y = s0.copy()
@@ -531,7 +534,7 @@ def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
             assert np.abs(a - b).max(initial=0) <= 1e-9 * scale.max()
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * float(np.abs(b).max()))
             assert np.all(np.abs(a - b) <= 1e-9 * scale), (t, a - b, scale)
-    tab = traj._compiled_model(ms, ascent, ms.tables, ms.thrust_table)
+    tab = FM.compiled_model(ms, ascent, ms.tables, ms.thrust_table)
     for t in np.linspace(-1.0, ms.t_last + 5.0, 5001):
         assert _thrust(t, tab.thrust_seg, tab.thrust_t, tab.thrust_f, tab.thrust_n) == \
             ms.thrust(float(t))
@@ -556,9 +559,9 @@ def test_stage1_fins_fly_the_margins_autopilot():
     g = cfg.mission.guidance
     law = AscentLaw(g.vertical_rise_s, g.vertical_rise_s + g.kick_duration_s,
                     np.radians(g.pitch_kick_deg), ms.y_plane)
-    t_rel, s0 = traj._release(ms)
-    ref = traj._model(ms, law.command, ms.tables, ms.thrust, True)
-    fast = traj._compiled_model(ms, law, ms.tables, ms.thrust_table, True)
+    t_rel, s0 = ASC.release(ms)
+    ref = FM.reference_model(ms, law.command, ms.tables, ms.thrust, True)
+    fast = FM.compiled_model(ms, law, ms.tables, ms.thrust_table, True)
     tau = ref.fin_tau
     rng = np.random.default_rng(7)
     for t in (5.0, 25.0, 45.5, 90.0):              # before, inside and after the schedule
@@ -586,7 +589,7 @@ def test_stage1_fins_fly_the_margins_autopilot():
             y2[13] += 0.01
             assert f(t, y2)[13] == pytest.approx(-0.01 / tau, rel=1e-4)
         # no pitch/yaw jet moment: the pitch acceleration is the fins' and aerodynamics' only
-        no_jets = traj._model(ms, law.command, ms.tables, ms.thrust, True)
+        no_jets = FM.reference_model(ms, law.command, ms.tables, ms.thrust, True)
         no_jets = type(no_jets)(**{**no_jets.__dict__, "jet_force": 0.0})
         np.testing.assert_allclose(rhs(t, y, no_jets)[11:13], rhs(t, y, ref)[11:13],
                                    rtol=1e-12, atol=1e-15)
@@ -655,7 +658,7 @@ def test_compiled_dop853_flies_a_kepler_orbit_and_finds_its_apogee():
 
     fm, s0 = _kepler_case()
     rtol = 1e-11
-    atol = rtol * traj.ATOL_SCALE
+    atol = rtol * FM.ATOL_SCALE
     _, t_apo = _kepler(s0[0:3], s0[3:6], [0.0])
     period = 2 * np.pi * np.sqrt((1.0 / (2 / np.linalg.norm(s0[0:3]) -
                                          s0[3:6] @ s0[3:6] / MU)) ** 3 / MU)
@@ -685,7 +688,7 @@ def test_compiled_dop853_is_scipys_dop853():
 
     fm, s0 = _kepler_case()
     rtol = 1e-9
-    atol = rtol * traj.ATOL_SCALE
+    atol = rtol * FM.ATOL_SCALE
     calls = [0]
 
     def f(t, y):
@@ -757,7 +760,7 @@ def test_mission_tables_are_rebuilt_for_another_vehicle():
     lc2 = load_config(CONFIGS / "launcher.yaml", [f"vehicle.payload.mass_kg={m_pay + 100.0}"])
     c = traj.build_mission(lc2.config, lc2.where)
     assert c.tables[0][3][0, 0] == pytest.approx(a.tables[0][3][0, 0] + 100.0, rel=1e-12)
-    direct = traj._props(lc2.config.vehicle, 0.0, None, c.diam)
+    direct = MT.mass_row(lc2.config.vehicle, 0.0, None, c.diam)
     assert c.tables[0][3][0, 0] == direct[0]
 
 

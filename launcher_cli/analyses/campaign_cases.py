@@ -5,7 +5,7 @@ Every sample is the analysis' own model run on a dispersed input, never a second
 
 - ``trajectory``: the config with the sample's dispersions applied
   (:func:`dispersed_ascent_config`, pydantic ``model_copy`` of the vehicle and mission)
-  flown by :func:`launcher_cli.analyses.trajectory.fly`;
+  flown by :func:`launcher_cli.model.ascent.fly`;
 - ``sdre-fos-sim``: the truth plant of :func:`launcher_cli.analyses.sdre_fos.dispersed_truth`
   simulated by the analysis' closed loop, measured by its ``case_metrics``.
 
@@ -138,7 +138,7 @@ def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
     if "wind" in cfg.mission.dispersions and cfg.mission.atmosphere.wind is None:
         raise ConfigError(f"{w('mission', 'dispersions', 'wind')}: mission.dispersions.wind "
                           "scales mission.atmosphere.wind, and there is no wind profile")
-    from launcher_cli.analyses.trajectory import build_mission
+    from launcher_cli.model.flight_model import build_mission
 
     build_mission(cfg, w)            # the ascent's own checks, before any sample runs
     vkeys = {k: d for k, d in v.dispersions.items() if k in ASCENT_VEHICLE_KEYS}
@@ -170,7 +170,8 @@ def _same(recipe: Any) -> Any:
 
 
 def _trajectory_sample(loaded: LoadedConfig, vals: dict[str, float]) -> dict[str, Any]:
-    from launcher_cli.analyses.trajectory import fly, history
+    from launcher_cli.model.ascent import fly
+    from launcher_cli.model.ascent_history import history
 
     d = LoadedConfig(dispersed_ascent_config(loaded.config, vals), loaded.path,
                      loaded.locations)

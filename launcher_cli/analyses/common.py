@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from launcher_cli.config.schema import Config, Vehicle
-from launcher_cli.errors import ConfigError
+from launcher_cli.model.vehicle import require_vehicle
 
 __all__ = ["Dataset", "AnalysisResult", "require_vehicle"]
 
@@ -53,11 +51,3 @@ class AnalysisResult:
                 raise ValueError(f"{path}: {len(dims)} dims for a {ndim}-D dataset")
             dims = tuple(dims)
         self.datasets[path] = Dataset(arr, units, long_name, dims)
-
-
-def require_vehicle(cfg: Config, path: Path, subcommand: str) -> Vehicle:
-    """The config's vehicle, or a ConfigError naming the missing key."""
-    if cfg.vehicle is None:
-        raise ConfigError(f"{path}: vehicle: 'lvdyn {subcommand}' needs a vehicle "
-                          "(a 'vehicle:' key naming a vehicle file or holding one inline)")
-    return cfg.vehicle

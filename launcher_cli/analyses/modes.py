@@ -76,7 +76,8 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
     v = require_vehicle(cfg, loaded.path, "modes")
     check(loaded)
     if st.times_from == "trajectory":
-        from launcher_cli.analyses.trajectory import flight_conditions, fly
+        from launcher_cli.model.ascent import fly
+        from launcher_cli.model.ascent_history import flight_conditions
 
         times = [float(t) for t in flight_conditions(loaded, fly(loaded))["time"]]
     else:

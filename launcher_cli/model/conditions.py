@@ -143,7 +143,8 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
         return [Conditions(fp.time_s[i], fp.velocity_m_s[i], fp.dynamic_pressure_Pa[i],
                            fp.mach[i], None if fp.thrust_N is None else fp.thrust_N[i])
                 for i in idx], "analyses.margins.flight_points"
-    from launcher_cli.analyses.trajectory import flight_conditions, fly
+    from launcher_cli.model.ascent import fly
+    from launcher_cli.model.ascent_history import flight_conditions
 
     if progress:
         progress(0, 1, "margins: flying the ascent for the flight points")
@@ -191,7 +192,8 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
                                                      table.dynamic_pressure_Pa, table.mach)]
         thrust = None if table.thrust_N is None else float(np.interp(x, tt, table.thrust_N))
         return Conditions(float(x), *vals, thrust), "the flight_points table"
-    from launcher_cli.analyses.trajectory import flight_conditions, fly
+    from launcher_cli.model.ascent import fly
+    from launcher_cli.model.ascent_history import flight_conditions
 
     res = fly(loaded)
     if time is not None and not 0.0 <= time <= res.t_end:

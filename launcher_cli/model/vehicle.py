@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 
@@ -40,8 +41,8 @@ from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Section
 from launcher_cli.physics.propulsion import G0, StageTimes
 from launcher_cli.physics.slosh import TankGeometry
 
-__all__ = ["VehicleModel", "grid_fins", "lateral_jets", "tank_geometry", "pendulum_override",
-           "thrust_of", "aero_of", "phase_at", "autopilot_at", "Aero"]
+__all__ = ["VehicleModel", "require_vehicle", "grid_fins", "lateral_jets", "tank_geometry",
+           "pendulum_override", "thrust_of", "aero_of", "phase_at", "autopilot_at", "Aero"]
 
 #: axial coefficient, normal-force slope [1/rad], centre-of-pressure station [m] at a Mach
 Aero = Callable[[float], tuple[float, float, float]]
@@ -230,3 +231,11 @@ class VehicleModel:
 
     def beam_at(self, t: float, tank_fill: list[float] | None = None) -> BeamModel:
         return beam_at(self.vehicle, t, tank_fill)
+
+
+def require_vehicle(cfg: Config, path: Path, subcommand: str) -> Vehicle:
+    """The config's vehicle, or a ConfigError naming the missing key."""
+    if cfg.vehicle is None:
+        raise ConfigError(f"{path}: vehicle: 'lvdyn {subcommand}' needs a vehicle "
+                          "(a 'vehicle:' key naming a vehicle file or holding one inline)")
+    return cfg.vehicle
