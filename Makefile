@@ -21,6 +21,7 @@ $(STAMP): pyproject.toml $(LOCK)
 lint: $(STAMP)
 	$(BIN)/ruff check launcher_cli tests benchmarks scripts
 	$(BIN)/mypy launcher_cli/physics
+	$(BIN)/lint-imports
 
 # pytest over every core (pytest-xdist; each test module stays on one worker, so its
 # module-scoped fixtures are computed once); the ten slowest tests are listed at the end.

@@ -470,7 +470,7 @@ def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants;
     with --monte-carlo N, N dispersed launcher plants (vehicle.dispersions)."""
     if monte_carlo is not None:
-        cases = _lazy_module("launcher_cli.analyses.campaign_cases")
+        cases = _lazy_module("launcher_cli.analyses.sdre_fos")
 
         def plan(loaded: Any, step: Any) -> Any:
             st = loaded.config.analyses.sdre_fos

@@ -58,7 +58,7 @@ def main() -> None:
     pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, False)
     rig = flight_points(cfg, conds, 0, st.element_length_m, False)
     assert cfg.vehicle is not None
-    length = M._vehicle_length(cfg.vehicle)
+    length = M.vehicle_length(cfg.vehicle)
     w = np.geomspace(0.05, 2000.0, 20000)
     grid = np.geomspace(0.25, 2.0, 10)
     for fp, fr in zip(pts, rig, strict=True):

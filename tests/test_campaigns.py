@@ -38,9 +38,9 @@ from typer.testing import CliRunner
 from launcher_cli.analyses import margins as M
 from launcher_cli.analyses.campaign_cases import (
     dispersed_ascent_config,
-    sdre_plan,
     trajectory_plan,
 )
+from launcher_cli.analyses.sdre_fos import sdre_plan
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
 from launcher_cli.config.schema import Correlation, Dispersion

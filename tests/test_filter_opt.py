@@ -84,7 +84,7 @@ def _exact_pass(prob: FO.Problem, x: np.ndarray) -> np.ndarray:
     out = []
     for k, _, vals in prob.cases:
         ev = M.evaluate(prob.points[k], aps[k], vals, prob.length, prob.st_m, False, False)
-        out.append(M._passes(ev.report, disperse(prob.points[k], vals, prob.length), prob.st_m,
+        out.append(M.passes(ev.report, disperse(prob.points[k], vals, prob.length), prob.st_m,
                              prob.mode_names))
     return np.array(out)
 

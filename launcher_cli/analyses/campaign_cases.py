@@ -1,13 +1,13 @@
-"""Campaign plans of ``trajectory`` and ``sdre-fos-sim`` (``margins``: :func:`launcher_cli.
-analyses.margins.campaign_plan`).
+"""Campaign plans of ``trajectory`` (those of ``margins`` and ``sdre-fos-sim`` are their
+analyses' own ``campaign_plan`` and ``sdre_plan``).
 
 Every sample is the analysis' own model run on a dispersed input, never a second copy:
 
 - ``trajectory``: the config with the sample's dispersions applied
   (:func:`dispersed_ascent_config`, pydantic ``model_copy`` of the vehicle and mission)
   flown by :func:`launcher_cli.model.ascent.fly`;
-- ``sdre-fos-sim``: the truth plant of :func:`launcher_cli.analyses.sdre_fos.dispersed_truth`
-  simulated by the analysis' closed loop, measured by its ``case_metrics``.
+- ``sdre-fos-sim``: the truth plant of ``sdre_fos.dispersed_truth`` simulated by the
+  analysis' closed loop, measured by its ``case_metrics``.
 
 Sample ``i``'s vehicle dispersions are the same in every analysis (``SeedSequence(seed,
 spawn_key=(i,))``); the mission's come from the independent stream ``spawn_key=(i, 1)``.
@@ -15,8 +15,6 @@ spawn_key=(i,))``); the mission's come from the independent stream ``spawn_key=(
 
 from __future__ import annotations
 
-from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,10 +25,10 @@ from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Config, ThrustTable
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.campaign import CampaignPlan, Quantity, each_sample
-from launcher_cli.model.dispersions import dispersion_sample
+from launcher_cli.model.dispersions import sample_matrix
 from launcher_cli.physics.propulsion import G0
 
-__all__ = ["trajectory_plan", "sdre_plan", "dispersed_ascent_config", "ASCENT_VEHICLE_KEYS",
+__all__ = ["trajectory_plan", "dispersed_ascent_config", "ASCENT_VEHICLE_KEYS",
            "MISSION_STREAM"]
 
 #: spawn-key suffix of the mission's dispersions
@@ -107,13 +105,6 @@ def dispersed_ascent_config(cfg: Config, vals: dict[str, float]) -> Config:
     return cfg.model_copy(update={"vehicle": v.model_copy(update=upd), "mission": mission})
 
 
-def _draws(dispersions: dict[str, Any], correlations: Any, n: int, seed: int,
-           stream: int | None) -> tuple[list[str], np.ndarray]:
-    names = list(dispersions)
-    rows = [dispersion_sample(dispersions, seed, i, correlations, stream) for i in range(n)]
-    return names, np.array([[r[k] for k in names] for r in rows]).reshape(n, len(names))
-
-
 # ----------------------------------------------------------------------------- trajectory
 
 _ASCENT_QUANTITIES = {
@@ -149,9 +140,9 @@ def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
                           "--monte-carlo' needs ascent dispersions (mission.dispersions: "
                           "wind, thrust, isp; or vehicle.dispersions "
                           f"{', '.join(ASCENT_VEHICLE_KEYS)})")
-    names_v, pv = _draws(v.dispersions, v.dispersion_correlations, n, seed, None)
+    names_v, pv = sample_matrix(v.dispersions, v.dispersion_correlations, n, seed, None)
     keep = [names_v.index(k) for k in vkeys]
-    names_m, pm = _draws(cfg.mission.dispersions, cfg.mission.dispersion_correlations, n,
+    names_m, pm = sample_matrix(cfg.mission.dispersions, cfg.mission.dispersion_correlations, n,
                          seed, MISSION_STREAM)
     names = [names_v[j] for j in keep] + names_m
     params = np.hstack([pv[:, keep], pm]).reshape(n, len(names))
@@ -194,75 +185,3 @@ def _trajectory_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]
 
 
 # ----------------------------------------------------------------------------- sdre-fos
-
-_SDRE_QUANTITIES = {
-    "settling_time_s": ("s", "settling time of the last command step", 1),
-    "overshoot_percent": ("percent", "overshoot of the last command step", 1),
-    "steady_state_error_rad": ("rad", "mean |tracking error| over the last 10 %", 1),
-    "peak_control": ("1", "peak |control| (SI units of the input)", 1),
-    "rms_control": ("1", "RMS control (SI units of the input)", 1),
-    "peak_estimation_error": ("1", "peak FOS estimation error (SI units of the state)", 1),
-    "limit_fraction": ("1", "fraction of the time at an actuator limit", 1),
-    "max_abs_state": ("1", "peak |state| (SI units)", 1),
-}
-
-
-def sdre_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | None = None
-              ) -> CampaignPlan:
-    """``lvdyn sdre-fos-sim --monte-carlo N``: N dispersed launcher truth plants (the rigid
-    dispersions of vehicle.dispersions, as the analysis' own dispersion cases), no sensor
-    noise, each flown by the SDRE-FOS loop."""
-    from launcher_cli.analyses.sdre_fos import RIGID_DISPERSIONS, build_problem
-
-    cfg = loaded.config
-    st = cfg.analyses.sdre_fos
-    if st is None:
-        raise ConfigError(f"{loaded.path}: analyses.sdre_fos: 'lvdyn sdre-fos-sim' needs this "
-                          "section")
-    pb = build_problem(loaded, trajectory)       # every check before the campaign starts
-    v = cfg.vehicle
-    if pb.flight_point is None or v is None or not v.dispersions:
-        raise ConfigError(f"{loaded.where('analyses', 'sdre_fos', 'plant')}: 'lvdyn "
-                          "sdre-fos-sim --monte-carlo' draws from vehicle.dispersions, for "
-                          "the launcher plant (kind: launcher) of a vehicle with dispersions")
-    names_v, pv = _draws(v.dispersions, v.dispersion_correlations, n, seed, None)
-    keep = [j for j, k in enumerate(names_v) if k in RIGID_DISPERSIONS]
-    if not keep:
-        raise ConfigError(f"{loaded.where('vehicle', 'dispersions')}: vehicle.dispersions: "
-                          "none acts on the rigid launcher plant (it carries "
-                          f"{', '.join(RIGID_DISPERSIONS)})")
-    names = [names_v[j] for j in keep]
-    q = {k: Quantity(u, ln) for k, (u, ln, _) in _SDRE_QUANTITIES.items()}
-    unused = [k for k in v.dispersions if k not in names]
-    notes = [f"  vehicle dispersions the rigid plant does not carry: {', '.join(unused)}"
-             ] if unused else []
-    return CampaignPlan("sdre_fos", n, seed, names, pv[:, keep].reshape(n, len(names)), q,
-                        {k: s for k, (_, _, s) in _SDRE_QUANTITIES.items()}, [],
-                        recipe=(loaded, trajectory), prepare=_sdre_prepare,
-                        evaluate=_sdre_evaluate, notes=notes)
-
-
-def _sdre_prepare(recipe: Any) -> Any:
-    from launcher_cli.analyses.sdre_fos import build_problem
-
-    loaded, trajectory = recipe
-    return loaded, build_problem(loaded, trajectory)
-
-
-def _sdre_sample(ctx: Any, vals: dict[str, float]) -> dict[str, Any]:
-    from launcher_cli.analyses.sdre_fos import case_metrics, dispersed_truth
-    from launcher_cli.physics.sdre_sim import simulate_sdre_fos
-
-    loaded, pb = ctx
-    st = loaded.config.analyses.sdre_fos
-    base, tr = dispersed_truth(pb, vals)
-    tr = replace(tr, noise_sigma=None, bias=None, quantum=None)
-    rec = simulate_sdre_fos(base.scaled(1.0), pb.nominal, pb.x0, st.duration_s, pb.command,
-                            pb.ctl, tr, pb.alpha_index)
-    change = np.asarray(st.command.time_s[1:]) if st.command is not None else np.zeros(0)
-    m = case_metrics(rec, pb.alpha_index, pb.command, st.settle_band_rad, change)
-    return {k: float(m.get(k, np.nan)) for k in _SDRE_QUANTITIES}
-
-
-def _sdre_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
-    return each_sample(_sdre_sample, ctx, samples)

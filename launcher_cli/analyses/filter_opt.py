@@ -23,7 +23,7 @@ import yaml
 from numpy.typing import NDArray
 from scipy.optimize import differential_evolution, minimize
 
-from launcher_cli.analyses import margins as M
+from launcher_cli.analyses import stability as M
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
@@ -262,7 +262,7 @@ def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
     others = v.model_copy(update={"dispersions": {k: d for k, d in v.dispersions.items()
                                                   if k != "bending_frequency"}})
     base = M.design_cases(others, st.model_copy(update={"monte_carlo": 0}), w)
-    length = M._vehicle_length(v)
+    length = M.vehicle_length(v)
     mode_names = [f"bending_{j + 1}" for j in range(st.n_modes)]
     tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
     mode_names += [f"slosh_{tk.name}" for tk in tanks]
@@ -296,11 +296,11 @@ def assemble(space: DesignSpace, pts: list[FlightPoint], aps: list[Autopilot],
                     vv["bending_frequency"] = float(b)
                 tag = f"{name}/bending{b:+.3f}"
                 fpd = disperse(fp, vv, length)
-                modes = M._mode_frequencies(fpd)
+                modes = M.mode_frequencies(fpd)
                 cases.append((k, tag, vv))
                 plants.append(open_plant(fpd, st.drift))
                 mw.append([modes.get(m, np.nan) for m in mode_names])
-                rng.append(M._omega_range(fpd, ap, modes))
+                rng.append(M.omega_range(fpd, ap, modes))
                 mu.append(fpd.mu_alpha)
                 dsc.append(1.0 + vv.get("delay", 0.0))
                 sl.append(k)
@@ -333,7 +333,7 @@ class Score:
 
 
 def excess_table(prob: Problem, r: BatchResult) -> tuple[F, list[str]]:
-    """Normalised requirement excess per case (> 0 missed, <= 0 met), the ``_passes`` rule."""
+    """Normalised requirement excess per case (> 0 missed, <= 0 met), the ``passes`` rule."""
     q = prob.st_m.requirements
     cap = prob.fo.surplus_cap
     nc = len(prob.cases)
@@ -580,7 +580,7 @@ def filters_yaml(att: tuple[Section, ...], rate: tuple[Section, ...], header: st
     return "\n".join(lines) + "\n" + yaml.safe_dump(d, sort_keys=False)
 
 
-def _pareto_metrics(s: Score) -> dict[str, float]:
+def pareto_metrics(s: Score) -> dict[str, float]:
     rig = [i for i, n in enumerate(s.req_names) if n in RIGID_REQS]
     mod = [i for i, n in enumerate(s.req_names) if n not in RIGID_REQS]
     bend = [i for i, n in enumerate(s.req_names) if n.startswith("mode:bending")]
@@ -635,7 +635,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
             raise AnalysisError(f"filter-opt: final design at t = {prob.points[k].time:g} s, "
                                 f"case '{name}': {exc}") from None
         exact.append(ev.report)
-        exact_pass.append(M._passes(ev.report, disperse(prob.points[k], vals, prob.length), st,
+        exact_pass.append(M.passes(ev.report, disperse(prob.points[k], vals, prob.length), st,
                                     prob.mode_names))
     ep = np.array(exact_pass, dtype=bool)
     checks = []
@@ -643,7 +643,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
         rows = []
         for k, fp in enumerate(prob.points):
             ev = M.evaluate(fp, aps[k], dict(vals), prob.length, st, st.drift, False)
-            rows.append(M._passes(ev.report, disperse(fp, dict(vals), prob.length), st,
+            rows.append(M.passes(ev.report, disperse(fp, dict(vals), prob.length), st,
                                   prob.mode_names))
         checks.append((", ".join(f"{k}={x:+g}" for k, x in vals.items()), dict(vals),
                        np.array(rows, dtype=bool)))
@@ -652,7 +652,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     for lam in cfg.analyses.filter_opt.pareto_weights:
         o = optimise(prob, opt.x, None, rigid_weight=float(lam), global_stage=False)
         s = score(prob, o.x)            # the metrics at the common (0.5) weighting
-        pareto.append({"weight": float(lam), "x": o.x, **_pareto_metrics(s)})
+        pareto.append({"weight": float(lam), "x": o.x, **pareto_metrics(s)})
     misses = _misses(prob, opt, after, ep, exact)
     nichols = {}
     for tag, sco, ap_list in (("before", initial, prob.autopilots),
@@ -809,7 +809,7 @@ def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> N
                              ("feasible", "1", "every requirement and C2 met")):
             out.add(f"{pg}/{k}", np.array([p[k] for p in res.pareto]), units, ln)
         out.add(f"{pg}/x", np.array([p["x"] for p in res.pareto]), "1", "design of each point")
-        chosen = _pareto_metrics(opt.score)
+        chosen = pareto_metrics(opt.score)
         for k in ("rigid_excess", "mode_excess", "worst_phase_margin_deg",
                   "worst_bending_peak_db"):
             out.attributes.setdefault(pg, {})[f"chosen_{k}"] = chosen[k]

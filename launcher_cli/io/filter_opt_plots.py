@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from launcher_cli.analyses.filter_opt import FilterOptResult, _pareto_metrics
+from launcher_cli.analyses.filter_opt import FilterOptResult, pareto_metrics
 from launcher_cli.io.plots import new_figure, save_figure
 from launcher_cli.physics.pitch_loop import sections_response
 
@@ -71,7 +71,7 @@ def plot_filter_opt(res: FilterOptResult, out_dir: Path, fmt: str = "png") -> li
         for p in res.pareto:
             ax.annotate(f"w={p['weight']:.2f}", (p["rigid_excess"], p["mode_excess"]),
                         fontsize=7)
-        c = _pareto_metrics(res.optimum.score)
+        c = pareto_metrics(res.optimum.score)
         ax.plot([c["rigid_excess"]], [c["mode_excess"]], "r*", ms=14, label="chosen design")
         ax.axvline(0, color="k", lw=0.6)
         ax.axhline(0, color="k", lw=0.6)

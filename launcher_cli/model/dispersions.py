@@ -12,7 +12,8 @@ from numpy.typing import NDArray
 
 from launcher_cli.physics.statistics import correlate, from_standard_normal
 
-__all__ = ["correlation_matrix", "dispersion_sample", "vertex_half_width", "dispersion_draws"]
+__all__ = ["correlation_matrix", "dispersion_sample", "vertex_half_width", "dispersion_draws",
+           "sample_matrix"]
 
 F = NDArray[np.float64]
 
@@ -69,3 +70,12 @@ def dispersion_draws(dispersions: dict[str, Any], n: int, seed: int,
     """``n`` seeded draws (fractions) from ``vehicle.dispersions``
     (:func:`dispersion_sample` for 0..n-1; ``margins`` and ``sdre-fos-sim``)."""
     return [dispersion_sample(dispersions, seed, i, correlations) for i in range(n)]
+
+
+def sample_matrix(dispersions: dict[str, Any], correlations: Any, n: int, seed: int,
+                  stream: int | None) -> tuple[list[str], np.ndarray]:
+    """The dispersion names and the (n, len(names)) matrix of samples 0..n-1
+    (:func:`dispersion_sample` with ``stream``), for a campaign plan."""
+    names = list(dispersions)
+    rows = [dispersion_sample(dispersions, seed, i, correlations, stream) for i in range(n)]
+    return names, np.array([[r[k] for k in names] for r in rows]).reshape(n, len(names))
