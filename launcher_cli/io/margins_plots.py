@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from launcher_cli.analyses.margins import MarginsResult, delay_requirement_of, plot_grid
+from launcher_cli.analyses.stability import MarginsResult, delay_requirement_of, plot_grid
 from launcher_cli.io.plots import new_figure, save_figure
 
 __all__ = ["plot_margins"]
