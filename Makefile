@@ -43,7 +43,9 @@ upgrade-deps:
 # $(RESULTS)/report/index.html and $(RESULTS)/summary.json from the results files.  Two
 # analyses at a time (REPORT_JOBS; a -j on the command line wins), each rule printing its
 # "[time] ANALYSIS CONFIG: N s"; filter-opt finds the loops margins evaluated in the margins
-# cache ($(RESULTS)/.make/margins-cache, content-addressed: a changed input is a new entry).
+# cache ($(RESULTS)/.make/margins-cache, content-addressed: a changed input is a new entry),
+# and both share their loops among REPORT_JOBS processes (LVDYN_MARGINS_WORKERS); filter-opt's
+# design run is warm-started from its result (REPORT_SETS in scripts/analyses.py).
 RESULTS ?= results
 CONFIG_DIR ?= configs
 LVDYN := $(abspath $(BIN))/lvdyn
@@ -58,8 +60,14 @@ DEPS_MK := $(RESULTS)/.make/analyses.mk
 
 ifneq ($(filter report,$(MAKECMDGOALS)),)
 -include $(DEPS_MK)
-MAKEFLAGS += -j$(REPORT_JOBS) --output-sync=target
 export LVDYN_MARGINS_CACHE := $(abspath $(RESULTS))/.make/margins-cache
+export LVDYN_MARGINS_WORKERS ?= $(REPORT_JOBS)
+ifeq ($(strip $(MAKECMDGOALS)),report)          # not beside another goal (make test report)
+MAKEFLAGS += -j$(REPORT_JOBS)
+ifneq ($(filter output-sync,$(.FEATURES)),)      # GNU make 4: each job's lines together
+MAKEFLAGS += --output-sync=target
+endif
+endif
 endif
 
 $(DEPS_MK): $(shell find $(CONFIG_DIR) -name '*.yaml' -o -name '*.yml') scripts/analyses.py \

@@ -2,7 +2,7 @@
 
 Flight points come from the ascent (flown by ``trajectory``, or read from a trajectory
 results file with ``--trajectory``) or from ``analyses.margins.flight_points``.  At each
-point the vehicle is frozen (:mod:`launcher_cli.analyses.flight_point`), its linear loop
+point the vehicle is frozen (:mod:`launcher_cli.model.flight_point`), its linear loop
 built (:mod:`launcher_cli.physics.pitch_loop`) and its margins evaluated
 (:mod:`launcher_cli.physics.margins`) for the nominal vehicle, the vertex corners of
 ``vehicle.dispersions`` and optional Monte Carlo cases.

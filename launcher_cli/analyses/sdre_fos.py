@@ -2,7 +2,7 @@
 
 Plants: the paper's example (our reading: the Mracek-Cloutier pitch-plane benchmark), the
 launcher's rigid pitch plane with drift at a flight point of the ascent (the shared
-flight-point model of :mod:`launcher_cli.analyses.flight_point`), or a user plant given by
+flight-point model of :mod:`launcher_cli.model.flight_point`), or a user plant given by
 expressions.  Tracking: regulation about the trim point of the command (the paper's law),
 optionally with integral action; Mach and the flight-path angle of the benchmark are
 scheduling states (their reference is their current estimate, so only alpha and q errors

@@ -4,7 +4,7 @@ A :class:`CampaignPlan` says what one sample computes (``evaluate`` on a chunk o
 after ``prepare`` has turned the plan's picklable ``recipe`` into whatever the analysis
 needs, once per process), which per-sample arrays come out (``quantities``), which scalars
 the statistics summarise and which requirements they count.  Sample ``i``'s parameters come
-from ``SeedSequence(seed, spawn_key=(i,))`` (:func:`~launcher_cli.analyses.flight_point.
+from ``SeedSequence(seed, spawn_key=(i,))`` (:func:`~launcher_cli.model.dispersions.
 dispersion_sample`) and are drawn by the driver, so no result depends on the number of
 workers, the chunking or the order in which chunks complete.
 
