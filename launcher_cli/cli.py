@@ -268,7 +268,7 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
 
             written += plot_campaign(outcome, target, fmt.value)
     if not quiet:
-        from launcher_cli.analyses.campaign import summary_lines
+        from launcher_cli.model.campaign import summary_lines
 
         for line in summary_lines(outcome.plan, outcome.stats):
             out.print(line, markup=False)
@@ -470,7 +470,7 @@ def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants;
     with --monte-carlo N, N dispersed launcher plants (vehicle.dispersions)."""
     if monte_carlo is not None:
-        cases = _lazy_module("launcher_cli.analyses.campaign_cases")
+        cases = _lazy_module("launcher_cli.analyses.sdre_fos")
 
         def plan(loaded: Any, step: Any) -> Any:
             st = loaded.config.analyses.sdre_fos

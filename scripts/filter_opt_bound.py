@@ -29,8 +29,9 @@ from dataclasses import replace
 import numpy as np
 
 from launcher_cli.analyses import margins as M
-from launcher_cli.analyses.flight_point import autopilot_at, flight_points
 from launcher_cli.config import load_config
+from launcher_cli.model.flight_point import flight_points
+from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.pitch_loop import disperse, loop
 
 CORNERS = [{}, {"normal_force_slope": 0.3, "control_effectiveness": -0.3},
@@ -57,7 +58,7 @@ def main() -> None:
     pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, False)
     rig = flight_points(cfg, conds, 0, st.element_length_m, False)
     assert cfg.vehicle is not None
-    length = M._vehicle_length(cfg.vehicle)
+    length = M.vehicle_length(cfg.vehicle)
     w = np.geomspace(0.05, 2000.0, 20000)
     grid = np.geomspace(0.25, 2.0, 10)
     for fp, fr in zip(pts, rig, strict=True):
