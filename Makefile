@@ -23,9 +23,11 @@ lint: $(STAMP)
 	$(BIN)/mypy launcher_cli/physics
 	$(BIN)/lint-imports
 
-# pytest over every core (pytest-xdist; each test module stays on one worker, so its
-# module-scoped fixtures are computed once); the ten slowest tests are listed at the end.
-test: lint docs
+# The linters and the docs build side by side (one core each), then pytest over every core
+# (pytest-xdist; each test module stays on one worker, so its module-scoped fixtures are
+# computed once); the ten slowest tests are listed at the end.
+test: $(STAMP)
+	$(MAKE) --no-print-directory -j2 lint docs
 	$(BIN)/pytest -q -n auto --dist loadscope --durations=10
 
 # The documentation site (docs/, Sphinx): docs/_build/html/index.html.  Warnings are errors,
