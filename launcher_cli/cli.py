@@ -203,7 +203,7 @@ def _write_plain(text: str) -> None:
 
 McOpt = Annotated[int | None, typer.Option(
     "--monte-carlo", min=1, help="run a Monte Carlo campaign of N dispersed samples into "
-    "OUT/<name>_campaign.h5 (README, 'Monte Carlo campaigns')", show_default=False)]
+    "OUT/<name>_campaign.h5 (docs/campaigns.md)", show_default=False)]
 WorkersOpt = Annotated[int | None, typer.Option(
     "--workers", min=1, help="campaign: Dask LocalCluster processes; 1 runs serially in "
     r"this process \[default: the machine's cores]", show_default=False)]
@@ -407,7 +407,8 @@ def _epilog(name: str, sub: str, module: str) -> str:
     the exit codes."""
     return (f"Example: lvdyn {name} configs/launcher.yaml --out results/run1 --set "
             f"analyses.{module}.KEY=VALUE\n\n"
-            f"Config section: analyses.{module} (see README.md, 'lvdyn {sub}'); check a "
+            f"Config section: analyses.{module} (see docs/"
+            f"{ {'hopf': 'hopf-locus'}.get(name, name)}.md); check a "
             f"config with 'lvdyn validate CONFIG.yaml'.\n\n"
             f"Writes OUT/{sub}.h5 and plots OUT/{sub}_<what>.<format>, all or nothing.\n\n"
             + _EXIT_CODES)
@@ -494,7 +495,7 @@ def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
 
 @app.command("margins", epilog="Example: lvdyn margins configs/launcher.yaml --trajectory "
              "results/launcher/trajectory.h5 --fail-on-violation\n\nConfig: "
-             "analyses.margins (README, section lvdyn margins).\n\n" + _EXIT_CODES
+             "analyses.margins (docs/margins.md).\n\n" + _EXIT_CODES
              + " 3 a requirement is missed (with --fail-on-violation).")
 def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
             trajectory: Annotated[Path | None, typer.Option(

@@ -3,7 +3,7 @@
 Axis convention (one for the whole tool): x is the station along the vehicle axis, measured
 from the nose tip of the lift-off vehicle (x = 0), positive aft, in metres.  The pitch plane
 is (x, z) with z down; pitch angle theta is positive nose up; a lateral displacement or
-mode shape is positive in +z... (see README "Conventions").  Angles in config keys ending in
+mode shape is positive in +z... (see docs/conventions.md).  Angles in config keys ending in
 ``_deg`` are degrees and are converted to radians on entry to the physics layer; every other
 quantity is SI.
 """

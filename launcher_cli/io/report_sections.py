@@ -1,7 +1,7 @@
 """The report's section per analysis: tables, verdicts and figures from one results file.
 
 Each reader takes the open HDF5 file and fills a ``Section``; it reads datasets only (the
-layouts of ``README.md``), never recomputes an analysis. Verdict criteria come from the
+layouts of ``docs/results.md``), never recomputes an analysis. Verdict criteria come from the
 results file itself (requirements stored with margins, the settling band in the resolved
 config) except the orbit injection tolerance, which the config does not carry: the report
 uses ``ORBIT_TOLERANCE`` and says so in the criterion.

@@ -85,7 +85,7 @@ P_SEA_LEVEL = us76(0.0).pressure
 RELEASE_SEARCH_S, RELEASE_SEARCH_N = 10.0, 2001
 
 
-# Circularisation cut-off: |v_go| below 0.5 m/s (README "Guidance").
+# Circularisation cut-off: |v_go| below 0.5 m/s (docs/trajectory.md, "Guidance").
 CUTOFF_V_GO_M_S = 0.5
 
 

@@ -3,7 +3,7 @@
 Every analysis (``trajectory``, ``hopf``, ``sdre-fos-sim``, ``margins``, ``filter-opt``) takes
 its fin and jet forces, moment arms and actuator dynamics from here.
 
-Sign convention (README "Conventions"): stations x [m] from the nose tip, positive aft; body
+Sign convention (docs/conventions.md): stations x [m] from the nose tip, positive aft; body
 z down; pitch theta positive nose up.  A lateral force ``F`` along +z applied at station
 ``x`` has the pitch moment about the CG ``M_y = (x - x_cg) F``: a force pushing the tail
 down pitches the nose up.  Hence the *arm* of an effector is ``x - x_cg`` (positive aft of

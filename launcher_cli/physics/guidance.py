@@ -1,7 +1,7 @@
 """Ascent guidance: the commanded body frame ``C_ci(t, r, v)`` (columns: the commanded body
 axes x, y, z in ECI) of every flight phase, in numpy.
 
-The laws (README, ``lvdyn trajectory``, "Guidance"):
+The laws (docs/trajectory.md, "Guidance"):
 
 - :class:`AscentLaw`, solid stages: vertical rise; a pitch-over by ``kick`` in the launch
   plane; the kicked attitude held until the air-relative flight-path angle has come down to
@@ -34,8 +34,8 @@ __all__ = ["frame", "in_plane", "v_go", "target_plane_normal", "PitchProgramme",
 
 F = NDArray[np.float64]
 
-# Yaw steering (project choices, README "Guidance"): the out-of-plane velocity is spread
-# over the velocity still to be gained, estimated as V_ORBIT - |v| but not below
+# Yaw steering (project choices, docs/trajectory.md "Guidance"): the out-of-plane velocity
+# is spread over the velocity still to be gained, estimated as V_ORBIT - |v| but not below
 # TO_GAIN_MIN, and the yaw term (a direction cosine) is limited to YAW_MAX.
 V_ORBIT = 7.5e3          # [m/s] the order of the orbital speed to be reached
 TO_GAIN_MIN = 300.0      # [m/s]

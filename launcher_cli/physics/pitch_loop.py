@@ -4,7 +4,7 @@ One linear model serves ``margins`` and ``filter-opt``: rigid body with lateral 
 bending modes, slosh pendulums, effector, actuator, sensors, the flight computer's filters
 and gains, and the loop's pure delay.
 
-Conventions (README "Conventions"): stations x [m] from the nose tip, positive aft; z down;
+Conventions (docs/conventions.md): stations x [m] from the nose tip, positive aft; z down;
 theta nose up.  The reference flight is along the nominal velocity at speed V; z is the
 lateral (+z, down) displacement of the non-sloshing body's CG from it, so the angle of
 attack is ``alpha = theta + z'/V`` (no wind).  A force F along +z at station x gives the
@@ -568,7 +568,7 @@ def _sos_discrete(sections: tuple[Section, ...], name: str, signal: str, dt: flo
 
 
 def disperse(fp: FlightPoint, d: dict[str, float], length: float) -> FlightPoint:
-    """The flight point with dispersions ``d`` (name -> fraction, README "margins") applied.
+    """The flight point with dispersions ``d`` (name -> fraction, docs/margins.md) applied.
 
     Scale factors are ``1 + d``; ``cg`` and ``centre_of_pressure`` shift the station by
     ``d * length`` [m].  ``delay`` is applied to the loop, not here.  A mass change scales

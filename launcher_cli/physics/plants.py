@@ -133,7 +133,7 @@ class LauncherRigid:
 
     States ``(theta [rad], drift_velocity z' [m/s], q [rad/s])``, input the fin deflection
     ``delta [rad]`` (force along +z positive).  With ``alpha = theta + z'/V`` (no wind,
-    README "Conventions"), ``N = qbar S C_N_alpha sin(alpha)``, ``f = qbar k_fin``:
+    docs/conventions.md), ``N = qbar S C_N_alpha sin(alpha)``, ``f = qbar k_fin``:
 
     - ``theta' = q``
     - ``M z'' = -(T - D_A) sin(theta) - N + f delta``
