@@ -93,9 +93,23 @@ def test_mass_properties_analytic():
     assert mp.pitch_inertia == pytest.approx(9.0 * 3.0**2 / 18.0)
 
 
-def test_trajectory_reader_reads_the_formats_io_writes():
-    """The model layer's h5py reader of trajectory files accepts what io.h5 reads."""
-    from launcher_cli.io.h5 import READABLE_MAJORS
-    from launcher_cli.model.conditions import READABLE_MAJORS as MODEL_MAJORS
+def test_results_reader_names_a_foreign_or_unreadable_file(tmp_path):
+    """One reader of results files (io's show/report/compare and the model's flight
+    conditions): another analysis' file and a newer major format are refused by name."""
+    import h5py
 
-    assert MODEL_MAJORS == READABLE_MAJORS
+    from launcher_cli.errors import ConfigError
+    from launcher_cli.model.conditions import READABLE_MAJORS, open_results
+
+    def make(name, filetype, version):
+        path = tmp_path / name
+        with h5py.File(path, "w") as f:
+            f.attrs["filetype"], f.attrs["format_version"] = filetype, version
+        return path
+
+    ok = make("ok.h5", "lvdyn/trajectory", f"{READABLE_MAJORS[-1]}.0")
+    open_results(ok, "trajectory").close()
+    with pytest.raises(ConfigError, match="not an lvdyn trajectory results file"):
+        open_results(make("modes.h5", "lvdyn/modes", "2.0"), "trajectory")
+    with pytest.raises(ConfigError, match=r"format version 99\.0 is not readable"):
+        open_results(make("new.h5", "lvdyn/trajectory", "99.0"), "trajectory")

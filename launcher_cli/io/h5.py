@@ -19,13 +19,13 @@ from launcher_cli import __version__
 from launcher_cli.analyses.common import AnalysisResult
 from launcher_cli.errors import ConfigError
 from launcher_cli.io.staging import unique_temp_name
+from launcher_cli.model.conditions import open_results
 
 __all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_results"]
 
 # 2.0: sdre-fos-sim results moved from /sim (units "SI" on mixed arrays) to /sdre_fos, one
 # dataset per state and input with UDUNITS units; dimension scales everywhere.
 FORMAT_VERSION = "2.0"
-READABLE_MAJORS = ("1", "2")
 
 
 def _store(f: h5py.File, path: str, data: Any) -> h5py.Dataset:
@@ -116,31 +116,6 @@ def _attach_scales(f: h5py.File, result: AnalysisResult) -> None:
                     f[path].dims[axis].attach_scale(scale)
                 except RuntimeError as exc:
                     raise RuntimeError(f"{path}: attaching {scale_path}: {exc}") from None
-
-
-def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
-    """Open a results file for reading, checking its file type and format version."""
-    p = Path(path)
-    if not p.exists():
-        raise ConfigError(f"{p}: file not found")
-    if p.is_dir():
-        raise ConfigError(f"{p}: is a directory, not a results file")
-    try:
-        f = h5py.File(p, "r")
-    except OSError:
-        raise ConfigError(f"{p}: not an HDF5 file (lvdyn results files are HDF5, e.g. "
-                          "results/launcher/modes.h5)") from None
-    ft = str(f.attrs.get("filetype", ""))
-    if not ft.startswith("lvdyn/") or (subcommand and ft != f"lvdyn/{subcommand}"):
-        f.close()
-        raise ConfigError(f"{p}: not an lvdyn{' ' + subcommand if subcommand else ''} "
-                          f"results file (filetype '{ft}')")
-    major = str(f.attrs.get("format_version", "0")).split(".")[0]
-    if major not in READABLE_MAJORS:
-        f.close()
-        raise ConfigError(f"{p}: format version {f.attrs.get('format_version')} is not "
-                          f"readable by this lvdyn (reads {', '.join(READABLE_MAJORS)}.x)")
-    return f
 
 
 def read_dataset(path: str | Path, name: str) -> np.ndarray:

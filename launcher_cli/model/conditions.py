@@ -23,18 +23,34 @@ from launcher_cli.config.schema import FlightPointTable
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.flight_point import Conditions
 
-__all__ = ["trajectory_history", "conditions_at", "conditions_for", "READABLE_MAJORS"]
+__all__ = ["trajectory_history", "conditions_at", "conditions_for", "READABLE_MAJORS",
+           "open_results"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
 
-#: Major format versions of a results file this reader reads (the same as
-#: :data:`launcher_cli.io.h5.READABLE_MAJORS`; a test keeps them equal).
+#: Major format versions of a results file this lvdyn reads (``lvdyn show``, ``report``,
+#: ``compare`` and the flight-condition reader alike: :func:`open_results`).
 READABLE_MAJORS = ("1", "2")
 
 
-def _open_trajectory(path: str | Path) -> h5py.File:
-    """Open a trajectory results file, checking its file type and format version."""
+def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
+    """Open a results file for reading, checking its file type and format version.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The results file.
+    subcommand : str, optional
+        The analysis it must come from (filetype ``lvdyn/<subcommand>``); any lvdyn
+        results file when None.
+
+    Returns
+    -------
+    h5py.File
+        Open for reading; the caller closes it.  A missing, non-HDF5, foreign or
+        unreadable-version file is a :class:`ConfigError` naming the path.
+    """
     p = Path(path)
     if not p.exists():
         raise ConfigError(f"{p}: file not found")
@@ -46,13 +62,14 @@ def _open_trajectory(path: str | Path) -> h5py.File:
         raise ConfigError(f"{p}: not an HDF5 file (lvdyn results files are HDF5, e.g. "
                           "results/launcher/modes.h5)") from None
     ft = str(f.attrs.get("filetype", ""))
-    if ft != "lvdyn/trajectory":
+    if not ft.startswith("lvdyn/") or (subcommand and ft != f"lvdyn/{subcommand}"):
         f.close()
-        raise ConfigError(f"{p}: not an lvdyn trajectory results file (filetype '{ft}')")
-    major = str(f.attrs.get("format_version", "0")).split(".")[0]
-    if major not in READABLE_MAJORS:
-        f.close()
-        raise ConfigError(f"{p}: format version {f.attrs.get('format_version')} is not "
+        raise ConfigError(f"{p}: not an lvdyn{' ' + subcommand if subcommand else ''} "
+                          f"results file (filetype '{ft}')")
+    version = f.attrs.get("format_version")
+    if str(version if version is not None else "0").split(".")[0] not in READABLE_MAJORS:
+        f.close()               # the version read before: a closed file has no attributes
+        raise ConfigError(f"{p}: format version {version} is not "
                           f"readable by this lvdyn (reads {', '.join(READABLE_MAJORS)}.x)")
     return f
 
@@ -80,7 +97,7 @@ def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F
     ``mach``, ``thrust`` [N] (and the file's flight-condition times as ``fc_time``) of a
     trajectory results file, after checking that it comes from the config's vehicle and
     mission (a ConfigError names the first differing key)."""
-    with _open_trajectory(path) as f:
+    with open_results(path, "trajectory") as f:
         stored = f["/provenance/config_yaml"][()]
         stored = stored.decode() if isinstance(stored, bytes) else str(stored)
         g = f["/trajectory"]
