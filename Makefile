@@ -62,9 +62,9 @@ DEPS_MK := $(RESULTS)/.make/analyses.mk
 
 ifneq ($(filter report,$(MAKECMDGOALS)),)
 -include $(DEPS_MK)
-export LVDYN_MARGINS_CACHE := $(abspath $(RESULTS))/.make/margins-cache
-export LVDYN_MARGINS_WORKERS ?= $(REPORT_JOBS)
 ifeq ($(strip $(MAKECMDGOALS)),report)          # not beside another goal (make test report)
+export LVDYN_MARGINS_CACHE ?= $(abspath $(RESULTS))/.make/margins-cache
+export LVDYN_MARGINS_WORKERS ?= $(REPORT_JOBS)
 MAKEFLAGS += -j$(REPORT_JOBS)
 ifneq ($(filter output-sync,$(.FEATURES)),)      # GNU make 4: each job's lines together
 MAKEFLAGS += --output-sync=target

@@ -10,8 +10,6 @@ cd "$(dirname "$0")/.."
 fail_on_violation=0
 if [[ ${1:-} == --fail-on-violation ]]; then fail_on_violation=1; shift; fi
 out=${1:-results}
-# filter-opt finds the margin reports of the loops margins evaluated (as make report does)
-export LVDYN_MARGINS_CACHE=${LVDYN_MARGINS_CACHE:-$out/.make/margins-cache}
 plan=$(python3 scripts/analyses.py list configs/*.yaml) || {
   echo "FAILED: scripts/analyses.py (is the lvdyn venv's bin first on PATH?)" >&2; exit 2; }
 while read -r sub cfg from; do

@@ -590,3 +590,14 @@ def test_rigid_delay_margin_leaves_out_a_phase_stabilised_mode():
     assert rep.delay_margin == pytest.approx(min(d for d, _ in dms), rel=1e-8)
     assert rep.rigid_delay_margin == pytest.approx(min(rigid_dm), rel=1e-8)
     assert math.isfinite(rep.mode_phase_margin_deg["bending1"])
+
+
+def test_frequency_response_at_a_pole_is_not_finite_and_exact_elsewhere():
+    """A double integrator, L = 1/s^2 (closed form): at s = 0, a pole, the response is
+    not finite (the compiled elimination must not raise on the zero pivot); at w = 1 and 2
+    it is -1/w^2 to rounding (8 n u: the elimination of a 2 x 2 system)."""
+    a = np.array([[0.0, 1.0], [0.0, 0.0]])
+    b, c, d = np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.array([[0.0]])
+    out = frequency_response(a, b, c, d, np.array([0.0, 1.0, 2.0]))
+    assert not np.isfinite(out[0])
+    np.testing.assert_allclose(out[1:], [-1.0, -0.25], rtol=16 * np.finfo(float).eps, atol=0)

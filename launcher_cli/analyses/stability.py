@@ -142,21 +142,26 @@ def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
 CACHE_ENV = "LVDYN_MARGINS_CACHE"
 
 
-_CODE: list[bytes] = []
-
-
 def _code_digest() -> bytes:
     """What a margin report depends on besides its arguments: this package's sources, the
-    numerical libraries' versions and the interpreter."""
-    if not _CODE:
-        import scipy
+    numerical libraries' versions (numba's and llvmlite's too: the frequency response is
+    compiled) and the interpreter."""
+    import llvmlite
+    import numba
+    import scipy
 
-        h = hashlib.sha256(f"{sys.version}|{np.__version__}|{scipy.__version__}".encode())
-        root = Path(__file__).resolve().parents[1]
-        for f in sorted(root.rglob("*.py")):
-            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
-        _CODE.append(h.digest())
-    return _CODE[0]
+    h = hashlib.sha256(f"{sys.version}|{np.__version__}|{scipy.__version__}|"
+                       f"{numba.__version__}|{llvmlite.__version__}".encode())
+    root = Path(__file__).resolve().parents[1]
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.digest()
+
+
+#: Taken when this module is imported (with the cache on), so that it is the digest of the
+#: code this process runs: sources edited during a long run do not file its reports under
+#: the new code's key.
+_CODE: bytes | None = _code_digest() if os.environ.get(CACHE_ENV) else None
 
 
 def _memo(fn: Callable[..., MarginReport], *args: Any, **kw: Any) -> MarginReport:
@@ -167,14 +172,16 @@ def _memo(fn: Callable[..., MarginReport], *args: Any, **kw: Any) -> MarginRepor
     where = os.environ.get(CACHE_ENV)
     if not where:
         return fn(*args, **kw)
-    key = hashlib.sha256(_code_digest() + pickle.dumps(
+    if _CODE is None:           # the variable was set after this module was imported
+        return fn(*args, **kw)
+    key = hashlib.sha256(_CODE + pickle.dumps(
         (fn.__module__, fn.__qualname__, args, sorted(kw.items())), protocol=4)).hexdigest()
     path = Path(where) / key[:2] / f"{key}.pkl"
     try:
         rep = pickle.loads(path.read_bytes())
         if isinstance(rep, MarginReport):
             return rep
-    except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ValueError):
+    except Exception:           # noqa: BLE001 - any unreadable or foreign entry: recompute
         pass
     rep = fn(*args, **kw)
     try:
@@ -261,7 +268,8 @@ def evaluate_all(jobs: list[Job]) -> Iterator[Evaluation | ArithmeticError |
     # spawn, not fork: nothing of this process (threads, open files) is inherited; leaving
     # the block early (an error, Ctrl-C) terminates the workers
     with multiprocessing.get_context("spawn").Pool(n) as pool:
-        yield from pool.imap(_evaluate_job, jobs)
+        results = pool.map(_evaluate_job, jobs)      # the workers end with this block
+    yield from results
 
 def discrete_report(fpd: FlightPoint, ap: Autopilot, values: dict[str, float],
                      st: MarginsSettings, drift: bool, modes: dict[str, float]

@@ -255,12 +255,17 @@ def _hess_solve(h, b, c, d, s):  # pragma: no cover - compiled
                 t = rhs[k]
                 rhs[k] = rhs[k + 1]
                 rhs[k + 1] = t
+            if mat[k, k] == 0:      # then mat[k + 1, k] is 0 too: nothing to eliminate
+                continue
             l = mat[k + 1, k] / mat[k, k]
             for q in range(k + 1, n):
                 mat[k + 1, q] -= l * mat[k, q]
             rhs[k + 1] -= l * rhs[k]
         acc_out = d + 0j
         for k in range(n - 1, -1, -1):
+            if mat[k, k] == 0:          # s is a pole: numba raises on a complex 0 division
+                acc_out = complex(math.inf, math.nan)
+                break
             acc = rhs[k]
             for q in range(k + 1, n):
                 acc -= mat[k, q] * x[q]
