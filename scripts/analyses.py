@@ -164,8 +164,10 @@ def main(argv: list[str]) -> int:
                         if p[2] == cfg and p[0] == AFTER.get(sub))
         order += f" {before[i]}" if i in before else ""
         label = shlex.quote(f"{sub} {cfg}")
-        print(f"{target}: {' '.join(str(d) for d in deps)}{extra} $(ANALYSIS_SRC) | $(STAMP)"
-              f"{order}")
+        # the overrides below are an input too: a changed REPORT_SETS reruns the analysis
+        sets_src = " scripts/analyses.py" if sub in REPORT_SETS else ""
+        print(f"{target}: {' '.join(str(d) for d in deps)}{extra}{sets_src} $(ANALYSIS_SRC) | "
+              f"$(STAMP){order}")
         more += "".join(f" --set {shlex.quote(x)}" for x in REPORT_SETS.get(sub, []))
         print(f"\t$(TIMED) {label} $(LVDYN) {sub} {shlex.quote(str(cfg))} --out "
               f"{shlex.quote(out_dir)}{more} --quiet $(LVDYN_FLAGS)")
