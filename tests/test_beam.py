@@ -24,6 +24,8 @@ Tolerances against a reference (u = machine epsilon):
   truncation h^2 |d3Z/dx3| and rounding u / h, both below 1e-10; 1e-7.
 - test_rigid_link_point_mass_equals_stiff_massless_extension: 2e-4, the 1000x stiffer
   extension's own flexibility (measured 3.3e-5).
+- test_small_model_with_massless_segment_and_positive_shift: the same solver about its
+  default shift; 1e-9, the Ritz step's accuracy on omega (both runs end with it).
 """
 
 from __future__ import annotations
@@ -243,3 +245,21 @@ def test_rigid_modes_are_excluded():
     np.testing.assert_allclose(sol.modes.omega, analytic_uniform(2), rtol=1e-6)
     assert len(sol.modes.rigid_omega) == 2
     assert np.all(sol.modes.rigid_omega < 1e-3 * sol.modes.omega[0])
+
+
+def test_small_model_with_massless_segment_and_positive_shift():
+    """A small model (dense start) with a massless segment (M singular) and a shift above the
+    first eigenvalue (K - shift M indefinite): the modes of the default (negative) shift.
+    Reference: the same solver about its default shift; 1e-9, both converge to the Ritz
+    step's accuracy (1e-9 on omega, test_fine_mesh_keeps_full_accuracy)."""
+    from launcher_cli.physics.beam import assemble, free_free_modes, make_mesh
+
+    a = np.array
+    seg = Segments(a([0.0, 4.0]), a([4.0, 10.0]), a([100.0, 0.0]), a([100.0, 0.0]),
+                   a([2e7, 2e7]), a([2e7, 2e7]))
+    mesh = make_mesh(seg, 2.0, a([]))
+    k, m = assemble(seg, mesh)
+    assert np.linalg.matrix_rank(m.toarray()) < m.shape[0]          # M is singular
+    ref = free_free_modes(k, m, mesh.nodes, 2)
+    shifted = free_free_modes(k, m, mesh.nodes, 2, shift=2.0 * ref.omega[0] ** 2)
+    np.testing.assert_allclose(shifted.omega, ref.omega, rtol=1e-9)

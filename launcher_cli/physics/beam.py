@@ -336,9 +336,18 @@ def free_free_modes(k: sp.spmatrix, m: sp.spmatrix, nodes: F, n_modes: int,
         # segment) does not break: the rigid pair first, then the lowest modes
         try:
             mu, vd = sla.eigh(m.toarray(), (k - shift * m).toarray())
-        except np.linalg.LinAlgError:            # K - shift M indefinite: a positive shift
-            mu, vd = sla.eigh(k.toarray(), m.toarray())
-            mu = 1.0 / (mu - shift)
+        except np.linalg.LinAlgError:
+            # K - shift M indefinite (a shift above the first eigenvalue): solve about a
+            # negative shift s, where K - s M is definite (every rigid motion carries mass),
+            # then order by the distance to ``shift``: lambda = s + 1 / mu (a massless
+            # direction, mu = 0, is at infinity)
+            s = -abs(float(shift))
+            mu_s, vd = sla.eigh(m.toarray(), (k - s * m).toarray())
+            with np.errstate(divide="ignore"):
+                lam = s + 1.0 / mu_s
+                mu = 1.0 / (lam - shift)
+            rigid = np.argsort(-mu_s)[:2]                       # lambda = 0: mu_s largest
+            mu[rigid] = np.inf
         x = vd[:, np.argsort(-np.abs(mu))[2:p + 2]]
     x = deflate(x, copy=True)
     mx = bb.band_symv(mb, x)
