@@ -56,7 +56,11 @@ def main() -> None:
 
     from launcher_cli.analyses.margins import campaign_plan
     from launcher_cli.config import load_config
-    from launcher_cli.io.campaign_h5 import run_campaign_file
+    from launcher_cli.io.campaign_h5 import campaign_store
+    from launcher_cli.model.campaign import run_campaign
+
+    def run_campaign_file(plan, out_dir, config_yaml, command, **kw):  # type: ignore[no-untyped-def]
+        return run_campaign(plan, campaign_store(out_dir, plan, config_yaml, command), **kw)
 
     loaded = load_config(ROOT / "configs" / "launcher.yaml",
                          [TABLE, "analyses.margins.times_s=null"])

@@ -239,7 +239,8 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
     failed, 130/143 on an interruption (the partial file is kept for --resume)."""
     with _guard():
         from launcher_cli.config import load_config
-        from launcher_cli.io.campaign_h5 import campaign_paths, run_campaign_file
+        from launcher_cli.io.campaign_h5 import campaign_paths, campaign_store
+        from launcher_cli.model.campaign import run_campaign
 
         if out_dir is not None and not str(out_dir).strip():
             raise ConfigError("--out '': the output directory is empty")
@@ -252,8 +253,8 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
         try:
             with _progress(quiet) as step:
                 plan = planner(loaded, step)
-                outcome = run_campaign_file(plan, target, loaded.resolved_yaml(), command,
-                                            resume, workers, scheduler, chunk, step)
+                store = campaign_store(target, plan, loaded.resolved_yaml(), command, resume)
+                outcome = run_campaign(plan, store, workers, scheduler, chunk, step)
         except (KeyboardInterrupt, _Terminated) as exc:
             code = 130 if isinstance(exc, KeyboardInterrupt) else 143
             if partial.exists():

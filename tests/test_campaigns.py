@@ -44,7 +44,7 @@ from launcher_cli.analyses.sdre_fos import sdre_plan
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
 from launcher_cli.config.schema import Correlation, Dispersion
-from launcher_cli.io.campaign_h5 import campaign_paths, run_campaign_file
+from launcher_cli.io.campaign_h5 import campaign_paths, campaign_store
 from launcher_cli.model import campaign as C
 from launcher_cli.model.dispersions import dispersion_draws, dispersion_sample
 from launcher_cli.physics import statistics as S
@@ -66,6 +66,12 @@ ASCENT = ["mission.guidance.upper_pitch_rate_deg_s=-0.18", "analyses.trajectory.
           "mission.dispersions={thrust: {kind: normal, sigma_fraction: 0.01}, isp: "
           "{kind: truncated_normal, sigma_fraction: 0.005, truncation_sigmas: 3.0}}"]
 
+
+
+def run_campaign_file(plan, out_dir, config_yaml, command, resume=False, **kw):
+    """A campaign into ``out_dir``'s file, as the CLI runs it."""
+    return C.run_campaign(plan, campaign_store(out_dir, plan, config_yaml, command, resume),
+                          **kw)
 
 def _margins_plan(n=6, seed=3):
     loaded = load_config(CONFIGS / "launcher.yaml", CHEAP)

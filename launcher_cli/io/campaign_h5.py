@@ -15,12 +15,17 @@ Layout (``/campaign``): ``sample`` (n) index = spawn key, ``parameter_names``,
 ``statistics/...`` (percentiles, requirement probabilities with intervals, worst samples,
 rank correlations).  Root attributes as :mod:`launcher_cli.io.h5` plus ``complete``; the
 ``/campaign`` group's ``seed`` and ``n_samples``.
+
+This module only writes what it is handed: :func:`launcher_cli.model.campaign.run_campaign`
+schedules the samples and computes the statistics; :func:`campaign_store` gives it the
+file to keep them in.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +35,9 @@ import numpy as np
 from launcher_cli import __version__
 from launcher_cli.errors import ConfigError
 from launcher_cli.io.h5 import FORMAT_VERSION
-from launcher_cli.model.campaign import CampaignPlan, Outcome, connect, execute, statistics
+from launcher_cli.model.campaign import CampaignPlan, Outcome
 
-__all__ = ["CampaignFile", "run_campaign_file", "campaign_paths", "CampaignOutcome"]
+__all__ = ["CampaignFile", "campaign_store", "campaign_paths"]
 
 G = "/campaign"
 
@@ -51,8 +56,10 @@ class CampaignFile:
     """The partial file of one campaign: created fresh, or reopened for ``--resume``."""
 
     def __init__(self, path: Path, plan: CampaignPlan, config_yaml: str, command: str,
-                 resume: bool) -> None:
+                 resume: bool, final: Path | None = None) -> None:
         self.path = path
+        self.final = final if final is not None else campaign_paths(path.parent,
+                                                                    plan.subcommand)[0]
         self.plan = plan
         if resume:
             self.f = self._reopen(config_yaml)
@@ -174,7 +181,15 @@ class CampaignFile:
     def arrays(self) -> dict[str, np.ndarray]:
         return {q: np.asarray(self.f[f"{G}/results/{q}"][()]) for q in self.plan.quantities}
 
-    def finish(self, stats: dict[str, tuple[Any, str, str]], final: Path) -> Path:
+    def sample_status(self) -> np.ndarray:
+        return self.status
+
+    def errors(self) -> list[tuple[int, str]]:
+        err = self.f[f"{G}/error"][()]
+        return [(int(i), (err[i].decode() if isinstance(err[i], bytes) else str(err[i])))
+                for i in np.flatnonzero(self.status == 2)]
+
+    def finish(self, stats: dict[str, tuple[Any, str, str]]) -> Path:
         """Write the statistics, mark the file complete and rename it into place."""
         g = self.f[G]
         if "statistics" in g:
@@ -190,56 +205,25 @@ class CampaignFile:
             d.attrs["long_name"] = ln
         self.f.attrs["complete"] = 1
         self.f.close()
-        os.replace(self.path, final)
-        return final
+        os.replace(self.path, self.final)
+        return self.final
 
     def close(self) -> None:
         if self.f.id.valid:
             self.f.close()
 
 
-class CampaignOutcome:
-    def __init__(self, plan: CampaignPlan, path: Path, stats: dict[str, tuple[Any, str, str]],
-                 errors: list[tuple[int, str]]) -> None:
-        self.plan = plan
-        self.path = path
-        self.stats = stats
-        self.errors = errors
-
-    @property
-    def n_failed(self) -> int:
-        return len(self.errors)
-
-
-def run_campaign_file(plan: CampaignPlan, out_dir: Path, config_yaml: str, command: str,
-                      resume: bool = False, workers: int | None = None,
-                      scheduler: str | None = None, chunk: int | None = None,
-                      progress: Any = None, client: Any = None) -> CampaignOutcome:
-    """Run (or resume) a campaign into ``out_dir``: the partial file grows chunk by chunk;
-    at the end the statistics are added and the file renamed to its final name."""
+def campaign_store(out_dir: Path, plan: CampaignPlan, config_yaml: str, command: str,
+                   resume: bool = False) -> Callable[[], CampaignFile]:
+    """The opener of a campaign's file in ``out_dir`` for
+    :func:`launcher_cli.model.campaign.run_campaign`: the partial file, created (refused
+    where an unfinished campaign is already there) or reopened for ``resume``."""
     final, partial = campaign_paths(out_dir, plan.subcommand)
-    if not resume and partial.exists():
-        raise ConfigError(f"{partial}: an unfinished campaign is here: continue it with "
-                          "--resume, or delete the file to start again")
-    own = None
-    if scheduler is not None and client is None:   # a bad address: exit 2, nothing written
-        client = own = connect(scheduler)
-    try:
-        cf = CampaignFile(partial, plan, config_yaml, command, resume)
-    except BaseException:
-        if own is not None:
-            own.close()
-        raise
-    try:
-        execute(plan, cf.todo(), cf.write_chunk, workers, None, chunk, progress, client,
-                already=cf.counts())
-        stats = statistics(plan, cf.arrays(), cf.status)
-        err = cf.f[f"{G}/error"][()]
-        errors = [(int(i), (err[i].decode() if isinstance(err[i], bytes) else str(err[i])))
-                  for i in np.flatnonzero(cf.status == 2)]
-        path = cf.finish(stats, final)
-    finally:
-        cf.close()
-        if own is not None:
-            own.close()
-    return CampaignOutcome(plan, path, stats, errors)
+
+    def open_file() -> CampaignFile:
+        if not resume and partial.exists():
+            raise ConfigError(f"{partial}: an unfinished campaign is here: continue it with "
+                              "--resume, or delete the file to start again")
+        return CampaignFile(partial, plan, config_yaml, command, resume, final)
+
+    return open_file

@@ -10,9 +10,12 @@ workers, the chunking or the order in which chunks complete.
 
 :func:`execute` runs the missing samples in chunks: in-process when ``workers == 1`` (no
 Dask), else on a ``dask.distributed`` cluster (a ``LocalCluster`` of ``workers`` processes,
-or the scheduler at ``scheduler``), handing each finished chunk to a sink (the incremental
-HDF5 writer of :mod:`launcher_cli.io.campaign_h5`).  A sample that raises is returned as its
-error message; it never stops the campaign.  :func:`statistics` summarises the arrays.
+or the scheduler at ``scheduler``), handing each finished chunk to a sink.  A sample that
+raises is returned as its error message; it never stops the campaign.  :func:`statistics`
+summarises the arrays.  :func:`run_campaign` is the whole run: it connects to the
+scheduler, opens the campaign's store (a :class:`CampaignStore`: the incremental HDF5 file
+of :mod:`launcher_cli.io.campaign_h5`, which only writes what it is handed), executes the
+samples the store has not got, and hands it the statistics.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ import os
 import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,8 +39,9 @@ from launcher_cli.physics.statistics import (
     wilson_interval,
 )
 
-__all__ = ["Quantity", "CampaignPlan", "execute", "statistics", "chunk_size", "run_chunk",
-           "each_sample", "summary_lines", "WORST_SAMPLES", "CONFIDENCE", "MAX_CHUNK"]
+__all__ = ["Quantity", "CampaignPlan", "CampaignStore", "CampaignOutcome", "execute",
+           "run_campaign", "statistics", "chunk_size", "run_chunk", "each_sample",
+           "summary_lines", "WORST_SAMPLES", "CONFIDENCE", "MAX_CHUNK"]
 
 F = NDArray[np.float64]
 Outcome = dict[str, Any] | str          # a sample's arrays, or its error message
@@ -233,6 +238,77 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
         for obj in own:
             obj.close()
     return done, failed
+
+
+class CampaignStore(Protocol):
+    """Where a campaign's samples are kept while it runs (:func:`run_campaign` drives it)."""
+
+    def todo(self) -> list[int]:
+        """The samples not computed yet."""
+
+    def counts(self) -> tuple[int, int]:
+        """(done, failed) so far."""
+
+    def write_chunk(self, indices: list[int], outs: list[Outcome]) -> None:
+        """Keep one finished chunk."""
+
+    def arrays(self) -> dict[str, F]:
+        """Every quantity's per-sample array (NaN where not computed)."""
+
+    def sample_status(self) -> NDArray[np.int8]:
+        """Per sample: 0 not run, 1 ok, 2 failed."""
+
+    def errors(self) -> list[tuple[int, str]]:
+        """(sample, message) of every failed sample."""
+
+    def finish(self, stats: dict[str, tuple[Any, str, str]]) -> Path:
+        """Add the statistics and put the finished campaign in its place; its path."""
+
+    def close(self) -> None:
+        """Release the store (a finished or interrupted run)."""
+
+
+@dataclass
+class CampaignOutcome:
+    """A finished campaign: its plan, where it was written, its statistics and failures."""
+
+    plan: CampaignPlan
+    path: Path
+    stats: dict[str, tuple[Any, str, str]]
+    errors: list[tuple[int, str]]
+
+    @property
+    def n_failed(self) -> int:
+        return len(self.errors)
+
+
+def run_campaign(plan: CampaignPlan, open_store: Callable[[], CampaignStore],
+                 workers: int | None = None, scheduler: str | None = None,
+                 chunk: int | None = None, progress: Progress | None = None,
+                 client: Any = None) -> CampaignOutcome:
+    """Run (or resume) a campaign: connect (a bad scheduler address fails before any store
+    is opened, so nothing is written), open the store, compute the samples it lacks chunk
+    by chunk (:func:`execute`), then hand it the statistics."""
+    own = None
+    if scheduler is not None and client is None:
+        client = own = connect(scheduler)
+    try:
+        store = open_store()
+    except BaseException:
+        if own is not None:
+            own.close()
+        raise
+    try:
+        execute(plan, store.todo(), store.write_chunk, workers, None, chunk, progress, client,
+                already=store.counts())
+        stats = statistics(plan, store.arrays(), store.sample_status())
+        errors = store.errors()
+        path = store.finish(stats)
+    finally:
+        store.close()
+        if own is not None:
+            own.close()
+    return CampaignOutcome(plan, path, stats, errors)
 
 
 # ----------------------------------------------------------------------------- statistics
