@@ -44,7 +44,7 @@ from launcher_cli.analyses.sdre_fos import sdre_plan
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
 from launcher_cli.config.schema import Correlation, Dispersion
-from launcher_cli.io.campaign_h5 import campaign_paths, campaign_store
+from launcher_cli.io.campaign_h5 import CampaignFile, campaign_paths, campaign_store
 from launcher_cli.model import campaign as C
 from launcher_cli.model.dispersions import dispersion_draws, dispersion_sample
 from launcher_cli.physics import statistics as S
@@ -325,7 +325,8 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, mon
     assert partial.exists() and not final.exists()
     with h5py.File(partial, "r") as f:
         assert f.attrs["complete"] == 0
-        assert list(f["/campaign/status"][()]) == [1, 1, 0, 0, 0, 0]
+    kept = CampaignFile(partial, plan, yaml, "x", resume=True)
+    assert list(kept.status) == [1, 1, 0, 0, 0, 0]
     with pytest.raises(Exception, match="unfinished campaign"):
         run_campaign_file(plan, tmp_path / "cut", yaml, "x", workers=1)
     calls = []
@@ -335,6 +336,52 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, mon
                              chunk=3)
     assert calls == [plan.values(i) for i in range(2, 6)]   # only the missing ones
     assert not partial.exists()
+    _same_file(full.path, done.path)
+
+
+def test_a_failed_write_leaves_the_campaign_resumable(tmp_path, monkeypatch):
+    """Issue 25: a disk that fills up while a chunk is written (ENOSPC from the write) is one
+    error naming the file (exit 1), leaves no partial chunk, keeps the chunks written before
+    it, and --resume then gives the uninterrupted run's file; so does a full disk when the
+    final file is written.  Reference: the uninterrupted run, bit-identical (same process,
+    same operations: test_resume_after_an_interruption_gives_the_uninterrupted_file)."""
+    import errno
+
+    from launcher_cli.errors import AnalysisError
+    from launcher_cli.io import campaign_h5 as H
+
+    loaded, plan = _margins_plan(6)
+    yaml = loaded.resolved_yaml()
+    full = run_campaign_file(plan, tmp_path / "full", yaml, "x", workers=1, chunk=2)
+    real_savez, calls = np.savez, []
+
+    def savez_full_on_second(fh, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            fh.write(b"half a chunk")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_savez(fh, **kw)
+
+    monkeypatch.setattr(H.np, "savez", savez_full_on_second)
+    with pytest.raises(AnalysisError, match="No space left on device.*--resume") as e:
+        run_campaign_file(plan, tmp_path / "cut", yaml, "x", workers=1, chunk=2)
+    assert e.value.exit_code == 1 and "\n" not in str(e.value)
+    final, partial = campaign_paths(tmp_path / "cut", "margins")
+    assert not final.exists()
+    assert [c.name for c in H.chunk_dir(partial).iterdir()] == ["chunk-000000000-00002.npz"]
+    monkeypatch.setattr(H.np, "savez", real_savez)
+    real_copy = H.shutil.copyfile
+
+    def copy_full(a, b):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(H.shutil, "copyfile", copy_full)
+    with pytest.raises(AnalysisError, match="finished campaign"):
+        run_campaign_file(plan, tmp_path / "cut", yaml, "x", resume=True, workers=1, chunk=2)
+    assert not final.exists() and partial.exists()
+    monkeypatch.setattr(H.shutil, "copyfile", real_copy)
+    done = run_campaign_file(plan, tmp_path / "cut", yaml, "x", resume=True, workers=1)
+    assert not partial.exists() and not H.chunk_dir(partial).exists()
     _same_file(full.path, done.path)
 
 

@@ -1,13 +1,18 @@
 """Campaign results: one HDF5 file written incrementally, chunk by chunk, and resumable.
 
-While it runs the campaign lives in ``OUT/<subcommand>_campaign.partial.h5``, with the root
-attribute ``complete = 0``; every sample's parameters and spawn key are written at creation,
-every finished chunk's results, status and error messages at once (then the file is
-flushed).  When every sample has been computed the statistics are added, ``complete`` set
-to 1 and the file renamed to ``OUT/<subcommand>_campaign.h5`` (atomic), so a file under the
-final name is always a finished campaign and a reader never mistakes a partial one for it.
-``--resume`` reopens the partial file, checks that it is the same campaign (config, seed,
-number of samples, parameters) and computes only the samples whose status is 0.
+While it runs the campaign lives in ``OUT/<subcommand>_campaign.partial.h5`` (root
+attribute ``complete = 0``: every sample's parameters and spawn key, written once at
+creation and never modified after) and its chunk directory
+``OUT/<subcommand>_campaign.partial.chunks/``: every finished chunk's results, status and
+error messages go to a file of their own there, written under a temporary name, flushed to
+disk and renamed into place (atomic), so a write that fails (a full disk, a quota, a kill)
+leaves every chunk written before it intact and the campaign resumable.  When every sample
+has been computed the final file is written beside it under a temporary name (header,
+results, statistics, ``complete = 1``) and renamed to ``OUT/<subcommand>_campaign.h5``;
+then the partial file and its chunks are removed.  A file under the final name is always a
+finished campaign.  ``--resume`` reopens the partial file, checks that it is the same
+campaign (config, seed, number of samples, parameters), reads the chunks (a chunk file cut
+by a kill is not there: it never got its name) and computes only the samples not in them.
 
 Layout (``/campaign``): ``sample`` (n) index = spawn key, ``parameter_names``,
 ``parameters`` (n, n_p) [1], ``status`` (n: 0 not run, 1 ok, 2 failed), ``error`` (n),
@@ -24,7 +29,10 @@ file to keep them in.
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import os
+import shutil
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -33,7 +41,7 @@ import h5py
 import numpy as np
 
 from launcher_cli import __version__
-from launcher_cli.errors import ConfigError
+from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.io.h5 import FORMAT_VERSION
 from launcher_cli.model.campaign import CampaignPlan, Outcome
 
@@ -46,6 +54,21 @@ def campaign_paths(out_dir: Path, subcommand: str) -> tuple[Path, Path]:
     """(final, partial) file paths of a campaign."""
     return (out_dir / f"{subcommand}_campaign.h5",
             out_dir / f"{subcommand}_campaign.partial.h5")
+
+
+def chunk_dir(partial: Path) -> Path:
+    """The directory of a partial campaign's finished chunks."""
+    return partial.with_suffix(".chunks")
+
+
+#: write failures that are the disk's, not lvdyn's: one line naming the path, exit 1
+DISK_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EFBIG}
+
+
+def _write_failed(path: Path, exc: OSError, what: str) -> AnalysisError:
+    why = os.strerror(exc.errno) if exc.errno else str(exc)
+    return AnalysisError(f"{path}: cannot write {what} ({why}); the samples finished "
+                         "before are kept: free the space and continue with --resume")
 
 
 def _strings(data: Any) -> tuple[Any, Any]:
@@ -61,16 +84,36 @@ class CampaignFile:
         self.final = final if final is not None else campaign_paths(path.parent,
                                                                     plan.subcommand)[0]
         self.plan = plan
+        self.chunks = chunk_dir(path)
+        self.session = uuid.uuid4().hex
+        n = plan.n
+        self.status = np.zeros(n, dtype=np.int8)
+        self.error = np.array([""] * n, dtype=object)
+        self.results = {q: np.full((n,) + qq.shape, np.nan) for q, qq in plan.quantities.items()}
+        self.sessions: set[str] = set()
         if resume:
-            self.f = self._reopen(config_yaml)
+            self._reopen(config_yaml)
+            self._read_chunks()
         else:
-            self.f = self._create(config_yaml, command)
-        self.status = np.asarray(self.f[f"{G}/status"][()])
+            self._create(config_yaml, command)
+        self.sessions.add(self.session)
 
-    def _create(self, config_yaml: str, command: str) -> h5py.File:
-        p = self.plan
+    def _create(self, config_yaml: str, command: str) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        f = h5py.File(self.path, "w")
+        shutil.rmtree(self.chunks, ignore_errors=True)     # chunks of a deleted partial file
+        try:
+            with h5py.File(self.path, "w") as f:
+                self._header(f, config_yaml, command)
+            self.chunks.mkdir()
+        except OSError as exc:
+            self.path.unlink(missing_ok=True)
+            shutil.rmtree(self.chunks, ignore_errors=True)
+            if exc.errno in DISK_ERRORS:
+                raise _write_failed(self.path, exc, "the campaign file") from None
+            raise
+
+    def _header(self, f: h5py.File, config_yaml: str, command: str) -> None:
+        p = self.plan
         f.attrs["filetype"] = f"lvdyn/{p.subcommand}_campaign"
         f.attrs["format_version"] = FORMAT_VERSION
         f.attrs["tool_version"] = __version__
@@ -113,16 +156,14 @@ class CampaignFile:
         for qname, qq in p.quantities.items():
             put(f"results/{qname}", np.full((n,) + qq.shape, np.nan), qq.units, qq.long_name,
                 chunks=(max(1, min(n, 64)),) + qq.shape if n else None)
-        f.flush()
-        return f
 
-    def _reopen(self, config_yaml: str) -> h5py.File:
+    def _reopen(self, config_yaml: str) -> None:
         p = self.plan
         if not self.path.exists():
             raise ConfigError(f"{self.path}: --resume: no partial campaign to resume here "
                               "(run without --resume to start one)")
         try:
-            f = h5py.File(self.path, "r+")
+            f = h5py.File(self.path, "r")
         except OSError as exc:
             raise ConfigError(f"{self.path}: --resume: the partial file cannot be opened "
                               f"({exc}); it may have been cut mid-write: delete it and start "
@@ -150,8 +191,21 @@ class CampaignFile:
             f.close()
             raise ConfigError(f"{self.path}: --resume: this is a different campaign ({why}); "
                               "run without --resume to start again")
-        f.attrs["resumed"] = int(f.attrs.get("resumed", 0)) + 1
-        return f
+        f.close()
+
+    def _read_chunks(self) -> None:
+        """The finished chunks of earlier sessions (files under their final names only)."""
+        if not self.chunks.is_dir():
+            raise ConfigError(f"{self.chunks}: --resume: the partial campaign's chunk "
+                              "directory is missing; delete the partial file to start again")
+        for c in sorted(self.chunks.glob("chunk-*.npz")):
+            with np.load(c, allow_pickle=False) as z:
+                idx = z["index"]
+                self.status[idx] = z["status"]
+                self.error[idx] = z["error"].astype(object)
+                for q in self.plan.quantities:
+                    self.results[q][idx] = z[f"q_{q}"]
+                self.sessions.add(str(z["session"]))
 
     def todo(self) -> list[int]:
         return [int(i) for i in np.flatnonzero(self.status == 0)]
@@ -160,57 +214,89 @@ class CampaignFile:
         return int((self.status != 0).sum()), int((self.status == 2).sum())
 
     def write_chunk(self, indices: list[int], outs: list[Outcome]) -> None:
-        """One finished chunk: its results, status and messages, then a flush."""
+        """One finished chunk, in a file of its own: written under a temporary name,
+        flushed to disk, then renamed into place; a failed write leaves no chunk file and
+        the ones before it intact."""
         order = np.argsort(indices)
         idx = np.asarray(indices, dtype=np.int64)[order]
         outs = [outs[int(k)] for k in order]
-        g = self.f[G]
         status = np.array([2 if isinstance(o, str) else 1 for o in outs], dtype=np.int8)
+        blocks = {}
         for qname, qq in self.plan.quantities.items():
             block = np.full((len(idx),) + qq.shape, np.nan)
             for r, o in enumerate(outs):
                 if not isinstance(o, str):
                     block[r] = np.asarray(o[qname], dtype=float).reshape(qq.shape)
-            g[f"results/{qname}"][idx] = block
-        g["error"][idx] = np.array([o if isinstance(o, str) else "" for o in outs],
-                                   dtype=object)
-        g["status"][idx] = status
+            blocks[f"q_{qname}"] = block
+        error = np.array([o if isinstance(o, str) else "" for o in outs], dtype=str)
+        final = self.chunks / f"chunk-{int(idx[0]):09d}-{len(idx):05d}.npz"
+        tmp = self.chunks / f".{final.name}.{self.session}.tmp"
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, index=idx, status=status, error=error,
+                         session=np.array(self.session), **blocks)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, final)
+        except BaseException as exc:
+            tmp.unlink(missing_ok=True)
+            if isinstance(exc, OSError) and exc.errno in DISK_ERRORS:
+                raise _write_failed(final, exc, "a finished chunk") from None
+            raise
         self.status[idx] = status
-        self.f.flush()
+        self.error[idx] = error.astype(object)
+        for qname in self.plan.quantities:
+            self.results[qname][idx] = blocks[f"q_{qname}"]
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {q: np.asarray(self.f[f"{G}/results/{q}"][()]) for q in self.plan.quantities}
+        return self.results
 
     def sample_status(self) -> np.ndarray:
         return self.status
 
     def errors(self) -> list[tuple[int, str]]:
-        err = self.f[f"{G}/error"][()]
-        return [(int(i), (err[i].decode() if isinstance(err[i], bytes) else str(err[i])))
-                for i in np.flatnonzero(self.status == 2)]
+        return [(int(i), str(self.error[i])) for i in np.flatnonzero(self.status == 2)]
 
     def finish(self, stats: dict[str, tuple[Any, str, str]]) -> Path:
-        """Write the statistics, mark the file complete and rename it into place."""
-        g = self.f[G]
-        if "statistics" in g:
-            del g["statistics"]
-        s = g.create_group("statistics")
-        for name, (data, units, ln) in stats.items():
-            if isinstance(data, list):
-                arr, dt = _strings(data)
-                d = s.create_dataset(name, data=arr, dtype=dt)
-            else:
-                d = s.create_dataset(name, data=np.asarray(data))
-            d.attrs["units"] = units
-            d.attrs["long_name"] = ln
-        self.f.attrs["complete"] = 1
-        self.f.close()
-        os.replace(self.path, self.final)
+        """The final file: the header copied, the results, status, messages and statistics
+        filled in, ``complete = 1``, written under a temporary name and renamed into place;
+        then the partial file and its chunks are removed.  A failed write leaves the
+        partial campaign as it was (a resume then only writes the final file)."""
+        tmp = self.final.with_name(f".{self.final.name}.{self.session}.tmp")
+        try:
+            shutil.copyfile(self.path, tmp)
+            with h5py.File(tmp, "r+") as f:
+                g = f[G]
+                for q in self.plan.quantities:
+                    g[f"results/{q}"][...] = self.results[q]
+                g["status"][...] = self.status
+                g["error"][...] = self.error
+                s = g.create_group("statistics")
+                for name, (data, units, ln) in stats.items():
+                    if isinstance(data, list):
+                        arr, dt = _strings(data)
+                        d = s.create_dataset(name, data=arr, dtype=dt)
+                    else:
+                        d = s.create_dataset(name, data=np.asarray(data))
+                    d.attrs["units"] = units
+                    d.attrs["long_name"] = ln
+                if len(self.sessions) > 1:             # sessions after the first
+                    f.attrs["resumed"] = len(self.sessions) - 1
+                f.attrs["complete"] = 1
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, self.final)
+        except BaseException as exc:
+            tmp.unlink(missing_ok=True)
+            if isinstance(exc, OSError) and exc.errno in DISK_ERRORS:
+                raise _write_failed(self.final, exc, "the finished campaign") from None
+            raise
+        self.path.unlink(missing_ok=True)
+        shutil.rmtree(self.chunks, ignore_errors=True)
         return self.final
 
     def close(self) -> None:
-        if self.f.id.valid:
-            self.f.close()
+        """Nothing stays open between chunks."""
 
 
 def campaign_store(out_dir: Path, plan: CampaignPlan, config_yaml: str, command: str,
