@@ -96,7 +96,10 @@ def test_drift_model_against_the_closed_form(fp72):
 
 def test_bending_generalised_force_and_sensor_slopes(fp72):
     """Each mode is driven by Z(x_fin) F / M_i per unit deflection and seen by the IMU with its
-    slope (the paper's Eq. 14 with the point force of REFERENCES.md, C-BEND; sensor equation)."""
+    slope (the paper's Eq. 14 with the point force of REFERENCES.md, C-BEND; sensor equation).
+    The pendulums' hinge coupling is off here: it puts the pendulum accelerations into the
+    mode's row (tested in tests/test_uncertainty.py)."""
+    fp72 = replace(fp72, slosh_bending=False)
     sys = plant(fp72)
     for md in fp72.modes:
         i = sys.states.index(f"eta_{md.name}_rate")
@@ -104,8 +107,9 @@ def test_bending_generalised_force_and_sensor_slopes(fp72):
         assert sys.B[i, 0] == pytest.approx(md.effector_displacement * fp72.effector_force
                                             / md.generalized_mass, rel=1e-9)
         j = sys.states.index(f"eta_{md.name}")
-        assert sys.C[0, j] == md.imu_slope
-        assert sys.C[1, sys.states.index(f"eta_{md.name}_rate")] == md.gyro_slope
+        assert sys.C[0, j] == pytest.approx(md.imu_slope, rel=1e-15, abs=1e-18)
+        assert sys.C[1, sys.states.index(f"eta_{md.name}_rate")] == pytest.approx(
+            md.gyro_slope, rel=1e-15, abs=1e-18)
 
 
 def test_trajectory_pitch_moment_per_fin_deflection_equals_the_linear_model(launcher):
@@ -169,7 +173,7 @@ def test_upper_module_loop_reproduces_the_hopf_model():
 
     loaded = load_config(CONFIGS / "avum.yaml", [
         "vehicle.effectors.lateral_jets.time_constant_s=0.0",
-        "vehicle.autopilot.sample_rate_hz=1000000.0"])
+        "vehicle.autopilot.sample_rate_hz=1000000.0", "vehicle.sensors.imu.anti_alias_hz=0"])
     cfg = loaded.config
     sv = build_slosh_vehicle(cfg, loaded.where)
     for eps in ([0.9, 0.9], [0.15, 0.6], [0.5, 0.12]):

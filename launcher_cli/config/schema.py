@@ -19,7 +19,7 @@ __all__ = [
     "UpperModule", "Payload", "Fairing", "PointMass", "Aerodynamics", "Effectors", "Sensors",
     "Autopilot", "Vehicle", "Mission", "ModesSettings", "Analyses", "Config",
     "MarginsSettings", "MarginRequirements", "FlightPointTable", "DISPERSION_KEYS",
-    "MISSION_DISPERSION_KEYS", "Correlation", "Dispersion",
+    "MISSION_DISPERSION_KEYS", "Correlation", "Dispersion", "ModelTerms",
     "FilterOptSettings", "FilterOptWeights",
 ]
 
@@ -309,6 +309,10 @@ class Sensor(Strict):
         "bandwidth of the sensor's lag; none: ideal [rad/s]"))
     blend: SensorBlend | None = Field(None, description="a second sensor blended with this "
                                       "one")
+    anti_alias_hz: NonNeg | Literal["auto"] | None = Field("auto", description=(
+        "cut-off of the sensor's anti-alias filter, a second-order Butterworth before the "
+        "flight computer's sampler; 'auto': a quarter of autopilot.sample_rate_hz; 0 or "
+        "null: none [Hz]"))
 
 
 class Sensors(Strict):
@@ -375,6 +379,24 @@ class Autopilot(Strict):
         "the upper module's jet attitude law"))
 
 
+class ModelTerms(Strict):
+    """Switches of the pitch loop's bending coupling terms (physics/pitch_loop.py, "Model
+    terms"; docs/margins.md, "Model terms and uncertainty")."""
+
+    thrust_follower: bool = Field(True, description=(
+        "the thrust tilted by the nozzle's bending slope acts on the modes and the rigid "
+        "body [1]"))
+    bending_aerodynamics: bool = Field(True, description=(
+        "the normal force of the local angle of attack bending adds, at the centre of "
+        "pressure and at the grid fins [1]"))
+    slosh_bending: bool = Field(True, description=(
+        "the slosh pendulums' hinge reactions on the modes, and the hinge's bending motion "
+        "on the pendulums [1]"))
+    nozzle_station_m: float | None = Field(None, description=(
+        "x where the thrust acts (the nozzle throat); null: the aft end of the parts "
+        "attached at each time [m]"))
+
+
 #: Dispersion keys the linear model understands, with what each one scales or shifts.
 DISPERSION_KEYS: dict[str, str] = {
     "mass": "vehicle mass (all parts) x (1 + d)",
@@ -384,7 +406,16 @@ DISPERSION_KEYS: dict[str, str] = {
     "centre_of_pressure": "centre-of-pressure station shifted by d x the vehicle's length",
     "control_effectiveness": "delivered effector force x (1 + d) (allocation nominal)",
     "bending_frequency": "every bending frequency x (1 + d)",
-    "mode_slope": "mode slopes at the sensors x (1 + d)",
+    "mode_slope": "every sensor slope of every mode x (1 + d) alike (a blend's cancellation "
+                  "survives it; use sensor_slope)",
+    "sensor_slope": "each sensor unit's slope of each mode x (1 + d), one independent draw "
+                    "(and vertex) per unit and mode: sensor_slope[<unit>,bending_<j>], "
+                    "units named by their config key (imu, imu.blend, rate_gyro, "
+                    "rate_gyro.blend; one station is one unit)",
+    "effector_displacement": "the effector's displacement and slope of each mode x (1 + d), "
+                             "one draw per mode: effector_displacement[bending_<j>]",
+    "slosh_mass": "slosh pendulum masses x (1 + d), the liquid's total kept",
+    "axial_force": "axial aerodynamic force C_A x (1 + d)",
     "structural_damping": "bending damping ratios x (1 + d)",
     "slosh_frequency": "slosh pendulum frequencies x (1 + d)",
     "slosh_damping": "slosh damping ratios x (1 + d)",
@@ -397,19 +428,23 @@ class Dispersion(Strict):
     """One dispersed parameter, as a fraction: d ~ N(0, sigma), U(-range, range), or N(0,
     sigma) truncated at +-truncation_sigmas sigma."""
 
-    kind: Literal["normal", "uniform", "truncated_normal"] = Field(
-        description="distribution of the fraction d: normal, uniform or truncated_normal")
+    kind: Literal["normal", "uniform", "truncated_normal", "search"] = Field(
+        description="distribution of the fraction d: normal, uniform, truncated_normal, or "
+        "search (uniform over +-range_fraction, and the verdict scans search_points values "
+        "of it for the worst instead of taking its two ends)")
     sigma_fraction: NonNeg | None = Field(None, description="normal, truncated_normal [1]")
     range_fraction: NonNeg | None = Field(None, description="uniform half-width [1]")
     truncation_sigmas: Pos | None = Field(None, description="truncated_normal: |d| at most "
                                           "this many sigma [1]")
+    search_points: Annotated[int, Field(ge=2, le=1001)] = Field(
+        21, description="search: values scanned over [-range, +range], ends included [1]")
 
     @model_validator(mode="after")
     def _spread(self) -> Dispersion:
         if self.kind in ("normal", "truncated_normal") and self.sigma_fraction is None:
             raise ValueError(f"a {self.kind} dispersion needs sigma_fraction")
-        if self.kind == "uniform" and self.range_fraction is None:
-            raise ValueError("a uniform dispersion needs range_fraction")
+        if self.kind in ("uniform", "search") and self.range_fraction is None:
+            raise ValueError(f"a {self.kind} dispersion needs range_fraction")
         if self.kind == "truncated_normal" and self.truncation_sigmas is None:
             raise ValueError("a truncated_normal dispersion needs truncation_sigmas")
         return self
@@ -460,11 +495,18 @@ MISSION_DISPERSION_KEYS: dict[str, str] = {
 }
 
 
+#: Dispersion keys that stand for one dispersion per member (``family[member]`` keys may be
+#: given on their own to narrow one member: model/dispersions.py, expand_members).
+MEMBER_FAMILIES = ("sensor_slope", "effector_displacement")
+
+
 def _known_dispersions(v: dict[str, Dispersion], keys: dict[str, str], what: str,
                        who: str) -> dict[str, Dispersion]:
     """``v`` unless it names a dispersion ``keys`` does not list (then a ValueError that
     lists the keys ``who`` understands)."""
-    bad = [k for k in v if k not in keys]
+    bad = [k for k in v if k not in keys and not (
+        "[" in k and k.endswith("]") and k.split("[")[0] in MEMBER_FAMILIES
+        and k.split("[")[0] in keys)]
     if bad:
         raise ValueError(f"unknown {what} {', '.join(map(repr, bad))}; {who} understands "
                          f"{', '.join(keys)}")
@@ -492,6 +534,8 @@ class Vehicle(Strict):
     dispersion_correlations: list[Correlation] = Field(
         default_factory=list, description="correlated pairs of vehicle.dispersions")
     structural_damping_ratio: NonNeg = Field(0.005, description="bending modes [1]")
+    model_terms: ModelTerms = Field(default_factory=ModelTerms, description=(
+        "switches of the bending coupling terms of the pitch loop"))
 
 
     @field_validator("dispersions")

@@ -1,19 +1,41 @@
 """Dispersion sampling: seeded, correlated draws of ``vehicle.dispersions`` (and the
 mission's), and the vertices of a dispersion box.  Shared by ``margins``, ``filter-opt``,
-``sdre-fos-sim`` and every campaign."""
+``sdre-fos-sim`` and every campaign.
+
+Families (:func:`expand_members`): ``sensor_slope`` and ``effector_displacement`` stand for
+one dispersion per sensor unit and mode (per mode), each drawn independently; a consumer
+expands them with the flight points' member names
+(:func:`launcher_cli.physics.pitch_loop.member_keys`, or
+:func:`launcher_cli.model.flight_point.vehicle_dispersions` from the config) before drawing.
+
+The case set (:func:`vertex_set`): with the field's ~15 dispersions (and per-unit slopes) the
+2^N corners of the box are far too many.  :func:`vertex_set` gives every dispersion's
+extremes one at a time (its scan points for a ``search`` dispersion) and all the corners of a
+small named subset, so its size is ``sum_k n_k + 2^m`` (n_k = 2, or the scan points; m the
+subset's size), linear in N.  What it guarantees: every dispersion at each end of its range
+with the others nominal (the worst case of a margin that is monotone in each dispersion and
+in which they do not interact, e.g. one unit's slope error against a blend that cancels a
+mode), every combination of ends of the named subset, and the worst of a scanned
+dispersion to within its scan step; it does not guarantee the worst corner of dispersions
+that interact outside the subset, which the Monte Carlo verification covers."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from launcher_cli.config.schema import MEMBER_FAMILIES
 from launcher_cli.physics.statistics import correlate, from_standard_normal
 
 __all__ = ["correlation_matrix", "dispersion_sample", "vertex_half_width", "dispersion_draws",
-           "sample_matrix"]
+           "sample_matrix", "FAMILIES", "expand_members", "scan_points", "vertex_set"]
+
+#: Dispersion keys that stand for one dispersion per member (sensor unit and mode, or mode).
+FAMILIES = MEMBER_FAMILIES
 
 F = NDArray[np.float64]
 
@@ -48,8 +70,9 @@ def dispersion_sample(dispersions: dict[str, Any], seed: int, index: int,
     out = {}
     for k, zk in zip(keys, z, strict=True):
         d = dispersions[k]
-        spread = float((d.range_fraction if d.kind == "uniform" else d.sigma_fraction) or 0.0)
-        out[k] = float(from_standard_normal(zk, d.kind, spread, d.truncation_sigmas))
+        kind = "uniform" if d.kind == "search" else d.kind
+        spread = float((d.range_fraction if kind == "uniform" else d.sigma_fraction) or 0.0)
+        out[k] = float(from_standard_normal(zk, kind, spread, d.truncation_sigmas))
     return out
 
 
@@ -57,7 +80,7 @@ def vertex_half_width(d: Any, normal_vertex_sigmas: float) -> float:
     """The vertex of one dispersion (a fraction): a uniform's range; a normal's
     ``normal_vertex_sigmas`` sigma; a truncated normal's the same, but never beyond its
     truncation (its support ends there)."""
-    if d.kind == "uniform":
+    if d.kind in ("uniform", "search"):
         return float(d.range_fraction or 0.0)
     k = float(normal_vertex_sigmas)
     if d.kind == "truncated_normal" and d.truncation_sigmas is not None:
@@ -79,3 +102,64 @@ def sample_matrix(dispersions: dict[str, Any], correlations: Any, n: int, seed: 
     names = list(dispersions)
     rows = [dispersion_sample(dispersions, seed, i, correlations, stream) for i in range(n)]
     return names, np.array([[r[k] for k in names] for r in rows]).reshape(n, len(names))
+
+
+def expand_members(dispersions: dict[str, Any], members: dict[str, list[str]]
+                   ) -> dict[str, Any]:
+    """``dispersions`` with each family (:data:`FAMILIES`) replaced, in place, by one
+    dispersion per member of ``members[family]`` (e.g. ``sensor_slope[imu.blend,bending_1]``)
+    with the family's distribution; a member given in ``dispersions`` itself keeps its own.
+    A family without members is dropped; a member key without its family stays as given."""
+    out: dict[str, Any] = {}
+    for k, d in dispersions.items():
+        if k in FAMILIES:
+            for m in members.get(k, []):
+                out[m] = dispersions.get(m, d)
+        elif k not in out:
+            out[k] = d
+    return out
+
+
+def scan_points(d: Any, normal_vertex_sigmas: float = 3.0) -> F:
+    """The values (fractions) a verdict judges of one dispersion: a ``search`` dispersion's
+    ``search_points`` values evenly over ``[-range, +range]`` (ends included; an odd count
+    includes 0); any other kind's two vertices ``-h, +h`` (:func:`vertex_half_width`)."""
+    if d.kind == "search":
+        r = float(d.range_fraction or 0.0)
+        return np.linspace(-r, r, int(d.search_points))
+    h = vertex_half_width(d, normal_vertex_sigmas)
+    return np.array([-h, h])
+
+
+def vertex_set(dispersions: dict[str, Any], normal_vertex_sigmas: float = 3.0,
+               corners: Sequence[str] = (), max_corner_keys: int = 10
+               ) -> list[tuple[str, dict[str, float]]]:
+    """A bounded case set of a dispersion box (module docstring): each dispersion's
+    :func:`scan_points` one at a time (``"<key>=<value>"``), then every corner of the
+    dispersions named in ``corners`` (``"corner+-+"``, signs in the order given).  The
+    nominal case is not included; cases equal to an earlier one are dropped (a zero-width
+    dispersion).  ``corners`` must name dispersions of ``dispersions``, at most
+    ``max_corner_keys`` of them (2^m cases)."""
+    bad = [k for k in corners if k not in dispersions]
+    if bad:
+        raise ValueError(f"corner dispersions {', '.join(bad)} are not dispersions here")
+    if len(corners) > max_corner_keys:
+        raise ValueError(f"{len(corners)} corner dispersions: at most {max_corner_keys} "
+                         f"({2 ** max_corner_keys} corners)")
+    cases: list[tuple[str, dict[str, float]]] = []
+    seen: set[tuple[tuple[str, float], ...]] = {()}
+    def add(name: str, vals: dict[str, float]) -> None:
+        key = tuple(sorted((k, v) for k, v in vals.items() if v != 0.0))
+        if key not in seen:
+            seen.add(key)
+            cases.append((name, vals))
+    for k, d in dispersions.items():
+        for x in scan_points(d, normal_vertex_sigmas):
+            add(f"{k}={float(x):+.4g}", {k: float(x)})
+    half = {k: vertex_half_width(dispersions[k], normal_vertex_sigmas) for k in corners}
+    for signs in itertools.product((-1.0, 1.0), repeat=len(corners)):
+        if not corners:
+            break
+        tag = "".join("+" if s > 0 else "-" for s in signs)
+        add(f"corner{tag}", {k: s * half[k] for k, s in zip(corners, signs, strict=True)})
+    return cases

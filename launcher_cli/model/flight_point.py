@@ -13,20 +13,23 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from launcher_cli.config.schema import Config
+from launcher_cli.config.schema import Config, Vehicle
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.bending import compute_modes
+from launcher_cli.model.dispersions import expand_members
 from launcher_cli.model.vehicle import VehicleModel
 from launcher_cli.physics.beam import hermite_field
 from launcher_cli.physics.massprops import mass_properties
-from launcher_cli.physics.pitch_loop import FlightPoint, Mode, Pendulum
+from launcher_cli.physics.pitch_loop import FlightPoint, Mode, Pendulum, effector_key, unit_key
 from launcher_cli.physics.slosh import slosh_split
 
 __all__ = ["Conditions", "Body", "Aerodynamics", "Effector", "Sensors", "assemble",
-           "modes_at", "flight_points"]
+           "modes_at", "flight_points", "sensor_units", "anti_alias_cutoff",
+           "dispersion_members", "vehicle_dispersions"]
 
 
 @dataclass(frozen=True)
@@ -89,10 +92,11 @@ class Sensors:
 
 def assemble(conditions: Conditions, *, thrust: float, body: Body, aero: Aerodynamics,
              effector: Effector, sensors: Sensors, pendulums: tuple[Pendulum, ...] = (),
-             modes: tuple[Mode, ...] = (), phase: str = "") -> FlightPoint:
-    """The physics layer's flight point from the named records."""
+             modes: tuple[Mode, ...] = (), phase: str = "", **more: Any) -> FlightPoint:
+    """The physics layer's flight point from the named records (``more``: further
+    :class:`FlightPoint` fields, e.g. the sensor units and the model-term switches)."""
     c = conditions
-    return FlightPoint(
+    return FlightPoint(**more,
         time=c.time, velocity=c.velocity, dynamic_pressure=c.dynamic_pressure, mach=c.mach,
         thrust=thrust, axial_force=aero.axial_force, mass=body.mass, cg=body.cg,
         pitch_inertia=body.pitch_inertia, body_mass=body.body_mass, body_cg=body.body_cg,
@@ -108,33 +112,84 @@ def assemble(conditions: Conditions, *, thrust: float, body: Body, aero: Aerodyn
         phase=phase)
 
 
-def modes_at(slice_, stations: dict[str, float], x_cp: float, zeta: float,
-              blends: dict[str, tuple[float, float]] | None = None) -> tuple[Mode, ...]:
-    """Mode data at the effector, centre of pressure and sensors from a ModeSlice.
-
-    ``blends`` maps ``"imu"`` or ``"gyro"`` to ``(x, w)``: a second sensor at ``x``
-    blended with weight ``w``; that sensor's slope is then ``(1 - w) Z'(x_sensor) +
-    w Z'(x)``."""
-    blends = blends or {}
+def modes_at(slice_, *, effector: float, cp: float, imu: Sequence[tuple[float, float]],
+             gyro: Sequence[tuple[float, float]], zeta: float, nozzle: float | None = None,
+             hinges: Sequence[float] = ()) -> tuple[Mode, ...]:
+    """Mode data from a ModeSlice at the effector, the centre of pressure, each sensor unit
+    (``imu``, ``gyro``: ``(station, weight)`` per unit, in the order of the flight point's
+    unit names), the nozzle and each pendulum hinge (stations [m]; held at the beam's ends
+    beyond them)."""
     vec = np.empty((2 * len(slice_.nodes), len(slice_.frequency_hz)))
     vec[0::2, :], vec[1::2, :] = slice_.shape.T, slice_.slope.T
-    keys = ("imu", "gyro")
-    xs = np.array([stations["effector"], x_cp, stations["imu"], stations["gyro"]]
-                  + [blends[k][0] for k in keys if k in blends])
+    xn = nozzle if nozzle is not None else effector
+    xs = np.array([effector, cp, xn, *[x for x, _ in imu], *[x for x, _ in gyro], *hinges],
+                  dtype=float)
     lo, hi = slice_.nodes[0], slice_.nodes[-1]
     d, s = hermite_field(slice_.nodes, vec, np.clip(xs, lo, hi))
-    sensed = {k: s[2 + i] for i, k in enumerate(keys)}
-    row = 4
-    for k in keys:
-        if k in blends:
-            sensed[k] = (1.0 - blends[k][1]) * sensed[k] + blends[k][1] * s[row]
-            row += 1
+    ni, ng = len(imu), len(gyro)
     out = []
     for j in range(len(slice_.frequency_hz)):
-        out.append(Mode(f"bending_{j + 1}", float(2 * np.pi * slice_.frequency_hz[j]), zeta,
-                        float(slice_.generalized_mass[j]), float(d[0, j]), float(d[1, j]),
-                        float(sensed["imu"][j]), float(sensed["gyro"][j])))
+        out.append(Mode(
+            f"bending_{j + 1}", float(2 * np.pi * slice_.frequency_hz[j]), zeta,
+            float(slice_.generalized_mass[j]), float(d[0, j]), float(d[1, j]),
+            imu_slopes=tuple(float(x) for x in s[3:3 + ni, j]),
+            gyro_slopes=tuple(float(x) for x in s[3 + ni:3 + ni + ng, j]),
+            imu_weights=tuple(w for _, w in imu), gyro_weights=tuple(w for _, w in gyro),
+            effector_slope=float(s[0, j]), cp_slope=float(s[1, j]),
+            nozzle_displacement=float(d[2, j]) if nozzle is not None else 0.0,
+            nozzle_slope=float(s[2, j]) if nozzle is not None else 0.0,
+            hinge_displacements=tuple(float(x) for x in d[3 + ni + ng:, j])))
     return tuple(out)
+
+
+def sensor_units(v: Vehicle, t: float) -> dict[str, list[tuple[str, float, float]]]:
+    """Each channel's units at flight time ``t`` [s]: ``{"imu": [(name, station [m], weight
+    [1]), ...], "gyro": [...]}``.  A unit is named by its config key (``imu``,
+    ``imu.blend``, ``rate_gyro``, ``rate_gyro.blend``); a unit at the station of one
+    already named is that unit (one instrument, one slope error, in both channels).  A
+    missing sensor is stood in for by the other, with its blend."""
+    imu = v.sensors.imu or v.sensors.rate_gyro
+    gyro = v.sensors.rate_gyro or v.sensors.imu
+    key_imu = "imu" if v.sensors.imu is not None else "rate_gyro"
+    key_gyro = "rate_gyro" if v.sensors.rate_gyro is not None else "imu"
+    named: dict[float, str] = {}
+    out: dict[str, list[tuple[str, float, float]]] = {}
+    for ch, sensor, key in (("imu", imu, key_imu), ("gyro", gyro, key_gyro)):
+        assert sensor is not None
+        w = 0.0 if sensor.blend is None else float(np.interp(t, sensor.blend.time_s,
+                                                             sensor.blend.weight))
+        rows = [(key, sensor.station_m, 1.0 - w)]
+        if sensor.blend is not None:
+            rows.append((f"{key}.blend", sensor.blend.station_m, w))
+        out[ch] = [(named.setdefault(float(x), name), x, wt) for name, x, wt in rows]
+    return out
+
+
+def dispersion_members(v: Vehicle, n_modes: int) -> dict[str, list[str]]:
+    """The members of each dispersion family for the vehicle with ``n_modes`` bending modes:
+    the names :func:`launcher_cli.physics.pitch_loop.disperse` reads
+    (:func:`~launcher_cli.physics.pitch_loop.unit_key` of each distinct sensor unit and
+    mode, :func:`~launcher_cli.physics.pitch_loop.effector_key` of each mode)."""
+    units = list(dict.fromkeys(u for rows in sensor_units(v, 0.0).values() for u, _, _ in rows))
+    modes = [f"bending_{j + 1}" for j in range(n_modes)]
+    return {"sensor_slope": [unit_key(u, m) for m in modes for u in units],
+            "effector_displacement": [effector_key(m) for m in modes]}
+
+
+def vehicle_dispersions(v: Vehicle, n_modes: int) -> dict[str, Any]:
+    """``vehicle.dispersions`` with its families expanded for ``n_modes`` modes
+    (:func:`launcher_cli.model.dispersions.expand_members`): what vertices and Monte Carlo
+    draw from."""
+    return expand_members(v.dispersions, dispersion_members(v, n_modes))
+
+
+def anti_alias_cutoff(sensor, sample_rate_hz: float) -> float | None:
+    """A sensor's anti-alias cut-off [rad/s]: ``anti_alias_hz`` (``"auto"``: a quarter of
+    the flight computer's sample rate; 0 or None: no filter)."""
+    f = getattr(sensor, "anti_alias_hz", None)
+    if f == "auto":
+        f = sample_rate_hz / 4.0
+    return None if not f else float(2 * np.pi * float(f))
 
 
 def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
@@ -234,13 +289,15 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
                                          float(np.asarray(sp["x_hinge"])[i]),
                                          float(np.asarray(sp["zeta"])[i])))
         modes: tuple[Mode, ...] = ()
+        units = sensor_units(v, c.time)
+        terms = v.model_terms
+        x_noz = terms.nozzle_station_m if terms.nozzle_station_m is not None else hi
         if modes_res is not None:
-            stations = {"effector": station, "imu": imu.station_m, "gyro": gyro.station_m}
-            bl = {key: (sensor.blend.station_m, float(
-                np.interp(c.time, sensor.blend.time_s, sensor.blend.weight)))
-                for key, sensor in (("imu", imu), ("gyro", gyro)) if sensor.blend is not None}
-            modes = modes_at(modes_res.slices[k], stations, x_cp, v.structural_damping_ratio,
-                              bl)
+            modes = modes_at(modes_res.slices[k], effector=station, cp=x_cp,
+                             imu=[(x, wt) for _, x, wt in units["imu"]],
+                             gyro=[(x, wt) for _, x, wt in units["gyro"]],
+                             zeta=v.structural_damping_ratio, nozzle=x_noz,
+                             hinges=[p.hinge_station for p in pend])
         out.append(assemble(
             c, thrust=t_n, phase=phase,
             body=Body(mp.mass, mp.cg, mp.pitch_inertia, body[0], body[1], body[2]),
@@ -248,5 +305,12 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
             effector=Effector(eff, station, force, a_kind, a_w, a_z, a_taus, a_d),
             sensors=Sensors(imu.station_m, gyro.station_m, imu.bandwidth_rad_s,
                             gyro.bandwidth_rad_s),
-            pendulums=tuple(pend), modes=modes))
+            pendulums=tuple(pend), modes=modes,
+            imu_units=tuple(u for u, _, _ in units["imu"]),
+            gyro_units=tuple(u for u, _, _ in units["gyro"]),
+            imu_anti_alias=anti_alias_cutoff(imu, v.autopilot.sample_rate_hz),
+            gyro_anti_alias=anti_alias_cutoff(gyro, v.autopilot.sample_rate_hz),
+            nozzle_station=x_noz, thrust_follower=terms.thrust_follower,
+            bending_aerodynamics=terms.bending_aerodynamics,
+            slosh_bending=terms.slosh_bending))
     return out

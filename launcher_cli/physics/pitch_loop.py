@@ -58,7 +58,8 @@ from scipy.linalg import expm
 
 __all__ = ["Pendulum", "Mode", "FlightPoint", "Section", "Autopilot", "LinearSystem",
            "rigid_plant", "plant", "filter_system", "loop", "discrete_loop", "series", "disperse",
-           "sections_response", "open_plant", "controller"]
+           "sections_response", "open_plant", "controller", "unit_key", "effector_key",
+           "member_keys"]
 
 F = NDArray[np.float64]
 
@@ -76,7 +77,15 @@ class Pendulum:
 
 @dataclass(frozen=True)
 class Mode:
-    """A free-free bending mode: its data where forces act and where sensors read."""
+    """A free-free bending mode: its data where forces act and where sensors read.
+
+    A sensor is one unit or a blend of units (``imu_weights``, ``gyro_weights``: the flight
+    software's blending weights, summing to 1); each unit's slope of this mode is kept
+    (``imu_slopes``, ``gyro_slopes``, one per unit, in the order of
+    :attr:`FlightPoint.imu_units` / ``gyro_units``) so that a dispersion perturbs each unit's
+    slope on its own and the blend is formed inside the loop (:attr:`imu_slope`).  A single
+    float for a slope means one unit of weight 1.
+    """
 
     name: str
     omega: float                 # [rad/s]
@@ -84,8 +93,35 @@ class Mode:
     generalized_mass: float      # [kg] of the normalised shape
     effector_displacement: float  # Z(x_e) [1]
     cp_displacement: float       # Z(x_cp) [1]
-    imu_slope: float             # Z'(x_imu) [1/m] (blended: (1 - w) Z'(x_imu) + w Z'(x_b))
-    gyro_slope: float            # Z'(x_gyro) [1/m] (likewise)
+    imu_slopes: tuple[float, ...]   # Z'(x_u) of each IMU unit [1/m]
+    gyro_slopes: tuple[float, ...]  # Z'(x_u) of each rate-gyro unit [1/m]
+    imu_weights: tuple[float, ...] = (1.0,)   # blending weight of each IMU unit [1]
+    gyro_weights: tuple[float, ...] = (1.0,)  # of each rate-gyro unit [1]
+    effector_slope: float = 0.0  # Z'(x_e) [1/m]
+    cp_slope: float = 0.0        # Z'(x_cp) [1/m]
+    nozzle_displacement: float = 0.0  # Z(x_n) at the thrust's point of action [1]
+    nozzle_slope: float = 0.0    # Z'(x_n) [1/m]
+    hinge_displacements: tuple[float, ...] = ()  # Z(x_h) at each pendulum's hinge [1]
+
+    def __post_init__(self) -> None:
+        for key in ("imu_slopes", "gyro_slopes", "imu_weights", "gyro_weights",
+                    "hinge_displacements"):
+            v = getattr(self, key)
+            object.__setattr__(self, key, tuple(float(x) for x in np.atleast_1d(v)))
+        for ch in ("imu", "gyro"):
+            if len(getattr(self, f"{ch}_slopes")) != len(getattr(self, f"{ch}_weights")):
+                raise ValueError(f"mode {self.name}: {ch}_slopes and {ch}_weights differ in "
+                                 "length (one slope per sensor unit)")
+
+    @property
+    def imu_slope(self) -> float:
+        """The blended IMU slope ``sum_u w_u Z'(x_u)`` [1/m]."""
+        return float(np.dot(self.imu_weights, self.imu_slopes))
+
+    @property
+    def gyro_slope(self) -> float:
+        """The blended rate-gyro slope ``sum_u w_u Z'(x_u)`` [1/m]."""
+        return float(np.dot(self.gyro_weights, self.gyro_slopes))
 
 
 @dataclass(frozen=True)
@@ -128,6 +164,14 @@ class FlightPoint:
     modes: tuple[Mode, ...] = ()
     phase: str = ""              # "fins", "jets", "upper_module": which law flies
     effectiveness: float = 1.0   # delivered / nominal effector force (a dispersion) [1]
+    imu_units: tuple[str, ...] = ("imu",)         # names of the IMU's units (Mode.imu_slopes)
+    gyro_units: tuple[str, ...] = ("rate_gyro",)  # of the rate gyro's units
+    imu_anti_alias: float | None = None   # anti-alias cut-off [rad/s]; None: no filter
+    gyro_anti_alias: float | None = None  # [rad/s]
+    nozzle_station: float | None = None   # x_n where the thrust acts [m]; None: no follower
+    thrust_follower: bool = True       # the thrust tilted by the nozzle's slope on the modes
+    bending_aerodynamics: bool = True  # the local angle of attack bending adds
+    slosh_bending: bool = True         # the pendulums' hinge reactions on the modes
 
     @property
     def accel(self) -> float:
@@ -359,6 +403,7 @@ def plant(fp: FlightPoint, drift: bool = True) -> LinearSystem:
         cv[r] += -md.cp_displacement * na * alpha_v / md.generalized_mass
         kp[r] += -md.cp_displacement * na * alpha_p / md.generalized_mass
         bu[r] = md.effector_displacement * f_per_u / md.generalized_mass
+    _bending_terms(fp, mm, cv, kp, x0, f_per_u)
     if not drift:
         keep = [k for k in range(nv) if k != iz]
         mm, cv, kp, bu = mm[np.ix_(keep, keep)], cv[np.ix_(keep, keep)], kp[keep], bu[keep]
@@ -390,33 +435,103 @@ def plant(fp: FlightPoint, drift: bool = True) -> LinearSystem:
                         ["theta_imu", "q_gyro"])
 
 
+def _force_rows(fp: FlightPoint, x: float, disp: list[float], x0: float) -> F:
+    """How a lateral force F at station ``x`` enters the rows (lateral, body, phi_i, eta_j)
+    of :func:`plant` per newton: ``1``, ``x - x0``, ``0``, ``Z_j(x) / M_j``."""
+    npd = len(fp.pendulums)
+    row = np.zeros(2 + npd + len(fp.modes))
+    row[0], row[1] = 1.0, x - x0
+    for j, md in enumerate(fp.modes):
+        row[2 + npd + j] = disp[j] / md.generalized_mass
+    return row
+
+
+def _bending_terms(fp: FlightPoint, mm: F, cv: F, kp: F, x0: float, f_per_u: float) -> None:
+    """Add the thrust follower force, the aerodynamic force of the local angle of attack
+    bending adds and the pendulums' hinge reactions on the modes (module docstring,
+    "Model terms"), each where its switch is on, to the rows of :func:`plant` in place."""
+    pend, modes = fp.pendulums, fp.modes
+    npd, nm = len(pend), len(modes)
+    if not nm:
+        return
+    ie = 1 + npd                                  # first eta in the positions
+    ive = 2 + npd                                 # first eta' in the velocities
+    if fp.thrust_follower and fp.nozzle_station is not None and fp.thrust:
+        # F_z = -T sum_k Z_k'(x_n) eta_k at x_n
+        rows = _force_rows(fp, fp.nozzle_station, [m.nozzle_displacement for m in modes], x0)
+        for k, mk in enumerate(modes):
+            kp[:, ie + k] += rows * (-fp.thrust * mk.nozzle_slope)
+    if fp.bending_aerodynamics:
+        # F_z = -N (sum_k Z_k'(x) eta_k + Z_k(x) eta_k' / V) at the centre of pressure (the
+        # body's N_alpha) and at the fins (their force per rad of local incidence)
+        places = [(fp.cp_station, fp.normal_force_slope,
+                   [m.cp_displacement for m in modes], [m.cp_slope for m in modes])]
+        if fp.effector == "fins":
+            places.append((fp.effector_station, f_per_u,
+                           [m.effector_displacement for m in modes],
+                           [m.effector_slope for m in modes]))
+        for x, n_a, disp, slope in places:
+            if not n_a:
+                continue
+            rows = _force_rows(fp, x, disp, x0)
+            for k in range(nm):
+                kp[:, ie + k] += rows * (-n_a * slope[k])
+                if fp.velocity > 0:
+                    cv[:, ive + k] += rows * (-n_a * disp[k] / fp.velocity)
+    if fp.slosh_bending and npd:
+        for j, md in enumerate(modes):
+            if len(md.hinge_displacements) != npd:
+                continue
+            r = 2 + npd + j
+            for i, p in enumerate(pend):
+                h = md.hinge_displacements[i]
+                # the hinge moves with the structure: the pendulum sees Z_j(x_h) eta_j''
+                mm[2 + i, r] += h
+                # its reaction, less that of the same mass frozen at the hinge, on the mode
+                mm[r, 1] += p.mass * p.length * h / md.generalized_mass
+                mm[r, 2 + i] += p.mass * p.length * h / md.generalized_mass
+
+
 def rigid_plant(fp: FlightPoint, drift: bool = True) -> LinearSystem:
     """:func:`plant` without slosh and bending: the liquids frozen in the rigid body."""
     return plant(replace(fp, pendulums=(), modes=(), body_mass=fp.mass, body_cg=fp.cg,
                          body_inertia=fp.pitch_inertia), drift)
 
 
+def _channel(bandwidth: float | None, cutoff: float | None, name: str) -> LinearSystem:
+    """One sensor channel: the sensor's first-order lag (``bandwidth`` [rad/s]) and the
+    anti-alias filter, a second-order Butterworth ``w_c^2 / (s^2 + sqrt(2) w_c s + w_c^2)``
+    of cut-off ``cutoff`` [rad/s] (None or 0: none)."""
+    sys = LinearSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1)),
+                       [], [name], [name])
+    if bandwidth is not None:
+        sys = series(sys, LinearSystem(np.array([[-bandwidth]]), np.array([[bandwidth]]),
+                                       np.array([[1.0]]), np.zeros((1, 1)), [f"{name}_lag"],
+                                       [name], [name]))
+    if cutoff:
+        w = float(cutoff)
+        sys = series(sys, LinearSystem(np.array([[0.0, 1.0], [-w * w, -np.sqrt(2.0) * w]]),
+                                       np.array([[0.0], [w * w]]), np.array([[1.0, 0.0]]),
+                                       np.zeros((1, 1)), [f"{name}_aa_1", f"{name}_aa_2"],
+                                       [name], [name]))
+    return sys
+
+
 def _sensors(fp: FlightPoint) -> LinearSystem:
-    a, b, c, names = [], [], [], []
+    chans = [_channel(fp.imu_bandwidth, fp.imu_anti_alias, "imu"),
+             _channel(fp.gyro_bandwidth, fp.gyro_anti_alias, "gyro")]
+    n = [c.A.shape[0] for c in chans]
+    am = np.zeros((sum(n), sum(n)))
+    bm = np.zeros((sum(n), 2))
+    cm = np.zeros((2, sum(n)))
     d = np.zeros((2, 2))
-    for k, bw in enumerate((fp.imu_bandwidth, fp.gyro_bandwidth)):
-        if bw is None:
-            d[k, k] = 1.0
-        else:
-            names.append(["imu_lag", "gyro_lag"][k])
-            a.append(-bw)
-            row = np.zeros(2)
-            row[k] = bw
-            b.append(row)
-            c.append(k)
-    n = len(a)
-    am = np.diag(a) if n else np.zeros((0, 0))
-    bm = np.array(b) if n else np.zeros((0, 2))
-    cm = np.zeros((2, n))
-    for i, k in enumerate(c):
-        cm[k, i] = 1.0
-    return LinearSystem(am, bm, cm, d, names, ["theta_imu", "q_gyro"],
-                        ["theta_meas", "q_meas"])
+    off = 0
+    for k, c in enumerate(chans):
+        sl = slice(off, off + n[k])
+        am[sl, sl], bm[sl, k], cm[k, sl], d[k, k] = c.A, c.B[:, 0], c.C[0], c.D[0, 0]
+        off += n[k]
+    return LinearSystem(am, bm, cm, d, chans[0].states + chans[1].states,
+                        ["theta_imu", "q_gyro"], ["theta_meas", "q_meas"])
 
 
 def _combine(fa: LinearSystem, fr: LinearSystem, ap: Autopilot, dt: float = 0.0
@@ -567,36 +682,92 @@ def _sos_discrete(sections: tuple[Section, ...], name: str, signal: str, dt: flo
     return sys
 
 
+def unit_key(unit: str, mode: str) -> str:
+    """The dispersion name of one sensor unit's slope of one mode:
+    ``sensor_slope[<unit>,<mode>]`` (a fraction: the slope x (1 + d))."""
+    return f"sensor_slope[{unit},{mode}]"
+
+
+def effector_key(mode: str) -> str:
+    """The dispersion name of the effector's displacement (and slope) of one mode:
+    ``effector_displacement[<mode>]``."""
+    return f"effector_displacement[{mode}]"
+
+
+def member_keys(fp: FlightPoint) -> dict[str, list[str]]:
+    """The per-unit and per-mode dispersions the flight point has: ``{"sensor_slope":
+    [unit_key(u, m) for each distinct unit u and mode m], "effector_displacement":
+    [effector_key(m) for each mode m]}`` (a unit serving both channels is one unit)."""
+    units = list(dict.fromkeys(fp.imu_units + fp.gyro_units))
+    return {"sensor_slope": [unit_key(u, m.name) for m in fp.modes for u in units],
+            "effector_displacement": [effector_key(m.name) for m in fp.modes]}
+
+
 def disperse(fp: FlightPoint, d: dict[str, float], length: float) -> FlightPoint:
     """The flight point with dispersions ``d`` (name -> fraction, docs/margins.md) applied.
 
     Scale factors are ``1 + d``; ``cg`` and ``centre_of_pressure`` shift the station by
     ``d * length`` [m].  ``delay`` is applied to the loop, not here.  A mass change scales
     every mass and inertia of the vehicle alike (the mass distribution keeps its shape).
+
+    Per unit and mode: ``sensor_slope[u,m]`` (:func:`unit_key`) scales unit u's slope of
+    mode m, in every channel the unit serves, before the blend; ``effector_displacement[m]``
+    (:func:`effector_key`) the effector's displacement and slope of mode m.  The bare names
+    ``sensor_slope`` and ``effector_displacement`` scale every unit's (every mode's) alike,
+    and so does ``mode_slope`` (all sensor slopes, kept for old configs): a blend cancelling
+    a mode still cancels under them, not under the per-unit names.
     """
     g = {k: 1.0 + v for k, v in d.items()}
     mass = g.get("mass", 1.0)
     inertia = mass * g.get("pitch_inertia", 1.0)
     dx = d.get("cg", 0.0) * length
-    pend = tuple(replace(p, mass=p.mass * mass,
+    pend = tuple(replace(p, mass=p.mass * mass * g.get("slosh_mass", 1.0),
                          length=p.length / g.get("slosh_frequency", 1.0) ** 2,
                          damping_ratio=p.damping_ratio * g.get("slosh_damping", 1.0),
                          hinge_station=p.hinge_station) for p in fp.pendulums)
-    modes = tuple(replace(m, omega=m.omega * g.get("bending_frequency", 1.0),
-                          damping_ratio=m.damping_ratio * g.get("structural_damping", 1.0),
-                          generalized_mass=m.generalized_mass * mass,
-                          imu_slope=m.imu_slope * g.get("mode_slope", 1.0),
-                          gyro_slope=m.gyro_slope * g.get("mode_slope", 1.0))
-                  for m in fp.modes)
+    # slosh_mass moves liquid between the body and the pendulums (the total is kept): each
+    # pendulum's extra mass leaves the body at the bob's frozen station x_h + l
+    m0, x0b, i0 = fp.body_mass * mass, fp.body_cg + dx, fp.body_inertia * inertia
+    for p_old, p_new in zip(fp.pendulums, pend, strict=True):
+        dm = p_new.mass - p_old.mass * mass
+        if dm:
+            xp = p_old.hinge_station + p_old.length
+            m1 = m0 - dm
+            if m1 <= 0:
+                raise ArithmeticError("slosh_mass: the pendulums would outweigh the body")
+            x1 = (m0 * x0b - dm * xp) / m1
+            i0 = i0 - dm * (xp - x0b) ** 2 - m1 * (x1 - x0b) ** 2
+            m0, x0b = m1, x1
+    all_slopes = g.get("mode_slope", 1.0) * g.get("sensor_slope", 1.0)
+    all_eff = g.get("effector_displacement", 1.0)
+
+    def unit_slopes(m: Mode, units: tuple[str, ...], slopes: tuple[float, ...]
+                    ) -> tuple[float, ...]:
+        if len(units) != len(slopes):
+            return tuple(x * all_slopes for x in slopes)
+        return tuple(x * all_slopes * g.get(unit_key(u, m.name), 1.0)
+                     for u, x in zip(units, slopes, strict=True))
+
+    modes = []
+    for m in fp.modes:
+        e = all_eff * g.get(effector_key(m.name), 1.0)
+        modes.append(replace(
+            m, omega=m.omega * g.get("bending_frequency", 1.0),
+            damping_ratio=m.damping_ratio * g.get("structural_damping", 1.0),
+            generalized_mass=m.generalized_mass * mass,
+            imu_slopes=unit_slopes(m, fp.imu_units, m.imu_slopes),
+            gyro_slopes=unit_slopes(m, fp.gyro_units, m.gyro_slopes),
+            effector_displacement=m.effector_displacement * e,
+            effector_slope=m.effector_slope * e))
     bw = g.get("actuator_bandwidth", 1.0)
     return replace(
         fp, mass=fp.mass * mass, cg=fp.cg + dx, pitch_inertia=fp.pitch_inertia * inertia,
-        body_mass=fp.body_mass * mass, body_cg=fp.body_cg + dx,
-        body_inertia=fp.body_inertia * inertia,
+        body_mass=m0, body_cg=x0b, body_inertia=i0,
+        axial_force=fp.axial_force * g.get("axial_force", 1.0),
         normal_force_slope=fp.normal_force_slope * g.get("normal_force_slope", 1.0),
         cp_station=fp.cp_station + d.get("centre_of_pressure", 0.0) * length,
         effectiveness=fp.effectiveness * g.get("control_effectiveness", 1.0),
         actuator_frequency=None if fp.actuator_frequency is None else
         fp.actuator_frequency * bw,
         actuator_time_constants=tuple(t / bw for t in fp.actuator_time_constants),
-        pendulums=pend, modes=modes)
+        pendulums=pend, modes=tuple(modes))
