@@ -29,17 +29,50 @@ hinge a distance b_i forward of the body CG, ``c_i/(m_i l_i) = 2 zeta_i w_i l_i`
 
 with ``N_a = qbar S C_N_alpha`` and ``f`` the effector's lateral force at station x_e.  The
 mode shapes Z_j are the free-free modes of the whole vehicle (liquids frozen), orthogonal to
-the rigid modes, so bending couples to the rigid body only through the forces; the slosh
-reactions on the structure, the aerodynamic forces on the bending deformation and the thrust
-follower force are neglected.  z itself is cyclic (only z' and z'' appear), so the states are
+the rigid modes, so bending couples to the rigid body only through the forces, including
+the three "model terms" below (each with a switch on the flight point).  z itself is cyclic (only z' and z'' appear), so the states are
 ``(z', theta, phi_i, eta_j, theta', phi_i', eta_j')``.  With no drift, no slosh and no bending
 the model is ``theta/delta = mu_c / (s^2 - mu_alpha)``.
 
+Model terms (derived in the frame above; a force F_z at station x enters the lateral row
+as F_z, the body row as ``(x - x0) F_z`` and mode j as ``Z_j(x) F_z / M_j``, the
+generalised force of a point load on the normalised shape):
+
+- ``thrust_follower``: a solid motor's (or the engine's) thrust acts along the local axis
+  of the structure at the nozzle station x_n.  Bending rotates that axis by
+  ``sum_k Z_k'(x_n) eta_k`` (nose-up), so the thrust T, pointing forward, gains the lateral
+  component ``F_z = -T sum_k Z_k'(x_n) eta_k`` (the rigid part of the same tilt is the
+  ``-(T - D_A) theta`` of the lateral equation).  Mode j: ``eta_j'' + ... = ... -
+  (T / M_j) Z_j(x_n) sum_k Z_k'(x_n) eta_k``; for one mode on a body that does not move
+  the frequency becomes ``w^2 + T Z(x_n) Z'(x_n) / M``.  In the fin phase T is the
+  stage's thrust.  Neglected: the axial inertia loads on the deformed beam (the geometric
+  stiffness of the acceleration field), which partly offset the follower force in a
+  beam model with the thrust distributed as inertia.
+- ``bending_aerodynamics``: bending adds the local angle of attack
+  ``d alpha(x) = sum_k (Z_k'(x) eta_k + Z_k(x) eta_k' / V)`` (rotation and plunge).  The
+  body's normal-force slope N_alpha is lumped at its centre of pressure and the grid fins'
+  force per rad at the fin station (the fin's incidence is measured from its root, which
+  rotates and plunges with the structure): ``F_z = -N d alpha(x)`` at each.  A stiffness
+  ``N Z_j(x) Z_k'(x) / M_j`` and a damping ``N Z_j(x) Z_k(x) / (V M_j)``.
+- ``slosh_bending``: the hinge of pendulum i rides on the structure, so the pendulum's
+  equation gains ``Z_j(x_h) eta_j''``, and the pendulum's reaction at the hinge, less that
+  of the same mass frozen there (which the whole-vehicle mode already carries), is
+  ``-m_i l_i (theta'' + phi_i'')``, acting on mode j through ``Z_j(x_h)``.
+
 Sensors: the IMU reads ``theta + sum Z_j'(x_imu) eta_j`` (with x aft and Z along +z a
 positive slope is a nose-up local rotation), the rate gyro ``theta' + sum Z_j'(x_g) eta_j'``,
-each through a first-order lag where a bandwidth is given; a blended pair of sensors is one
-sensor whose slope is the weighted sum of the two stations' slopes (``Mode.imu_slope``,
-``Mode.gyro_slope``).
+each through a first-order lag where a bandwidth is given, then an anti-alias filter (a
+second-order Butterworth, ``FlightPoint.imu_anti_alias`` / ``gyro_anti_alias``; in the
+sampled loop it is part of the continuous plant, before the sampler).  A sensor may be a
+blend of units: each unit's slope of each mode is kept (``Mode.imu_slopes``) and the blend
+``sum_u w_u Z_j'(x_u)`` (``Mode.imu_slope``) is formed here, after each unit's slope is
+dispersed on its own (:func:`disperse`, ``sensor_slope[unit,mode]``).
+
+Sampling (:func:`discrete_loop`): the whole continuous plant (actuator, vehicle with every
+mode, sensors and anti-alias filters) is discretised exactly by the zero-order hold, so a
+mode above the Nyquist frequency appears at its alias ``|w - 2 pi k / T|`` as the sampled
+flight computer sees it; the filters are realised by the prewarped bilinear transform as
+flight code runs them.
 
 Flight computer: ``u = -(K_a F_att(s) theta_m + K_r F_rate(s) q_m)``, F the products of
 the Eq. 20 second-order sections normalised to unit DC gain.  The loop is broken at the
