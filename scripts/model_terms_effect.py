@@ -47,7 +47,7 @@ def main() -> None:
     for label, f, vals in rows:
         ev = evaluate(f, ap, vals, length, st, st.drift, discrete=True)
         r, d = ev.report, ev.discrete
-        def both(get, fmt="{:.1f}"):
+        def both(get, fmt="{:.1f}", r=r, d=d):
             a = get(r)
             b = get(d) if d is not None else float("nan")
             return f"{fmt.format(a)} ({fmt.format(b)})"

@@ -41,7 +41,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from launcher_cli.config import load_config
 from launcher_cli.config.schema import Dispersion
 from launcher_cli.model.dispersions import (
     dispersion_sample,
@@ -61,8 +60,6 @@ from launcher_cli.physics.pitch_loop import (
     plant,
     unit_key,
 )
-
-from .conftest import CONFIGS
 
 BIG = 1.0e15
 

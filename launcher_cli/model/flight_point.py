@@ -186,7 +186,7 @@ def vehicle_dispersions(v: Vehicle, n_modes: int) -> dict[str, Any]:
 def anti_alias_cutoff(sensor, sample_rate_hz: float) -> float | None:
     """A sensor's anti-alias cut-off [rad/s]: ``anti_alias_hz`` (``"auto"``: a quarter of
     the flight computer's sample rate; 0 or None: no filter)."""
-    f = getattr(sensor, "anti_alias_hz", None)
+    f = sensor.anti_alias_hz
     if f == "auto":
         f = sample_rate_hz / 4.0
     return None if not f else float(2 * np.pi * float(f))

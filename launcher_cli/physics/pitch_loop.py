@@ -30,9 +30,10 @@ hinge a distance b_i forward of the body CG, ``c_i/(m_i l_i) = 2 zeta_i w_i l_i`
 with ``N_a = qbar S C_N_alpha`` and ``f`` the effector's lateral force at station x_e.  The
 mode shapes Z_j are the free-free modes of the whole vehicle (liquids frozen), orthogonal to
 the rigid modes, so bending couples to the rigid body only through the forces, including
-the three "model terms" below (each with a switch on the flight point).  z itself is cyclic (only z' and z'' appear), so the states are
-``(z', theta, phi_i, eta_j, theta', phi_i', eta_j')``.  With no drift, no slosh and no bending
-the model is ``theta/delta = mu_c / (s^2 - mu_alpha)``.
+the three "model terms" below (each with a switch on the flight point).  z itself is
+cyclic (only z' and z'' appear), so the states are ``(z', theta, phi_i, eta_j, theta',
+phi_i', eta_j')``.  With no drift, no slosh and no bending the model is
+``theta/delta = mu_c / (s^2 - mu_alpha)``.
 
 Model terms (derived in the frame above; a force F_z at station x enters the lateral row
 as F_z, the body row as ``(x - x0) F_z`` and mode j as ``Z_j(x) F_z / M_j``, the
