@@ -41,6 +41,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from launcher_cli.config import load_config
 from launcher_cli.config.schema import Dispersion
 from launcher_cli.model.dispersions import (
     dispersion_sample,
@@ -60,6 +61,8 @@ from launcher_cli.physics.pitch_loop import (
     plant,
     unit_key,
 )
+
+from .conftest import CONFIGS
 
 BIG = 1.0e15
 
@@ -303,3 +306,22 @@ def test_expand_members():
     # independent draws per member
     vals = dispersion_sample(out, 3, 0)
     assert len({vals[k] for k in members["sensor_slope"]}) == 4
+
+
+@pytest.mark.parametrize("name", ["launcher.yaml", "avum.yaml"])
+def test_shipped_configs_carry_the_field_uncertainty(name):
+    from launcher_cli.model.flight_point import vehicle_dispersions
+
+    cfg = load_config(CONFIGS / name).config
+    keys = set(cfg.vehicle.dispersions)
+    want = {"sensor_slope", "effector_displacement", "bending_frequency",
+            "structural_damping", "mass", "cg", "pitch_inertia", "normal_force_slope",
+            "centre_of_pressure", "axial_force", "control_effectiveness",
+            "actuator_bandwidth", "delay", "slosh_frequency", "slosh_damping", "slosh_mass"}
+    assert want <= keys
+    assert cfg.vehicle.dispersions["bending_frequency"].kind == "search"
+    exp = vehicle_dispersions(cfg.vehicle, 4)
+    slopes = [k for k in exp if k.startswith("sensor_slope[")]
+    units = {k[len("sensor_slope["):].split(",")[0] for k in slopes}
+    assert len(slopes) == 4 * len(units)
+    assert "sensor_slope" not in exp

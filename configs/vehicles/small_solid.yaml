@@ -139,8 +139,29 @@ autopilot:
     rate:     [{wn_rad_s: 96.3809, zeta_n: 0.72376, wd_rad_s: 182.04, zeta_d: 1.34744},
                {wn_rad_s: 106.899, zeta_n: 0.975166, wd_rad_s: 28.5894, zeta_d: 0.285725}]
 
-dispersions:                    # REFERENCES.md, D-CASES [approx]
-  mass: {kind: normal, sigma_fraction: 0.02}
-  normal_force_slope: {kind: uniform, range_fraction: 0.3}
+dispersions:                    # the uncertainty model of the field: REFERENCES.md, D-CASES
+  # structure (finite-element model): each sensor unit's slope and the effector's
+  # displacement of each mode on its own, +-20 % (one draw and vertex per unit and mode:
+  # a blend that cancels a mode does not cancel in flight); the bending frequencies +-15 %,
+  # searched for their worst value (31 points); damping down to half its value
+  sensor_slope:          {kind: uniform, range_fraction: 0.2}
+  effector_displacement: {kind: uniform, range_fraction: 0.2}
+  bending_frequency:     {kind: search, range_fraction: 0.15, search_points: 31}
+  structural_damping:    {kind: uniform, range_fraction: 0.5}
+  # mass properties: mass 2 % (1 sigma), CG +-0.5 % of the length, inertia +-5 %
+  mass:                  {kind: normal, sigma_fraction: 0.02}
+  cg:                    {kind: uniform, range_fraction: 0.005}
+  pitch_inertia:         {kind: uniform, range_fraction: 0.05}
+  # slosh: frequency +-10 %, damping +-50 %, sloshing mass +-20 %
+  slosh_frequency:       {kind: uniform, range_fraction: 0.1}
+  slosh_damping:         {kind: uniform, range_fraction: 0.5}
+  slosh_mass:            {kind: uniform, range_fraction: 0.2}
+  # aerodynamics: C_N_alpha +-30 %, centre of pressure +-1 % of the length, C_A +-20 %
+  normal_force_slope:    {kind: uniform, range_fraction: 0.3}
+  centre_of_pressure:    {kind: uniform, range_fraction: 0.01}
+  axial_force:           {kind: uniform, range_fraction: 0.2}
+  # effector and computer: control effectiveness +-30 %, actuator bandwidth +-20 %, the
+  # loop's pure delay +-20 %
   control_effectiveness: {kind: uniform, range_fraction: 0.3}
-  bending_frequency: {kind: uniform, range_fraction: 0.15}
+  actuator_bandwidth:    {kind: uniform, range_fraction: 0.2}
+  delay:                 {kind: uniform, range_fraction: 0.2}
