@@ -17,7 +17,7 @@ evaluation x the number of evaluations of our run.  Its inner evaluation replace
 ``CaseStack.evaluate`` only: each design case's loop ``ss(A, B, C, D)`` in series with a Pade
 approximant of the loop delay (``control.pade``, the order ours uses for stability),
 ``control.stability_margins(returnall=True)`` for every crossing (classified by the same rule,
-``physics.margins._classify``), ``control.frequency_response`` on 2,000 points per mode band
+``physics.margins.classify.classify``), ``control.frequency_response`` on 2,000 points per mode band
 for the mode peaks, and ``control.feedback(sys).poles()`` for closed-loop stability.
 Agreement: the objective of each of the K candidates by both evaluations (max relative
 difference), and whether both pick the same best candidate among them.
@@ -50,8 +50,8 @@ sys.path.insert(0, str(ROOT))
 from launcher_cli.analyses import filter_opt as FO  # noqa: E402
 from launcher_cli.analyses import margins as M  # noqa: E402
 from launcher_cli.config import load_config  # noqa: E402
-from launcher_cli.physics import margins as PM  # noqa: E402
 from launcher_cli.physics.filter_design import BatchResult, CaseStack  # noqa: E402
+from launcher_cli.physics.margins.classify import classify  # noqa: E402
 
 TARGET = 10.0
 CONFIG = ROOT / "configs" / "launcher.yaml"
@@ -88,7 +88,7 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
                 out[0, :len(x)] = x
                 return out
 
-            cls = PM._classify(row(wg), row(pmg), row(dm), row(wp), row(-20 * np.log10(gmv)),
+            cls = classify(row(wg), row(pmg), row(dm), row(wp), row(-20 * np.log10(gmv)),
                                self.mode_omega[case], None, self.band)
             for k in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
                       "rigid_delay_margin", "crossover_omega"):

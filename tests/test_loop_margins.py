@@ -483,7 +483,8 @@ def test_nyquist_recount_on_a_finer_grid_finds_a_loop_between_two_points():
     """1 + L winding once around 0 inside one interval of the grid leaves both ends with
     the same phase, so the count on that grid misses it; the eight-fold grid of the recount
     (``_report`` retries with it before calling a disagreement) sees it."""
-    from launcher_cli.physics.margins import _nyquist_count, _subdivide
+    from launcher_cli.physics.margins.stability import nyquist_count as _nyquist_count
+    from launcher_cli.physics.margins.stability import subdivide as _subdivide
 
     w0, width = 10.0, 0.05
 
