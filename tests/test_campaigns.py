@@ -40,6 +40,7 @@ from launcher_cli.analyses.campaign_cases import (
     dispersed_ascent_config,
     trajectory_plan,
 )
+from launcher_cli.analyses.margins import campaign as MC
 from launcher_cli.analyses.sdre_fos import sdre_plan
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
@@ -277,8 +278,8 @@ def test_the_batched_engine_agrees_with_the_exact_one():
         "analyses.margins.campaign_engine=batched"])
     plan = M.campaign_plan(loaded, 6, 3)
     samples = [plan.values(i) for i in range(6)]
-    b = M._campaign_evaluate(plan.recipe, samples)
-    e = [M._campaign_sample(plan.recipe, v) for v in samples]
+    b = MC._campaign_evaluate(plan.recipe, samples)
+    e = [MC._campaign_sample(plan.recipe, v) for v in samples]
     for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
                  "rigid_delay_margin", "stable"):
         np.testing.assert_allclose([o[name] for o in b], [o[name] for o in e], rtol=1e-9,
@@ -291,7 +292,7 @@ def test_the_batched_engine_agrees_with_the_exact_one():
     # give identical arrays (the Pade order is the slice's, each loop evaluated alone)
     for size in (1, 2):
         c = [o for k in range(0, 6, size)
-             for o in M._campaign_evaluate(plan.recipe, samples[k:k + size])]
+             for o in MC._campaign_evaluate(plan.recipe, samples[k:k + size])]
         for name in b[0]:
             np.testing.assert_array_equal([o[name] for o in c], [o[name] for o in b],
                                           err_msg=f"{name}, chunks of {size}")
@@ -323,7 +324,7 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, mon
     with pytest.raises(Exception, match="unfinished campaign"):
         run_campaign_file(plan, tmp_path / "cut", yaml, "x", workers=1)
     calls = []
-    real = M._campaign_sample
+    real = MC._campaign_sample
     monkeypatch.setattr(M, "_campaign_sample", lambda ctx, v: calls.append(v) or real(ctx, v))
     done = run_campaign_file(plan, tmp_path / "cut", yaml, "x", resume=True, workers=1,
                              chunk=3)
@@ -346,7 +347,7 @@ def test_resume_of_another_campaign_is_refused(tmp_path):
 def test_a_failing_sample_is_recorded_and_the_campaign_exits_1(tmp_path, monkeypatch):
     _, plan = _margins_plan(5)
     bad = plan.values(2)
-    real = M._campaign_sample
+    real = MC._campaign_sample
 
     def flaky(ctx, vals):
         if vals == bad:

@@ -1,12 +1,4 @@
-"""``lvdyn margins``: stability margins of the pitch loop over flight time and dispersions.
-
-Flight points come from the ascent (flown by ``trajectory``, or read from a trajectory
-results file with ``--trajectory``) or from ``analyses.margins.flight_points``.  At each
-point the vehicle is frozen (:mod:`launcher_cli.model.flight_point`), its linear loop
-built (:mod:`launcher_cli.physics.pitch_loop`) and its margins evaluated
-(:mod:`launcher_cli.physics.margins`) for the nominal vehicle, the vertex corners of
-``vehicle.dispersions`` and optional Monte Carlo cases.
-"""
+"""``lvdyn margins --monte-carlo N``: the campaign plan and its sample evaluations."""
 
 from __future__ import annotations
 
@@ -15,158 +7,32 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from launcher_cli.analyses.common import AnalysisResult, require_vehicle
-from launcher_cli.analyses.stability import (
-    MARGIN_NAMES,
-    MarginsResult,
-    compute_margins,
-    delay_requirement,
-    delay_requirement_of,
-    design_cases,
+from launcher_cli.analyses.common import require_vehicle
+from launcher_cli.analyses.stability.evaluation import (
     discrete_report,
     evaluate,
     mode_frequencies,
-    nominal_loop,
     omega_range,
+    vehicle_length,
+)
+from launcher_cli.analyses.stability.requirements import (
+    MARGIN_NAMES,
+    delay_requirement,
     passes,
     passes_values,
     requirement_table,
-    vehicle_length,
-    worst_cases,
-    write_margins,
 )
 from launcher_cli.config import LoadedConfig
-from launcher_cli.config.schema import Config
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.model.conditions import conditions_for
-from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.flight_point import flight_points
 from launcher_cli.model.vehicle import autopilot_at
-from launcher_cli.physics.margins import (
-    MarginsError,
-)
-from launcher_cli.physics.pitch_loop import (
-    disperse,
-    loop,
-)
+from launcher_cli.physics.margins import MarginsError
+from launcher_cli.physics.pitch_loop import disperse
 
-__all__ = ["MarginsResult", "nominal_loop", "conditions_for", "design_cases", "evaluate",
-           "compute_margins", "run", "benchmark_loops", "MARGIN_NAMES", "requirement_table",
-           "worst_cases", "write_margins", "delay_requirement",
-           "delay_requirement_of"]
-
-F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
 
-
-# ----------------------------------------------------------------------------- flight points
-
-
-def check(loaded: LoadedConfig) -> None:
-    """What a run checks before computing (``lvdyn validate`` runs it too): a vehicle, the
-    flight-point times against the table, the number of vertices, the gains of each phase."""
-    cfg = loaded.config
-    v = require_vehicle(cfg, loaded.path, "margins")
-    st = cfg.analyses.margins
-    design_cases(v, st.model_copy(update={"monte_carlo": 0}), loaded.where)
-    if st.flight_points is not None:
-        conds, _ = conditions_for(loaded)
-        pts = flight_points(cfg, conds, 0, st.element_length_m, False, loaded.where)
-        for fp in pts:
-            autopilot_at(cfg, fp, loaded.where)
-
-
-# ----------------------------------------------------------------------------- results
-
-
-def run(loaded: LoadedConfig, progress: Progress | None = None,
-        trajectory: Path | None = None) -> AnalysisResult:
-    res = compute_margins(loaded, trajectory, progress)
-    out = AnalysisResult("margins", payload=res)
-    write_margins(res, out, "/margins")
-    _summary(res, out)
-    return out
-
-
-def _fmt(x: float, f: str = ".1f") -> str:
-    return "n/a" if not np.isfinite(x) else format(x, f)
-
-
-def _summary(res: MarginsResult, out: AnalysisResult) -> None:
-    nt, nc, nr = res.passed.shape
-    out.summary.append(f"margins: {nt} flight slices x {nc} cases from {res.source}")
-    dname = delay_requirement_of(res.requirements)
-    for k, row in enumerate(res.evaluations):
-        r = row[0].report
-        fails = [res.requirements[j][0] for j in range(nr) if not res.passed[k, :, j].all()]
-        out.summary.append(
-            f"  t = {res.times[k]:7.2f} s ({res.points[k].phase}): aero GM "
-            f"{_fmt(r.aero_gain_margin)} dB, rigid GM {_fmt(r.rigid_gain_margin)} dB, PM "
-            f"{_fmt(r.phase_margin)} deg, delay {_fmt(getattr(r, dname), '.3f')} s, "
-            f"{'stable' if r.stable else 'UNSTABLE'}"
-            + (f"; fails: {', '.join(fails)}" if fails else "; all requirements met"))
-    bad = int((~res.passed.all(axis=2)).sum())
-    out.summary.append(f"requirements: {bad} of {nt * nc} slice-cases miss at least one")
-    # pass/fail table: per slice and requirement, how many of the cases fail
-    short = {"aero_gain_margin": "aero_GM", "rigid_gain_margin": "rigid_GM",
-             "phase_margin": "PM", "delay_margin": "delay", "rigid_delay_margin": "delay"}
-    names = [short.get(r[0], r[0].removeprefix("mode:")) for r in res.requirements]
-    widths = [max(len(n), len(f"{nc}/{nc}")) + 2 for n in names]
-    out.summary.append("  failing cases per slice and requirement:")
-    out.summary.append("  " + "t [s]".rjust(7) + "".join(
-        n.rjust(w) for n, w in zip(names, widths, strict=True)))
-    for k in range(nt):
-        cells = []
-        for j in range(nr):
-            n_bad = int((~res.passed[k, :, j]).sum())
-            cells.append(("ok" if n_bad == 0 else f"{n_bad}/{nc}").rjust(widths[j]))
-        out.summary.append("  " + f"{res.times[k]:7.2f}" + "".join(cells))
-    for name, lim, units, value, k, c, ok in worst_cases(res):
-        where = "" if k < 0 else f" at t = {res.times[k]:g} s, case {res.case_names[c]}"
-        out.summary.append(f"  {'pass' if ok else 'FAIL'} {name} (limit {lim:g} {units}): "
-                           f"worst {_fmt(value, '.3g')}{where}")
-
-
-def violations(result: AnalysisResult) -> int:
-    """How many (slice, case) pairs miss a requirement."""
-    res = result.payload
-    return int((~res.passed.all(axis=2)).sum())
-
-
-# ----------------------------------------------------------------------------- benchmark
-
-def benchmark_loops(n: int, seed: int = 0, pade_order: int = 2,
-                    config: str | Path | None = None) -> tuple[F, F, F, F]:
-    """``n`` dispersed loops of the shipped launcher at t = 72 s (the flight condition of
-    REFERENCES.md, D-PITCH), each with its delay as a Pade state space in series, stacked:
-    A (n, k, k), B (n, k, 1), C (n, 1, k), D (n, 1, 1)."""
-    import control
-
-    from launcher_cli.config import load_config
-
-    root = Path(__file__).resolve().parents[2]
-    loaded = load_config(config or root / "configs" / "launcher.yaml")
-    cfg: Config = loaded.config
-    v = cfg.vehicle
-    assert v is not None
-    st = cfg.analyses.margins.model_copy(update={"monte_carlo": n, "seed": seed,
-                                                 "vertices": False})
-    fp = flight_points(cfg, [Conditions(72.0, 938.0, 45000.0, 2.9)], st.n_modes,
-                       st.element_length_m, st.slosh)[0]
-    ap = autopilot_at(cfg, fp)
-    length = vehicle_length(v)
-    mats = []
-    for _, vals in design_cases(v, st, loaded.where)[1:]:
-        sys = loop(disperse(fp, vals, length), ap)
-        num, den = control.pade(sys.delay, pade_order)
-        full = control.series(control.ss(control.tf(num, den)), sys.to_control())
-        mats.append((np.asarray(full.A), np.asarray(full.B), np.asarray(full.C),
-                     np.asarray(full.D)))
-    return tuple(np.stack([m[i] for m in mats]) for i in range(4))  # type: ignore[return-value]
-
-
-# ----------------------------------------------------------------------------- campaign
 
 def campaign_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | None = None,
                   progress: Progress | None = None) -> Any:
