@@ -4,7 +4,8 @@ Stands on ``margins``: the same flight points (:func:`margins.conditions_for`), 
 vehicle at each (:func:`flight_point.flight_points`), the same dispersion vertices
 (:func:`margins.design_cases`), the same loop (:func:`pitch_loop.open_plant` in series with
 the flight computer, i.e. :func:`pitch_loop.loop`), the same requirements and pass rule
-(:func:`margins._passes`).  The optimiser's inner evaluation is the batched margin kernel
+(:meth:`stability.Requirements.judge` on the sampled loop, as ``margins`` judges).  The
+optimiser's inner evaluation is the batched margin kernel
 (:class:`~launcher_cli.physics.filter_design.CaseStack`); the reported margins before and after
 are ``margins``' own evaluation (:func:`margins.compute_margins`), and every design case of the
 final design is re-evaluated by the single-loop path (checked stability) as well.
@@ -628,11 +629,15 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     # every design case of the final design by the single-loop path (checked stability)
     aps = prob.autopilots_for(opt.x)
     exact, exact_pass = [], []
+    judged: list[M.LoopMargins] = []
     # the design cases, then every slice of each check case (M.evaluate_all: in
     # $LVDYN_MARGINS_WORKERS processes if set)
-    jobs: list[M.Job] = [(prob.points[k], aps[k], vals, prob.length, st, st.drift, False)
+    # judged as margins judges: the sampled loop (st.discrete), the rigid-body margins of the
+    # bending-truncated loop, the one pass rule (M.Requirements.judge)
+    reqs = M.requirement_table(st, prob.mode_names)
+    jobs: list[M.Job] = [(prob.points[k], aps[k], vals, prob.length, st, st.drift, st.discrete)
                          for k, _, vals in prob.cases]
-    jobs += [(fp, aps[k], dict(vals), prob.length, st, st.drift, False)
+    jobs += [(fp, aps[k], dict(vals), prob.length, st, st.drift, st.discrete)
              for vals in cfg.analyses.filter_opt.check_cases
              for k, fp in enumerate(prob.points)]
     results = M.evaluate_all(jobs)
@@ -642,8 +647,9 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
             raise AnalysisError(f"filter-opt: final design at t = {prob.points[k].time:g} s, "
                                 f"case '{name}': {ev}") from None
         exact.append(ev.report)
-        exact_pass.append(M.passes(ev.report, disperse(prob.points[k], vals, prob.length), st,
-                                    prob.mode_names))
+        fpd = disperse(prob.points[k], vals, prob.length)
+        judged.append(ev.margins(fpd, st))
+        exact_pass.append(reqs.judge(judged[-1]))
     ep = np.array(exact_pass, dtype=bool)
     checks = []
     for vals in cfg.analyses.filter_opt.check_cases:
@@ -652,8 +658,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
             ev = next(results)
             if not isinstance(ev, M.Evaluation):
                 raise ev                # as M.evaluate raised it
-            rows.append(M.passes(ev.report, disperse(fp, dict(vals), prob.length), st,
-                                  prob.mode_names))
+            rows.append(ev.judged(disperse(fp, dict(vals), prob.length), st, reqs))
         checks.append((", ".join(f"{k}={x:+g}" for k, x in vals.items()), dict(vals),
                        np.array(rows, dtype=bool)))
     # Pareto: the weighted-sum sweep, each point polished from the chosen design
@@ -662,7 +667,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
         o = optimise(prob, opt.x, None, rigid_weight=float(lam), global_stage=False)
         s = score(prob, o.x)            # the metrics at the common (0.5) weighting
         pareto.append({"weight": float(lam), "x": o.x, **pareto_metrics(s)})
-    misses = _misses(prob, opt, after, ep, exact)
+    misses = _misses(prob, opt, after, ep, judged)
     nichols = {}
     for tag, sco, ap_list in (("before", initial, prob.autopilots),
                               ("after", opt.score, aps)):
@@ -707,6 +712,8 @@ def _misses(prob: Problem, opt: Optimum, after: M.MarginsResult, ep: NDArray[np.
 
 
 def _value(rep: Any, name: str) -> float:
+    if isinstance(rep, M.LoopMargins) and name.endswith("delay_margin"):
+        return float(rep.delay_margin)        # the margin the delay requirement judges
     if name == "stable":
         return float(rep.stable)
     if name.startswith("mode:"):

@@ -19,7 +19,6 @@ from launcher_cli.analyses.stability.evaluation import (
 from launcher_cli.analyses.stability.requirements import (
     MARGIN_NAMES,
     delay_requirement,
-    passes,
     passes_values,
     requirement_table,
 )
@@ -131,7 +130,7 @@ def _campaign_sample(ctx: Any, vals: dict[str, float]) -> dict[str, Any]:
             out[pre + "stable"][k] = float(rep.stable)
         for j, m in enumerate(mode_names):
             out["mode_peak_gain"][k, j] = ev.report.mode_peak_gain_db.get(m, np.nan)
-        out["pass"][k] = passes(ev.report, disperse(fp, vals, length), st, mode_names)
+        out["pass"][k] = ev.judged(disperse(fp, vals, length), st, reqs)
     _campaign_summary(out, reqs, mode_names)
     return out
 

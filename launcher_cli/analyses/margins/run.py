@@ -15,7 +15,6 @@ from launcher_cli.analyses.stability.evaluation import (
     design_cases,
     vehicle_length,
 )
-from launcher_cli.analyses.stability.requirements import delay_requirement_of
 from launcher_cli.analyses.stability.results import worst_cases, write_margins
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Config
@@ -60,19 +59,26 @@ def _fmt(x: float, f: str = ".1f") -> str:
 
 def _summary(res: MarginsResult, out: AnalysisResult) -> None:
     nt, nc, nr = res.passed.shape
-    out.summary.append(f"margins: {nt} flight slices x {nc} cases from {res.source}")
-    dname = delay_requirement_of(res.requirements)
+    out.summary.append(f"margins: {nt} flight slices x {nc} cases from {res.source}; verdict "
+                       f"on the {res.verdict_loop} loop, rigid-body margins of the loop with "
+                       "its bending modes removed")
+    dname = res.requirements.delay_name
+    sampled = res.verdict_loop == "sampled"
     for k, row in enumerate(res.evaluations):
-        r = row[0].report
+        m = row[0].margins_at(res.points[k].mu_alpha, dname, sampled)
         fails = [res.requirements[j][0] for j in range(nr) if not res.passed[k, :, j].all()]
         out.summary.append(
             f"  t = {res.times[k]:7.2f} s ({res.points[k].phase}): aero GM "
-            f"{_fmt(r.aero_gain_margin)} dB, rigid GM {_fmt(r.rigid_gain_margin)} dB, PM "
-            f"{_fmt(r.phase_margin)} deg, delay {_fmt(getattr(r, dname), '.3f')} s, "
-            f"{'stable' if r.stable else 'UNSTABLE'}"
+            f"{_fmt(m.aero_gain_margin)} dB, rigid GM {_fmt(m.rigid_gain_margin)} dB, PM "
+            f"{_fmt(m.phase_margin)} deg, delay {_fmt(m.delay_margin, '.3f')} s, "
+            f"{'stable' if m.stable else 'UNSTABLE'}"
             + (f"; fails: {', '.join(fails)}" if fails else "; all requirements met"))
     bad = int((~res.passed.all(axis=2)).sum())
-    out.summary.append(f"requirements: {bad} of {nt * nc} slice-cases miss at least one")
+    out.summary.append(f"requirements ({res.verdict_loop} loop): {bad} of {nt * nc} "
+                       "slice-cases miss at least one")
+    if res.passed_continuous is not None and sampled:
+        bad_c = int((~res.passed_continuous.all(axis=2)).sum())
+        out.summary.append(f"  (continuous loop, reported beside: {bad_c} of {nt * nc})")
     # pass/fail table: per slice and requirement, how many of the cases fail
     short = {"aero_gain_margin": "aero_GM", "rigid_gain_margin": "rigid_GM",
              "phase_margin": "PM", "delay_margin": "delay", "rigid_delay_margin": "delay"}
@@ -87,10 +93,17 @@ def _summary(res: MarginsResult, out: AnalysisResult) -> None:
             n_bad = int((~res.passed[k, :, j]).sum())
             cells.append(("ok" if n_bad == 0 else f"{n_bad}/{nc}").rjust(widths[j]))
         out.summary.append("  " + f"{res.times[k]:7.2f}" + "".join(cells))
-    for name, lim, units, value, k, c, ok in worst_cases(res):
-        where = "" if k < 0 else f" at t = {res.times[k]:g} s, case {res.case_names[c]}"
-        out.summary.append(f"  {'pass' if ok else 'FAIL'} {name} (limit {lim:g} {units}): "
-                           f"worst {_fmt(value, '.3g')}{where}")
+    for w in worst_cases(res):
+        where = "" if w.slice < 0 else (f" at t = {res.times[w.slice]:g} s, case "
+                                        f"{res.case_names[w.case]}")
+        why = ""
+        if not w.ok and res.fail_reasons:
+            j = res.requirements.names.index(w.name)
+            first = next((res.fail_reasons[k][c][j] for k in range(nt) for c in range(nc)
+                          if res.fail_reasons[k][c][j]), "")
+            why = f" ({first})" if first else ""
+        out.summary.append(f"  {'pass' if w.ok else 'FAIL'} {w.name} (limit {w.limit:g} "
+                           f"{w.units}): worst {_fmt(w.value, '.3g')}{where}{why}")
 
 
 def violations(result: AnalysisResult) -> int:

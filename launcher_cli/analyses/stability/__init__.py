@@ -22,15 +22,28 @@ from launcher_cli.analyses.stability.evaluation import (
 )
 from launcher_cli.analyses.stability.requirements import (
     MARGIN_NAMES,
+    RIGID_BODY_NAMES,
+    LoopMargins,
+    Requirement,
+    Requirements,
     delay_requirement,
     delay_requirement_of,
+    loop_margins_of,
     passes,
     passes_values,
     requirement_table,
 )
-from launcher_cli.analyses.stability.results import plot_grid, worst_cases, write_margins
+from launcher_cli.analyses.stability.results import (
+    WorstCase,
+    judged_values,
+    plot_grid,
+    worst_cases,
+    write_margins,
+)
 
-__all__ = ["worst_cases", "MARGIN_NAMES", "Evaluation", "MarginsResult", "nominal_loop",
+__all__ = ["Requirement", "Requirements", "LoopMargins", "loop_margins_of", "RIGID_BODY_NAMES",
+           "WorstCase", "judged_values", "worst_cases", "MARGIN_NAMES", "Evaluation",
+           "MarginsResult", "nominal_loop",
            "vehicle_length", "design_cases", "CACHE_ENV", "mode_frequencies", "omega_range",
            "evaluate", "WORKERS_ENV", "Job", "evaluate_all", "discrete_report",
            "requirement_table", "delay_requirement", "delay_requirement_of", "passes",

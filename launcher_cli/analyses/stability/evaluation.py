@@ -9,7 +9,7 @@ import os
 import pickle
 import sys
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +17,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import require_vehicle
-from launcher_cli.analyses.stability.requirements import Progress, passes, requirement_table
+from launcher_cli.analyses.stability.requirements import (
+    LoopMargins,
+    Requirements,
+    delay_requirement,
+    loop_margins_of,
+    requirement_table,
+)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Config, MarginsSettings, Vehicle
@@ -42,17 +48,43 @@ from launcher_cli.physics.pitch_loop import (
 )
 
 F = NDArray[np.float64]
+Progress = Callable[[int, int, str], None]
 
 
 @dataclass
 class Evaluation:
-    """One loop's margins (continuous and sampled) with the loop they came from."""
+    """One loop's margins (continuous and sampled) with the loop they came from.
+
+    ``rigid`` and ``rigid_discrete`` are the margins of the same loop with its bending modes
+    removed (slosh kept): the rigid-body margins judged (None: no bending mode in the loop,
+    then ``report``/``discrete`` serve).  The verdict is the sampled loop's
+    (:meth:`judged`) where the flight computer samples, the continuous loop's otherwise.
+    """
 
     report: MarginReport
     discrete: MarginReport | None
     loop: LinearSystem
     modes: dict[str, float]
     omega_range: tuple[float, float] = (0.0, 0.0)
+    rigid: MarginReport | None = None
+    rigid_discrete: MarginReport | None = None
+
+    def margins(self, fp: FlightPoint, st: MarginsSettings, sampled: bool = True
+                ) -> LoopMargins:
+        """The judged margins of the sampled loop (``sampled`` and one exists) or of the
+        continuous loop; ``fp`` the dispersed flight point (its ``mu_alpha``)."""
+        return self.margins_at(fp.mu_alpha, delay_requirement(st), sampled)
+
+    def margins_at(self, mu_alpha: float, dname: str, sampled: bool = True) -> LoopMargins:
+        """As :meth:`margins` from ``mu_alpha`` [s^-2] and the delay requirement's name."""
+        if sampled and self.discrete is not None:
+            return loop_margins_of(self.discrete, self.rigid_discrete, mu_alpha, dname)
+        return loop_margins_of(self.report, self.rigid, mu_alpha, dname)
+
+    def judged(self, fp: FlightPoint, st: MarginsSettings, reqs: Requirements,
+               sampled: bool = True) -> list[bool]:
+        """Each requirement met by this loop (the sampled loop where there is one)."""
+        return reqs.judge(self.margins(fp, st, sampled))
 
 
 @dataclass
@@ -64,11 +96,18 @@ class MarginsResult:
     autopilots: list[Autopilot]
     evaluations: list[list[Evaluation]]          # [slice][case]
     mode_names: list[str]
-    requirements: list[tuple[str, float, str]]   # name, limit, units
-    passed: NDArray[np.bool_]                    # (n_t, n_c, n_req)
+    requirements: Requirements                   # rows (name, limit, units)
+    passed: NDArray[np.bool_]                    # (n_t, n_c, n_req): the verdict
     source: str
     plot_slices: list[int] = field(default_factory=list)
     mode_band: float = 0.25
+    #: the continuous loop's pass matrix, reported beside the verdict (equal to ``passed``
+    #: where the flight computer does not sample)
+    passed_continuous: NDArray[np.bool_] | None = None
+    #: the loop the verdict ``passed`` judges: "sampled" or "continuous"
+    verdict_loop: str = "continuous"
+    #: per slice, case and requirement: why it is missed ("" where met)
+    fail_reasons: list[list[list[str]]] = field(default_factory=list)
 
 
 def nominal_loop(cfg: Config, conditions: Conditions, n_modes: int | None = None,
@@ -206,7 +245,39 @@ def evaluate(fp: FlightPoint, ap: Autopilot, values: dict[str, float], length: f
     rep = _memo(loop_margins, (sys.A, sys.B, sys.C, sys.D), sys.delay, modes=modes,
                 band=st.mode_band, omega_range=rng)
     drep = discrete_report(fpd, ap, values, st, drift, modes) if discrete else None
-    return Evaluation(rep, drep, sys, modes, rng)
+    rig = rig_d = None
+    if fpd.modes:
+        # the rigid body (slosh kept) by physics: the same loop without its bending modes,
+        # searched over the same range (beyond the highest mode and the Nyquist frequency)
+        fpr = replace(fpd, modes=())
+        rsys = loop(fpr, ap, drift)
+        rsys.delay *= 1.0 + values.get("delay", 0.0)
+        # no mode bands: every crossing of this loop is the rigid body's (slosh included,
+        # which is part of the rigid-body loop; its frequency may sit at the crossover)
+        rmodes: dict[str, float] = {}
+        where = _range_note(rng, modes, ap)
+        rig = _noted(_memo(loop_margins, (rsys.A, rsys.B, rsys.C, rsys.D), rsys.delay,
+                           modes=rmodes, band=st.mode_band, omega_range=rng), where)
+        if discrete:
+            d = discrete_report(fpr, ap, values, st, drift, rmodes)
+            rig_d = None if d is None else _noted(d, where)
+    return Evaluation(rep, drep, sys, modes, rng, rig, rig_d)
+
+
+def _range_note(rng: tuple[float, float], modes: dict[str, float], ap: Autopilot) -> str:
+    top = max(modes.values(), default=0.0)
+    ny = f", the Nyquist frequency {np.pi * ap.sample_rate:.4g} rad/s" if ap.sample_rate else ""
+    return (f"searched {rng[0]:g} to {rng[1]:.4g} rad/s, beyond the highest mode "
+            f"{top:.4g} rad/s{ny}")
+
+
+def _noted(rep: MarginReport, where: str) -> MarginReport:
+    """``rep`` with the search range added to the reason of every rigid-body margin not
+    found (the margin does not exist in a range proven wide enough)."""
+    names = ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
+             "rigid_delay_margin")
+    reasons = {k: (f"{v}; {where}" if k in names else v) for k, v in rep.reasons.items()}
+    return replace(rep, reasons=reasons)
 
 
 
@@ -287,6 +358,9 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
     total = len(pts) * len(cases)
     evals: list[list[Evaluation]] = []
     passed = np.zeros((len(pts), len(cases), len(reqs)), dtype=bool)
+    passed_c = np.zeros_like(passed)
+    sampled = False
+    why: list[list[list[str]]] = []
     done = 0
     results = evaluate_all([(fp, ap, vals, length, st, st.drift, st.discrete)
                             for fp, ap in zip(pts, aps, strict=True) for _, vals in cases])
@@ -302,7 +376,14 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
                 raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': {ev}"
                                     ) from None
             row.append(ev)
-            passed[k, c] = passes(ev.report, disperse(fp, vals, length), st, mode_names)
+            fpd = disperse(fp, vals, length)
+            verdicts = reqs.verdicts(ev.margins(fpd, st, sampled=True))
+            passed[k, c] = [v is None for v in verdicts]
+            passed_c[k, c] = ev.judged(fpd, st, reqs, sampled=False)
+            sampled = sampled or ev.discrete is not None
+            if c == 0:
+                why.append([])
+            why[-1].append([v or "" for v in verdicts])
             done += 1
             if progress:
                 progress(done, total, f"margins: t = {fp.time:g} s, {name}")
@@ -313,4 +394,5 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
     else:
         plot = [int(np.argmax([fp.dynamic_pressure for fp in pts]))]
     return MarginsResult(times, [c[0] for c in cases], [c[1] for c in cases], pts, aps, evals,
-                         mode_names, reqs, passed, source, plot, st.mode_band)
+                         mode_names, reqs, passed, source, plot, st.mode_band, passed_c,
+                         "sampled" if sampled else "continuous", why)

@@ -4,13 +4,14 @@ the worst case per requirement."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult
 from launcher_cli.analyses.stability.evaluation import MarginsResult
-from launcher_cli.analyses.stability.requirements import MARGIN_NAMES
+from launcher_cli.analyses.stability.requirements import MARGIN_NAMES, RIGID_BODY_NAMES
 from launcher_cli.physics.margins import MarginReport
 
 F = NDArray[np.float64]
@@ -92,8 +93,29 @@ def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
     out.add(f"{g}/requirements/limit", np.array([r[1] for r in res.requirements]), "1",
             f"limit (units in {g}/requirements/units)")
     out.add(f"{g}/requirements/units", [r[2] for r in res.requirements], "1", "units")
-    out.add(f"{g}/pass", res.passed, "1", "requirement met (n_t, n_c, n_req)",
-            dims=tc + (f"{g}/requirement_names",))
+    out.add(f"{g}/pass", res.passed, "1", f"requirement met (n_t, n_c, n_req), judged on the "
+            f"{res.verdict_loop} loop (the verdict)", dims=tc + (f"{g}/requirement_names",))
+    if res.passed_continuous is not None:
+        out.add(f"{g}/pass_continuous", res.passed_continuous, "1", "requirement met by the "
+                "continuous loop (reported beside the verdict)",
+                dims=tc + (f"{g}/requirement_names",))
+    if res.fail_reasons:
+        out.add(f"{g}/fail_reasons", np.array(
+            [[" | ".join(f"{q.name}: {w}" for q, w in zip(res.requirements, cell, strict=True)
+                         if w) or "-" for cell in row] for row in res.fail_reasons],
+            dtype=object).astype(str), "1", "why each missed requirement is missed", dims=tc)
+    # the rigid-body margins judged: of the loop with its bending modes removed
+    for disc, base in ((False, f"{g}/rigid_body"), (True, f"{g}/discrete/rigid_body")):
+        reps = [[(ev.rigid_discrete if disc else ev.rigid) for ev in row]
+                for row in res.evaluations]
+        if not any(r is not None for row in reps for r in row):
+            continue
+        for name in RIGID_BODY_NAMES + ("delay_margin",):
+            units, ln = MARGIN_NAMES[name]
+            val = np.array([[float(getattr(r, name)) if r is not None else np.nan for r in row]
+                            for row in reps])
+            out.add(f"{base}/{name}", val, units, ("sampled loop: " if disc else "") + ln
+                    + ", of the loop with its bending modes removed (slosh kept)", dims=tc)
     worst = worst_cases(res)
     out.add(f"{g}/worst/value", np.array([w[3] for w in worst]), "1",
             "worst value per requirement (units in /margins/requirements/units; stable: the "
@@ -142,7 +164,8 @@ def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
                     "|L| of every case (n_c, n_omega)")
             out.add(f"{f}/cases_phase_deg", np.degrees(np.unwrap(np.angle(cases), axis=1)),
                     "degree", "arg L of every case, unwrapped")
-    out.attributes[g] = {"source": res.source, "plot_slices": ",".join(map(str, res.plot_slices)),
+    out.attributes[g] = {"source": res.source, "verdict_loop": res.verdict_loop,
+                         "plot_slices": ",".join(map(str, res.plot_slices)),
                          "convention": "L(s) broken at the actuator command, negative feedback"
                          " (closed loop 1/(1+L)); gain margins positive dB: aero = reduction, "
                          "rigid = increase; NaN: the margin does not exist"}
@@ -155,33 +178,57 @@ def plot_grid(modes: dict[str, float]) -> F:
     return np.unique(np.concatenate([base] + extra))
 
 
-def worst_cases(res: MarginsResult) -> list[tuple[str, float, str, float, int, int, bool]]:
-    """Per requirement: (name, limit, units, worst value, slice, case, all pass).
+class WorstCase(NamedTuple):
+    """The worst case of one requirement over every slice and case (the verdict's loop).
 
-    The worst value is the smallest margin (the largest mode peak gain; for ``stable`` the
-    count of unstable slice-cases), over every slice and case.
-    """
+    ``value``: the smallest margin (the largest mode peak gain [dB]; for ``stable`` the count
+    of unstable slice-cases), in the requirement's units; ``slice`` and ``case`` indices (-1:
+    none); ``ok``: met everywhere."""
+
+    name: str
+    limit: float
+    units: str
+    value: float
+    slice: int
+    case: int
+    ok: bool
+
+
+def judged_values(res: MarginsResult, name: str) -> F:
+    """The value requirement ``name`` judges, (n_t, n_c): of the verdict's loop (sampled
+    where the computer samples), the rigid-body margins of the bending-truncated loop."""
+    dname = res.requirements.delay_name
+    sampled = res.verdict_loop == "sampled"
+    out = np.full((len(res.times), len(res.case_names)), np.nan)
+    for k, row in enumerate(res.evaluations):
+        for c, ev in enumerate(row):
+            m = ev.margins_at(res.points[k].mu_alpha, dname, sampled)
+            if name.startswith("mode:"):
+                out[k, c] = m.mode_peak_gain_db.get(name[5:], np.nan)
+            elif name == "stable":
+                out[k, c] = float(m.stable)
+            else:
+                out[k, c] = float(getattr(m, "delay_margin" if name == dname else name))
+    return out
+
+
+def worst_cases(res: MarginsResult) -> list[WorstCase]:
+    """Per requirement its :class:`WorstCase` (name, limit, units, worst value, slice, case,
+    all pass), over every slice and case of the verdict's loop."""
     rows = []
     for j, (name, lim, units) in enumerate(res.requirements):
         ok = bool(res.passed[:, :, j].all())
         if name == "stable":
             bad = np.argwhere(~res.passed[:, :, j])
             k, c = (int(bad[0][0]), int(bad[0][1])) if len(bad) else (-1, -1)
-            rows.append((name, lim, units, float(len(bad)), k, c, ok))
+            rows.append(WorstCase(name, lim, units, float(len(bad)), k, c, ok))
             continue
-        if name.startswith("mode:"):
-            m = name[5:]
-            vals = np.array([[ev.report.mode_peak_gain_db.get(m, np.nan) for ev in row]
-                             for row in res.evaluations])
-            sign = -1.0
-        else:
-            vals = np.array([[float(getattr(ev.report, name)) for ev in row]
-                             for row in res.evaluations])
-            sign = 1.0
+        vals = judged_values(res, name)
+        sign = -1.0 if name.startswith("mode:") else 1.0
         if not np.isfinite(vals).any():
-            rows.append((name, lim, units, float("nan"), -1, -1, ok))
+            rows.append(WorstCase(name, lim, units, float("nan"), -1, -1, ok))
             continue
         flat = int(np.nanargmin(sign * vals))
         k, c = divmod(flat, vals.shape[1])
-        rows.append((name, lim, units, float(vals[k, c]), int(k), int(c), ok))
+        rows.append(WorstCase(name, lim, units, float(vals[k, c]), int(k), int(c), ok))
     return rows

@@ -10,7 +10,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from launcher_cli.physics.margins.common import LOW_SPAN, T_ADAPT
+from launcher_cli.physics.margins.common import LOW_SPAN, T_ADAPT, MarginsError
 
 
 def continuous_features(lam: np.ndarray) -> np.ndarray:
@@ -183,8 +183,25 @@ def find_crossings(ev: Callable[[np.ndarray], np.ndarray], grid: np.ndarray,
     lg = ev(wg) if wg.size else np.zeros(0, complex)
     lp = ev(wp) if wp.size else np.zeros(0, complex)
     keep = (lp.real < 0) & (np.abs(lp.imag) <= 1e-7 * np.abs(lp)) & np.isfinite(lp)
+    # a sign change of Im L / |L| that ends on the positive real axis is not a phase
+    # crossing; one that ends off the axis (L finite and nonzero) is a crossing lost
+    off = np.isfinite(lp) & (np.abs(lp) > 1e-9) & (np.abs(lp) < 1e9) & (
+        np.abs(lp.imag) > 1e-7 * np.abs(lp))
+    if off.any():
+        k = int(np.argmax(off))
+        raise MarginsError(f"phase crossing lost in refinement near {wp[k]:.6g} rad/s "
+                           f"(arg L = {np.degrees(np.angle(lp[k])):.4g} deg there)")
     wp, lp = wp[keep], lp[keep]
     keep_g = np.isfinite(lg) & (np.abs(np.abs(lg) - 1.0) < 1e-7)
+    # a bracket of log|L| is continuous unless a pole or zero lies on the axis inside it
+    # (|L| infinite or 0 there); any other refinement that does not end on |L| = 1 is a
+    # crossing lost, an error rather than a silent drop
+    singular = ~np.isfinite(lg) | (np.abs(lg) < 1e-9) | (np.abs(lg) > 1e9)
+    lost = ~keep_g & ~singular
+    if lost.any():
+        k = int(np.argmax(lost))
+        raise MarginsError(f"gain crossing lost in refinement near {wg[k]:.6g} rad/s "
+                           f"(|L| = {abs(lg[k]):.6g} there, not 1)")
     wg, lg = wg[keep_g], lg[keep_g]
     if l0 is not None and np.isfinite(l0) and l0.real < 0:
         wp, lp = np.concatenate([[0.0], wp]), np.concatenate([[l0], lp])
