@@ -325,7 +325,7 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, mon
         run_campaign_file(plan, tmp_path / "cut", yaml, "x", workers=1)
     calls = []
     real = MC._campaign_sample
-    monkeypatch.setattr(M, "_campaign_sample", lambda ctx, v: calls.append(v) or real(ctx, v))
+    monkeypatch.setattr(MC, "_campaign_sample", lambda ctx, v: calls.append(v) or real(ctx, v))
     done = run_campaign_file(plan, tmp_path / "cut", yaml, "x", resume=True, workers=1,
                              chunk=3)
     assert calls == [plan.values(i) for i in range(2, 6)]   # only the missing ones
@@ -354,7 +354,7 @@ def test_a_failing_sample_is_recorded_and_the_campaign_exits_1(tmp_path, monkeyp
             raise np.linalg.LinAlgError("singular matrix in sample two")
         return real(ctx, vals)
 
-    monkeypatch.setattr(M, "_campaign_sample", flaky)
+    monkeypatch.setattr(MC, "_campaign_sample", flaky)
     args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path), "--seed", "3",
             "--monte-carlo", "5", "--workers", "1", "--no-plots"]
     for s in CHEAP:

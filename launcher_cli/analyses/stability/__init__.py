@@ -40,8 +40,10 @@ from launcher_cli.analyses.stability.results import (
     worst_cases,
     write_margins,
 )
+from launcher_cli.model.conditions import conditions_for
 
-__all__ = ["Requirement", "Requirements", "LoopMargins", "loop_margins_of", "RIGID_BODY_NAMES",
+__all__ = ["conditions_for", "Requirement", "Requirements", "LoopMargins", "loop_margins_of",
+           "RIGID_BODY_NAMES",
            "WorstCase", "judged_values", "worst_cases", "MARGIN_NAMES", "Evaluation",
            "MarginsResult", "nominal_loop",
            "vehicle_length", "design_cases", "CACHE_ENV", "mode_frequencies", "omega_range",
