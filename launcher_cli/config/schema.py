@@ -909,9 +909,15 @@ class MarginsSettings(Strict):
     element_length_m: Pos = Field(0.15, description="beam element length for the modes [m]")
     slosh: bool = Field(True, description="slosh pendulums of the upper-module tanks")
     drift: bool = Field(True, description="lateral drift z' in the rigid body")
-    vertices: bool = Field(True, description="the vertex corners of vehicle.dispersions")
+    vertices: bool = Field(True, description="the vertex cases of vehicle.dispersions: each "
+                           "dispersion's extremes (or scan points) one at a time, and every "
+                           "corner of vertex_corners")
+    vertex_corners: list[str] = Field(
+        ["mass", "normal_force_slope", "control_effectiveness", "bending_frequency"],
+        max_length=10, description="dispersions whose 2^m corners are all judged (those that "
+        "interact in the rigid-body margins; names of vehicle.dispersions, others ignored) [1]")
     max_vertices: Annotated[int, Field(ge=1, le=4096)] = Field(256, description=(
-        "most dispersion vertices [1]"))
+        "most dispersion vertex cases [1]"))
     normal_vertex_sigmas: Pos = Field(3.0, description="a normal dispersion's vertex at "
                                       "+-this many sigma [1]")
     monte_carlo: Annotated[int, Field(ge=0, le=100000)] = Field(

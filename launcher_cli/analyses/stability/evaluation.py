@@ -4,7 +4,6 @@ loop of each case and its margins (cached, optionally in worker processes)."""
 from __future__ import annotations
 
 import hashlib
-import itertools
 import os
 import pickle
 import sys
@@ -29,8 +28,8 @@ from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Config, MarginsSettings, Vehicle
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.model.conditions import conditions_for
-from launcher_cli.model.dispersions import dispersion_draws, vertex_half_width
-from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.dispersions import dispersion_draws, vertex_set
+from launcher_cli.model.flight_point import Conditions, flight_points, vehicle_dispersions
 from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.margins import (
     MarginReport,
@@ -128,29 +127,37 @@ def vehicle_length(v: Vehicle) -> float:
 
 def design_cases(v: Vehicle, st: MarginsSettings, where: Callable[..., str]
                  ) -> list[tuple[str, dict[str, float]]]:
-    """Nominal, the vertex corners of ``vehicle.dispersions`` and Monte Carlo cases.
+    """Nominal, the bounded vertex set of the vehicle's dispersions and Monte Carlo cases.
 
-    A uniform dispersion's vertices are at +-range_fraction, a normal one's at
-    +-``normal_vertex_sigmas`` sigma.  Monte Carlo: one ``numpy`` generator per case from
-    ``SeedSequence(seed).spawn``, so a case's values do not depend on how many there are.
+    The dispersions are ``vehicle.dispersions`` with the per-member families expanded
+    (:func:`~launcher_cli.model.flight_point.vehicle_dispersions`: one slope dispersion per
+    sensor unit and mode, one displacement per effector and mode).  Vertices
+    (:func:`~launcher_cli.model.dispersions.vertex_set`): each dispersion's scan points
+    one at a time (a uniform one at +-range_fraction, a normal one at
+    +-``normal_vertex_sigmas`` sigma, a ``search`` one over its points), then every corner
+    of ``analyses.margins.vertex_corners``.  Monte Carlo: one ``numpy`` generator per case
+    from ``SeedSequence(seed).spawn``, so a case's values do not depend on how many there
+    are.
     """
     cases: list[tuple[str, dict[str, float]]] = [("nominal", {})]
-    disp = v.dispersions
-    names = list(disp)
-    if st.vertices and names:
-        if 2 ** len(names) > st.max_vertices:
+    disp = vehicle_dispersions(v, st.n_modes)
+    if st.vertices and disp:
+        corners = [k for k in st.vertex_corners if k in disp]
+        try:
+            verts = vertex_set(disp, st.normal_vertex_sigmas, corners=corners)
+        except ValueError as exc:
+            raise ConfigError(f"{where('analyses', 'margins', 'vertex_corners')}: "
+                              f"analyses.margins.vertex_corners: {exc}") from None
+        if len(verts) > st.max_vertices:
             raise ConfigError(f"{where('analyses', 'margins', 'max_vertices')}: "
-                              f"analyses.margins.max_vertices: {len(names)} dispersions have "
-                              f"{2 ** len(names)} vertices (limit {st.max_vertices}); raise "
-                              "the limit, or set vertices: false and use monte_carlo")
-        half = {k: vertex_half_width(d, st.normal_vertex_sigmas) for k, d in disp.items()}
-        for signs in itertools.product((-1.0, 1.0), repeat=len(names)):
-            tag = "".join("+" if s > 0 else "-" for s in signs)
-            cases.append((f"vertex{tag}", {k: s * float(half[k] or 0.0)
-                                           for k, s in zip(names, signs, strict=True)}))
+                              f"analyses.margins.max_vertices: the dispersions have "
+                              f"{len(verts)} vertex cases (limit {st.max_vertices}); raise "
+                              "the limit, name fewer vertex_corners, or set vertices: false "
+                              "and use monte_carlo")
+        cases += [(f"vertex:{name}", vals) for name, vals in verts]
     if st.monte_carlo:
         for i, vals in enumerate(dispersion_draws(disp, st.monte_carlo, st.seed,
-                                                         v.dispersion_correlations)):
+                                                  v.dispersion_correlations)):
             cases.append((f"mc{i:05d}", vals))
     return cases
 
