@@ -92,7 +92,8 @@ from scipy.linalg import expm
 
 __all__ = ["Pendulum", "Mode", "FlightPoint", "Section", "Autopilot", "LinearSystem",
            "rigid_plant", "plant", "filter_system", "loop", "discrete_loop", "series", "disperse",
-           "sections_response", "open_plant", "controller", "unit_key", "effector_key",
+           "sections_response", "open_plant", "controller", "discrete_controller", "unit_key",
+           "effector_key",
            "member_keys"]
 
 F = NDArray[np.float64]
@@ -679,12 +680,19 @@ def discrete_loop(fp: FlightPoint, ap: Autopilot, drift: bool = True,
         raise ValueError("the sampled plant must be strictly proper")
     plant_d = LinearSystem(ad, bd, cd, np.zeros((2, 1)), cont.states + [
         f"u_past_{j}" for j in range(1, nh + 1)], cont.inputs, cont.outputs, 0.0, dt)
-    fa = _sos_discrete(ap.attitude_filter, "attitude_filter", "theta_meas", dt, prewarp)
-    fr = _sos_discrete(ap.rate_filter, "rate_filter", "q_meas", dt, prewarp)
-    ctl_d = _combine(fa, fr, ap, dt)
-    out = series(plant_d, ctl_d)
+    out = series(plant_d, discrete_controller(ap, dt, prewarp))
     out.dt = dt
     return out
+
+
+def discrete_controller(ap: Autopilot, dt: float, prewarp: bool = True) -> LinearSystem:
+    """The flight computer as it runs at the sample period ``dt`` [s]: each filter section
+    by its own prewarped bilinear transform, the gains on the samples, the integral by
+    forward Euler; (theta_meas, q_meas) samples to the command (the controller part of
+    :func:`discrete_loop`, no delay)."""
+    fa = _sos_discrete(ap.attitude_filter, "attitude_filter", "theta_meas", dt, prewarp)
+    fr = _sos_discrete(ap.rate_filter, "rate_filter", "q_meas", dt, prewarp)
+    return _combine(fa, fr, ap, dt)
 
 
 def _tustin(sys: LinearSystem, dt: float, prewarp: float) -> LinearSystem:

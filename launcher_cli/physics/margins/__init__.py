@@ -82,7 +82,8 @@ mode; their delay margins still count in ``delay_margin``).
   and drift gain crossings only (the rigid-body delay margin of the field's conventions, a
   phase-stabilised mode being judged by its own phase margin; REFERENCES.md, D-CASES).
 * ``mode_peak_gain_db[name]``: max ``20 log10 |L|`` over ``[w / (1 + band), w (1 + band)]``
-  (dense grid, then bounded scalar refinement); ``mode_phase_margin_deg[name]``: min ``|PM|``
+  (dense grid, then bounded scalar refinement; a sampled loop's bands end at 1.5 x the
+  Nyquist frequency); ``mode_phase_margin_deg[name]``: min ``|PM|``
   over the gain crossings in that band (a crossing nearer to a neighbouring mode whose band
   overlaps counts for both), NaN (gain-stabilised) if there are none.
 
@@ -91,13 +92,17 @@ A margin that does not exist is NaN with the reason in ``reasons[<field name>]``
 
 Modules: :mod:`.response` (frequency response), :mod:`.crossings` (grid, brackets,
 refinement), :mod:`.stability` (Pade, closed-loop poles, Nyquist), :mod:`.classify`,
-:mod:`.loop` (the single-loop entry points), :mod:`.batch` (the compiled batch kernel).
+:mod:`.loop` (the single-loop entry points), :mod:`.batch` (the compiled batch kernel),
+:mod:`.sampled` (batched sampled loops: the zero-order hold in closed modal form, no
+``expm``, the discrete controller in series, a compiled kernel on the unit circle).
 """
 
 from launcher_cli.physics.margins.batch import batch_margins, batch_unstable
 from launcher_cli.physics.margins.common import Crossing, MarginReport, MarginsError
 from launcher_cli.physics.margins.loop import discrete_loop_margins, loop_margins
 from launcher_cli.physics.margins.response import frequency_response
+from launcher_cli.physics.margins.sampled import batch_sampled_margins, zoh_modal
 
 __all__ = ["Crossing", "MarginReport", "MarginsError", "batch_margins", "batch_unstable",
-           "discrete_loop_margins", "frequency_response", "loop_margins"]
+           "batch_sampled_margins", "discrete_loop_margins", "frequency_response",
+           "loop_margins", "zoh_modal"]

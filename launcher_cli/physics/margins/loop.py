@@ -57,6 +57,7 @@ class LoopSetup:
     marginal: int
     pade_order: int
     cl_poles: np.ndarray
+    peak_top: float | None = None                  # mode bands end here (None: 1.5 x grid top)
 
 
 def report_from(s: LoopSetup, modes: dict[str, float] | None, rigid_crossover: float | None,
@@ -120,7 +121,8 @@ def report_from(s: LoopSetup, modes: dict[str, float] | None, rigid_crossover: f
     dmr = float(cls["rigid_delay_margin"][0])
     if not np.isfinite(dmr):
         reasons["rigid_delay_margin"] = "no rigid-band or drift gain crossing"
-    peaks = band_peaks(s.ev, modes, band, s.roots_c, float(s.grid[-1]) * 1.5)
+    peaks = band_peaks(s.ev, modes, band, s.roots_c,
+                       float(s.grid[-1]) * 1.5 if s.peak_top is None else s.peak_top)
     mpm: dict[str, float] = {}
     for k, nm in enumerate(names):
         # every gain crossing in the mode's band (the band its peak is taken over), also one
@@ -320,5 +322,6 @@ def discrete_loop_margins(loop_d: Any, dt: float, *, modes: dict[str, float] | N
                    nyq_grid=nyq_grid, l0=l0, l_end=l_end, roots_c=roots,
                    p_contour=int((np.abs(p) > r).sum()), z_contour=int((mag > r).sum()),
                    n_ol=int((np.abs(p) > 1 + tol).sum()), n_cl=n_cl,
-                   marginal=int((np.abs(mag - 1) <= tol).sum()), pade_order=0, cl_poles=cl)
+                   marginal=int((np.abs(mag - 1) <= tol).sum()), pade_order=0, cl_poles=cl,
+                   peak_top=1.5 * w_ny)
     return report_from(setup, modes, rigid_crossover, band, 0.0)

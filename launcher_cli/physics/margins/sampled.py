@@ -1,0 +1,556 @@
+"""Batched margins of sampled loops without building them: the zero-order-hold equivalent of
+a continuous plant in closed modal form, in series with a discrete controller, on a compiled
+crossing kernel; see :mod:`launcher_cli.physics.margins`.
+
+ZOH with a fractional delay (derivation; Franklin, Powell and Workman, Digital Control of
+Dynamic Systems, sec. 4.3.4, for the state-space form it reproduces).  The plant
+``P(s) = sum_k r_k / (s - lambda_k)`` (strictly proper) is driven by ``u`` held over each
+sample ``[kT, (k+1)T)`` and delayed by ``tau = m T + theta``, ``0 <= theta < T``; its output
+is read at ``nT``.  The response to the pulse ``u(0) = 1`` is
+``h[n] = sum_k r_k int e^(lambda_k (nT - s)) ds`` over ``s`` in ``[tau, tau + T)`` up to
+``nT``: zero for ``n <= m``; ``r (e^(lambda (T - theta)) - 1) / lambda`` at ``n = m + 1``
+(the part ``[tau, (m + 1) T)``); ``r e^(lambda (T - theta)) (e^(lambda T) - 1) / lambda
+p^(n - m - 2)`` for ``n >= m + 2``, ``p = e^(lambda T)``.  Its z-transform is
+
+    ``G_d(z) = z^-(m+1) [a0 + sum_k b_k / (z - p_k)]``,
+    ``a0 = sum_k r_k (T - theta) phi1(lambda_k (T - theta))``,
+    ``b_k = r_k e^(lambda_k (T - theta)) T phi1(lambda_k T)``
+
+with ``phi1(x) = (e^x - 1) / x`` (= 1 at 0, evaluated through ``expm1``, so a pole at or
+near zero is exact).  ``b_k = a1_k p_k`` with ``a1 = r (1 - e^(-lambda T))
+e^(lambda (T - theta)) / lambda``.
+
+Series with the controller ``K_i(z) = D_i + sum_j c_ij / (z - q_j)`` (one per plant output
+i, the ``discrete_controller`` realisation): partial fractions of
+``L~(z) = sum_i K_i(z) G~_i(z)`` have the poles ``p_k`` (residue
+``sum_i b_ik K_i(p_k)``) and ``q_j`` (residue ``sum_i c_ij G~_i(q_j)``) and the constant
+``sum_i D_i a0_i``; ``L(z) = z^-(m+1) L~(z)``.  On the unit circle ``z = e^(j w T)`` the
+delay is the pure phase ``-w T (m + 1)``.
+
+Ill-conditioned cases (the plant's or controller's eigenvector matrix with condition
+above ``cond_limit``, a controller pole within ``1e-8`` of a plant pole: repeated poles
+or a near pole-zero cancellation the partial fractions cannot carry) are flagged in
+``ill_conditioned``: their numbers are not to be used (the caller evaluates them exactly).
+
+Closed-loop stability: the eigenvalues of ``x(k+1) = diag(P) x + g d_(m+1)``,
+``d_1(k+1) = -(h x + D d_(m+1))``, ``d_(j+1)(k+1) = d_j(k)`` (the modal realisation of
+``L`` with its ``m + 1`` delay states, ``g h = R`` balanced), unstable where
+``|z| > 1 + 1e-9 max(1, max |P|)``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from numba import njit
+
+from launcher_cli.physics.margins.classify import classify
+from launcher_cli.physics.margins.common import T_BATCH, MarginsError
+from launcher_cli.physics.margins.crossings import delay_margins, phase_360, pm_deg
+
+__all__ = ["zoh_modal", "batch_sampled_margins"]
+
+N_BASE_SAMPLED = 128           # log-spaced base points over [lo, pi / T)
+
+
+def _phi1(x: np.ndarray) -> np.ndarray:
+    """``(e^x - 1) / x`` for complex ``x`` (1 at 0), accurate near 0 through ``expm1``."""
+    x = np.asarray(x, dtype=complex)
+    re, im = x.real, x.imag
+    # expm1(a + jb) = expm1(a) cos b - 2 sin^2(b / 2) + j e^a sin b, no cancellation
+    num = (np.expm1(re) * np.cos(im) - 2.0 * np.sin(0.5 * im) ** 2
+           + 1j * np.exp(re) * np.sin(im))
+    small = np.abs(x) < 1e-300
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = num / np.where(small, 1.0, x)
+    return np.where(small, 1.0 + 0j, out)
+
+
+def zoh_modal(lam: np.ndarray, res: np.ndarray, dt: float, delay: np.ndarray | float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The zero-order-hold equivalent of a modal plant with a delay, in closed form.
+
+    Parameters
+    ----------
+    lam : numpy.ndarray
+        Continuous poles (..., n) [1/s].
+    res : numpy.ndarray
+        Residues (..., n_out, n) of ``P(s) = sum_k res_k / (s - lam_k)`` (strictly proper).
+    dt : float
+        Sample period T [s].
+    delay : float or numpy.ndarray
+        Pure input delay tau >= 0 [s] (scalar or shape ``lam.shape[:-1]``).
+
+    Returns
+    -------
+    p : numpy.ndarray
+        Discrete poles ``e^(lam T)`` (..., n).
+    a0 : numpy.ndarray
+        Constant term (..., n_out) of ``G~(z) = a0 + sum_k b_k / (z - p_k)``.
+    b : numpy.ndarray
+        Residues (..., n_out, n); ``G_d(z) = z^-(m+1) G~(z)``.
+    m1 : numpy.ndarray
+        ``m + 1`` [samples] (integer, shape of the batch), ``m = floor(tau / T)``.
+    """
+    lam = np.asarray(lam, dtype=complex)
+    res = np.asarray(res, dtype=complex)
+    tau = np.broadcast_to(np.asarray(delay, dtype=float), lam.shape[:-1])
+    if np.any(tau < 0) or not np.all(np.isfinite(tau)):
+        raise ValueError("the delay must be finite and >= 0")
+    m = np.floor(tau / dt + 1e-12)
+    theta = np.maximum(tau - m * dt, 0.0)[..., None]            # (..., 1)
+    rest = dt - theta
+    p = np.exp(lam * dt)
+    a0 = (res * (rest * _phi1(lam * rest))[..., None, :]).sum(axis=-1)
+    b = res * (np.exp(lam * rest) * dt * _phi1(lam * dt))[..., None, :]
+    return p, a0, b, m.astype(np.int64) + 1
+
+
+@njit(cache=True, nogil=True)
+def _deval(pz, rz, d, dt, nd, w):  # pragma: no cover - compiled
+    """L(e^(jwT)) and d log L / dw of ``z^-nd (d + sum r / (z - p))``."""
+    z = complex(math.cos(w * dt), math.sin(w * dt))
+    g = d + 0j
+    gp = 0j
+    for k in range(pz.shape[0]):
+        t = rz[k] / (z - pz[k])
+        g += t
+        gp -= t / (z - pz[k])
+    ph = -w * dt * nd
+    lv = g * complex(math.cos(ph), math.sin(ph))
+    dlog = 1j * dt * z * gp / g - 1j * dt * nd
+    return lv, dlog
+
+
+@njit(cache=True, nogil=True)
+def _fv(lv, dlog, which):  # pragma: no cover - compiled
+    m = abs(lv)
+    if which == 0:
+        return math.log(m) if m > 0 else -1e300, dlog.real
+    return lv.imag / m, (lv.real / m) * dlog.imag
+
+
+@njit(cache=True, nogil=True)
+def _drefine(pz, rz, d, dt, nd, a, b, fa, fb, which):  # pragma: no cover - compiled
+    """Safeguarded Newton on a bracket [a, b] with fa fb < 0."""
+    x = a - fa * (b - a) / (fb - fa)
+    if not (x > a and x < b):
+        x = 0.5 * (a + b)
+    for _ in range(100):
+        lv, dl = _deval(pz, rz, d, dt, nd, x)
+        f, fd = _fv(lv, dl, which)
+        if f == 0.0:
+            return x
+        if (f > 0) == (fa > 0):
+            a, fa = x, f
+        else:
+            b, fb = x, f
+        xn = x - f / fd if fd != 0.0 else 0.5 * (a + b)
+        if not (xn > a and xn < b):
+            xn = 0.5 * (a + b)
+        if abs(xn - x) <= 1e-15 * abs(x) or b - a <= 4e-16 * b:
+            return xn
+        x = xn
+    return x
+
+
+@njit(cache=True, nogil=True)
+def _dmag(pz, rz, d, dt, w):  # pragma: no cover - compiled
+    z = complex(math.cos(w * dt), math.sin(w * dt))
+    g = d + 0j
+    for k in range(pz.shape[0]):
+        g += rz[k] / (z - pz[k])
+    return abs(g)
+
+
+@njit(cache=True, nogil=True)
+def _zoom(pk, rk, dd, dt, w0, best, half, blo, bhi):  # pragma: no cover - compiled
+    """Four zooms of 41 points over ``w0 +- half`` (each next 20 times narrower) inside
+    [blo, bhi]: the local maximum of |L~| to about ``half / 4e5``."""
+    wbest = w0
+    for _ in range(4):
+        c = wbest
+        for i in range(41):
+            x = c + half * (i - 20) / 20.0
+            if x < blo or x > bhi:
+                continue
+            v = _dmag(pk, rk, dd, dt, x)
+            if v > best:
+                best, wbest = v, x
+        half = half / 20.0
+    return best, wbest
+
+
+@njit(cache=True, nogil=True)
+def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
+                    ):  # pragma: no cover - compiled
+    nl, n = pz.shape
+    nm = mode_w.shape[1]
+    wg = np.full((nl, maxc), np.nan)
+    lg = np.full((nl, maxc), np.nan + 0j)
+    wp = np.full((nl, maxc), np.nan)
+    lp = np.full((nl, maxc), np.nan + 0j)
+    ng = np.zeros(nl, np.int64)
+    npc = np.zeros(nl, np.int64)
+    overflow = np.zeros(nl, np.bool_)
+    lost = np.zeros(nl, np.bool_)
+    peaks = np.full((nl, nm), np.nan)
+    stack_a = np.empty(64)
+    stack_b = np.empty(64)
+    w_ny = math.pi / dt
+    for il in range(nl):
+        pk, rk, dd, ndl = pz[il], rz[il], d[il], nd[il]
+        # continuous equivalents of the poles: sigma, omega_d in (0, pi / T]
+        sc = np.empty(n, np.complex128)
+        for k in range(n):
+            if abs(pk[k]) > 0:
+                sc[k] = np.log(pk[k]) / dt
+            else:
+                sc[k] = complex(-np.inf, 0.0)
+        lg0, lg1 = math.log(lo[il]), math.log(w_ny)
+        cnt = nbase
+        for k in range(n):
+            if sc[k].imag > 0 and -sc[k].real <= 0.5 * sc[k].imag:
+                cnt += tb.shape[0]
+        grid = np.empty(cnt)
+        j = 0
+        for i in range(nbase):
+            grid[j] = math.exp(lg0 + (lg1 - lg0) * i / nbase)      # below pi / T
+            j += 1
+        for k in range(n):
+            if sc[k].imag > 0 and -sc[k].real <= 0.5 * sc[k].imag:
+                sig = max(abs(sc[k].real), 1e-12 * sc[k].imag)
+                for t in tb:
+                    x = sc[k].imag + t * sig
+                    grid[j] = min(max(x, lo[il]), w_ny * (1.0 - 1e-12))
+                    j += 1
+        grid = np.unique(grid)
+        m = grid.shape[0]
+        lv = np.empty(m, np.complex128)
+        dl = np.empty(m, np.complex128)
+        for i in range(m):
+            lv[i], dl[i] = _deval(pk, rk, dd, dt, ndl, grid[i])
+        # phase crossings at 0 (z = 1) and at pi / T (z = -1) where L is real negative
+        sing0 = False
+        singe = False
+        l0 = dd + 0j
+        le = dd + 0j
+        for k in range(n):
+            if abs(pk[k] - 1.0) <= tol[il]:
+                sing0 = True
+            else:
+                l0 += rk[k] / (1.0 - pk[k])
+            if abs(pk[k] + 1.0) <= tol[il]:
+                singe = True
+            else:
+                le += rk[k] / (-1.0 - pk[k])
+        if ndl % 2 == 1:
+            le = -le
+        if not sing0 and l0.real < 0:
+            wp[il, 0] = 0.0
+            lp[il, 0] = l0.real + 0j
+            npc[il] = 1
+        for which in range(2):
+            for i in range(m - 1):
+                stack_a[0], stack_b[0] = grid[i], grid[i + 1]
+                top = 1
+                fa_i, da_i = _fv(lv[i], dl[i], which)
+                fb_i, db_i = _fv(lv[i + 1], dl[i + 1], which)
+                first = True
+                while top > 0:
+                    top -= 1
+                    a, b = stack_a[top], stack_b[top]
+                    if first:
+                        fa, da, fb, db = fa_i, da_i, fb_i, db_i
+                        first = False
+                    else:
+                        la, dla = _deval(pk, rk, dd, dt, ndl, a)
+                        lb, dlb = _deval(pk, rk, dd, dt, ndl, b)
+                        fa, da = _fv(la, dla, which)
+                        fb, db = _fv(lb, dlb, which)
+                    if fb == 0.0:
+                        continue
+                    if (fa > 0) != (fb > 0) or fa == 0.0:
+                        if fa == 0.0:
+                            x = a
+                        else:
+                            x = _drefine(pk, rk, dd, dt, ndl, a, b, fa, fb, which)
+                        lx, _ = _deval(pk, rk, dd, dt, ndl, x)
+                        ax = abs(lx)
+                        if which == 0:
+                            if abs(ax - 1.0) < 1e-7:
+                                if ng[il] < maxc:
+                                    wg[il, ng[il]] = x
+                                    lg[il, ng[il]] = lx
+                                    ng[il] += 1
+                                else:
+                                    overflow[il] = True
+                            elif 1e-9 < ax < 1e9:
+                                lost[il] = True
+                        else:
+                            if lx.real < 0 and abs(lx.imag) <= 1e-7 * ax:
+                                if npc[il] < maxc:
+                                    wp[il, npc[il]] = x
+                                    lp[il, npc[il]] = lx
+                                    npc[il] += 1
+                                else:
+                                    overflow[il] = True
+                            elif 1e-9 < ax < 1e9 and abs(lx.imag) > 1e-7 * ax:
+                                lost[il] = True
+                        continue
+                    sgn = 1.0 if fa > 0 else -1.0
+                    if sgn * da < 0 and sgn * db > 0 and top < 62 and b - a > 1e-10 * b:
+                        xs = (fb - fa + da * a - db * b) / (da - db)
+                        ys = fa + da * (xs - a)
+                        if sgn * ys < 0:
+                            mid = 0.5 * (a + b)
+                            stack_a[top], stack_b[top] = mid, b
+                            stack_a[top + 1], stack_b[top + 1] = a, mid
+                            top += 2
+        if not singe and le.real < 0:
+            if npc[il] < maxc:
+                wp[il, npc[il]] = w_ny
+                lp[il, npc[il]] = le.real + 0j
+                npc[il] += 1
+            else:
+                overflow[il] = True
+        # mode peaks: max |L| over each band [w / (1 + band), min(w (1 + band), top)],
+        # top 1.5 x the Nyquist frequency (as the exact engine), on 48 log points plus the
+        # images 2 pi k / T +- omega_d (+ t sigma) of every lightly damped pole, each zoomed in
+        # on (the coarse best point too)
+        wtop = 1.5 * w_ny
+        for jm in range(nm):
+            wm = mode_w[il, jm]
+            if not np.isfinite(wm):
+                continue
+            blo, bhi = wm / (1.0 + band), min(wm * (1.0 + band), wtop)
+            if not bhi > blo:
+                continue
+            best, wbest = -1.0, blo
+            for i in range(48):
+                x = blo * math.exp(math.log(bhi / blo) * i / 47)
+                v = _dmag(pk, rk, dd, dt, x)
+                if v > best:
+                    best, wbest = v, x
+            best, wbest = _zoom(pk, rk, dd, dt, wbest, best, 0.01 * wbest, blo, bhi)
+            ws = 2.0 * math.pi / dt
+            for k in range(n):
+                if not (sc[k].imag > 0 and -sc[k].real <= 0.5 * sc[k].imag):
+                    continue
+                sig = max(abs(sc[k].real), 1e-12 * sc[k].imag)
+                kmax = int(bhi / ws) + 1
+                for kk in range(kmax + 1):
+                    for sgn in (-1.0, 1.0):
+                        cen = kk * ws + sgn * sc[k].imag
+                        if cen < blo - 24 * sig or cen > bhi + 24 * sig:
+                            continue
+                        # every resonance (image) its own local search: the highest one
+                        # need not be the best point of a coarse grid
+                        b1, w1 = -1.0, cen
+                        for t in tb:
+                            x = cen + t * sig
+                            if x < blo or x > bhi:
+                                continue
+                            v = _dmag(pk, rk, dd, dt, x)
+                            if v > b1:
+                                b1, w1 = v, x
+                        if b1 < 0:
+                            continue
+                        b1, w1 = _zoom(pk, rk, dd, dt, w1, b1, 2.0 * sig, blo, bhi)
+                        if b1 > best:
+                            best, wbest = b1, w1
+            peaks[il, jm] = 20.0 * math.log10(best) if best > 0 else -np.inf
+    return wg, lg, ng, wp, lp, npc, overflow, lost, peaks
+
+
+def _modal(a: np.ndarray, b: np.ndarray, c: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poles, residues (nl, n_out, n) and eigenvector-matrix condition of stacked systems."""
+    n = a.shape[1]
+    if n == 0:
+        nl = a.shape[0]
+        return (np.zeros((nl, 0), complex), np.zeros((nl, c.shape[1], b.shape[2], 0), complex),
+                np.ones(nl))
+    lam, vec = np.linalg.eig(a)
+    lam, vec = lam.astype(complex), vec.astype(complex)
+    cond = np.linalg.cond(vec)
+    cond = np.where(np.isfinite(cond), cond, np.inf)
+    try:
+        wb = np.linalg.solve(vec, b.astype(complex))                 # (nl, n, n_in)
+    except np.linalg.LinAlgError:
+        wb = np.full(b.shape, np.nan + 0j)
+        cond = np.full(a.shape[0], np.inf)
+    cv = c.astype(complex) @ vec                                     # (nl, n_out, n)
+    # res[l, o, i, k] = cv[l, o, k] wb[l, k, i]
+    res = cv[:, :, None, :] * np.swapaxes(wb, 1, 2)[:, None, :, :]
+    return lam, res, cond
+
+
+def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np.ndarray,
+                          dt: float, Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray,
+                          Dk: np.ndarray, *, mode_omega: np.ndarray | None = None,
+                          band: float = 0.25, max_crossings: int = 64,
+                          cond_limit: float = 1e8, workers: int | None = None
+                          ) -> dict[str, np.ndarray]:
+    """Crossings, classified margins, mode peaks and closed-loop stability of many sampled
+    loops: a continuous plant through a zero-order hold, then a discrete controller.
+
+    Parameters
+    ----------
+    A, B, C : numpy.ndarray
+        Continuous plants (n_loops, n, n), (n_loops, n, 1), (n_loops, n_out, n): the
+        command to the sensed outputs (strictly proper, SI).
+    delay : numpy.ndarray
+        Pure input delay of each plant (n_loops,) [s].
+    dt : float
+        Sample period [s].
+    Ak, Bk, Ck, Dk : numpy.ndarray
+        Discrete controllers (n_loops, nk, nk), (n_loops, nk, n_out), (n_loops, 1, nk),
+        (n_loops, 1, n_out): the sampled outputs to the command (negative feedback,
+        ``L = K G``).
+    mode_omega : numpy.ndarray, optional
+        Mode frequencies (n_loops, n_modes) [rad/s] (NaN: absent) for the classification
+        bands and the peaks.
+    band : float
+        Relative half-width of a mode band [1].
+    max_crossings : int
+        Padding width of the crossing arrays.
+    cond_limit : float
+        Largest eigenvector-matrix condition number accepted [1].
+    workers : int, optional
+        Threads sharing the loops (default: the machine's cores).
+
+    Returns
+    -------
+    dict[str, numpy.ndarray]
+        As :func:`~launcher_cli.physics.margins.batch_margins` (``wc``, ``pm``, ``dm``,
+        ``w180``, ``gm``, ``n_gain``, ``n_phase``, the sources and the classified margins
+        ``aero_gain_margin``, ``rigid_gain_margin`` [dB], ``phase_margin`` [deg],
+        ``delay_margin``, ``rigid_delay_margin`` [s], ``crossover_omega`` [rad/s]),
+        ``mode_peak_gain_db`` and ``mode_phase_margin_deg`` (n_loops, n_modes) [dB, deg],
+        ``n_unstable`` (closed-loop eigenvalues with ``|z| > 1 + tol``), ``marginal``
+        (``||z| - 1| <= tol``) and ``ill_conditioned`` (bool: the numbers of that loop are
+        not valid; evaluate it exactly).  Crossings on ``[0, pi / T]``, delay margins in
+        seconds.
+    """
+    a = np.asarray(A, dtype=float)
+    b = np.asarray(B, dtype=float)
+    c = np.asarray(C, dtype=float)
+    nl = a.shape[0]
+    tau = np.broadcast_to(np.asarray(delay, dtype=float), (nl,)).copy()
+    ak, bk = np.asarray(Ak, dtype=float), np.asarray(Bk, dtype=float)
+    ck, dk = np.asarray(Ck, dtype=float), np.asarray(Dk, dtype=float)
+    ak, bk, ck, dk = (np.broadcast_to(x, (nl,) + x.shape[-2:]) for x in (ak, bk, ck, dk))
+    mw = (np.zeros((nl, 0)) if mode_omega is None
+          else np.asarray(mode_omega, dtype=float).reshape(nl, -1))
+
+    def core(k: slice) -> tuple[np.ndarray, ...]:
+        lam, res, cond_p = _modal(a[k], b[k], c[k])
+        res = res[:, :, 0, :]                                      # (nl, n_out, n)
+        p, a0, bb, nd = zoh_modal(lam, res, dt, tau[k])
+        q, rc, cond_k = _modal(ak[k], bk[k], ck[k])
+        rc = rc[:, 0, :, :]                                        # (nl, n_out, nk)
+        d_k = dk[k][:, 0, :]                                       # (nl, n_out)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # K_i at the plant poles, G~_i at the controller poles
+            kp = d_k[:, :, None] + (rc[:, :, :, None] / (p[:, None, None, :]
+                                                         - q[:, None, :, None])).sum(axis=2)
+            gq = a0[:, :, None] + (bb[:, :, None, :] / (q[:, None, :, None]
+                                                        - p[:, None, None, :])).sum(axis=3)
+            r_p = (bb * kp).sum(axis=1)                           # (nl, n)
+            r_q = (rc * gq).sum(axis=1)                           # (nl, nk)
+        d0 = (d_k * a0).sum(axis=1)
+        pz = np.concatenate([p, q], axis=1)
+        rz = np.concatenate([r_p, r_q], axis=1)
+        big = np.maximum(1.0, np.abs(pz).max(axis=1, initial=0.0))
+        sep = (np.abs(p[:, :, None] - q[:, None, :]).min(axis=(1, 2), initial=np.inf)
+               if p.shape[1] and q.shape[1] else np.full(pz.shape[0], np.inf))
+        bad = ((cond_p > cond_limit) | (cond_k > cond_limit) | (sep < 1e-8 * big)
+               | ~np.isfinite(rz).all(axis=1) | ~np.isfinite(d0))
+        rz = np.where(bad[:, None], 0.0, rz)
+        d0 = np.where(bad, 0.5, d0.real).astype(complex)      # |L| = 1/2: no crossing
+        tol = 1e-9 * big
+        # search range: a tenth of the smallest nonzero continuous-equivalent pole, at most
+        # a ten-thousandth of the Nyquist frequency (as discrete_loop_margins)
+        w_ny = math.pi / dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sc = np.abs(np.log(np.where(pz != 0, pz, np.nan)) / dt)
+        feats = np.where(np.isfinite(sc) & (sc > 1e-9 * np.maximum(1.0, np.nanmax(
+            np.where(np.isfinite(sc), sc, np.nan), axis=1, initial=0.0))[:, None]), sc,
+            np.inf)
+        lo = np.minimum(feats.min(axis=1, initial=np.inf) / 10, w_ny / 1e4)
+        out = _sampled_kernel(pz, rz, d0, nd, dt, lo, T_BATCH, N_BASE_SAMPLED,
+                              max_crossings, mw[k], band, tol)
+        n_uns, marg = _closed_loop(pz, rz, d0, nd, tol)
+        return (*out, n_uns, marg, bad)
+
+    n_workers = max(1, min(int(workers or os.cpu_count() or 1), nl // 32 or 1))
+    if n_workers == 1:
+        parts = [core(slice(0, nl))]
+    else:
+        edges = np.linspace(0, nl, n_workers + 1).astype(int)
+        with ThreadPoolExecutor(n_workers) as pool:
+            parts = list(pool.map(core, [slice(int(i), int(j)) for i, j in
+                                         zip(edges[:-1], edges[1:], strict=True)]))
+    (wg, lg, ng, wp, lp, npc, over, lost, peaks, n_uns, marg, bad) = (
+        np.concatenate([p_[i] for p_ in parts]) for i in range(12))
+    if (over & ~bad).any():
+        raise MarginsError(f"more than {max_crossings} crossings in sampled loop(s) "
+                           f"{np.nonzero(over & ~bad)[0][:5].tolist()}: raise max_crossings")
+    if (lost & ~bad).any():
+        raise MarginsError(f"a crossing lost in refinement in sampled loop(s) "
+                           f"{np.nonzero(lost & ~bad)[0][:5].tolist()}")
+    width = max(int(ng.max(initial=0)), int(npc.max(initial=0)), 1)
+    wg, lg, wp, lp = wg[:, :width], lg[:, :width], wp[:, :width], lp[:, :width]
+    og = np.argsort(np.where(np.isfinite(wg), wg, np.inf), axis=1)
+    op = np.argsort(np.where(np.isfinite(wp), wp, np.inf), axis=1)
+    wg, lg = np.take_along_axis(wg, og, 1), np.take_along_axis(lg, og, 1)
+    wp, lp = np.take_along_axis(wp, op, 1), np.take_along_axis(lp, op, 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ph_g = phase_360(lg)
+        pm = pm_deg(ph_g)
+        dm = delay_margins(pm, wg)
+        gdb_p = 20 * np.log10(np.abs(lp))
+        cls = classify(wg, pm, dm, wp, gdb_p, mw.reshape(nl, 1, -1), None, band)
+        mpm = np.full(mw.shape, np.nan)
+        for j in range(mw.shape[1]):
+            inb = np.abs(np.log(wg / mw[:, j:j + 1])) <= np.log1p(band)
+            sel = np.where(np.isfinite(pm) & inb, np.abs(pm), np.inf).min(axis=1)
+            mpm[:, j] = np.where(np.isfinite(sel), sel, np.nan)
+    return {"n_gain": ng, "n_phase": npc, "wc": wg, "pm": pm, "dm": dm,
+            "gain_phase_deg": ph_g, "w180": wp, "gm": -gdb_p, "phase_gain_db": gdb_p,
+            "mode_peak_gain_db": peaks, "mode_phase_margin_deg": mpm,
+            "n_unstable": n_uns, "marginal": marg, "ill_conditioned": bad, **cls}
+
+
+def _closed_loop(pz: np.ndarray, rz: np.ndarray, d0: np.ndarray, nd: np.ndarray,
+                 tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unstable and marginal closed-loop eigenvalue counts of the modal realisations
+    (grouped by delay length, one batched eigenvalue call per group)."""
+    nl, n = pz.shape
+    n_uns = np.zeros(nl, np.int64)
+    marg = np.zeros(nl, np.int64)
+    for m1 in np.unique(nd):
+        sel = np.nonzero(nd == m1)[0]
+        k = int(m1)
+        size = n + k
+        acl = np.zeros((sel.size, size, size), complex)
+        idx = np.arange(n)
+        acl[:, idx, idx] = pz[sel]
+        scale = np.sqrt(np.abs(rz[sel]))
+        g = np.where(scale > 0, scale, 1.0)
+        h = np.where(scale > 0, rz[sel] / g, 0.0)
+        last = n + k - 1                                    # d_(m+1)
+        acl[:, :n, last] = g
+        acl[:, n, :n] = -h
+        acl[:, n, last] += -d0[sel]
+        for j in range(1, k):
+            acl[:, n + j, n + j - 1] = 1.0
+        mag = np.abs(np.linalg.eigvals(acl))
+        t = tol[sel][:, None]
+        n_uns[sel] = (mag > 1 + t).sum(axis=1)
+        marg[sel] = (np.abs(mag - 1) <= t).sum(axis=1)
+    return n_uns, marg
