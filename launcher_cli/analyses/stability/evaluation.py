@@ -32,8 +32,12 @@ from launcher_cli.model.dispersions import dispersion_draws, vertex_set
 from launcher_cli.model.flight_point import Conditions, flight_points, vehicle_dispersions
 from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.margins import (
+    Crossing,
     MarginReport,
     MarginsError,
+    batch_margins,
+    batch_sampled_margins,
+    batch_unstable,
     discrete_loop_margins,
     loop_margins,
 )
@@ -41,9 +45,13 @@ from launcher_cli.physics.pitch_loop import (
     Autopilot,
     FlightPoint,
     LinearSystem,
+    controller,
+    discrete_controller,
     discrete_loop,
     disperse,
     loop,
+    open_plant,
+    series,
 )
 
 F = NDArray[np.float64]
@@ -107,6 +115,10 @@ class MarginsResult:
     verdict_loop: str = "continuous"
     #: per slice, case and requirement: why it is missed ("" where met)
     fail_reasons: list[list[list[str]]] = field(default_factory=list)
+    #: sampled loops evaluated exactly because their modal form was ill-conditioned
+    n_fallback: int = 0
+    #: ``--verify``: the out-of-sample verdict (None: not run)
+    verification: Any = None
 
 
 def nominal_loop(cfg: Config, conditions: Conditions, n_modes: int | None = None,
@@ -337,11 +349,42 @@ def discrete_report(fpd: FlightPoint, ap: Autopilot, values: dict[str, float],
         return None
     apd = ap
     if values.get("delay"):
-        apd = Autopilot(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter,
-                        ap.sample_rate, ap.computation_delay * (1 + values["delay"]))
+        apd = replace(ap, computation_delay=ap.computation_delay * (1 + values["delay"]))
     dsys = discrete_loop(fpd, apd, drift)
     return _memo(discrete_loop_margins, (dsys.A, dsys.B, dsys.C, dsys.D), dsys.dt,
                  modes=modes, band=st.mode_band)
+
+
+#: a verdict of the batched and exact engines may differ where the margin lies this close to
+#: its limit (both engines' accuracy: crossings refined until |L| is 1 within 1e-7, i.e.
+#: 1e-6 dB; a phase within 1e-6 rad; modal sums within cond(V) eps)
+VERDICT_TOL = {"dB": 1e-4, "degree": 1e-3, "s": 1e-5, "1": 0.0}
+
+
+def check_nominal(fp: FlightPoint, exact: Evaluation, batched: Evaluation,
+                  st: MarginsSettings, reqs: Requirements) -> None:
+    """The batched and exact verdicts of a slice's nominal case agree (continuous and
+    sampled), except where the exact value lies within :data:`VERDICT_TOL` of its limit;
+    else :class:`AnalysisError` naming the slice and the requirements."""
+    bad = []
+    for sampled in (True, False):
+        me, mb = exact.margins(fp, st, sampled), batched.margins(fp, st, sampled)
+        for q, a, b in zip(reqs, reqs.judge(me), reqs.judge(mb), strict=True):
+            if a == b:
+                continue
+            if q.name == "stable":
+                x = np.nan
+            elif q.name.startswith("mode:"):
+                x = me.mode_peak_gain_db.get(q.name[5:], np.nan)
+            else:
+                x = float(getattr(me, "delay_margin" if q.name == reqs.delay_name else q.name))
+            if np.isfinite(x) and abs(x - q.limit) <= VERDICT_TOL.get(q.units, 0.0):
+                continue
+            bad.append(f"{q.name} ({'sampled' if sampled else 'continuous'} loop: exact "
+                       f"{'met' if a else 'missed'}, batched {'met' if b else 'missed'})")
+    if bad:
+        raise AnalysisError(f"margins at t = {fp.time:g} s: the batched and exact engines "
+                            f"disagree on the nominal case: {', '.join(bad)}")
 
 
 def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
@@ -369,31 +412,41 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
     sampled = False
     why: list[list[list[str]]] = []
     done = 0
-    results = evaluate_all([(fp, ap, vals, length, st, st.drift, st.discrete)
-                            for fp, ap in zip(pts, aps, strict=True) for _, vals in cases])
-    for k, fp in enumerate(pts):
-        row = []
+    # the exact engine for the nominal case of each slice (its disk margins and plots, and
+    # the check of the batched engine); the batched engines for every case
+    exact = evaluate_all([(fp, ap, cases[0][1], length, st, st.drift, st.discrete)
+                          for fp, ap in zip(pts, aps, strict=True)])
+    n_fallback = 0
+    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+        ev0 = next(exact)
+        if isinstance(ev0, MarginsError):
+            raise AnalysisError(f"margins at t = {fp.time:g} s, case 'nominal': the "
+                                f"closed-loop poles and the Nyquist count disagree ({ev0})"
+                                ) from None
+        if not isinstance(ev0, Evaluation):
+            raise AnalysisError(f"margins at t = {fp.time:g} s, case 'nominal': {ev0}"
+                                ) from None
+        try:
+            bs = evaluate_batch(fp, ap, [vals for _, vals in cases], length, st, mode_names,
+                                st.drift, st.discrete)
+        except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+            raise AnalysisError(f"margins at t = {fp.time:g} s (batched engine): {exc}"
+                                ) from None
+        n_fallback += bs.n_fallback
+        row = [ev0] + bs.evaluations[1:]
+        why.append([])
         for c, (name, vals) in enumerate(cases):
-            ev = next(results)
-            if isinstance(ev, MarginsError):
-                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': the "
-                                    f"closed-loop poles and the Nyquist count disagree ({ev})"
-                                    ) from None
-            if not isinstance(ev, Evaluation):
-                raise AnalysisError(f"margins at t = {fp.time:g} s, case '{name}': {ev}"
-                                    ) from None
-            row.append(ev)
+            ev = row[c]
             fpd = disperse(fp, vals, length)
             verdicts = reqs.verdicts(ev.margins(fpd, st, sampled=True))
             passed[k, c] = [v is None for v in verdicts]
             passed_c[k, c] = ev.judged(fpd, st, reqs, sampled=False)
             sampled = sampled or ev.discrete is not None
-            if c == 0:
-                why.append([])
             why[-1].append([v or "" for v in verdicts])
             done += 1
             if progress:
                 progress(done, total, f"margins: t = {fp.time:g} s, {name}")
+        check_nominal(fp, ev0, bs.evaluations[0], st, reqs)
         evals.append(row)
     times = np.array([fp.time for fp in pts])
     if st.plot_times_s:
@@ -402,4 +455,253 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
         plot = [int(np.argmax([fp.dynamic_pressure for fp in pts]))]
     return MarginsResult(times, [c[0] for c in cases], [c[1] for c in cases], pts, aps, evals,
                          mode_names, reqs, passed, source, plot, st.mode_band, passed_c,
-                         "sampled" if sampled else "continuous", why)
+                         "sampled" if sampled else "continuous", why, n_fallback)
+
+
+# ------------------------------------------------------------------ the batched engine
+
+#: why a margin the batched engine does not find is NaN (the exact engine's reasons)
+_NAN_REASONS = {
+    "phase_margin": "no rigid-band gain crossing (|L| = 1 outside every mode band)",
+    "aero_gain_margin": "no rigid-band phase crossing with |L| > 1 below the rigid crossover "
+                        "(aerodynamically stable or no crossing)",
+    "rigid_gain_margin": "no rigid-band phase crossing with |L| < 1 above the rigid crossover",
+    "delay_margin": "no gain crossing: |L| never equals 1 in the frequency range",
+    "rigid_delay_margin": "no rigid-band or drift gain crossing",
+}
+
+
+def _report_of(r: dict[str, np.ndarray], i: int, names: list[str], present: list[bool],
+               n_unstable: int, pade_order: int = 0, crossings: bool = True) -> MarginReport:
+    """Loop ``i`` of a batched engine's arrays ``r`` as a :class:`MarginReport` (no disk
+    margin: NaN; open-loop and Nyquist counts not computed: -1)."""
+
+    def name(code: int) -> str:
+        return "rigid" if code == -1 else "drift" if code == -2 else names[code]
+
+    xs: list[Crossing] = []
+    if crossings:
+        g = np.isfinite(r["wc"][i])
+        for w, gd, ph, m, d, c in zip(r["wc"][i][g], r["gain_gain_db"][i][g],
+                                      r["gain_phase_deg"][i][g], r["pm"][i][g],
+                                      r["dm"][i][g], r["gain_source"][i][g], strict=True):
+            xs.append(Crossing("gain", float(w), float(gd), float(ph), float(m), float(d),
+                               name(int(c))))
+        p = np.isfinite(r["w180"][i])
+        for w, gd, ph, c in zip(r["w180"][i][p], r["phase_gain_db"][i][p],
+                                r["phase_phase_deg"][i][p], r["phase_source"][i][p],
+                                strict=True):
+            xs.append(Crossing("phase", float(w), float(gd), float(ph), float(-gd), np.nan,
+                               name(int(c))))
+        xs.sort(key=lambda x: (x.omega, x.kind))
+    vals = {k: float(r[k][i]) for k in ("aero_gain_margin", "rigid_gain_margin",
+                                        "phase_margin", "delay_margin", "rigid_delay_margin",
+                                        "crossover_omega")}
+    reasons = {k: why for k, why in _NAN_REASONS.items() if not np.isfinite(vals[k])}
+    if "phase_margin" in reasons:
+        reasons["crossover_omega"] = reasons["phase_margin"]
+    peaks = {n: float(r["mode_peak_gain_db"][i, j]) for j, n in enumerate(names)
+             if present[j]}
+    mpm = {n: float(r["mode_phase_margin_deg"][i, j]) for j, n in enumerate(names)
+           if present[j]}
+    for n, x in mpm.items():
+        if not np.isfinite(x):
+            reasons[f"mode_phase_margin_deg:{n}"] = "no gain crossing in band: gain-stabilised"
+    stable = n_unstable == 0
+    if not stable:
+        reasons["disk_margin"] = "closed loop unstable"
+    else:
+        reasons["disk_margin"] = "not computed by the batched engine"
+    return MarginReport(
+        crossings=xs, aero_gain_margin=vals["aero_gain_margin"],
+        rigid_gain_margin=vals["rigid_gain_margin"], phase_margin=vals["phase_margin"],
+        delay_margin=vals["delay_margin"], disk_margin=np.nan, disk_gain_margin_db=np.nan,
+        disk_phase_margin_deg=np.nan, crossover_omega=vals["crossover_omega"], stable=stable,
+        n_unstable_closed_loop=int(n_unstable), n_unstable_open_loop=-1,
+        nyquist_encirclements=-1, mode_peak_gain_db=peaks, mode_phase_margin_deg=mpm,
+        reasons=reasons, pade_order=pade_order,
+        rigid_delay_margin=vals["rigid_delay_margin"])
+
+
+def _groups(systems: list[LinearSystem]) -> list[NDArray[np.int64]]:
+    """Indices of the systems grouped by state count (one stack each)."""
+    sizes = np.array([s.A.shape[0] for s in systems])
+    return [np.nonzero(sizes == n)[0] for n in np.unique(sizes)]
+
+
+def sampled_batch(plants: list[LinearSystem], delays: F, ap: Autopilot, mode_omega: F,
+                  band: float) -> dict[str, np.ndarray]:
+    """:func:`~launcher_cli.physics.margins.batch_sampled_margins` of open plants
+    (:func:`~launcher_cli.physics.pitch_loop.open_plant`) with their loop delays ``delays``
+    [s] (actuator and computation) under the flight computer ``ap``, grouped by state
+    count, the arrays in the plants' order."""
+    dt = 1.0 / ap.sample_rate
+    ctl = discrete_controller(ap, dt)
+    n = len(plants)
+    out: dict[str, np.ndarray] = {}
+    for idx in _groups(plants):
+        ps = [plants[i] for i in idx]
+        if any(np.any(p.D) for p in ps):
+            raise ValueError("the sampled plant must be strictly proper")
+        r = batch_sampled_margins(np.stack([p.A for p in ps]), np.stack([p.B for p in ps]),
+                                  np.stack([p.C for p in ps]), delays[idx], dt, ctl.A, ctl.B,
+                                  ctl.C, ctl.D, mode_omega=mode_omega[idx], band=band)
+        _scatter(out, r, idx, n)
+    return out
+
+
+def _scatter(out: dict[str, np.ndarray], r: dict[str, np.ndarray], idx: NDArray[np.int64],
+             n: int) -> None:
+    """Put one group's arrays ``r`` at rows ``idx`` of ``out`` (NaN-padded to the widest)."""
+    for k, v in r.items():
+        v = np.asarray(v)
+        if k not in out:
+            shape = (n,) + v.shape[1:]
+            fill: Any = np.nan if v.dtype.kind in "fc" else 0
+            out[k] = np.full(shape, fill, dtype=v.dtype)
+        cur = out[k]
+        if v.ndim == 2 and v.shape[1] != cur.shape[1]:
+            width = max(v.shape[1], cur.shape[1])
+            cur = _pad(cur, width)
+            v = _pad(v, width)
+            out[k] = cur
+        cur[idx] = v
+
+
+def _pad(a: np.ndarray, width: int) -> np.ndarray:
+    """``a`` (n, k) padded to (n, width) with NaN (-1 for an integer array)."""
+    if a.shape[1] >= width:
+        return a
+    fill: Any = np.nan if a.dtype.kind in "fc" else -1
+    return np.concatenate([a, np.full((a.shape[0], width - a.shape[1]), fill, dtype=a.dtype)],
+                          axis=1)
+
+
+def _continuous_batch(loops: list[LinearSystem], rng: F, mode_omega: F, band: float,
+                      order: int) -> tuple[dict[str, np.ndarray], NDArray[np.int64]]:
+    """Batched continuous margins (``batch_margins``) and unstable closed-loop counts
+    (``batch_unstable``, the delay by its Pade approximant of ``order``) of loops."""
+    n = len(loops)
+    out: dict[str, np.ndarray] = {}
+    n_uns = np.zeros(n, np.int64)
+    nm = mode_omega.shape[1]
+    for idx in _groups(loops):
+        ls = [loops[i] for i in idx]
+        a, b = np.stack([x.A for x in ls]), np.stack([x.B for x in ls])
+        c, d = np.stack([x.C for x in ls]), np.stack([x.D for x in ls])
+        tau = np.array([x.delay for x in ls])
+        r = batch_margins(a, b, c, d, tau, rng[idx], band=band, mode_omega=mode_omega[idx],
+                          mode_peaks=True, modes={f"m{j}": 1.0 for j in range(nm)})
+        mw = mode_omega[idx]
+        mpm = np.full(mw.shape, np.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for j in range(nm):
+                inb = np.abs(np.log(r["wc"] / mw[:, j:j + 1])) <= np.log1p(band)
+                sel = np.where(np.isfinite(r["pm"]) & inb, np.abs(r["pm"]), np.inf).min(axis=1)
+                mpm[:, j] = np.where(np.isfinite(sel), sel, np.nan)
+        r["mode_phase_margin_deg"] = mpm
+        if nm == 0:
+            r["mode_peak_gain_db"] = np.zeros((len(idx), 0))
+        _scatter(out, r, idx, n)
+        n_uns[idx] = batch_unstable(a, b, c, d, tau, order)
+    return out, n_uns
+
+
+def pade_order_of(fp: FlightPoint, ap: Autopilot, drift: bool) -> int:
+    """The Pade order of a slice's batched continuous stability check: from the nominal
+    loop's search range and delay, with room for the largest dispersion (x 1.5), as the
+    batched campaign chooses it."""
+    top = omega_range(fp, ap, mode_frequencies(fp))[1]
+    delay = (open_plant(fp, drift).delay + ap.computation_delay
+             + (0.5 / ap.sample_rate if ap.sample_rate else 0.0))
+    return int(min(12, max(2, np.ceil(0.75 * top * delay) + 2)))
+
+
+@dataclass
+class BatchSlice:
+    """The batched evaluation of one slice's cases: per case its :class:`Evaluation`
+    (``None`` where not built) and how many sampled loops fell back to the exact engine."""
+
+    evaluations: list[Evaluation]
+    n_fallback: int
+
+
+def evaluate_batch(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]],
+                   length: float, st: MarginsSettings, mode_names: list[str],
+                   drift: bool = True, discrete: bool = True, continuous: bool = True,
+                   crossings: bool = True) -> BatchSlice:
+    """Every case of one slice on the batched engines: the continuous loop
+    (``batch_margins``, stability from a Pade delay) and the sampled loop
+    (``batch_sampled_margins``), each whole and with its bending modes removed (slosh kept),
+    as :func:`evaluate` judges them.  A sampled loop whose modal form is ill-conditioned is
+    evaluated exactly (:func:`discrete_report`), counted in ``n_fallback``.  No disk margin.
+    ``continuous=False``: the continuous reports are the sampled ones (only the sampled
+    verdict is wanted, as ``--verify``)."""
+    n = len(cases)
+    fpds = [disperse(fp, vals, length) for vals in cases]
+    modes = [mode_frequencies(f) for f in fpds]
+    mw = np.array([[m.get(nm, np.nan) for nm in mode_names] for m in modes]
+                  ).reshape(n, len(mode_names))
+    present = np.isfinite(mw)
+    rngs = np.array([omega_range(f, ap, m) for f, m in zip(fpds, modes, strict=True)])
+    dsc = np.array([1.0 + vals.get("delay", 0.0) for vals in cases])
+    has_modes = [bool(f.modes) for f in fpds]
+    kinds = [("full", fpds)]
+    if any(has_modes):
+        kinds.append(("rigid", [replace(f, modes=()) for f in fpds]))
+    sampled = discrete and ap.sample_rate > 0
+    ctl = controller(ap)
+    order = pade_order_of(fp, ap, drift) if (continuous or not sampled) else 0
+    reps: dict[tuple[str, bool], list[MarginReport | None]] = {}
+    loops_full: list[LinearSystem] = []
+    n_fb = 0
+    for kind, pts in kinds:
+        plants = [open_plant(f, drift) for f in pts]
+        kw = mw if kind == "full" else np.zeros((n, 0))
+        knames = mode_names if kind == "full" else []
+        kpres = present if kind == "full" else np.zeros((n, 0), bool)
+        if continuous or not sampled:
+            loops = []
+            for p in plants:
+                lp = series(p, ctl)
+                lp.info = {}
+                loops.append(lp)
+            for lp, s in zip(loops, dsc, strict=True):
+                lp.delay *= s
+            if kind == "full":
+                loops_full = loops
+            r, n_uns = _continuous_batch(loops, rngs, kw, st.mode_band, order)
+            reps[(kind, False)] = [_report_of(r, i, knames, list(kpres[i]), int(n_uns[i]),
+                                              order, crossings) for i in range(n)]
+        if sampled:
+            taus = np.array([p.delay + ap.computation_delay * s
+                             for p, s in zip(plants, dsc, strict=True)])
+            r = sampled_batch(plants, taus, ap, kw, st.mode_band)
+            out: list[MarginReport | None] = []
+            for i in range(n):
+                if r["ill_conditioned"][i]:
+                    n_fb += 1
+                    out.append(discrete_report(pts[i], ap, cases[i], st, drift,
+                                               modes[i] if kind == "full" else {}))
+                else:
+                    out.append(_report_of(r, i, knames, list(kpres[i]),
+                                          int(r["n_unstable"][i]), 0, crossings))
+            reps[(kind, True)] = out
+    if not loops_full:
+        loops_full = [loop(f, ap, drift) for f in fpds]
+        for lp, s in zip(loops_full, dsc, strict=True):
+            lp.delay *= s
+    evs = []
+    for i in range(n):
+        full_c = reps.get(("full", False), reps.get(("full", True), [None] * n))[i]
+        assert full_c is not None
+        rig_c = rig_d = None
+        if has_modes[i]:
+            where = _range_note(tuple(rngs[i]), modes[i], ap)
+            rc = reps.get(("rigid", False), reps.get(("rigid", True), [None] * n))[i]
+            rig_c = None if rc is None else _noted(rc, where)
+            rd = reps.get(("rigid", True), [None] * n)[i]
+            rig_d = None if rd is None else _noted(rd, where)
+        evs.append(Evaluation(full_c, reps.get(("full", True), [None] * n)[i], loops_full[i],
+                              modes[i], (float(rngs[i][0]), float(rngs[i][1])), rig_c, rig_d))
+    return BatchSlice(evs, n_fb)

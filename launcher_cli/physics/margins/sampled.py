@@ -514,6 +514,7 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
         pm = pm_deg(ph_g)
         dm = delay_margins(pm, wg)
         gdb_p = 20 * np.log10(np.abs(lp))
+        gdb_g = 20 * np.log10(np.abs(lg))
         cls = classify(wg, pm, dm, wp, gdb_p, mw.reshape(nl, 1, -1), None, band)
         mpm = np.full(mw.shape, np.nan)
         for j in range(mw.shape[1]):
@@ -521,7 +522,8 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
             sel = np.where(np.isfinite(pm) & inb, np.abs(pm), np.inf).min(axis=1)
             mpm[:, j] = np.where(np.isfinite(sel), sel, np.nan)
     return {"n_gain": ng, "n_phase": npc, "wc": wg, "pm": pm, "dm": dm,
-            "gain_phase_deg": ph_g, "w180": wp, "gm": -gdb_p, "phase_gain_db": gdb_p,
+            "gain_phase_deg": ph_g, "gain_gain_db": gdb_g, "w180": wp, "gm": -gdb_p,
+            "phase_gain_db": gdb_p, "phase_phase_deg": phase_360(lp),
             "mode_peak_gain_db": peaks, "mode_phase_margin_deg": mpm,
             "n_unstable": n_uns, "marginal": marg, "ill_conditioned": bad, **cls}
 
