@@ -510,6 +510,11 @@ def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
             resume: ResumeOpt = False, chunk: ChunkOpt = None,
             fail_on_violation: Annotated[bool, typer.Option(
                 "--fail-on-violation", help="exit 3 when any requirement is missed")] = False,
+            verify: Annotated[int | None, typer.Option(
+                "--verify", min=0, help="judge N vehicles drawn from the dispersions at "
+                "every slice (analyses.margins.verify; exit 3 with --fail-on-violation when "
+                "the failure-probability bound exceeds max_failure_probability)",
+                show_default=False)] = None,
             no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
             quiet: QuietOpt = False) -> None:
     """Stability margins of the pitch loop over flight time and dispersions; with
@@ -539,6 +544,8 @@ def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     _campaign_flags_need_monte_carlo(workers, scheduler, resume, chunk)
     if seed is not None:
         extra.append(f"analyses.margins.seed={seed}")
+    if verify is not None:
+        extra.append(f"analyses.margins.verify={verify}")
 
     def runner(loaded: Any, progress: Any = None) -> Any:
         return m.run(loaded, progress, trajectory=trajectory)
@@ -546,8 +553,8 @@ def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     result = _run("margins", config, out_dir, extra, no_plots, plot_format, quiet, runner,
                   _lazy("launcher_cli.io.margins_plots", "plot_margins"))
     if fail_on_violation and m.violations(result):
-        err.print(f"requirements missed in {m.violations(result)} slice-case(s) "
-                  "(--fail-on-violation)", markup=False)
+        err.print(f"requirements missed in {m.violations(result)} slice-case(s) or "
+                  "verification vehicle(s) (--fail-on-violation)", markup=False)
         raise typer.Exit(3)
 
 

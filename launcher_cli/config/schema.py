@@ -931,6 +931,14 @@ class MarginsSettings(Strict):
         0.25, description="a crossing within a factor (1 + band) of a mode's frequency "
         "belongs to that mode [1]")
     discrete: bool = Field(True, description="also the exact sampled-loop margins")
+    verify: Annotated[int, Field(ge=0, le=1000000)] = Field(
+        0, description="out-of-sample verification: vehicles drawn from the dispersions and "
+        "judged at every slice on the batched sampled engine (0: none) [1]")
+    verify_seed: int = Field(1, description="seed of the verification vehicles (their own "
+                             "stream, disjoint from the Monte Carlo design cases) [1]")
+    max_failure_probability: Annotated[float, Field(gt=0, lt=1)] = Field(
+        0.0027, description="largest acceptable 95 % upper Clopper-Pearson bound on the "
+        "probability that a vehicle fails a requirement at some slice [1]")
     plot_times_s: list[NonNeg] | None = Field(
         None, description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
     requirements: MarginRequirements = Field(default_factory=MarginRequirements,

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
+from launcher_cli.analyses.margins.verify import Verification, verify
 from launcher_cli.analyses.stability.evaluation import (
     MarginsResult,
     compute_margins,
@@ -18,6 +19,7 @@ from launcher_cli.analyses.stability.evaluation import (
 from launcher_cli.analyses.stability.results import worst_cases, write_margins
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Config
+from launcher_cli.errors import AnalysisError
 from launcher_cli.model.conditions import conditions_for
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
@@ -47,10 +49,53 @@ def check(loaded: LoadedConfig) -> None:
 def run(loaded: LoadedConfig, progress: Progress | None = None,
         trajectory: Path | None = None) -> AnalysisResult:
     res = compute_margins(loaded, trajectory, progress)
+    st = loaded.config.analyses.margins
+    if st.verify:
+        v = require_vehicle(loaded.config, loaded.path, "margins")
+        try:
+            res.verification = verify(res, v, st, st.verify, progress=progress)
+        except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+            raise AnalysisError(f"margins --verify: {exc}") from None
     out = AnalysisResult("margins", payload=res)
     write_margins(res, out, "/margins")
+    g = "/margins"
+    out.add(f"{g}/n_fallback", np.int64(res.n_fallback), "1", "sampled design-case loops "
+            "evaluated exactly (their modal form ill-conditioned for the batched engine)")
+    if res.verification is not None:
+        _write_verification(res.verification, out, f"{g}/verification")
     _summary(res, out)
+    if res.verification is not None:
+        ver = res.verification
+        out.summary.append(
+            f"verification: {ver.n_failures} of {ver.n_samples} vehicles fail a requirement "
+            f"at some slice (sampled loop, batched engine); 95 % upper bound on the failure "
+            f"probability {ver.upper:.3g} against {ver.max_failure_probability:g}: "
+            + ("pass" if ver.ok else "FAIL"))
+        for i, why, t in list(zip(ver.failed, ver.failed_requirement, ver.failed_time,
+                                  strict=True))[:5]:
+            out.summary.append(f"  vehicle {i}: {why} at t = {t:g} s")
     return out
+
+
+def _write_verification(ver: Verification, out: AnalysisResult, g: str) -> None:
+    out.add(f"{g}/n_samples", np.int64(ver.n_samples), "1", "verification vehicles judged")
+    out.add(f"{g}/n_failures", np.int64(ver.n_failures), "1",
+            "vehicles missing a requirement at some slice")
+    out.add(f"{g}/failure_probability_upper", ver.upper, "1",
+            "95 % upper Clopper-Pearson bound on the probability of failure")
+    out.add(f"{g}/max_failure_probability", ver.max_failure_probability, "1",
+            "largest acceptable bound (analyses.margins.max_failure_probability)")
+    out.add(f"{g}/pass", bool(ver.ok), "1", "the bound is at most the maximum")
+    out.add(f"{g}/failed_samples", np.array(ver.failed, dtype=np.int64), "1",
+            "index of each failed vehicle in the verification draws")
+    out.add(f"{g}/parameter_names", ver.parameter_names or [""], "1", "dispersed parameter")
+    out.add(f"{g}/parameters", ver.parameters, "1",
+            "dispersion fractions of each failed vehicle (n_failed, n_parameters)")
+    out.add(f"{g}/failed_requirement", ver.failed_requirement or [""], "1",
+            "the first requirement each failed vehicle misses, and why")
+    out.add(f"{g}/failed_time", ver.failed_time, "s", "the slice where it misses it")
+    out.add(f"{g}/n_fallback", np.int64(ver.n_fallback), "1",
+            "loops evaluated exactly (ill-conditioned modal form)")
 
 
 def _fmt(x: float, f: str = ".1f") -> str:
@@ -107,9 +152,12 @@ def _summary(res: MarginsResult, out: AnalysisResult) -> None:
 
 
 def violations(result: AnalysisResult) -> int:
-    """How many (slice, case) pairs miss a requirement."""
+    """How many (slice, case) pairs miss a requirement, plus the failed verification
+    vehicles when the failure-probability bound exceeds its maximum."""
     res = result.payload
-    return int((~res.passed.all(axis=2)).sum())
+    ver = getattr(res, "verification", None)
+    return int((~res.passed.all(axis=2)).sum()) + (0 if ver is None or ver.ok else
+                                                   max(ver.n_failures, 1))
 
 
 def benchmark_loops(n: int, seed: int = 0, pade_order: int = 2,

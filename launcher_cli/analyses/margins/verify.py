@@ -5,9 +5,15 @@ confidence or fiducial limits illustrated in the case of the binomial", Biometri
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 from scipy.stats import beta
 
-__all__ = ["failure_probability_upper"]
+__all__ = ["failure_probability_upper", "Verification", "verification_draws", "verify",
+           "VERIFY_STREAM"]
 
 
 def failure_probability_upper(k: int, n: int, confidence: float = 0.95) -> float:
@@ -34,3 +40,90 @@ def failure_probability_upper(k: int, n: int, confidence: float = 0.95) -> float
     if k == n:
         return 1.0
     return float(beta.ppf(confidence, k + 1, n - k))
+
+
+#: the verification vehicles' stream of ``dispersion_sample`` (``spawn_key = (i, stream)``):
+#: disjoint from the design cases' Monte Carlo draws (``spawn_key = (i,)``) for any seeds
+VERIFY_STREAM = 0x766572
+
+
+@dataclass
+class Verification:
+    """The out-of-sample verdict: ``n`` vehicles, the indices of the failed ones, their
+    parameters and the first requirement each missed (with the slice time)."""
+
+    n_samples: int
+    failed: list[int]
+    parameter_names: list[str]
+    parameters: np.ndarray              # (n_failed, n_params) fractions
+    failed_requirement: list[str]
+    failed_time: np.ndarray             # [s]
+    max_failure_probability: float
+    n_fallback: int = 0
+
+    @property
+    def n_failures(self) -> int:
+        return len(self.failed)
+
+    @property
+    def upper(self) -> float:
+        """95 % upper Clopper-Pearson bound on the failure probability [1]."""
+        return failure_probability_upper(self.n_failures, self.n_samples)
+
+    @property
+    def ok(self) -> bool:
+        return self.upper <= self.max_failure_probability
+
+
+def verification_draws(disp: dict[str, Any], n: int, seed: int,
+                       correlations: Any = ()) -> list[dict[str, float]]:
+    """The ``n`` verification vehicles (fractions) from the expanded dispersions, on their
+    own stream (:data:`VERIFY_STREAM`)."""
+    from launcher_cli.model.dispersions import dispersion_sample
+
+    return [dispersion_sample(disp, seed, i, correlations, VERIFY_STREAM) for i in range(n)]
+
+
+def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
+           progress: Callable[[int, int, str], None] | None = None) -> Verification:
+    """Judge ``n`` vehicles drawn from ``vehicle.dispersions`` (expanded per unit and mode) at
+    every slice of ``res`` on the batched sampled engine (the verdict's rule,
+    ``Requirements.judge``); a vehicle fails if it misses any requirement at any slice."""
+    from launcher_cli.analyses.stability.evaluation import evaluate_batch, vehicle_length
+    from launcher_cli.model.flight_point import vehicle_dispersions
+    from launcher_cli.physics.pitch_loop import disperse
+
+    disp = vehicle_dispersions(v, st.n_modes)
+    draws = verification_draws(disp, n, st.verify_seed, v.dispersion_correlations)
+    length = vehicle_length(v)
+    reqs = res.requirements
+    first: dict[int, tuple[str, float]] = {}
+    n_fb = 0
+    total = len(res.points) * n
+    done = 0
+    for fp, ap in zip(res.points, res.autopilots, strict=True):
+        for s0 in range(0, n, chunk):
+            part = draws[s0:s0 + chunk]
+            bs = evaluate_batch(fp, ap, part, length, st, res.mode_names, st.drift,
+                                st.discrete, continuous=False, crossings=False)
+            n_fb += bs.n_fallback
+            for j, (ev, vals) in enumerate(zip(bs.evaluations, part, strict=True)):
+                i = s0 + j
+                if i in first:
+                    continue
+                mu = disperse(fp, vals, length).mu_alpha
+                verdicts = reqs.verdicts(ev.margins_at(mu, reqs.delay_name, True))
+                bad = next((q.name + ": " + w for q, w in zip(reqs, verdicts, strict=True)
+                            if w), None)
+                if bad:
+                    first[i] = (bad, fp.time)
+            done += len(part)
+            if progress:
+                progress(done, total, f"verify: t = {fp.time:g} s")
+    failed = sorted(first)
+    names = list(disp)
+    params = np.array([[draws[i][k] for k in names] for i in failed]).reshape(
+        len(failed), len(names))
+    return Verification(n, failed, names, params, [first[i][0] for i in failed],
+                        np.array([first[i][1] for i in failed]), st.max_failure_probability,
+                        n_fb)
