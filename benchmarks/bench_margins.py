@@ -269,5 +269,55 @@ def main() -> None:
     })
 
 
+VERIFY_N, VERIFY_TARGET_S = 2000, 120.0
+
+
+def _verify_run(times: list[float] | None) -> dict[str, Any]:
+    """``lvdyn margins configs/launcher.yaml --verify 2000`` (the whole run: trajectory,
+    design cases, verification) on the shipped slices, or on ``times`` [s]."""
+    import time
+    from pathlib import Path
+
+    from launcher_cli.analyses.margins import run
+    from launcher_cli.config import load_config
+
+    root = Path(__file__).resolve().parents[1]
+    sets = [f"analyses.margins.verify={VERIFY_N}"]
+    if times is not None:
+        sets.append("analyses.margins.times_s=[" + ",".join(f"{t:g}" for t in times) + "]")
+    loaded = load_config(root / "configs" / "launcher.yaml", sets)
+    t = time.perf_counter()
+    out = run(loaded)
+    dt = time.perf_counter() - t
+    res = out.payload
+    ver = res.verification
+    return {"slices": len(res.times), "vehicles": VERIFY_N, "time_s": dt,
+            "n_failures": ver.n_failures, "failure_probability_upper": ver.upper,
+            "fallbacks": res.n_fallback + ver.n_fallback, "met": dt <= VERIFY_TARGET_S}
+
+
+def verify_main(fin_phase: bool = False) -> None:
+    """The --verify benchmark: 2,000 vehicles at every shipped slice (and, with
+    ``fin_phase``, at slices every 2 s over 20-110 s), target 120 s each."""
+    rec: dict[str, Any] = {"shipped": _verify_run(None)}
+    if fin_phase:
+        rec["fin_phase_every_2s"] = _verify_run(list(np.arange(20.0, 110.1, 2.0)))
+    write("margins_verify", {
+        "problem": f"lvdyn margins --verify {VERIFY_N}: the design cases and {VERIFY_N} "
+                   "vehicles judged at every slice on the batched sampled engine",
+        **rec, "target": VERIFY_TARGET_S,
+        "ratio": VERIFY_TARGET_S / rec["shipped"]["time_s"],
+        "agreement": 0.0,
+        "note": "ratio: the target time over the shipped run's time (>= 1: met); agreement: "
+                "the run raises unless the batched and exact verdicts of every slice's "
+                "nominal case agree, so 0 differences when it completes",
+        "met": all(r["met"] for r in rec.values() if isinstance(r, dict))})
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if "--verify" in sys.argv:
+        verify_main("--fin-phase" in sys.argv)
+    else:
+        main()

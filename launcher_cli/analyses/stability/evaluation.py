@@ -635,8 +635,9 @@ def evaluate_batch(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]]
     (``batch_sampled_margins``), each whole and with its bending modes removed (slosh kept),
     as :func:`evaluate` judges them.  A sampled loop whose modal form is ill-conditioned is
     evaluated exactly (:func:`discrete_report`), counted in ``n_fallback``.  No disk margin.
-    ``continuous=False``: the continuous reports are the sampled ones (only the sampled
-    verdict is wanted, as ``--verify``)."""
+    ``continuous=False``: the continuous reports are the sampled ones and each
+    :attr:`Evaluation.loop` is the open plant (only the sampled verdict is wanted, as
+    ``--verify``)."""
     n = len(cases)
     fpds = [disperse(fp, vals, length) for vals in cases]
     modes = [mode_frequencies(f) for f in fpds]
@@ -655,8 +656,11 @@ def evaluate_batch(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]]
     reps: dict[tuple[str, bool], list[MarginReport | None]] = {}
     loops_full: list[LinearSystem] = []
     n_fb = 0
+    plants_full: list[LinearSystem] = []
     for kind, pts in kinds:
         plants = [open_plant(f, drift) for f in pts]
+        if kind == "full":
+            plants_full = plants
         kw = mw if kind == "full" else np.zeros((n, 0))
         knames = mode_names if kind == "full" else []
         kpres = present if kind == "full" else np.zeros((n, 0), bool)
@@ -688,9 +692,8 @@ def evaluate_batch(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]]
                                           int(r["n_unstable"][i]), 0, crossings))
             reps[(kind, True)] = out
     if not loops_full:
-        loops_full = [loop(f, ap, drift) for f in fpds]
-        for lp, s in zip(loops_full, dsc, strict=True):
-            lp.delay *= s
+        # only the sampled verdict wanted: the open plants stand for the loops (not built)
+        loops_full = plants_full
     evs = []
     for i in range(n):
         full_c = reps.get(("full", False), reps.get(("full", True), [None] * n))[i]
