@@ -900,8 +900,21 @@ class MarginsSettings(Strict):
     """Frequency-domain stability of the pitch loop over flight time and dispersions."""
 
     times_s: list[NonNeg] | None = Field(
-        None, description="flight times [s]; default the trajectory's flight-condition times "
-        "(analyses.trajectory), or flight_points.time_s")
+        None, description="flight times [s]; default the whole fin phase (from the time the "
+        "vehicle reaches start_speed_m_s to stage-1 burn-out) every slice_spacing_s or "
+        "closer, refined near the limits; or flight_points.time_s")
+    slice_spacing_s: Annotated[float, Field(gt=0, le=60)] = Field(
+        2.0, description="largest spacing of the default slices over the fin phase [s]")
+    start_speed_m_s: Pos = Field(
+        30.0, description="the default slices start when the vehicle's air-relative speed "
+        "reaches this (the linear model's angle of attack theta + z'/V is undefined at "
+        "lift-off) [m/s]")
+    refine_levels: Annotated[int, Field(ge=0, le=4)] = Field(
+        1, description="halvings of the slice spacing where a verdict changes between two "
+        "slices or a worst-case margin lies within refine_fraction of its limit [1]")
+    refine_fraction: Annotated[float, Field(ge=0, le=1)] = Field(
+        0.05, description="a worst-case margin within this fraction of its limit (of "
+        "|limit|) is near it [1]")
     flight_points: FlightPointTable | None = Field(
         None, description="conditions given directly instead of flying the ascent")
     n_modes: Annotated[int, Field(ge=0, le=20)] = Field(

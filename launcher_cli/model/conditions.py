@@ -133,12 +133,50 @@ def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] |
     return conds, f"trajectory file {path}"
 
 
+def phase_times(t: F, speed: F, t_end: float, spacing: float, start_speed: float) -> F:
+    """The default slices of the fin phase [s]: from the first time ``t`` at which
+    ``speed`` [m/s] reaches ``start_speed`` to ``t_end`` (stage-1 burn-out, the end of the
+    fin phase), evenly spaced at most ``spacing`` apart, both ends included."""
+    t, speed = np.asarray(t, dtype=float), np.asarray(speed, dtype=float)
+    fast = np.flatnonzero((speed >= start_speed) & (t <= t_end))
+    if not len(fast):
+        return np.zeros(0)
+    k = int(fast[0])
+    t0 = float(t[k]) if k == 0 or speed[k] == speed[k - 1] else float(
+        np.interp(start_speed, [speed[k - 1], speed[k]], [t[k - 1], t[k]]))
+    if t_end <= t0:
+        return np.array([t0])
+    n = int(np.ceil((t_end - t0) / spacing - 1e-9))
+    return np.linspace(t0, t_end, n + 1)
+
+
+def _fin_phase_end(loaded: LoadedConfig, t_last: float) -> float:
+    from launcher_cli.model.mass import stage_times
+
+    v = loaded.config.vehicle
+    times = stage_times(v) if v is not None else []
+    # the fins fly while t < burn-out (model.vehicle.phase_at): the last slice just before
+    return min(float(times[0].burnout) - 1e-3, t_last) if times else t_last
+
+
 def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
-                   progress: Progress | None = None) -> tuple[list[Conditions], str]:
-    """Flight conditions of every slice, and a line saying where they came from."""
+                   progress: Progress | None = None, times: list[float] | None = None
+                   ) -> tuple[list[Conditions], str]:
+    """Flight conditions of every slice, and a line saying where they came from.
+
+    ``times`` [s] overrides ``analyses.margins.times_s`` (the refinement of the slices).
+    Without either, from a trajectory (file or flown), the slices cover the fin phase
+    (:func:`phase_times`)."""
     cfg = loaded.config
     st = cfg.analyses.margins
+    if times is not None:
+        st = st.model_copy(update={"times_s": list(times)})
     if trajectory is not None:
+        if st.times_s is None:
+            t, hist = trajectory_history(loaded, trajectory)
+            grid = phase_times(t, hist["relative_speed"], _fin_phase_end(loaded, float(t[-1])),
+                               st.slice_spacing_s, st.start_speed_m_s)
+            st = st.model_copy(update={"times_s": [float(x) for x in grid]})
         return _from_trajectory_file(loaded, trajectory, st.times_s)
     if st.flight_points is not None:
         fp = st.flight_points
@@ -166,6 +204,12 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
     if progress:
         progress(0, 1, "margins: flying the ascent for the flight points")
     res = fly(loaded)
+    if st.times_s is None:
+        ts = [float(x) for x in np.arange(0.0, res.t_end, 0.25)]
+        speed = flight_conditions(loaded, res, ts)["velocity"]
+        grid = phase_times(np.array(ts), speed, _fin_phase_end(loaded, res.t_end),
+                           st.slice_spacing_s, st.start_speed_m_s)
+        st = st.model_copy(update={"times_s": [float(x) for x in grid]})
     if st.times_s is not None:
         for x in st.times_s:
             if not 0.0 <= x <= res.t_end:

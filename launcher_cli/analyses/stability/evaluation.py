@@ -387,6 +387,105 @@ def check_nominal(fp: FlightPoint, exact: Evaluation, batched: Evaluation,
                             f"disagree on the nominal case: {', '.join(bad)}")
 
 
+@dataclass
+class _Slice:
+    """One slice's judged cases: evaluations, pass flags (sampled verdict, continuous),
+    reasons, and each case's distance to its nearest limit (fraction of |limit|)."""
+
+    row: list[Evaluation]
+    passed: F
+    passed_c: F
+    why: list[list[str]]
+    closeness: float
+    n_fallback: int
+    sampled: bool
+
+
+def _values(m: LoopMargins, reqs: Requirements) -> F:
+    """Each requirement's judged value as a margin (value - limit, larger is better; a mode
+    peak's limit - peak) over |limit|; NaN where it has none (``stable``, a missing margin,
+    a zero limit)."""
+    out = np.full(len(reqs), np.nan)
+    for i, q in enumerate(reqs):
+        if q.name == "stable" or not q.limit:
+            continue
+        if q.name.startswith("mode:"):
+            out[i] = (q.limit - m.mode_peak_gain_db.get(q.name[5:], np.nan)) / abs(q.limit)
+            continue
+        value = m.delay_margin if q.name in ("rigid_delay_margin", "delay_margin") else \
+            getattr(m, q.name, np.nan)
+        out[i] = (float(value) - q.limit) / abs(q.limit)
+    return out
+
+
+def _closeness(values: F) -> float:
+    """Of a slice's cases' :func:`_values` (cases, requirements): the distance of the
+    nearest worst-case margin to its limit, as a fraction of the limit (inf: none)."""
+    if not values.size:
+        return float("inf")
+    worst = np.min(np.where(np.isfinite(values), values, np.inf), axis=0)
+    worst = worst[np.isfinite(worst)]
+    return float(np.min(np.abs(worst))) if worst.size else float("inf")
+
+
+def _refine(a: _Slice, b: _Slice, fraction: float) -> bool:
+    """Halve the interval between two slices: a requirement's verdict changes between them
+    (it fails in some case at one end and in none at the other), or a worst-case margin at
+    either end lies within ``fraction`` of its limit."""
+    if not np.array_equal(np.all(a.passed, axis=0), np.all(b.passed, axis=0)):
+        return True
+    return min(a.closeness, b.closeness) <= fraction
+
+
+def _judge_slices(pts: list[FlightPoint], aps: list[Autopilot],
+                  cases: list[tuple[str, dict[str, float]]], length: float,
+                  st: MarginsSettings, mode_names: list[str], reqs: Requirements,
+                  progress: Progress | None, done_before: int
+                  ) -> Iterator[tuple[FlightPoint, Autopilot, _Slice]]:
+    """Every case of each slice: the exact engine for the nominal case (its disk margins and
+    plots, and the check of the batched engine), the batched engines for every case."""
+    exact = evaluate_all([(fp, ap, cases[0][1], length, st, st.drift, st.discrete)
+                          for fp, ap in zip(pts, aps, strict=True)])
+    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
+        ev0 = next(exact)
+        if isinstance(ev0, MarginsError):
+            raise AnalysisError(f"margins at t = {fp.time:g} s, case 'nominal': the "
+                                f"closed-loop poles and the Nyquist count disagree ({ev0})"
+                                ) from None
+        if not isinstance(ev0, Evaluation):
+            raise AnalysisError(f"margins at t = {fp.time:g} s, case 'nominal': {ev0}"
+                                ) from None
+        try:
+            bs = evaluate_batch(fp, ap, [vals for _, vals in cases], length, st, mode_names,
+                                st.drift, st.discrete)
+        except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+            raise AnalysisError(f"margins at t = {fp.time:g} s (batched engine): {exc}"
+                                ) from None
+        row = [ev0] + bs.evaluations[1:]
+        passed = np.zeros((len(cases), len(reqs)), dtype=bool)
+        passed_c = np.zeros_like(passed)
+        why: list[list[str]] = []
+        values = np.full((len(cases), len(reqs)), np.nan)
+        sampled = False
+        for c, (name, vals) in enumerate(cases):
+            ev = row[c]
+            fpd = disperse(fp, vals, length)
+            m = ev.margins(fpd, st, sampled=True)
+            verdicts = reqs.verdicts(m)
+            passed[c] = [v is None for v in verdicts]
+            passed_c[c] = ev.judged(fpd, st, reqs, sampled=False)
+            sampled = sampled or ev.discrete is not None
+            why.append([v or "" for v in verdicts])
+            values[c] = _values(m, reqs)
+            if progress:
+                progress(done_before * len(cases) + k * len(cases) + c + 1,
+                         (done_before + len(pts)) * len(cases),
+                         f"margins: t = {fp.time:g} s, {name}")
+        check_nominal(fp, ev0, bs.evaluations[0], st, reqs)
+        yield fp, ap, _Slice(row, passed, passed_c, why, _closeness(values), bs.n_fallback,
+                             sampled)
+
+
 def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
                     progress: Progress | None = None,
                     conditions: tuple[list[Conditions], str] | None = None) -> MarginsResult:
@@ -405,49 +504,42 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
     tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
     mode_names += [f"slosh_{tk.name}" for tk in tanks]
     reqs = requirement_table(st, mode_names)
-    total = len(pts) * len(cases)
-    evals: list[list[Evaluation]] = []
-    passed = np.zeros((len(pts), len(cases), len(reqs)), dtype=bool)
-    passed_c = np.zeros_like(passed)
-    sampled = False
-    why: list[list[list[str]]] = []
-    done = 0
-    # the exact engine for the nominal case of each slice (its disk margins and plots, and
-    # the check of the batched engine); the batched engines for every case
-    exact = evaluate_all([(fp, ap, cases[0][1], length, st, st.drift, st.discrete)
-                          for fp, ap in zip(pts, aps, strict=True)])
+    slices: dict[float, _Slice] = {}
     n_fallback = 0
-    for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
-        ev0 = next(exact)
-        if isinstance(ev0, MarginsError):
-            raise AnalysisError(f"margins at t = {fp.time:g} s, case 'nominal': the "
-                                f"closed-loop poles and the Nyquist count disagree ({ev0})"
-                                ) from None
-        if not isinstance(ev0, Evaluation):
-            raise AnalysisError(f"margins at t = {fp.time:g} s, case 'nominal': {ev0}"
-                                ) from None
-        try:
-            bs = evaluate_batch(fp, ap, [vals for _, vals in cases], length, st, mode_names,
-                                st.drift, st.discrete)
-        except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
-            raise AnalysisError(f"margins at t = {fp.time:g} s (batched engine): {exc}"
-                                ) from None
-        n_fallback += bs.n_fallback
-        row = [ev0] + bs.evaluations[1:]
-        why.append([])
-        for c, (name, vals) in enumerate(cases):
-            ev = row[c]
-            fpd = disperse(fp, vals, length)
-            verdicts = reqs.verdicts(ev.margins(fpd, st, sampled=True))
-            passed[k, c] = [v is None for v in verdicts]
-            passed_c[k, c] = ev.judged(fpd, st, reqs, sampled=False)
-            sampled = sampled or ev.discrete is not None
-            why[-1].append([v or "" for v in verdicts])
-            done += 1
-            if progress:
-                progress(done, total, f"margins: t = {fp.time:g} s, {name}")
-        check_nominal(fp, ev0, bs.evaluations[0], st, reqs)
-        evals.append(row)
+
+    def judge(pts_: list[FlightPoint], aps_: list[Autopilot]) -> None:
+        nonlocal n_fallback
+        for fp, _ap, sl in _judge_slices(pts_, aps_, cases, length, st, mode_names, reqs,
+                                        progress, len(slices)):
+            slices[fp.time] = sl
+            n_fallback += sl.n_fallback
+
+    judge(pts, aps)
+    # refinement: the default slices (no times_s given) halved where a verdict changes
+    # between two slices or a worst-case margin is near its limit
+    if conditions is None and st.times_s is None and (trajectory is not None
+                                                      or st.flight_points is None):
+        for _ in range(st.refine_levels):
+            ts = sorted(slices)
+            mids = [0.5 * (t0 + t1) for t0, t1 in zip(ts[:-1], ts[1:], strict=True)
+                    if _refine(slices[t0], slices[t1], st.refine_fraction)]
+            if not mids:
+                break
+            more, _ = conditions_for(loaded, trajectory, progress, times=mids)
+            new_pts = flight_points(cfg, more, st.n_modes, st.element_length_m, st.slosh, w)
+            judge(new_pts, [autopilot_at(cfg, fp, w) for fp in new_pts])
+            pts = pts + new_pts
+            aps = aps + [autopilot_at(cfg, fp, w) for fp in new_pts]
+    order = sorted(range(len(pts)), key=lambda i: pts[i].time)
+    pts = [pts[i] for i in order]
+    aps = [aps[i] for i in order]
+    rows = [slices[fp.time] for fp in pts]
+    evals = [r.row for r in rows]
+    passed = np.array([r.passed for r in rows], dtype=bool).reshape(
+        len(pts), len(cases), len(reqs))
+    passed_c = np.array([r.passed_c for r in rows], dtype=bool).reshape(passed.shape)
+    why = [r.why for r in rows]
+    sampled = any(r.sampled for r in rows)
     times = np.array([fp.time for fp in pts])
     if st.plot_times_s:
         plot = sorted({int(np.argmin(np.abs(times - x))) for x in st.plot_times_s})
