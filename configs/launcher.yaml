@@ -16,10 +16,10 @@ mission:
   attitude_control: {natural_frequency_rad_s: 3.0, damping_ratio: 0.8}   # jet phase
 
 analyses:
-  margins:                      # stage-1 slices on the fins (max qbar 51.4 kPa at 51 s)
-    times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]
-    n_modes: 4
+  margins:                      # the whole fin phase (default slices: every 2 s or closer
+    n_modes: 4                  # from 30 m/s to stage-1 burn-out, refined near the limits)
   filter_opt:                   # the design run of the shipped filters (README, lvdyn filter-opt)
+    times_s: [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0]   # design slices (max qbar at 51 s)
     # from unit filters (every section w_n = w_d, zeta_n = zeta_d; unfiltered, 73 of the 136
     # margins slice-cases fail, 10 unstable) to the first design meeting every requirement;
     # the filters only are free, so the ascent the design sees is the one the vehicle flies.

@@ -222,8 +222,10 @@ def _used_points(loaded: LoadedConfig, times: list[float]) -> set[int]:
     """The gain-schedule points a design slice interpolates (every point if the slice
     times come from the ascent and are not known before it is flown)."""
     st = loaded.config.analyses.margins
-    ts = st.times_s if st.times_s is not None else (
-        st.flight_points.time_s if st.flight_points is not None else None)
+    fo = loaded.config.analyses.filter_opt
+    ts = fo.times_s if fo is not None and fo.times_s is not None else st.times_s
+    if ts is None and st.flight_points is not None:
+        ts = st.flight_points.time_s
     if ts is None:
         return set(range(len(times)))
     used = set()
@@ -609,7 +611,9 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     cfg = loaded.config
     v = require_vehicle(cfg, loaded.path, "filter-opt")
     design_space(loaded)                         # bad input before any flight is flown
-    conds, source = M.conditions_for(loaded, trajectory, progress)
+    fo = cfg.analyses.filter_opt
+    conds, source = M.conditions_for(loaded, trajectory, progress,
+                                     times=None if fo is None else fo.times_s)
     prob = build_problem(loaded, conds)
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     initial = score(prob, x0)

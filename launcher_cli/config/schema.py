@@ -983,6 +983,10 @@ class FilterOptWeights(Strict):
 class FilterOptSettings(Strict):
     """Bending-filter design by constrained optimisation (paper Sec. VI-A, Eqs. 20-21)."""
 
+    times_s: list[NonNeg] | None = Field(
+        None, description="the design slices' flight times [s] (kept apart from the "
+        "slices that judge the design: margins' whole-phase grid); default "
+        "analyses.margins.times_s, or margins' slices")
     n_sections: Annotated[int, Field(ge=0, le=6)] = Field(
         1, description="N: F_att has N sections, F_rate N + 1 [1]")
     initial: Filters | None = Field(None, description="start design; default "
