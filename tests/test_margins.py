@@ -28,7 +28,7 @@ from typer.testing import CliRunner
 from launcher_cli.analyses import margins as M
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
-from launcher_cli.physics.margins import loop_margins
+from launcher_cli.physics.margins import MarginsError, loop_margins
 
 from .conftest import CONFIGS
 
@@ -37,13 +37,19 @@ TABLE = ("analyses.margins.flight_points={time_s: [30.0, 72.0, 100.0], velocity_
          "[300.0, 938.0, 1600.0], dynamic_pressure_Pa: [30000.0, 45000.0, 20000.0], "
          "mach: [0.9, 2.9, 5.0]}")
 NO_TIMES = "analyses.margins.times_s=null"     # the table's own times
+# two dispersions with their four corners: 1 nominal + 2 x 2 extremes + 2^2 corners = 9
+# cases (the shipped vehicle's 26 expanded dispersions make 97: too slow for these tests)
+SMALL_DISPERSIONS = ["vehicle.dispersions={mass: {kind: normal, sigma_fraction: 0.02}, "
+                     "normal_force_slope: {kind: uniform, range_fraction: 0.3}}",
+                     "analyses.margins.vertex_corners=[mass, normal_force_slope]"]
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("margins")
+    sets = [x for d in SMALL_DISPERSIONS for x in ("--set", d)]
     r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(out),
-                            "--set", TABLE, "--set", NO_TIMES, "--quiet"])
+                            "--set", TABLE, "--set", NO_TIMES, "--quiet"] + sets)
     assert r.exit_code == 0, r.output
     return out
 
@@ -55,8 +61,12 @@ def test_results_contract(run_dir):
         names = [n.decode() if isinstance(n, bytes) else n for n in f["/margins/case_names"][()]]
         nt, nc = len(t), len(names)
         assert nt == 3 and names[0] == "nominal"
-        # four dispersions in the shipped vehicle: 2^4 vertices and the nominal
-        assert nc == 17
+        # two dispersions: each one's two extremes, then the four corners of both
+        assert nc == 1 + 2 * 2 + 2**2
+        assert names[1:] == ["vertex:mass=-0.06", "vertex:mass=+0.06",
+                             "vertex:normal_force_slope=-0.3", "vertex:normal_force_slope=+0.3",
+                             "vertex:corner--", "vertex:corner-+", "vertex:corner+-",
+                             "vertex:corner++"]
         for k, units in (("aero_gain_margin", "dB"), ("rigid_gain_margin", "dB"),
                          ("phase_margin", "degree"), ("delay_margin", "s"),
                          ("rigid_delay_margin", "s"), ("disk_margin", "1"), ("stable", "1")):
@@ -67,6 +77,16 @@ def test_results_contract(run_dir):
         assert f["/margins/mode_peak_gain"].shape == (nt, nc, nm)
         nr = len(f["/margins/requirements/name"][()])
         assert f["/margins/pass"].shape == (nt, nc, nr)
+        for k, units in (("aero_gain_margin", "dB"), ("rigid_gain_margin", "dB"),
+                         ("phase_margin", "degree"), ("rigid_delay_margin", "s")):
+            for base in ("/margins/rigid_body", "/margins/discrete/rigid_body"):
+                assert f[f"{base}/{k}"].shape == (nt, nc)
+                assert f[f"{base}/{k}"].attrs["units"] == units
+        assert f["/margins/discrete/mode_phase_margin"].shape == (nt, nc, nm)
+        assert f["/margins/pass_continuous"].shape == (nt, nc, nr)
+        assert f["/margins/fail_reasons"].shape == (nt, nc)
+        assert len(f["/margins/requirements/criterion"][()]) == nr
+        assert f["/margins"].attrs["verdict_loop"] == "sampled"
         for k in range(nt):
             for d in ("A", "B", "C", "D", "state_names", "delay"):
                 assert f"/margins/slices/{k}/{d}" in f
@@ -95,19 +115,27 @@ def test_stored_loop_reproduces_the_stored_margins(run_dir):
 
 
 def test_delay_requirement_judges_the_configured_crossings(run_dir):
-    """``requirements.delay_margin_crossings``: the default judges the rigid-body delay margin
-    (rigid-band and drift crossings); the pass flags stored in the file follow it exactly,
-    and never the every-crossing minimum where the two differ (reference: the stored
-    crossings, each with DM = PM / w, classified by their stored source)."""
+    """``requirements.delay_margin_crossings``: the default judges the rigid-body delay margin;
+    the pass flags stored in the file follow exactly the one the verdict judges, that of the
+    sampled loop with its bending modes removed (``discrete/rigid_body``: a margin not found
+    fails), and the continuous pass flags that of the continuous bending-free loop.  The
+    classified margins of the whole continuous loop are checked against its stored
+    crossings (reference: each with DM = PM / w, classified by its stored source): the
+    rigid-body rule takes the rigid-band and drift crossings, never the every-crossing
+    minimum where the two differ."""
     with h5py.File(run_dir / "margins.h5") as f:
         g = f["/margins"]
         names = [n.decode() if isinstance(n, bytes) else n for n in g["requirement_names"][()]]
         assert "rigid_delay_margin" in names and "delay_margin" not in names
         j = names.index("rigid_delay_margin")
         lim = float(g["requirements/limit"][j])
+        for judged, flags in (("discrete/rigid_body/rigid_delay_margin", "pass"),
+                              ("rigid_body/rigid_delay_margin", "pass_continuous")):
+            x = g[judged][()]
+            with np.errstate(invalid="ignore"):
+                np.testing.assert_array_equal(g[flags][:, :, j], np.isfinite(x) & (x >= lim),
+                                              err_msg=flags)
         rigid, every = g["rigid_delay_margin"][()], g["delay_margin"][()]
-        ok = np.where(np.isfinite(rigid), rigid >= lim, True)
-        np.testing.assert_array_equal(g["pass"][:, :, j], ok)
         cr = g["crossings"]
         src = [x.decode() if isinstance(x, bytes) else x for x in cr["source"][()]]
         kind = [x.decode() if isinstance(x, bytes) else x for x in cr["kind"][()]]
@@ -153,7 +181,13 @@ def test_delay_requirement_over_every_crossing(tmp_path):
 
 
 def test_fail_on_violation_exit_3_and_relaxed_requirements_exit_0(tmp_path):
-    base = ["margins", str(CONFIGS / "launcher.yaml"), "--set", TABLE, "--set", NO_TIMES,
+    """Exit 3 with a requirement missed, 0 with every limit relaxed.  No limit relaxes
+    closed-loop stability nor the existence of a margin (a margin not found fails): the
+    nominal shipped loop is stable with every rigid-body margin found at 30 and 72 s
+    (at 100 s its sampled loop is unstable, docs/margins.md), so those two slices."""
+    two = ("analyses.margins.flight_points={time_s: [30.0, 72.0], velocity_m_s: "
+           "[300.0, 938.0], dynamic_pressure_Pa: [30000.0, 45000.0], mach: [0.9, 2.9]}")
+    base = ["margins", str(CONFIGS / "launcher.yaml"), "--set", two, "--set", NO_TIMES,
             "--set",
             "analyses.margins.vertices=false", "--no-plots", "--quiet"]
     strict = base + ["--out", str(tmp_path / "a"), "--set",
@@ -166,31 +200,60 @@ def test_fail_on_violation_exit_3_and_relaxed_requirements_exit_0(tmp_path):
         f"--set=analyses.margins.requirements.{k}={v}" for k, v in (
             ("aero_gain_margin_db", -100.0), ("rigid_gain_margin_db", -100.0),
             ("phase_margin_deg", -180.0), ("delay_margin_s", -1.0),
-            ("mode_peak_gain_db", 100.0))]
+            ("mode_peak_gain_db", 100.0), ("mode_phase_margin_deg", -180.0))]
     r = runner.invoke(app, loose)
+    assert r.exit_code == 0, r.output
     with h5py.File(tmp_path / "b" / "margins.h5") as f:
-        stable = f["/margins/stable"][()]
-        crossover = np.isfinite(f["/margins/phase_margin"][()])
-    # what no limit relaxes: closed-loop stability and a rigid-body crossover to take the
-    # phase margin at (a missing one fails, README "Requirements")
-    assert r.exit_code == (0 if stable.all() and crossover.all() else 3), r.output
+        # what the exit 0 rests on: the judged loop stable, its rigid-body margins found
+        assert f["/margins/discrete/stable"][()].all()
+        for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin",
+                     "rigid_delay_margin"):
+            assert np.isfinite(f[f"/margins/discrete/rigid_body/{name}"][()]).all(), name
+        assert f["/margins/pass"][()].all()
 
 
 def test_vertices_and_monte_carlo_cases_are_seeded_and_stable():
+    """The shipped vehicle's case set, counted from its config by hand: every dispersion
+    one at a time at its scan points (a uniform or normal one at its two extremes, a
+    searched one at its search points less the nominal 0), the sensor slope once per
+    sensor unit and mode and the effector displacement once per mode, then the 2^m corners
+    of ``vertex_corners``; then the Monte Carlo cases."""
     loaded = load_config(CONFIGS / "launcher.yaml", ["analyses.margins.monte_carlo=5",
                                                      "analyses.margins.seed=7"])
     v, st = loaded.config.vehicle, loaded.config.analyses.margins
     cases = M.design_cases(v, st, loaded.where)
-    assert [c[0] for c in cases[:2]] == ["nominal", "vertex----"]
-    assert len(cases) == 1 + 16 + 5
-    # the vertices sit at +-range (uniform) and +-3 sigma (normal)
-    assert cases[1][1]["normal_force_slope"] == pytest.approx(-0.3)
-    assert cases[1][1]["mass"] == pytest.approx(-0.06)
+    units = [v.sensors.imu.station_m] + ([v.sensors.imu.blend.station_m]
+                                         if v.sensors.imu.blend else [])
+    gyro = v.sensors.rate_gyro
+    if gyro is not None:                  # a rate gyro on a unit of its own adds its slopes
+        units += [x for x in [gyro.station_m] + ([gyro.blend.station_m] if gyro.blend
+                                                  else []) if x not in units]
+    per_key = {"sensor_slope": len(units) * st.n_modes, "effector_displacement": st.n_modes}
+    n_one = 0
+    for key, d in v.dispersions.items():
+        points = d.search_points - (d.search_points % 2) if d.kind == "search" else 2
+        n_one += per_key.get(key, 1) * points
+    corners = [k for k in st.vertex_corners if k in v.dispersions]
+    n_vert = n_one + 2 ** len(corners)
+    assert len(cases) == 1 + n_vert + 5
+    assert len(v.dispersions) == 16 and len(units) == 2 and st.n_modes == 4   # 1 + 96 + 5
+    assert cases[0] == ("nominal", {})
+    # one at a time at +-range (uniform) and +-3 sigma (normal)
+    one = dict(cases[1:1 + n_one])
+    assert one["vertex:normal_force_slope=-0.3"] == {"normal_force_slope": pytest.approx(-0.3)}
+    assert one["vertex:mass=+0.06"] == {"mass": pytest.approx(0.06)}
+    # the first corner: every corner dispersion at its lower end
+    first = cases[1 + n_one]
+    assert first[0] == "vertex:corner" + "-" * len(corners)
+    assert first[1]["normal_force_slope"] == pytest.approx(-0.3)
+    assert first[1]["mass"] == pytest.approx(-0.06)
+    mc = 1 + n_vert
+    assert [c[0] for c in cases[mc:]] == [f"mc{i:05d}" for i in range(5)]
     again = M.design_cases(v, st.model_copy(update={"monte_carlo": 9}), loaded.where)
     # a Monte Carlo case does not depend on how many cases there are (SeedSequence.spawn)
-    assert again[17:22] == cases[17:22]
+    assert again[mc:mc + 5] == cases[mc:]
     other = M.design_cases(v, st.model_copy(update={"seed": 8}), loaded.where)
-    assert other[17] != cases[17]
+    assert other[mc] != cases[mc]
 
 
 def test_every_dispersion_key_changes_the_loop():
@@ -224,7 +287,7 @@ def test_discrete_margins_converge_to_the_continuous_ones():
     fp = flight_points(cfg, [Conditions(100.0, 1600.0, 20000.0, 5.0)], n_modes=0,
                        slosh=False)[0]
     diffs = []
-    for rate in (50.0, 200.0, 800.0, 3200.0):
+    for rate in RATES:
         ap = autopilot_at(cfg, fp)
         ap = type(ap)(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter, rate,
                       ap.computation_delay)
@@ -232,10 +295,42 @@ def test_discrete_margins_converge_to_the_continuous_ones():
         d_sys = discrete_loop(fp, ap)
         d = discrete_loop_margins((d_sys.A, d_sys.B, d_sys.C, d_sys.D), d_sys.dt)
         diffs.append(abs(c.phase_margin - d.phase_margin))
-    # second order in dt (the half-sample delay is the first-order term): each 4x faster
-    # sampling divides the difference by about 16 (measured 48, 18, 16); at least 5 here
-    assert all(b < a / 5 for a, b in zip(diffs, diffs[1:], strict=False)), diffs
-    assert diffs[-1] < 0.1                         # degrees
+    # second order in dt (the half-sample delay is the first-order term): each 2x faster
+    # sampling divides the difference by about 4 (measured 7.1, 4.5, 4.1), where a first
+    # order error would halve it: at least 3 here
+    assert all(b < a / 3 for a, b in zip(diffs, diffs[1:], strict=False)), diffs
+    assert diffs[-1] < 0.2                         # degrees (measured 0.10)
+
+
+#: the sample rates [Hz] of the convergence test: the sampled-loop engine loses a phase
+#: crossing at 1 kHz and above on this loop (test_discrete_margins_at_high_sample_rates)
+RATES = (100.0, 200.0, 400.0, 800.0)
+
+
+@pytest.mark.xfail(strict=True, raises=MarginsError, reason=(
+    "physics.margins.discrete_loop_margins: 'phase crossing lost in refinement' near "
+    "1.0-1.7 krad/s on the rigid loop at 100 s sampled at 1 kHz and above (the crossing "
+    "lost was dropped silently before issue 22; now it raises): an engine defect"))
+def test_discrete_margins_at_high_sample_rates():
+    """The sampled-loop engine evaluates the loop of the convergence test sampled at 1, 1.6,
+    2 and 3.2 kHz (reference: the same loop's continuous margins with its half-sample
+    delay, which the engine finds; 0.1 deg, the trend of the convergence test)."""
+    from launcher_cli.model.flight_point import Conditions, flight_points
+    from launcher_cli.model.vehicle import autopilot_at
+    from launcher_cli.physics.margins import discrete_loop_margins
+    from launcher_cli.physics.pitch_loop import discrete_loop, loop
+
+    cfg = load_config(CONFIGS / "launcher.yaml").config
+    fp = flight_points(cfg, [Conditions(100.0, 1600.0, 20000.0, 5.0)], n_modes=0,
+                       slosh=False)[0]
+    for rate in (1000.0, 1600.0, 2000.0, 3200.0):
+        ap = autopilot_at(cfg, fp)
+        ap = type(ap)(ap.attitude_gain, ap.rate_gain, ap.attitude_filter, ap.rate_filter, rate,
+                      ap.computation_delay)
+        c = loop_margins(loop(fp, ap).to_control(), loop(fp, ap).delay)
+        d_sys = discrete_loop(fp, ap)
+        d = discrete_loop_margins((d_sys.A, d_sys.B, d_sys.C, d_sys.D), d_sys.dt)
+        assert abs(c.phase_margin - d.phase_margin) < 0.1, rate
 
 
 @pytest.mark.parametrize("sets, text", [

@@ -15,7 +15,13 @@ from launcher_cli.analyses.stability.evaluation import (
     design_cases,
     vehicle_length,
 )
-from launcher_cli.analyses.stability.results import worst_cases, write_margins
+from launcher_cli.analyses.stability.requirements import shortfall
+from launcher_cli.analyses.stability.results import (
+    judged_mode_margins,
+    judged_values,
+    worst_cases,
+    write_margins,
+)
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Config
 from launcher_cli.model.conditions import conditions_for
@@ -93,17 +99,83 @@ def _summary(res: MarginsResult, out: AnalysisResult) -> None:
             n_bad = int((~res.passed[k, :, j]).sum())
             cells.append(("ok" if n_bad == 0 else f"{n_bad}/{nc}").rjust(widths[j]))
         out.summary.append("  " + f"{res.times[k]:7.2f}" + "".join(cells))
-    for w in worst_cases(res):
-        where = "" if w.slice < 0 else (f" at t = {res.times[w.slice]:g} s, case "
-                                        f"{res.case_names[w.case]}")
-        why = ""
-        if not w.ok and res.fail_reasons:
-            j = res.requirements.names.index(w.name)
-            first = next((res.fail_reasons[k][c][j] for k in range(nt) for c in range(nc)
-                          if res.fail_reasons[k][c][j]), "")
-            why = f" ({first})" if first else ""
-        out.summary.append(f"  {'pass' if w.ok else 'FAIL'} {w.name} (limit {w.limit:g} "
-                           f"{w.units}): worst {_fmt(w.value, '.3g')}{where}{why}")
+    for line in _requirement_lines(res):
+        out.summary.append("  " + line)
+
+
+def _requirement_lines(res: MarginsResult) -> list[str]:
+    """Per requirement one line: met or not, what it demands, the worst value where it is
+    and by how much it is missed or met (the shortfall in the requirement's own units)."""
+    nt, nc, _ = res.passed.shape
+    total = nt * nc
+    lines = []
+
+    def at(k: int, c: int) -> str:
+        return f"t = {res.times[k]:g} s, case {res.case_names[c]}"
+
+    for j, w in enumerate(worst_cases(res)):
+        q = res.requirements[j]
+        bad = ~res.passed[:, :, j]
+        n_bad = int(bad.sum())
+        head = f"{'pass' if not n_bad else 'FAIL'} {q.name}"
+        miss = f"; missed in {n_bad} of {total} slice-cases" if n_bad else ""
+        if q.name == "stable":
+            lines.append(head + (f": closed loop unstable in {n_bad} of {total} slice-cases, "
+                                 f"first at {at(w.slice, w.case)}" if n_bad else
+                                 f": closed loop stable in all {total} slice-cases"))
+            continue
+        why = [[res.fail_reasons[k][c][j] if res.fail_reasons else "" for c in range(nc)]
+               for k in range(nt)]
+        if q.name.startswith("mode:"):
+            peak, pm = judged_mode_margins(res, q.name[5:])
+            lim_pm = res.requirements.mode_phase_margin_deg
+            with np.errstate(invalid="ignore"):
+                gain_st = np.isfinite(peak) & (peak <= q.limit)
+                phase_st = np.isfinite(peak) & (peak > q.limit) & (peak > 0) & np.isfinite(pm)
+            parts = []
+            if gain_st.any():
+                parts.append(f"gain-stabilised in {int(gain_st.sum())} of {total} (peak "
+                             f"at most {q.limit:g} dB: largest {np.max(peak[gain_st]):.2f} dB)")
+            if phase_st.any():
+                kk, cc = np.unravel_index(np.argmin(np.where(phase_st, pm, np.inf)), pm.shape)
+                parts.append(f"phase-stabilised in {int(phase_st.sum())} (peak up to "
+                             f"{np.max(peak[phase_st]):+.2f} dB, judged by its phase margin, "
+                             f"at least {lim_pm:g} deg: smallest {pm[kk, cc]:.1f} deg at "
+                             f"{at(int(kk), int(cc))})")
+            if not np.isfinite(peak).any():
+                parts.append("absent at every slice")
+            text = head + ": " + "; ".join(parts) + miss
+            if n_bad:
+                kk, cc = np.unravel_index(np.argmax(np.where(bad, np.nan_to_num(
+                    peak, nan=-np.inf), -np.inf)), peak.shape)
+                text += f", worst at {at(int(kk), int(cc))}: {why[kk][cc]}"
+            lines.append(text)
+            continue
+        u = q.units
+        vals = judged_values(res, w.name)
+        found = np.isfinite(vals)
+        if np.isfinite(w.value):
+            gap = shortfall(q, w.value)
+            rel = (f"{gap:.3g} {u} below the limit {q.limit:g} {u}" if gap > 0 else
+                   f"{-gap:.3g} {u} above the limit {q.limit:g} {u}")
+            text = (f"{head} (at least {q.limit:g} {u}): worst {w.value:.4g} {u} at "
+                    f"{at(w.slice, w.case)}, {rel}")
+        else:
+            text = (f"{head} (at least {q.limit:g} {u}): not found at any slice-case" +
+                    (" (none needed: the airframe is aerodynamically stable)"
+                     if not n_bad else ""))
+        lost = [(k, c) for k in range(nt) for c in range(nc)
+                if bad[k, c] and not found[k, c]]
+        text += miss
+        if lost and np.isfinite(w.value):
+            k, c = lost[0]
+            text += (f"; not found in {len(lost)} of them (first at {at(k, c)}: "
+                     f"{why[k][c]})")
+        elif lost:
+            k, c = lost[0]
+            text += f" (first at {at(k, c)}: {why[k][c]})"
+        lines.append(text)
+    return lines
 
 
 def violations(result: AnalysisResult) -> int:

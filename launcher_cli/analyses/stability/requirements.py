@@ -126,7 +126,8 @@ class Requirements:
                 x = float(getattr(m, "delay_margin" if q.name == self.delay_name else q.name))
                 if np.isfinite(x):
                     out.append(None if x >= q.limit else
-                               f"{x:.4g} {q.units} below the limit {q.limit:g} {q.units}")
+                               f"{x:.4g} {q.units}, {shortfall(q, x):.3g} {q.units} below "
+                               f"the limit {q.limit:g} {q.units}")
                 elif q.name == "aero_gain_margin" and m.mu_alpha <= 0:
                     out.append(None)          # aerodynamically stable: no such margin
                 else:
@@ -134,6 +135,26 @@ class Requirements:
                         "delay_margin" if q.name == self.delay_name else q.name, "")
                     out.append(f"not found ({why or 'the margin does not exist'})")
         return out
+
+    def criterion(self, q: Requirement) -> str:
+        """What requirement ``q`` demands, in words (the summary's, the report's and the
+        results file's ``requirements/criterion``)."""
+        body = ", of the loop with its bending modes removed (slosh kept)"
+        if q.name == "stable":
+            return ("closed loop stable (closed-loop poles, cross-checked by the Nyquist "
+                    "count), the whole loop")
+        if q.name.startswith("mode:"):
+            return (f"mode {q.name[5:]}: gain-stabilised with peak |L| at most {q.limit:g} "
+                    f"dB, or phase-stabilised (peak above 0 dB) with its phase margin at "
+                    f"least {self.mode_phase_margin_deg:g} degree (judged by that phase "
+                    "margin, not the gain limit)")
+        what = MARGIN_NAMES.get(q.name, (q.units, q.name))[1]
+        text = f"{what} at least {q.limit:g} {q.units}"
+        if q.name == "aero_gain_margin":
+            text += " (none needed where the airframe is aerodynamically stable)"
+        if q.name in RIGID_BODY_NAMES:
+            text += body
+        return text + "; a margin not found fails"
 
     def _mode(self, q: Requirement, m: LoopMargins) -> str | None:
         name = q.name[5:]
@@ -146,6 +167,12 @@ class Requirements:
         return (f"peak {peak:.2f} dB above {q.limit:g} dB" + (
             f", phase margin {pm:.1f} deg below {self.mode_phase_margin_deg:g} deg"
             if peak > 0 and np.isfinite(pm) else ""))
+
+
+def shortfall(q: Requirement, value: float) -> float:
+    """How far ``value`` misses requirement ``q``, in its units (> 0: missed; a margin's
+    limit less the margin, a mode peak gain less its limit)."""
+    return float(value - q.limit) if q.name.startswith("mode:") else float(q.limit - value)
 
 
 def requirement_table(st: MarginsSettings, mode_names: list[str]) -> Requirements:

@@ -64,13 +64,19 @@ def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
                     peak[k, c, j] = rep.mode_peak_gain_db.get(m, np.nan)
         out.add(f"{base}/mode_peak_gain", peak, "dB", "peak open-loop gain near each mode",
                 dims=tcm)
-    pm = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
-    for k, row in enumerate(res.evaluations):
-        for c, ev in enumerate(row):
-            for j, m in enumerate(res.mode_names):
-                pm[k, c, j] = ev.report.mode_phase_margin_deg.get(m, np.nan)
-    out.add(f"{g}/mode_phase_margin", pm, "degree",
-            "phase margin of a phase-stabilised mode (NaN: gain-stabilised)", dims=tcm)
+    for disc, base in ((False, g), (True, f"{g}/discrete")):
+        if disc and not any(ev.discrete for row in res.evaluations for ev in row):
+            continue
+        pm = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
+        for k, row in enumerate(res.evaluations):
+            for c, ev in enumerate(row):
+                rep = ev.discrete if disc else ev.report
+                if rep is None:
+                    continue
+                for j, m in enumerate(res.mode_names):
+                    pm[k, c, j] = rep.mode_phase_margin_deg.get(m, np.nan)
+        out.add(f"{base}/mode_phase_margin", pm, "degree", ("sampled loop: " if disc else "")
+                + "phase margin of a phase-stabilised mode (NaN: gain-stabilised)", dims=tcm)
     # every crossing
     rows = [(k, c, x) for k, row in enumerate(res.evaluations) for c, ev in enumerate(row)
             for x in ev.report.crossings]
@@ -93,6 +99,13 @@ def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
     out.add(f"{g}/requirements/limit", np.array([r[1] for r in res.requirements]), "1",
             f"limit (units in {g}/requirements/units)")
     out.add(f"{g}/requirements/units", [r[2] for r in res.requirements], "1", "units")
+    out.add(f"{g}/requirements/criterion", [res.requirements.criterion(q)
+                                            for q in res.requirements], "1",
+            f"what each requirement demands, judged on the {res.verdict_loop} loop")
+    out.attributes[f"{g}/requirements"] = {
+        "mode_phase_margin_deg": res.requirements.mode_phase_margin_deg,
+        "delay_requirement": res.requirements.delay_name,
+        "verdict_loop": res.verdict_loop}
     out.add(f"{g}/pass", res.passed, "1", f"requirement met (n_t, n_c, n_req), judged on the "
             f"{res.verdict_loop} loop (the verdict)", dims=tc + (f"{g}/requirement_names",))
     if res.passed_continuous is not None:
@@ -210,6 +223,21 @@ def judged_values(res: MarginsResult, name: str) -> F:
             else:
                 out[k, c] = float(getattr(m, "delay_margin" if name == dname else name))
     return out
+
+
+def judged_mode_margins(res: MarginsResult, mode: str) -> tuple[F, F]:
+    """A mode's peak gain [dB] and phase margin [degree] (NaN: gain-stabilised), (n_t, n_c)
+    each, of the verdict's loop: what its requirement judges."""
+    sampled = res.verdict_loop == "sampled"
+    dname = res.requirements.delay_name
+    peak = np.full((len(res.times), len(res.case_names)), np.nan)
+    pm = np.full_like(peak, np.nan)
+    for k, row in enumerate(res.evaluations):
+        for c, ev in enumerate(row):
+            m = ev.margins_at(res.points[k].mu_alpha, dname, sampled)
+            peak[k, c] = m.mode_peak_gain_db.get(mode, np.nan)
+            pm[k, c] = m.mode_phase_margin_deg.get(mode, np.nan)
+    return peak, pm
 
 
 def worst_cases(res: MarginsResult) -> list[WorstCase]:
