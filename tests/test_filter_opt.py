@@ -9,7 +9,7 @@ Tolerances and equalities:
   2e-13), 0.02 dB on a mode's peak (the batched engine's zoom on a sharp resonance: up to
   2.4e-3 dB on the shipped blended gyros, test_campaigns.py; measured 4e-8 dB here).
 - test_single_mode_notch_is_found_from_a_poor_start, test_stop_when_feasible_...: verdicts
-  of the exact engine on the optimum; its worst normalised requirement excess is -0.59,
+  of the exact engine on the optimum; its worst normalised requirement excess is -0.52,
   far from the 0 boundary, so rounding cannot flip them (the optimiser's path itself may
   differ between machines; only properties of any feasible optimum are asserted).
 - test_filters_yaml_closes_the_loop_through_lvdyn_margins: ``lvdyn margins`` with the
@@ -42,10 +42,13 @@ runner = CliRunner()
 
 # ----------------------------------------------------------------------------- known answer
 # A rigid vehicle theta/delta = mu_c / (s^2 - mu_alpha) (mu_alpha = 1 s^-2, mu_c = 5 s^-2),
-# PD gains for w = 2 rad/s, zeta = 0.7, ideal actuator and computer (no delay), and one
-# bending mode at 30 rad/s (zeta 0.005) that the rate gyro sees at +9 dB open loop: the
-# rigid margins are fine, the mode must be gain-stabilised (-6 dB) for the requirements and
-# the delay margin over every crossing; a notch at the mode is the known answer.
+# PD gains for w = 2 rad/s, zeta = 0.7, an ideal actuator and computer with a 20 ms delay
+# (without one the rigid body has no high-frequency phase crossing: no rigid gain margin
+# exists, which fails; with it the crossing is near 77 rad/s at about 29 dB, where
+# atan(kr w / ka) = w tau), and one bending mode at 30 rad/s (zeta 0.005) that the rate gyro
+# sees at +9 dB open loop: the rigid margins are fine, the mode must be gain-stabilised
+# (-6 dB) for the requirements and the delay margin over every crossing; a notch at the mode
+# is the known answer.
 W_MODE = 30.0
 
 
@@ -58,7 +61,7 @@ def _single_mode_problem(fo: FilterOptSettings) -> FO.Problem:
                      normal_force_slope=1.0 * inertia / 1.0, cp_station=4.0, effector="fins",
                      effector_station=5.0 + arm, effector_force=5.0 * inertia / arm,
                      actuator_kind="second", actuator_frequency=None, actuator_damping=0.7,
-                     actuator_time_constants=(), actuator_delay=0.0, imu_station=1.0,
+                     actuator_time_constants=(), actuator_delay=0.02, imu_station=1.0,
                      gyro_station=1.0, imu_bandwidth=None, gyro_bandwidth=None,
                      modes=(mode,), phase="fins")
     assert fp.mu_alpha == pytest.approx(1.0) and fp.mu_c == pytest.approx(5.0)
@@ -84,8 +87,9 @@ def _exact_pass(prob: FO.Problem, x: np.ndarray) -> np.ndarray:
     out = []
     for k, _, vals in prob.cases:
         ev = M.evaluate(prob.points[k], aps[k], vals, prob.length, prob.st_m, False, False)
+        # the verdict's rule: the rigid-body margins of the loop without its bending mode
         out.append(M.passes(ev.report, disperse(prob.points[k], vals, prob.length), prob.st_m,
-                             prob.mode_names))
+                            prob.mode_names, rigid=ev.rigid))
     return np.array(out)
 
 
