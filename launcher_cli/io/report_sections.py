@@ -18,6 +18,14 @@ import h5py
 import numpy as np
 import yaml
 
+from launcher_cli.io.margins_plots import (
+    bode_figure,
+    group_getter,
+    judged_name,
+    margins_figure,
+    mode_peaks_figure,
+    nichols_figure,
+)
 from launcher_cli.io.plots import new_figure
 from launcher_cli.io.report import Figure, Section, Table, Verdict
 
@@ -461,7 +469,13 @@ def read_sdre(f: h5py.File, sec: Section) -> None:
 
 # ----------------------------------------------------------------------------- margins
 def _requirement_data(g: h5py.Group, name: str) -> tuple[str, np.ndarray] | None:
-    """The dataset a requirement constrains: by name, less a min/max prefix or suffix."""
+    """The dataset a requirement constrains: the one the verdict judges (the sampled loop's,
+    rigid-body margins of the loop with its bending modes removed:
+    :func:`~launcher_cli.io.margins_plots.judged_name`), else by name, less a min/max
+    prefix or suffix."""
+    judged, _ = judged_name(group_getter(g), name)
+    if judged is not None and g[judged].ndim >= 2:
+        return judged, np.asarray(g[judged][()], dtype=float)
     cands = [name]
     for fix in ("_min", "_max", "_minimum", "_maximum", "_limit"):
         if name.endswith(fix):
@@ -500,14 +514,18 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
     rl = np.atleast_1d(np.asarray(g["requirements/limit"][()], dtype=float))
     ru = _strings(g["requirements/units"]) if "requirements/units" in g else [""] * len(rn)
     ps = np.asarray(g["pass"][()], dtype=bool).reshape(len(t), len(cases), len(rn))
+    crits = _strings(g["requirements/criterion"]) if "requirements/criterion" in g else None
+    loop = _s(g.attrs.get("verdict_loop", "sampled" if "discrete" in g else "continuous"))
     out, rows, cls = [], [], []
     worst_k, worst_score = None, -np.inf
     for r, (name, lim, unit) in enumerate(zip(rn, rl, ru, strict=True)):
         passed = ps[:, :, r]
         ok = bool(passed.all())
-        data = _requirement_data(g, name)
+        data = None if name.startswith("mode:") else _requirement_data(g, name)
         worst, where, value = "", "", None
-        if data is not None:
+        if name.startswith("mode:"):
+            worst, where, k, score, value = _mode_worst(g, name, lim, passed, t, cases)
+        elif data is not None:
             dname, v = data
             extra = None
             if v.ndim == 3:             # (n_t, n_c, n_modes): the worst mode per point
@@ -521,7 +539,12 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
             if np.isfinite(slack).any():
                 k, c = np.unravel_index(np.nanargmin(slack), slack.shape)
                 value = float(v[k, c])
-                worst = f"{'min' if sgn > 0 else 'max'} {value:.4g} {unit}"
+                gap = float(slack[k, c])
+                worst = (f"{'min' if sgn > 0 else 'max'} {value:.4g} {unit} ({abs(gap):.3g} "
+                         f"{unit} {'beyond' if gap >= 0 else 'short of'} the limit)")
+                lost = int((~passed & ~np.isfinite(v)).sum())
+                if lost:
+                    worst += f"; not found in {lost} of {passed.size}"
                 where = f"t = {t[k]:g} s, case '{cases[c]}'"
                 if extra is not None and "mode_names" in g:
                     where += f", mode '{_strings(g['mode_names'])[extra[k, c]]}'"
@@ -538,12 +561,15 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
             score = float(len(bad))
         if not ok:
             score += 1e6                # a violated requirement outranks every met one,
-        if data is not None and data[0] in MARGIN_NAMES:
+        if data is not None and data[0].rsplit("/", 1)[-1] in MARGIN_NAMES:
             score += 1e3                # and a loop margin (the Nichols plot) a mode peak
         if k is not None and score > worst_score:
             worst_k, worst_score = int(k), score
-        crit = f"{name} {'>=' if data is None or sgn > 0 else '<='} {lim:g} {unit}"
-        if data is None:
+        if crits is not None:
+            crit = f"{crits[r]} ({loop} loop)"
+        elif data is not None:
+            crit = f"{name} {'>=' if sgn > 0 else '<='} {lim:g} {unit}"
+        else:
             crit = f"{name}, limit {lim:g} {unit} (stored pass flags)"
         out.append(Verdict(analysis, config, f"{label}{name}", crit, ok, worst, where, value))
         rows.append([name, crit, worst, where, "pass" if ok else "fail"])
@@ -553,40 +579,77 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
     return out, table, worst_k
 
 
+def _mode_worst(g: h5py.Group, name: str, lim: float, passed: np.ndarray, t: np.ndarray,
+                cases: list[str]) -> tuple[str, str, int | None, float, float | None]:
+    """A mode requirement's worst case: the largest peak where it is gain-stabilised, the
+    smallest phase margin where it is phase-stabilised (the verdict's loop); the worst
+    missed case first.  (worst text, where, slice, score, value)"""
+    modes = _strings(g["mode_names"]) if "mode_names" in g else []
+    m = name[5:]
+    if m not in modes:
+        return "", "", None, -np.inf, None
+    j = modes.index(m)
+    base = "discrete/" if "discrete/mode_peak_gain" in g else ""
+    peak = np.asarray(g[f"{base}mode_peak_gain"][()], dtype=float)[:, :, j]
+    pmd = f"{base}mode_phase_margin" if f"{base}mode_phase_margin" in g else "mode_phase_margin"
+    pm = (np.asarray(g[pmd][()], dtype=float)[:, :, j] if pmd in g
+          else np.full_like(peak, np.nan))
+    with np.errstate(invalid="ignore"):
+        gain_st = np.isfinite(peak) & (peak <= lim)
+        phase_st = np.isfinite(peak) & (peak > lim) & (peak > 0) & np.isfinite(pm)
+    parts, k, value = [], None, None
+    if gain_st.any():
+        kk, c = np.unravel_index(np.argmax(np.where(gain_st, peak, -np.inf)), peak.shape)
+        parts.append(f"gain-stabilised in {int(gain_st.sum())}: peak up to {peak[kk, c]:.4g} dB")
+        k, value = int(kk), float(peak[kk, c])
+    if phase_st.any():
+        kk, c = np.unravel_index(np.argmin(np.where(phase_st, pm, np.inf)), pm.shape)
+        parts.append(f"phase-stabilised in {int(phase_st.sum())} (peak up to "
+                     f"{np.max(peak[phase_st]):+.3g} dB, judged by its phase margin): "
+                     f"smallest {pm[kk, c]:.3g} deg")
+    where = ""
+    bad = np.argwhere(~passed)
+    if len(bad):
+        kk, c = max(bad, key=lambda b: np.nan_to_num(peak[b[0], b[1]], nan=-np.inf))
+        k, value = int(kk), float(peak[kk, c])
+        parts.append(f"missed in {len(bad)} of {passed.size}: worst peak {peak[kk, c]:.4g} dB"
+                     + (f", phase margin {pm[kk, c]:.3g} deg" if np.isfinite(pm[kk, c]) else ""))
+        where = f"t = {t[kk]:g} s, case '{cases[c]}'"
+    elif k is not None:
+        c = int(np.argmax(np.where(gain_st[k], peak[k], -np.inf)))
+        where = f"t = {t[k]:g} s, case '{cases[c]}'"
+    return "; ".join(parts) or "absent at every slice", where, k, float(len(bad)), value
+
+
 def _margin_arrays(g: h5py.Group) -> dict[str, tuple[np.ndarray, str]]:
     return {n: (np.asarray(g[n][()], dtype=float), _units(g[n])) for n in MARGIN_NAMES
             if n in g}
 
 
 def _margins_plot(g: h5py.Group, title: str) -> str:
-    t = np.asarray(g["time"][()])
-    cases = _strings(g["case_names"])
-    ms = _margin_arrays(g)
-    req = {}
-    if "requirements/name" in g:
-        for n, lim in zip(_strings(g["requirements/name"]),
-                          np.atleast_1d(g["requirements/limit"][()]), strict=True):
-            d = _requirement_data(g, n)
-            if d is not None:
-                req.setdefault(d[0], []).append(float(lim))
-    n = max(len(ms), 1)
-    fig, axes = new_figure(n, 1, 9.0, 1.9 * n + 0.9, sharex=True, squeeze=False)
-    for ax, (name, (v, unit)) in zip(axes[:, 0], ms.items(), strict=False):
-        for c, cname in enumerate(cases[:8]):
-            ax.plot(t, v[:, c], "o-", ms=3, lw=1.0, label=cname)
-        for lim in req.get(name, []):
-            ax.axhline(lim, color="r", ls="--", lw=1.0)
-        ax.set_ylabel(f"{name.replace('_', ' ')}\n[{unit}]", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, ncols=min(len(cases), 4))
-    axes[0, 0].set_title(title)
-    axes[-1, 0].set_xlabel("flight time [s] (red dashed: requirement)")
-    return _png(fig)
+    return _png(margins_figure(group_getter(g), title))
 
 
-def _per_slice_table(g: h5py.Group, t: np.ndarray, caption: str) -> Table:
-    ms = _margin_arrays(g)
-    ps = np.asarray(g["pass"][()], dtype=bool) if "pass" in g else None
+def _judged_arrays(g: h5py.Group, sampled: bool) -> dict[str, tuple[np.ndarray, str]]:
+    """The margins each requirement judges, of the sampled loop (``sampled``) or of the
+    continuous one: the rigid-body margins of the loop with its bending modes removed where
+    that loop exists."""
+    get = group_getter(g)
+    out = {}
+    for n in MARGIN_NAMES:
+        samp, cont = judged_name(get, n)
+        ds = samp if sampled else cont
+        if ds is not None and (sampled or not ds.startswith("discrete/")):
+            out[n] = (np.asarray(g[ds][()], dtype=float), _units(g[ds]))
+    return out
+
+
+def _per_slice_table(g: h5py.Group, t: np.ndarray, caption: str, sampled: bool,
+                     passed: str | None) -> Table:
+    """Per slice the smallest judged margin over the cases and whether every requirement is
+    met there (``passed``: the pass matrix of the loop, ``pass`` or ``pass_continuous``)."""
+    ms = _judged_arrays(g, sampled)
+    ps = np.asarray(g[passed][()], dtype=bool) if passed is not None and passed in g else None
     rows, cls = [], []
     for k in range(len(t)):
         row = [_num(t[k], "g")]
@@ -600,35 +663,18 @@ def _per_slice_table(g: h5py.Group, t: np.ndarray, caption: str) -> Table:
                                        for n, (_, u) in ms.items()] + ["all met"], rows, cls)
 
 
-def _nichols(g: h5py.Group, k: int, t: np.ndarray) -> Figure | None:
+def _loop_figures(g: h5py.Group, k: int, t: np.ndarray) -> list[Figure]:
+    """Nichols and Bode of the nominal and dispersed loops at slice ``k`` (the figures of
+    ``lvdyn margins``)."""
     if "frequency_response" not in g or not len(g["frequency_response"]):
-        return None
-    keys = sorted(g["frequency_response"], key=lambda s: int(s) if s.isdigit() else 0)
-    kk = str(k) if str(k) in keys else min(keys, key=lambda s: abs(int(s) - k)
-                                           if s.isdigit() else 1 << 30)
-    fr = g[f"frequency_response/{kk}"]
-    w, gd, ph = (np.asarray(fr[n][()], dtype=float) for n in ("omega", "gain_db", "phase_deg"))
-    fig, (a1, a2) = new_figure(1, 2, 11.0, 4.6)
-    a1.plot(ph, gd, "b-", lw=1.2)
-    for off in (-540, -180, 180):
-        if ph.min() - 30 < off < ph.max() + 30:
-            a1.plot(off, 0.0, "r+", ms=14, mew=2)
-    a1.axhline(0.0, color="0.6", lw=0.7)
-    a1.set_xlabel("open-loop phase [deg]")
-    a1.set_ylabel("open-loop gain [dB]")
-    a1.grid(alpha=0.3)
-    a1.set_title("Nichols (red +: critical points)")
-    a2.semilogx(w, gd, "b-", lw=1.0)
-    a2.axhline(0.0, color="0.6", lw=0.7)
-    a2.set_ylabel("gain [dB]", color="b")
-    a2.set_xlabel("frequency [rad/s]")
-    a3 = a2.twinx()
-    a3.semilogx(w, ph, "g-", lw=0.8)
-    a3.set_ylabel("phase [deg]", color="g")
-    a2.grid(alpha=0.3, which="both")
-    tk = t[int(kk)] if kk.isdigit() and int(kk) < len(t) else np.nan
-    return Figure(f"Nominal open loop at the worst slice (slice {kk}, t = {_num(tk, 'g')} s)",
-                  _png(fig))
+        return []
+    keys = [s for s in g["frequency_response"] if s.isdigit()]
+    kk = str(k) if str(k) in keys else min(keys, key=lambda s: abs(int(s) - k))
+    get = group_getter(g)
+    tk = _num(t[int(kk)], "g") if int(kk) < len(t) else "n/a"
+    return [Figure(f"Nichols chart at the worst slice (t = {tk} s), phase modulo 360, with "
+                   "the requirements' exclusion bands", _png(nichols_figure(get, int(kk)))),
+            Figure(f"Bode at the worst slice (t = {tk} s)", _png(bode_figure(get, int(kk))))]
 
 
 def read_margins(f: h5py.File, sec: Section) -> None:
@@ -639,10 +685,17 @@ def read_margins(f: h5py.File, sec: Section) -> None:
     sec.verdicts += vs
     if table is not None:
         sec.tables.append(table)
-    sec.tables.append(_per_slice_table(g, t, "Smallest margin over the cases, per slice"))
     if "discrete" in g:
-        sec.tables.append(_per_slice_table(g["discrete"], t, "Discrete-time loop (sampled "
-                                           "autopilot): smallest margin per slice"))
+        sec.tables.append(_per_slice_table(
+            g, t, "Sampled loop (the verdict): smallest judged margin over the cases per "
+            "slice, rigid-body margins of the loop with its bending modes removed", True,
+            "pass"))
+        sec.tables.append(_per_slice_table(
+            g, t, "Continuous loop (reported beside the verdict): smallest margin per slice",
+            False, "pass_continuous"))
+    else:
+        sec.tables.append(_per_slice_table(g, t, "Smallest judged margin over the cases, "
+                                           "per slice", False, "pass"))
     if "mode_peak_gain" in g:
         mp = np.asarray(g["mode_peak_gain"][()], dtype=float)
         names = _strings(g["mode_names"]) if "mode_names" in g else \
@@ -670,9 +723,10 @@ def read_margins(f: h5py.File, sec: Section) -> None:
     sec.key_numbers["time_s"] = t
     sec.figures.append(Figure("Margins against flight time, per case",
                               _margins_plot(g, "Stability margins")))
-    fig = _nichols(g, k if k is not None else 0, t)
-    if fig is not None:
-        sec.figures.append(fig)
+    if "mode_names" in g and "mode_peak_gain" in g and len(_strings(g["mode_names"])):
+        sec.figures.append(Figure("Mode peak gains against flight time",
+                                  _png(mode_peaks_figure(group_getter(g)))))
+    sec.figures += _loop_figures(g, k if k is not None else 0, t)
 
 
 # ----------------------------------------------------------------------------- filter-opt
