@@ -464,3 +464,85 @@ def test_blended_sensors_slopes_against_the_nodal_shape(sets):
                 assert abs(getattr(m, field) - ref) <= 0.02 * scale, (field, t, j)
                 if not sets and j == 0 and t in g.blend.time_s:
                     assert abs(getattr(m, field)) <= 0.05 * abs(slope(g.station_m)), t
+
+
+# ----------------------------------------------------------------------------- messages, plots
+def test_summary_states_the_shortfall_and_how_each_mode_is_judged():
+    """The summary's requirement lines against values computed here from the stored
+    datasets of the same run: the worst judged margin (the sampled bending-free loop's
+    minimum over the cases), its shortfall ``limit - worst`` (printed to 3 significant
+    digits: exact to that rounding), and a mode whose peak is above 0 dB said to be judged
+    by its phase margin (the smallest stored sampled-loop phase margin of that mode)."""
+    from launcher_cli.analyses.margins import run as run_margins
+
+    at_72 = ("analyses.margins.flight_points={time_s: [72.0], velocity_m_s: [938.0], "
+             "dynamic_pressure_Pa: [45000.0], mach: [2.9]}")
+    loaded = load_config(CONFIGS / "launcher.yaml", [at_72, NO_TIMES] + SMALL_DISPERSIONS)
+    out = run_margins(loaded)
+    lines = {ln.split()[1]: ln for ln in out.summary if ln.strip().split()[:1] in
+             (["pass"], ["FAIL"])}
+    d = out.datasets
+    lim = float(d["/margins/requirements/limit"].data[4])
+    worst = float(np.nanmin(d["/margins/discrete/rigid_body/rigid_delay_margin"].data))
+    assert worst < lim                       # the shipped loop misses it at 72 s
+    line = lines["rigid_delay_margin"]
+    assert line.lstrip().startswith("FAIL")
+    assert f"worst {worst:.4g} s" in line
+    assert f"{lim - worst:.3g} s below the limit {lim:g} s" in line
+    modes = list(d["/margins/mode_names"].data)
+    j = modes.index("slosh_oxidiser")
+    peak = d["/margins/discrete/mode_peak_gain"].data[:, :, j]
+    pm = d["/margins/discrete/mode_phase_margin"].data[:, :, j]
+    assert (peak > 0).all()                  # phase-stabilised in every case
+    line = lines["mode:slosh_oxidiser"]
+    assert "phase-stabilised" in line and "judged by its phase margin" in line
+    assert f"smallest {np.nanmin(pm):.1f} deg" in line and "-6 dB" not in line
+    assert lines["stable"].split(":")[0].split()[-1] == "stable"
+    assert "limit 1" not in lines["stable"]
+
+
+@pytest.mark.parametrize("phase", [np.linspace(-2500.0, 500.0, 301), np.array([-180.0, 0.0,
+                                                                                -360.0])])
+def test_wrapped_phase_lies_in_its_window_and_is_congruent(phase):
+    """wrap_phase against the definition: in [-360, 0) and equal to the input modulo 360
+    (1e-9 deg: a subtraction of multiples of 360 from numbers below 3000)."""
+    from launcher_cli.io.margins_plots import PHASE_WINDOW, wrap_phase
+
+    w = wrap_phase(phase)
+    assert (w >= PHASE_WINDOW[0]).all() and (w < PHASE_WINDOW[1]).all()
+    turns = (phase - w) / 360.0
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)
+
+
+def test_plots_and_report_show_the_verdicts_numbers(run_dir):
+    """The figures' envelope is the min/max over the cases of the stored per-case values
+    the verdict judges (the sampled bending-free loop's, exact: a min and max of the same
+    numbers); the report's sampled-loop table fills 'all met' from /margins/pass and its
+    criteria name the loop judged."""
+    from launcher_cli.io.margins_plots import group_getter, margin_envelope
+    from launcher_cli.io.report import Section
+    from launcher_cli.io.report_sections import read_margins
+
+    with h5py.File(run_dir / "margins.h5") as f:
+        get = group_getter(f["/margins"])
+        for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin",
+                     "rigid_delay_margin"):
+            v, lo, hi = margin_envelope(get, name)
+            stored = f[f"/margins/discrete/rigid_body/{name}"][()]
+            np.testing.assert_array_equal(v, stored)
+            with np.errstate(all="ignore"):
+                np.testing.assert_array_equal(lo, np.nanmin(stored, axis=1))
+                np.testing.assert_array_equal(hi, np.nanmax(stored, axis=1))
+        sec = Section("margins", "launcher.yaml", "margins")
+        read_margins(f, sec)
+        passed = f["/margins/pass"][()].all(axis=(1, 2))
+        passed_c = f["/margins/pass_continuous"][()].all(axis=(1, 2))
+    tables = {t.caption.split(" ")[0]: t for t in sec.tables}
+    for key, ok in (("Sampled", passed), ("Continuous", passed_c)):
+        col = [row[-1] for row in tables[key].rows]
+        assert col == ["pass" if x else "fail" for x in ok], key
+    crit = {v.requirement: v.criterion for v in sec.verdicts}
+    assert all("(sampled loop)" in c for c in crit.values())
+    assert "phase-stabilised" in crit["mode:slosh_oxidiser"]
+    assert "bending modes removed" in crit["phase_margin"]
+    assert len(sec.figures) >= 4                  # margins, mode peaks, Nichols, Bode

@@ -54,7 +54,8 @@ SECTION_IDS = ["summary", "modes", "trajectory", "margins", "filter-opt", "hopf"
 # ----------------------------------------------------------------------------- fixtures
 def _margins_group(res: AnalysisResult, g: str, shift: float = 0.0) -> None:
     """A margins-layout group: 4 slices x 3 cases; the phase margin of case 'aero_low'
-    at slice 2 (t = 72 s) is 25 deg against a 30 deg requirement (the only violation)."""
+    at slice 2 (t = 72 s) is 25 deg continuous, 24.5 deg sampled (the verdict), against a
+    30 deg requirement (the only violation)."""
     t = np.array([10.0, 40.0, 72.0, 110.0])
     cases = ["nominal", "aero_low", "aero_high"]
     nt, nc = len(t), len(cases)
@@ -80,11 +81,19 @@ def _margins_group(res: AnalysisResult, g: str, shift: float = 0.0) -> None:
     res.add(f"{g}/requirements/name", names, "1", "requirement")
     res.add(f"{g}/requirements/limit", limits, "1", "limit")
     res.add(f"{g}/requirements/units", ["dB", "deg", "dB"], "1", "units")
-    ps = np.stack([m["rigid_gain_margin"] >= 6.0, m["phase_margin"] >= 30.0,
+    # the verdict is the sampled loop's (0.5 below the continuous margins here), the
+    # continuous loop's pass flags beside it
+    d = {k: m[k] - 0.5 for k in ("phase_margin", "rigid_gain_margin")}
+    for k in d:
+        res.add(f"{g}/discrete/{k}", d[k], units[k], f"discrete {k}")
+    ps = np.stack([d["rigid_gain_margin"] >= 6.0, d["phase_margin"] >= 30.0,
                    peak.max(axis=2) <= -6.0], axis=2)
-    res.add(f"{g}/pass", ps, "1", "requirement met")
-    for k in ("phase_margin", "rigid_gain_margin"):
-        res.add(f"{g}/discrete/{k}", m[k] - 2.0, units[k], f"discrete {k}")
+    res.add(f"{g}/pass", ps, "1", "requirement met (sampled loop)")
+    res.add(f"{g}/pass_continuous", np.stack([m["rigid_gain_margin"] >= 6.0,
+                                              m["phase_margin"] >= 30.0,
+                                              peak.max(axis=2) <= -6.0], axis=2), "1",
+            "requirement met (continuous loop)")
+    res.attributes[g] = {"verdict_loop": "sampled"}
     w = np.logspace(-1, 2, 200)
     for k in range(nt):
         res.add(f"{g}/slices/{k}/A", -np.eye(2), "1", "A")
@@ -225,7 +234,9 @@ def test_report_from_shipped_results(shipped, tmp_path):
     assert "Bending frequencies per flight-time slice" in html
     assert "Per-case metrics" in html and "aero_50" in html
     assert "before and after optimisation" in html and "Pareto front" in html
-    assert "Nominal open loop at the worst slice (slice 2, t = 72 s)" in html
+    assert "Nichols chart at the worst slice (t = 72 s)" in html
+    assert "Bode at the worst slice (t = 72 s)" in html
+    assert "Sampled loop (the verdict)" in html and "reported beside the verdict" in html
 
     summ = json.loads(js.read_text(), parse_constant=lambda c: pytest.fail(c))
     got = {(v["analysis"], v["config"], v["requirement"]): v for v in summ["verdicts"]}
@@ -252,10 +263,11 @@ def test_margins_verdicts_name_the_worst_case(shipped):
     got = {(v["analysis"], v["requirement"]): v for v in summ["verdicts"]}
     pm = got[("margins", "phase_margin")]
     assert pm["passed"] is False
-    assert pm["value"] == pytest.approx(25.0)
+    assert pm["value"] == pytest.approx(25.0 - 0.5)           # the sampled loop's
     assert pm["where"] == "t = 72 s, case 'aero_low'"
+    assert "5.5 deg short of the limit" in pm["worst"]
     gm = got[("margins", "rigid_gain_margin")]
-    assert gm["passed"] is True and gm["value"] == pytest.approx(7.0)
+    assert gm["passed"] is True and gm["value"] == pytest.approx(7.0 - 0.5)
     assert gm["where"] == "t = 110 s, case 'nominal'" and ">= 6 dB" in gm["criterion"]
     # an upper bound, read from the pass flags: the worst mode peak is the largest
     mp = got[("margins", "mode_peak_gain")]
@@ -265,7 +277,7 @@ def test_margins_verdicts_name_the_worst_case(shipped):
     # after the optimisation every requirement but the mode peak is met
     after = {k[1]: v for k, v in got.items() if k[0] == "filter-opt"}
     assert after["after optimisation: phase_margin"]["passed"] is True
-    assert after["after optimisation: phase_margin"]["value"] == pytest.approx(35.0)
+    assert after["after optimisation: phase_margin"]["value"] == pytest.approx(34.5)
 
 
 def test_missing_analysis_is_one_line_and_still_builds(shipped, tmp_path):

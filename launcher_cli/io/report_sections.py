@@ -521,7 +521,8 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
     for r, (name, lim, unit) in enumerate(zip(rn, rl, ru, strict=True)):
         passed = ps[:, :, r]
         ok = bool(passed.all())
-        data = None if name.startswith("mode:") else _requirement_data(g, name)
+        data = (None if name.startswith("mode:") or name == "stable"
+                else _requirement_data(g, name))
         worst, where, value = "", "", None
         if name.startswith("mode:"):
             worst, where, k, score, value = _mode_worst(g, name, lim, passed, t, cases)
@@ -555,7 +556,9 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
         else:
             bad = np.argwhere(~passed)
             k = int(bad[0][0]) if len(bad) else None
-            worst = f"{len(bad)} of {passed.size} points fail" if len(bad) else "all pass"
+            what = "unstable" if name == "stable" else "missed"
+            worst = (f"{what} in {len(bad)} of {passed.size} slice-cases" if len(bad) else
+                     f"met in all {passed.size} slice-cases")
             if len(bad):
                 where = f"first at t = {t[bad[0][0]]:g} s, case '{cases[bad[0][1]]}'"
             score = float(len(bad))
