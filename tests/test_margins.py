@@ -490,8 +490,8 @@ def test_summary_states_the_shortfall_and_how_each_mode_is_judged():
              "dynamic_pressure_Pa: [45000.0], mach: [2.9]}")
     loaded = load_config(CONFIGS / "launcher.yaml", [at_72, NO_TIMES] + SMALL_DISPERSIONS)
     out = run_margins(loaded)
-    lines = {ln.split()[1]: ln for ln in out.summary if ln.strip().split()[:1] in
-             (["pass"], ["FAIL"])}
+    lines = {ln.split()[1].rstrip(":"): ln for ln in out.summary
+             if ln.strip().split()[:1] in (["pass"], ["FAIL"])}
     d = out.datasets
     lim = float(d["/margins/requirements/limit"].data[4])
     worst = float(np.nanmin(d["/margins/discrete/rigid_body/rigid_delay_margin"].data))
@@ -508,7 +508,7 @@ def test_summary_states_the_shortfall_and_how_each_mode_is_judged():
     line = lines["mode:slosh_oxidiser"]
     assert "phase-stabilised" in line and "judged by its phase margin" in line
     assert f"smallest {np.nanmin(pm):.1f} deg" in line and "-6 dB" not in line
-    assert lines["stable"].split(":")[0].split()[-1] == "stable"
+    assert lines["stable"].split(":")[1].strip().startswith("closed loop")
     assert "limit 1" not in lines["stable"]
 
 
