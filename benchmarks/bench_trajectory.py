@@ -4,13 +4,13 @@ Problem: the 6-DOF ascent of configs/launcher.yaml from lift-off to the last sol
 (a fixed time), the pitch-programme rate fixed at the shipped solution so every run flies
 the same guidance.  Accuracy: position error there against the shipped path at rtol 1e-12
 (absolute tolerances always rtol times the per-state scales of ``trajectory.ATOL_SCALE``).
-"Ours" is the shipped path: the compiled right-hand side (``physics.flight_fast``) flown by
-the compiled DOP853 loop (``physics.flight_integrator``); the competitors are scipy's
+"Ours" is the shipped path: the compiled right-hand side (``physics.flight.compiled``) flown
+by the compiled DOP853 loop (``physics.flight.integrator``); the competitors are scipy's
 ``solve_ivp`` on the same compiled right-hand side.
 
-1. Right-hand-side cost: the readable reference (``physics.flight.rhs``, the pre-compiled
-   implementation) and the compiled one on the same states of every phase, in one process,
-   three repeats; and one ascent flown with each (scipy DOP853, rtol 1e-7).
+1. Right-hand-side cost: the readable reference (``physics.flight.reference.rhs``, the
+   pre-compiled implementation) and the compiled one on the same states of every phase, in
+   one process, three repeats; and one ascent flown with each (scipy DOP853, rtol 1e-7).
 2. Work-precision: DOP853 compiled and scipy at several tolerances, RK45 at scipy's
    defaults.
 3. Equal accuracy: for the compiled DOP853 and scipy's DOP853, RK45 and LSODA the rtol that
@@ -41,8 +41,9 @@ from _common import best_time, write
 from launcher_cli.analyses import trajectory as traj
 from launcher_cli.config import load_config
 from launcher_cli.model import flight_model as FM
-from launcher_cli.physics import flight_fast as traj_fast
-from launcher_cli.physics.flight import rhs
+from launcher_cli.physics.flight import compiled as traj_fast
+from launcher_cli.physics.flight.guidance import unpack
+from launcher_cli.physics.flight.reference import rhs
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_M = 1.0
@@ -85,21 +86,9 @@ def rhs_cost(lc, repeats: int = 3) -> dict:
 
 
 def _law_of(fm):
-    from launcher_cli.physics.guidance import (
-        MODE_ASCENT,
-        MODE_COAST,
-        AscentLaw,
-        CircularisationLaw,
-        CoastLaw,
-        PitchProgramme,
-    )
-
-    g = fm.params[traj_fast.I_GUIDANCE:]
-    mode = int(fm.params[traj_fast.I_MODE])
-    if mode == MODE_ASCENT:
-        up = PitchProgramme(g[7], g[8], g[9], g[10:13]) if g[6] else None
-        return AscentLaw(g[0], g[1], g[2], g[3:6], up)
-    return CoastLaw() if mode == MODE_COAST else CircularisationLaw(g[10:13])
+    """The guidance law a compiled model flies, from its parameter vector."""
+    return unpack(int(fm.params[traj_fast.I_MODE]),
+                  fm.params[traj_fast.I_GUIDANCE:traj_fast.I_GAIN_N])
 
 
 def _bisect_1m(run, err, method: str, integrator: str, integration_s: list[float]) -> dict:

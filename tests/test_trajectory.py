@@ -1,8 +1,10 @@
 """6-DOF trajectory: rocket equation, torque-free motion, orbits with and without J2,
 US76 against published values, attitude algebra against scipy, geodetic against pymap3d,
 the shipped ascent, bad input; the physics tests run on both right-hand sides (the readable
-reference ``physics.flight.rhs`` and the compiled ``physics.flight_fast``), and the compiled
-path flies the reference's ascent.
+reference ``physics.flight.reference.rhs`` and the compiled ``physics.flight.compiled``),
+and the compiled path flies the reference's ascent.  The kernels both share (geodetic,
+atmosphere, gravity, quaternion, interpolation) are each tested against an independent
+implementation (pymap3d, fluids, closed-form orbits, scipy's Rotation, numpy).
 
 Tolerances against a reference (u = machine epsilon):
 
@@ -13,15 +15,23 @@ Tolerances against a reference (u = machine epsilon):
   at most 2e-11.
 - test_j2_nodal_regression_...: 1 %, the first-order secular J2 rate against the
   orbit-averaged drift of the integrated orbit (measured 1.5e-4).
-- test_us76_against_published_table, test_compiled_us76_...: the table's printed digits,
-  1e-3 (speed of sound 1e-4).
-- test_compiled_us76_and_geodetic_match_the_reference: the same formulas compiled by numba
-  (libm) and run by numpy (its own SIMD exp/log/power, chosen by the CPU): a few ulps times
-  the exponents (<= 34), below 1e-14; 1e-13.
+- test_us76_against_published_table: the table's printed digits, 1e-3 (speed of sound
+  1e-4).
+- test_us76_kernel_matches_fluids: ``fluids.ATMOSPHERE_1976`` (an independent
+  implementation of the same formulas, run by numpy with its own SIMD exp/log/power, chosen
+  by the CPU) against the compiled kernel (libm): a few ulps times the exponents (<= 34),
+  below 1e-14; 1e-13.
 - test_quaternion_algebra_against_scipy_rotation: scipy's Rotation, products of unit
   quaternion components (a few u); atol 1e-14 (with assert_allclose's default rtol 1e-7).
 - test_fast_geodetic_matches_pymap3d: pymap3d's forward map is a closed form (error ~u R =
-  1e-9 m, 1e-16 rad), so the tolerances (1e-9 deg, 1 mm) are our closed-form inverse's.
+  1e-9 m, 1e-16 rad), so the tolerances (1e-9 deg, 1 mm) are our closed-form inverse's;
+  the compiled kernel and its Python (``py_func``) run: the same IEEE operations, equal.
+- test_interpolation_kernel_is_numpys_interp: ``np.interp`` itself; equal to the bit (the
+  kernel repeats numpy's arithmetic, which the compiled tables rely on to agree with the
+  reference's ``np.interp`` tables).
+- test_guidance_layout_round_trips: the laws themselves: a law rebuilt from its packed
+  vector (``unpack``) packs to the same vector and commands the same frame (equal: the
+  same numbers in the same code).
 - test_pymap3d_against_published_wgs84_values: the published constants' digits (1e-4 m, and
   1e-6 m for a); pymap3d's inverse at the pole (iterative, used by physics.earth) to the 1 mm
   the trajectory needs, not to its last digits (measured 1.8e-7 m).
@@ -38,6 +48,8 @@ Tolerances against a reference (u = machine epsilon):
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pymap3d
@@ -52,24 +64,22 @@ import launcher_cli.model.flight_model as FM
 import launcher_cli.model.mass_tables as MT
 from launcher_cli.cli import app
 from launcher_cli.config import load_config
-from launcher_cli.physics.atmosphere import us76
 from launcher_cli.physics.earth import (
+    J2,
     MU,
     R_EQ,
-    gravity_j2,
     launch_state,
     nodal_regression_rate,
     orbit_elements,
 )
-from launcher_cli.physics.flight import (
-    FlightModel,
-    dcm_to_quat,
-    geodetic_fast,
-    quat_to_dcm,
-    rhs,
-)
-from launcher_cli.physics.flight_fast import compile_flight
-from launcher_cli.physics.guidance import CoastLaw
+from launcher_cli.physics.flight.atmosphere import TOP, us76, us76_kernel
+from launcher_cli.physics.flight.compiled import compile_flight
+from launcher_cli.physics.flight.geodetic import geodetic
+from launcher_cli.physics.flight.gravity import gravity_j2
+from launcher_cli.physics.flight.guidance import CoastLaw
+from launcher_cli.physics.flight.interpolation import interp
+from launcher_cli.physics.flight.quaternion import dcm_to_quat, quat_to_dcm
+from launcher_cli.physics.flight.reference import FlightModel, rhs
 from launcher_cli.physics.propulsion import G0
 from tests.conftest import CONFIGS
 
@@ -169,8 +179,8 @@ def test_j2_nodal_regression_matches_the_analytic_rate():
     inc = np.radians(98.2)
     v = np.sqrt(MU / r)
     s0 = np.array([r, 0, 0, 0, v * np.cos(inc), v * np.sin(inc)])
-    sol = solve_ivp(lambda t, s: np.concatenate([s[3:], gravity_j2(s[:3])]), (0, 86400.0),
-                    s0, method="DOP853", rtol=1e-11, atol=1e-4, dense_output=True)
+    sol = solve_ivp(lambda t, s: np.concatenate([s[3:], gravity_j2(*s[:3], J2)]),
+                    (0, 86400.0), s0, method="DOP853", rtol=1e-11, atol=1e-4, dense_output=True)
     el = orbit_elements(s0[:3], s0[3:])
     period = 2 * np.pi * np.sqrt(el.a**3 / MU)
 
@@ -226,32 +236,22 @@ def test_us76_against_published_table(h_geopot, t, p, rho):
     assert a.temperature == pytest.approx(t, rel=1e-3)
     assert a.pressure == pytest.approx(p, rel=1e-3)
     assert a.density == pytest.approx(rho, rel=1e-3)
+    assert a.speed_of_sound == pytest.approx(np.sqrt(1.4 * 287.0531 * t), rel=1e-4)
 
 
-@pytest.mark.parametrize("h_geopot, t, p, rho", US76)
-def test_compiled_us76_against_published_table(h_geopot, t, p, rho):
-    from launcher_cli.physics.flight_fast import _us76
-
-    z = 6356766.0 * h_geopot / (6356766.0 - h_geopot)
-    p_c, rho_c, a_c = _us76(z)
-    assert p_c == pytest.approx(p, rel=1e-3) and rho_c == pytest.approx(rho, rel=1e-3)
-    assert a_c == pytest.approx(np.sqrt(1.4 * 287.0531 * t), rel=1e-4)
-
-
-def test_compiled_us76_and_geodetic_match_the_reference():
-    """The compiled atmosphere and geodetic altitude against us76 / geodetic_fast (1e-13)."""
-    from launcher_cli.physics.flight_fast import _geodetic, _us76
+def test_us76_kernel_matches_fluids():
+    """The compiled US76 against fluids' ATMOSPHERE_1976 (1e-13); above 86 km fluids' 86 km
+    temperature and speed of sound, no air; below 0 the sea-level state."""
+    from fluids.atmosphere import ATMOSPHERE_1976
 
     for z in np.concatenate([np.linspace(-500.0, 100e3, 4001), [0.0, 11e3, 86e3]]):
-        a, (p, rho, snd) = us76(float(z)), _us76(float(z))
-        assert p == pytest.approx(a.pressure, rel=1e-13, abs=1e-300)
-        assert rho == pytest.approx(a.density, rel=1e-13, abs=1e-300)
-        assert snd == pytest.approx(a.speed_of_sound, rel=1e-13)
-    rng = np.random.default_rng(5)
-    for _ in range(200):
-        r = rng.normal(size=3)
-        r *= rng.uniform(6.3e6, 8e6) / np.linalg.norm(r)
-        np.testing.assert_allclose(_geodetic(*r), geodetic_fast(r), rtol=1e-13, atol=1e-9)
+        ref = ATMOSPHERE_1976(min(max(float(z), 0.0), TOP))
+        t, p, rho, snd = us76_kernel(float(z))
+        above = z >= TOP
+        assert t == pytest.approx(ref.T, rel=1e-13)
+        assert p == pytest.approx(0.0 if above else ref.P, rel=1e-13, abs=1e-300)
+        assert rho == pytest.approx(0.0 if above else ref.rho, rel=1e-13, abs=1e-300)
+        assert snd == pytest.approx(ref.v_sonic, rel=1e-13)
 
 
 def test_atmosphere_is_zero_above_86_km():
@@ -285,13 +285,48 @@ def test_attitude_kinematics_match_a_known_rotation(path):
 
 def test_fast_geodetic_matches_pymap3d():
     rng = np.random.default_rng(4)
-    for _ in range(50):
-        lat, lon = rng.uniform(-89, 89), rng.uniform(-180, 180)
-        h = rng.uniform(-100.0, 2000e3)
+    cases = [(rng.uniform(-89, 89), rng.uniform(-180, 180), rng.uniform(-100.0, 2000e3))
+             for _ in range(50)] + [(90.0, 0.0, 1000.0), (-90.0, 0.0, 50e3)]
+    for lat, lon, h in cases:
         x, y, z = pymap3d.geodetic2ecef(lat, lon, h)
-        la, lo, hh = geodetic_fast(np.array([x, y, z]))
-        assert abs(np.degrees(la) - lat) < 1e-9 and abs(np.degrees(lo) - lon) < 1e-9
-        assert abs(hh - h) < 1e-3
+        la, lo, hh = geodetic(x, y, z)
+        assert geodetic.py_func(x, y, z) == (la, lo, hh)
+        assert abs(np.degrees(la) - lat) < 1e-9 and abs(hh - h) < 1e-3
+        if abs(lat) < 90.0:                     # the pole's longitude is any
+            assert abs(np.degrees(lo) - lon) < 1e-9
+
+
+def test_interpolation_kernel_is_numpys_interp():
+    """At nodes, between them, beyond both ends, on a table with a repeated value."""
+    rng = np.random.default_rng(6)
+    xp = np.cumsum(rng.uniform(0.1, 2.0, 40))
+    fp = rng.normal(size=40)
+    fp[10:13] = fp[10]
+    xs = np.concatenate([xp, rng.uniform(xp[0] - 5.0, xp[-1] + 5.0, 2000), [xp[0], xp[-1]]])
+    np.testing.assert_array_equal([interp(x, xp, fp) for x in xs], np.interp(xs, xp, fp))
+
+
+def test_guidance_layout_round_trips():
+    """Every law: unpack(packed()) is the same law (its vector and its command)."""
+    from launcher_cli.physics.flight.guidance import (
+        AscentLaw,
+        CircularisationLaw,
+        PitchProgramme,
+        unpack,
+    )
+
+    n = np.array([0.1, -0.9, 0.3]) / np.linalg.norm([0.1, -0.9, 0.3])
+    y_pl = np.array([0.0, 1.0, 0.0])
+    laws = [AscentLaw(8.0, 14.0, 0.25, y_pl),
+            AscentLaw(8.0, 14.0, 0.25, y_pl, PitchProgramme(120.0, 0.4, -0.004, n)),
+            CoastLaw(), CircularisationLaw(n)]
+    r, v = np.array([R_EQ + 2e5, 1e5, 3e5]), np.array([100.0, 6500.0, 2000.0])
+    for law in laws:
+        back = unpack(*law.packed())
+        assert type(back) is type(law)
+        np.testing.assert_array_equal(back.packed()[1], law.packed()[1])
+        for t in (5.0, 10.0, 60.0, 200.0):
+            np.testing.assert_array_equal(back.command(t, r, v), law.command(t, r, v))
 
 
 def test_pymap3d_against_published_wgs84_values():
@@ -499,8 +534,8 @@ def test_the_compiled_path_flies_the_reference_ascent():
 def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
     """Random states through each phase's model (fins, programme, coast, circularisation):
     the same derivative to rounding; the thrust table is thrust_of exactly."""
-    from launcher_cli.physics.flight_fast import _thrust
-    from launcher_cli.physics.guidance import (
+    from launcher_cli.physics.flight.compiled import thrust_kernel
+    from launcher_cli.physics.flight.guidance import (
         AscentLaw,
         CircularisationLaw,
         PitchProgramme,
@@ -536,7 +571,7 @@ def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
             assert np.all(np.abs(a - b) <= 1e-9 * scale), (t, a - b, scale)
     tab = FM.compiled_model(ms, ascent, ms.tables, ms.thrust_table)
     for t in np.linspace(-1.0, ms.t_last + 5.0, 5001):
-        assert _thrust(t, tab.thrust_seg, tab.thrust_t, tab.thrust_f, tab.thrust_n) == \
+        assert thrust_kernel(t, tab.thrust_seg, tab.thrust_t, tab.thrust_f, tab.thrust_n) == \
             ms.thrust(float(t))
 
 
@@ -551,7 +586,7 @@ def test_stage1_fins_fly_the_margins_autopilot():
     them by 0.01 rad gives -0.01/tau.  The jets carry no pitch or yaw then (roll only)."""
     from launcher_cli.model.flight_point import Conditions, flight_points
     from launcher_cli.model.vehicle import autopilot_at
-    from launcher_cli.physics.guidance import AscentLaw
+    from launcher_cli.physics.flight.guidance import AscentLaw
 
     lc = load_config(CONFIGS / "launcher.yaml")
     cfg = lc.config
@@ -638,7 +673,7 @@ def _kepler(r0, v0, ts):
 
 
 def _kepler_case():
-    from launcher_cli.physics.flight_fast import compile_flight as cf
+    cf = compile_flight
 
     rows = np.array([[1000.0, 5.0, 200.0, 3000.0]] * 2)
     fm = cf([(0.0, 1e7, np.array([0.0, 1e7]), rows)], [], None, None, CoastLaw().packed(),
@@ -654,7 +689,7 @@ def test_compiled_dop853_flies_a_kepler_orbit_and_finds_its_apogee():
     tolerance of 1e-11 x 7e6 m = 7e-5 m per step; observed 1.8e-7 m over 650 steps), the
     apogee event within 1e-8 s of the analytic time of eccentric anomaly pi (observed
     1.4e-11 s)."""
-    from launcher_cli.physics import flight_integrator as fi
+    from launcher_cli.physics.flight import integrator as fi
 
     fm, s0 = _kepler_case()
     rtol = 1e-11
@@ -684,7 +719,7 @@ def test_compiled_dop853_is_scipys_dop853():
     7e6 m position: its rounding depends on the summation order of the stages, and sets the
     next step through err^(-1/8); observed 1.5e-5), the state and the dense output within
     1e-6 m, the apogee within 1e-9 s."""
-    from launcher_cli.physics import flight_integrator as fi
+    from launcher_cli.physics.flight import integrator as fi
 
     fm, s0 = _kepler_case()
     rtol = 1e-9
@@ -764,19 +799,22 @@ def test_mission_tables_are_rebuilt_for_another_vehicle():
     assert c.tables[0][3][0, 0] == direct[0]
 
 
-def test_numba_cache_of_the_integrator_is_dropped_when_its_dependencies_change(tmp_path):
-    """numba checks only a function's own file: the integrator compiles in flight_fast's
-    right-hand side, so its cache (and flight_fast's) is dropped when the sources it
-    depends on hash differently from the stamp, and kept when they do not."""
-    from launcher_cli.physics import flight_integrator as fi
+def test_numba_cache_of_the_flight_is_dropped_when_its_dependencies_change(tmp_path):
+    """numba checks only a function's own file: the integrator compiles in the compiled
+    right-hand side, which compiles in the kernels and earth's constants, so the package's
+    cache is dropped when the sources it depends on hash differently from the stamp, and
+    kept when they do not; every module of the package and physics/earth.py are hashed."""
+    from launcher_cli.physics.flight import cache
 
-    files = ["flight_integrator._dop853-1.py311.nbi", "flight_fast._rhs-2.py311.1.nbc",
-             "sdre_kernel.step-3.py311.nbi"]
+    here = Path(cache.__file__).parent
+    assert set(cache.CACHE_DEPENDENCIES) == {p.name for p in here.glob("*.py")} | {
+        "../earth.py"}
+    files = ["integrator._dop853-1.py311.nbi", "compiled.rhs_kernel-2.py311.1.nbc",
+             "geodetic.geodetic-3.py311.nbi"]
     for n in files:
         (tmp_path / n).write_text("x")
-    (tmp_path / "flight_integrator.dependencies").write_text("an older source")
-    assert fi.drop_stale_cache(tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "flight_integrator.dependencies", "sdre_kernel.step-3.py311.nbi"]
+    (tmp_path / cache.STAMP).write_text("an older source")
+    assert cache.drop_stale_cache(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [cache.STAMP]
     (tmp_path / files[0]).write_text("x")
-    assert not fi.drop_stale_cache(tmp_path) and (tmp_path / files[0]).exists()
+    assert not cache.drop_stale_cache(tmp_path) and (tmp_path / files[0]).exists()

@@ -23,7 +23,7 @@ from launcher_cli.model.ascent_history import (
     history,
 )
 from launcher_cli.model.flight_model import Segment, TrajectoryResult, build_mission
-from launcher_cli.physics.guidance import target_plane_normal
+from launcher_cli.physics.flight.guidance import target_plane_normal
 
 __all__ = ["TrajectoryResult", "TrajectoryHistory", "Segment", "fly", "flight_conditions",
            "history", "run", "build_mission", "target_plane_normal"]

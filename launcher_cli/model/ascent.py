@@ -13,11 +13,11 @@ its segments and end state:
 4. :func:`_fly_coast`: the upper composite coasts to apogee;
 5. :func:`_fly_circularisation`: the upper module burns centred on apogee.
 
-The guidance laws are :mod:`launcher_cli.physics.guidance`; the right-hand side is the
-compiled :mod:`launcher_cli.physics.flight_fast` (``reference=True``: the readable
-:func:`launcher_cli.physics.flight.rhs`, the same physics, kept for the tests and the
+The guidance laws are :mod:`launcher_cli.physics.flight.guidance`; the right-hand side is
+the compiled :mod:`launcher_cli.physics.flight.compiled` (``reference=True``: the readable
+:func:`launcher_cli.physics.flight.reference.rhs`, the same physics, kept for the tests and the
 benchmark), flown by the compiled DOP853 loop of
-:mod:`launcher_cli.physics.flight_integrator` (``integrator="scipy"``: scipy's
+:mod:`launcher_cli.physics.flight.integrator` (``integrator="scipy"``: scipy's
 ``solve_ivp``, the reference integrator).
 """
 
@@ -51,15 +51,10 @@ from launcher_cli.model.mass_tables import (
     props_from_tables,
 )
 from launcher_cli.model.vehicle import require_vehicle
-from launcher_cli.physics.atmosphere import us76
 from launcher_cli.physics.earth import MU, OMEGA_E, orbit_elements
-from launcher_cli.physics.flight import FlightModel, dcm_to_quat, quat_to_dcm
-from launcher_cli.physics.flight_fast import CompiledFlight
-from launcher_cli.physics.flight_integrator import (
-    EVENT_APOGEE,
-    EVENT_CIRCULAR,
-)
-from launcher_cli.physics.guidance import (
+from launcher_cli.physics.flight.atmosphere import us76
+from launcher_cli.physics.flight.compiled import CompiledFlight
+from launcher_cli.physics.flight.guidance import (
     AscentLaw,
     CircularisationLaw,
     CoastLaw,
@@ -67,6 +62,12 @@ from launcher_cli.physics.guidance import (
     target_plane_normal,
     v_go,
 )
+from launcher_cli.physics.flight.integrator import (
+    EVENT_APOGEE,
+    EVENT_CIRCULAR,
+)
+from launcher_cli.physics.flight.quaternion import dcm_to_quat, quat_to_dcm
+from launcher_cli.physics.flight.reference import FlightModel
 from launcher_cli.physics.propulsion import G0
 
 __all__ = ["P_SEA_LEVEL", "RELEASE_SEARCH_S", "CUTOFF_V_GO_M_S", "MAX_STEP_COAST_S",
@@ -292,7 +293,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
         integrator: str = "compiled") -> TrajectoryResult:
     """Fly the mission (module docstring: the phases).  ``reference``: with the readable
     Python right-hand side instead of the compiled one (same physics; slow).
-    ``integrator``: "compiled" (DOP853 in compiled code, :mod:`physics.flight_integrator`)
+    ``integrator``: "compiled" (DOP853 in compiled code, :mod:`physics.flight.integrator`)
     or "scipy" (``solve_ivp``, the reference); ``method`` other than "DOP853" (an RK45,
     LSODA, ... name or an ``OdeSolver`` class) always goes to scipy."""
     cfg = loaded.config

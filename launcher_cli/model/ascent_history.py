@@ -19,11 +19,11 @@ from launcher_cli.model.mass_tables import (
     props_from_tables,
 )
 from launcher_cli.model.vehicle import grid_fins, lateral_jets
-from launcher_cli.physics.flight import FlightModel, derived
-from launcher_cli.physics.flight_fast import CompiledFlight
-from launcher_cli.physics.guidance import (
+from launcher_cli.physics.flight.compiled import CompiledFlight
+from launcher_cli.physics.flight.guidance import (
     CoastLaw,
 )
+from launcher_cli.physics.flight.reference import FlightModel, derived
 from launcher_cli.physics.propulsion import G0
 
 __all__ = ["TrajectoryHistory", "HISTORY_UNITS", "history", "flight_conditions"]

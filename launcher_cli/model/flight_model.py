@@ -1,8 +1,9 @@
 """The ascent's flight model: the mission built from the config (launch state, schedule,
 tables, gains), the flight model in both forms (the readable
-:func:`launcher_cli.physics.flight.rhs`, the compiled :mod:`launcher_cli.physics.flight_fast`)
+:func:`launcher_cli.physics.flight.reference.rhs`, the compiled
+:mod:`launcher_cli.physics.flight.compiled`)
 and the integration of one span (the compiled DOP853 of
-:mod:`launcher_cli.physics.flight_integrator`, or scipy's ``solve_ivp``, the reference)."""
+:mod:`launcher_cli.physics.flight.integrator`, or scipy's ``solve_ivp``, the reference)."""
 
 from __future__ import annotations
 
@@ -25,16 +26,17 @@ from launcher_cli.model.mass_tables import (
 )
 from launcher_cli.model.vehicle import aero_of, grid_fins, lateral_jets, thrust_of
 from launcher_cli.physics.earth import enu_basis, launch_state
-from launcher_cli.physics.flight import FlightModel, dcm_to_quat, derived, rhs
-from launcher_cli.physics.flight_fast import CompiledFlight, compile_flight
-from launcher_cli.physics.flight_integrator import (
+from launcher_cli.physics.flight.compiled import CompiledFlight, compile_flight
+from launcher_cli.physics.flight.guidance import (
+    GuidanceLaw,
+)
+from launcher_cli.physics.flight.integrator import (
     EVENT_NONE,
     STATUS_TOO_SMALL,
     dop853,
 )
-from launcher_cli.physics.guidance import (
-    GuidanceLaw,
-)
+from launcher_cli.physics.flight.quaternion import dcm_to_quat
+from launcher_cli.physics.flight.reference import FlightModel, derived, rhs
 
 __all__ = ["GROUND_MARGIN_M", "ATOL_SCALE", "Segment", "TrajectoryResult", "Mission",
            "build_mission", "reference_model", "compiled_model", "ThrustSchedule", "NO_THRUST",
@@ -205,7 +207,7 @@ def _control(ms: Mission, fins_on: bool) -> dict[str, object]:
 
 
 def reference_model(ms: Mission, command, tables, thrust, fins: bool = True) -> FlightModel:
-    """The reference flight model (Python callables; :func:`physics.flight.rhs`)."""
+    """The reference flight model (Python callables; :func:`physics.flight.reference.rhs`)."""
     wind = ms.wind_table
     wind_fn = None
     if wind is not None:
@@ -284,7 +286,7 @@ def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
                method: str = "DOP853", dense: bool = True, integrator: str = "compiled"):
     """One span; ``atol`` None: rtol times :data:`ATOL_SCALE`; ``dense``: keep the dense
     output (not needed by the shooting runs).  A compiled model with ``method`` "DOP853"
-    and ``integrator`` "compiled" is flown by :func:`physics.flight_integrator.dop853`
+    and ``integrator`` "compiled" is flown by :func:`physics.flight.integrator.dop853`
     (the loop compiled too); anything else by ``scipy.integrate.solve_ivp``, the
     reference."""
     atol = np.maximum(rtol * ATOL_SCALE, 1e-15) if atol is None else atol
@@ -327,7 +329,7 @@ def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
 
 def terminal(fn, kind: int, direction: int = -1, **par):
     """A terminal event: ``fn`` for scipy, ``kind`` (and ``par``: ``normal``, ``cutoff``)
-    for the compiled integrator (the same function, :mod:`physics.flight_integrator`)."""
+    for the compiled integrator (the same function, :mod:`physics.flight.integrator`)."""
     fn.terminal = True
     fn.direction = direction
     fn.kind = kind

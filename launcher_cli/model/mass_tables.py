@@ -14,8 +14,8 @@ from numpy.typing import NDArray
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import ThrustTable, Vehicle
 from launcher_cli.model.mass import beam_at, stage_times
-from launcher_cli.physics.flight import FlightModel
-from launcher_cli.physics.flight_fast import CompiledFlight
+from launcher_cli.physics.flight.compiled import CompiledFlight
+from launcher_cli.physics.flight.reference import FlightModel
 from launcher_cli.physics.massprops import mass_properties
 
 __all__ = ["NODES_BURN", "NODES_COAST", "OTHER_PART_DIAMETER_M", "POINT_MASS_ROLL_GYRATION_M2",

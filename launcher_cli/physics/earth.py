@@ -1,9 +1,12 @@
-"""Earth: WGS-84 constants, J2 gravity, frames, geodetic coordinates, orbital elements.
+"""Earth: the WGS-84 and gravity constants (defined here only), frames, the launch state,
+orbital elements.
 
 ECI here is the Earth-centred frame aligned with ECEF at t = 0 (lift-off): ECEF is ECI
-rotated by ``OMEGA_E t`` about z.  Gravity with J2 (Vallado, *Fundamentals of
-Astrodynamics*, 4th ed., Eq. 8-30); the nodal regression rate
-``-1.5 n J2 (R/p)^2 cos i`` (Vallado Eq. 9-41).  Geodetic coordinates through pymap3d.
+rotated by ``OMEGA_E t`` about z.  The nodal regression rate ``-1.5 n J2 (R/p)^2 cos i``
+(Vallado, *Fundamentals of Astrodynamics*, 4th ed., Eq. 9-41).  The launch pad's ECEF
+position through pymap3d's forward map.  The kernels the flight integrates (J2 gravity,
+Vallado Eq. 8-30; the geodetic inverse) are :mod:`launcher_cli.physics.flight.gravity` and
+:mod:`launcher_cli.physics.flight.geodetic`, on these constants.
 """
 
 from __future__ import annotations
@@ -14,9 +17,9 @@ import numpy as np
 import pymap3d
 from numpy.typing import NDArray
 
-__all__ = ["MU", "R_EQ", "J2", "OMEGA_E", "gravity_j2", "eci_to_ecef", "ecef_to_eci_vec",
-           "geodetic", "launch_state", "OrbitElements", "orbit_elements",
-           "nodal_regression_rate", "enu_basis"]
+__all__ = ["MU", "R_EQ", "J2", "OMEGA_E", "WGS84_F", "WGS84_B", "WGS84_E2", "WGS84_EP2",
+           "eci_to_ecef", "ecef_to_eci_vec", "launch_state", "OrbitElements",
+           "orbit_elements", "nodal_regression_rate", "enu_basis"]
 
 F = NDArray[np.float64]
 
@@ -24,18 +27,10 @@ MU = 3.986004418e14          # [m^3/s^2] WGS-84 (with atmosphere)
 R_EQ = 6378137.0             # [m] WGS-84 semi-major axis
 J2 = 1.08262668e-3           # [1] EGM96 / WGS-84 C20 (unnormalised)
 OMEGA_E = 7.2921150e-5       # [rad/s] WGS-84
-
-
-def gravity_j2(r: F, j2: float = J2) -> F:
-    """Gravitational acceleration [m/s^2] with J2 at ECI/ECEF position ``r`` [m]."""
-    x, y, z = r
-    rn2 = x * x + y * y + z * z
-    rn = np.sqrt(rn2)
-    k = 1.5 * j2 * (R_EQ * R_EQ / rn2)
-    zr2 = z * z / rn2
-    f = -MU / (rn2 * rn)
-    return np.array([f * x * (1 + k * (1 - 5 * zr2)), f * y * (1 + k * (1 - 5 * zr2)),
-                     f * z * (1 + k * (3 - 5 * zr2))])
+WGS84_F = 1.0 / 298.257223563                      # [1] WGS-84 flattening
+WGS84_B = R_EQ * (1 - WGS84_F)                     # [m] semi-minor axis
+WGS84_E2 = WGS84_F * (2 - WGS84_F)                 # [1] first eccentricity squared
+WGS84_EP2 = (R_EQ**2 - WGS84_B**2) / WGS84_B**2    # [1] second eccentricity squared
 
 
 def _rz(angle: float) -> F:
@@ -50,12 +45,6 @@ def eci_to_ecef(r: F, t: float) -> F:
 
 def ecef_to_eci_vec(v: F, t: float) -> F:
     return _rz(OMEGA_E * t).T @ v
-
-
-def geodetic(r_ecef: F) -> tuple[float, float, float]:
-    """Geodetic latitude [rad], longitude [rad], height above the WGS-84 ellipsoid [m]."""
-    lat, lon, alt = pymap3d.ecef2geodetic(r_ecef[0], r_ecef[1], r_ecef[2], deg=False)
-    return float(lat), float(lon), float(alt)
 
 
 def enu_basis(lat: float, lon: float) -> tuple[F, F, F]:

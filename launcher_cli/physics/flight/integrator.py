@@ -26,16 +26,16 @@ the integrator's own error level only (tests/test_trajectory.py).
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 from scipy.integrate._ivp import dop853_coefficients as _dc
 
-from launcher_cli.physics.flight_fast import CompiledFlight, _altitude, _rhs, _v_go
+from launcher_cli.physics.flight.compiled import CompiledFlight, rhs_kernel
+from launcher_cli.physics.flight.geodetic import eci_altitude
+from launcher_cli.physics.flight.guidance import v_go_kernel
 
 __all__ = ["EVENT_NONE", "EVENT_APOGEE", "EVENT_CIRCULAR", "DenseSolution", "Flown",
            "dop853", "STATUS_FINISHED", "STATUS_EVENT", "STATUS_GROUND", "STATUS_TOO_SMALL"]
@@ -62,49 +62,12 @@ STATUS_FINISHED, STATUS_EVENT, STATUS_GROUND, STATUS_TOO_SMALL = 0, 1, 2, -1
 N_EVENT_PARAMS = 5      # ground margin [m], target-plane normal (3), v_go cut-off [m/s]
 
 
-# The kernels below compile in code and constants of other modules (flight_fast's
-# right-hand side, guidance's and earth's constants), but numba's cache=True checks only the
-# defining file's time stamp: after an edit of one of those, the cached integrator (and
-# flight_fast's own kernels, which compile in guidance's constants) would run the old
-# physics.  A hash of those sources is kept beside the cache; when it changes, both
-# modules' cache entries are dropped before anything is loaded.
-CACHE_DEPENDENCIES = ("flight_fast.py", "guidance.py", "earth.py", "atmosphere.py", "flight.py")
-
-
-def drop_stale_cache(where: Path | None = None) -> bool:
-    """Remove this module's and flight_fast's numba cache files if the sources they compile
-    in changed since they were written (True if removed).  ``where``: the cache directory
-    (default ``__pycache__`` beside this file; a NUMBA_CACHE_DIR elsewhere is not
-    handled); a read-only install is left alone."""
-    here = Path(__file__).resolve()
-    cache = where if where is not None else here.parent / "__pycache__"
-    try:
-        digest = hashlib.sha256(b"".join(here.with_name(n).read_bytes()
-                                         for n in CACHE_DEPENDENCIES)).hexdigest()
-        stamp = cache / "flight_integrator.dependencies"
-        if stamp.exists() and stamp.read_text() == digest:
-            return False
-        removed = False
-        for pattern in ("flight_integrator.*.nb[ic]", "flight_fast.*.nb[ic]"):
-            for f in cache.glob(pattern):
-                f.unlink(missing_ok=True)
-                removed = True
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(digest)
-        return removed
-    except OSError:
-        return False
-
-
-drop_stale_cache()
-
-
 # ----------------------------------------------------------------------------- kernels
 
 @njit(cache=True)
 def _f(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     # pragma: no cover - compiled
-    return _rhs(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind)
+    return rhs_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind)
 
 
 @njit(cache=True)
@@ -145,11 +108,11 @@ def _stage_point(k, s, y, h, out):  # pragma: no cover - compiled
 def _event(which, kind, t, y, ev):  # pragma: no cover - compiled
     """which 0: the ground (altitude + margin); 1: the phase's event of ``kind``."""
     if which == 0:
-        return _altitude(t, y) + ev[0]
+        return eci_altitude(t, y) + ev[0]
     if kind == EVENT_APOGEE:
         return y[0] * y[3] + y[1] * y[4] + y[2] * y[5]
     if kind == EVENT_CIRCULAR:
-        vg = _v_go(y[0:3], y[3:6], ev[1:4])
+        vg = v_go_kernel(y[0:3], y[3:6], ev[1:4])
         return math.sqrt(vg[0] * vg[0] + vg[1] * vg[1] + vg[2] * vg[2]) - ev[4]
     return 1.0
 

@@ -19,7 +19,7 @@ small rotation from the body to the commanded frame, allocated to the fins first
 and rate limited, first-order actuator) and the jets for the rest.  With a fin gain schedule
 (``fin_gains``: the margins analysis's ``vehicle.autopilot.gains``) the fins fly the fin
 loop of :mod:`launcher_cli.physics.pitch_loop` instead, ``delta_c = -(K_a theta + K_r q)``
-with the gains interpolated at t (``np.interp``) and the pitch-loop signs (positive
+with the gains interpolated at t (``np.interp``, bit for bit) and the pitch-loop signs (positive
 deflection: force along +z, :mod:`launcher_cli.physics.effectors`): in pitch the attitude
 error is ``theta = -phi_y``, so ``delta_p = K_a phi_y - K_r omega_y``; in yaw the same law
 mirrored (``delta_y = -(K_a phi_z - K_r omega_z)``, a +y force aft gives a negative yaw
@@ -27,8 +27,16 @@ moment); the jets then carry roll only while the fins are active (the fin loop m
 analyses has no jets).  The schedule's filters, sample rate and computation delay are not
 flown (unit DC gain; the rigid 6-DOF has no bending to filter).
 
-This module is the readable reference; :mod:`launcher_cli.physics.flight_fast` is the same
-right-hand side compiled (numba) on pre-sampled tables, which ``lvdyn trajectory`` flies.
+This module is the readable reference; :mod:`launcher_cli.physics.flight.compiled` is the
+same right-hand side compiled (numba) on pre-sampled tables, which ``lvdyn trajectory``
+flies.  Both call the same kernels for the Earth, the air and the attitude algebra
+(:func:`~launcher_cli.physics.flight.geodetic.geodetic`,
+:func:`~launcher_cli.physics.flight.atmosphere.us76`,
+:func:`~launcher_cli.physics.flight.gravity.gravity_j2`,
+:mod:`~launcher_cli.physics.flight.quaternion`,
+:func:`~launcher_cli.physics.flight.interpolation.interp`), each tested on its own against
+an independent implementation; what this module adds in readable numpy is how they are put
+together: the forces, the moments and the control law.
 """
 
 from __future__ import annotations
@@ -39,78 +47,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from launcher_cli.physics.atmosphere import TOP, us76
-from launcher_cli.physics.earth import J2, OMEGA_E, enu_basis, gravity_j2
+from launcher_cli.physics.earth import J2, OMEGA_E, enu_basis
+from launcher_cli.physics.flight.atmosphere import TOP, us76
+from launcher_cli.physics.flight.geodetic import geodetic
+from launcher_cli.physics.flight.gravity import gravity_j2
+from launcher_cli.physics.flight.interpolation import interp
+from launcher_cli.physics.flight.quaternion import quat_rate, quat_to_dcm, unit_quat
 
-__all__ = ["FlightModel", "rhs", "fin_command", "quat_to_dcm", "dcm_to_quat", "quat_multiply",
-           "geodetic_fast", "derived", "WGS84_A", "WGS84_F"]
+__all__ = ["FlightModel", "rhs", "fin_command", "derived"]
 
 F = NDArray[np.float64]
-WGS84_A = 6378137.0
-WGS84_F = 1.0 / 298.257223563
-_E2 = WGS84_F * (2 - WGS84_F)
-_B = WGS84_A * (1 - WGS84_F)
-_EP2 = (WGS84_A**2 - _B**2) / _B**2
-
-
-def quat_to_dcm(q: F) -> F:
-    """Body-to-inertial rotation matrix of a unit quaternion (scalar first)."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def dcm_to_quat(c: F) -> F:
-    """Unit quaternion (scalar first, w >= 0) of a rotation matrix (Shepperd's method)."""
-    tr = np.trace(c)
-    k = int(np.argmax([tr, c[0, 0], c[1, 1], c[2, 2]]))
-    if k == 0:
-        w = 0.5 * np.sqrt(1 + tr)
-        q = np.array([w, (c[2, 1] - c[1, 2]) / (4 * w), (c[0, 2] - c[2, 0]) / (4 * w),
-                      (c[1, 0] - c[0, 1]) / (4 * w)])
-    else:
-        i, j, l = [(0, 1, 2), (1, 2, 0), (2, 0, 1)][k - 1]
-        s = 0.5 * np.sqrt(1 + c[i, i] - c[j, j] - c[l, l])
-        q = np.empty(4)
-        q[1 + i] = s
-        q[0] = (c[l, j] - c[j, l]) / (4 * s)
-        q[1 + j] = (c[j, i] + c[i, j]) / (4 * s)
-        q[1 + l] = (c[l, i] + c[i, l]) / (4 * s)
-    return q if q[0] >= 0 else -q
-
-
-def quat_multiply(a: F, b: F) -> F:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-def geodetic_fast(r_ecef: F) -> tuple[float, float, float]:
-    """Geodetic latitude, longitude [rad] and height [m], WGS-84, closed form
-    (Heikkinen 1982, as in Zhu 1994); checked against pymap3d in the tests."""
-    x, y, z = r_ecef
-    a, b, e2, ep2 = WGS84_A, _B, _E2, _EP2
-    p = np.hypot(x, y)
-    if p < 1e-3:
-        return (np.pi / 2 if z >= 0 else -np.pi / 2), 0.0, abs(z) - b
-    f_ = 54 * b * b * z * z
-    g = p * p + (1 - e2) * z * z - e2 * (a * a - b * b)
-    c = e2 * e2 * f_ * p * p / (g**3)
-    s = np.cbrt(1 + c + np.sqrt(c * c + 2 * c))
-    pp = f_ / (3 * (s + 1 / s + 1) ** 2 * g * g)
-    qq = np.sqrt(1 + 2 * e2 * e2 * pp)
-    r0 = -(pp * e2 * p) / (1 + qq) + np.sqrt(0.5 * a * a * (1 + 1 / qq) - pp * (1 - e2) * z * z /
-                                              (qq * (1 + qq)) - 0.5 * pp * p * p)
-    u = np.sqrt((p - e2 * r0) ** 2 + z * z)
-    v = np.sqrt((p - e2 * r0) ** 2 + (1 - e2) * z * z)
-    z0 = b * b * z / (a * v)
-    h = u * (1 - b * b / (a * v))
-    lat = np.arctan((z + ep2 * z0) / p)
-    lon = np.arctan2(y, x)
-    return float(lat), float(lon), float(h)
 
 
 @dataclass(frozen=True)
@@ -148,7 +94,7 @@ def fin_command(t: float, phi: F, w: F, gains: tuple[F, F, F], fin_max: float
     """(pitch, yaw) fin deflection command [rad] of the fin loop (module docstring), held
     at +-fin_max."""
     ts, ka_s, kr_s = gains
-    ka, kr = float(np.interp(t, ts, ka_s)), float(np.interp(t, ts, kr_s))
+    ka, kr = float(interp(t, ts, ka_s)), float(interp(t, ts, kr_s))
     dp = float(np.clip(ka * phi[1] - kr * w[1], -fin_max, fin_max))
     dy = float(np.clip(-(ka * phi[2] - kr * w[2]), -fin_max, fin_max))
     return dp, dy
@@ -157,13 +103,13 @@ def fin_command(t: float, phi: F, w: F, gains: tuple[F, F, F], fin_max: float
 def derived(t: float, y: F, fm: FlightModel) -> dict[str, float | F]:
     """Everything rhs computes on the way: for the outputs and the flight conditions."""
     r, v, q, w = y[0:3], y[3:6], y[6:10], y[10:13]
-    q = q / np.linalg.norm(q)
+    q = unit_quat(q)
     c_bi = quat_to_dcm(q)
     m, xcg, ix, it = fm.mass_props(t)
     ang = OMEGA_E * t
     ca, sa = np.cos(ang), np.sin(ang)
     r_ecef = np.array([ca * r[0] + sa * r[1], -sa * r[0] + ca * r[1], r[2]])
-    lat, lon, alt = geodetic_fast(r_ecef)
+    lat, lon, alt = geodetic(r_ecef[0], r_ecef[1], r_ecef[2])
     if fm.atmosphere:
         atm = us76(alt)
         rho, p_a, a_s = atm.density, atm.pressure, atm.speed_of_sound
@@ -192,6 +138,7 @@ def derived(t: float, y: F, fm: FlightModel) -> dict[str, float | F]:
 
 
 def rhs(t: float, y: F, fm: FlightModel) -> F:
+    """The state derivative (15,) at time ``t`` [s] and state ``y`` (module docstring)."""
     d = derived(t, y, fm)
     r, v, q, w = d["r"], d["v"], d["q"], d["w"]
     c_bi = d["c_bi"]
@@ -252,9 +199,9 @@ def rhs(t: float, y: F, fm: FlightModel) -> F:
         ddp = ddy = 0.0
     acc = c_bi @ fb / m
     if fm.gravity:
-        acc = acc + gravity_j2(r, J2 if fm.j2 else 0.0)
+        acc = acc + np.array(gravity_j2(r[0], r[1], r[2], J2 if fm.j2 else 0.0))
     wdot = (mb - np.cross(w, inertia * w)) / inertia
-    qdot = 0.5 * quat_multiply(q, np.array([0.0, w[0], w[1], w[2]]))
+    qdot = np.array(quat_rate(q, w))
     out = np.empty(15)
     out[0:3] = v
     out[3:6] = acc

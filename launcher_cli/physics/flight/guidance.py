@@ -12,25 +12,32 @@ The laws (docs/trajectory.md, "Guidance"):
 - :class:`CircularisationLaw`: along the velocity still to be gained for a circular orbit
   in the target plane (:func:`v_go`).
 
-Each law is a frozen dataclass with ``command(t, r, v)`` (this module: the readable
-reference) and ``packed()``, its mode number and parameter vector for the compiled
-right-hand side (:mod:`launcher_cli.physics.flight_fast`, the same mathematics, checked
-against this module by ``tests/test_trajectory.py``).
+Each law is a frozen dataclass with ``command(t, r, v)`` (the readable reference, numpy)
+and ``packed()``, its mode number and parameter vector for the compiled right-hand side.
+The vector's layout is the ``G_*`` indices below, used by the packers, by :func:`unpack`
+and by :func:`command_kernel`, the same laws compiled (numba) for
+:mod:`launcher_cli.physics.flight.compiled` and checked against the reference by
+``tests/test_trajectory.py``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from launcher_cli.physics.earth import MU, OMEGA_E
+from launcher_cli.physics.flight import vector as V
 
-__all__ = ["frame", "in_plane", "v_go", "target_plane_normal", "PitchProgramme", "AscentLaw",
-           "CoastLaw", "CircularisationLaw", "GuidanceLaw", "V_ORBIT", "TO_GAIN_MIN",
-           "YAW_MAX", "PITCH_MIN", "PITCH_MAX", "MODE_ASCENT", "MODE_COAST",
-           "MODE_CIRCULARISE", "N_GUIDANCE_PARAMS"]
+__all__ = ["frame", "in_plane", "v_go", "target_plane_normal", "PitchProgramme",
+           "AscentLaw", "CoastLaw", "CircularisationLaw", "GuidanceLaw", "V_ORBIT",
+           "TO_GAIN_MIN", "YAW_MAX", "PITCH_MIN", "PITCH_MAX", "MODE_ASCENT", "MODE_COAST",
+           "MODE_CIRCULARISE", "G_T_KICK", "G_T_KICK_END", "G_KICK", "G_Y_PLANE",
+           "G_HAS_UPPER", "G_UPPER_T0", "G_UPPER_THETA0", "G_UPPER_RATE", "G_NORMAL",
+           "N_GUIDANCE_PARAMS", "unpack", "command_kernel", "v_go_kernel"]
 
 F = NDArray[np.float64]
 
@@ -47,9 +54,20 @@ PITCH_MIN = float(np.radians(-30.0))   # [rad]
 PITCH_MAX = float(np.radians(89.0))    # [rad]
 
 MODE_ASCENT, MODE_COAST, MODE_CIRCULARISE = 0, 1, 2
-#: layout of ``packed()``: [t_kick, t_kick_end, kick, y_plane (3), has_upper, t0, theta0,
-#: rate, normal (3)]
-N_GUIDANCE_PARAMS = 14
+
+# Layout of the guidance parameter vector (``packed()``): the index of each field; a vector
+# field (3 values) starts at its index.  Unused fields are 0.
+G_T_KICK = 0            # [s] AscentLaw.t_kick
+G_T_KICK_END = 1        # [s] AscentLaw.t_kick_end
+G_KICK = 2              # [rad] AscentLaw.kick
+G_Y_PLANE = 3           # (3) [1] AscentLaw.y_plane, the launch-plane normal (ECI)
+G_HAS_UPPER = 6         # 1: AscentLaw.upper is set, else 0
+G_UPPER_T0 = 7          # [s] PitchProgramme.t0
+G_UPPER_THETA0 = 8      # [rad] PitchProgramme.theta0
+G_UPPER_RATE = 9        # [rad/s] PitchProgramme.rate
+G_NORMAL = 10           # (3) [1] the target-plane normal: PitchProgramme.normal,
+#                         CircularisationLaw.normal
+N_GUIDANCE_PARAMS = G_NORMAL + 3
 
 
 def frame(x: F, y_hint: F) -> F:
@@ -153,11 +171,13 @@ class AscentLaw:
 
     def packed(self) -> tuple[int, F]:
         p = np.zeros(N_GUIDANCE_PARAMS)
-        p[0:3] = self.t_kick, self.t_kick_end, self.kick
-        p[3:6] = self.y_plane
+        p[G_T_KICK], p[G_T_KICK_END], p[G_KICK] = self.t_kick, self.t_kick_end, self.kick
+        p[G_Y_PLANE:G_Y_PLANE + 3] = self.y_plane
         if self.upper is not None:
-            p[6:10] = 1.0, self.upper.t0, self.upper.theta0, self.upper.rate
-            p[10:13] = self.upper.normal
+            p[G_HAS_UPPER] = 1.0
+            p[G_UPPER_T0], p[G_UPPER_THETA0] = self.upper.t0, self.upper.theta0
+            p[G_UPPER_RATE] = self.upper.rate
+            p[G_NORMAL:G_NORMAL + 3] = self.upper.normal
         return MODE_ASCENT, p
 
 
@@ -184,8 +204,76 @@ class CircularisationLaw:
 
     def packed(self) -> tuple[int, F]:
         p = np.zeros(N_GUIDANCE_PARAMS)
-        p[10:13] = self.normal
+        p[G_NORMAL:G_NORMAL + 3] = self.normal
         return MODE_CIRCULARISE, p
 
 
 GuidanceLaw = AscentLaw | CoastLaw | CircularisationLaw
+
+
+def unpack(mode: int, g: F) -> GuidanceLaw:
+    """The law whose ``packed()`` is (``mode``, ``g``): the inverse of the packers."""
+    if mode == MODE_COAST:
+        return CoastLaw()
+    normal = np.array(g[G_NORMAL:G_NORMAL + 3])
+    if mode == MODE_CIRCULARISE:
+        return CircularisationLaw(normal)
+    upper = PitchProgramme(float(g[G_UPPER_T0]), float(g[G_UPPER_THETA0]),
+                           float(g[G_UPPER_RATE]), normal) if g[G_HAS_UPPER] else None
+    return AscentLaw(float(g[G_T_KICK]), float(g[G_T_KICK_END]), float(g[G_KICK]),
+                     np.array(g[G_Y_PLANE:G_Y_PLANE + 3]), upper)
+
+
+# ----------------------------------------------------------------------------- compiled
+
+@njit(cache=True)
+def v_go_kernel(r, v, normal):  # pragma: no cover - compiled
+    """:func:`v_go` compiled [m/s]."""
+    up = V.div3(r, V.norm3(r))
+    h = V.cross3(normal, up)
+    h = V.div3(h, V.norm3(h))
+    s = math.sqrt(MU / V.norm3(r))
+    return np.array([s * h[0] - v[0], s * h[1] - v[1], s * h[2] - v[2]])
+
+
+@njit(cache=True)
+def command_kernel(t, r, v, mode, g):  # pragma: no cover - compiled
+    """The commanded frame ``C_ci`` (3, 3) of the law (``mode``, ``g``) = ``packed()`` at
+    time ``t`` [s], ECI position ``r`` [m] and velocity ``v`` [m/s]: ``AscentLaw``,
+    ``CoastLaw`` and ``CircularisationLaw.command`` compiled."""
+    if mode == MODE_COAST:
+        return V.frame(v, V.cross3(v, r))
+    if mode == MODE_CIRCULARISE:
+        normal = g[G_NORMAL:G_NORMAL + 3]
+        vg = v_go_kernel(r, v, normal)
+        if V.norm3(vg) > 1e-6:
+            return V.frame(vg, V.cross3(r, vg))
+        return V.frame(vg, normal)
+    up = V.div3(r, V.norm3(r))
+    if g[G_HAS_UPPER] != 0.0 and t >= g[G_UPPER_T0]:
+        th = V.clip(g[G_UPPER_THETA0] + g[G_UPPER_RATE] * (t - g[G_UPPER_T0]), PITCH_MIN,
+                    PITCH_MAX)
+        normal = g[G_NORMAL:G_NORMAL + 3]
+        h = V.cross3(normal, up)
+        h = V.div3(h, V.norm3(h))
+        to_gain = max(V_ORBIT - V.norm3(v), TO_GAIN_MIN)
+        vn = v[0] * normal[0] + v[1] * normal[1] + v[2] * normal[2]
+        yaw = V.clip(-vn / to_gain, -YAW_MAX, YAW_MAX)
+        x = V.comb2(math.cos(th), h, math.sin(th), up)
+        x = np.array([x[0] + yaw * normal[0], x[1] + yaw * normal[1], x[2] + yaw * normal[2]])
+        return V.frame(x, V.cross3(h, up))
+    t_kick, t_kick_end, kick = g[G_T_KICK], g[G_T_KICK_END], g[G_KICK]
+    y0 = g[G_Y_PLANE:G_Y_PLANE + 3]
+    if t < t_kick:
+        return V.frame(up, y0)
+    h = V.cross3(up, y0)
+    if t < t_kick_end:
+        th = math.pi / 2 - kick * (t - t_kick) / (t_kick_end - t_kick)
+        return V.frame(V.comb2(math.cos(th), h, math.sin(th), up), y0)
+    th_hold = math.pi / 2 - kick
+    vrel = np.array([v[0] + OMEGA_E * r[1], v[1] - OMEGA_E * r[0], v[2]])
+    s = (vrel[0] * up[0] + vrel[1] * up[1] + vrel[2] * up[2]) / V.norm3(vrel)
+    fpa = math.asin(V.clip(s, -1.0, 1.0))
+    if fpa > th_hold:
+        return V.frame(V.comb2(math.cos(th_hold), h, math.sin(th_hold), up), y0)
+    return V.frame(vrel, y0)
