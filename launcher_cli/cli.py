@@ -1,14 +1,18 @@
 """Thin Typer commands: parse, call one analysis function, write results, report.
 
-Exit codes: 0 success, 1 analysis failed (numerical), 2 bad usage or bad config, 130
-interrupted (Ctrl-C), 143 terminated (SIGTERM).  No traceback is shown unless ``--debug``
-(or ``LVDYN_DEBUG=1``) is given; a run's outputs (results file and plots) are written into a
+One command per row of :mod:`launcher_cli.registry` (and its aliases), with the options the
+row has.  Exit codes (:mod:`launcher_cli.errors`): 0 success, 1 analysis failed
+(numerical), 2 bad usage or bad config, 3 a requirement missed with ``--fail-on-violation``
+(``RequirementMissed``, after the results are written), 4 ``compare`` found a change
+(``ResultsDiffer``), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).  No traceback is
+shown unless ``--debug`` (or ``LVDYN_DEBUG=1``) is given; a run's outputs (results file and plots) are written into a
 private temporary directory inside the output directory and renamed into place together at
 the end, so a failed or interrupted run leaves nothing behind.
 """
 
 from __future__ import annotations
 
+import numbers
 import os
 import shlex
 import signal
@@ -23,12 +27,26 @@ import typer
 from rich.console import Console
 
 from launcher_cli import __version__
-from launcher_cli.errors import ConfigError, LvdynError
+from launcher_cli.errors import (
+    EXIT_CODES,
+    ConfigError,
+    LvdynError,
+    RequirementMissed,
+    ResultsDiffer,
+)
 from launcher_cli.io.staging import OutputStage, check_output_dir
+from launcher_cli.registry import ANALYSES, Analysis
 
-_EXIT_CODES = ("Exit codes: 0 success; 1 the analysis failed numerically; 2 bad usage, bad "
-               "config or bad output directory; 130 interrupted (Ctrl-C); 143 terminated. "
-               "Add --debug before the subcommand for a traceback.")
+
+def _exit_codes(*extra: int) -> str:
+    """The exit codes every command has, and ``extra`` ones (3 a missed requirement, 4
+    compare's change), for the help texts."""
+    return ("Exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()
+                                       if k not in (3, 4) or k in extra)
+            + ". Add --debug before the subcommand for a traceback.")
+
+
+_EXIT_CODES = _exit_codes()
 
 app = typer.Typer(name="lvdyn", no_args_is_help=True, add_completion=False,
                   pretty_exceptions_show_locals=False,
@@ -78,9 +96,8 @@ def _main(version: Annotated[bool, typer.Option("--version", callback=_version,
 
 
 def _fail(exc: LvdynError) -> typer.Exit:
-    kind = "config error" if exc.exit_code == 2 else "analysis failed"
     for line in str(exc).splitlines():
-        err.print(f"[bold red]{kind}:[/] {_esc(line)}", markup=True)
+        err.print(f"[bold red]{exc.kind}:[/] {_esc(line)}", markup=True)
     return typer.Exit(exc.exit_code)
 
 
@@ -301,19 +318,13 @@ def validate(config: ConfigArg, sets: SetOpt = None) -> None:
 
 
 def _preflight(loaded: Any) -> None:
-    """The pre-computation checks (``check(loaded)``) of every analysis module whose config
-    section (``analyses.<module>``) the config file names."""
-    import importlib
+    """The pre-computation checks (``check(loaded)``) of every analysis whose config
+    section (``analyses.<section>``) the config file names."""
+    from launcher_cli.registry import ANALYSES, resolve
 
-    seen = set()
-    for module in [a[2] for a in _ANALYSES] + ["sdre_fos", "margins"]:
-        if module in seen or ("analyses", module) not in loaded.locations:
-            continue
-        seen.add(module)
-        check = getattr(importlib.import_module(f"launcher_cli.analyses.{module}"), "check",
-                        None)
-        if check is not None:
-            check(loaded)
+    for a in ANALYSES:
+        if a.check is not None and ("analyses", a.section) in loaded.locations:
+            resolve(a.check)(loaded)
 
 
 @app.command(epilog="Example: lvdyn show results/launcher/modes.h5\n\n" + _EXIT_CODES)
@@ -325,229 +336,196 @@ def show(results: Annotated[Path, typer.Argument(help="an lvdyn .h5 results file
         _write_plain(describe(results))
 
 
-def _lazy(module: str, name: str) -> Callable[..., Any]:
-    """``module.name``, imported on first call: a config or output-directory error is
-    reported before the analysis and plotting libraries are even imported."""
+def _lazy(dotted: str) -> Callable[..., Any]:
+    """The function a registry path names, imported on first call: a config or
+    output-directory error is reported before the analysis and plotting libraries are even
+    imported."""
 
     def call(*args: Any, **kw: Any) -> Any:
-        import importlib
+        from launcher_cli.registry import resolve
 
-        return getattr(importlib.import_module(module), name)(*args, **kw)
+        return resolve(dotted)(*args, **kw)
 
     return call
 
 
-class _lazy_module:  # noqa: N801 - used like a module
-    """A module imported on first attribute access (config errors come before the
-    heavy imports)."""
-
-    def __init__(self, name: str) -> None:
-        self._name = name
-
-    def __getattr__(self, attr: str) -> Any:
-        import importlib
-
-        return getattr(importlib.import_module(self._name), attr)
-
-
-def _analysis_command(sub: str, module: str, plots: str, plotter: str,
-                      infeasible: bool = False):
-    """A Typer command for an analysis: ``launcher_cli.analyses.<module>.run`` and
-    ``launcher_cli.io.<plots>.<plotter>`` (imported on call, to keep start-up light).
-    ``infeasible``: the command takes ``--allow-infeasible`` and otherwise exits 1 (after
-    writing its results) when the module's ``infeasible(result)`` lists missed requirements,
-    and takes ``--trajectory FILE`` (the flight points from that trajectory results file, the
-    module's ``run(..., trajectory=FILE)``) instead of flying the ascent again."""
-
-    def command(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-                no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-                quiet: QuietOpt = False, allow_infeasible: bool = True,
-                trajectory: Path | None = None) -> None:
-        analysis = _lazy(f"launcher_cli.analyses.{module}", "run")
-
-        def run(loaded: Any, progress: Any = None) -> Any:
-            if trajectory is None:
-                return analysis(loaded, progress)
-            return analysis(loaded, progress, trajectory=trajectory)
-
-        plot = _lazy(f"launcher_cli.io.{plots}", plotter)
-        result = _run(sub, config, out_dir, sets, no_plots, plot_format, quiet, run, plot)
-        misses = _lazy(f"launcher_cli.analyses.{module}", "infeasible")(result) \
-            if infeasible else []
-        if misses and not allow_infeasible:
-            for line in misses:
-                err.print(f"analysis failed: requirement missed: {line}", markup=False,
-                          soft_wrap=True)
-            err.print("(results written; --allow-infeasible exits 0)", markup=False)
-            raise typer.Exit(1)
-
-    if not infeasible:
-        def plain(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-                  no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-                  quiet: QuietOpt = False) -> None:
-            command(config, out_dir, sets, no_plots, plot_format, quiet)
-        return plain
-
-    def gated(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-              trajectory: Annotated[Path | None, typer.Option(
-                  "--trajectory", help="take the flight points from this trajectory results "
-                  "file (same vehicle and mission) instead of flying the ascent")] = None,
-              allow_infeasible: Annotated[bool, typer.Option(
-                  "--allow-infeasible", help="exit 0 even when the best design misses a "
-                  "requirement")] = False,
-              no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-              quiet: QuietOpt = False) -> None:
-        command(config, out_dir, sets, no_plots, plot_format, quiet, allow_infeasible,
-                trajectory)
-    return gated
-
-
-def _epilog(name: str, sub: str, module: str) -> str:
+def _epilog(a: Analysis) -> str:
     """Help epilog of an analysis command: an example, its config section, its outputs,
     the exit codes."""
-    return (f"Example: lvdyn {name} configs/launcher.yaml --out results/run1 --set "
-            f"analyses.{module}.KEY=VALUE\n\n"
-            f"Config section: analyses.{module} (see docs/"
-            f"{ {'hopf': 'hopf-locus'}.get(name, name)}.md); check a "
-            f"config with 'lvdyn validate CONFIG.yaml'.\n\n"
-            f"Writes OUT/{sub}.h5 and plots OUT/{sub}_<what>.<format>, all or nothing.\n\n"
-            + _EXIT_CODES)
+    example = f"Example: lvdyn {a.name} configs/launcher.yaml --out results/run1"
+    if a.trajectory:
+        example += " --trajectory results/launcher/trajectory.h5"
+    if a.requirements:
+        example += " --fail-on-violation"
+    text = (f"{example} --set analyses.{a.section}.KEY=VALUE\n\n"
+            f"Config section: analyses.{a.section} (see {a.doc}); check a config with "
+            f"'lvdyn validate CONFIG.yaml'.\n\n"
+            f"Writes OUT/{a.results_file} and plots OUT/{a.name}_<what>.<format>, all or "
+            "nothing.")
+    if a.campaign:
+        text += (f" With --monte-carlo N: OUT/{a.name}_campaign.h5 (docs/campaigns.md), "
+                 "kept as OUT/" + a.name + "_campaign.partial.h5 for --resume when "
+                 "interrupted.")
+    if a.requirements:
+        text += ("\n\nRequirements: a missed one exits 3 with --fail-on-violation, after "
+                 "the results are written; without it the run exits 0 and the results file "
+                 "and the report hold the verdicts.")
+    return text + "\n\n" + _exit_codes(3 if a.requirements else 0)
+
+TrajectoryOpt = Annotated[Path | None, typer.Option(
+    "--trajectory", help="take the flight points from this trajectory results file (same "
+    "vehicle and mission) instead of flying the ascent", show_default=False)]
+FailOpt = Annotated[bool, typer.Option(
+    "--fail-on-violation", help="exit 3 when a requirement is missed (after writing the "
+    "results)")]
+AllowOpt = Annotated[bool, typer.Option(
+    "--allow-infeasible", hidden=True, help="no effect: a missed requirement exits 0 unless "
+    "--fail-on-violation (kept for old scripts)")]
 
 
-# (command name, results name, analysis module, plot module, plot function, help)
-_ANALYSES = [
-    ("modes", "modes", "modes", "modes_plots", "plot_modes",
-     "Free-free bending modes of the vehicle at flight-time slices."),
-    ("hopf-locus", "hopf", "hopf", "hopf_plots", "plot_hopf",
-     "Slosh-vehicle stability: Hopf locus over the two tanks' fill, drain-out paths."),
-    ("hopf", "hopf", "hopf", "hopf_plots", "plot_hopf", "Alias of hopf-locus."),
-    ("trajectory", "trajectory", "trajectory", "trajectory_plots", "plot_trajectory",
-     "6-DOF ascent to orbit and the flight conditions the other analyses use."),
-    ("filter-opt", "filter_opt", "filter_opt", "filter_opt_plots", "plot_filter_opt",
-     "Bending filters by constrained optimisation over every flight slice and dispersion "
-     "(exit 1 when the best design misses a requirement, unless --allow-infeasible).", True),
-]
-for _name, _sub, _module, _plots, _plotter, _help, *_gate in _ANALYSES:
-    if _name != "trajectory":          # below: with the campaign options
-        app.command(_name, help=_help, epilog=_epilog(_name, _sub, _module))(
-            _analysis_command(_sub, _module, _plots, _plotter, *_gate))
+def _seed_opt(section: str) -> Any:
+    return Annotated[int | None, typer.Option(
+        "--seed", help=f"seed of the campaign (with --monte-carlo); without it, "
+        f"analyses.{section}.seed where that section has one \\[default: "
+        f"analyses.{section}.seed, else 0]", show_default=False)]
 
 
-@app.command("trajectory", epilog=_epilog("trajectory", "trajectory", "trajectory"))
-def trajectory(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-               monte_carlo: McOpt = None,
-               seed: Annotated[int, typer.Option("--seed", help="campaign seed")] = 0,
-               workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
-               resume: ResumeOpt = False, chunk: ChunkOpt = None,
-               no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-               quiet: QuietOpt = False) -> None:
-    """6-DOF ascent to orbit and the flight conditions the other analyses use; with
-    --monte-carlo N, N dispersed ascents (mission.dispersions)."""
-    if monte_carlo is None:
+def _section_has_seed(section: str) -> bool:
+    """Whether the settings of ``analyses.<section>`` have a ``seed`` field."""
+    from launcher_cli.config.schema import Analyses
+
+    ann = Analyses.model_fields[section].annotation
+    return any("seed" in getattr(c, "model_fields", {})
+               for c in (getattr(ann, "__args__", None) or (ann,)))
+
+
+def _normalised_misses(missed: Any) -> list[str]:
+    """A requirements function's answer as lines: a list of lines, or a number of misses."""
+    if isinstance(missed, numbers.Integral):
+        return [f"{int(missed)} slice-case(s) miss a requirement"] if missed else []
+    return [str(m) for m in missed]
+
+
+def _fail_on_misses(a: Analysis, misses: list[str], fail: bool, quiet: bool) -> None:
+    """The one rule for a missed requirement: with ``--fail-on-violation``,
+    :class:`RequirementMissed` (exit 3, the results already written); without, exit 0 and
+    a note on stderr."""
+    if not misses:
+        return
+    if fail:
+        with _guard():
+            raise RequirementMissed([*misses, f"(results written; {a.name} without "
+                                               "--fail-on-violation exits 0)"])
+    if not quiet:
+        err.print(f"note: {len(misses)} requirement verdict(s) failed ({misses[0]}"
+                  f"{', ...' if len(misses) > 1 else ''}); --fail-on-violation exits 3",
+                  markup=False)
+
+
+def _campaign_misses(outcome: Any) -> list[str]:
+    """The requirements some samples of a campaign missed (campaigns whose statistics have
+    requirement probabilities)."""
+    st = outcome.stats
+    if "requirement_names" not in st:
+        return []
+    return [f"{name}: met by {int(n_met)} of {int(st['n_ok'][0])} samples"
+            for name, n_met in zip(st["requirement_names"][0], st["n_met"][0], strict=True)
+            if n_met < st["n_ok"][0]]
+
+
+def _analysis_command(a: Analysis) -> Callable[..., None]:
+    """The Typer command of one registry row: the common options, plus ``--trajectory``,
+    the campaign options and ``--fail-on-violation`` where the row has them."""
+    seed_in_section = None
+
+    def command(config: Path, out_dir: str | None = None, sets: list[str] | None = None,
+                trajectory: Path | None = None, monte_carlo: int | None = None,
+                seed: int | None = None, workers: int | None = None,
+                scheduler: str | None = None, resume: bool = False, chunk: int | None = None,
+                fail_on_violation: bool = False, allow_infeasible: bool = False,
+                no_plots: bool = False, plot_format: PlotFormat = PlotFormat.png,
+                quiet: bool = False) -> None:
+        nonlocal seed_in_section
+        extra = list(sets or [])
+        if seed is not None and seed_in_section is None:
+            seed_in_section = _section_has_seed(a.section)
+        if monte_carlo is not None:
+            plan_fn = _lazy(a.campaign or "")
+
+            def plan(loaded: Any, step: Any) -> Any:
+                import inspect
+
+                from launcher_cli.registry import resolve
+
+                s = seed
+                if s is None:
+                    st = getattr(loaded.config.analyses, a.section, None)
+                    s = getattr(st, "seed", 0) if st is not None else 0
+                params = inspect.signature(resolve(a.campaign or "")).parameters
+                kw: dict[str, Any] = {}
+                if "trajectory" in params:
+                    kw["trajectory"] = trajectory
+                if "progress" in params:
+                    kw["progress"] = step
+                return plan_fn(loaded, monte_carlo, s, **kw)
+
+            outcome = _campaign(a.name, config, out_dir, extra, no_plots, plot_format,
+                                quiet, plan, workers, scheduler, resume, chunk)
+            _fail_on_misses(a, _campaign_misses(outcome), fail_on_violation, quiet)
+            return
         _campaign_flags_need_monte_carlo(workers, scheduler, resume, chunk)
-        _analysis_command("trajectory", "trajectory", "trajectory_plots", "plot_trajectory")(
-            config, out_dir, sets, no_plots, plot_format, quiet)
-        return
-    cases = _lazy_module("launcher_cli.analyses.campaign_cases")
-    _campaign("trajectory", config, out_dir, sets, no_plots, plot_format, quiet,
-              lambda loaded, step: cases.trajectory_plan(loaded, monte_carlo, seed),
-              workers, scheduler, resume, chunk)
+        if seed is not None:
+            if not seed_in_section:
+                err.print(f"config error: --seed is the campaign seed of {a.name}: it needs "
+                          "--monte-carlo N", markup=False)
+                raise typer.Exit(2)
+            extra.append(f"analyses.{a.section}.seed={seed}")
+        analysis = _lazy(a.run)
+
+        def runner(loaded: Any, progress: Any = None) -> Any:
+            if a.trajectory:
+                return analysis(loaded, progress, trajectory=trajectory)
+            return analysis(loaded, progress)
+
+        result = _run(a.name, config, out_dir, extra, no_plots, plot_format, quiet, runner,
+                      _lazy(a.plot))
+        if a.requirements:
+            _fail_on_misses(a, _normalised_misses(_lazy(a.requirements)(result)),
+                            fail_on_violation, quiet)
+
+    import inspect
+
+    options: list[tuple[str, Any, Any]] = [
+        ("config", ConfigArg, inspect.Parameter.empty), ("out_dir", OutOpt, None),
+        ("sets", SetOpt, None)]
+    if a.trajectory:
+        options.append(("trajectory", TrajectoryOpt, None))
+    if a.campaign:
+        options += [("monte_carlo", McOpt, None), ("seed", _seed_opt(a.section), None),
+                    ("workers", WorkersOpt, None), ("scheduler", SchedulerOpt, None),
+                    ("resume", ResumeOpt, False), ("chunk", ChunkOpt, None)]
+    if a.requirements:
+        options.append(("fail_on_violation", FailOpt, False))
+        if a.name == "filter-opt":          # its former opt-out, now the default
+            options.append(("allow_infeasible", AllowOpt, False))
+    options += [("no_plots", NoPlotsOpt, False), ("plot_format", FmtOpt, PlotFormat.png),
+                ("quiet", QuietOpt, False)]
+
+    def cli(**kw: Any) -> None:
+        command(**kw)
+
+    cli.__signature__ = inspect.Signature([  # type: ignore[attr-defined]
+        inspect.Parameter(n, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=d, annotation=t)
+        for n, t, d in options])
+    cli.__annotations__ = {n: t for n, t, _ in options}
+    cli.__doc__ = a.help
+    return cli
 
 
-@app.command("sdre-fos-sim", epilog=_epilog("sdre-fos-sim", "sdre-fos-sim", "sdre_fos"))
-def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-                 trajectory: Annotated[Path | None, typer.Option(
-                     "--trajectory", help="the launcher plant's flight point from this "
-                     "trajectory results file (same vehicle and mission)")] = None,
-                 monte_carlo: McOpt = None,
-                 seed: Annotated[int | None, typer.Option(
-                     "--seed", help="seed (analyses.sdre_fos.seed; of the campaign with "
-                     "--monte-carlo) [default: analyses.sdre_fos.seed]",
-                     show_default=False)] = None,
-                 workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
-                 resume: ResumeOpt = False, chunk: ChunkOpt = None,
-                 no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-                 quiet: QuietOpt = False) -> None:
-    """Nonlinear SDRE autopilot from output samples (FOS), on nominal and uncertain plants;
-    with --monte-carlo N, N dispersed launcher plants (vehicle.dispersions)."""
-    if monte_carlo is not None:
-        cases = _lazy_module("launcher_cli.analyses.sdre_fos")
-
-        def plan(loaded: Any, step: Any) -> Any:
-            st = loaded.config.analyses.sdre_fos
-            s = seed if seed is not None else (st.seed if st is not None else 0)
-            return cases.sdre_plan(loaded, monte_carlo, s, trajectory)
-
-        _campaign("sdre_fos", config, out_dir, sets, no_plots, plot_format, quiet, plan,
-                  workers, scheduler, resume, chunk)
-        return
-    _campaign_flags_need_monte_carlo(workers, scheduler, resume, chunk)
-    if seed is not None:                  # the seed of the analysis' noise and dispersions
-        sets = [*(sets or []), f"analyses.sdre_fos.seed={seed}"]
-    run = _lazy("launcher_cli.analyses.sdre_fos", "run")
-
-    def runner(loaded: Any, progress: Any = None) -> Any:
-        return run(loaded, progress, trajectory=trajectory)
-
-    _run("sdre-fos-sim", config, out_dir, sets, no_plots, plot_format, quiet, runner,
-         _lazy("launcher_cli.io.sdre_plots", "plot_sdre"))
-
-
-@app.command("margins", epilog="Example: lvdyn margins configs/launcher.yaml --trajectory "
-             "results/launcher/trajectory.h5 --fail-on-violation\n\nConfig: "
-             "analyses.margins (docs/margins.md).\n\n" + _EXIT_CODES
-             + " 3 a requirement is missed (with --fail-on-violation).")
-def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
-            trajectory: Annotated[Path | None, typer.Option(
-                "--trajectory", help="take the flight points from this trajectory results "
-                "file (it must come from the same vehicle and mission)")] = None,
-            monte_carlo: McOpt = None,
-            seed: Annotated[int | None, typer.Option(
-                "--seed", help="campaign seed [default: analyses.margins.seed]",
-                show_default=False)] = None,
-            workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
-            resume: ResumeOpt = False, chunk: ChunkOpt = None,
-            fail_on_violation: Annotated[bool, typer.Option(
-                "--fail-on-violation", help="exit 3 when any requirement is missed")] = False,
-            no_plots: NoPlotsOpt = False, plot_format: FmtOpt = PlotFormat.png,
-            quiet: QuietOpt = False) -> None:
-    """Stability margins of the pitch loop over flight time and dispersions; with
-    --monte-carlo N, a campaign of N dispersed vehicles (margins_campaign.h5; the config's
-    analyses.margins.monte_carlo instead adds cases to margins.h5).
-
-    Exit codes: 0 done, 1 numerical failure (or a failed campaign sample), 2 bad input, 3 a
-    requirement is missed (with --fail-on-violation).
-    """
-    m = _lazy_module("launcher_cli.analyses.margins")
-    extra = list(sets or [])
-    if monte_carlo is not None:
-        def plan(loaded: Any, step: Any) -> Any:
-            s = seed if seed is not None else loaded.config.analyses.margins.seed
-            return m.campaign_plan(loaded, monte_carlo, s, trajectory, step)
-
-        outcome = _campaign("margins", config, out_dir, extra, no_plots, plot_format, quiet,
-                            plan, workers, scheduler, resume, chunk)
-        missed = [name for name, n_met in zip(outcome.stats["requirement_names"][0],
-                                              outcome.stats["n_met"][0], strict=True)
-                  if n_met < outcome.stats["n_ok"][0]]
-        if fail_on_violation and missed:
-            err.print(f"requirements missed by some samples: {', '.join(missed)} "
-                      "(--fail-on-violation)", markup=False)
-            raise typer.Exit(3)
-        return
-    _campaign_flags_need_monte_carlo(workers, scheduler, resume, chunk)
-    if seed is not None:
-        extra.append(f"analyses.margins.seed={seed}")
-
-    def runner(loaded: Any, progress: Any = None) -> Any:
-        return m.run(loaded, progress, trajectory=trajectory)
-
-    result = _run("margins", config, out_dir, extra, no_plots, plot_format, quiet, runner,
-                  _lazy("launcher_cli.io.margins_plots", "plot_margins"))
-    if fail_on_violation and m.violations(result):
-        err.print(f"requirements missed in {m.violations(result)} slice-case(s) "
-                  "(--fail-on-violation)", markup=False)
-        raise typer.Exit(3)
+for _a in ANALYSES:
+    for _cmd in (_a.name, *_a.aliases):
+        app.command(_cmd, help=_a.help if _cmd == _a.name else f"Alias of {_a.name}.",
+                    epilog=_epilog(_a))(_analysis_command(_a))
 
 
 @app.command()
@@ -570,7 +548,7 @@ def report(results: Annotated[Path, typer.Argument(help="results directory", sho
     out.print(f"wrote {page}" + (f" and {summary}" if summary else ""))
 
 
-@app.command()
+@app.command(epilog=_exit_codes(4))
 def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A",
                                               show_default=False)],
             b: Annotated[Path, typer.Argument(help="results directory (or .h5) B",
@@ -588,7 +566,8 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
     except LvdynError as exc:
         raise _fail(exc) from None
     render_comparison(cmp, out, as_json)
-    raise typer.Exit(4 if cmp.changed else 0)
+    if cmp.changed:
+        raise _fail(ResultsDiffer(f"{len(cmp.changes)} change(s) beyond tolerance"))
 
 
 def main() -> None:

@@ -1,24 +1,40 @@
 """Exceptions shared by every layer, mapped to exit codes by the CLI.
 
-``ConfigError`` (exit 2) is bad input; ``AnalysisError`` (exit 1) is a numerical failure
-(a singular matrix, a non-converged continuation, an uncontrollable SDC point).
+=====  ==========================  ====================================================
+exit   exception                   meaning
+=====  ==========================  ====================================================
+1      ``AnalysisError``           a numerical failure (a singular matrix, a
+                                   non-converged continuation, an uncontrollable SDC
+                                   point), or an internal error
+2      ``ConfigError``             bad input: usage, config, output directory
+3      ``RequirementMissed``       a requirement is missed and ``--fail-on-violation``
+                                   was given (the results are written first)
+4      ``ResultsDiffer``           ``lvdyn compare``: the two runs differ beyond
+                                   tolerance
+=====  ==========================  ====================================================
+
+130 (Ctrl-C) and 143 (SIGTERM) are signals, not exceptions of lvdyn.
 """
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "AnalysisError", "LvdynError"]
+__all__ = ["ConfigError", "AnalysisError", "LvdynError", "RequirementMissed",
+           "ResultsDiffer", "EXIT_CODES"]
 
 
 class LvdynError(Exception):
-    """Base class of lvdyn's own errors."""
+    """Base class of lvdyn's own errors; ``exit_code`` is the process' exit status."""
 
     exit_code = 1
+    #: the word the CLI prints before the message
+    kind = "analysis failed"
 
 
 class ConfigError(LvdynError):
     """Bad input: the message names the file, the key path and, where known, the line."""
 
     exit_code = 2
+    kind = "config error"
 
     def __init__(self, problems: list[str] | str):
         if isinstance(problems, str):
@@ -31,3 +47,31 @@ class AnalysisError(LvdynError):
     """A numerical failure: the message says what failed and where."""
 
     exit_code = 1
+
+
+class RequirementMissed(LvdynError):
+    """A requirement is missed and the user asked to fail on it (``--fail-on-violation``).
+
+    Raised after the results are written: the results file holds every verdict."""
+
+    exit_code = 3
+    kind = "requirement missed"
+
+
+class ResultsDiffer(LvdynError):
+    """``lvdyn compare``: something changed beyond the tolerance between the two runs."""
+
+    exit_code = 4
+    kind = "results differ"
+
+
+#: exit status -> meaning, for the help texts (the README and docs/errors.md list the same)
+EXIT_CODES = {
+    0: "success",
+    1: "the analysis failed numerically (or an internal error)",
+    2: "bad usage, bad config or bad output directory",
+    3: "a requirement is missed (with --fail-on-violation; results written)",
+    4: "lvdyn compare: the results differ beyond tolerance",
+    130: "interrupted (Ctrl-C)",
+    143: "terminated (SIGTERM)",
+}

@@ -734,13 +734,13 @@ def infeasible(result: AnalysisResult) -> list[str]:
 def run(loaded: LoadedConfig, progress: Progress | None = None,
         trajectory: Path | None = None) -> AnalysisResult:
     res = compute(loaded, progress, trajectory)
-    out = AnalysisResult("filter_opt", payload=res)
+    out = AnalysisResult("filter-opt", payload=res)
     _write(res, out, loaded)
     return out
 
 
 def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> None:
-    g = "/filter_opt"
+    g = "/filter-opt"
     prob, opt = res.problem, res.optimum
     out.add(f"{g}/x", opt.x, "1", "free parameters (SI: rad s-1, 1, s or rad rad-1, see names)")
     out.add(f"{g}/x_initial", res.x0, "1", "initial design")

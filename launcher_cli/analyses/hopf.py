@@ -198,7 +198,7 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
     assert cfg.vehicle is not None and cfg.vehicle.upper_module is not None
     names = [t.name for t in cfg.vehicle.upper_module.tanks]
     res = compute_hopf(sv, cfg.analyses.hopf, progress, names)
-    out = AnalysisResult("hopf", payload=res)
+    out = AnalysisResult("hopf-locus", payload=res)
     pts, freq, branch, normal = [], [], [], []
     for k, br in enumerate(res.locus.branches):
         for u, (lam, _), gr in zip(br.points, br.tokens, br.gradients, strict=True):
@@ -207,19 +207,19 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
             branch.append(k)
             normal.append(gr / np.linalg.norm(gr))
     p = np.array(pts).reshape(-1, 2)
-    TK, PT = "/hopf/tank", "/hopf/locus/point"
+    TK, PT = "/hopf-locus/tank", "/hopf-locus/locus/point"
     out.add(TK, np.array([1, 2]), "1", "tank index (1: the first tank listed)", dims=(TK,))
     out.add(PT, np.arange(len(p)), "1", "locus point index", dims=(PT,))
-    out.add("/hopf/locus/eps1", p[:, 0], "1", f"fill fraction of tank 1 ({names[0]})",
+    out.add("/hopf-locus/locus/eps1", p[:, 0], "1", f"fill fraction of tank 1 ({names[0]})",
             dims=(PT,))
-    out.add("/hopf/locus/eps2", p[:, 1], "1", f"fill fraction of tank 2 ({names[1]})",
+    out.add("/hopf-locus/locus/eps2", p[:, 1], "1", f"fill fraction of tank 2 ({names[1]})",
             dims=(PT,))
-    out.add("/hopf/locus/frequency", np.array(freq), "Hz", "crossing frequency", dims=(PT,))
-    out.add("/hopf/locus/branch", np.array(branch, dtype=np.int64), "1", "branch index",
+    out.add("/hopf-locus/locus/frequency", np.array(freq), "Hz", "crossing frequency", dims=(PT,))
+    out.add("/hopf-locus/locus/branch", np.array(branch, dtype=np.int64), "1", "branch index",
             dims=(PT,))
-    out.add("/hopf/locus/unstable_normal", np.array(normal).reshape(-1, 2), "1",
+    out.add("/hopf-locus/locus/unstable_normal", np.array(normal).reshape(-1, 2), "1",
             "unit normal pointing to the unstable side (grad Re lambda)", dims=(PT, TK))
-    out.attributes["/hopf/locus"] = {
+    out.attributes["/hopf-locus/locus"] = {
         "n_branches": len(res.locus.branches),
         "branch_ends": "; ".join(f"branch {k}: " + " | ".join(b.ends)
                                  for k, b in enumerate(res.locus.branches)),
@@ -228,37 +228,38 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
         "eigen_evaluations": res.evaluations,
         "non_hopf_crossings": len(res.locus.non_hopf),
     }
-    E1, E2 = "/hopf/map/eps1", "/hopf/map/eps2"
+    E1, E2 = "/hopf-locus/map/eps1", "/hopf-locus/map/eps2"
     out.add(E1, res.map_eps, "1", "fill fraction of tank 1", dims=(E1,))
     out.add(E2, res.map_eps, "1", "fill fraction of tank 2", dims=(E2,))
-    out.add("/hopf/map/max_real", res.map_max_real, "s-1",
+    out.add("/hopf-locus/map/max_real", res.map_max_real, "s-1",
             "max real part of the closed-loop eigenvalues [i_eps2, i_eps1]", dims=(E2, E1))
-    PTM, VT, CT = "/hopf/path/time", "/hopf/path/vertex_time", "/hopf/path/crossings/time"
+    PTM, VT = "/hopf-locus/path/time", "/hopf-locus/path/vertex_time"
+    CT = "/hopf-locus/path/crossings/time"
     out.add(PTM, res.path_time, "s", "time along the path", dims=(PTM,))
-    out.add("/hopf/path/eps1", res.path_eps[:, 0], "1", "fill fraction of tank 1 on the path",
+    out.add("/hopf-locus/path/eps1", res.path_eps[:, 0], "1", "fill fraction of tank 1 on the path",
             dims=(PTM,))
-    out.add("/hopf/path/eps2", res.path_eps[:, 1], "1", "fill fraction of tank 2 on the path",
+    out.add("/hopf-locus/path/eps2", res.path_eps[:, 1], "1", "fill fraction of tank 2 on the path",
             dims=(PTM,))
-    out.add("/hopf/path/max_real", res.path_max_real, "s-1", "max real part along the path",
+    out.add("/hopf-locus/path/max_real", res.path_max_real, "s-1", "max real part along the path",
             dims=(PTM,))
     out.add(VT, res.vertex_time, "s", "time at the path points", dims=(VT,))
-    out.add("/hopf/path/vertex_eps", res.vertex_eps, "1", "configured path points",
+    out.add("/hopf-locus/path/vertex_eps", res.vertex_eps, "1", "configured path points",
             dims=(VT, TK))
     out.add(CT, res.crossing_time, "s", "crossing time", dims=(CT,))
-    out.add("/hopf/path/crossings/eps1", res.crossing_eps[:, 0], "1", "crossing, tank 1 fill",
+    out.add("/hopf-locus/path/crossings/eps1", res.crossing_eps[:, 0], "1", "crossing, tank 1 fill",
             dims=(CT,))
-    out.add("/hopf/path/crossings/eps2", res.crossing_eps[:, 1], "1", "crossing, tank 2 fill",
+    out.add("/hopf-locus/path/crossings/eps2", res.crossing_eps[:, 1], "1", "crossing, tank 2 fill",
             dims=(CT,))
-    out.add("/hopf/path/crossings/direction", res.crossing_direction, "1",
+    out.add("/hopf-locus/path/crossings/direction", res.crossing_direction, "1",
             "+1 becomes unstable, -1 becomes stable", dims=(CT,))
-    ST = "/hopf/simulation/time"
+    ST = "/hopf-locus/simulation/time"
     out.add(ST, res.sim_time, "s", "time", dims=(ST,))
     if len(res.sim_time):
-        out.add("/hopf/simulation/slosh_angle", res.sim_state[:, 2:4], "rad",
+        out.add("/hopf-locus/simulation/slosh_angle", res.sim_state[:, 2:4], "rad",
                 "slosh angle phi_i from the body axis (n_t, n_tanks)", dims=(ST, TK))
-        out.add("/hopf/simulation/theta", res.sim_state[:, 0], "rad", "attitude angle",
+        out.add("/hopf-locus/simulation/theta", res.sim_state[:, 0], "rad", "attitude angle",
                 dims=(ST,))
-    out.attributes["/hopf"] = {"epsilon_definition": "epsilon_i = fill fraction of tank i "
+    out.attributes["/hopf-locus"] = {"epsilon_definition": "epsilon_i = fill fraction of tank i "
                                "(liquid depth / tank height)", "tanks": ",".join(names)}
     nb = len(res.locus.branches)
     out.summary.append(f"Hopf locus: {nb} branch(es), {len(p)} points, "

@@ -480,7 +480,7 @@ def compute_sdre(loaded: LoadedConfig, progress: Progress | None = None,
 
 _UNITS = {"alpha": "rad", "q": "rad s-1", "mach": "1", "gamma": "rad", "theta": "rad",
           "drift_velocity": "m s-1"}
-_GROUP = "/sdre_fos"
+_GROUP = "/sdre-fos-sim"
 
 
 def _input_unit(name: str) -> str:
@@ -611,7 +611,7 @@ def sdre_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | None =
     unused = [k for k in v.dispersions if k not in names]
     notes = [f"  vehicle dispersions the rigid plant does not carry: {', '.join(unused)}"
              ] if unused else []
-    return CampaignPlan("sdre_fos", n, seed, names, pv[:, keep].reshape(n, len(names)), q,
+    return CampaignPlan("sdre-fos-sim", n, seed, names, pv[:, keep].reshape(n, len(names)), q,
                         {k: s for k, (_, _, s) in _SDRE_QUANTITIES.items()}, [],
                         recipe=(loaded, trajectory), prepare=_sdre_prepare,
                         evaluate=_sdre_evaluate, notes=notes)

@@ -7,6 +7,12 @@ and booleans exactly; a change of shape, a dataset or attribute present on one s
 and a change of file type are changes. The run's provenance is not a result and is
 ignored: the root attributes ``created``, ``command`` and ``tool_version`` (the resolved
 config in ``/provenance/config_yaml`` is compared: a different config is a change).
+
+Runs of different format versions compare: every file is read through
+:func:`~launcher_cli.model.conditions.open_results`, which reads a format-2 file under
+today's names (``filter_opt.h5`` pairs with ``filter-opt.h5``, ``/filter_opt`` with
+``/filter-opt``), and the root attribute ``format_version`` is ignored too (a change of
+layout shows as datasets added or removed).
 """
 
 from __future__ import annotations
@@ -20,11 +26,12 @@ import numpy as np
 
 from launcher_cli.errors import ConfigError
 from launcher_cli.io.h5 import open_results
+from launcher_cli.registry import legacy_name
 
 __all__ = ["Change", "Comparison", "compare_runs", "compare_files", "render_comparison",
            "IGNORED_ROOT_ATTRS"]
 
-IGNORED_ROOT_ATTRS = frozenset({"created", "command", "tool_version"})
+IGNORED_ROOT_ATTRS = frozenset({"created", "command", "tool_version", "format_version"})
 #: HDF5 dimension-scale bookkeeping: object references differ between files; the scales a
 #: dataset is labelled with are compared by name instead (``@dims``)
 SCALE_ATTRS = frozenset({"DIMENSION_LIST", "REFERENCE_LIST"})
@@ -230,8 +237,17 @@ def compare_files(pa: Path, pb: Path, rtol: float, atol: float,
     return out, len(common)
 
 
+def _current_name(rel: Path) -> str:
+    """A results file's relative path under today's name: a format-2 file name
+    (``filter_opt.h5``, ``sdre_fos_campaign.h5``) as the analysis' command names it."""
+    stem = rel.stem
+    suffix = "_campaign" if stem.endswith("_campaign") else ""
+    new = legacy_name(stem.removesuffix(suffix))
+    return str(rel.with_name(f"{new}{suffix}.h5") if new else rel)
+
+
 def _results_files(root: Path) -> dict[str, Path]:
-    return {str(p.relative_to(root)): p for p in sorted(root.rglob("*.h5"))
+    return {_current_name(p.relative_to(root)): p for p in sorted(root.rglob("*.h5"))
             if not any(s.startswith(".") for s in p.relative_to(root).parts)}
 
 

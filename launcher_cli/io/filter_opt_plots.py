@@ -37,7 +37,7 @@ def plot_filter_opt(res: FilterOptResult, out_dir: Path, fmt: str = "png") -> li
         ax[1, col].set_ylabel("phase [deg]")
         ax[1, col].set_xlabel("omega [rad/s]")
         ax[0, col].legend(fontsize=8)
-    paths.append(save_figure(fig, out_dir, "filter_opt", "bode", fmt))
+    paths.append(save_figure(fig, out_dir, "filter-opt", "bode", fmt))
 
     fig, ax = new_figure(width=8, height=6)
     for tag, style in (("before", "--"), ("after", "-")):
@@ -51,7 +51,7 @@ def plot_filter_opt(res: FilterOptResult, out_dir: Path, fmt: str = "png") -> li
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("Nichols: worst design case before and after")
-    paths.append(save_figure(fig, out_dir, "filter_opt", "nichols", fmt))
+    paths.append(save_figure(fig, out_dir, "filter-opt", "nichols", fmt))
 
     fig, ax = new_figure(width=8, height=4.5)
     h = res.optimum.history
@@ -61,7 +61,7 @@ def plot_filter_opt(res: FilterOptResult, out_dir: Path, fmt: str = "png") -> li
     ax.set_yscale("symlog", linthresh=1.0)
     ax.grid(True, alpha=0.3)
     ax.set_title("objective history (differential evolution, then SLSQP)")
-    paths.append(save_figure(fig, out_dir, "filter_opt", "history", fmt))
+    paths.append(save_figure(fig, out_dir, "filter-opt", "history", fmt))
 
     if res.pareto:
         fig, ax = new_figure(width=7, height=5)
@@ -79,5 +79,5 @@ def plot_filter_opt(res: FilterOptResult, out_dir: Path, fmt: str = "png") -> li
         ax.set_ylabel("worst mode requirement excess [1] (< 0 met)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-        paths.append(save_figure(fig, out_dir, "filter_opt", "pareto", fmt))
+        paths.append(save_figure(fig, out_dir, "filter-opt", "pareto", fmt))
     return paths

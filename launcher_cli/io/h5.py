@@ -25,7 +25,12 @@ __all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_
 
 # 2.0: sdre-fos-sim results moved from /sim (units "SI" on mixed arrays) to /sdre_fos, one
 # dataset per state and input with UDUNITS units; dimension scales everywhere.
-FORMAT_VERSION = "2.0"
+# 3.0: one spelling per analysis, its command (launcher_cli.registry): filter-opt.h5 holding
+# /filter-opt (was filter_opt.h5, /filter_opt, lvdyn/filter_opt), hopf-locus.h5 holding
+# /hopf-locus (was hopf.h5, /hopf, lvdyn/hopf), /sdre-fos-sim in sdre-fos-sim.h5 (was
+# /sdre_fos), sdre-fos-sim_campaign.h5 (was sdre_fos_campaign.h5).  open_results reads 1.x
+# and 2.x files under these names.
+FORMAT_VERSION = "3.0"
 
 
 def _store(f: h5py.File, path: str, data: Any) -> h5py.Dataset:
@@ -147,6 +152,10 @@ def describe(path: str | Path) -> str:
         if str(f.attrs.get("format_version", "")).startswith("1."):
             lines.append("  layout: format 1 (sdre-fos-sim results under /sim, one array per "
                          "quantity with units 'SI'; format 2 writes /sdre_fos)")
+        if f.driver == "core":
+            lines.append(f"  layout: format {f.attrs.get('format_version', '')} names, read "
+                         f"as today's (the analysis' command for its file type and top "
+                         f"group, {FORMAT_VERSION})")
         f.visititems(visit)
         if "/provenance/config_yaml" not in f:
             raise ConfigError(f"{path}: tagged '{f.attrs.get('filetype')}' but it has no "

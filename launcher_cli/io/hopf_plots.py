@@ -54,7 +54,7 @@ def plot_hopf(res: HopfResult, out: Path, fmt: str) -> list[Path]:
     ax.set_ylabel(f"epsilon_2: fill fraction of tank 2 ({t2}) [1]")
     ax.set_title("Locus of Hopf points over the tanks' fill fractions")
     fig.legend(loc="outside lower center", ncols=3, fontsize=9)
-    paths.append(save_figure(fig, out, "hopf", "locus", fmt))
+    paths.append(save_figure(fig, out, "hopf-locus", "locus", fmt))
 
     if len(res.sim_time):
         fig, (a1, a3, a2) = new_figure(3, 1, 8.5, 8.0, sharex=True)
@@ -77,7 +77,7 @@ def plot_hopf(res: HopfResult, out: Path, fmt: str) -> list[Path]:
         a2.axhline(0, color="0.5", lw=0.8)
         a2.set_ylabel("max Re(lambda) [1/s]")
         a2.set_xlabel("time along the drain-out path [s]")
-        paths.append(save_figure(fig, out, "hopf", "slosh", fmt))
+        paths.append(save_figure(fig, out, "hopf-locus", "slosh", fmt))
 
     fig, ax = new_figure(1, 1, 7.0, 4.5)
     for k, br in enumerate(res.locus.branches):
@@ -90,5 +90,5 @@ def plot_hopf(res: HopfResult, out: Path, fmt: str) -> list[Path]:
     ax.set_title("Crossing frequency along the Hopf locus")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    paths.append(save_figure(fig, out, "hopf", "frequency", fmt))
+    paths.append(save_figure(fig, out, "hopf-locus", "frequency", fmt))
     return paths

@@ -29,6 +29,9 @@ import numpy as np
 
 from launcher_cli import __version__
 from launcher_cli.errors import ConfigError, LvdynError
+from launcher_cli.model.conditions import open_results
+from launcher_cli.registry import ANALYSES as REGISTRY
+from launcher_cli.registry import resolve
 
 __all__ = ["ANALYSES", "Verdict", "Table", "Figure", "Section", "build_report",
            "write_report", "find_results", "command_config"]
@@ -79,16 +82,10 @@ class Section:
     error: str = ""
 
 
-# (kind, title, results file name): the report's sections, in order.  ``kind`` is the
-# filetype without its ``lvdyn/`` prefix, with '_' read as '-'.
-ANALYSES = [
-    ("modes", "Bending modes", "modes.h5"),
-    ("trajectory", "Trajectory", "trajectory.h5"),
-    ("margins", "Stability margins", "margins.h5"),
-    ("filter-opt", "Bending-filter optimisation", "filter_opt.h5"),
-    ("hopf", "Slosh stability (Hopf locus)", "hopf.h5"),
-    ("sdre-fos-sim", "SDRE-FOS autopilot simulation", "sdre-fos-sim.h5"),
-]
+#: (kind, title, results file name): the report's sections, in order, one per row of the
+#: table of analyses (:mod:`launcher_cli.registry`); ``kind`` is the analysis' name, its
+#: results file's type without the ``lvdyn/`` prefix.
+ANALYSES = [(a.name, a.title, a.results_file) for a in REGISTRY]
 _TITLES = {k: t for k, t, _ in ANALYSES}
 
 
@@ -119,7 +116,12 @@ def command_config(command: str) -> str:
 
 
 def _kind(f: h5py.File) -> str:
-    return _text(f.attrs.get("filetype", "")).removeprefix("lvdyn/").replace("_", "-")
+    return _text(f.attrs.get("filetype", "")).removeprefix("lvdyn/")
+
+
+def _readers() -> dict[str, Any]:
+    """Each analysis' report section builder, by kind (the registry's ``report``)."""
+    return {a.name: resolve(a.report) for a in REGISTRY}
 
 
 def find_results(root: Path) -> tuple[list[Path], list[str]]:
@@ -142,11 +144,16 @@ def find_results(root: Path) -> tuple[list[Path], list[str]]:
 
 
 def _read_section(path: Path, root: Path) -> Section:
-    from launcher_cli.io import report_sections
-
     rel = path.relative_to(root)
     config = str(rel.parent) if str(rel.parent) != "." else path.stem
-    with h5py.File(path, "r") as f:
+    try:
+        opened = open_results(path)
+    except ConfigError as exc:              # e.g. a format version this lvdyn cannot read
+        with h5py.File(path, "r") as raw:
+            sec = Section(kind=_kind(raw), config=config, path=str(rel))
+        sec.error = f"could not be read ({exc})"
+        return sec
+    with opened as f:
         kind = _kind(f)
         sec = Section(kind=kind, config=config, path=str(rel))
         cmd = _text(f.attrs.get("command", ""))
@@ -160,7 +167,7 @@ def _read_section(path: Path, root: Path) -> Section:
         }
         if "/provenance/config_yaml" in f:
             sec.config_yaml = _text(f["/provenance/config_yaml"][()])
-        reader = report_sections.READERS.get(kind)
+        reader = _readers().get(kind)
         if reader is None:
             sec.notes.append(f"no report section for filetype 'lvdyn/{kind}'; "
                              f"`lvdyn show {rel}` lists its datasets")

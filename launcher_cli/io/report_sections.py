@@ -252,7 +252,7 @@ def _intervals(t: np.ndarray, unstable: np.ndarray) -> list[tuple[float, float]]
 
 
 def read_hopf(f: h5py.File, sec: Section) -> None:
-    g = f["/hopf"]
+    g = f["/hopf-locus"]
     tanks = _s(g.attrs.get("tanks", "tank 1,tank 2")).split(",")
     while len(tanks) < 2:
         tanks.append(f"tank {len(tanks) + 1}")
@@ -290,7 +290,7 @@ def read_hopf(f: h5py.File, sec: Section) -> None:
             sec.notes.append("unstable along the path: " + "; ".join(
                 f"t = {a:.1f} to {b:.1f} s ({b - a:.1f} s)" for a, b in iv))
         sec.verdicts.append(Verdict(
-            "hopf", sec.config, "drain-out path stable",
+            "hopf-locus", sec.config, "drain-out path stable",
             "max Re(lambda) <= 0 all along the path", ok,
             f"max Re(lambda) {pmr[i]:+.3g} s-1" + (
                 f"; unstable for {sum(b - a for a, b in iv):.1f} s" if iv else ""),
@@ -356,15 +356,15 @@ _SDRE_COLS = [("settling_time_s", "settling [s]"), ("overshoot_percent", "oversh
 
 
 class _SdreCase:
-    """One simulated case of either results layout (format 2 ``/sdre_fos``, format 1
-    ``/sim``), as arrays (n, n_states) / (n, n_inputs)."""
+    """One simulated case of either results layout (``/sdre-fos-sim`` as format 3 writes it
+    and open_results reads format 2; format 1 ``/sim``), as arrays (n, n_states) / (n, n_inputs)."""
 
     def __init__(self, f: h5py.File, c: str, i: int, states: list[str], inputs: list[str]):
-        if "/sdre_fos/case" in f:
-            g = f[f"/sdre_fos/cases/{c}"]
-            m = f["/sdre_fos/metrics"]
+        if "/sdre-fos-sim/case" in f:
+            g = f[f"/sdre-fos-sim/cases/{c}"]
+            m = f["/sdre-fos-sim/metrics"]
             self.metrics = {k: float(m[k][i]) for k in m}
-            self.aero = float(f["/sdre_fos/aero_scale"][i]) if "/sdre_fos/aero_scale" in f \
+            self.aero = float(f["/sdre-fos-sim/aero_scale"][i]) if "/sdre-fos-sim/aero_scale" in f \
                 else np.nan
             self.noise = int(g.attrs.get("noise", 0))
 
@@ -392,8 +392,8 @@ class _SdreCase:
 
 
 def read_sdre(f: h5py.File, sec: Section) -> None:
-    new = "/sdre_fos/case" in f
-    g = f["/sdre_fos" if new else "/sim"]
+    new = "/sdre-fos-sim/case" in f
+    g = f["/sdre-fos-sim" if new else "/sim"]
     cases = _strings(g["case"] if new else g["case_names"])
     states = _strings(g["state_names"])
     inputs = _strings(g["input_names"]) if "input_names" in g else ["u"]
@@ -693,7 +693,7 @@ def _zpk_response(z: np.ndarray, p: np.ndarray, gain: float | None, w: np.ndarra
 
 
 def read_filter_opt(f: h5py.File, sec: Section) -> None:
-    g = f["/filter_opt"]
+    g = f["/filter-opt"]
     if "margins_after" in g:
         vs, table, _ = margins_verdicts(g["margins_after"], "filter-opt", sec.config,
                                         "after optimisation: ")
@@ -780,7 +780,7 @@ def read_filter_opt(f: h5py.File, sec: Section) -> None:
 READERS: dict[str, Callable[[h5py.File, Section], None]] = {
     "modes": read_modes,
     "trajectory": read_trajectory,
-    "hopf": read_hopf,
+    "hopf-locus": read_hopf,
     "sdre-fos-sim": read_sdre,
     "margins": read_margins,
     "filter-opt": read_filter_opt,
