@@ -5,9 +5,9 @@ row has.  Exit codes (:mod:`launcher_cli.errors`): 0 success, 1 analysis failed
 (numerical), 2 bad usage or bad config, 3 a requirement missed with ``--fail-on-violation``
 (``RequirementMissed``, after the results are written), 4 ``compare`` found a change
 (``ResultsDiffer``), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).  No traceback is
-shown unless ``--debug`` (or ``LVDYN_DEBUG=1``) is given; a run's outputs (results file and plots) are written into a
-private temporary directory inside the output directory and renamed into place together at
-the end, so a failed or interrupted run leaves nothing behind.
+shown unless ``--debug`` (or ``LVDYN_DEBUG=1``) is given; a run's outputs (results file
+and plots) are written into a private temporary directory inside the output directory and
+renamed into place together at the end, so a failed or interrupted run leaves nothing behind.
 """
 
 from __future__ import annotations
@@ -566,7 +566,9 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
     except LvdynError as exc:
         raise _fail(exc) from None
     render_comparison(cmp, out, as_json)
-    if cmp.changed:
+    if cmp.changed:                         # the table (or the JSON) named the changes
+        if as_json:                         # stdout is the JSON document alone
+            raise typer.Exit(ResultsDiffer.exit_code)
         raise _fail(ResultsDiffer(f"{len(cmp.changes)} change(s) beyond tolerance"))
 
 

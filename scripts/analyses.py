@@ -5,9 +5,10 @@
     python scripts/analyses.py make RESULTS CONFIG...  # Make rules, one per results file
     python scripts/analyses.py time LABEL COMMAND...   # run it, then "[time] LABEL: 4.2 s ..."
 
-A config gets an analysis when its top-level file has the key of ``RULES`` (as the batch
-script always did: a vehicle gets its modes, a mission its trajectory, ``analyses.hopf``
-the Hopf locus ...), and only if this lvdyn has the command. A results file's
+A config gets an analysis when its top-level file has the key of the analysis' row of the
+table of analyses (``launcher_cli.registry``, ``runs_when``: a vehicle gets its modes, a
+mission its trajectory, ``analyses.hopf`` the Hopf locus ...), and only if this lvdyn has
+the command; ``RULES`` is that table, read here. A results file's
 prerequisites are the config, every file it includes (read by the config loader, so
 nested includes count) and the package's analysis sources (``$(ANALYSIS_SRC)``).
 
@@ -30,18 +31,13 @@ import sys
 import time
 from pathlib import Path
 
-# (subcommand, results file, key path in the top-level config file)
-RULES = [
-    ("modes", "modes.h5", ("vehicle",)),
-    ("trajectory", "trajectory.h5", ("mission",)),
-    ("margins", "margins.h5", ("analyses", "margins")),
-    ("filter-opt", "filter_opt.h5", ("analyses", "filter_opt")),
-    ("hopf", "hopf.h5", ("analyses", "hopf")),
-    ("sdre-fos-sim", "sdre-fos-sim.h5", ("analyses", "sdre_fos")),
-]
+from launcher_cli.registry import ANALYSES
+
+# (subcommand, results file, key path in the top-level config file), one per analysis
+RULES = [(a.name, a.results_file, a.runs_when) for a in ANALYSES]
 #: analyses that take --trajectory RESULTS/<stem>/trajectory.h5 after the trajectory run
 #: (their flight points from the same ascent instead of flying it again)
-FROM_TRAJECTORY = {"margins", "filter-opt", "sdre-fos-sim"}
+FROM_TRAJECTORY = {a.name for a in ANALYSES if a.trajectory}
 #: analysis -> the analysis of the same config it runs after, when both are to run (order
 #: only: the first one's results are not an input)
 AFTER = {"filter-opt": "margins"}
@@ -62,7 +58,7 @@ ONE_AT_A_TIME = {"sdre-fos-sim"}
 #: the order ``make -j`` starts them in (the others after, in plan order): the trajectory
 #: first (margins, filter-opt and the launcher's SDRE wait for it), then the longest that
 #: wait for nothing
-FIRST = ("trajectory", "hopf", "sdre-fos-sim")
+FIRST = ("trajectory", "hopf-locus", "sdre-fos-sim")
 
 
 def _commands() -> set[str]:

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Run every available analysis over every shipped config; stop at the first failure and exit
-# with its code (1 numerical failure, 2 bad config; a requirement violation when
+# with its code (1 numerical failure, 2 bad config; 3 a missed requirement when
 # --fail-on-violation is given, which goes to every analysis that takes it).
-# Which analyses a config gets: scripts/analyses.py (the table `make report` uses too).
+# Which analyses a config gets: scripts/analyses.py, from the table of analyses
+# (launcher_cli/registry.py; the one `make report` uses too).
 # Usage: scripts/run_all.sh [--fail-on-violation] [RESULTS_DIR]
 #        (lvdyn and the python it runs on must be on PATH, e.g. PATH=.venv/bin:$PATH)
 set -euo pipefail

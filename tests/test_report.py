@@ -42,12 +42,12 @@ FAST_RUNS = [
                                      "analyses.trajectory.rtol=1e-6",
                                      "analyses.trajectory.output_interval_s=5.0",
                                      "analyses.trajectory.flight_condition_interval_s=20.0"]),
-    ("hopf", "avum.yaml", ["analyses.hopf.grid=11", "analyses.hopf.seed_grid=11",
-                           "analyses.hopf.tolerance=1e-7",
-                           "analyses.hopf.simulation_points=300"]),
+    ("hopf-locus", "avum.yaml", ["analyses.hopf.grid=11", "analyses.hopf.seed_grid=11",
+                                 "analyses.hopf.tolerance=1e-7",
+                                 "analyses.hopf.simulation_points=300"]),
     ("sdre-fos-sim", "sdre_benchmark.yaml", ["analyses.sdre_fos.duration_s=3.0"]),
 ]
-SECTION_IDS = ["summary", "modes", "trajectory", "margins", "filter-opt", "hopf",
+SECTION_IDS = ["summary", "modes", "trajectory", "margins", "filter-opt", "hopf-locus",
                "sdre-fos-sim"]
 
 
@@ -104,18 +104,18 @@ def write_margins(out: Path) -> Path:
 
 
 def write_filter_opt(out: Path) -> Path:
-    res = AnalysisResult("filter_opt")
-    res.add("/filter_opt/x", np.array([0.3, 12.0, 0.7]), "1", "parameters")
+    res = AnalysisResult("filter-opt")
+    res.add("/filter-opt/x", np.array([0.3, 12.0, 0.7]), "1", "parameters")
     for n, wn in (("attitude", 30.0), ("rate", 45.0)):
         z = wn * np.array([-0.05 + 1j, -0.05 - 1j])
         p = wn * np.array([-0.7 + 0.7j, -0.7 - 0.7j])
-        res.add(f"/filter_opt/{n}/zeros", z, "rad s-1", "zeros")
-        res.add(f"/filter_opt/{n}/poles", p, "rad s-1", "poles")
-    res.add("/filter_opt/history/objective", np.array([3.0, 2.0, 1.5, 1.4]), "1", "objective")
-    _margins_group(res, "/filter_opt/margins_before")
-    _margins_group(res, "/filter_opt/margins_after", shift=10.0)   # all met after
-    res.add("/filter_opt/pareto/attenuation", np.array([-20.0, -15.0, -10.0]), "dB", "att")
-    res.add("/filter_opt/pareto/phase_margin", np.array([30.0, 38.0, 45.0]), "deg", "pm")
+        res.add(f"/filter-opt/{n}/zeros", z, "rad s-1", "zeros")
+        res.add(f"/filter-opt/{n}/poles", p, "rad s-1", "poles")
+    res.add("/filter-opt/history/objective", np.array([3.0, 2.0, 1.5, 1.4]), "1", "objective")
+    _margins_group(res, "/filter-opt/margins_before")
+    _margins_group(res, "/filter-opt/margins_after", shift=10.0)   # all met after
+    res.add("/filter-opt/pareto/attenuation", np.array([-20.0, -15.0, -10.0]), "dB", "att")
+    res.add("/filter-opt/pareto/phase_margin", np.array([30.0, 38.0, 45.0]), "deg", "pm")
     return write_results(res, out, "vehicle: synthetic\n",
                          "lvdyn filter-opt configs/launcher.yaml")
 
@@ -200,7 +200,7 @@ def test_report_from_shipped_results(shipped, tmp_path):
     assert not p.errors and not p.stack, (p.errors, p.stack)
     for sid in SECTION_IDS:
         assert sid in p.ids, sid
-    for sub in ("modes-launcher", "modes-avum", "trajectory-launcher", "hopf-avum",
+    for sub in ("modes-launcher", "modes-avum", "trajectory-launcher", "hopf-locus-avum",
                 "sdre-fos-sim-sdre_benchmark", "margins-launcher", "filter-opt-launcher"):
         assert sub in p.ids, sub
     assert "Not run" not in html               # every analysis has a section
@@ -230,7 +230,7 @@ def test_report_from_shipped_results(shipped, tmp_path):
     summ = json.loads(js.read_text(), parse_constant=lambda c: pytest.fail(c))
     got = {(v["analysis"], v["config"], v["requirement"]): v for v in summ["verdicts"]}
     # the shipped drain plan crosses the locus twice: the path is not stable
-    hopf = got[("hopf", "avum", "drain-out path stable")]
+    hopf = got[("hopf-locus", "avum", "drain-out path stable")]
     assert hopf["passed"] is False and hopf["value"] > 0
     assert got[("trajectory", "launcher", "orbit reached against target")]["passed"] is True
     # half the aerodynamics keeps a steady-state error above the 5 mrad band (README)
@@ -273,7 +273,7 @@ def test_missing_analysis_is_one_line_and_still_builds(shipped, tmp_path):
     shutil.copytree(shipped, root)
     (root / "launcher" / "trajectory.h5").unlink()
     (root / "launcher" / "margins.h5").unlink()
-    (root / "launcher" / "filter_opt.h5").unlink()
+    (root / "launcher" / "filter-opt.h5").unlink()
     (root / "junk").mkdir()
     (root / "junk" / "notours.h5").write_bytes(b"not hdf5 at all")
     with h5py.File(root / "junk" / "foreign.h5", "w") as f:
@@ -285,7 +285,7 @@ def test_missing_analysis_is_one_line_and_still_builds(shipped, tmp_path):
     assert not p.errors and not p.stack
     assert html.count("Not run: no trajectory.h5 results file") == 1
     assert "Not run: no margins.h5 results file" in html
-    assert "Not run: no filter_opt.h5 results file" in html
+    assert "Not run: no filter-opt.h5 results file" in html
     assert "junk/notours.h5: not a readable HDF5 file" in html
     assert "junk/foreign.h5: not an lvdyn results file" in html
     for sid in SECTION_IDS:
@@ -419,7 +419,7 @@ def test_sdre_results_of_format_1_are_still_read(shipped, tmp_path):
             g.attrs[k] = v
         g.attrs["format_version"] = "1.0"
         f.copy("/provenance", g)
-        new = f["/sdre_fos"]
+        new = f["/sdre-fos-sim"]
         cases = [c.decode() for c in new["case"][()]]
         states = [c.decode() for c in new["state_names"][()]]
         inputs = [c.decode() for c in new["input_names"][()]]
