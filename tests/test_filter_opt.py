@@ -228,13 +228,13 @@ def run_dir(tmp_path_factory):
 
 def test_results_contract_and_margins_layout(run_dir):
     out, _ = run_dir
-    with h5py.File(out / "filter_opt.h5") as f, h5py.File(out / "filter_opt.h5") as g:
+    with h5py.File(out / "filter-opt.h5") as f, h5py.File(out / "filter-opt.h5") as g:
         for k in ("x", "attitude/zeros", "attitude/poles", "rate/zeros", "rate/poles",
                   "history/objective", "pareto/weight", "pareto/rigid_excess"):
-            assert f"/filter_opt/{k}" in f, k
-        assert f["/filter_opt/attitude/zeros"].dtype.kind == "c"
+            assert f"/filter-opt/{k}" in f, k
+        assert f["/filter-opt/attitude/zeros"].dtype.kind == "c"
         for tag in ("before", "after"):
-            m = f[f"/filter_opt/margins_{tag}"]
+            m = f[f"/filter-opt/margins_{tag}"]
             nt, nc = len(m["time"][()]), len(m["case_names"][()])
             for name in M.MARGIN_NAMES:
                 assert m[name].shape == (nt, nc)
@@ -248,12 +248,12 @@ def test_c1_c2_hold_from_the_returned_poles_and_zeros(run_dir):
     the poles and zeros alone (unit DC gain) at each design case's and each margins case's
     rigid crossover: phase lag <= 10 deg, |gain| <= 1 dB."""
     out, _ = run_dir
-    with h5py.File(out / "filter_opt.h5") as f:
-        wc = np.concatenate([f["/filter_opt/design_cases/exact_after/crossover_frequency"][()],
-                             f["/filter_opt/margins_after/crossover_frequency"][()].ravel()])
+    with h5py.File(out / "filter-opt.h5") as f:
+        wc = np.concatenate([f["/filter-opt/design_cases/exact_after/crossover_frequency"][()],
+                             f["/filter-opt/margins_after/crossover_frequency"][()].ravel()])
         feasible_c2 = "C2" not in run_dir[1]
         for which in ("attitude", "rate"):
-            z, p = f[f"/filter_opt/{which}/zeros"][()], f[f"/filter_opt/{which}/poles"][()]
+            z, p = f[f"/filter-opt/{which}/zeros"][()], f[f"/filter-opt/{which}/poles"][()]
             assert np.all(z.real < 0) and np.all(p.real < 0)
             w = wc[np.isfinite(wc)]
             s = 1j * w[:, None]
@@ -274,9 +274,9 @@ def test_filters_yaml_closes_the_loop_through_lvdyn_margins(run_dir, tmp_path):
     shipped = yaml.safe_load((CONFIGS / "vehicles" / "small_solid.yaml").read_text())
     shipped = shipped["autopilot"]["gains"]
     # the two slices (30 s, 72 s) sit on schedule points 1 and 5: exactly those are free
-    with h5py.File(out / "filter_opt.h5") as f:
-        names = [n.decode() if isinstance(n, bytes) else n for n in f["/filter_opt/x_names"][()]]
-        np.testing.assert_array_equal(f["/filter_opt/gains/attitude"][()], gains["attitude"])
+    with h5py.File(out / "filter-opt.h5") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["/filter-opt/x_names"][()]]
+        np.testing.assert_array_equal(f["/filter-opt/gains/attitude"][()], gains["attitude"])
     assert sorted(n for n in names if n.startswith("gains.")) == [
         "gains.1.attitude", "gains.1.rate", "gains.5.attitude", "gains.5.rate"]
     for k in ("attitude", "rate"):
@@ -289,25 +289,28 @@ def test_filters_yaml_closes_the_loop_through_lvdyn_margins(run_dir, tmp_path):
                             "--set", f"vehicle.autopilot.filters={flow}",
                             "--set", f"vehicle.autopilot.gains={gflow}"])
     assert r.exit_code == 0, r.output
-    with h5py.File(out / "filter_opt.h5") as f, h5py.File(tmp_path / "margins.h5") as g:
+    with h5py.File(out / "filter-opt.h5") as f, h5py.File(tmp_path / "margins.h5") as g:
         for name in (*M.MARGIN_NAMES, "mode_peak_gain"):
             np.testing.assert_allclose(g[f"/margins/{name}"][()],
-                                       f[f"/filter_opt/margins_after/{name}"][()],
+                                       f[f"/filter-opt/margins_after/{name}"][()],
                                        rtol=1e-9, atol=1e-9, equal_nan=True)
         np.testing.assert_array_equal(g["/margins/pass"][()],
-                                      f["/filter_opt/margins_after/pass"][()])
+                                      f["/filter-opt/margins_after/pass"][()])
 
 
-def test_check_cases_table_is_printed_and_infeasible_exits_1(run_dir, tmp_path):
+def test_check_cases_table_is_printed_and_infeasible_exits_3(run_dir, tmp_path):
+    """The one rule for a missed requirement (errors.RequirementMissed): exit 3 with
+    --fail-on-violation, after the results are written; 0 without it."""
     _, text = run_dir
     assert "validation outside the design set" in text and "bending_frequency=+0.3" in text
     r = runner.invoke(app, ["filter-opt", str(CONFIGS / "launcher.yaml"), "--out",
-                            str(tmp_path), "--quiet", "--no-plots", *SMALL])
+                            str(tmp_path), "--quiet", "--no-plots", "--fail-on-violation",
+                            *SMALL])
     if "the optimised filters meet every requirement" in text:
         assert r.exit_code == 0
     else:                                         # the shipped gains cannot meet every one
-        assert r.exit_code == 1 and "requirement missed" in r.output
-        assert (tmp_path / "filter_opt.h5").exists()
+        assert r.exit_code == 3 and "requirement missed" in r.output
+        assert (tmp_path / "filter-opt.h5").exists()
 
 
 @pytest.mark.parametrize("sets,text", [
@@ -331,7 +334,7 @@ def test_bad_input_exit_2(tmp_path, sets, text):
     assert r.exit_code == 2, r.output
     assert text in r.output and "analyses.filter_opt" in r.output
     assert "line" in r.output or "--set" in r.output
-    assert not (tmp_path / "filter_opt.h5").exists()
+    assert not (tmp_path / "filter-opt.h5").exists()
 
 
 def test_filter_opt_file_opens_as_labelled_arrays(run_dir):
@@ -339,6 +342,6 @@ def test_filter_opt_file_opens_as_labelled_arrays(run_dir):
     from .test_hardening import open_groups
 
     out, _ = run_dir
-    g = open_groups(out / "filter_opt.h5")
-    assert g["/filter_opt/margins_after"]["phase_margin"].dims == ("time", "case_names")
-    assert "/filter_opt/history" in g
+    g = open_groups(out / "filter-opt.h5")
+    assert g["/filter-opt/margins_after"]["phase_margin"].dims == ("time", "case_names")
+    assert "/filter-opt/history" in g

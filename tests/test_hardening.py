@@ -450,11 +450,11 @@ def test_hopf_file_opens_as_labelled_arrays(tmp_path):
                  # a 20 s stretch of the drain-out (the layout, not the crossings, is checked)
                  "--set", "analyses.hopf.path=[{eps: [0.9, 0.9]}, "
                           "{eps: [0.9, 0.85], duration_s: 20.0}]").returncode == 0
-    g = open_groups(tmp_path / "hopf.h5")
-    assert g["/hopf/map"]["max_real"].dims == ("eps2", "eps1")
-    assert g["/hopf/locus"]["unstable_normal"].dims == ("point", "tank")
-    assert g["/hopf/path"]["max_real"].dims == ("time",)
-    assert g["/hopf/simulation"]["slosh_angle"].dims == ("time", "tank")
+    g = open_groups(tmp_path / "hopf-locus.h5")
+    assert g["/hopf-locus/map"]["max_real"].dims == ("eps2", "eps1")
+    assert g["/hopf-locus/locus"]["unstable_normal"].dims == ("point", "tank")
+    assert g["/hopf-locus/path"]["max_real"].dims == ("time",)
+    assert g["/hopf-locus/simulation"]["slosh_angle"].dims == ("time", "tank")
     assert all("phony" not in d for ds in g.values() for d in ds.dims)
 
 
@@ -478,12 +478,12 @@ def test_sdre_results_contract(tmp_path):
 
         f.visititems(units)
     g = open_groups(h5)
-    assert list(g["/sdre_fos"]["case"].values) == ["nominal", "aero_150", "aero_50"]
-    assert g["/sdre_fos/metrics"]["peak_control"].dims == ("case",)
-    nominal = g["/sdre_fos/cases/nominal/state"]
+    assert list(g["/sdre-fos-sim"]["case"].values) == ["nominal", "aero_150", "aero_50"]
+    assert g["/sdre-fos-sim/metrics"]["peak_control"].dims == ("case",)
+    nominal = g["/sdre-fos-sim/cases/nominal/state"]
     assert nominal["x1"].dims == ("time",)
-    assert g["/sdre_fos/cases/nominal/fine_state"]["x1"].dims == ("fine_time",)
-    assert g["/sdre_fos/cases/nominal/gain/u"]["x2"].attrs["units"] == "rad"
+    assert g["/sdre-fos-sim/cases/nominal/fine_state"]["x1"].dims == ("fine_time",)
+    assert g["/sdre-fos-sim/cases/nominal/gain/u"]["x2"].attrs["units"] == "rad"
 
 
 def test_show_reads_the_old_layout(tmp_path):

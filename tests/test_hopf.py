@@ -149,7 +149,7 @@ def test_bad_input_exit_2(tmp_path, override, code, text):
                             "--set", override])
     assert r.exit_code == code, r.output
     assert text in r.output
-    assert not (tmp_path / "hopf.h5").exists()
+    assert not (tmp_path / "hopf-locus.h5").exists()
 
 
 def test_no_equilibrium_exits_1(tmp_path):
@@ -159,7 +159,7 @@ def test_no_equilibrium_exits_1(tmp_path):
                             "--set", "vehicle.autopilot.upper_module.disturbance_moment_N_m=5"])
     assert r.exit_code == 1, r.output
     assert "equilibrium" in r.output and "eps =" in r.output
-    assert not (tmp_path / "hopf.h5").exists()
+    assert not (tmp_path / "hopf-locus.h5").exists()
 
 
 def test_launcher_without_tanks_names_the_key(tmp_path):

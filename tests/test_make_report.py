@@ -18,11 +18,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
 
-PLAN = {("modes", "avum"), ("hopf", "avum"), ("modes", "launcher"),
+PLAN = {("modes", "avum"), ("hopf-locus", "avum"), ("modes", "launcher"),
         ("trajectory", "launcher"), ("margins", "launcher"), ("filter-opt", "launcher"),
         ("sdre-fos-sim", "launcher"), ("sdre-fos-sim", "sdre_benchmark")}
-FILES = {"modes": "modes.h5", "hopf": "hopf.h5", "trajectory": "trajectory.h5",
-         "margins": "margins.h5", "filter-opt": "filter_opt.h5",
+# one spelling: the command names its results file (launcher_cli/registry.py)
+FILES = {"modes": "modes.h5", "hopf-locus": "hopf-locus.h5", "trajectory": "trajectory.h5",
+         "margins": "margins.h5", "filter-opt": "filter-opt.h5",
          "sdre-fos-sim": "sdre-fos-sim.h5"}
 
 
@@ -77,7 +78,7 @@ def test_make_report_reruns_only_what_a_changed_config_feeds(tree):
     assert make_plan(cfg, results, str(cfg / "sdre_benchmark.yaml")) == (
         {("sdre-fos-sim", "sdre_benchmark")}, True)
     assert make_plan(cfg, results, str(cfg / "avum.yaml")) == (
-        {("modes", "avum"), ("hopf", "avum")}, True)
+        {("modes", "avum"), ("hopf-locus", "avum")}, True)
     # an included vehicle file: the configs that include it, directly or not
     assert make_plan(cfg, results, str(cfg / "vehicles" / "small_solid.yaml"))[0] == {
         ("modes", "launcher"), ("trajectory", "launcher"), ("margins", "launcher"),
@@ -87,12 +88,12 @@ def test_make_report_reruns_only_what_a_changed_config_feeds(tree):
     # a changed modification time, as `touch` leaves it
     set_time(cfg / "avum.yaml", time.time() - 1)
     set_time(results / "avum" / "modes.h5", time.time() - 2)
-    set_time(results / "avum" / "hopf.h5", time.time() - 2)
-    assert make_plan(cfg, results) == ({("modes", "avum"), ("hopf", "avum")}, True)
+    set_time(results / "avum" / "hopf-locus.h5", time.time() - 2)
+    assert make_plan(cfg, results) == ({("modes", "avum"), ("hopf-locus", "avum")}, True)
     # a missing results file: that analysis only
     fresh(cfg, results)
-    (results / "avum" / "hopf.h5").unlink()
-    assert make_plan(cfg, results) == ({("hopf", "avum")}, True)
+    (results / "avum" / "hopf-locus.h5").unlink()
+    assert make_plan(cfg, results) == ({("hopf-locus", "avum")}, True)
 
 
 def test_make_report_source_changes(tree):
@@ -107,7 +108,7 @@ def test_make_report_source_changes(tree):
 FAKE_LVDYN = """#!/usr/bin/env bash
 echo "$*" >> "$LVDYN_LOG"
 if [[ ${2:-} == --help ]]; then
-  if [[ $1 == hopf ]]; then echo "  --fail-on-violation  exit 3 when a requirement fails"; fi
+  if [[ $1 == hopf-locus ]]; then echo "  --fail-on-violation  exit 3 when a requirement fails"; fi
   exit 0
 fi
 if [[ "$1 $2" == "${FAIL_AT:-}" ]]; then exit 3; fi
@@ -142,7 +143,7 @@ def test_run_all_passes_fail_on_violation_and_stops_at_the_first_failure(tmp_pat
         stem = Path(c.split()[1]).stem
         assert f"--out {out}/{stem}" in c
         # passed through to the analyses that take it, and only to them
-        assert ("--fail-on-violation" in c) == c.startswith("hopf ")
+        assert ("--fail-on-violation" in c) == c.startswith("hopf-locus ")
         # margins, filter-opt and the launcher's SDRE plant read this run's trajectory
         # instead of flying the ascent again
         assert ("--trajectory " in c) == (c.startswith(("margins ", "filter-opt ")) or

@@ -490,7 +490,7 @@ def test_user_expression_plant_runs_end_to_end(tmp_path):
     assert r.exit_code == 0, r.output
     import h5py
     with h5py.File(tmp_path / "o" / "sdre-fos-sim.h5") as f:
-        g = f["/sdre_fos/cases/nominal"]
+        g = f["/sdre-fos-sim/cases/nominal"]
         x1 = g["state/x1"][()]
         assert abs(x1[-1]) < 0.1 * 0.3
         assert sorted(g["gain/u"]) == ["x1", "x2"]
