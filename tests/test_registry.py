@@ -98,8 +98,8 @@ def _result(name: str, group: str) -> AnalysisResult:
     res = AnalysisResult(name)
     t = np.linspace(0.0, 1.0, 5)
     res.add(f"{group}/sub/time", t, "s", "time")
-    res.add(f"{group}/sub/value", np.outer(t, [1.0, 2.0]), "1", "value",
-            dims=(f"{group}/sub/time", None))
+    res.add(f"{group}/sub/value", np.outer(t, [1.0, 2.0]), "1",
+            f"value (its time in {group}/sub/time)", dims=(f"{group}/sub/time", None))
     res.add(f"{group}/names", ["a", "b"], "1", "names")
     res.attributes[group] = {"note": "same"}
     return res

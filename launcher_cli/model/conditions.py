@@ -126,8 +126,10 @@ def legacy_renames(filetype: str, top: list[str]) -> tuple[str, dict[str, str]]:
 def _translated(f: h5py.File, path: Path, filetype: str, renames: dict[str, str]
                 ) -> h5py.File:
     """An in-memory copy of ``f`` with the file type and top groups renamed: every group,
-    dataset and attribute, and the dimension scales attached again by their new paths (a
-    copied HDF5 object reference would still point into ``f``)."""
+    dataset and attribute (a path of the file named in a text attribute, e.g. a
+    ``long_name`` "units in /filter_opt/...", renamed too), and the dimension scales attached
+    again by their new paths (a copied HDF5 object reference would still point into
+    ``f``)."""
     def new(name: str) -> str:
         top, _, rest = ("/" + name.lstrip("/")).partition("/")[2].partition("/")
         head = renames.get(f"/{top}", f"/{top}")
@@ -142,6 +144,15 @@ def _translated(f: h5py.File, path: Path, filetype: str, renames: dict[str, str]
             if k in scale_attrs:
                 continue
             value = filetype if (src.name == "/" and k == "filetype") else src.attrs[k]
+            if isinstance(value, str | bytes):   # a text naming a path of the file itself
+                text = value.decode() if isinstance(value, bytes) else value
+                for old, new_group in renames.items():
+                    text = text.replace(f"{old}/", f"{new_group}/")
+                changed = text != (value.decode() if isinstance(value, bytes) else value)
+                value = text.encode() if isinstance(value, bytes) else text
+                if changed:                      # longer: a fixed-length string cannot hold it
+                    dst.attrs[k] = value
+                    continue
             dst.attrs.create(k, data=value, dtype=src.attrs.get_id(k).dtype)
 
     datasets: list[h5py.Dataset] = []
