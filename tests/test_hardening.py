@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
+from launcher_cli.io.h5 import FORMAT_VERSION
 from launcher_cli.physics.expressions import ExpressionError, compile_expression
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,7 +89,7 @@ def test_signal_during_the_analysis_leaves_nothing(tmp_path, sig, rc, word):
                           "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120     # a hang guard, not a timing assertion
-    while not any(n.startswith(".hopf.") for n in listing(out)):
+    while not any(n.startswith(".hopf-locus.") for n in listing(out)):
         assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
         time.sleep(0.05)
     p.send_signal(sig)
@@ -470,7 +471,7 @@ def test_sdre_results_contract(tmp_path):
     assert r.returncode == 0, r.stderr
     h5 = tmp_path / "o" / "sdre-fos-sim.h5"
     with h5py.File(h5) as f:
-        assert f.attrs["format_version"] == "2.0" and "/sim" not in f
+        assert f.attrs["format_version"] == FORMAT_VERSION and "/sim" not in f
 
         def units(name, obj):
             if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fi":
