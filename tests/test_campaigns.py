@@ -263,18 +263,14 @@ PLAIN = ["vehicle.dispersions={mass: {kind: normal, sigma_fraction: 0.02}, "
          "control_effectiveness: {kind: uniform, range_fraction: 0.3}}"]
 
 
-@pytest.mark.parametrize("sets", [
-    PLAIN,
-    pytest.param([], marks=pytest.mark.xfail(strict=True, reason=(
-        "analyses/margins/campaign.py: campaign_plan draws from vehicle.dispersions as "
-        "configured, design_cases from its families expanded (one slope per sensor unit "
-        "and mode, one displacement per mode: model.flight_point.vehicle_dispersions), so "
-        "the shipped vehicle's campaign samples are other vehicles than its Monte Carlo "
-        "cases"))),
-], ids=["plain_dispersions", "shipped_dispersions"])
+@pytest.mark.parametrize("sets", [PLAIN, []], ids=["plain_dispersions",
+                                                  "shipped_dispersions"])
 def test_a_campaign_sample_is_the_margins_case_of_the_same_draw(sets):
-    """The campaign's sample i equals analyses.margins' Monte Carlo case i (same draw,
-    same evaluation): one model, one sampler."""
+    """The campaign's sample i equals analyses.margins' Monte Carlo case i: the same draw
+    (exactly: one sampler, the dispersion families expanded alike) and the same margins
+    within the agreement of the two engines (margins judges its non-nominal cases on the
+    batched engine, the campaign sample on the exact one: rtol 1e-9, atol 1e-12,
+    test_the_batched_engine_agrees_with_the_exact_one); the verdicts exactly."""
     loaded = load_config(CONFIGS / "launcher.yaml", CHEAP + sets)
     plan = M.campaign_plan(loaded, 3, 4)
     out = C.run_chunk(plan.prepare, plan.evaluate, "t", plan.recipe, [0, 1, 2],
@@ -286,7 +282,11 @@ def test_a_campaign_sample_is_the_margins_case_of_the_same_draw(sets):
         assert ref.case_values[i + 1] == plan.values(i)
         rep = ref.evaluations[0][i + 1].report
         for name in M.MARGIN_NAMES:
-            np.testing.assert_equal(out[i][name][0], getattr(rep, name))
+            if name == "disk_margin":         # margins' batched engine does not compute it
+                assert np.isnan(getattr(rep, name))
+                continue
+            np.testing.assert_allclose(out[i][name][0], getattr(rep, name), rtol=1e-9,
+                                       atol=1e-12, err_msg=name)
         np.testing.assert_array_equal(out[i]["pass"][0], ref.passed[0, i + 1])
 
 

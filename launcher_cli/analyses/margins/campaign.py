@@ -41,6 +41,7 @@ def campaign_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | No
     workers with the plan."""
     from launcher_cli.model.campaign import CampaignPlan, Quantity
     from launcher_cli.model.dispersions import dispersion_sample
+    from launcher_cli.model.flight_point import vehicle_dispersions
 
     cfg = loaded.config
     v = require_vehicle(cfg, loaded.path, "margins")
@@ -57,9 +58,12 @@ def campaign_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | No
     tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
     mode_names += [f"slosh_{tk.name}" for tk in tanks]
     reqs = requirement_table(st, mode_names)
-    names = list(v.dispersions)
+    # the families expanded as the design cases expand them (one slope per sensor unit and
+    # mode, one displacement per mode): sample i is analyses.margins' Monte Carlo case i
+    disp = vehicle_dispersions(v, st.n_modes)
+    names = list(disp)
     params = np.array([[d[k] for k in names] for d in (
-        dispersion_sample(v.dispersions, seed, i, v.dispersion_correlations)
+        dispersion_sample(disp, seed, i, v.dispersion_correlations)
         for i in range(n))]).reshape(n, len(names))
     nt, nm, nr = len(pts), len(mode_names), len(reqs)
     q: dict[str, Quantity] = {}
