@@ -21,6 +21,7 @@ from launcher_cli.config import LoadedConfig
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.campaign import CampaignPlan, Quantity, each_sample
 from launcher_cli.model.dispersions import sample_matrix
+from launcher_cli.model.flight_point import vehicle_dispersions
 from launcher_cli.physics.sdre_sim import (
     simulate_sdre_fos,
 )
@@ -61,7 +62,9 @@ def sdre_plan(loaded: LoadedConfig, n: int, seed: int, trajectory: Path | None =
         raise ConfigError(f"{loaded.where('analyses', 'sdre_fos', 'plant')}: 'lvdyn "
                           "sdre-fos-sim --monte-carlo' draws from vehicle.dispersions, for "
                           "the launcher plant (kind: launcher) of a vehicle with dispersions")
-    names_v, pv = sample_matrix(v.dispersions, v.dispersion_correlations, n, seed, None)
+    # the vehicle sampler of every analysis: the families expanded as margins expands them
+    disp = vehicle_dispersions(v, cfg.analyses.margins.n_modes)
+    names_v, pv = sample_matrix(disp, v.dispersion_correlations, n, seed, None)
     keep = [j for j, k in enumerate(names_v) if k in RIGID_DISPERSIONS]
     if not keep:
         raise ConfigError(f"{loaded.where('vehicle', 'dispersions')}: vehicle.dispersions: "

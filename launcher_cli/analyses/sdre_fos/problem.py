@@ -15,7 +15,7 @@ from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.conditions import conditions_at
 from launcher_cli.model.dispersions import dispersion_draws
-from launcher_cli.model.flight_point import flight_points
+from launcher_cli.model.flight_point import flight_points, vehicle_dispersions
 from launcher_cli.model.vehicle import grid_fins, phase_at
 from launcher_cli.physics.expressions import ExpressionError, ExpressionPlant, compile_expression
 from launcher_cli.physics.pitch_loop import FlightPoint, disperse
@@ -401,11 +401,15 @@ def case_metrics(rec: SimRecord, alpha_index: int | None, command: Callable[[flo
 
 
 def dispersion_values(loaded: LoadedConfig, n: int, seed: int) -> list[dict[str, float]]:
-    """``n`` seeded draws from ``vehicle.dispersions``, as ``margins`` draws its Monte Carlo
-    cases (:func:`launcher_cli.model.dispersions.dispersion_draws`)."""
+    """``n`` seeded draws of the vehicle, as ``margins`` draws its Monte Carlo cases: from
+    ``vehicle.dispersions`` with its families expanded for ``analyses.margins.n_modes``
+    (:func:`launcher_cli.model.flight_point.vehicle_dispersions`, one vehicle sampler for
+    every analysis), by :func:`launcher_cli.model.dispersions.dispersion_draws`."""
     v = loaded.config.vehicle
-    return dispersion_draws(v.dispersions if v is not None else {}, n, seed,
-                            v.dispersion_correlations if v is not None else ())
+    if v is None:
+        return dispersion_draws({}, n, seed, ())
+    disp = vehicle_dispersions(v, loaded.config.analyses.margins.n_modes)
+    return dispersion_draws(disp, n, seed, v.dispersion_correlations)
 
 
 #: dispersions of vehicle.dispersions the rigid launcher plant carries (the rest act on
