@@ -846,6 +846,41 @@ class SdreFosSettings(Strict):
                                  "trim point")
 
 
+class Gust(Strict):
+    """A discrete 1-cosine gust (and an optional linear shear) added to the mission wind in
+    the flexible ascent."""
+
+    time_s: NonNeg = Field(description="start of the gust [s] (flight time)")
+    duration_s: Pos = Field(description="duration of the 1-cosine gust [s]")
+    east_m_s: float = Field(0.0, description="peak east component of the gust [m/s]")
+    north_m_s: float = Field(0.0, description="peak north component of the gust [m/s]")
+    shear_per_m: float = Field(0.0, description="linear shear along the gust's direction "
+                               "above shear_altitude_m, 0: none [m/s per m]")
+    shear_altitude_m: float = Field(0.0, description="altitude where the shear starts [m]")
+
+
+class FlexibleSettings(Strict):
+    """The flexible ascent's model (``analyses.trajectory.model: flexible``): stage 1 flown
+    with the bending modes, the slosh pendulums, the second-order fin actuators, the sensors
+    at their stations and the sampled flight computer (docs/trajectory.md)."""
+
+    n_modes: int = Field(4, ge=0, description="bending modes per lateral plane [1]")
+    element_length_m: Pos = Field(0.15, description="beam element length of the modes [m]")
+    mode_interval_s: Pos = Field(5.0, description="interval of the flight times at which "
+                                 "the modes and pendulums are computed (interpolated "
+                                 "between) [s]")
+    slosh: bool = Field(True, description="the tanks' slosh pendulums (SP-106) [1]")
+    steps_per_sample: int | None = Field(None, ge=1, description="RK4 steps per flight "
+                                         "computer sample; default: h w_max <= 0.2 over the "
+                                         "fastest mode, actuator and sensor filter [1]")
+    prewarp: bool = Field(True, description="the filters' bilinear transforms prewarped at "
+                          "each section's numerator frequency, as margins' sampled loop [1]")
+    gust: Gust | None = Field(None, description="a discrete gust and shear; none: the "
+                              "mission wind only")
+    load_stations_m: list[float] = Field(default_factory=list, description="stations of "
+                                         "the bending-moment output [m]")
+
+
 class TrajectorySettings(Strict):
     rtol: Pos = Field(1e-9, description="DOP853 relative tolerance; the absolute tolerances "
                       "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad [1]")
@@ -857,6 +892,12 @@ class TrajectorySettings(Strict):
     flight_condition_interval_s: Pos = Field(
         5.0, description="interval of the default flight-condition times [s]")
     output_interval_s: Pos = Field(0.5, description="time-history sampling [s]")
+    model: Literal["rigid", "flexible"] = Field(
+        "rigid", description="rigid: the 6-DOF with first-order fin lags and the continuous "
+        "fin law (fast, for orbit campaigns); flexible: stage 1 with the bending modes, "
+        "slosh, actuators, sensors and the sampled flight computer [1]")
+    flexible: FlexibleSettings = Field(default_factory=FlexibleSettings,
+                                       description="the flexible model's settings")
 
 
 class FlightPointTable(Strict):

@@ -43,6 +43,7 @@ from launcher_cli.model.flight_model import (
     build_mission,
     terminal,
 )
+from launcher_cli.model.flexible import FlexRun, SampledSolution, fly_flexible
 from launcher_cli.model.mass_tables import (
     NODES_BURN,
     NODES_COAST,
@@ -54,6 +55,7 @@ from launcher_cli.model.vehicle import require_vehicle
 from launcher_cli.physics.earth import MU, OMEGA_E, orbit_elements
 from launcher_cli.physics.flight.atmosphere import us76
 from launcher_cli.physics.flight.compiled import CompiledFlight
+from launcher_cli.physics.flight.flexible import N_RIGID
 from launcher_cli.physics.flight.guidance import (
     AscentLaw,
     CircularisationLaw,
@@ -146,6 +148,32 @@ def _fly_stage1(fl: Flight, law: AscentLaw, t_rel: float, y0: F) -> _Phase:
         segs.append(Segment(f"{a:.1f}-{b:.1f} s", sol.t, yy.T, sol.sol, fm))
         y = yy[:, -1]
     return _Phase(segs, y)
+
+
+def _fly_stage1_flexible(fl: Flight, rigid: _Phase, t_rel: float, y0: F,
+                         loaded: LoadedConfig) -> tuple[_Phase, FlexRun]:
+    """Stage 1 again with the flexible model (:mod:`launcher_cli.model.flexible`), from the
+    same release state, the modes and tanks at rest; the rigid stage 1 gives the flight
+    conditions of its frozen flight points."""
+    ms = fl.ms
+    segs = rigid.segments
+    fm = segs[0].model
+    if not isinstance(fm, CompiledFlight):
+        raise AnalysisError("trajectory: the flexible model runs on the compiled flight "
+                            "model (not with reference=True)")
+
+    def state_of(t: float) -> F:
+        for s in segs:
+            if s.t[0] - 1e-9 <= t <= s.t[-1] + 1e-9:
+                return np.asarray(s.sol(t))  # type: ignore[operator]
+        return np.asarray(segs[-1].y[-1])
+
+    run = fly_flexible(ms.cfg, fm, state_of, t_rel, ms.t_bo1, y0, loaded.where)
+    yr = run.y[:, :N_RIGID].copy()
+    yr[:, 6:10] /= np.linalg.norm(yr[:, 6:10], axis=1)[:, None]
+    seg = Segment(f"{t_rel:.1f}-{ms.t_bo1:.1f} s (flexible)", run.time, yr,
+                  SampledSolution(run.time, yr), fm)
+    return _Phase([seg], yr[-1]), run
 
 
 def _fly_solid_upper(fl: Flight, law: AscentLaw, t_rel: float, y_bo1: F,
@@ -311,6 +339,9 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     events = [(n, t) for t, n in ms.breakpoints if t <= ms.t_last] + [
         ("lift-off (hold-down release)", t_rel)]
     stage1 = _fly_stage1(fl, law, t_rel, y0)
+    flex = None
+    if st.model == "flexible":
+        stage1, flex = _fly_stage1_flexible(fl, stage1, t_rel, y0, loaded)
     if progress:
         progress(1, 4, "trajectory: stage 1 flown")
     y_bo1 = stage1.y
@@ -329,7 +360,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
         return TrajectoryResult(segs, sorted(events, key=lambda e: e[1]),
                                 float(np.degrees(rate)),
                                 _orbit_dict(orbit_elements(y_end[0:3], y_end[3:6])),
-                                _target_dict(cfg), ms, fl.counter.n, notes)
+                                _target_dict(cfg), ms, fl.counter.n, notes, flex)
 
     if stop_at_last_burnout:
         res = result(y)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,6 +85,7 @@ class TrajectoryResult:
     mission: Mission
     rhs_evaluations: int
     notes: list[str] = field(default_factory=list)
+    flex: Any = None             # model.flexible.FlexRun of a flexible stage 1, else None
 
     def state_at(self, t: float) -> F:
         """The state at t; before release (hold-down) the state at release."""

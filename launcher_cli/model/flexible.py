@@ -1,0 +1,253 @@
+"""The flexible stage-1 ascent (``analyses.trajectory.model: flexible``): the vehicle model
+of :mod:`launcher_cli.physics.flight.flexible` built from the same functions as ``margins``
+and flown one flight-computer sample at a time.
+
+One model of the vehicle: the modes (frequency, generalised mass, shapes and slopes at the
+fins, the centre of pressure, the nozzle and each sensor unit, blended), the slosh
+pendulums (SP-106), the actuator, the sensors' lags and anti-alias filters come from
+:func:`launcher_cli.model.flight_point.flight_points` at flight times
+``mode_interval_s`` apart along the rigid stage-1 ascent (the conditions there: speed,
+dynamic pressure, Mach, thrust), and the gains and filters from
+:func:`launcher_cli.model.vehicle.autopilot_at` at each sample.  Nothing is re-derived here.
+Mode signs are aligned from one flight time to the next (the eigen-solver's sign is
+arbitrary): a mode whose station vector turns by more than 90 deg is flipped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from launcher_cli.config.schema import Config
+from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.vehicle import autopilot_at, grid_fins
+from launcher_cli.physics.flight.compiled import CompiledFlight
+from launcher_cli.physics.flight.flexible import (
+    M_MASS,
+    M_OMEGA,
+    M_S_CP,
+    M_S_FIN,
+    M_S_GYRO,
+    M_S_IMU,
+    M_S_NOZ,
+    M_Z_CP,
+    M_Z_FIN,
+    M_Z_NOZ,
+    M_ZETA,
+    MODE_COLS,
+    N_RIGID,
+    PEND_COLS,
+    Q_HINGE,
+    Q_LENGTH,
+    Q_MASS,
+    Q_ZETA,
+    Computer,
+    FlexModel,
+    FlexParams,
+    FlexTables,
+    Layout,
+    advance,
+)
+from launcher_cli.physics.pitch_loop import FlightPoint
+
+__all__ = ["FlexRun", "flex_tables", "flex_params", "fly_flexible", "SampledSolution",
+           "steps_per_sample"]
+
+F = NDArray[np.float64]
+
+# RK4 step bound: h w_max <= 0.2 (the phase error of RK4 per step is (h w)^5 / 120, 3e-6 at
+# 0.2, so a 1 % frequency fit over a few hundred cycles is far inside it).
+H_OMEGA_MAX = 0.2
+
+
+@dataclass
+class FlexRun:
+    """A flown flexible stage 1: every sample's full state and the computer's signals."""
+
+    time: F              # (n,) sample times [s]
+    y: F                 # (n, size) the flexible state at each sample
+    command: F           # (n, 2) the commands computed at each sample (pitch, yaw) [rad]
+    sensed: F            # (n, 4) theta_0, q_0, theta_1, q_1 the computer read [rad, rad/s]
+    applied: F           # (n, 2) the command acting on the actuator after the sample [rad]
+    layout: Layout
+    tables: FlexTables
+    params: FlexParams
+    model: FlexModel
+    points: list[FlightPoint]
+    steps_per_sample: int
+    sample_rate_hz: float
+
+
+class SampledSolution:
+    """Linear interpolation of the rigid states between the samples (a Segment's ``sol``)."""
+
+    def __init__(self, t: F, y: F) -> None:
+        self.t, self.y = t, y
+
+    def __call__(self, tq):
+        tq_arr = np.atleast_1d(np.asarray(tq, float))
+        out = np.empty((self.y.shape[1], tq_arr.size))
+        for i in range(self.y.shape[1]):
+            out[i] = np.interp(tq_arr, self.t, self.y[:, i])
+        return out[:, 0] if np.ndim(tq) == 0 else out
+
+
+def _align(prev: F, cur: F) -> float:
+    return -1.0 if float(prev @ cur) < 0 else 1.0
+
+
+def _station_vector(fp: FlightPoint, j: int) -> F:
+    m = fp.modes[j]
+    return np.array([m.effector_displacement, m.effector_slope, m.nozzle_displacement,
+                     m.nozzle_slope, *m.imu_slopes, *m.gyro_slopes])
+
+
+def flex_tables(points: list[FlightPoint]) -> FlexTables:
+    """The mode and pendulum tables of the flight points, signs aligned in time."""
+    nt = len(points)
+    nm = len(points[0].modes)
+    names = list(dict.fromkeys(p.name for fp in points for p in fp.pendulums))
+    npd = len(names)
+    modes = np.zeros((nt, nm, MODE_COLS))
+    pend = np.zeros((nt, npd, PEND_COLS))
+    have = np.zeros((nt, npd), dtype=bool)
+    sign = np.ones(nm)
+    for k, fp in enumerate(points):
+        if len(fp.modes) != nm:
+            raise AnalysisError(f"trajectory (flexible): the flight point at t = {fp.time:g} s "
+                                f"has {len(fp.modes)} modes, the first {nm}")
+        for j, m in enumerate(fp.modes):
+            if k:
+                sign[j] *= _align(_station_vector(points[k - 1], j),
+                                  _station_vector(fp, j))
+            s = sign[j]
+            modes[k, j, [M_OMEGA, M_ZETA, M_MASS]] = m.omega, m.damping_ratio, \
+                m.generalized_mass
+            modes[k, j, [M_Z_FIN, M_S_FIN, M_Z_CP, M_S_CP, M_Z_NOZ, M_S_NOZ, M_S_IMU,
+                         M_S_GYRO]] = s * np.array([
+                             m.effector_displacement, m.effector_slope, m.cp_displacement,
+                             m.cp_slope, m.nozzle_displacement, m.nozzle_slope, m.imu_slope,
+                             m.gyro_slope])
+        for p in fp.pendulums:
+            i = names.index(p.name)
+            have[k, i] = True
+            pend[k, i, [Q_MASS, Q_LENGTH, Q_HINGE, Q_ZETA]] = p.mass, p.length, \
+                p.hinge_station, p.damping_ratio
+    # a tank without a pendulum at a time (no axial acceleration: SP-106 has none) carries
+    # no mass there; its geometry is the nearest time's, so its angle stays defined
+    for i in range(npd):
+        ks = np.flatnonzero(have[:, i])
+        for k in np.flatnonzero(~have[:, i]):
+            near = ks[np.argmin(np.abs(ks - k))]
+            pend[k, i] = pend[near, i]
+            pend[k, i, Q_MASS] = 0.0
+    return FlexTables(np.array([fp.time for fp in points]), modes, pend)
+
+
+def flex_params(cfg: Config, fp: FlightPoint) -> FlexParams:
+    """Actuator, limits, sensors, model terms and gust of the flexible model."""
+    v = cfg.vehicle
+    assert v is not None
+    fins = grid_fins(v)
+    if fins is None or fp.actuator_frequency is None:
+        raise ConfigError("config: vehicle.effectors.grid_fins: the flexible ascent flies "
+                          "stage 1 on the grid fins with their second-order actuator")
+    gust = cfg.analyses.trajectory.flexible.gust
+    g = dict(gust_t0=gust.time_s, gust_length=gust.duration_s, gust_east=gust.east_m_s,
+             gust_north=gust.north_m_s, shear=gust.shear_per_m,
+             shear_altitude=gust.shear_altitude_m) if gust is not None else {}
+    return FlexParams(
+        fp.actuator_frequency, fp.actuator_damping, fins.max_deflection, fins.max_rate,
+        fp.imu_bandwidth or 0.0, fp.gyro_bandwidth or 0.0, fp.imu_anti_alias or 0.0,
+        fp.gyro_anti_alias or 0.0,
+        fp.nozzle_station if fp.nozzle_station is not None else 0.0,
+        fp.thrust_follower and fp.nozzle_station is not None, fp.bending_aerodynamics, **g)
+
+
+def steps_per_sample(tables: FlexTables, params: FlexParams, dt: float) -> int:
+    """RK4 steps per sample period so that h w_max <= :data:`H_OMEGA_MAX`."""
+    w = [params.actuator_wn, params.imu_bandwidth, params.gyro_bandwidth,
+         params.imu_anti_alias, params.gyro_anti_alias]
+    if tables.n_modes:
+        w.append(float(tables.modes[:, :, M_OMEGA].max()))
+    return max(1, int(np.ceil(dt * max(w) / H_OMEGA_MAX)))
+
+
+def conditions_along(rigid: CompiledFlight, sol, times: F) -> list[Conditions]:
+    """Flight conditions at ``times`` on a flown (rigid) stage 1 (``sol``: its dense state)."""
+    ys = np.array([np.asarray(sol(float(t))) for t in times]).reshape(len(times), -1)
+    o = rigid.outputs(np.asarray(times, float), ys[:, :N_RIGID])
+    return [Conditions(float(t), float(o["speed"][k]), float(o["qbar"][k]),
+                       float(o["mach"][k]), float(o["thrust"][k]))
+            for k, t in enumerate(times)]
+
+
+def node_times(t0: float, t1: float, interval: float) -> F:
+    """Flight times from t0 to just before t1 (the fins' phase ends at t1), ``interval``
+    apart, both ends included [s]."""
+    n = max(1, int(np.ceil((t1 - t0) / interval)))
+    return np.linspace(t0, t1 - 1e-3, n + 1)
+
+
+def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
+                 y0: F, where=None) -> FlexRun:
+    """Fly [t0, t1] [s] (the fin phase) with the flexible model from the rigid state ``y0``
+    (15,), the modes and tanks at rest.  ``state_of(t)``: the rigid stage-1 state at t, for
+    the flight conditions of the frozen flight points."""
+    st = cfg.analyses.trajectory.flexible
+    v = cfg.vehicle
+    assert v is not None
+    times = node_times(t0, t1, st.mode_interval_s)
+    conds = conditions_along(rigid, state_of, times)
+    pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, where)
+    for fp in pts:
+        if fp.phase != "fins":
+            raise AnalysisError(f"trajectory (flexible): t = {fp.time:g} s is not in the fin "
+                                "phase")
+    tables = flex_tables(pts)
+    params = flex_params(cfg, pts[0])
+    model = FlexModel(rigid, tables, params)
+    lay = model.layout
+    rate = v.autopilot.sample_rate_hz
+    if rate <= 0:
+        raise ConfigError("config: vehicle.autopilot.sample_rate_hz: the flexible ascent "
+                          "needs the flight computer's sample rate")
+    dt = 1.0 / rate
+    n_sub = st.steps_per_sample or steps_per_sample(tables, params, dt)
+    ap0 = autopilot_at(cfg, pts[0], where)
+    comp = Computer(ap0.attitude_filter, ap0.rate_filter, dt, st.prewarp)
+    delay = pts[0].actuator_delay + ap0.computation_delay
+    nd = int(np.floor(delay / dt + 1e-12))
+    frac = delay - nd * dt
+    n = int(np.floor((t1 - t0) / dt + 1e-9))
+    ts = t0 + dt * np.arange(n + 1)
+    if ts[-1] < t1 - 1e-9:
+        ts = np.append(ts, t1)
+    y = np.zeros(lay.size)
+    y[:N_RIGID] = y0
+    ys = np.empty((len(ts), lay.size))
+    cmds = np.zeros((len(ts), 2))
+    sensed = np.zeros((len(ts), 4))
+    applied = np.zeros((len(ts), 2))
+    fp_ref = pts[0]
+    for k, t in enumerate(ts):
+        ys[k] = y
+        sensed[k] = model.measure(float(t), y)
+        ap = autopilot_at(cfg, replace(fp_ref, time=float(t)), where)
+        cmds[k] = comp.command(sensed[k], ap.attitude_gain, ap.rate_gain, ap.integral_gain)
+        if k == len(ts) - 1:
+            break
+        u_new = cmds[k - nd] if k - nd >= 0 else np.zeros(2)
+        u_old = cmds[k - nd - 1] if k - nd - 1 >= 0 else np.zeros(2)
+        applied[k] = u_new
+        h = float(ts[k + 1] - t)
+        m_sub = n_sub if abs(h - dt) < 1e-12 else max(1, int(np.ceil(n_sub * h / dt)))
+        y = advance(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
+        if not np.all(np.isfinite(y)):
+            raise AnalysisError(f"trajectory (flexible): the state is not finite at t = "
+                                f"{ts[k + 1]:.3f} s (the loop diverged)")
+    return FlexRun(ts, ys, cmds, sensed, applied, lay, tables, params, model, pts, n_sub,
+                   rate)
