@@ -1,0 +1,232 @@
+"""The flexible ascent (``analyses.trajectory.model: flexible``,
+:mod:`launcher_cli.physics.flight.flexible`, :mod:`launcher_cli.model.flexible`).
+
+test: reference, tolerance, why
+
+- test_flexible_ascent_reaches_the_rigid_orbit: the rigid ascent (the same 6-DOF with the
+  continuous fin law), the issue's acceptance: orbit within 2 km (perigee, apogee,
+  semi-major axis), attitude within 0.1 deg over stage 1.  The two differ by physics the
+  rigid model leaves out (the sampled computer and its filters, the second-order actuator
+  and its delay, the quasi-static bending the sensors see), measured 0.043 deg.
+- test_a_mode_rings_at_its_frequency_and_damping: the analytic single-mode solution of the
+  pitch loop's thrust-follower term (physics/pitch_loop.py, "Model terms": ``w^2 + T Z(x_n)
+  Z'(x_n) / M``, damping ``2 zeta w``), the mode excited by an impulse at the fins on a
+  vehicle with no air, no control and fixed mass and thrust; a damped-sine least-squares fit
+  of the modal coordinate over 12 cycles, 1e-3 on frequency and damping ratio (the issue
+  asks 1 %; the follower moves this mode by 0.9 %, so 1e-3 resolves it; RK4 at h w = 0.2
+  and the fit: measured 6e-5 and 8e-5).
+- test_a_pendulum_swings_at_its_sp106_frequency: SP-106's ``w = sqrt(a / l)`` (a the axial
+  acceleration, l the flight point's pendulum length), the pendulum's mass scaled to 1e-6
+  (the body then does not move), 1e-3 (the issue asks 1 %; RK4 and the fit over 10
+  cycles: measured 4e-5).
+- test_the_coupled_pendulum_is_the_pitch_loops: the same tank, its mass 60 times the flight
+  point's (so that the body's reaction moves the frequency by more than 10 %) on the free
+  vehicle: the frequency of the slosh eigenvalue of ``pitch_loop.plant`` (the margins model,
+  written for the non-sloshing body, a second derivation), 1e-3 (RK4 and the fit, measured
+  7e-5; the 0.01 rad swing's nonlinearity moves the frequency by ~phi^2/16 = 6e-6).
+- test_discrete_filters_equal_the_margins_sampled_loop: ``pitch_loop.discrete_loop``'s
+  controller block driven by the same plant-state sequence, step for step; rounding of two
+  realisations of the same matrices (1e-12 relative to the signal).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import curve_fit
+
+import launcher_cli.model.ascent as ASC
+from launcher_cli.config import load_config
+from launcher_cli.model.flexible import flex_tables
+from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.vehicle import autopilot_at
+from launcher_cli.physics.flight.compiled import compile_flight
+from launcher_cli.physics.flight.flexible import (
+    M_OMEGA,
+    M_S_NOZ,
+    M_Z_FIN,
+    M_Z_NOZ,
+    M_ZETA,
+    M_MASS,
+    Q_LENGTH,
+    Q_MASS,
+    Computer,
+    FlexModel,
+    FlexParams,
+    FlexTables,
+)
+from launcher_cli.physics.flight.guidance import CoastLaw
+from launcher_cli.physics.pitch_loop import discrete_loop, open_plant, plant
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+@pytest.fixture(scope="module")
+def point():
+    """The launcher frozen at t = 40 s (4 modes, the two upper-module tanks)."""
+    lc = load_config(CONFIGS / "launcher.yaml")
+    c = Conditions(40.0, 450.0, 40e3, 1.4)
+    return lc, flight_points(lc.config, [c], n_modes=4)[0]
+
+
+def _still_vehicle(fp, tables: FlexTables, thrust: float) -> FlexModel:
+    """The flight point's mass properties and thrust held fixed, no air, no gravity, no
+    control: the kernel's structural dynamics alone."""
+    rows = np.array([[fp.mass, fp.cg, 0.1 * fp.pitch_inertia, fp.pitch_inertia]] * 2)
+    rigid = compile_flight([(0.0, 1e3, np.array([0.0, 1e3]), rows)],
+                           [(0.0, 1e3, 0.0, np.array([0.0, 1e3]), np.array([thrust] * 2))],
+                           None, None, CoastLaw().packed(), s_ref=1.0, wn=1.0, zeta=0.7,
+                           wn_roll=1.0, gravity=False, atmosphere=False, j2=False,
+                           fins_active=False)
+    params = FlexParams(70.0, 0.7, 0.35, 1.0, nozzle_station=float(fp.nozzle_station))
+    return FlexModel(rigid, tables, params)
+
+
+def _y0(model: FlexModel) -> np.ndarray:
+    y = np.zeros(model.layout.size)
+    y[0] = 6.5e6
+    y[6] = 1.0
+    return y
+
+
+def _fit(t, x):
+    """(natural frequency [rad/s], damping ratio) of a damped sine fitted to x(t)."""
+    i0 = np.argmax(np.abs(np.fft.rfft(x - x.mean()))[1:]) + 1
+    w0 = 2 * np.pi * i0 / (t[-1] - t[0])
+
+    def f(tt, a, s, w, ph, c):
+        return a * np.exp(-s * tt) * np.sin(w * tt + ph) + c
+
+    p, _ = curve_fit(f, t, x, p0=[np.abs(x).max(), 0.1, w0, 0.0, 0.0], maxfev=20000)
+    wn = np.hypot(p[2], p[1])
+    return wn, p[1] / wn
+
+
+def _simulate(model: FlexModel, y, t1: float, h: float, index: int):
+    n = int(round(t1 / h))
+    ts = np.arange(n + 1) * h
+    out = np.empty(n + 1)
+    out[0] = y[index]
+    for k in range(n):
+        y = model.step(ts[k], ts[k + 1], 1, y, np.zeros(2))
+        out[k + 1] = y[index]
+    return ts, out
+
+
+def test_a_mode_rings_at_its_frequency_and_damping(point):
+    _, fp = point
+    fp = replace(fp, pendulums=())
+    tab = flex_tables([fp])
+    thrust = 2.0e6
+    model = _still_vehicle(fp, tab, thrust)
+    lay = model.layout
+    j = 0
+    md = tab.modes[0, j]
+    y = _y0(model)
+    impulse = 1e3                                      # [N s] lateral, at the fins
+    for jj in range(lay.n_modes):                      # every mode gets its share
+        y[lay.eta + jj] = 0.0
+        y[lay.eta_rate + jj] = tab.modes[0, jj, M_Z_FIN] * impulse / tab.modes[0, jj, M_MASS]
+    w2 = md[M_OMEGA] ** 2 + thrust * md[M_Z_NOZ] * md[M_S_NOZ] / md[M_MASS]
+    w_ref = np.sqrt(w2)
+    zeta_ref = md[M_ZETA] * md[M_OMEGA] / w_ref
+    h = 0.2 / tab.modes[0, :, M_OMEGA].max()
+    ts, eta = _simulate(model, y, 12 * 2 * np.pi / w_ref, h, lay.eta + j)
+    wn, zeta = _fit(ts, eta)
+    assert wn == pytest.approx(w_ref, rel=1e-3)
+    assert zeta == pytest.approx(zeta_ref, rel=1e-3)
+
+
+def _one_tank(fp, scale: float):
+    p = fp.pendulums[0]
+    fp1 = replace(fp, modes=(), pendulums=(replace(p, mass=p.mass * scale),))
+    return fp1, flex_tables([fp1])
+
+
+def test_a_pendulum_swings_at_its_sp106_frequency(point):
+    _, fp = point
+    fp1, tab = _one_tank(fp, 1e-6)
+    thrust = 2.0e6
+    model = _still_vehicle(fp1, tab, thrust)
+    lay = model.layout
+    y = _y0(model)
+    y[lay.phi] = 0.02
+    a = thrust / fp.mass
+    w_ref = np.sqrt(a / tab.pendulums[0, 0, Q_LENGTH])
+    ts, phi = _simulate(model, y, 10 * 2 * np.pi / w_ref, 0.2 / w_ref, lay.phi)
+    wn, _ = _fit(ts, phi)
+    assert wn == pytest.approx(w_ref, rel=1e-3)
+
+
+def test_the_coupled_pendulum_is_the_pitch_loops(point):
+    _, fp = point
+    fp1, tab = _one_tank(fp, 60.0)        # a heavy tank: the coupling is large
+    thrust = 2.0e6
+    model = _still_vehicle(fp1, tab, thrust)
+    lay = model.layout
+    y = _y0(model)
+    y[lay.phi] = 0.01
+    # the pitch loop's vehicle: the non-sloshing body of the same frozen vehicle
+    p = fp1.pendulums[0]
+    m, l = tab.pendulums[0, 0, Q_MASS], tab.pendulums[0, 0, Q_LENGTH]
+    xb = p.hinge_station + l
+    m0 = fp.mass - m
+    x0 = (fp.mass * fp.cg - m * xb) / m0
+    i0 = fp.pitch_inertia - m * (xb - fp.cg) ** 2 - m0 * (x0 - fp.cg) ** 2
+    ref = replace(fp1, thrust=thrust, axial_force=0.0, normal_force_slope=0.0,
+                  effector_force=0.0, body_mass=m0, body_cg=x0, body_inertia=i0,
+                  velocity=0.0)
+    ev = np.linalg.eigvals(plant(ref, drift=True).A)
+    osc = ev[np.abs(ev.imag) > 1e-6]
+    w_ref = float(np.abs(osc).max())
+    ts, phi = _simulate(model, y, 10 * 2 * np.pi / w_ref, 0.2 / w_ref, lay.phi)
+    wn, _ = _fit(ts, phi)
+    assert wn == pytest.approx(w_ref, rel=1e-3)
+    # the coupling is visible: the free vehicle's frequency is not the held one's
+    assert abs(w_ref / np.sqrt(thrust / fp.mass / l) - 1) > 0.1
+
+
+def test_discrete_filters_equal_the_margins_sampled_loop(point):
+    lc, fp = point
+    ap = autopilot_at(lc.config, fp)
+    assert ap.attitude_filter and ap.rate_filter and ap.sample_rate > 0
+    loop = discrete_loop(fp, ap)
+    ic = [i for i, s in enumerate(loop.states) if "filter" in s]
+    ip = [i for i in range(len(loop.states)) if i not in ic]
+    a, c = loop.A, loop.C
+    c1 = np.hstack([open_plant(fp).C, np.zeros((2, len(ip) - open_plant(fp).A.shape[0]))])
+    comp = Computer(ap.attitude_filter, ap.rate_filter, 1.0 / ap.sample_rate)
+    rng = np.random.default_rng(7)
+    xc = np.zeros(len(ic))
+    worst = 0.0
+    for _ in range(400):
+        xp = rng.normal(size=len(ip)) * 1e-2
+        ref = float(c[0, ip] @ xp + c[0, ic] @ xc)
+        xc = a[np.ix_(ic, ic)] @ xc + a[np.ix_(ic, ip)] @ xp
+        th, q = c1 @ xp
+        u = comp.command(np.array([th, q, th, q]), ap.attitude_gain, ap.rate_gain)
+        assert u[0] == u[1]
+        worst = max(worst, abs(-u[0] - ref) / max(abs(ref), 1e-3))
+    assert worst < 1e-12
+
+
+@pytest.fixture(scope="module")
+def ascents():
+    lc = load_config(CONFIGS / "launcher.yaml")
+    lf = load_config(CONFIGS / "launcher.yaml", ["analyses.trajectory.model=flexible"])
+    return ASC.fly(lc), ASC.fly(lf)
+
+
+def test_flexible_ascent_reaches_the_rigid_orbit(ascents):
+    rigid, flex = ascents
+    assert flex.flex is not None and rigid.flex is None
+    for k in ("perigee_altitude_m", "apogee_altitude_m", "semi_major_axis_m"):
+        assert abs(flex.orbit[k] - rigid.orbit[k]) < 2e3, k
+    worst = 0.0
+    for t in flex.flex.time[::10]:
+        qa, qb = rigid.state_at(float(t))[6:10], flex.state_at(float(t))[6:10]
+        worst = max(worst, 2 * np.degrees(np.arccos(min(1.0, abs(float(qa @ qb))))))
+    assert worst < 0.1
