@@ -22,6 +22,7 @@ from launcher_cli.model.ascent_history import (
     flight_conditions,
     history,
 )
+from launcher_cli.model.flexible import FlexRun, Loads, loads
 from launcher_cli.model.flight_model import Segment, TrajectoryResult, build_mission
 from launcher_cli.physics.flight.guidance import target_plane_normal
 
@@ -65,6 +66,8 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
     out.attributes["/trajectory"] = {"pitch_rate_deg_s": res.pitch_rate_deg_s,
                                      "rhs_evaluations": res.rhs_evaluations,
                                      "notes": "; ".join(res.notes)}
+    if res.flex is not None:
+        out.summary += _flexible(loaded, res, out)
     o, tg = res.orbit, res.target
     given = loaded.config.mission.guidance.upper_pitch_rate_deg_s is not None
     i_q = int(np.argmax(h.dynamic_pressure))
@@ -79,3 +82,78 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
         f"max qbar {h.dynamic_pressure[i_q] / 1e3:.1f} kPa at t = {h.time[i_q]:.1f} s; "
         f"{res.rhs_evaluations} right-hand-side evaluations"] + res.notes
     return out
+
+
+FX = "/trajectory/flex"
+
+
+def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) -> list[str]:
+    """The flexible stage 1's states, signals and loads under ``/trajectory/flex``; the
+    summary lines of its loads."""
+    run: FlexRun = res.flex
+    ld: Loads = loads(loaded.config, run)
+    run.loads = ld
+    lay = run.layout
+    nm, npd = lay.n_modes, lay.n_pend
+    t = f"{FX}/time"
+    pl, md, tk = f"{FX}/plane", f"{FX}/mode", f"{FX}/tank"
+    ss, ls = f"{FX}/sensor_station", f"{FX}/load_station"
+    out.add(t, run.time, "s", "flight-computer sample time", dims=(t,))
+    out.add(pl, np.array([0, 1]), "1", "lateral plane (0: pitch, body z; 1: yaw, body y)",
+            dims=(pl,))
+    out.add(md, np.arange(1, nm + 1), "1", "bending mode number", dims=(md,))
+    out.add(tk, np.arange(1, npd + 1), "1", "tank (slosh pendulum) number", dims=(tk,))
+    out.add(ss, ld.sensor_stations, "m", "sensor unit station from the nose", dims=(ss,))
+    out.add(ls, ld.load_stations, "m", "bending-moment station from the nose", dims=(ls,))
+    y = run.y
+
+    def planes(o: int, n: int) -> np.ndarray:
+        return np.stack([y[:, o:o + n], y[:, o + n:o + 2 * n]], axis=1)   # (time, plane, n)
+
+    out.add(f"{FX}/modal_coordinate", planes(lay.eta, nm), "1",
+            "bending coordinate of the normalised shape (max |Z| = 1 m per unit)", (t, pl, md))
+    out.add(f"{FX}/modal_rate", planes(lay.eta_rate, nm), "s-1", "bending coordinate rate",
+            (t, pl, md))
+    out.add(f"{FX}/slosh_angle", planes(lay.phi, npd), "rad",
+            "slosh pendulum angle from the body axis", (t, pl, tk))
+    out.add(f"{FX}/slosh_rate", planes(lay.phi_rate, npd), "rad s-1", "slosh pendulum rate",
+            (t, pl, tk))
+    out.add(f"{FX}/fin_deflection", y[:, 13:15], "rad", "grid-fin deflection (actuator "
+            "position)", (t, pl))
+    out.add(f"{FX}/fin_rate", y[:, lay.act_rate:lay.act_rate + 2], "rad s-1",
+            "grid-fin deflection rate", (t, pl))
+    out.add(f"{FX}/command", run.command, "rad", "fin command computed at the sample",
+            (t, pl))
+    out.add(f"{FX}/sensed_attitude", run.sensed[:, 0::2], "rad",
+            "attitude error the flight computer read (bending and filters included)", (t, pl))
+    out.add(f"{FX}/sensed_rate", run.sensed[:, 1::2], "rad s-1",
+            "body rate the flight computer read", (t, pl))
+    out.add(f"{FX}/q_alpha", ld.q_alpha, "Pa", "dynamic pressure times the total angle of "
+            "attack [Pa rad]", (t,))
+    out.add(f"{FX}/bending_deflection", ld.bending_deflection, "m",
+            "lateral bending displacement at the sensor stations", (t, ss, pl))
+    out.add(f"{FX}/bending_moment", ld.bending_moment, "N m",
+            "bending moment EI sum Z'' eta at the load stations", (t, ls, pl))
+    p = run.params
+    out.attributes[FX] = {"fin_max_deflection_rad": p.fin_max, "fin_max_rate_rad_s": p.fin_rate,
+                          "steps_per_sample": run.steps_per_sample,
+                          "sample_rate_hz": run.sample_rate_hz}
+    lines = [f"flexible stage 1: {nm} modes and {npd} pendulums per plane, "
+             f"{run.sample_rate_hz:g} Hz computer, {run.steps_per_sample} RK4 steps a sample"]
+    i = int(np.argmax(ld.q_alpha))
+    lines.append(f"peak q-alpha {ld.q_alpha[i] / 1e3:.2f} kPa rad at t = {run.time[i]:.2f} s")
+    d = np.abs(y[:, 13:15])
+    r = np.abs(y[:, lay.act_rate:lay.act_rate + 2])
+    at_rate = np.flatnonzero(r.max(axis=1) >= p.fin_rate * (1 - 1e-6))
+    lines.append(f"peak fin deflection {np.degrees(d.max()):.2f} deg (limit "
+                 f"{np.degrees(p.fin_max):.1f}), rate {np.degrees(r.max()):.1f} deg/s "
+                 f"(limit {np.degrees(p.fin_rate):.1f})" + (
+                     f"; RATE LIMIT reached {len(at_rate)} samples from t = "
+                     f"{run.time[at_rate[0]]:.2f} s" if len(at_rate) else ""))
+    for k, name in enumerate(ld.sensor_names):
+        lines.append(f"peak bending deflection at {name} ({ld.sensor_stations[k]:g} m): "
+                     f"{1e3 * np.abs(ld.bending_deflection[:, k]).max():.2f} mm")
+    for k, x in enumerate(ld.load_stations):
+        lines.append(f"peak bending moment at {x:g} m: "
+                     f"{np.abs(ld.bending_moment[:, k]).max() / 1e3:.1f} kN m")
+    return lines

@@ -8,7 +8,7 @@ import numpy as np
 
 from launcher_cli.io.plots import new_figure, save_figure
 
-__all__ = ["plot_trajectory"]
+__all__ = ["plot_trajectory", "plot_flexible"]
 
 
 def _events(ax, events) -> None:
@@ -81,4 +81,67 @@ def plot_trajectory(payload, out: Path, fmt: str) -> list[Path]:
     ax2.set_ylabel("grid-fin pitch deflection [deg]", color="r")
     ax.set_title("Attitude: body rates and fin deflection")
     paths.append(save_figure(fig, out, "trajectory", "attitude", fmt))
+    if res.flex is not None and res.flex.loads is not None:
+        paths += plot_flexible(res.flex, out, fmt)
     return paths
+
+
+def plot_flexible(run, out: Path, fmt: str) -> list[Path]:
+    """The flexible stage 1 (``model.flexible.FlexRun`` with its loads): fin deflection and
+    rate against their limits, bending deflection at the sensor stations, slosh angles and
+    q-alpha (through the gust, if any)."""
+    ld, lay, p = run.loads, run.layout, run.params
+    t = run.time
+    planes = ("pitch", "yaw")
+    paths = []
+    fig, axes = new_figure(2, 1, 9.0, 7.0, sharex=True)
+    for k, name in enumerate(planes):
+        axes[0].plot(t, np.degrees(run.y[:, 13 + k]), lw=0.8, label=name)
+        axes[1].plot(t, np.degrees(run.y[:, lay.act_rate + k]), lw=0.8, label=name)
+    for ax, lim, label in ((axes[0], p.fin_max, "fin deflection [deg]"),
+                           (axes[1], p.fin_rate, "fin rate [deg/s]")):
+        for sgn in (1, -1):
+            ax.axhline(sgn * np.degrees(lim), color="r", ls="--", lw=0.8,
+                       label="limit" if sgn > 0 else None)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    _gust(axes, p)
+    axes[-1].set_xlabel("flight time [s]")
+    fig.suptitle("Flexible stage 1: grid-fin actuators against their limits")
+    paths.append(save_figure(fig, out, "trajectory", "flex_fins", fmt))
+
+    fig, axes = new_figure(2, 1, 9.0, 7.0, sharex=True)
+    for i, name in enumerate(ld.sensor_names):
+        for k, pl in enumerate(planes):
+            axes[0].plot(t, 1e3 * ld.bending_deflection[:, i, k], lw=0.7,
+                         label=f"{name} ({ld.sensor_stations[i]:g} m), {pl}")
+    axes[0].set_ylabel("bending deflection at the sensors [mm]")
+    for i in range(lay.n_pend):
+        for k, pl in enumerate(planes):
+            axes[1].plot(t, np.degrees(run.y[:, lay.phi + k * lay.n_pend + i]), lw=0.7,
+                         label=f"tank {i + 1}, {pl}")
+    axes[1].set_ylabel("slosh angle [deg]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    _gust(axes, p)
+    axes[-1].set_xlabel("flight time [s]")
+    fig.suptitle("Flexible stage 1: bending at the sensors and slosh")
+    paths.append(save_figure(fig, out, "trajectory", "flex_structure", fmt))
+
+    fig, ax = new_figure(1, 1, 9.0, 4.5)
+    ax.plot(t, ld.q_alpha / 1e3, lw=0.9)
+    ax.set_xlabel("flight time [s]")
+    ax.set_ylabel("q-alpha [kPa rad]")
+    ax.grid(True, alpha=0.3)
+    _gust([ax], p)
+    ax.set_title("Flexible stage 1: dynamic pressure times total angle of attack")
+    paths.append(save_figure(fig, out, "trajectory", "flex_q_alpha", fmt))
+    return paths
+
+
+def _gust(axes, p) -> None:
+    if p.gust_length > 0:
+        for ax in axes:
+            ax.axvspan(p.gust_t0, p.gust_t0 + p.gust_length, color="orange", alpha=0.2)

@@ -53,7 +53,7 @@ from launcher_cli.physics.flight.flexible import (
 )
 from launcher_cli.physics.pitch_loop import FlightPoint
 
-__all__ = ["FlexRun", "flex_tables", "flex_params", "fly_flexible", "SampledSolution",
+__all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs", "flex_tables", "flex_params", "fly_flexible", "SampledSolution",
            "steps_per_sample"]
 
 F = NDArray[np.float64]
@@ -79,6 +79,7 @@ class FlexRun:
     points: list[FlightPoint]
     steps_per_sample: int
     sample_rate_hz: float
+    loads: Loads | None = None   # set by the analysis (:func:`loads`)
 
 
 class SampledSolution:
@@ -105,6 +106,21 @@ def _station_vector(fp: FlightPoint, j: int) -> F:
                      m.nozzle_slope, *m.imu_slopes, *m.gyro_slopes])
 
 
+def mode_signs(points: list[FlightPoint]) -> F:
+    """(n_t, n_modes) the sign that makes each mode continuous in time (module docstring)."""
+    nm = len(points[0].modes)
+    out = np.ones((len(points), nm))
+    for k, fp in enumerate(points):
+        if len(fp.modes) != nm:
+            raise AnalysisError(f"trajectory (flexible): the flight point at t = {fp.time:g} s "
+                                f"has {len(fp.modes)} modes, the first {nm}")
+        if k:
+            for j in range(nm):
+                out[k, j] = out[k - 1, j] * _align(_station_vector(points[k - 1], j),
+                                                   _station_vector(fp, j))
+    return out
+
+
 def flex_tables(points: list[FlightPoint]) -> FlexTables:
     """The mode and pendulum tables of the flight points, signs aligned in time."""
     nt = len(points)
@@ -114,16 +130,10 @@ def flex_tables(points: list[FlightPoint]) -> FlexTables:
     modes = np.zeros((nt, nm, MODE_COLS))
     pend = np.zeros((nt, npd, PEND_COLS))
     have = np.zeros((nt, npd), dtype=bool)
-    sign = np.ones(nm)
+    signs = mode_signs(points)
     for k, fp in enumerate(points):
-        if len(fp.modes) != nm:
-            raise AnalysisError(f"trajectory (flexible): the flight point at t = {fp.time:g} s "
-                                f"has {len(fp.modes)} modes, the first {nm}")
         for j, m in enumerate(fp.modes):
-            if k:
-                sign[j] *= _align(_station_vector(points[k - 1], j),
-                                  _station_vector(fp, j))
-            s = sign[j]
+            s = signs[k, j]
             modes[k, j, [M_OMEGA, M_ZETA, M_MASS]] = m.omega, m.damping_ratio, \
                 m.generalized_mass
             modes[k, j, [M_Z_FIN, M_S_FIN, M_Z_CP, M_S_CP, M_Z_NOZ, M_S_NOZ, M_S_IMU,
@@ -251,3 +261,94 @@ def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: fl
                                 f"{ts[k + 1]:.3f} s (the loop diverged)")
     return FlexRun(ts, ys, cmds, sensed, applied, lay, tables, params, model, pts, n_sub,
                    rate)
+
+
+@dataclass
+class Loads:
+    """The loads of a flexible stage 1 (per sample, per plane: pitch, yaw)."""
+
+    q_alpha: F                # (n,) qbar times the total angle of attack [Pa rad]
+    qbar: F                   # (n,) [Pa], the gust included
+    alpha_total: F            # (n,) [rad]
+    sensor_stations: F        # (n_s,) [m] every sensor unit's station
+    sensor_names: list[str]
+    bending_deflection: F     # (n, n_s, 2) lateral bending displacement there [m]
+    load_stations: F          # (n_l,) [m]
+    bending_moment: F         # (n, n_l, 2) [N m]
+
+
+def hermite_curvature(nodes: F, vec: F, x: F) -> F:
+    """Second derivative (n_x, n) of the cubic Hermite field of the nodal vectors (the
+    interpolation :func:`launcher_cli.physics.beam.hermite_field` differentiates once)."""
+    e = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, len(nodes) - 2)
+    h = nodes[e + 1] - nodes[e]
+    xi = (x - nodes[e]) / h
+    d2 = np.stack([(-6 + 12 * xi) / h**2, (-4 + 6 * xi) / h, (6 - 12 * xi) / h**2,
+                   (-2 + 6 * xi) / h], axis=-1)
+    dofs = 2 * e[:, None] + np.arange(4)[None, :]
+    return np.einsum("xk,xkn->xn", d2, vec[dofs, :])
+
+
+def stiffness_at(seg, x: F) -> F:
+    """EI [N m^2] of the beam's segments at stations x (linear in each segment)."""
+    out = np.empty(len(x))
+    for i, xx in enumerate(x):
+        k = int(np.clip(np.searchsorted(seg.x1, xx), 0, len(seg.x1) - 1))
+        s = (xx - seg.x0[k]) / (seg.x1[k] - seg.x0[k])
+        out[i] = seg.ei0[k] * (1 - s) + seg.ei1[k] * s
+    return out
+
+
+def loads(cfg: Config, run: FlexRun) -> Loads:
+    """q-alpha, the bending displacement at every sensor unit and the bending moment
+    ``EI sum_j Z_j'' eta_j`` (the modal-displacement method, with the flight's modes) at
+    ``analyses.trajectory.flexible.load_stations_m``, from the same modes as the flight
+    (:func:`launcher_cli.model.bending.compute_modes` at the flight points' times, signed as
+    they were flown)."""
+    from launcher_cli.model.bending import compute_modes
+    from launcher_cli.model.flight_point import sensor_units
+    from launcher_cli.physics.beam import hermite_field
+
+    v = cfg.vehicle
+    assert v is not None
+    st = cfg.analyses.trajectory.flexible
+    air = run.model.air(run.time, run.y[:, :N_RIGID])
+    units = sensor_units(v, run.time[0])
+    named = {u: x for rows in units.values() for u, x, _ in rows}
+    sx = np.array(list(named.values()), dtype=float)
+    lx = np.asarray(st.load_stations_m, dtype=float)
+    n, nm = len(run.time), run.layout.n_modes
+    defl = np.zeros((n, len(sx), 2))
+    bend = np.zeros((n, len(lx), 2))
+    if nm:
+        times = [fp.time for fp in run.points]
+        res = compute_modes(v, times, nm, st.element_length_m)
+        signs = mode_signs(run.points)
+        xe = run.points[0].effector_station
+        zs = np.zeros((len(times), len(sx), nm))
+        ms = np.zeros((len(times), len(lx), nm))
+        for k, sl in enumerate(res.slices):
+            vec = np.empty((2 * len(sl.nodes), nm))
+            vec[0::2], vec[1::2] = sl.shape.T, sl.slope.T
+            lo, hi = sl.nodes[0], sl.nodes[-1]
+            d_e, _ = hermite_field(sl.nodes, vec, np.clip([xe], lo, hi))
+            # the flight point's sign of each mode (the same eigen-solution), then the
+            # flight's continuity sign
+            s = np.array([np.sign(run.points[k].modes[j].effector_displacement * d_e[0, j])
+                          or 1.0 for j in range(nm)]) * signs[k]
+            d, _ = hermite_field(sl.nodes, vec, np.clip(sx, lo, hi))
+            zs[k] = d * s
+            if len(lx):
+                ms[k] = (hermite_curvature(sl.nodes, vec, np.clip(lx, lo, hi))
+                         * stiffness_at(sl.beam.segments, lx)[:, None]) * s
+        lay = run.layout
+        for p in range(2):
+            eta = run.y[:, lay.eta + p * nm:lay.eta + (p + 1) * nm]
+            for i in range(len(sx)):
+                zi = np.array([np.interp(run.time, times, zs[:, i, j]) for j in range(nm)]).T
+                defl[:, i, p] = np.sum(zi * eta, axis=1)
+            for i in range(len(lx)):
+                mi = np.array([np.interp(run.time, times, ms[:, i, j]) for j in range(nm)]).T
+                bend[:, i, p] = np.sum(mi * eta, axis=1)
+    return Loads(air[:, 0] * air[:, 1], air[:, 0], air[:, 1], sx, list(named), defl, lx,
+                 bend)

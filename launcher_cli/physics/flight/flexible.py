@@ -111,7 +111,7 @@ from launcher_cli.physics.flight.vector import clip
 from launcher_cli.physics.pitch_loop import Section, filter_system, series
 
 __all__ = ["MODE_COLS", "PEND_COLS", "FlexTables", "FlexParams", "Layout", "layout",
-           "flex_rhs_kernel", "measure_kernel", "advance", "discrete_filter", "tustin",
+           "flex_rhs_kernel", "measure_kernel", "air_kernel", "advance", "discrete_filter", "tustin",
            "Computer", "N_RIGID", "P_ACT_WN", "P_ACT_ZETA", "P_FIN_MAX", "P_FIN_RATE",
            "P_IMU_BW", "P_GYRO_BW", "P_IMU_AA", "P_GYRO_AA", "P_NOZZLE", "P_FOLLOWER",
            "P_BEND_AERO", "P_GUST_T0", "P_GUST_LEN", "P_GUST_E", "P_GUST_N",
@@ -286,6 +286,51 @@ def _attitude_error(t, y, c, i_mode, g):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _air(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind, fp):
+    # pragma: no cover - compiled
+    """derive_kernel with the gust and shear of ``fp`` added to the mission wind."""
+    (c, q, m, xcg, ix, it, lat, lon, alt, rho, _p_a, mach, qbar, speed, vb, thrust,
+     v_rel) = derive_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind)
+    # the gust and shear: an extra wind (east, north) at the vehicle
+    ge, gn = _gust(t, alt, fp)
+    if ge != 0.0 or gn != 0.0:
+        ang = OMEGA_E * t
+        ca, sa = math.cos(ang), math.sin(ang)
+        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+        w0 = ge * -so + gn * (-sl * co)
+        w1 = ge * co + gn * (-sl * so)
+        w2 = gn * cl
+        v_rel = v_rel.copy()
+        v_rel[0] -= ca * w0 - sa * w1
+        v_rel[1] -= sa * w0 + ca * w1
+        v_rel[2] -= w2
+        for j in range(3):
+            vb[j] = c[0, j] * v_rel[0] + c[1, j] * v_rel[1] + c[2, j] * v_rel[2]
+        speed_new = math.sqrt(v_rel[0] ** 2 + v_rel[1] ** 2 + v_rel[2] ** 2)
+        if speed > 0:
+            mach = mach * speed_new / speed
+        speed = speed_new
+        qbar = 0.5 * rho * speed * speed
+    return (c, q, m, xcg, ix, it, lat, lon, alt, rho, mach, qbar, speed, vb, thrust, v_rel)
+
+
+@njit(cache=True)
+def air_kernel(ts, ys, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind, fp):
+    # pragma: no cover - compiled
+    """(qbar [Pa], total angle of attack [rad], alpha, beta [rad]) at each sample, the
+    gust included."""
+    out = np.empty((ts.shape[0], 4))
+    for k in range(ts.shape[0]):
+        r = _air(ts[k], ys[k], p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind, fp)
+        qbar, speed, vb = r[11], r[12], r[13]
+        out[k, 0] = qbar
+        out[k, 1] = math.atan2(math.hypot(vb[1], vb[2]), vb[0]) if speed > 1e-6 else 0.0
+        out[k, 2] = math.atan2(vb[2], vb[0]) if speed > 1e-6 else 0.0
+        out[k, 3] = math.asin(clip(vb[1] / speed, -1.0, 1.0)) if speed > 1e-6 else 0.0
+    return out
+
+
+@njit(cache=True)
 def measure_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
                    th_f, th_n, aero, wind, fp, tt, modes, pend):  # pragma: no cover
     """The sensed (theta_0, q_0, theta_1, q_1): the last filter state of each channel, or
@@ -334,28 +379,8 @@ def flex_rhs_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_
     the guidance law's mode."""
     nm, npd = lay[0], lay[1]
     e0, er0, ph0, s0, pr0 = lay[2], lay[3], lay[4], lay[5], lay[6]
-    (c, q, m, xcg, ix, it, lat, lon, alt, rho, p_a, mach, qbar, speed, vb, thrust,
-     v_rel) = derive_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind)
-    # the gust and shear: an extra wind (east, north) at the vehicle
-    ge, gn = _gust(t, alt, fp)
-    if ge != 0.0 or gn != 0.0:
-        ang = OMEGA_E * t
-        ca, sa = math.cos(ang), math.sin(ang)
-        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-        w0 = ge * -so + gn * (-sl * co)
-        w1 = ge * co + gn * (-sl * so)
-        w2 = gn * cl
-        v_rel = v_rel.copy()
-        v_rel[0] -= ca * w0 - sa * w1
-        v_rel[1] -= sa * w0 + ca * w1
-        v_rel[2] -= w2
-        for j in range(3):
-            vb[j] = c[0, j] * v_rel[0] + c[1, j] * v_rel[1] + c[2, j] * v_rel[2]
-        speed_new = math.sqrt(v_rel[0] ** 2 + v_rel[1] ** 2 + v_rel[2] ** 2)
-        if speed > 0:
-            mach = mach * speed_new / speed
-        speed = speed_new
-        qbar = 0.5 * rho * speed * speed
+    (c, q, m, xcg, ix, it, lat, lon, alt, rho, mach, qbar, speed, vb, thrust,
+     v_rel) = _air(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind, fp)
     md = _row(modes, t, tt)
     pd = _row(pend, t, tt)
     s_ref = p[I_S_REF]
@@ -577,6 +602,15 @@ class FlexModel:
     def measure(self, t: float, y: F) -> F:
         """The sensed (theta_pitch, q_pitch, theta_yaw, q_yaw) [rad, rad/s]."""
         return measure_kernel(t, np.asarray(y, float), np.zeros(2), *self._args())
+
+    def air(self, ts: F, ys: F) -> F:
+        """(qbar [Pa], total angle of attack, alpha, beta [rad]) per sample (rows of
+        ``ys``), the gust included."""
+        r = self.rigid
+        return air_kernel(np.ascontiguousarray(ts, dtype=float),
+                          np.ascontiguousarray(ys, dtype=float), r.params, r.mass_ab, r.mass_t,
+                          r.mass_rows, r.mass_n, r.thrust_seg, r.thrust_t, r.thrust_f,
+                          r.thrust_n, r.wind, self.params.vector)
 
     def step(self, t0: float, t1: float, n: int, y: F, u: F) -> F:
         """``n`` RK4 steps from t0 to t1 [s] with ``u`` held."""
