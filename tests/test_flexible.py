@@ -24,6 +24,15 @@ test: reference, tolerance, why
   vehicle: the frequency of the slosh eigenvalue of ``pitch_loop.plant`` (the margins model,
   written for the non-sloshing body, a second derivation), 1e-3 (RK4 and the fit, measured
   7e-5; the 0.01 rad swing's nonlinearity moves the frequency by ~phi^2/16 = 6e-6).
+- test_the_gust_is_wind_across_the_flight: a vehicle rising vertically through still air
+  meets a horizontal 1-cosine gust: the total angle of attack is ``atan(W s(t) / V)``
+  (s the 1-cosine shape; W perpendicular to the velocity), to rounding (1e-12 rad; measured
+  2e-16).
+- test_hermite_curvature_is_exact_on_a_cubic: the cubic Hermite interpolant reproduces a
+  cubic, so its second derivative is the cubic's (analytic), to rounding (1e-9 relative).
+- test_a_gust_drives_the_fins_to_their_rate_limit: the config's fin rate limit (60 deg/s),
+  reached through a sharp gust and held exactly (the hard stop: equal to 1e-12); the
+  summary says so and the rate plot is written.
 - test_discrete_filters_equal_the_margins_sampled_loop: ``pitch_loop.discrete_loop``'s
   controller block driven by the same plant-state sequence, step for step; rounding of two
   realisations of the same matrices (1e-12 relative to the signal).
@@ -38,19 +47,22 @@ import numpy as np
 import pytest
 from scipy.optimize import curve_fit
 
+import launcher_cli.analyses.trajectory as traj
 import launcher_cli.model.ascent as ASC
 from launcher_cli.config import load_config
-from launcher_cli.model.flexible import flex_tables
+from launcher_cli.io.trajectory_plots import plot_flexible
+from launcher_cli.model.flexible import flex_tables, hermite_curvature
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
+from launcher_cli.physics.earth import enu_basis, launch_state
 from launcher_cli.physics.flight.compiled import compile_flight
 from launcher_cli.physics.flight.flexible import (
+    M_MASS,
     M_OMEGA,
     M_S_NOZ,
     M_Z_FIN,
     M_Z_NOZ,
     M_ZETA,
-    M_MASS,
     Q_LENGTH,
     Q_MASS,
     Computer,
@@ -230,3 +242,55 @@ def test_flexible_ascent_reaches_the_rigid_orbit(ascents):
         qa, qb = rigid.state_at(float(t))[6:10], flex.state_at(float(t))[6:10]
         worst = max(worst, 2 * np.degrees(np.arccos(min(1.0, abs(float(qa @ qb))))))
     assert worst < 0.1
+
+
+def test_the_gust_is_wind_across_the_flight(point):
+    _, fp = point
+    lat, lon = np.radians(5.2), np.radians(-52.8)
+    r0, v0 = launch_state(lat, lon, 0.0)
+    east, north, up = enu_basis(lat, lon)
+    w, t0, ln, speed = 25.0, 1.0, 2.0, 300.0
+    base = _still_vehicle(replace(fp, pendulums=(), modes=()), flex_tables([replace(
+        fp, pendulums=(), modes=())]), 1e6)
+    rigid = compile_flight([(0.0, 1e3, np.array([0.0, 1e3]), np.array(
+        [[fp.mass, fp.cg, 1e4, fp.pitch_inertia]] * 2))], [], None, None,
+        CoastLaw().packed(), s_ref=1.0, wn=1.0, zeta=0.7, wn_roll=1.0, gravity=False,
+        atmosphere=True, j2=False, fins_active=False)
+    model = FlexModel(rigid, base.tables, replace(base.params, gust_t0=t0, gust_length=ln,
+                                                  gust_east=w * 0.6, gust_north=w * 0.8))
+    from launcher_cli.physics.flight.quaternion import dcm_to_quat
+    y = np.zeros(model.layout.size)
+    y[0:3], y[3:6] = r0, v0 + speed * up
+    y[6:10] = dcm_to_quat(np.column_stack([up, east, np.cross(up, east)]))
+    ts = np.array([0.5, t0 + ln / 4, t0 + ln / 2, t0 + ln])
+    air = model.air(ts, np.tile(y[:15], (len(ts), 1)))
+    shape = 0.5 * (1 - np.cos(2 * np.pi * np.clip(ts - t0, 0, ln) / ln))
+    np.testing.assert_allclose(air[:, 1], np.arctan(w * shape / speed), rtol=0, atol=1e-12)
+
+
+def test_hermite_curvature_is_exact_on_a_cubic():
+    nodes = np.array([0.0, 0.7, 1.5, 3.0])
+    f = [lambda x: 2 * x**3 - x**2 + 3, lambda x: 6 * x**2 - 2 * x]
+    vec = np.empty((8, 1))
+    vec[0::2, 0], vec[1::2, 0] = f[0](nodes), f[1](nodes)
+    x = np.linspace(0.0, 3.0, 17)
+    np.testing.assert_allclose(hermite_curvature(nodes, vec, x)[:, 0], 12 * x - 2,
+                               rtol=1e-9, atol=1e-9)
+
+
+def test_a_gust_drives_the_fins_to_their_rate_limit(tmp_path):
+    lc = load_config(CONFIGS / "launcher.yaml", [
+        "analyses.trajectory.model=flexible", "mission.guidance.upper_pitch_rate_deg_s=-0.1909",
+        "analyses.trajectory.flexible.gust={time_s: 50.0, duration_s: 0.4, east_m_s: -100.0}",
+        "analyses.trajectory.flexible.load_stations_m=[20.0]"])
+    out = traj.run(lc)
+    res, _ = out.payload
+    run = res.flex
+    limit = np.radians(lc.config.vehicle.effectors.grid_fins.max_rate_deg_s)
+    rate = out.datasets["/trajectory/flex/fin_rate"].data
+    assert np.abs(rate).max() == pytest.approx(limit, rel=1e-12)
+    hit = np.flatnonzero(np.abs(rate).max(axis=1) >= limit * (1 - 1e-9))
+    assert 50.0 <= run.time[hit[0]] <= 51.0          # in the gust, not before
+    assert any("RATE LIMIT reached" in line for line in out.summary)
+    paths = plot_flexible(run, tmp_path, "png")
+    assert any(p.name.endswith("flex_fins.png") and p.stat().st_size > 0 for p in paths)

@@ -33,6 +33,7 @@ from scipy.optimize import brentq
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Config
 from launcher_cli.errors import AnalysisError
+from launcher_cli.model.flexible import FlexRun, SampledSolution, fly_flexible
 from launcher_cli.model.flight_model import (
     NO_THRUST,
     Flight,
@@ -43,7 +44,6 @@ from launcher_cli.model.flight_model import (
     build_mission,
     terminal,
 )
-from launcher_cli.model.flexible import FlexRun, SampledSolution, fly_flexible
 from launcher_cli.model.mass_tables import (
     NODES_BURN,
     NODES_COAST,

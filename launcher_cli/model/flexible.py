@@ -53,8 +53,9 @@ from launcher_cli.physics.flight.flexible import (
 )
 from launcher_cli.physics.pitch_loop import FlightPoint
 
-__all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs", "flex_tables", "flex_params", "fly_flexible", "SampledSolution",
-           "steps_per_sample"]
+__all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs",
+           "flex_tables", "flex_params", "fly_flexible", "SampledSolution", "steps_per_sample",
+           "conditions_along", "node_times"]
 
 F = NDArray[np.float64]
 

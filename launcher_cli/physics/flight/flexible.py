@@ -85,7 +85,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from launcher_cli.physics.earth import J2
+from launcher_cli.physics.earth import J2, OMEGA_E
 from launcher_cli.physics.flight.compiled import (
     I_FIN_K,
     I_FIN_STATION,
@@ -103,7 +103,6 @@ from launcher_cli.physics.flight.compiled import (
     derive_kernel,
 )
 from launcher_cli.physics.flight.gravity import gravity_j2
-from launcher_cli.physics.earth import OMEGA_E
 from launcher_cli.physics.flight.guidance import N_GUIDANCE_PARAMS, command_kernel
 from launcher_cli.physics.flight.interpolation import interp_at, locate
 from launcher_cli.physics.flight.quaternion import quat_rate
@@ -111,13 +110,14 @@ from launcher_cli.physics.flight.vector import clip
 from launcher_cli.physics.pitch_loop import Section, filter_system, series
 
 __all__ = ["MODE_COLS", "PEND_COLS", "FlexTables", "FlexParams", "Layout", "layout",
-           "flex_rhs_kernel", "measure_kernel", "air_kernel", "advance", "discrete_filter", "tustin",
+           "flex_rhs_kernel", "measure_kernel", "air_kernel", "advance", "discrete_filter",
+           "tustin",
            "Computer", "N_RIGID", "P_ACT_WN", "P_ACT_ZETA", "P_FIN_MAX", "P_FIN_RATE",
            "P_IMU_BW", "P_GYRO_BW", "P_IMU_AA", "P_GYRO_AA", "P_NOZZLE", "P_FOLLOWER",
            "P_BEND_AERO", "P_GUST_T0", "P_GUST_LEN", "P_GUST_E", "P_GUST_N",
            "P_SHEAR", "P_SHEAR_ALT", "N_FLEX_PARAMS", "M_OMEGA", "M_ZETA", "M_MASS", "M_Z_FIN",
            "M_S_FIN", "M_Z_CP", "M_S_CP", "M_Z_NOZ", "M_S_NOZ", "M_S_IMU", "M_S_GYRO",
-           "Q_MASS", "Q_LENGTH", "Q_HINGE", "Q_ZETA"]
+           "Q_MASS", "Q_LENGTH", "Q_HINGE", "Q_ZETA", "FlexModel"]
 
 F = NDArray[np.float64]
 
@@ -564,6 +564,11 @@ def _rk4(t0, t1, n, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
                              m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes,
                              pend)
         yy = yy + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # the hard stops: a step that crossed a limit ends on it
+        fmax, rmax = fp[P_FIN_MAX], fp[P_FIN_RATE]
+        for k in range(2):
+            yy[13 + k] = clip(yy[13 + k], -fmax, fmax)
+            yy[N_RIGID + k] = clip(yy[N_RIGID + k], -rmax, rmax)
         nq = math.sqrt(yy[6] ** 2 + yy[7] ** 2 + yy[8] ** 2 + yy[9] ** 2)
         for i in range(6, 10):
             yy[i] /= nq
@@ -617,9 +622,6 @@ class FlexModel:
         return _rk4(t0, t1, n, np.asarray(y, float), np.asarray(u, float), *self._args())
 
 
-__all__ += ["FlexModel"]
-
-
 def advance(model: FlexModel, t: float, y: F, dt: float, frac: float, u_old: F, u_new: F,
             n_sub: int) -> F:
     """One sample period [t, t + dt) [s]: the command ``u_old`` (the one before) acts over
@@ -646,10 +648,10 @@ def tustin(a: F, b: F, c: F, d: F, dt: float, prewarp: float) -> tuple[F, F, F, 
     k = (prewarp / np.tan(prewarp * dt / 2)) if 0 < prewarp * dt < np.pi else 2.0 / dt
     h = 2.0 / k
     ima = np.eye(n) - 0.5 * h * a
-    ad = np.linalg.solve(ima, np.eye(n) + 0.5 * h * a)
-    bd = np.linalg.solve(ima, h * b)
-    cd = np.linalg.solve(ima.T, c.T).T
-    dd = d + 0.5 * c @ bd
+    ad = np.asarray(np.linalg.solve(ima, np.eye(n) + 0.5 * h * a), dtype=float)
+    bd = np.asarray(np.linalg.solve(ima, h * b), dtype=float)
+    cd = np.asarray(np.linalg.solve(ima.T, c.T).T, dtype=float)
+    dd = np.asarray(d + 0.5 * c @ bd, dtype=float)
     return ad, bd, cd, dd
 
 
