@@ -2,8 +2,7 @@
 plus, in both lateral planes, the bending modes, the slosh pendulums, the second-order fin
 actuators, the sensors at their stations and the sampled flight computer's filters.
 
-Coordinates and frames
-----------------------
+**Coordinates and frames.**
 The rigid states are the compiled flight's 15 (ECI position r, velocity v, attitude
 quaternion body to ECI, body rates w, fin deflections d_p, d_y).  Body axes: x forward
 along the axis, z = the pitch plane's lateral axis, y the yaw plane's.  Stations x [m]
