@@ -55,7 +55,8 @@ from launcher_cli.physics.pitch_loop import FlightPoint
 
 __all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs",
            "flex_tables", "flex_params", "fly_flexible", "SampledSolution", "steps_per_sample",
-           "conditions_along", "node_times"]
+           "conditions_along", "node_times", "FlexProblem", "prepare_flexible",
+           "integrate"]
 
 F = NDArray[np.float64]
 
@@ -81,6 +82,7 @@ class FlexRun:
     steps_per_sample: int
     sample_rate_hz: float
     loads: Loads | None = None   # set by the analysis (:func:`loads`)
+    nfev: int = 0                # right-hand-side evaluations
 
 
 class SampledSolution:
@@ -203,11 +205,30 @@ def node_times(t0: float, t1: float, interval: float) -> F:
     return np.linspace(t0, t1 - 1e-3, n + 1)
 
 
-def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
-                 y0: F, where=None) -> FlexRun:
-    """Fly [t0, t1] [s] (the fin phase) with the flexible model from the rigid state ``y0``
-    (15,), the modes and tanks at rest.  ``state_of(t)``: the rigid stage-1 state at t, for
-    the flight conditions of the frozen flight points."""
+@dataclass
+class FlexProblem:
+    """A flexible stage 1 ready to fly: the model, the computer's data, the sample times."""
+
+    cfg: Config
+    model: FlexModel
+    points: list[FlightPoint]
+    times: F                  # sample times [s]
+    dt: float                 # sample period [s]
+    n_sub: int                # RK4 steps per sample
+    nd: int                   # whole samples of the loop's delay
+    frac: float               # the rest of the delay [s]
+    y0: F                     # the flexible state at the first sample
+    gains: F                  # (n, 3) K_a, K_r, K_i at each sample
+    attitude_filter: tuple
+    rate_filter: tuple
+    prewarp: bool
+
+
+def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
+                     y0: F, where=None) -> FlexProblem:
+    """The flexible model of [t0, t1] [s] (the fin phase) from the rigid state ``y0`` (15,),
+    the modes and tanks at rest.  ``state_of(t)``: the rigid stage-1 state at t, for the
+    flight conditions of the frozen flight points."""
     st = cfg.analyses.trajectory.flexible
     v = cfg.vehicle
     assert v is not None
@@ -221,7 +242,6 @@ def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: fl
     tables = flex_tables(pts)
     params = flex_params(cfg, pts[0])
     model = FlexModel(rigid, tables, params)
-    lay = model.layout
     rate = v.autopilot.sample_rate_hz
     if rate <= 0:
         raise ConfigError("config: vehicle.autopilot.sample_rate_hz: the flexible ascent "
@@ -229,40 +249,103 @@ def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: fl
     dt = 1.0 / rate
     n_sub = st.steps_per_sample or steps_per_sample(tables, params, dt)
     ap0 = autopilot_at(cfg, pts[0], where)
-    comp = Computer(ap0.attitude_filter, ap0.rate_filter, dt, st.prewarp)
     delay = pts[0].actuator_delay + ap0.computation_delay
     nd = int(np.floor(delay / dt + 1e-12))
-    frac = delay - nd * dt
     n = int(np.floor((t1 - t0) / dt + 1e-9))
     ts = t0 + dt * np.arange(n + 1)
     if ts[-1] < t1 - 1e-9:
         ts = np.append(ts, t1)
-    y = np.zeros(lay.size)
+    gains = np.empty((len(ts), 3))
+    for k, t in enumerate(ts):
+        ap = autopilot_at(cfg, replace(pts[0], time=float(t)), where)
+        if ap.attitude_filter != ap0.attitude_filter or ap.rate_filter != ap0.rate_filter:
+            raise AnalysisError("trajectory (flexible): the filters change along stage 1")
+        gains[k] = ap.attitude_gain, ap.rate_gain, ap.integral_gain
+    y = np.zeros(model.layout.size)
     y[:N_RIGID] = y0
+    return FlexProblem(cfg, model, pts, ts, dt, n_sub, nd, delay - nd * dt, y, gains,
+                       ap0.attitude_filter, ap0.rate_filter, st.prewarp)
+
+
+def _scipy_advance(model: FlexModel, method: str, rtol: float, atol: F):
+    """A sample period by scipy's ``solve_ivp`` on the same right-hand side (the reference
+    integrator of the benchmark), split at the delay like :func:`advance`."""
+    from scipy.integrate import solve_ivp
+
+    nfev = [0]
+
+    def span(ta: float, tb: float, y: F, u: F) -> F:
+        if tb - ta <= 1e-12:
+            return y
+
+        def f(t: float, yy: F) -> F:
+            return model.rhs(t, yy, u)
+
+        sol = solve_ivp(f, (ta, tb), y, method=method, rtol=rtol, atol=atol)
+        nfev[0] += sol.nfev
+        out = sol.y[:, -1].copy()
+        out[6:10] /= np.linalg.norm(out[6:10])
+        p = model.params
+        out[13:15] = np.clip(out[13:15], -p.fin_max, p.fin_max)
+        out[N_RIGID:N_RIGID + 2] = np.clip(out[N_RIGID:N_RIGID + 2], -p.fin_rate, p.fin_rate)
+        return out
+
+    def step(t: float, y: F, h: float, frac: float, u_old: F, u_new: F, _n: int) -> F:
+        return span(t + frac, t + h, span(t, t + frac, y, u_old), u_new)
+
+    return step, nfev
+
+
+def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
+              atol: F | None = None) -> FlexRun:
+    """Fly the sample loop of ``pb``: each sample the computer reads the sensors and
+    computes its command, which reaches the actuator after the loop's delay; between samples
+    the vehicle is integrated by the compiled RK4 (``method="rk4"``, ``pb.n_sub`` steps a
+    sample) or by scipy's ``solve_ivp`` (``method`` a scipy method name, ``rtol``,
+    ``atol``: the benchmark's reference)."""
+    model, ts, dt = pb.model, pb.times, pb.dt
+    lay = model.layout
+    nfev = None
+    if method == "rk4":
+        step = advance
+    else:
+        a = np.full(lay.size, 1e-9) if atol is None else atol
+        sp, nfev = _scipy_advance(model, method, rtol, a)
+
+        def step(mm, t, y, h, frac, u_old, u_new, n):
+            return sp(t, y, h, frac, u_old, u_new, n)
+    comp = Computer(pb.attitude_filter, pb.rate_filter, dt, pb.prewarp)
+    nd, frac = pb.nd, pb.frac
+    y = pb.y0.copy()
     ys = np.empty((len(ts), lay.size))
     cmds = np.zeros((len(ts), 2))
     sensed = np.zeros((len(ts), 4))
     applied = np.zeros((len(ts), 2))
-    fp_ref = pts[0]
     for k, t in enumerate(ts):
         ys[k] = y
         sensed[k] = model.measure(float(t), y)
-        ap = autopilot_at(cfg, replace(fp_ref, time=float(t)), where)
-        cmds[k] = comp.command(sensed[k], ap.attitude_gain, ap.rate_gain, ap.integral_gain)
+        cmds[k] = comp.command(sensed[k], *pb.gains[k])
         if k == len(ts) - 1:
             break
         u_new = cmds[k - nd] if k - nd >= 0 else np.zeros(2)
         u_old = cmds[k - nd - 1] if k - nd - 1 >= 0 else np.zeros(2)
         applied[k] = u_new
         h = float(ts[k + 1] - t)
-        m_sub = n_sub if abs(h - dt) < 1e-12 else max(1, int(np.ceil(n_sub * h / dt)))
-        y = advance(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
+        m_sub = pb.n_sub if abs(h - dt) < 1e-12 else max(1, int(np.ceil(pb.n_sub * h / dt)))
+        y = step(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
         if not np.all(np.isfinite(y)):
             raise AnalysisError(f"trajectory (flexible): the state is not finite at t = "
                                 f"{ts[k + 1]:.3f} s (the loop diverged)")
-    return FlexRun(ts, ys, cmds, sensed, applied, lay, tables, params, model, pts, n_sub,
-                   rate)
+    run = FlexRun(ts, ys, cmds, sensed, applied, lay, model.tables, model.params, model,
+                  pb.points, pb.n_sub, 1.0 / dt)
+    run.nfev = (nfev[0] if nfev is not None else 4 * pb.n_sub * (len(ts) - 1))
+    return run
 
+
+def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
+                 y0: F, where=None) -> FlexRun:
+    """:func:`prepare_flexible` then :func:`integrate` with the compiled RK4."""
+    return integrate(prepare_flexible(cfg, rigid, state_of, t0, t1, y0, where))
 
 @dataclass
 class Loads:
