@@ -4,13 +4,13 @@ Problem: the flexible ascent of configs/launcher.yaml (``analyses.trajectory.mod
 flexible``: four modes per plane, the two upper-module tanks, the 50 Hz computer) from
 lift-off to stage-1 burn-out, the issue's item 4.  "Ours" is the shipped path: the sample
 loop with the compiled RK4 (``physics.flight.flexible``, ``steps_per_sample`` automatic:
-h w_max <= 0.2).  The competitors are scipy's ``solve_ivp`` (DOP853, RK45) on the same
+h w <= 0.5 on the oscillators, h / tau <= 1 on the lags).  The competitors are scipy's ``solve_ivp`` (DOP853, RK45) on the same
 compiled right-hand side, one call per half sample (the held command changes at the
 delay's fraction of a sample), the same computer.
 
 Accuracy: against the same loop with RK4 at eight times the steps, the position error at
 burn-out [m] and the largest fin-deflection difference over the flight [rad].  Equal
-accuracy: for each scipy method the largest rtol of 1e-4, 1e-5, ... whose two errors are
+accuracy: for each scipy method the largest rtol of 1e-2, 1e-3, ... whose two errors are
 both at most ours (atol = rtol times 1 km, 1 m/s, then 1e-2 for every angle and rate),
 its time (one run: each costs tens of seconds).  ``ratio`` = the best competitor's
 integration time at equal accuracy / ours (target 5); the whole flexible stage 1 (the
@@ -78,7 +78,7 @@ def main() -> None:
     scale[0:3], scale[3:6] = 1e3, 1.0
     rows, at_equal = [], {}
     for method in ("DOP853", "RK45"):
-        for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+        for rtol in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
             t = time.perf_counter()
             run = integrate(pb, method, rtol, rtol * scale)
             dt = time.perf_counter() - t

@@ -871,8 +871,9 @@ class FlexibleSettings(Strict):
                                  "between) [s]")
     slosh: bool = Field(True, description="the tanks' slosh pendulums (SP-106) [1]")
     steps_per_sample: int | None = Field(None, ge=1, description="RK4 steps per flight "
-                                         "computer sample; default: h w_max <= 0.2 over the "
-                                         "fastest mode, actuator and sensor filter [1]")
+                                         "computer sample; default: h w <= 0.5 on the "
+                                         "fastest mode, actuator and anti-alias filter, h / "
+                                         "tau <= 1 on the sensor lags [1]")
     prewarp: bool = Field(True, description="the filters' bilinear transforms prewarped at "
                           "each section's numerator frequency, as margins' sampled loop [1]")
     gust: Gust | None = Field(None, description="a discrete gust and shear; none: the "

@@ -60,9 +60,13 @@ __all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mo
 
 F = NDArray[np.float64]
 
-# RK4 step bound: h w_max <= 0.2 (the phase error of RK4 per step is (h w)^5 / 120, 3e-6 at
-# 0.2, so a 1 % frequency fit over a few hundred cycles is far inside it).
-H_OMEGA_MAX = 0.2
+# RK4 step bounds: h w <= 0.5 on every oscillator (the modes, the actuator, the
+# anti-alias filters), h / tau <= 1 on the first-order sensor lags.  RK4 damps an oscillator
+# by (h w)^6 / 144 a step, a numerical damping ratio (h w)^5 / 144 = 2e-4 at 0.5, a twentieth
+# of the structural 0.005, and shifts its phase by (h w)^5 / 120 a step; a lag at h / tau = 1
+# keeps its decay to 1 % (RK4's 1 - 1 + 1/2 - 1/6 + 1/24 against exp(-1)).
+H_OMEGA_MAX = 0.5
+H_LAG_MAX = 1.0
 
 
 @dataclass
@@ -181,12 +185,13 @@ def flex_params(cfg: Config, fp: FlightPoint) -> FlexParams:
 
 
 def steps_per_sample(tables: FlexTables, params: FlexParams, dt: float) -> int:
-    """RK4 steps per sample period so that h w_max <= :data:`H_OMEGA_MAX`."""
-    w = [params.actuator_wn, params.imu_bandwidth, params.gyro_bandwidth,
-         params.imu_anti_alias, params.gyro_anti_alias]
+    """RK4 steps per sample period within :data:`H_OMEGA_MAX` and :data:`H_LAG_MAX`."""
+    w = [params.actuator_wn, params.imu_anti_alias, params.gyro_anti_alias]
     if tables.n_modes:
         w.append(float(tables.modes[:, :, M_OMEGA].max()))
-    return max(1, int(np.ceil(dt * max(w) / H_OMEGA_MAX)))
+    lag = max(params.imu_bandwidth, params.gyro_bandwidth)
+    return max(1, int(np.ceil(dt * max(w) / H_OMEGA_MAX)),
+               int(np.ceil(dt * lag / H_LAG_MAX)))
 
 
 def conditions_along(rigid: CompiledFlight, sol, times: F) -> list[Conditions]:
