@@ -4,9 +4,9 @@ Problem: the flexible ascent of configs/launcher.yaml (``analyses.trajectory.mod
 flexible``: four modes per plane, the two upper-module tanks, the 50 Hz computer) from
 lift-off to stage-1 burn-out, the issue's item 4.  "Ours" is the shipped path: the sample
 loop with the compiled RK4 (``physics.flight.flexible``, ``steps_per_sample`` automatic:
-h w <= 0.5 on the oscillators, h / tau <= 1 on the lags).  The competitors are scipy's ``solve_ivp`` (DOP853, RK45) on the same
-compiled right-hand side, one call per half sample (the held command changes at the
-delay's fraction of a sample), the same computer.
+h w <= 0.5 on the oscillators, h / tau <= 1 on the lags).  The competitors are scipy's
+``solve_ivp`` (DOP853, RK45) on the same compiled right-hand side, one call per half
+sample (the held command changes at the delay's fraction of a sample), the same computer.
 
 Accuracy: against the same loop with RK4 at eight times the steps, the position error at
 burn-out [m] and the largest fin-deflection difference over the flight [rad].  Equal
