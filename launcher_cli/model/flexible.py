@@ -1,0 +1,443 @@
+"""The flexible stage-1 ascent (``analyses.trajectory.model: flexible``): the vehicle model
+of :mod:`launcher_cli.physics.flight.flexible` built from the same functions as ``margins``
+and flown one flight-computer sample at a time.
+
+One model of the vehicle: the modes (frequency, generalised mass, shapes and slopes at the
+fins, the centre of pressure, the nozzle and each sensor unit, blended), the slosh
+pendulums (SP-106), the actuator, the sensors' lags and anti-alias filters come from
+:func:`launcher_cli.model.flight_point.flight_points` at flight times
+``mode_interval_s`` apart along the rigid stage-1 ascent (the conditions there: speed,
+dynamic pressure, Mach, thrust), and the gains and filters from
+:func:`launcher_cli.model.vehicle.autopilot_at` at each sample.  Nothing is re-derived here.
+Mode signs are aligned from one flight time to the next (the eigen-solver's sign is
+arbitrary): a mode whose station vector turns by more than 90 deg is flipped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from launcher_cli.config.schema import Config
+from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.flight_point import Conditions, flight_points
+from launcher_cli.model.vehicle import autopilot_at, grid_fins
+from launcher_cli.physics.flight.compiled import CompiledFlight
+from launcher_cli.physics.flight.flexible import (
+    M_MASS,
+    M_OMEGA,
+    M_S_CP,
+    M_S_FIN,
+    M_S_GYRO,
+    M_S_IMU,
+    M_S_NOZ,
+    M_Z_CP,
+    M_Z_FIN,
+    M_Z_NOZ,
+    M_ZETA,
+    MODE_COLS,
+    N_RIGID,
+    PEND_COLS,
+    Q_HINGE,
+    Q_LENGTH,
+    Q_MASS,
+    Q_ZETA,
+    Computer,
+    FlexModel,
+    FlexParams,
+    FlexTables,
+    Layout,
+    advance,
+)
+from launcher_cli.physics.pitch_loop import FlightPoint
+
+__all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs",
+           "flex_tables", "flex_params", "fly_flexible", "SampledSolution", "steps_per_sample",
+           "conditions_along", "node_times", "FlexProblem", "prepare_flexible",
+           "integrate"]
+
+F = NDArray[np.float64]
+
+# RK4 step bounds: h w <= 0.5 on every oscillator (the modes, the actuator, the
+# anti-alias filters), h / tau <= 1 on the first-order sensor lags.  RK4 damps an oscillator
+# by (h w)^6 / 144 a step, a numerical damping ratio (h w)^5 / 144 = 2e-4 at 0.5, a twentieth
+# of the structural 0.005, and shifts its phase by (h w)^5 / 120 a step; a lag at h / tau = 1
+# keeps its decay to 1 % (RK4's 1 - 1 + 1/2 - 1/6 + 1/24 against exp(-1)).
+H_OMEGA_MAX = 0.5
+H_LAG_MAX = 1.0
+
+
+@dataclass
+class FlexRun:
+    """A flown flexible stage 1: every sample's full state and the computer's signals."""
+
+    time: F              # (n,) sample times [s]
+    y: F                 # (n, size) the flexible state at each sample
+    command: F           # (n, 2) the commands computed at each sample (pitch, yaw) [rad]
+    sensed: F            # (n, 4) theta_0, q_0, theta_1, q_1 the computer read [rad, rad/s]
+    applied: F           # (n, 2) the command acting on the actuator after the sample [rad]
+    layout: Layout
+    tables: FlexTables
+    params: FlexParams
+    model: FlexModel
+    points: list[FlightPoint]
+    steps_per_sample: int
+    sample_rate_hz: float
+    loads: Loads | None = None   # set by the analysis (:func:`loads`)
+    nfev: int = 0                # right-hand-side evaluations
+
+
+class SampledSolution:
+    """Linear interpolation of the rigid states between the samples (a Segment's ``sol``)."""
+
+    def __init__(self, t: F, y: F) -> None:
+        self.t, self.y = t, y
+
+    def __call__(self, tq):
+        tq_arr = np.atleast_1d(np.asarray(tq, float))
+        out = np.empty((self.y.shape[1], tq_arr.size))
+        for i in range(self.y.shape[1]):
+            out[i] = np.interp(tq_arr, self.t, self.y[:, i])
+        return out[:, 0] if np.ndim(tq) == 0 else out
+
+
+def _align(prev: F, cur: F) -> float:
+    return -1.0 if float(prev @ cur) < 0 else 1.0
+
+
+def _station_vector(fp: FlightPoint, j: int) -> F:
+    m = fp.modes[j]
+    return np.array([m.effector_displacement, m.effector_slope, m.nozzle_displacement,
+                     m.nozzle_slope, *m.imu_slopes, *m.gyro_slopes])
+
+
+def mode_signs(points: list[FlightPoint]) -> F:
+    """(n_t, n_modes) the sign that makes each mode continuous in time (module docstring)."""
+    nm = len(points[0].modes)
+    out = np.ones((len(points), nm))
+    for k, fp in enumerate(points):
+        if len(fp.modes) != nm:
+            raise AnalysisError(f"trajectory (flexible): the flight point at t = {fp.time:g} s "
+                                f"has {len(fp.modes)} modes, the first {nm}")
+        if k:
+            for j in range(nm):
+                out[k, j] = out[k - 1, j] * _align(_station_vector(points[k - 1], j),
+                                                   _station_vector(fp, j))
+    return out
+
+
+def flex_tables(points: list[FlightPoint]) -> FlexTables:
+    """The mode and pendulum tables of the flight points, signs aligned in time."""
+    nt = len(points)
+    nm = len(points[0].modes)
+    names = list(dict.fromkeys(p.name for fp in points for p in fp.pendulums))
+    npd = len(names)
+    modes = np.zeros((nt, nm, MODE_COLS))
+    pend = np.zeros((nt, npd, PEND_COLS))
+    have = np.zeros((nt, npd), dtype=bool)
+    signs = mode_signs(points)
+    for k, fp in enumerate(points):
+        for j, m in enumerate(fp.modes):
+            s = signs[k, j]
+            modes[k, j, [M_OMEGA, M_ZETA, M_MASS]] = m.omega, m.damping_ratio, \
+                m.generalized_mass
+            modes[k, j, [M_Z_FIN, M_S_FIN, M_Z_CP, M_S_CP, M_Z_NOZ, M_S_NOZ, M_S_IMU,
+                         M_S_GYRO]] = s * np.array([
+                             m.effector_displacement, m.effector_slope, m.cp_displacement,
+                             m.cp_slope, m.nozzle_displacement, m.nozzle_slope, m.imu_slope,
+                             m.gyro_slope])
+        for p in fp.pendulums:
+            i = names.index(p.name)
+            have[k, i] = True
+            pend[k, i, [Q_MASS, Q_LENGTH, Q_HINGE, Q_ZETA]] = p.mass, p.length, \
+                p.hinge_station, p.damping_ratio
+    # a tank without a pendulum at a time (no axial acceleration: SP-106 has none) carries
+    # no mass there; its geometry is the nearest time's, so its angle stays defined
+    for i in range(npd):
+        ks = np.flatnonzero(have[:, i])
+        for k in np.flatnonzero(~have[:, i]):
+            near = ks[np.argmin(np.abs(ks - k))]
+            pend[k, i] = pend[near, i]
+            pend[k, i, Q_MASS] = 0.0
+    return FlexTables(np.array([fp.time for fp in points]), modes, pend)
+
+
+def flex_params(cfg: Config, fp: FlightPoint) -> FlexParams:
+    """Actuator, limits, sensors, model terms and gust of the flexible model."""
+    v = cfg.vehicle
+    assert v is not None
+    fins = grid_fins(v)
+    if fins is None or fp.actuator_frequency is None:
+        raise ConfigError("config: vehicle.effectors.grid_fins: the flexible ascent flies "
+                          "stage 1 on the grid fins with their second-order actuator")
+    gust = cfg.analyses.trajectory.flexible.gust
+    g = dict(gust_t0=gust.time_s, gust_length=gust.duration_s, gust_east=gust.east_m_s,
+             gust_north=gust.north_m_s, shear=gust.shear_per_m,
+             shear_altitude=gust.shear_altitude_m) if gust is not None else {}
+    return FlexParams(
+        fp.actuator_frequency, fp.actuator_damping, fins.max_deflection, fins.max_rate,
+        fp.imu_bandwidth or 0.0, fp.gyro_bandwidth or 0.0, fp.imu_anti_alias or 0.0,
+        fp.gyro_anti_alias or 0.0,
+        fp.nozzle_station if fp.nozzle_station is not None else 0.0,
+        fp.thrust_follower and fp.nozzle_station is not None, fp.bending_aerodynamics, **g)
+
+
+def steps_per_sample(tables: FlexTables, params: FlexParams, dt: float) -> int:
+    """RK4 steps per sample period within :data:`H_OMEGA_MAX` and :data:`H_LAG_MAX`."""
+    w = [params.actuator_wn, params.imu_anti_alias, params.gyro_anti_alias]
+    if tables.n_modes:
+        w.append(float(tables.modes[:, :, M_OMEGA].max()))
+    lag = max(params.imu_bandwidth, params.gyro_bandwidth)
+    return max(1, int(np.ceil(dt * max(w) / H_OMEGA_MAX)),
+               int(np.ceil(dt * lag / H_LAG_MAX)))
+
+
+def conditions_along(rigid: CompiledFlight, sol, times: F) -> list[Conditions]:
+    """Flight conditions at ``times`` on a flown (rigid) stage 1 (``sol``: its dense state)."""
+    ys = np.array([np.asarray(sol(float(t))) for t in times]).reshape(len(times), -1)
+    o = rigid.outputs(np.asarray(times, float), ys[:, :N_RIGID])
+    return [Conditions(float(t), float(o["speed"][k]), float(o["qbar"][k]),
+                       float(o["mach"][k]), float(o["thrust"][k]))
+            for k, t in enumerate(times)]
+
+
+def node_times(t0: float, t1: float, interval: float) -> F:
+    """Flight times from t0 to just before t1 (the fins' phase ends at t1), ``interval``
+    apart, both ends included [s]."""
+    n = max(1, int(np.ceil((t1 - t0) / interval)))
+    return np.linspace(t0, t1 - 1e-3, n + 1)
+
+
+@dataclass
+class FlexProblem:
+    """A flexible stage 1 ready to fly: the model, the computer's data, the sample times."""
+
+    cfg: Config
+    model: FlexModel
+    points: list[FlightPoint]
+    times: F                  # sample times [s]
+    dt: float                 # sample period [s]
+    n_sub: int                # RK4 steps per sample
+    nd: int                   # whole samples of the loop's delay
+    frac: float               # the rest of the delay [s]
+    y0: F                     # the flexible state at the first sample
+    gains: F                  # (n, 3) K_a, K_r, K_i at each sample
+    attitude_filter: tuple
+    rate_filter: tuple
+    prewarp: bool
+
+
+def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
+                     y0: F, where=None) -> FlexProblem:
+    """The flexible model of [t0, t1] [s] (the fin phase) from the rigid state ``y0`` (15,),
+    the modes and tanks at rest.  ``state_of(t)``: the rigid stage-1 state at t, for the
+    flight conditions of the frozen flight points."""
+    st = cfg.analyses.trajectory.flexible
+    v = cfg.vehicle
+    assert v is not None
+    times = node_times(t0, t1, st.mode_interval_s)
+    conds = conditions_along(rigid, state_of, times)
+    pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, where)
+    for fp in pts:
+        if fp.phase != "fins":
+            raise AnalysisError(f"trajectory (flexible): t = {fp.time:g} s is not in the fin "
+                                "phase")
+    tables = flex_tables(pts)
+    params = flex_params(cfg, pts[0])
+    model = FlexModel(rigid, tables, params)
+    rate = v.autopilot.sample_rate_hz
+    if rate <= 0:
+        raise ConfigError("config: vehicle.autopilot.sample_rate_hz: the flexible ascent "
+                          "needs the flight computer's sample rate")
+    dt = 1.0 / rate
+    n_sub = st.steps_per_sample or steps_per_sample(tables, params, dt)
+    ap0 = autopilot_at(cfg, pts[0], where)
+    delay = pts[0].actuator_delay + ap0.computation_delay
+    nd = int(np.floor(delay / dt + 1e-12))
+    n = int(np.floor((t1 - t0) / dt + 1e-9))
+    ts = t0 + dt * np.arange(n + 1)
+    if ts[-1] < t1 - 1e-9:
+        ts = np.append(ts, t1)
+    gains = np.empty((len(ts), 3))
+    for k, t in enumerate(ts):
+        ap = autopilot_at(cfg, replace(pts[0], time=float(t)), where)
+        if ap.attitude_filter != ap0.attitude_filter or ap.rate_filter != ap0.rate_filter:
+            raise AnalysisError("trajectory (flexible): the filters change along stage 1")
+        gains[k] = ap.attitude_gain, ap.rate_gain, ap.integral_gain
+    y = np.zeros(model.layout.size)
+    y[:N_RIGID] = y0
+    return FlexProblem(cfg, model, pts, ts, dt, n_sub, nd, delay - nd * dt, y, gains,
+                       ap0.attitude_filter, ap0.rate_filter, st.prewarp)
+
+
+def _scipy_advance(model: FlexModel, method: str, rtol: float, atol: F):
+    """A sample period by scipy's ``solve_ivp`` on the same right-hand side (the reference
+    integrator of the benchmark), split at the delay like :func:`advance`."""
+    from scipy.integrate import solve_ivp
+
+    nfev = [0]
+
+    def span(ta: float, tb: float, y: F, u: F) -> F:
+        if tb - ta <= 1e-12:
+            return y
+
+        def f(t: float, yy: F) -> F:
+            return model.rhs(t, yy, u)
+
+        sol = solve_ivp(f, (ta, tb), y, method=method, rtol=rtol, atol=atol)
+        nfev[0] += sol.nfev
+        out = sol.y[:, -1].copy()
+        out[6:10] /= np.linalg.norm(out[6:10])
+        p = model.params
+        out[13:15] = np.clip(out[13:15], -p.fin_max, p.fin_max)
+        out[N_RIGID:N_RIGID + 2] = np.clip(out[N_RIGID:N_RIGID + 2], -p.fin_rate, p.fin_rate)
+        return out
+
+    def step(t: float, y: F, h: float, frac: float, u_old: F, u_new: F, _n: int) -> F:
+        return span(t + frac, t + h, span(t, t + frac, y, u_old), u_new)
+
+    return step, nfev
+
+
+def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
+              atol: F | None = None) -> FlexRun:
+    """Fly the sample loop of ``pb``: each sample the computer reads the sensors and
+    computes its command, which reaches the actuator after the loop's delay; between samples
+    the vehicle is integrated by the compiled RK4 (``method="rk4"``, ``pb.n_sub`` steps a
+    sample) or by scipy's ``solve_ivp`` (``method`` a scipy method name, ``rtol``,
+    ``atol``: the benchmark's reference)."""
+    model, ts, dt = pb.model, pb.times, pb.dt
+    lay = model.layout
+    nfev = None
+    if method == "rk4":
+        step = advance
+    else:
+        a = np.full(lay.size, 1e-9) if atol is None else atol
+        sp, nfev = _scipy_advance(model, method, rtol, a)
+
+        def step(mm, t, y, h, frac, u_old, u_new, n):
+            return sp(t, y, h, frac, u_old, u_new, n)
+    comp = Computer(pb.attitude_filter, pb.rate_filter, dt, pb.prewarp)
+    nd, frac = pb.nd, pb.frac
+    y = pb.y0.copy()
+    ys = np.empty((len(ts), lay.size))
+    cmds = np.zeros((len(ts), 2))
+    sensed = np.zeros((len(ts), 4))
+    applied = np.zeros((len(ts), 2))
+    for k, t in enumerate(ts):
+        ys[k] = y
+        sensed[k] = model.measure(float(t), y)
+        cmds[k] = comp.command(sensed[k], *pb.gains[k])
+        if k == len(ts) - 1:
+            break
+        u_new = cmds[k - nd] if k - nd >= 0 else np.zeros(2)
+        u_old = cmds[k - nd - 1] if k - nd - 1 >= 0 else np.zeros(2)
+        applied[k] = u_new
+        h = float(ts[k + 1] - t)
+        m_sub = pb.n_sub if abs(h - dt) < 1e-12 else max(1, int(np.ceil(pb.n_sub * h / dt)))
+        y = step(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
+        if not np.all(np.isfinite(y)):
+            raise AnalysisError(f"trajectory (flexible): the state is not finite at t = "
+                                f"{ts[k + 1]:.3f} s (the loop diverged)")
+    run = FlexRun(ts, ys, cmds, sensed, applied, lay, model.tables, model.params, model,
+                  pb.points, pb.n_sub, 1.0 / dt)
+    run.nfev = (nfev[0] if nfev is not None else 4 * pb.n_sub * (len(ts) - 1))
+    return run
+
+
+def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
+                 y0: F, where=None) -> FlexRun:
+    """:func:`prepare_flexible` then :func:`integrate` with the compiled RK4."""
+    return integrate(prepare_flexible(cfg, rigid, state_of, t0, t1, y0, where))
+
+@dataclass
+class Loads:
+    """The loads of a flexible stage 1 (per sample, per plane: pitch, yaw)."""
+
+    q_alpha: F                # (n,) qbar times the total angle of attack [Pa rad]
+    qbar: F                   # (n,) [Pa], the gust included
+    alpha_total: F            # (n,) [rad]
+    sensor_stations: F        # (n_s,) [m] every sensor unit's station
+    sensor_names: list[str]
+    bending_deflection: F     # (n, n_s, 2) lateral bending displacement there [m]
+    load_stations: F          # (n_l,) [m]
+    bending_moment: F         # (n, n_l, 2) [N m]
+
+
+def hermite_curvature(nodes: F, vec: F, x: F) -> F:
+    """Second derivative (n_x, n) of the cubic Hermite field of the nodal vectors (the
+    interpolation :func:`launcher_cli.physics.beam.hermite_field` differentiates once)."""
+    e = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, len(nodes) - 2)
+    h = nodes[e + 1] - nodes[e]
+    xi = (x - nodes[e]) / h
+    d2 = np.stack([(-6 + 12 * xi) / h**2, (-4 + 6 * xi) / h, (6 - 12 * xi) / h**2,
+                   (-2 + 6 * xi) / h], axis=-1)
+    dofs = 2 * e[:, None] + np.arange(4)[None, :]
+    return np.einsum("xk,xkn->xn", d2, vec[dofs, :])
+
+
+def stiffness_at(seg, x: F) -> F:
+    """EI [N m^2] of the beam's segments at stations x (linear in each segment)."""
+    out = np.empty(len(x))
+    for i, xx in enumerate(x):
+        k = int(np.clip(np.searchsorted(seg.x1, xx), 0, len(seg.x1) - 1))
+        s = (xx - seg.x0[k]) / (seg.x1[k] - seg.x0[k])
+        out[i] = seg.ei0[k] * (1 - s) + seg.ei1[k] * s
+    return out
+
+
+def loads(cfg: Config, run: FlexRun) -> Loads:
+    """q-alpha, the bending displacement at every sensor unit and the bending moment
+    ``EI sum_j Z_j'' eta_j`` (the modal-displacement method, with the flight's modes) at
+    ``analyses.trajectory.flexible.load_stations_m``, from the same modes as the flight
+    (:func:`launcher_cli.model.bending.compute_modes` at the flight points' times, signed as
+    they were flown)."""
+    from launcher_cli.model.bending import compute_modes
+    from launcher_cli.model.flight_point import sensor_units
+    from launcher_cli.physics.beam import hermite_field
+
+    v = cfg.vehicle
+    assert v is not None
+    st = cfg.analyses.trajectory.flexible
+    air = run.model.air(run.time, run.y[:, :N_RIGID])
+    units = sensor_units(v, run.time[0])
+    named = {u: x for rows in units.values() for u, x, _ in rows}
+    sx = np.array(list(named.values()), dtype=float)
+    lx = np.asarray(st.load_stations_m, dtype=float)
+    n, nm = len(run.time), run.layout.n_modes
+    defl = np.zeros((n, len(sx), 2))
+    bend = np.zeros((n, len(lx), 2))
+    if nm:
+        times = [fp.time for fp in run.points]
+        res = compute_modes(v, times, nm, st.element_length_m)
+        signs = mode_signs(run.points)
+        xe = run.points[0].effector_station
+        zs = np.zeros((len(times), len(sx), nm))
+        ms = np.zeros((len(times), len(lx), nm))
+        for k, sl in enumerate(res.slices):
+            vec = np.empty((2 * len(sl.nodes), nm))
+            vec[0::2], vec[1::2] = sl.shape.T, sl.slope.T
+            lo, hi = sl.nodes[0], sl.nodes[-1]
+            d_e, _ = hermite_field(sl.nodes, vec, np.clip([xe], lo, hi))
+            # the flight point's sign of each mode (the same eigen-solution), then the
+            # flight's continuity sign
+            s = np.array([np.sign(run.points[k].modes[j].effector_displacement * d_e[0, j])
+                          or 1.0 for j in range(nm)]) * signs[k]
+            d, _ = hermite_field(sl.nodes, vec, np.clip(sx, lo, hi))
+            zs[k] = d * s
+            if len(lx):
+                ms[k] = (hermite_curvature(sl.nodes, vec, np.clip(lx, lo, hi))
+                         * stiffness_at(sl.beam.segments, lx)[:, None]) * s
+        lay = run.layout
+        for p in range(2):
+            eta = run.y[:, lay.eta + p * nm:lay.eta + (p + 1) * nm]
+            for i in range(len(sx)):
+                zi = np.array([np.interp(run.time, times, zs[:, i, j]) for j in range(nm)]).T
+                defl[:, i, p] = np.sum(zi * eta, axis=1)
+            for i in range(len(lx)):
+                mi = np.array([np.interp(run.time, times, ms[:, i, j]) for j in range(nm)]).T
+                bend[:, i, p] = np.sum(mi * eta, axis=1)
+    return Loads(air[:, 0] * air[:, 1], air[:, 0], air[:, 1], sx, list(named), defl, lx,
+                 bend)
