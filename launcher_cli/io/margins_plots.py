@@ -43,6 +43,18 @@ _PANELS = [("aero_gain_margin", "aero gain margin [dB]"),
            ("delay", "delay margin [s]")]
 
 
+
+def _envelope(vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, the smallest and largest finite value (NaN where a row has none), without
+    numpy's all-NaN warning."""
+    finite = np.isfinite(vals)
+    lo = np.where(finite, vals, np.inf).min(axis=1)
+    hi = np.where(finite, vals, -np.inf).max(axis=1)
+    none = ~finite.any(axis=1)
+    lo[none] = np.nan
+    hi[none] = np.nan
+    return lo, hi
+
 def group_getter(g: Any) -> Getter:
     """A :data:`Getter` on an open HDF5 group of the margins layout."""
     def get(name: str) -> Any:
@@ -185,9 +197,8 @@ def mode_peaks_figure(get: Getter) -> Any:
         vals = peaks[:, :, j]
         line = ax.plot(t, vals[:, 0], "o-", ms=3, label=m)[0]
         if vals.shape[1] > 1 and np.isfinite(vals).any():
-            with np.errstate(all="ignore"):
-                ax.fill_between(t, np.nanmin(vals, axis=1), np.nanmax(vals, axis=1),
-                                color=line.get_color(), alpha=0.15)
+            lo, hi = _envelope(vals)
+            ax.fill_between(t, lo, hi, color=line.get_color(), alpha=0.15)
     lim = next((v for n, v in req.items() if n.startswith("mode:")), None)
     if lim is not None:
         ax.axhline(lim, color="tab:red", ls=":", label="gain-stabilised limit")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import io
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -530,10 +531,12 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
             dname, v = data
             extra = None
             if v.ndim == 3:             # (n_t, n_c, n_modes): the worst mode per point
-                sgn = _direction(np.nanmin(v, axis=2), lim, passed, name)
-                extra = (np.nanargmin if sgn > 0 else np.nanargmax)(
-                    np.where(np.isnan(v), np.inf * sgn, v), axis=2)
-                v = np.nanmin(v, axis=2) if sgn > 0 else np.nanmax(v, axis=2)
+                with warnings.catch_warnings():    # a point without any mode: NaN
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    sgn = _direction(np.nanmin(v, axis=2), lim, passed, name)
+                    extra = (np.nanargmin if sgn > 0 else np.nanargmax)(
+                        np.where(np.isnan(v), np.inf * sgn, v), axis=2)
+                    v = np.nanmin(v, axis=2) if sgn > 0 else np.nanmax(v, axis=2)
             else:
                 sgn = _direction(v, lim, passed, name)
             slack = sgn * (v - lim)     # < 0: violated
