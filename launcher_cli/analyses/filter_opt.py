@@ -8,7 +8,8 @@ the flight computer, i.e. :func:`pitch_loop.loop`), the same requirements and pa
 optimiser's inner evaluation is the batched margin kernel
 (:class:`~launcher_cli.physics.filter_design.CaseStack`); the reported margins before and after
 are ``margins``' own evaluation (:func:`margins.compute_margins`), and every design case of the
-final design is re-evaluated by the single-loop path (checked stability) as well.
+final design is re-evaluated case by case as margins judges it (the batched engines of
+``analyses.stability.evaluation.evaluate_batch``: sampled loop, rigid-body loop) as well.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from scipy.optimize import differential_evolution, minimize
 
 from launcher_cli.analyses import stability as M
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
+from launcher_cli.analyses.stability.evaluation import evaluate_batch
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
 from launcher_cli.errors import AnalysisError, ConfigError
@@ -630,7 +632,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
         after = M.compute_margins(_with_filters(loaded, att, rate, gains),
                                   conditions=(conds, source))
     st = cfg.analyses.margins
-    # every design case of the final design by the single-loop path (checked stability)
+    # every design case of the final design judged as margins judges its cases
     aps = prob.autopilots_for(opt.x)
     exact, exact_pass = [], []
     judged: list[M.LoopMargins] = []
@@ -639,31 +641,41 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     # judged as margins judges: the sampled loop (st.discrete), the rigid-body margins of the
     # bending-truncated loop, the one pass rule (M.Requirements.judge)
     reqs = M.requirement_table(st, prob.mode_names)
-    jobs: list[M.Job] = [(prob.points[k], aps[k], vals, prob.length, st, st.drift, st.discrete)
-                         for k, _, vals in prob.cases]
-    jobs += [(fp, aps[k], dict(vals), prob.length, st, st.drift, st.discrete)
-             for vals in cfg.analyses.filter_opt.check_cases
-             for k, fp in enumerate(prob.points)]
-    results = M.evaluate_all(jobs)
-    for k, name, vals in prob.cases:
-        ev = next(results)
-        if not isinstance(ev, M.Evaluation):
-            raise AnalysisError(f"filter-opt: final design at t = {prob.points[k].time:g} s, "
-                                f"case '{name}': {ev}") from None
+    # on the batched engines, as margins judges its cases (one call per slice: the design
+    # cases of that slice, then each check case)
+    checks_vals = [dict(vals) for vals in cfg.analyses.filter_opt.check_cases]
+    by_slice: dict[int, list[int]] = {}
+    for c, (k, _, _) in enumerate(prob.cases):
+        by_slice.setdefault(k, []).append(c)
+    case_ev: dict[int, M.Evaluation] = {}
+    check_ev: dict[tuple[int, int], M.Evaluation] = {}
+    for k, fp in enumerate(prob.points):
+        idx = by_slice.get(k, [])
+        vals = [prob.cases[c][2] for c in idx] + checks_vals
+        if not vals:
+            continue
+        try:
+            bs = evaluate_batch(fp, aps[k], vals, prob.length, st, prob.mode_names,
+                                st.drift, st.discrete)
+        except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+            raise AnalysisError(f"filter-opt: final design at t = {fp.time:g} s (batched "
+                                f"engine): {exc}") from None
+        for j, c in enumerate(idx):
+            case_ev[c] = bs.evaluations[j]
+        for j in range(len(checks_vals)):
+            check_ev[(j, k)] = bs.evaluations[len(idx) + j]
+    for c, (k, _name, vals) in enumerate(prob.cases):
+        ev = case_ev[c]
         exact.append(ev.report)
         fpd = disperse(prob.points[k], vals, prob.length)
         judged.append(ev.margins(fpd, st))
         exact_pass.append(reqs.judge(judged[-1]))
     ep = np.array(exact_pass, dtype=bool)
     checks = []
-    for vals in cfg.analyses.filter_opt.check_cases:
-        rows = []
-        for fp in prob.points:
-            ev = next(results)
-            if not isinstance(ev, M.Evaluation):
-                raise ev                # as M.evaluate raised it
-            rows.append(ev.judged(disperse(fp, dict(vals), prob.length), st, reqs))
-        checks.append((", ".join(f"{k}={x:+g}" for k, x in vals.items()), dict(vals),
+    for j, vals in enumerate(checks_vals):
+        rows = [check_ev[(j, k)].judged(disperse(fp, vals, prob.length), st, reqs)
+                for k, fp in enumerate(prob.points)]
+        checks.append((", ".join(f"{key}={x:+g}" for key, x in vals.items()), vals,
                        np.array(rows, dtype=bool)))
     # Pareto: the weighted-sum sweep, each point polished from the chosen design
     pareto = []
@@ -803,7 +815,7 @@ def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> N
     ex = res.exact
     for name, (units, ln) in M.MARGIN_NAMES.items():
         out.add(f"{dc}/exact_after/{name}", np.array([getattr(r, name) for r in ex]), units,
-                "final design, single-loop path: " + ln)
+                "final design, judged as margins judges a case: " + ln)
     out.add(f"{dc}/exact_after/stable", np.array([r.stable for r in ex]), "1",
             "closed loop stable (poles, cross-checked by the Nyquist count)")
     out.add(f"{dc}/exact_after/crossover_frequency", np.array([r.crossover_omega for r in ex]),
@@ -892,7 +904,7 @@ def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
             nb = int((~mr.passed[:, :, j]).sum())
             if nb:
                 out.summary.append(f"    {name} (limit {lim:g} {units}): {nb} miss")
-    out.summary.append(f"  design cases after (single-loop path): "
+    out.summary.append(f"  design cases after (judged as margins judges them): "
                        f"{int((~res.exact_pass.all(axis=1)).sum())} of {nc} miss a requirement")
     out.summary.append("  validation outside the design set (check cases, every slice):")
     reqs = M.requirement_table(prob.st_m, prob.mode_names)
