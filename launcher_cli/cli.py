@@ -10,6 +10,7 @@ the end, so a failed or interrupted run leaves nothing behind.
 from __future__ import annotations
 
 import os
+import re
 import shlex
 import signal
 import sys
@@ -23,8 +24,8 @@ import typer
 from rich.console import Console
 
 from launcher_cli import __version__
-from launcher_cli.errors import ConfigError, LvdynError
-from launcher_cli.io.staging import OutputStage, check_output_dir
+from launcher_cli.errors import ConfigError, LvdynError, disk_error
+from launcher_cli.io.staging import OutputStage, check_output_dir, check_output_file
 
 _EXIT_CODES = ("Exit codes: 0 success; 1 the analysis failed numerically; 2 bad usage, bad "
                "config or bad output directory; 130 interrupted (Ctrl-C); 143 terminated. "
@@ -39,6 +40,8 @@ app = typer.Typer(name="lvdyn", no_args_is_help=True, add_completion=False,
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 out = Console(highlight=False, soft_wrap=True)
 _DEBUG = {"on": os.environ.get("LVDYN_DEBUG", "") not in ("", "0")}
+# where the running command writes: named by a disk error whose exception has no path
+_WRITING: dict[str, Path | None] = {"to": None}
 
 
 class PlotFormat(str, Enum):
@@ -132,17 +135,64 @@ def _guard() -> Iterator[None]:
         err.print("[bold red]analysis failed:[/] out of memory (reduce the problem size: "
                   "finer meshes, grids and more cases need more memory)", markup=True)
         raise typer.Exit(1) from None
+    except OSError as exc:
+        if _DEBUG["on"]:
+            raise
+        disk = disk_error(exc)
+        if disk is None:
+            raise _internal(exc) from None
+        why, path = disk
+        where = _public_path(path) if path else None
+        where = where or (str(_WRITING["to"]) if _WRITING["to"] is not None else "the output")
+        err.print(f"[bold red]analysis failed:[/] {_esc(where)}: cannot write ({why})",
+                  markup=True)
+        raise typer.Exit(1) from None
     except Exception as exc:
         if _DEBUG["on"]:
             raise
-        msg = " ".join(str(exc).split()) or "(no message)"
-        err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {_esc(msg)} (this is "
-                  "a bug in lvdyn; run 'lvdyn --debug ...' for the traceback and report it)",
-                  markup=True)
-        raise typer.Exit(1) from None
+        raise _internal(exc) from None
     finally:
+        _WRITING["to"] = None
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+_TEMP_NAME = re.compile(r"^\.(.+)\.\d+-[0-9a-f]{8}\.tmp$")
+
+
+def _public_path(path: str) -> str:
+    """The final path of a file being written under a temporary name (``unique_temp_name``)
+    inside a private stage: ``OUT/.modes.<pid>-<hex>.tmp/.modes.h5.<pid>-<hex>.tmp`` is
+    ``OUT/modes.h5``."""
+    parts = list(Path(path).parts)
+    if not parts:
+        return path
+    m = _TEMP_NAME.match(parts[-1])
+    if m:
+        parts[-1] = m.group(1)
+    kept = [p for p in parts[:-1] if not _TEMP_NAME.match(p)] + parts[-1:]
+    return str(Path(*kept))
+
+
+def _internal(exc: BaseException) -> typer.Exit:
+    """An exception lvdyn did not expect: one line saying it is a bug."""
+    msg = " ".join(str(exc).split()) or "(no message)"
+    err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {_esc(msg)} (this is "
+              "a bug in lvdyn; run 'lvdyn --debug ...' for the traceback and report it)",
+              markup=True)
+    return typer.Exit(1)
+
+
+def _check_outputs(target: Path, names: list[str], prefixes: list[str]) -> None:
+    """Before any work: refuse the run's output files ``target/NAME`` and ``target/PREFIX*``
+    that exist and are not regular files, or are symbolic links (``check_output_file``)."""
+    paths = {target / n for n in names}
+    if target.is_dir():
+        for prefix in prefixes:
+            paths.update(p for p in target.glob(f"{prefix}*")
+                         if p.is_symlink() or not p.is_dir())
+    for p in sorted(paths):
+        check_output_file(p, "--out: output")
 
 
 @contextmanager
@@ -175,6 +225,8 @@ def _run(sub: str, config: Path, out_dir: str | Path | None, sets: list[str] | N
                               "results/<config stem>)")
         target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
         check_output_dir(target)
+        _check_outputs(target, [f"{sub}.h5", "filters.yaml"], [f"{sub}_"])
+        _WRITING["to"] = target
         loaded = load_config(config, sets or [])
         _warn_unread(loaded)
         with OutputStage(target, sub) as stage:
@@ -246,10 +298,12 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
             raise ConfigError("--out '': the output directory is empty")
         target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
         check_output_dir(target)
+        final, partial = campaign_paths(target, sub)
+        _check_outputs(target, [final.name, partial.name], [f"{sub}_campaign_"])
+        _WRITING["to"] = target
         loaded = load_config(config, sets or [])
         _warn_unread(loaded)
         command = "lvdyn " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        partial = campaign_paths(target, sub)[1]
         try:
             with _progress(quiet) as step:
                 plan = planner(loaded, step)
@@ -560,12 +614,15 @@ def report(results: Annotated[Path, typer.Argument(help="results directory", sho
            ) -> None:
     """One self-contained HTML page from the results files under a directory (nothing is
     recomputed): verdicts first, then a section per analysis."""
-    from launcher_cli.io.report import write_report
+    with _guard():
+        from launcher_cli.io.report import write_report
 
-    try:
+        page_path = out_file if out_file is not None else results / "report" / "index.html"
+        check_output_file(page_path, "--out")
+        if summary is not None:
+            check_output_file(summary, "--summary")
+        _WRITING["to"] = page_path
         page, summ = write_report(results, out_file, summary)
-    except LvdynError as exc:
-        raise _fail(exc) from None
     out.print(f"{summ['n_passed']} requirement(s) met, {summ['n_failed']} not met; "
               f"not run: {', '.join(summ['not_run']) or 'none'}")
     out.print(f"wrote {page}" + (f" and {summary}" if summary else ""))
@@ -582,12 +639,10 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
             ) -> None:
     """Compare every dataset of the results files present in both A and B. Exit 0 when
     nothing changed beyond |b - a| <= atol + rtol |a|, 4 when something did."""
-    from launcher_cli.io.compare import compare_runs, render_comparison
+    with _guard():
+        from launcher_cli.io.compare import compare_runs, render_comparison
 
-    try:
         cmp = compare_runs(a, b, rtol, atol)
-    except LvdynError as exc:
-        raise _fail(exc) from None
     render_comparison(cmp, out, as_json)
     raise typer.Exit(4 if cmp.changed else 0)
 

@@ -6,7 +6,16 @@
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "AnalysisError", "LvdynError"]
+import errno
+import os
+import re
+
+__all__ = ["ConfigError", "AnalysisError", "LvdynError", "DISK_ERRNOS", "disk_error"]
+
+#: errors of the disk or file system, not of lvdyn: reported as one line naming the path
+DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EFBIG})
+_ERRNO_RE = re.compile(r"errno = (\d+)")
+_NAME_RE = re.compile(r"name = '([^']*)'")
 
 
 class LvdynError(Exception):
@@ -31,3 +40,23 @@ class AnalysisError(LvdynError):
     """A numerical failure: the message says what failed and where."""
 
     exit_code = 1
+
+
+def disk_error(exc: BaseException) -> tuple[str, str | None] | None:
+    """``(reason, path)`` if ``exc`` is an ``OSError`` of the disk (full, over quota,
+    read-only, I/O error, file too large), else None.  HDF5's errors carry no ``errno``
+    attribute: their message names it (``errno = 28``) and the file (``name = '...'``)."""
+    if not isinstance(exc, OSError):
+        return None
+    code = exc.errno
+    text = str(exc)
+    if code is None:
+        m = _ERRNO_RE.search(text)
+        code = int(m.group(1)) if m else None
+    if code not in DISK_ERRNOS:
+        return None
+    path = exc.filename
+    if path is None:
+        m = _NAME_RE.search(text)
+        path = m.group(1) if m else None
+    return os.strerror(code), None if path is None else str(path)

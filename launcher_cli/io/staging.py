@@ -14,12 +14,13 @@ import os
 import secrets
 import shutil
 import signal
+import stat
 from pathlib import Path
 from types import TracebackType
 
 from launcher_cli.errors import ConfigError
 
-__all__ = ["check_output_dir", "OutputStage", "unique_temp_name"]
+__all__ = ["check_output_dir", "check_output_file", "OutputStage", "unique_temp_name"]
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
@@ -52,6 +53,36 @@ def check_output_dir(target: Path) -> None:
             raise ConfigError(f"{where}: '{probe}' is not writable (permission denied)")
     except OSError as exc:
         raise ConfigError(f"{where}: cannot be used ({_why(exc)})") from None
+
+
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def check_output_file(path: Path, what: str) -> None:
+    """Raise ``ConfigError`` (exit 2) if the output file ``path`` exists and is not a regular
+    file, or is a symbolic link.
+
+    Outputs are written to a temporary name and renamed over ``path``: the rename would
+    replace a device node, a FIFO or a socket by a regular file (``/dev/null`` as root), and
+    a symbolic link by a file (the link's target left as it was).  lvdyn does not follow a
+    link to an output file: it refuses it, and an existing regular file is replaced."""
+    where = f"{what} '{path}'"
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise ConfigError(f"{where}: cannot be used ({_why(exc)})") from None
+    if stat.S_ISLNK(st.st_mode):
+        raise ConfigError(f"{where}: is a symbolic link; lvdyn replaces an output file by an "
+                          "atomic rename and does not follow links (remove the link or give "
+                          "the target's path)")
+    if not stat.S_ISREG(st.st_mode):
+        kind = next((k for test, k in _KINDS if test(st.st_mode)), "not a regular file")
+        raise ConfigError(f"{where}: exists and is {kind}; lvdyn writes only regular files "
+                          "and would replace it (give another path)")
 
 
 class OutputStage:
@@ -96,6 +127,8 @@ class OutputStage:
         is either all renamed or, if the signal came first, none."""
         files = sorted(p for p in self.dir.iterdir() if p.is_file())
         finals = [self.target / p.name for p in files]
+        for dst in finals:            # a special file or link made there during the run
+            check_output_file(dst, f"--out '{self.target}': output")
         old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
         try:
             if _SIGNALS & signal.sigpending():

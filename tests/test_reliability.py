@@ -1,0 +1,180 @@
+"""Issue 25 (reliability, second round): never damage what the user did not ask to write,
+survive a full disk, bound every size, refuse bad input before the work.
+
+Every case runs the CLI in a fresh interpreter (``python -c ... main()``) and checks the
+exit code, the one-line message and what is left on disk.  The reference of each test is the
+contract in docs/errors.md (exit codes, "one line naming the path/key", "nothing partial");
+no numeric tolerance is involved (exit codes and messages are exact), except where a test
+says so.
+
+- special output files (class 1): a FIFO, a character device (``os.mknod``), a symbolic
+  link and a directory given as ``report --out/--summary`` or lying where a run writes its
+  results are refused with exit 2, and are left as they were (``os.lstat`` mode unchanged).
+- a full disk (class 2): a 12 KiB tmpfs (``mount -t tmpfs``, root only: skipped with the
+  reason otherwise) holds no modes results file: exit 1, one line naming
+  ``OUT/modes.h5`` and "No space left on device", the output directory left empty; an
+  ENOSPC from the plotting library (patched in) the same way.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+LAUNCHER = str(CONFIGS / "launcher.yaml")
+AVUM = str(CONFIGS / "avum.yaml")
+FAST_MODES = ["--set", "analyses.modes.times_s=[0.0]",
+              "--set", "analyses.modes.element_length_m=0.5"]
+ROOT_ONLY = pytest.mark.skipif(os.geteuid() != 0, reason="device nodes and mounts need root")
+
+
+def lvdyn(*args: str, cwd: Path | None = None, code: str | None = None
+          ) -> subprocess.CompletedProcess:
+    """Run the CLI (or ``code`` before it, e.g. a patch) in a fresh interpreter."""
+    prog = [sys.executable, "-c", (code or "") + "\nfrom launcher_cli.cli import main\n"
+            "import sys\nsys.argv[0] = 'lvdyn'\nmain()", *args]
+    return subprocess.run(prog, capture_output=True, text=True, cwd=cwd, check=False,
+                          timeout=600)
+
+
+def one_line(r: subprocess.CompletedProcess, *needles: str) -> str:
+    """The run printed exactly one line on stderr, no traceback, containing ``needles``."""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr and "this is a bug" not in r.stderr, r.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+def listing(d: Path) -> list[str]:
+    return sorted(p.name for p in d.iterdir()) if d.exists() else []
+
+
+# --- class 1: outputs never replace special files ------------------------------------------
+
+def _special(tmp_path: Path, kind: str) -> Path:
+    p = tmp_path / f"special-{kind}"
+    if kind == "fifo":
+        os.mkfifo(p)
+    elif kind == "device":
+        if os.geteuid() != 0:
+            pytest.skip("a device node needs root (os.mknod)")
+        os.mknod(p, 0o644 | stat.S_IFCHR, os.makedev(1, 3))     # the same node as /dev/null
+    elif kind == "symlink":
+        target = tmp_path / "precious.txt"
+        target.write_text("keep me\n")
+        p.symlink_to(target)
+    elif kind == "directory":
+        p.mkdir()
+    return p
+
+
+@pytest.mark.parametrize("kind, word", [("fifo", "FIFO"), ("device", "character device"),
+                                        ("symlink", "symbolic link"),
+                                        ("directory", "directory")])
+@pytest.mark.parametrize("option", ["--summary", "--out"])
+def test_report_refuses_a_special_output_file(tmp_path, kind, word, option):
+    res = tmp_path / "results"
+    res.mkdir()
+    p = _special(tmp_path, kind)
+    before = os.lstat(p)
+    r = lvdyn("report", str(res), option, str(p))
+    assert r.returncode == 2, r.stderr
+    one_line(r, option, str(p), word)
+    after = os.lstat(p)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino), "left as it was"
+    assert listing(res) == [], "no page was written either"
+    if kind == "symlink":
+        assert (tmp_path / "precious.txt").read_text() == "keep me\n"
+
+
+@pytest.mark.parametrize("kind, word", [("fifo", "FIFO"), ("device", "character device"),
+                                        ("symlink", "symbolic link")])
+@pytest.mark.parametrize("name", ["modes.h5", "modes_shapes.png"])
+def test_run_refuses_a_special_file_where_it_writes_before_any_work(tmp_path, kind, word,
+                                                                    name):
+    out = tmp_path / "out"
+    out.mkdir()
+    p = _special(tmp_path, kind)
+    os.rename(p, out / name)
+    before = os.lstat(out / name)
+    # a patch that fails the run if the analysis is even started: the check comes first
+    r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES,
+              code="import launcher_cli.analyses.modes as M\n"
+                   "def run(*a, **k): raise SystemExit('the analysis ran')\nM.run = run")
+    assert r.returncode == 2, r.stderr
+    one_line(r, str(out / name), word)
+    assert listing(out) == [name]
+    after = os.lstat(out / name)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)
+
+
+def test_a_special_file_made_during_the_run_is_not_replaced(tmp_path):
+    """The commit checks again: a FIFO made where a plot goes while the run computed is
+    refused (exit 2), and none of the run's files is renamed into place."""
+    out = tmp_path / "out"
+    patch = ("import os, launcher_cli.analyses.modes as M\n_run = M.run\n"
+             f"def run(*a, **k):\n    os.mkfifo({str(out / 'modes.h5')!r})\n"
+             "    return _run(*a, **k)\nM.run = run")
+    r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES, "--no-plots", code=patch)
+    assert r.returncode == 2, r.stderr
+    one_line(r, str(out / "modes.h5"), "FIFO")
+    assert listing(out) == ["modes.h5"]
+    assert stat.S_ISFIFO(os.lstat(out / "modes.h5").st_mode)
+
+
+# --- class 2: a full disk is one line naming the path, exit 1 -------------------------------
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 12 KiB tmpfs: too small for any results file."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=12k", "tmpfs", str(mnt)],
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        pytest.skip(f"mount -t tmpfs is not permitted here: {r.stderr.strip()}")
+    yield mnt
+    subprocess.run(["umount", str(mnt)], check=False)
+
+
+@ROOT_ONLY
+def test_full_disk_during_a_plain_run_names_the_results_file(full_disk):
+    out = full_disk / "out"
+    r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES, "--no-plots")
+    assert r.returncode == 1, r.stderr
+    one_line(r, "analysis failed", str(out / "modes.h5"), os.strerror(errno.ENOSPC))
+    assert listing(full_disk) == [], "the stage and the directory it created are removed"
+
+
+def test_disk_error_while_plotting_is_one_line(tmp_path):
+    out = tmp_path / "out"
+    patch = ("import errno, os, matplotlib.figure as F\n"
+             "def save(self, fh, *a, **k):\n"
+             "    raise OSError(errno.EDQUOT, os.strerror(errno.EDQUOT))\n"
+             "F.Figure.savefig = save")
+    r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES, code=patch)
+    assert r.returncode == 1, r.stderr
+    line = one_line(r, "analysis failed", os.strerror(errno.EDQUOT), str(out))
+    assert ".tmp" not in line, "the final path is named, not the temporary one"
+    assert not out.exists()
+
+
+def test_an_unrelated_oserror_is_still_an_internal_error(tmp_path):
+    """Only the disk's errors are mapped: any other OSError stays a reported bug."""
+    patch = ("import launcher_cli.analyses.modes as M\n"
+             "def run(*a, **k): raise OSError(22, 'Invalid argument')\nM.run = run")
+    r = lvdyn("modes", AVUM, "--out", str(tmp_path / "o"), *FAST_MODES, code=patch)
+    assert r.returncode == 1
+    assert "internal error" in r.stderr and "Traceback" not in r.stderr
