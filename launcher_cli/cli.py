@@ -253,9 +253,22 @@ def _write_plain(text: str) -> None:
     sys.stdout.flush()
 
 
+#: most samples of a campaign (as analyses.margins.monte_carlo): each is a full analysis
+MAX_MONTE_CARLO = 100_000
+#: a seed of numpy's SeedSequence and scipy's RandomState (config.schema.MAX_SEED)
+MAX_SEED = 2**32 - 1
 McOpt = Annotated[int | None, typer.Option(
-    "--monte-carlo", min=1, help="run a Monte Carlo campaign of N dispersed samples into "
-    "OUT/<name>_campaign.h5 (docs/campaigns.md)", show_default=False)]
+    "--monte-carlo", min=1, max=MAX_MONTE_CARLO, help="run a Monte Carlo campaign of N "
+    "dispersed samples into OUT/<name>_campaign.h5, N at most 100,000 (docs/campaigns.md)",
+    show_default=False)]
+
+
+def _seed(value: int) -> int:
+    """A campaign's ``--seed``: refused (exit 2) before the plan unless 0 .. 2**32 - 1."""
+    if not 0 <= value <= MAX_SEED:
+        raise ConfigError(f"--seed {value}: a seed is an integer from 0 to {MAX_SEED:,} "
+                          "(2^32 - 1; numpy's SeedSequence takes no negative seed)")
+    return value
 WorkersOpt = Annotated[int | None, typer.Option(
     "--workers", min=1, help="campaign: Dask LocalCluster processes; 1 runs serially in "
     r"this process \[default: the machine's cores]", show_default=False)]
@@ -505,7 +518,7 @@ def trajectory(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
         return
     cases = _lazy_module("launcher_cli.analyses.campaign_cases")
     _campaign("trajectory", config, out_dir, sets, no_plots, plot_format, quiet,
-              lambda loaded, step: cases.trajectory_plan(loaded, monte_carlo, seed),
+              lambda loaded, step: cases.trajectory_plan(loaded, monte_carlo, _seed(seed)),
               workers, scheduler, resume, chunk)
 
 
@@ -531,7 +544,7 @@ def sdre_fos_sim(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
         def plan(loaded: Any, step: Any) -> Any:
             st = loaded.config.analyses.sdre_fos
             s = seed if seed is not None else (st.seed if st is not None else 0)
-            return cases.sdre_plan(loaded, monte_carlo, s, trajectory)
+            return cases.sdre_plan(loaded, monte_carlo, _seed(s), trajectory)
 
         _campaign("sdre_fos", config, out_dir, sets, no_plots, plot_format, quiet, plan,
                   workers, scheduler, resume, chunk)
@@ -578,7 +591,7 @@ def margins(config: ConfigArg, out_dir: OutOpt = None, sets: SetOpt = None,
     if monte_carlo is not None:
         def plan(loaded: Any, step: Any) -> Any:
             s = seed if seed is not None else loaded.config.analyses.margins.seed
-            return m.campaign_plan(loaded, monte_carlo, s, trajectory, step)
+            return m.campaign_plan(loaded, monte_carlo, _seed(s), trajectory, step)
 
         outcome = _campaign("margins", config, out_dir, extra, no_plots, plot_format, quiet,
                             plan, workers, scheduler, resume, chunk)

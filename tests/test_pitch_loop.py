@@ -173,8 +173,11 @@ def test_upper_module_loop_reproduces_the_hopf_model():
 
     loaded = load_config(CONFIGS / "avum.yaml", [
         "vehicle.effectors.lateral_jets.time_constant_s=0.0",
-        "vehicle.autopilot.sample_rate_hz=1000000.0", "vehicle.sensors.imu.anti_alias_hz=0"])
+        "vehicle.sensors.imu.anti_alias_hz=0"])
     cfg = loaded.config
+    # a near-continuous loop: 1 MHz, beyond the config's limit (10 kHz, a run's work) but
+    # what this model-level comparison needs
+    cfg.vehicle.autopilot.sample_rate_hz = 1000000.0
     sv = build_slosh_vehicle(cfg, loaded.where)
     for eps in ([0.9, 0.9], [0.15, 0.6], [0.5, 0.12]):
         fp = flight_points(cfg, [Conditions(400.0, 7000.0, 0.0, 0.0, None, tuple(eps))],

@@ -178,3 +178,66 @@ def test_an_unrelated_oserror_is_still_an_internal_error(tmp_path):
     r = lvdyn("modes", AVUM, "--out", str(tmp_path / "o"), *FAST_MODES, code=patch)
     assert r.returncode == 1
     assert "internal error" in r.stderr and "Traceback" not in r.stderr
+
+
+# --- class 3: every size a user sets is bounded, checked in validate, the limit named -------
+
+SDRE = str(CONFIGS / "sdre_benchmark.yaml")
+
+
+@pytest.mark.parametrize("config, key, value, limit", [
+    (LAUNCHER, "vehicle.autopilot.sample_rate_hz", "1e9", "10000"),
+    (AVUM, "analyses.hopf.max_points", "100000000", "100000"),
+    (AVUM, "analyses.hopf.simulation_points", "100000000", "1000000"),
+    (LAUNCHER, "analyses.trajectory.output_interval_s", "1e-6", "0.01"),
+    (LAUNCHER, "analyses.trajectory.max_step_s", "1e-9", "0.001"),
+    (LAUNCHER, "analyses.trajectory.flight_condition_interval_s", "1e-3", "0.5"),
+    (LAUNCHER, "analyses.modes.times_s", "[" + ", ".join(str(i) for i in range(501)) + "]",
+     "500"),
+    (LAUNCHER, "analyses.margins.times_s",
+     "[" + ", ".join(str(i) for i in range(501)) + "]", "500"),
+    (SDRE, "analyses.sdre_fos.duration_s", "1e5", "2,000,000"),
+])
+def test_validate_refuses_a_size_beyond_its_limit(config, key, value, limit):
+    r = lvdyn("validate", config, "--set", f"{key}={value}")
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"--set {key}=", limit)
+    assert r.stdout == ""
+
+
+def test_monte_carlo_option_is_capped_like_the_config_key(tmp_path):
+    out = tmp_path / "o"
+    r = lvdyn("margins", LAUNCHER, "--monte-carlo", "1000000000000", "--out", str(out))
+    assert r.returncode == 2
+    assert "--monte-carlo" in r.stderr and "100000" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+# --- class 4: bad input is exit 2 before the work, not an internal error ---------------------
+
+@pytest.mark.parametrize("command", ["margins", "trajectory", "sdre-fos-sim"])
+@pytest.mark.parametrize("seed", ["-5", str(2**32)])
+def test_campaign_seed_out_of_range_is_refused_before_any_file(tmp_path, command, seed):
+    out = tmp_path / "o"
+    config = SDRE if command == "sdre-fos-sim" else LAUNCHER
+    r = lvdyn(command, config, "--monte-carlo", "2", "--seed", seed, "--workers", "1",
+              "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"--seed {seed}", "4,294,967,295")
+    assert listing(out) == [], "no partial campaign file blocks a rerun"
+
+
+@pytest.mark.parametrize("key", ["analyses.margins.seed", "analyses.filter_opt.seed",
+                                 "analyses.sdre_fos.seed"])
+def test_config_seed_out_of_range_fails_validate(key):
+    config = SDRE if "sdre" in key else LAUNCHER
+    r = lvdyn("validate", config, "--set", f"{key}=-1")
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"--set {key}=-1", "greater than or equal to 0")
+
+
+def test_sdre_duration_before_the_last_command_step_fails_validate():
+    r = lvdyn("validate", SDRE, "--set", "analyses.sdre_fos.duration_s=0.5")
+    assert r.returncode == 2, r.stderr
+    one_line(r, "duration_s = 0.5 s", "last command step")

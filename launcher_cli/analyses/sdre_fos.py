@@ -11,6 +11,7 @@ drive the control; with integral action they leave the Riccati model).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -51,6 +52,9 @@ __all__ = ["sdre_plan", "SdreCase", "SdreResult", "build_problem", "case_metrics
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
 _SDC_TOL = 1e-9
+#: most truth-plant integration steps of one simulated case (periods x subintervals x RK4
+#: steps per subinterval): the fine history is stored, a few hundred MB at this size
+MAX_TRUTH_STEPS = 2_000_000
 
 
 @dataclass
@@ -230,6 +234,17 @@ def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Probl
         steps = max(1, int(round(ratio)))
     else:
         steps = 5
+    n_steps = math.ceil(st.duration_s / st.period_s - 1e-9) * st.subintervals * steps
+    if n_steps > MAX_TRUTH_STEPS:
+        problems.append(f"{w(*here, 'duration_s')}: analyses.sdre_fos: duration_s / period_s "
+                        f"x subintervals x steps per subinterval = {n_steps:,} truth-plant "
+                        f"steps per case, more than the limit {MAX_TRUTH_STEPS:,} (shorten "
+                        "duration_s, lengthen period_s or integration_step_s)")
+    if st.command is not None and st.command.time_s[-1] >= st.duration_s:
+        problems.append(f"{w(*here, 'duration_s')}: analyses.sdre_fos.duration_s = "
+                        f"{st.duration_s} s ends at or before the last command step, at t = "
+                        f"{st.command.time_s[-1]} s (command.time_s): it would never be "
+                        "flown; lengthen duration_s past it")
     umax = (umax_cfg if umax_cfg is not None else
             np.asarray(st.actuator.max_input, dtype=float) if st.actuator.max_input is not None
             else np.radians(np.asarray(st.actuator.max_deflection_deg, dtype=float)))

@@ -26,6 +26,14 @@ __all__ = [
 Pos = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
 Fraction = Annotated[float, Field(ge=0, le=1)]
+#: a seed of numpy's SeedSequence (and of scipy's legacy RandomState): 0 .. 2**32 - 1
+MAX_SEED = 2**32 - 1
+Seed = Annotated[int, Field(ge=0, le=MAX_SEED)]
+#: most time slices of an analysis: each is a full model (mesh, modes, loops) to build
+MAX_SLICES = 500
+#: the flight computer's fastest sample rate: the sampled loop's state and the frequency
+#: grids up to its Nyquist frequency grow with it [Hz]
+MAX_SAMPLE_RATE_HZ = 10_000.0
 
 
 class Strict(BaseModel):
@@ -369,7 +377,8 @@ class UpperModuleControl(Strict):
 
 
 class Autopilot(Strict):
-    sample_rate_hz: Pos = Field(50.0, description="flight computer sample rate [Hz]")
+    sample_rate_hz: Annotated[float, Field(gt=0, le=MAX_SAMPLE_RATE_HZ)] = Field(
+        50.0, description="flight computer sample rate, at most 10 kHz [Hz]")
     computation_delay_s: NonNeg = Field(0.0, description=(
         "computation delay of the flight computer [s]"))
     gains: GainSchedule | None = Field(None, description="fin gain schedule versus flight time")
@@ -640,7 +649,8 @@ class Mission(Strict):
 
 class ModesSettings(Strict):
     times_s: list[NonNeg] | None = Field(
-        None, description="flight times [s]; default lift-off and each stage's burn-out")
+        None, max_length=MAX_SLICES,
+        description="flight times [s]; default lift-off and each stage's burn-out")
     times_from: Literal["trajectory"] | None = Field(
         None, description="'trajectory': fly the ascent and take the flight-condition times "
         "(analyses.trajectory) instead of times_s")
@@ -682,7 +692,8 @@ class HopfSettings(Strict):
     max_step: Pos = Field(0.05, description="largest continuation step in epsilon [1]")
     min_step: Pos = Field(1e-5, description="smallest continuation step in epsilon [1]")
     tolerance: Pos = Field(1e-9, description="|Re lambda| < tolerance |lambda| at each point [1]")
-    max_points: Annotated[int, Field(ge=10)] = Field(4000, description="most points per branch [1]")
+    max_points: Annotated[int, Field(ge=10, le=100_000)] = Field(
+        4000, description="most points per branch [1]")
     eps_floor: Annotated[float, Field(gt=0, lt=0.5)] = Field(
         0.01, description="below it the SP-106 pendulum geometry is frozen [1]")
     time_s: NonNeg | None = Field(None, description="flight time of the upper-module phase "
@@ -690,7 +701,7 @@ class HopfSettings(Strict):
     path: list[PathPoint] = Field(default_factory=list, description="drain-out path")
     initial_slosh_rad: list[float] = Field(default_factory=lambda: [0.01, 0.01],
                                            description="slosh angles at t = 0 [rad]")
-    simulation_points: Annotated[int, Field(ge=10)] = Field(
+    simulation_points: Annotated[int, Field(ge=10, le=1_000_000)] = Field(
         4000, description="output points of the drain-out simulation [1]")
 
 
@@ -819,7 +830,8 @@ class SdreFosSettings(Strict):
         description="the truth plant's actuator")
     sensors: SensorSettings = Field(default_factory=SensorSettings,
         description="the truth plant's sensor errors")
-    seed: int = Field(0, description="seed of the sensor noise and dispersion cases [1]")
+    seed: Seed = Field(0, description="seed of the sensor noise and dispersion cases "
+                       "(0 .. 2^32 - 1) [1]")
     cases: dict[str, CaseSettings] = Field(default_factory=lambda: {
         "nominal": CaseSettings(), "aero_150": CaseSettings(aero_scale=1.5),
         "aero_50": CaseSettings(aero_scale=0.5)}, description="truth-plant cases by name")
@@ -849,20 +861,24 @@ class SdreFosSettings(Strict):
 class TrajectorySettings(Strict):
     rtol: Pos = Field(1e-9, description="DOP853 relative tolerance; the absolute tolerances "
                       "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad [1]")
-    max_step_s: Pos = Field(2.0, description="largest integration step [s]")
+    max_step_s: Annotated[float, Field(ge=1e-3)] = Field(
+        2.0, description="largest integration step, at least 1 ms [s]")
     shooting_rtol: Pos = Field(1e-7, description="tolerance of the apogee-shooting runs [1]")
     flight_condition_times_s: list[NonNeg] | None = Field(
-        None, description="default: every flight_condition_interval_s to stage-1 burn-out, "
+        None, max_length=MAX_SLICES,
+        description="default: every flight_condition_interval_s to stage-1 burn-out, "
         "and max qbar [s]")
-    flight_condition_interval_s: Pos = Field(
+    flight_condition_interval_s: Annotated[float, Field(ge=0.5)] = Field(
         5.0, description="interval of the default flight-condition times [s]")
-    output_interval_s: Pos = Field(0.5, description="time-history sampling [s]")
+    output_interval_s: Annotated[float, Field(ge=0.01)] = Field(
+        0.5, description="time-history sampling, at least 0.01 s [s]")
 
 
 class FlightPointTable(Strict):
     """Flight conditions given directly, for users without a trajectory."""
 
-    time_s: list[NonNeg] = Field(min_length=1, description="flight time [s]")
+    time_s: list[NonNeg] = Field(min_length=1, max_length=MAX_SLICES,
+                                 description="flight time [s]")
     velocity_m_s: list[Pos] = Field(description="air-relative speed [m/s]")
     dynamic_pressure_Pa: list[NonNeg] = Field(description="[Pa]")
     mach: list[NonNeg] = Field(description="[1]")
@@ -900,7 +916,8 @@ class MarginsSettings(Strict):
     """Frequency-domain stability of the pitch loop over flight time and dispersions."""
 
     times_s: list[NonNeg] | None = Field(
-        None, description="flight times [s]; default the trajectory's flight-condition times "
+        None, max_length=MAX_SLICES,
+        description="flight times [s]; default the trajectory's flight-condition times "
         "(analyses.trajectory), or flight_points.time_s")
     flight_points: FlightPointTable | None = Field(
         None, description="conditions given directly instead of flying the ascent")
@@ -922,7 +939,7 @@ class MarginsSettings(Strict):
                                       "+-this many sigma [1]")
     monte_carlo: Annotated[int, Field(ge=0, le=100000)] = Field(
         0, description="dispersed Monte Carlo cases [1]")
-    seed: int = Field(0, description="seed of the Monte Carlo cases [1]")
+    seed: Seed = Field(0, description="seed of the Monte Carlo cases (0 .. 2^32 - 1) [1]")
     campaign_engine: Literal["exact", "batched"] = Field(
         "exact", description="margins --monte-carlo: 'exact' evaluates each sample as a "
         "margins case; 'batched' each chunk's loops at once (batch_margins, stability from a "
@@ -932,7 +949,8 @@ class MarginsSettings(Strict):
         "belongs to that mode [1]")
     discrete: bool = Field(True, description="also the exact sampled-loop margins")
     plot_times_s: list[NonNeg] | None = Field(
-        None, description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
+        None, max_length=MAX_SLICES,
+        description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
     requirements: MarginRequirements = Field(default_factory=MarginRequirements,
         description="the stability-margin requirements")
 
@@ -999,7 +1017,7 @@ class FilterOptSettings(Strict):
     pareto_weights: list[Fraction] = Field(
         [0.2, 0.5, 0.8], description="weight on the rigid-body margins (1 - w on the modes) "
         "of each point of the Pareto sweep [1]")
-    seed: int = Field(0, description="seed of differential_evolution [1]")
+    seed: Seed = Field(0, description="seed of differential_evolution (0 .. 2^32 - 1) [1]")
     popsize: Annotated[int, Field(ge=2, le=100)] = Field(
         6, description="differential_evolution population per free parameter [1]")
     maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(
