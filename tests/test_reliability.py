@@ -241,3 +241,78 @@ def test_sdre_duration_before_the_last_command_step_fails_validate():
     r = lvdyn("validate", SDRE, "--set", "analyses.sdre_fos.duration_s=0.5")
     assert r.returncode == 2, r.stderr
     one_line(r, "duration_s = 0.5 s", "last command step")
+
+
+@pytest.fixture(scope="module")
+def trajectory_file(tmp_path_factory):
+    """A real trajectory results file of the shipped launcher (coarse output)."""
+    out = tmp_path_factory.mktemp("traj")
+    r = lvdyn("trajectory", LAUNCHER, "--out", str(out), "--no-plots", "-q",
+              "--set", "analyses.trajectory.output_interval_s=2.0")
+    assert r.returncode == 0, r.stderr
+    return out / "trajectory.h5"
+
+
+def _truncated(src: Path, dst: Path) -> None:
+    dst.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
+
+
+def _without_group(src: Path, dst: Path) -> None:
+    import h5py
+
+    with h5py.File(dst, "w") as f:
+        f.attrs["filetype"] = "lvdyn/trajectory"
+        f.attrs["format_version"] = "2.0"
+        f.create_dataset("/provenance/config_yaml", data="vehicle: {}\n",
+                         dtype=h5py.string_dtype())
+
+
+def _bad_stored_config(src: Path, dst: Path) -> None:
+    import shutil
+
+    import h5py
+
+    shutil.copy(src, dst)
+    with h5py.File(dst, "a") as f:
+        del f["/provenance/config_yaml"]
+        f.create_dataset("/provenance/config_yaml", data="vehicle: [unclosed\n",
+                         dtype=h5py.string_dtype())
+
+
+def _time_not_increasing(src: Path, dst: Path) -> None:
+    import shutil
+
+    import h5py
+
+    shutil.copy(src, dst)
+    with h5py.File(dst, "a") as f:
+        t = f["/trajectory/time"]
+        t[3] = t[2]
+
+
+@pytest.mark.parametrize("make, needles", [
+    (_truncated, ["truncated or corrupted"]),
+    (_without_group, ["tagged 'lvdyn/trajectory'", "/trajectory/time"]),
+    (_bad_stored_config, ["stored config", "not valid YAML"]),
+    (_time_not_increasing, ["/trajectory/time is not increasing"]),
+])
+def test_a_damaged_trajectory_file_is_bad_input(tmp_path, trajectory_file, make, needles):
+    bad = tmp_path / "trajectory.h5"
+    make(trajectory_file, bad)
+    out = tmp_path / "o"
+    r = lvdyn("margins", LAUNCHER, "--trajectory", str(bad), "--out", str(out),
+              "--no-plots", "--set", "analyses.margins.times_s=[50.0]",
+              "--set", "analyses.margins.vertices=false")
+    assert r.returncode == 2, r.stderr
+    one_line(r, str(bad), *needles)
+    assert listing(out) == []
+
+
+def test_show_names_a_truncated_file_as_truncated(tmp_path, trajectory_file):
+    bad = tmp_path / "trajectory.h5"
+    _truncated(trajectory_file, bad)
+    r = lvdyn("show", str(bad))
+    assert r.returncode == 2
+    one_line(r, str(bad), "truncated or corrupted")
+    r = lvdyn("show", str(tmp_path))                  # a directory: not HDF5 at all
+    assert r.returncode == 2

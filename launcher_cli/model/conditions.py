@@ -58,7 +58,12 @@ def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
         raise ConfigError(f"{p}: is a directory, not a results file")
     try:
         f = h5py.File(p, "r")
-    except OSError:
+    except OSError as exc:
+        if _has_hdf5_signature(p):
+            why = " ".join(str(exc).split())
+            raise ConfigError(f"{p}: an HDF5 file that cannot be opened: truncated or "
+                              f"corrupted ({why}); re-run the analysis that wrote it") \
+                from None
         raise ConfigError(f"{p}: not an HDF5 file (lvdyn results files are HDF5, e.g. "
                           "results/launcher/modes.h5)") from None
     ft = str(f.attrs.get("filetype", ""))
@@ -72,6 +77,50 @@ def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
         raise ConfigError(f"{p}: format version {version} is not "
                           f"readable by this lvdyn (reads {', '.join(READABLE_MAJORS)}.x)")
     return f
+
+
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _has_hdf5_signature(p: Path) -> bool:
+    """The file begins with HDF5's signature (its superblock at offset 0, as h5py writes)."""
+    try:
+        with open(p, "rb") as fh:
+            return fh.read(8) == _HDF5_SIGNATURE
+    except OSError:
+        return False
+
+
+def _read_trajectory(f: h5py.File, path: Path) -> tuple[str, F, dict[str, F]]:
+    """The stored config and the histories of an open trajectory file; a missing, corrupt
+    or inconsistent part is a ConfigError naming the file and the dataset."""
+    names = ["/provenance/config_yaml", "/trajectory/time"] + [
+        f"/trajectory/{k}" for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")]
+    for name in names:
+        if name not in f:
+            raise ConfigError(f"{path}: --trajectory: tagged 'lvdyn/trajectory' but it has no "
+                              f"{name}: not a complete trajectory results file (written by "
+                              "another program, or truncated); re-run 'lvdyn trajectory'")
+    try:
+        stored = f["/provenance/config_yaml"][()]
+        g = f["/trajectory"]
+        t = np.asarray(g["time"][()], dtype=float)
+        hist = {k: np.asarray(g[k][()], dtype=float)
+                for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")}
+        hist["fc_time"] = np.asarray(g["flight_conditions/time"][()], dtype=float) \
+            if "flight_conditions/time" in g else t
+    except (OSError, ValueError, TypeError, KeyError) as exc:
+        why = " ".join(str(exc).split())
+        raise ConfigError(f"{path}: --trajectory: its datasets cannot be read (corrupted or "
+                          f"truncated: {why}); re-run 'lvdyn trajectory'") from None
+    stored = stored.decode("utf-8", "replace") if isinstance(stored, bytes) else str(stored)
+    for k, v in [("time", t), *hist.items()]:
+        if v.ndim != 1 or (len(v) != len(t) and k != "fc_time") or not np.all(np.isfinite(v)):
+            raise ConfigError(f"{path}: --trajectory: /trajectory/{k} is not a finite 1-D "
+                              f"history of {len(t)} values (shape {v.shape})")
+    if len(t) < 2 or np.any(np.diff(t) <= 0):
+        raise ConfigError(f"{path}: --trajectory: /trajectory/time is not increasing")
+    return stored, t, hist
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
@@ -98,15 +147,17 @@ def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F
     trajectory results file, after checking that it comes from the config's vehicle and
     mission (a ConfigError names the first differing key)."""
     with open_results(path, "trajectory") as f:
-        stored = f["/provenance/config_yaml"][()]
-        stored = stored.decode() if isinstance(stored, bytes) else str(stored)
-        g = f["/trajectory"]
-        t = g["time"][()]
-        hist = {k: g[k][()] for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")}
-        hist["fc_time"] = g["flight_conditions/time"][()] if "flight_conditions/time" in g \
-            else t
+        stored, t, hist = _read_trajectory(f, Path(path))
     now = loaded.config.model_dump(mode="json")
-    then = yaml.safe_load(stored) or {}
+    try:
+        then = yaml.safe_load(stored) or {}
+    except yaml.YAMLError as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"{path}: --trajectory: its stored config (/provenance/config_yaml)"
+                          f" is not valid YAML ({first}); re-run 'lvdyn trajectory'") from None
+    if not isinstance(then, dict):
+        raise ConfigError(f"{path}: --trajectory: its stored config (/provenance/config_yaml)"
+                          " is not a mapping; re-run 'lvdyn trajectory'")
     for part in ("vehicle", "mission"):
         d = _first_difference(now.get(part), then.get(part), part)
         if d:
