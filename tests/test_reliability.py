@@ -316,3 +316,83 @@ def test_show_names_a_truncated_file_as_truncated(tmp_path, trajectory_file):
     one_line(r, str(bad), "truncated or corrupted")
     r = lvdyn("show", str(tmp_path))                  # a directory: not HDF5 at all
     assert r.returncode == 2
+
+
+# --- class 5: physical nonsense is exit 2 naming the key -------------------------------------
+
+_FP = ("analyses.margins.flight_points={time_s: [10.0, 20.0], velocity_m_s: [300.0, 534.0], "
+       "dynamic_pressure_Pa: [1.0e4, 2.0e4], mach: [0.9, %s]}")
+
+
+@pytest.mark.parametrize("config, sets, needle", [
+    (LAUNCHER, ["vehicle.dispersions.slosh_mass.range_fraction=2.0"], "less than 1"),
+    (LAUNCHER, ["vehicle.dispersions.mass={kind: truncated_normal, sigma_fraction: 0.5, "
+                "truncation_sigmas: 3.0}"], "below 1"),
+    (LAUNCHER, ["analyses.margins.requirements.phase_margin_deg=-30"], "greater than or equal"),
+    (LAUNCHER, ["analyses.margins.requirements.rigid_gain_margin_db=-6"],
+     "greater than or equal"),
+    (LAUNCHER, ["analyses.margins.requirements.mode_peak_gain_db=6"], "less than or equal"),
+    (LAUNCHER, ["mission.target_orbit.apogee_altitude_m=300000.0"], "below perigee"),
+    (LAUNCHER, ["vehicle.stages[1].propellant_mass_kg=0"], "greater than 0"),
+    (LAUNCHER, ["vehicle.sensors.imu.blend.weight[0]=2.0"], "less than or equal to 1"),
+    (LAUNCHER, ["vehicle.structural_damping_ratio=5"], "less than 1"),
+    (LAUNCHER, ["vehicle.effectors.grid_fins.count=3"], "multiple of 2"),
+    (LAUNCHER, [_FP % "50.0"], "speed of sound"),
+    (LAUNCHER, ["mission.guidance.pitch_rate_bounds_deg_s=[0.1, -0.6]"], "lower bound"),
+    (LAUNCHER, ["analyses.filter_opt.frequency_bounds_rad_s=[200.0, 5.0]"], "lower bound"),
+    (AVUM, ["analyses.hopf.path=[{eps: [0.9, 0.9]}, {eps: [0.9, 0.2]}, {eps: [0.9, 0.6]}]"],
+     "never refills"),
+])
+def test_physical_nonsense_is_refused_naming_the_key(config, sets, needle):
+    args = [a for s in sets for a in ("--set", s)]
+    r = lvdyn("validate", config, *args)
+    assert r.returncode == 2, r.stderr
+    key = sets[-1].split("=", 1)[0]
+    one_line(r, f"--set {key}=", needle)
+
+
+def test_a_consistent_flight_point_table_still_validates():
+    r = lvdyn("validate", LAUNCHER, "--set", _FP % "1.6",
+              "--set", "analyses.margins.times_s=[15.0]")
+    assert r.returncode == 0, r.stderr
+
+
+def test_overlapping_tanks_are_refused():
+    # the shipped tanks: oxidiser 6.12..6.4 m, fuel 5.6..5.9 m; move the fuel's bottom into
+    # the oxidiser
+    r = lvdyn("validate", AVUM, "--set", "vehicle.upper_module.tanks[1].bottom_station_m=6.2")
+    assert r.returncode == 2, r.stderr
+    one_line(r, "overlaps tank", "--set vehicle.upper_module.tanks[1].bottom_station_m=6.2")
+
+
+# --- class 6: a cross-field error names the --set that caused it -----------------------------
+
+@pytest.mark.parametrize("setting, needle", [
+    ("vehicle.aerodynamics.mach[2]=0.5", "mach must be strictly increasing"),
+    ("vehicle.stages[0].grain.aft_station_m=40", "must lie in the stage"),
+    ("vehicle.dispersion_correlations=[{a: mass, b: normal_force_slope, rho: 0.9}, "
+     "{a: mass, b: control_effectiveness, rho: 0.9}, "
+     "{a: normal_force_slope, b: control_effectiveness, rho: -0.9}]", "not positive definite"),
+    ("vehicle.dispersion_correlations=[{a: mass, b: nosuch, rho: 0.5}]", "'nosuch'"),
+    ("vehicle.autopilot.gains.time_s[3]=25.0", "time_s must be strictly increasing"),
+])
+def test_cross_field_error_names_the_set(setting, needle):
+    r = lvdyn("validate", LAUNCHER, "--set", setting)
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"--set {setting}", needle)
+
+
+def test_cross_field_error_without_a_set_names_only_the_file(tmp_path):
+    """The unsorted Mach table is in the file; a --set elsewhere is not named."""
+    import shutil
+
+    shutil.copytree(CONFIGS / "vehicles", tmp_path / "vehicles")   # with its includes
+    vehicle = tmp_path / "vehicles" / "small_solid.yaml"
+    vehicle.write_text((CONFIGS / "vehicles" / "small_solid.yaml").read_text().replace(
+        "[0.0, 0.8, 1.1, 2.0, 3.5, 5.0]", "[0.0, 0.8, 0.5, 2.0, 3.5, 5.0]"))
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text((CONFIGS / "launcher.yaml").read_text())
+    r = lvdyn("validate", str(cfg), "--set", "vehicle.autopilot.sample_rate_hz=40.0")
+    assert r.returncode == 2, r.stderr
+    line = one_line(r, str(vehicle), "mach must be strictly increasing")
+    assert "--set" not in line

@@ -92,7 +92,7 @@ def physical_problems(cfg: Config) -> list[tuple[tuple, str]]:
             g = s.grain
             if not (s.forward_station_m - _TOL_STATION <= g.forward_station_m < g.aft_station_m
                     <= s.aft_station_m + _TOL_STATION):
-                out.append((("vehicle", "stages", i, "grain"),
+                out.append((("vehicle", "stages", i),       # grain or stage extent
                             f"the grain {g.forward_station_m}..{g.aft_station_m} m must lie in "
                             f"the stage {s.forward_station_m}..{s.aft_station_m} m"))
     if v.upper_module is not None:
@@ -107,6 +107,16 @@ def physical_problems(cfg: Config) -> list[tuple[tuple, str]]:
                             f"tank '{t.name}' spans x = {top:.3f}..{t.bottom_station_m} m, "
                             f"outside the upper module ({u.forward_station_m}.."
                             f"{u.aft_station_m} m)"))
+        spans = sorted((t.bottom_station_m - t.height_m, t.bottom_station_m, i, t.name)
+                       for i, t in enumerate(u.tanks))
+        for (_, bottom0, i0, n0), (top1, _, i1, n1) in zip(spans, spans[1:], strict=False):
+            if top1 < bottom0 - _TOL_STATION:
+                # blamed on the one listed later (the earlier one is taken as placed)
+                out.append((("vehicle", "upper_module", "tanks", max(i0, i1),
+                             "bottom_station_m"),
+                            f"tank '{n1}' (top at x = {top1:.3f} m) overlaps tank '{n0}' "
+                            f"(bottom at x = {bottom0:.3f} m): two tanks cannot hold the "
+                            "same volume"))
     if v.fairing is not None:
         mass_check(("vehicle", "fairing", "mass_kg"), "fairing", v.fairing.mass_kg,
                    v.fairing.structure)

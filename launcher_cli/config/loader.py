@@ -47,8 +47,21 @@ class Locations(dict):
         return self.get((), ("<config>", None))
 
     def describe(self, path: Path_t) -> str:
+        """``file, line N`` (or the ``--set`` that gave the value) of ``path``.  A problem
+        found on a whole mapping or list (a cross-field check: an unsorted table, a grain
+        beyond its stage, correlations) whose own location is a file, while a ``--set``
+        changed something under it, also names those ``--set``s: the user's last change
+        is the likely cause."""
         file, line = self.find(path)
-        return f"{file}, line {line}" if line is not None else str(file)
+        where = f"{file}, line {line}" if line is not None else str(file)
+        p = tuple(path)
+        if not p or str(file).startswith("--set "):
+            return where
+        sets = sorted({str(f) for k, (f, _) in self.items()
+                       if len(k) > len(p) and k[:len(p)] == p and str(f).startswith("--set ")})
+        if sets:
+            where += f" (after {', '.join(sets)})"
+        return where
 
 
 def _scalar(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> Any:

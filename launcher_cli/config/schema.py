@@ -12,7 +12,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 __all__ = [
     "Strict", "StructureTable", "Motor", "ThrustTable", "Stage", "Tank", "PendulumTable",
@@ -34,6 +41,9 @@ MAX_SLICES = 500
 #: the flight computer's fastest sample rate: the sampled loop's state and the frequency
 #: grids up to its Nyquist frequency grow with it [Hz]
 MAX_SAMPLE_RATE_HZ = 10_000.0
+#: the speed of sound a flight-point table's velocity / Mach may imply: the US76
+#: atmosphere's 275..340 m/s below 86 km, with margin for a warmer or colder day [m/s]
+SPEED_OF_SOUND_RANGE_M_S = (200.0, 450.0)
 
 
 class Strict(BaseModel):
@@ -43,6 +53,13 @@ class Strict(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True,
                               populate_by_name=True, strict=True)
+
+
+def _ordered_bounds(name: str, b: list[float]) -> list[float]:
+    """A [lower, upper] pair: lower below upper."""
+    if len(b) == 2 and not b[0] < b[1]:
+        raise ValueError(f"{name} [{b[0]}, {b[1]}]: the lower bound must be below the upper")
+    return b
 
 
 def _increasing(name: str, xs: list[float], strict: bool = True) -> list[float]:
@@ -135,7 +152,7 @@ class Stage(Strict):
     length_m: Pos = Field(description="length along the axis, from forward_station_m aft [m]")
     diameter_m: Pos = Field(description="outer diameter [m]")
     inert_mass_kg: Pos = Field(description="checked against structure + point masses (1 %) [kg]")
-    propellant_mass_kg: NonNeg = Field(description="solid propellant at ignition [kg]")
+    propellant_mass_kg: Pos = Field(description="solid propellant at ignition [kg]")
     grain: Grain | None = Field(None, description="propellant extent; default the whole stage")
     motor: Motor = Field(description="the solid motor")
     structure: StructureTable = Field(description="beam properties of the stage's inert structure")
@@ -176,7 +193,7 @@ class Tank(Strict):
     kinematic_viscosity_m2_s: Pos = Field(
         description="liquid kinematic viscosity, for the smooth-wall damping [m^2/s]")
     fill_fraction: Fraction = Field(1.0, description="epsilon at lift-off [1]")
-    baffle_damping_ratio: NonNeg | None = Field(
+    baffle_damping_ratio: Annotated[float, Field(ge=0, lt=1)] | None = Field(
         None, description="replaces the smooth-wall (Stephens) damping when given [1]")
     pendulum: PendulumTable | None = Field(
         None, description=(
@@ -265,8 +282,8 @@ class SecondOrderActuator(Strict):
 
 class GridFins(Strict):
     station_m: float = Field(description="x of the fins, from the nose tip [m]")
-    count: Annotated[int, Field(ge=1)] = Field(
-        4, description="fins of the cruciform; count / 2 act in pitch [1]")
+    count: Annotated[int, Field(ge=2, le=16, multiple_of=2)] = Field(
+        4, description="fins of the cruciform, an even number; count / 2 act in pitch [1]")
     area_m2: Pos = Field(description="planform area of one fin [m^2]")
     normal_force_slope_per_rad: Pos = Field(description="per fin, on its own area [1/rad]")
     max_deflection_deg: Pos = Field(20.0, description="deflection limit [deg]")
@@ -296,7 +313,8 @@ class SensorBlend(Strict):
 
     station_m: float = Field(description="the second sensor's station [m, from the nose]")
     time_s: list[NonNeg] = Field(min_length=1, description="schedule times [s]")
-    weight: list[float] = Field(min_length=1, description="w of the second sensor [1]")
+    weight: list[Fraction] = Field(min_length=1, description="w of the second sensor, "
+                                   "0 .. 1 [1]")
 
     @field_validator("time_s")
     @classmethod
@@ -441,8 +459,11 @@ class Dispersion(Strict):
         description="distribution of the fraction d: normal, uniform, truncated_normal, or "
         "search (uniform over +-range_fraction, and the verdict scans search_points values "
         "of it for the worst instead of taking its two ends)")
-    sigma_fraction: NonNeg | None = Field(None, description="normal, truncated_normal [1]")
-    range_fraction: NonNeg | None = Field(None, description="uniform half-width [1]")
+    sigma_fraction: Annotated[float, Field(ge=0, lt=1)] | None = Field(
+        None, description="normal, truncated_normal, below 1 [1]")
+    range_fraction: Annotated[float, Field(ge=0, lt=1)] | None = Field(
+        None, description="uniform half-width, below 1 (at 1 the dispersed quantity "
+        "reaches zero) [1]")
     truncation_sigmas: Pos | None = Field(None, description="truncated_normal: |d| at most "
                                           "this many sigma [1]")
     search_points: Annotated[int, Field(ge=2, le=1001)] = Field(
@@ -456,6 +477,13 @@ class Dispersion(Strict):
             raise ValueError(f"a {self.kind} dispersion needs range_fraction")
         if self.kind == "truncated_normal" and self.truncation_sigmas is None:
             raise ValueError("a truncated_normal dispersion needs truncation_sigmas")
+        if self.kind == "truncated_normal" and self.sigma_fraction is not None and \
+                self.truncation_sigmas is not None and \
+                self.sigma_fraction * self.truncation_sigmas >= 1:
+            raise ValueError(f"sigma_fraction x truncation_sigmas = "
+                             f"{self.sigma_fraction * self.truncation_sigmas:g}: the "
+                             "truncated fraction must stay below 1 (at 1 the dispersed "
+                             "quantity reaches zero)")
         return self
 
 
@@ -542,7 +570,8 @@ class Vehicle(Strict):
         default_factory=dict, description="keys: " + ", ".join(DISPERSION_KEYS))
     dispersion_correlations: list[Correlation] = Field(
         default_factory=list, description="correlated pairs of vehicle.dispersions")
-    structural_damping_ratio: NonNeg = Field(0.005, description="bending modes [1]")
+    structural_damping_ratio: Annotated[float, Field(ge=0, lt=1)] = Field(
+        0.005, description="bending modes, below 1 (a structure is underdamped) [1]")
     model_terms: ModelTerms = Field(default_factory=ModelTerms, description=(
         "switches of the bending coupling terms of the pitch loop"))
 
@@ -574,6 +603,14 @@ class TargetOrbit(Strict):
     inclination_deg: Annotated[float, Field(ge=0, le=180)] = Field(98.2, description=(
         "inclination [deg]"))
 
+    @model_validator(mode="after")
+    def _apsides(self) -> TargetOrbit:
+        if self.apogee_altitude_m < self.perigee_altitude_m:
+            raise ValueError(f"apogee_altitude_m = {self.apogee_altitude_m} m is below "
+                             f"perigee_altitude_m = {self.perigee_altitude_m} m (the apogee "
+                             "is the orbit's highest point)")
+        return self
+
 
 class Guidance(Strict):
     """Vertical rise, pitch kick, gravity turn through stage 1, then a linear pitch
@@ -588,6 +625,11 @@ class Guidance(Strict):
     pitch_rate_bounds_deg_s: list[float] = Field(default_factory=lambda: [-1.0, 0.3],
                                                  min_length=2, max_length=2,
         description="bracket of the solved programme pitch rate [deg/s]")
+
+    @field_validator("pitch_rate_bounds_deg_s")
+    @classmethod
+    def _bracket(cls, v: list[float]) -> list[float]:
+        return _ordered_bounds("pitch_rate_bounds_deg_s", v)
 
 
 class AttitudeControl(Strict):
@@ -703,6 +745,17 @@ class HopfSettings(Strict):
                                            description="slosh angles at t = 0 [rad]")
     simulation_points: Annotated[int, Field(ge=10, le=1_000_000)] = Field(
         4000, description="output points of the drain-out simulation [1]")
+
+    @field_validator("path")
+    @classmethod
+    def _drains(cls, v: list[PathPoint]) -> list[PathPoint]:
+        for i, (a, b) in enumerate(zip(v, v[1:], strict=False)):
+            for k in (0, 1):
+                if b.eps[k] > a.eps[k]:
+                    raise ValueError(f"path[{i + 1}]: tank {k + 1} goes from epsilon "
+                                     f"{a.eps[k]} to {b.eps[k]}: a drain-out path never "
+                                     "refills a tank (each fill fraction non-increasing)")
+        return v
 
 
 class BenchmarkPlant(Strict):
@@ -892,24 +945,34 @@ class FlightPointTable(Strict):
             v = getattr(self, k)
             if v is not None and len(v) != len(self.time_s):
                 raise ValueError(f"{k} must have one value per time_s entry")
+        lo, hi = SPEED_OF_SOUND_RANGE_M_S
+        for i, (v, m) in enumerate(zip(self.velocity_m_s, self.mach, strict=True)):
+            if m > 0.05 and not lo <= v / m <= hi:
+                raise ValueError(f"entry {i}: velocity_m_s {v} at mach {m} is a speed of "
+                                 f"sound of {v / m:.1f} m/s, outside {lo:g}..{hi:g} m/s (the "
+                                 "US76 atmosphere's, with margin): velocity and Mach disagree")
         return self
 
 
 class MarginRequirements(Strict):
     """Stability-margin requirements (common practice: REFERENCES.md, D-CASES)."""
 
-    aero_gain_margin_db: float = Field(6.0, description="low-frequency gain reduction [dB]")
-    rigid_gain_margin_db: float = Field(6.0, description="rigid-body gain increase [dB]")
-    phase_margin_deg: float = Field(30.0, description="rigid-body phase margin [deg]")
-    delay_margin_s: float = Field(0.1, description="extra loop delay tolerated [s]")
+    aero_gain_margin_db: NonNeg = Field(6.0, description="low-frequency gain reduction, "
+                                        "at least 0 [dB]")
+    rigid_gain_margin_db: NonNeg = Field(6.0, description="rigid-body gain increase, at "
+                                         "least 0 [dB]")
+    phase_margin_deg: Annotated[float, Field(ge=0, le=180)] = Field(
+        30.0, description="rigid-body phase margin, 0 .. 180 [deg]")
+    delay_margin_s: NonNeg = Field(0.1, description="extra loop delay tolerated [s]")
     delay_margin_crossings: Literal["rigid", "all"] = Field(
         "rigid", description="which gain crossings the delay margin is judged at: 'rigid' "
         "the rigid-body and drift crossings (a phase-stabilised slosh or bending mode is "
         "judged by mode_phase_margin_deg), 'all' every crossing")
-    mode_peak_gain_db: float = Field(-6.0, description="gain-stabilised mode peak |L| at "
-                                     "most [dB]")
-    mode_phase_margin_deg: float = Field(30.0, description="phase-stabilised mode phase "
-                                         "margin at least [deg]")
+    mode_peak_gain_db: Annotated[float, Field(le=0)] = Field(
+        -6.0, description="gain-stabilised mode peak |L| at most, at most 0 (a mode above "
+        "0 dB is not gain-stabilised) [dB]")
+    mode_phase_margin_deg: Annotated[float, Field(ge=0, le=180)] = Field(
+        30.0, description="phase-stabilised mode phase margin at least, 0 .. 180 [deg]")
 
 
 class MarginsSettings(Strict):
@@ -1002,6 +1065,21 @@ class FilterOptSettings(Strict):
     bounds: dict[str, list[Pos]] = Field(
         default_factory=dict, description="per-parameter bounds [x_l, x_u] (SI) overriding "
         "the three above")
+
+    @field_validator("gain_bounds_factor", "frequency_bounds_rad_s", "zeta_n_bounds",
+                     "zeta_d_bounds")
+    @classmethod
+    def _lo_hi(cls, v: list[float], info: ValidationInfo) -> list[float]:
+        return _ordered_bounds(str(info.field_name), v)
+
+    @field_validator("bounds")
+    @classmethod
+    def _each_lo_hi(cls, v: dict[str, list[float]]) -> dict[str, list[float]]:
+        for name, b in v.items():
+            if len(b) != 2:
+                raise ValueError(f"bounds.{name}: give [lower, upper]")
+            _ordered_bounds(f"bounds.{name}", b)
+        return v
     max_phase_lag_deg: NonNeg = Field(10.0, description="C2: filter phase lag at every "
                                       "design case's rigid crossover at most [deg]")
     max_gain_change_db: NonNeg = Field(1.0, description="C2: |filter gain| there at most [dB]")
