@@ -260,7 +260,7 @@ def _u(r):
 
 
 def test_vertex_set_is_bounded_and_has_each_extreme():
-    disp = {f"k{i}": _u(0.1 * (i + 1)) for i in range(15)}
+    disp = {f"k{i}": _u(0.05 * (i + 1)) for i in range(15)}
     disp["bending_frequency"] = Dispersion(kind="search", range_fraction=0.15,
                                            search_points=7)
     disp["zero"] = _u(0.0)
@@ -271,7 +271,7 @@ def test_vertex_set_is_bounded_and_has_each_extreme():
     vals = [c for _, c in cases]
     for i in range(15):
         for sgn in (-1, 1):
-            assert {f"k{i}": sgn * 0.1 * (i + 1)} in vals
+            assert {f"k{i}": sgn * 0.05 * (i + 1)} in vals
     bf = sorted(c["bending_frequency"] for c in vals if list(c) == ["bending_frequency"])
     np.testing.assert_allclose(bf, [-0.15, -0.1, -0.05, 0.05, 0.1, 0.15])
     corners = [c for n, c in cases if n.startswith("corner")]
