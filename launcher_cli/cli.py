@@ -90,7 +90,7 @@ def _fail(exc: LvdynError) -> typer.Exit:
 def _warn_unread(loaded: Any) -> None:
     from launcher_cli.config.usage import unread_warnings
 
-    for line in unread_warnings(loaded.locations):
+    for line in unread_warnings(loaded.locations, loaded.config):
         err.print(f"warning: {line}", markup=False, soft_wrap=True)
 
 
@@ -370,13 +370,24 @@ def validate(config: ConfigArg, sets: SetOpt = None) -> None:
 
 def _preflight(loaded: Any) -> None:
     """The pre-computation checks (``check(loaded)``) of every analysis module whose config
-    section (``analyses.<module>``) the config file names."""
+    section (``analyses.<module>``) the config file names with something other than its
+    defaults.  A section at its defaults is checked when its command runs: the resolved
+    config (this command's output) writes every section out, and must validate again
+    exactly as the config it came from."""
     import importlib
 
     seen = set()
     for module in [a[2] for a in _ANALYSES] + ["sdre_fos", "margins"]:
         if module in seen or ("analyses", module) not in loaded.locations:
             continue
+        section = getattr(loaded.config.analyses, module, None)
+        if section is None:
+            continue
+        try:
+            if section == type(section)():      # at its defaults: not asked for
+                continue
+        except (TypeError, ValueError):        # a section without defaults: always named
+            pass
         seen.add(module)
         check = getattr(importlib.import_module(f"launcher_cli.analyses.{module}"), "check",
                         None)

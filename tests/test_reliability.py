@@ -396,3 +396,25 @@ def test_cross_field_error_without_a_set_names_only_the_file(tmp_path):
     assert r.returncode == 2, r.stderr
     line = one_line(r, str(vehicle), "mach must be strictly increasing")
     assert "--set" not in line
+
+
+# --- class 9: validate's output reads back, identically --------------------------------------
+
+@pytest.mark.parametrize("config", sorted(p.name for p in CONFIGS.glob("*.yaml")))
+def test_resolved_config_validates_again_identically(tmp_path, config):
+    first = lvdyn("validate", str(CONFIGS / config))
+    assert first.returncode == 0, first.stderr
+    resolved = tmp_path / "resolved.yaml"
+    resolved.write_text(first.stdout)
+    again = lvdyn("validate", str(resolved))
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == first.stdout
+    assert again.stderr == first.stderr == "", "no warning either way"
+
+
+def test_launcher_plant_still_refuses_an_actuator_of_its_own():
+    """The resolved config's default actuator reads back; a changed one is still refused."""
+    r = lvdyn("validate", LAUNCHER, "--set",
+              "analyses.sdre_fos.actuator.max_rate_deg_s=100.0")
+    assert r.returncode == 2, r.stderr
+    one_line(r, "the launcher's actuator is the vehicle's")

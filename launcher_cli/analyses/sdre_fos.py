@@ -159,7 +159,10 @@ def build_problem(loaded: LoadedConfig, trajectory: Path | None = None) -> Probl
         if st.plant.kind == "benchmark":
             nominal = MissileBenchmark()
         elif st.plant.kind == "launcher":
-            if "actuator" in st.model_fields_set:
+            # refused when it says something: the resolved config (lvdyn validate's output,
+            # a results file's provenance) writes the default out, and must read back
+            if "actuator" in st.model_fields_set and \
+                    st.actuator != type(st.actuator)():
                 raise ConfigError(f"{w(*here, 'actuator')}: analyses.sdre_fos.actuator: the "
                                   "launcher's actuator is the vehicle's (vehicle.effectors."
                                   "grid_fins: actuator, max_deflection_deg, max_rate_deg_s)")

@@ -7,6 +7,8 @@ so a new unread key cannot slip in silently).
 
 from __future__ import annotations
 
+from typing import Any
+
 from launcher_cli.config.loader import Locations
 
 __all__ = ["NOT_READ", "unread_warnings"]
@@ -19,11 +21,24 @@ NOT_READ: dict[tuple[str, ...], str] = {
 }
 
 
-def unread_warnings(locs: Locations) -> list[str]:
-    """One line per user-given key that no analysis reads, with its file and line."""
+def _value(config: Any, path: tuple) -> Any:
+    node = config
+    for p in path:
+        node = node[p] if isinstance(p, int) else getattr(node, p, None)
+        if node is None:
+            return None
+    return node
+
+
+def unread_warnings(locs: Locations, config: Any = None) -> list[str]:
+    """One line per user-given key that no analysis reads, with its file and line.  With
+    ``config``, a key given as null (its default, as the resolved config writes it) is not
+    warned about."""
     out = []
     for path in sorted(locs, key=str):
         key = tuple(p for p in path if isinstance(p, str))
+        if config is not None and _value(config, path) is None:
+            continue
         if key in NOT_READ and len(key) == len([p for p in path if isinstance(p, str)]):
             out.append(f"{locs.describe(path)}: {'.'.join(map(str, path))}: no analysis "
                        f"reads this key ({NOT_READ[key]})")
