@@ -25,7 +25,12 @@ from rich.console import Console
 
 from launcher_cli import __version__
 from launcher_cli.errors import ConfigError, LvdynError, disk_error
-from launcher_cli.io.staging import OutputStage, check_output_dir, check_output_file
+from launcher_cli.io.staging import (
+    OutputStage,
+    check_output_dir,
+    check_output_file,
+    remove_stale_temporaries,
+)
 
 _EXIT_CODES = ("Exit codes: 0 success; 1 the analysis failed numerically; 2 bad usage, bad "
                "config or bad output directory; 130 interrupted (Ctrl-C); 143 terminated. "
@@ -313,6 +318,8 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
         check_output_dir(target)
         final, partial = campaign_paths(target, sub)
         _check_outputs(target, [final.name, partial.name], [f"{sub}_campaign_"])
+        if target.is_dir():
+            remove_stale_temporaries(target)      # stages of killed runs
         _WRITING["to"] = target
         loaded = load_config(config, sets or [])
         _warn_unread(loaded)

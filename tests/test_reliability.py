@@ -418,3 +418,76 @@ def test_launcher_plant_still_refuses_an_actuator_of_its_own():
               "analyses.sdre_fos.actuator.max_rate_deg_s=100.0")
     assert r.returncode == 2, r.stderr
     one_line(r, "the launcher's actuator is the vehicle's")
+
+
+# --- class 7: campaign and run faults ---------------------------------------------------------
+
+def _modes_file(tmp_path: Path, name: str) -> Path:
+    out = tmp_path / name
+    r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES, "--no-plots", "-q")
+    assert r.returncode == 0, r.stderr
+    return out / "modes.h5"
+
+
+def test_compare_lists_provenance_only_attributes_apart(tmp_path):
+    """A resumed campaign differs from an uninterrupted one by its root attribute
+    ``resumed`` (and the tool version of a later run): listed, exit 0; a real attribute
+    change still exits 4."""
+    import shutil
+
+    import h5py
+
+    a = _modes_file(tmp_path, "a")
+    (tmp_path / "b").mkdir()
+    b = tmp_path / "b" / "modes.h5"
+    shutil.copy(a, b)
+    with h5py.File(b, "a") as f:
+        f.attrs["resumed"] = 1
+        f.attrs["tool_version"] = "9.9.9"
+    r = lvdyn("compare", str(tmp_path / "a"), str(tmp_path / "b"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "provenance only (not a change): modes.h5 /@resumed" in r.stdout
+    assert "/@tool_version" in r.stdout
+    with h5py.File(b, "a") as f:
+        f.attrs["format_version"] = "2.1"          # not provenance: a change
+    r = lvdyn("compare", str(tmp_path / "a"), str(tmp_path / "b"))
+    assert r.returncode == 4, r.stdout + r.stderr
+
+
+def test_the_stage_of_a_killed_run_is_removed_by_the_next_run(tmp_path):
+    """SIGKILL leaves the private stage (nothing can clean up after it); the next run into
+    the directory removes it once its process is gone and it is older than STALE_AGE_S.
+    A young one, and one of a live process, are left alone."""
+    import signal as sig
+    import time as _time
+
+    from launcher_cli.io.staging import STALE_AGE_S
+
+    out = tmp_path / "out"
+    out.mkdir()
+    patch = ("import time, launcher_cli.analyses.modes as M\n"
+             "def run(*a, **k):\n    time.sleep(600)\nM.run = run")
+    prog = [sys.executable, "-c", patch + "\nfrom launcher_cli.cli import main\n"
+            "import sys\nsys.argv[0] = 'lvdyn'\nmain()", "modes", AVUM, "--out", str(out),
+            *FAST_MODES]
+    p = subprocess.Popen(prog, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(600):
+            if any(n.startswith(".modes.") for n in listing(out)):
+                break
+            _time.sleep(0.1)
+    finally:
+        p.send_signal(sig.SIGKILL)
+        p.wait()
+    stale = [out / n for n in listing(out) if n.startswith(".modes.")]
+    assert len(stale) == 1, listing(out)
+    young = out / f".modes.{p.pid}-0000beef.tmp"          # dead, but just made
+    young.mkdir()
+    live = out / f".modes.{os.getpid()}-0000cafe.tmp"     # this process: alive
+    live.mkdir()
+    old = _time.time() - 2 * STALE_AGE_S
+    for d in (stale[0], live):
+        os.utime(d, (old, old))
+    r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES, "--no-plots", "-q")
+    assert r.returncode == 0, r.stderr
+    assert listing(out) == sorted(["modes.h5", young.name, live.name])

@@ -4,9 +4,11 @@ Every results file present under both folders (same relative path) is compared: 
 dataset and every attribute of every group and dataset. Numbers are equal within
 ``|b - a| <= atol + rtol |a|`` elementwise (NaN equals NaN; complex by modulus), strings
 and booleans exactly; a change of shape, a dataset or attribute present on one side only,
-and a change of file type are changes. The run's provenance is not a result and is
-ignored: the root attributes ``created``, ``command`` and ``tool_version`` (the resolved
-config in ``/provenance/config_yaml`` is compared: a different config is a change).
+and a change of file type are changes. The run's provenance is not a result: the root
+attributes ``created``, ``command``, ``tool_version`` and a campaign's ``resumed`` (how
+many times it was continued) are listed apart, as provenance, and never make the exit
+code 4 (the resolved config in ``/provenance/config_yaml`` is compared: a different config
+is a change).
 """
 
 from __future__ import annotations
@@ -22,9 +24,10 @@ from launcher_cli.errors import ConfigError
 from launcher_cli.io.h5 import open_results
 
 __all__ = ["Change", "Comparison", "compare_runs", "compare_files", "render_comparison",
-           "IGNORED_ROOT_ATTRS"]
+           "IGNORED_ROOT_ATTRS", "provenance_differences"]
 
-IGNORED_ROOT_ATTRS = frozenset({"created", "command", "tool_version"})
+#: root attributes that say how and when a file was made, not what it holds
+IGNORED_ROOT_ATTRS = frozenset({"created", "command", "tool_version", "resumed"})
 #: HDF5 dimension-scale bookkeeping: object references differ between files; the scales a
 #: dataset is labelled with are compared by name instead (``@dims``)
 SCALE_ATTRS = frozenset({"DIMENSION_LIST", "REFERENCE_LIST"})
@@ -54,6 +57,7 @@ class Comparison:
     only_in_b: list[str] = field(default_factory=list)
     changes: list[Change] = field(default_factory=list)
     n_compared: int = 0
+    provenance: list[Change] = field(default_factory=list)     # listed, never a change
 
     @property
     def changed(self) -> bool:
@@ -230,6 +234,22 @@ def compare_files(pa: Path, pb: Path, rtol: float, atol: float,
     return out, len(common)
 
 
+def provenance_differences(pa: Path, pb: Path, label: str) -> list[Change]:
+    """The differences of the provenance-only root attributes (``IGNORED_ROOT_ATTRS``),
+    kind ``provenance``: listed by ``lvdyn compare``, never counted as a change."""
+    out = []
+    with open_results(pa) as fa, open_results(pb) as fb:
+        for k in sorted(IGNORED_ROOT_ATTRS & (set(fa.attrs) | set(fb.attrs))):
+            va = _decode(fa.attrs[k]) if k in fa.attrs else None
+            vb = _decode(fb.attrs[k]) if k in fb.attrs else None
+            if k in ("created", "command"):
+                continue            # differ between any two runs: not worth a line
+            if va is None or vb is None or str(va) != str(vb):
+                out.append(Change(label, f"/@{k}", "provenance",
+                                  f"{_short(va)} -> {_short(vb)}"))
+    return out
+
+
 def _results_files(root: Path) -> dict[str, Path]:
     return {str(p.relative_to(root)): p for p in sorted(root.rglob("*.h5"))
             if not any(s.startswith(".") for s in p.relative_to(root).parts)}
@@ -247,6 +267,7 @@ def compare_runs(a: Path, b: Path, rtol: float = 1e-6, atol: float = 1e-9) -> Co
     if a.is_file() and b.is_file():
         cmp.files = [b.name]
         cmp.changes, cmp.n_compared = compare_files(a, b, rtol, atol, b.name)
+        cmp.provenance = provenance_differences(a, b, b.name)
         return cmp
     if a.is_file() != b.is_file():
         raise ConfigError(f"{a}, {b}: give two results directories or two results files")
@@ -261,6 +282,7 @@ def compare_runs(a: Path, b: Path, rtol: float = 1e-6, atol: float = 1e-9) -> Co
         ch, n = compare_files(fa[rel], fb[rel], rtol, atol, rel)
         cmp.changes += ch
         cmp.n_compared += n
+        cmp.provenance += provenance_differences(fa[rel], fb[rel], rel)
     return cmp
 
 
@@ -278,6 +300,9 @@ def render_comparison(cmp: Comparison, console: Any, as_json: bool = False) -> N
     for side, files in (("A", cmp.only_in_a), ("B", cmp.only_in_b)):
         if files:
             console.print(f"only in {side} (not compared): {', '.join(files)}")
+    for c in cmp.provenance:
+        console.print(f"provenance only (not a change): {c.file} {c.name}: {c.detail}",
+                      markup=False)
     if not cmp.changes:
         console.print("no change beyond tolerance")
         return

@@ -11,16 +11,19 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import re
 import secrets
 import shutil
 import signal
 import stat
+import time
 from pathlib import Path
 from types import TracebackType
 
 from launcher_cli.errors import ConfigError
 
-__all__ = ["check_output_dir", "check_output_file", "OutputStage", "unique_temp_name"]
+__all__ = ["check_output_dir", "check_output_file", "OutputStage", "unique_temp_name",
+           "remove_stale_temporaries"]
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
@@ -28,6 +31,51 @@ _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 def unique_temp_name(final: Path) -> Path:
     """A hidden name next to ``final`` that no other process uses (pid and random token)."""
     return final.with_name(f".{final.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+
+
+_TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
+#: a temporary younger than this is left alone even if its process seems gone (its
+#: process may run on another machine sharing the directory) [s]
+STALE_AGE_S = 600.0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:                 # EPERM: it exists, another user's
+        return True
+    return True
+
+
+def remove_stale_temporaries(target: Path) -> list[Path]:
+    """Remove the temporaries (``.NAME.<pid>-<hex>.tmp``, stages and files) that a killed
+    run left in ``target``: those whose process no longer exists on this machine and that
+    are older than ``STALE_AGE_S``.  Returns what was removed; errors are ignored (another
+    run may be removing the same one)."""
+    removed: list[Path] = []
+    try:
+        entries = list(target.iterdir())
+    except OSError:
+        return removed
+    now = time.time()
+    for p in entries:
+        m = _TEMP_RE.match(p.name)
+        if m is None or int(m.group("pid")) == os.getpid() or _alive(int(m.group("pid"))):
+            continue
+        try:
+            st = os.lstat(p)
+            if now - st.st_mtime < STALE_AGE_S:
+                continue
+            if stat.S_ISDIR(st.st_mode):
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+            removed.append(p)
+        except OSError:
+            continue
+    return removed
 
 
 def _why(exc: OSError) -> str:
@@ -112,6 +160,7 @@ class OutputStage:
                 except FileExistsError:     # a concurrent run made it first: not ours
                     if not d.is_dir():
                         raise
+            remove_stale_temporaries(self.target)
             self.dir = self.target / f".{self.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
             self.dir.mkdir()
         except OSError as exc:
