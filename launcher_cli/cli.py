@@ -654,6 +654,8 @@ def report(results: Annotated[Path, typer.Argument(help="results directory", sho
             check_output_file(summary, "--summary")
         _WRITING["to"] = page_path
         page, summ = write_report(results, out_file, summary)
+    for line in summ.get("failures", []):
+        err.print(f"report: {line}", markup=False)
     out.print(f"{summ['n_passed']} requirement(s) met, {summ['n_failed']} not met; "
               f"not run: {', '.join(summ['not_run']) or 'none'}")
     out.print(f"wrote {page}" + (f" and {summary}" if summary else ""))

@@ -491,3 +491,42 @@ def test_the_stage_of_a_killed_run_is_removed_by_the_next_run(tmp_path):
     r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES, "--no-plots", "-q")
     assert r.returncode == 0, r.stderr
     assert listing(out) == sorted(["modes.h5", young.name, live.name])
+
+
+# --- class 8: report reads through the same validation as show -------------------------------
+
+def test_report_names_untrusted_files_as_failures(tmp_path, trajectory_file):
+    import json
+    import shutil
+
+    import h5py
+
+    res = tmp_path / "res"
+    good = _modes_file(res, "good")
+    for name, edit in (("future", lambda f: f.attrs.__setitem__("format_version", "99.0")),
+                       ("noprov", lambda f: f.__delitem__("/provenance/config_yaml"))):
+        (res / name).mkdir()
+        shutil.copy(good, res / name / "modes.h5")
+        with h5py.File(res / name / "modes.h5", "a") as f:
+            edit(f)
+    (res / "traj").mkdir()
+    _truncated(trajectory_file, res / "traj" / "trajectory.h5")
+    summary = tmp_path / "s.json"
+    r = lvdyn("report", str(res), "--summary", str(summary))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(summary.read_text())
+    failures = s["failures"]
+    assert len(failures) == 3, failures
+    assert any(f.startswith("future/modes.h5") and "format version 99.0" in f
+               for f in failures)
+    assert any(f.startswith("noprov/modes.h5") and "/provenance/config_yaml" in f
+               for f in failures)
+    assert any(f.startswith("traj/trajectory.h5") and "truncated or corrupted" in f
+               for f in failures)
+    assert s["all_passed"] is False
+    assert "trajectory" not in s["not_run"], "a damaged file is not 'not run'"
+    assert s["skipped"] == []
+    assert not any(v["config"] in ("future", "noprov") for v in s["verdicts"])
+    assert r.stderr.count("not trusted") == 3
+    page = (res / "report" / "index.html").read_text()
+    assert page.count("not trusted") >= 3

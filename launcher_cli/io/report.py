@@ -122,8 +122,32 @@ def _kind(f: h5py.File) -> str:
     return _text(f.attrs.get("filetype", "")).removeprefix("lvdyn/").replace("_", "-")
 
 
+_KIND_OF_FILE = {fname: kind for kind, _, fname in ANALYSES}
+
+
+def untrusted_reason(path: Path) -> str | None:
+    """Why ``lvdyn show`` would refuse this lvdyn results file (the same checks: file type,
+    a format version this lvdyn reads, the resolved config in ``/provenance/config_yaml``),
+    or None when it can be trusted."""
+    from launcher_cli.io.h5 import open_results
+
+    try:
+        with open_results(path) as f:
+            if "/provenance/config_yaml" not in f:
+                return ("it has no /provenance/config_yaml: not a complete lvdyn results "
+                        "file (written by another program, or truncated)")
+    except LvdynError as exc:
+        return str(exc).removeprefix(f"{path}: ")
+    except OSError as exc:
+        return f"cannot be read ({' '.join(str(exc).split())})"
+    return None
+
+
 def find_results(root: Path) -> tuple[list[Path], list[str]]:
-    """Every lvdyn results file under ``root`` (sorted), and one line per skipped file."""
+    """Every lvdyn results file under ``root`` (sorted), and one line per skipped file (not
+    HDF5, or not lvdyn's).  A file tagged as lvdyn's that cannot be trusted, or an
+    unreadable file with an analysis' results name (``trajectory.h5``), is found: its
+    section then names the failure (:func:`untrusted_reason`)."""
     found, skipped = [], []
     for p in sorted(root.rglob("*.h5")):
         if any(part.startswith(".") for part in p.relative_to(root).parts):
@@ -132,7 +156,10 @@ def find_results(root: Path) -> tuple[list[Path], list[str]]:
             with h5py.File(p, "r") as f:
                 ok = _text(f.attrs.get("filetype", "")).startswith("lvdyn/")
         except OSError as exc:
-            skipped.append(f"{p.relative_to(root)}: not a readable HDF5 file ({exc})")
+            if p.name in _KIND_OF_FILE:
+                found.append(p)
+            else:
+                skipped.append(f"{p.relative_to(root)}: not a readable HDF5 file ({exc})")
             continue
         if ok:
             found.append(p)
@@ -146,6 +173,18 @@ def _read_section(path: Path, root: Path) -> Section:
 
     rel = path.relative_to(root)
     config = str(rel.parent) if str(rel.parent) != "." else path.stem
+    why = untrusted_reason(path)
+    if why is not None:
+        kind = _KIND_OF_FILE.get(path.name, "")
+        if not kind:
+            try:
+                with h5py.File(path, "r") as f:
+                    kind = _kind(f)
+            except OSError:
+                kind = path.stem
+        return Section(kind=kind, config=config, path=str(rel),
+                       provenance={"results file": str(rel)},
+                       error=f"not trusted: {why}")
     with h5py.File(path, "r") as f:
         kind = _kind(f)
         sec = Section(kind=kind, config=config, path=str(rel))
@@ -198,6 +237,7 @@ def build_report(root: Path) -> tuple[str, dict[str, Any]]:
                       key=lambda v: (order.get(v.analysis, len(order)), v.config))
     applicable = [v for v in verdicts if v.passed is not None]
     n_fail = sum(1 for v in applicable if not v.passed)
+    failures = [f"{s.path}: {s.error}" for s in sections if s.error]
     created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     env = Environment(loader=PackageLoader("launcher_cli.io", "templates"),
                       autoescape=select_autoescape(["html", "j2"], default=True),
@@ -211,7 +251,7 @@ def build_report(root: Path) -> tuple[str, dict[str, Any]]:
         "results_dir": str(root),
         "tool_version": __version__,
         "created": created,
-        "all_passed": (n_fail == 0) if applicable else None,
+        "all_passed": (n_fail == 0 and not failures) if applicable or failures else None,
         "n_passed": len(applicable) - n_fail,
         "n_failed": n_fail,
         "verdicts": [_clean(asdict(v)) for v in verdicts],
@@ -223,6 +263,7 @@ def build_report(root: Path) -> tuple[str, dict[str, Any]]:
                     for s in sections},
         "not_run": [g["kind"] for g in groups if not g["sections"]],
         "skipped": skipped,
+        "failures": failures,
     }
     return html, summary
 
