@@ -113,13 +113,27 @@ def _on_sigterm(signum: int, frame: Any) -> None:
     raise _Terminated()
 
 
+def _show_warning(message: Any, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    """A Python warning as one line, without the source path and line of the library that
+    raised it (those are for --debug)."""
+    text = " ".join(str(message).split())
+    err.print(f"warning: {text} ({category.__name__})", markup=False)
+
+
 @contextmanager
 def _guard() -> Iterator[None]:
-    """Map every failure to one message and an exit code; a traceback only with --debug."""
+    """Map every failure to one message and an exit code; a traceback only with --debug.
+    Python warnings (numpy's RuntimeWarning, ...) are one line each, once per message."""
+    import warnings
+
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:          # not the main thread (embedded use): leave SIGTERM alone
         previous = None
+    shown = warnings.showwarning
+    if not _DEBUG["on"]:
+        warnings.showwarning = _show_warning
     try:
         yield
     except typer.Exit:
@@ -157,6 +171,7 @@ def _guard() -> Iterator[None]:
             raise
         raise _internal(exc) from None
     finally:
+        warnings.showwarning = shown
         _WRITING["to"] = None
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -335,7 +350,8 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
                 err.print(f"{'interrupted' if code == 130 else 'terminated'}: the samples "
                           f"done are kept in {partial}; --resume continues", markup=False)
             else:
-                err.print("interrupted: no output written", markup=False)
+                err.print(f"{'interrupted' if code == 130 else 'terminated'}: no output "
+                          "written", markup=False)
             raise typer.Exit(code) from None
         written = [outcome.path]
         if not no_plots:

@@ -530,3 +530,49 @@ def test_report_names_untrusted_files_as_failures(tmp_path, trajectory_file):
     assert r.stderr.count("not trusted") == 3
     page = (res / "report" / "index.html").read_text()
     assert page.count("not trusted") >= 3
+
+
+# --- class 10: smaller items -----------------------------------------------------------------
+
+def test_a_rerun_removes_its_own_stale_plots_only(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    mine = [out / "modes_t72.png", out / "modes_shapes.pdf"]       # an earlier run's
+    others = [out / "margins_versus_time.png", out / "modes_campaign_mass.png",
+              out / "modes_notes.txt"]
+    for p in mine + others:
+        p.write_bytes(b"old")
+    r = lvdyn("modes", AVUM, "--out", str(out), *FAST_MODES, "--no-plots", "-q")
+    assert r.returncode == 0, r.stderr
+    assert listing(out) == sorted(["modes.h5"] + [p.name for p in others])
+
+
+def test_sigterm_while_planning_a_campaign_says_terminated(tmp_path):
+    out = tmp_path / "o"
+    patch = ("import os, signal, time, launcher_cli.analyses.campaign_cases as C\n"
+             "def plan(*a, **k):\n    os.kill(os.getpid(), signal.SIGTERM)\n"
+             "    time.sleep(60)\nC.trajectory_plan = plan")
+    r = lvdyn("trajectory", LAUNCHER, "--monte-carlo", "2", "--workers", "1",
+              "--out", str(out), code=patch)
+    assert r.returncode == 143, r.stderr
+    one_line(r, "terminated: no output written")
+    assert listing(out) == []
+
+
+def test_a_python_warning_is_one_line_without_a_source_path(tmp_path):
+    patch = ("import warnings, launcher_cli.analyses.modes as M\n_run = M.run\n"
+             "def run(*a, **k):\n"
+             "    warnings.warn('overflow encountered in multiply', RuntimeWarning)\n"
+             "    return _run(*a, **k)\nM.run = run")
+    r = lvdyn("modes", AVUM, "--out", str(tmp_path / "o"), *FAST_MODES, "--no-plots", "-q",
+              code=patch)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.strip() == ("warning: overflow encountered in multiply "
+                                "(RuntimeWarning)")
+
+
+def test_margins_without_stages_names_margins_not_trajectory(tmp_path):
+    r = lvdyn("margins", AVUM, "--out", str(tmp_path / "o"))
+    assert r.returncode == 2, r.stderr
+    line = one_line(r, "analyses.margins", "flight_points")
+    assert "'lvdyn trajectory'" not in line

@@ -26,6 +26,8 @@ __all__ = ["check_output_dir", "check_output_file", "OutputStage", "unique_temp_
            "remove_stale_temporaries"]
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
+#: the plot formats a run writes (``--plot-format``)
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def unique_temp_name(final: Path) -> Path:
@@ -185,6 +187,7 @@ class OutputStage:
             with _dir_lock(self.target):
                 for src, dst in zip(files, finals, strict=True):
                     os.replace(src, dst)
+                self._remove_stale_plots(set(finals))
             self._committed = True
             # a signal that arrived during the renames found the outputs complete
             while signal.sigtimedwait(_SIGNALS, 0) is not None:
@@ -193,6 +196,18 @@ class OutputStage:
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         self._cleanup()
         return finals
+
+    def _remove_stale_plots(self, written: set[Path]) -> None:
+        """A run owns its plots, ``OUT/<name>_*.{png,pdf,svg}``: those of an earlier run
+        that this one did not write (other slices, another format, --no-plots) would sit
+        beside results they do not show.  A campaign's (``<name>_campaign_*``) are not
+        this run's."""
+        for p in self.target.glob(f"{self.name}_*"):
+            if p in written or p.name.startswith(f"{self.name}_campaign") or \
+                    p.suffix not in PLOT_SUFFIXES or p.is_symlink() or not p.is_file():
+                continue
+            with contextlib.suppress(OSError):
+                p.unlink()
 
     def _cleanup(self) -> None:
         if self.dir != self.target:

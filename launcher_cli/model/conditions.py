@@ -214,6 +214,11 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
     from launcher_cli.model.ascent import fly
     from launcher_cli.model.ascent_history import flight_conditions
 
+    if cfg.vehicle is None or not cfg.vehicle.stages:
+        raise ConfigError(f"{loaded.where('analyses', 'margins')}: analyses.margins: without "
+                          "flight_points or --trajectory the flight points come from the "
+                          "ascent, which needs a vehicle with its solid stages (vehicle."
+                          "stages); give analyses.margins.flight_points for this vehicle")
     if progress:
         progress(0, 1, "margins: flying the ascent for the flight points")
     res = fly(loaded)
