@@ -164,9 +164,10 @@ def test_fail_on_violation_exit_3_and_relaxed_requirements_exit_0(tmp_path):
     assert (tmp_path / "a" / "margins.h5").exists()        # the results are written first
     loose = base + ["--out", str(tmp_path / "b"), "--fail-on-violation"] + [
         f"--set=analyses.margins.requirements.{k}={v}" for k, v in (
-            ("aero_gain_margin_db", -100.0), ("rigid_gain_margin_db", -100.0),
-            ("phase_margin_deg", -180.0), ("delay_margin_s", -1.0),
-            ("mode_peak_gain_db", 100.0))]
+            # the loosest legal limits (a negative one is refused: issue 25)
+            ("aero_gain_margin_db", 0.0), ("rigid_gain_margin_db", 0.0),
+            ("phase_margin_deg", 0.0), ("delay_margin_s", 0.0),
+            ("mode_peak_gain_db", 0.0))]
     r = runner.invoke(app, loose)
     with h5py.File(tmp_path / "b" / "margins.h5") as f:
         stable = f["/margins/stable"][()]

@@ -13,7 +13,30 @@ says so.
 - a full disk (class 2): a 12 KiB tmpfs (``mount -t tmpfs``, root only: skipped with the
   reason otherwise) holds no modes results file: exit 1, one line naming
   ``OUT/modes.h5`` and "No space left on device", the output directory left empty; an
-  ENOSPC from the plotting library (patched in) the same way.
+  ENOSPC from the plotting library (patched in) the same way; any other OSError stays an
+  internal error.
+- sizes (class 3): each bound of docs/errors.md's limits table, one past it, is exit 2
+  from ``validate`` naming the ``--set`` and the limit; ``--monte-carlo`` above 100,000 too.
+  The 10 kHz rate bound is from a measurement (docs/errors.md), not asserted here (no timed
+  assertions).
+- bad input (class 4): seeds outside 0..2^32-1 (numpy's SeedSequence, scipy's RandomState)
+  on the command line leave no partial campaign file; in the config they fail validate;
+  a truncated HDF5 file, one tagged lvdyn/trajectory without its group, a stored config
+  that is not YAML and a non-increasing time are exit 2 naming the file, from a real
+  trajectory file of the shipped launcher damaged in the test.
+- physical nonsense (class 5) and cross-field blame (class 6): each case of the issue,
+  exit 2, one line naming the ``--set`` (or only the file when no ``--set`` caused it);
+  the nearest legal value still validates.
+- provenance (class 7): two copies of one results file differing by ``resumed`` and
+  ``tool_version`` compare equal (exit 0, listed), a real attribute change exits 4; a
+  SIGKILLed run's stage is removed by the next run once old (``os.utime``), a young one
+  and a live process's are kept.
+- report (class 8): a format-99 copy, a copy without provenance and a truncated trajectory
+  file are three named failures in the summary JSON and on the page, with no verdicts.
+- round trip (class 9): ``validate`` of each shipped config, then of its output: exit 0,
+  the same text, no warning.
+- smaller (class 10): stale plots removed and nothing else; SIGTERM while planning is
+  "terminated" (143); a warning is one line; margins without stages names margins.
 """
 
 from __future__ import annotations
@@ -338,8 +361,10 @@ _FP = ("analyses.margins.flight_points={time_s: [10.0, 20.0], velocity_m_s: [300
     (LAUNCHER, ["vehicle.structural_damping_ratio=5"], "less than 1"),
     (LAUNCHER, ["vehicle.effectors.grid_fins.count=3"], "multiple of 2"),
     (LAUNCHER, [_FP % "50.0"], "speed of sound"),
-    (LAUNCHER, ["mission.guidance.pitch_rate_bounds_deg_s=[0.1, -0.6]"], "lower bound"),
-    (LAUNCHER, ["analyses.filter_opt.frequency_bounds_rad_s=[200.0, 5.0]"], "lower bound"),
+    (LAUNCHER, ["mission.guidance.pitch_rate_bounds_deg_s=[0.1, -0.6]"], "x_l = 0.1 >= x_u"),
+    (LAUNCHER, ["analyses.filter_opt.frequency_bounds_rad_s=[200.0, 5.0]"],
+     "x_l = 200.0 > x_u = 5.0"),
+    (LAUNCHER, ["analyses.filter_opt.gain_bounds_factor=[2.0, 0.5]"], "x_l = 2.0 > x_u"),
     (AVUM, ["analyses.hopf.path=[{eps: [0.9, 0.9]}, {eps: [0.9, 0.2]}, {eps: [0.9, 0.6]}]"],
      "never refills"),
 ])
@@ -576,3 +601,15 @@ def test_margins_without_stages_names_margins_not_trajectory(tmp_path):
     assert r.returncode == 2, r.stderr
     line = one_line(r, "analyses.margins", "flight_points")
     assert "'lvdyn trajectory'" not in line
+
+
+def test_campaign_refuses_a_special_file_at_its_results_path(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "trajectory_campaign.h5")
+    r = lvdyn("trajectory", LAUNCHER, "--monte-carlo", "2", "--workers", "1",
+              "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    one_line(r, str(out / "trajectory_campaign.h5"), "FIFO")
+    assert listing(out) == ["trajectory_campaign.h5"]
+    assert stat.S_ISFIFO(os.lstat(out / "trajectory_campaign.h5").st_mode)

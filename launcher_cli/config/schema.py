@@ -55,10 +55,11 @@ class Strict(BaseModel):
                               populate_by_name=True, strict=True)
 
 
-def _ordered_bounds(name: str, b: list[float]) -> list[float]:
-    """A [lower, upper] pair: lower below upper."""
-    if len(b) == 2 and not b[0] < b[1]:
-        raise ValueError(f"{name} [{b[0]}, {b[1]}]: the lower bound must be below the upper")
+def _ordered_bounds(name: str, b: list[float], strict: bool = True) -> list[float]:
+    """A [lower, upper] pair: lower below upper (or equal, a fixed value, if not strict)."""
+    if len(b) == 2 and ((b[0] >= b[1]) if strict else (b[0] > b[1])):
+        raise ValueError(f"{name}: x_l = {b[0]} {'>=' if strict else '>'} x_u = {b[1]}: the "
+                         "lower bound must be below the upper")
     return b
 
 
@@ -1070,15 +1071,13 @@ class FilterOptSettings(Strict):
                      "zeta_d_bounds")
     @classmethod
     def _lo_hi(cls, v: list[float], info: ValidationInfo) -> list[float]:
-        return _ordered_bounds(str(info.field_name), v)
+        return _ordered_bounds(str(info.field_name), v, strict=False)
 
     @field_validator("bounds")
     @classmethod
     def _each_lo_hi(cls, v: dict[str, list[float]]) -> dict[str, list[float]]:
         for name, b in v.items():
-            if len(b) != 2:
-                raise ValueError(f"bounds.{name}: give [lower, upper]")
-            _ordered_bounds(f"bounds.{name}", b)
+            _ordered_bounds(f"bounds.{name}", b, strict=False)
         return v
     max_phase_lag_deg: NonNeg = Field(10.0, description="C2: filter phase lag at every "
                                       "design case's rigid crossover at most [deg]")
