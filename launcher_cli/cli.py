@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numbers
 import os
+import re
 import shlex
 import signal
 import sys
@@ -33,8 +34,14 @@ from launcher_cli.errors import (
     LvdynError,
     RequirementMissed,
     ResultsDiffer,
+    disk_error,
 )
-from launcher_cli.io.staging import OutputStage, check_output_dir
+from launcher_cli.io.staging import (
+    OutputStage,
+    check_output_dir,
+    check_output_file,
+    remove_stale_temporaries,
+)
 from launcher_cli.registry import ANALYSES, Analysis
 
 
@@ -57,6 +64,8 @@ app = typer.Typer(name="lvdyn", no_args_is_help=True, add_completion=False,
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 out = Console(highlight=False, soft_wrap=True)
 _DEBUG = {"on": os.environ.get("LVDYN_DEBUG", "") not in ("", "0")}
+# where the running command writes: named by a disk error whose exception has no path
+_WRITING: dict[str, Path | None] = {"to": None}
 
 
 class PlotFormat(str, Enum):
@@ -104,7 +113,7 @@ def _fail(exc: LvdynError) -> typer.Exit:
 def _warn_unread(loaded: Any) -> None:
     from launcher_cli.config.usage import unread_warnings
 
-    for line in unread_warnings(loaded.locations):
+    for line in unread_warnings(loaded.locations, loaded.config):
         err.print(f"warning: {line}", markup=False, soft_wrap=True)
 
 
@@ -122,13 +131,27 @@ def _on_sigterm(signum: int, frame: Any) -> None:
     raise _Terminated()
 
 
+def _show_warning(message: Any, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    """A Python warning as one line, without the source path and line of the library that
+    raised it (those are for --debug)."""
+    text = " ".join(str(message).split())
+    err.print(f"warning: {text} ({category.__name__})", markup=False)
+
+
 @contextmanager
 def _guard() -> Iterator[None]:
-    """Map every failure to one message and an exit code; a traceback only with --debug."""
+    """Map every failure to one message and an exit code; a traceback only with --debug.
+    Python warnings (numpy's RuntimeWarning, ...) are one line each, once per message."""
+    import warnings
+
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:          # not the main thread (embedded use): leave SIGTERM alone
         previous = None
+    shown = warnings.showwarning
+    if not _DEBUG["on"]:
+        warnings.showwarning = _show_warning
     try:
         yield
     except typer.Exit:
@@ -149,17 +172,65 @@ def _guard() -> Iterator[None]:
         err.print("[bold red]analysis failed:[/] out of memory (reduce the problem size: "
                   "finer meshes, grids and more cases need more memory)", markup=True)
         raise typer.Exit(1) from None
+    except OSError as exc:
+        if _DEBUG["on"]:
+            raise
+        disk = disk_error(exc)
+        if disk is None:
+            raise _internal(exc) from None
+        why, path = disk
+        where = _public_path(path) if path else None
+        where = where or (str(_WRITING["to"]) if _WRITING["to"] is not None else "the output")
+        err.print(f"[bold red]analysis failed:[/] {_esc(where)}: cannot write ({why})",
+                  markup=True)
+        raise typer.Exit(1) from None
     except Exception as exc:
         if _DEBUG["on"]:
             raise
-        msg = " ".join(str(exc).split()) or "(no message)"
-        err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {_esc(msg)} (this is "
-                  "a bug in lvdyn; run 'lvdyn --debug ...' for the traceback and report it)",
-                  markup=True)
-        raise typer.Exit(1) from None
+        raise _internal(exc) from None
     finally:
+        warnings.showwarning = shown
+        _WRITING["to"] = None
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+_TEMP_NAME = re.compile(r"^\.(.+)\.\d+-[0-9a-f]{8}\.tmp$")
+
+
+def _public_path(path: str) -> str:
+    """The final path of a file being written under a temporary name (``unique_temp_name``)
+    inside a private stage: ``OUT/.modes.<pid>-<hex>.tmp/.modes.h5.<pid>-<hex>.tmp`` is
+    ``OUT/modes.h5``."""
+    parts = list(Path(path).parts)
+    if not parts:
+        return path
+    m = _TEMP_NAME.match(parts[-1])
+    if m:
+        parts[-1] = m.group(1)
+    kept = [p for p in parts[:-1] if not _TEMP_NAME.match(p)] + parts[-1:]
+    return str(Path(*kept))
+
+
+def _internal(exc: BaseException) -> typer.Exit:
+    """An exception lvdyn did not expect: one line saying it is a bug."""
+    msg = " ".join(str(exc).split()) or "(no message)"
+    err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {_esc(msg)} (this is "
+              "a bug in lvdyn; run 'lvdyn --debug ...' for the traceback and report it)",
+              markup=True)
+    return typer.Exit(1)
+
+
+def _check_outputs(target: Path, names: list[str], prefixes: list[str]) -> None:
+    """Before any work: refuse the run's output files ``target/NAME`` and ``target/PREFIX*``
+    that exist and are not regular files, or are symbolic links (``check_output_file``)."""
+    paths = {target / n for n in names}
+    if target.is_dir():
+        for prefix in prefixes:
+            paths.update(p for p in target.glob(f"{prefix}*")
+                         if p.is_symlink() or not p.is_dir())
+    for p in sorted(paths):
+        check_output_file(p, "--out: output")
 
 
 @contextmanager
@@ -192,6 +263,8 @@ def _run(sub: str, config: Path, out_dir: str | Path | None, sets: list[str] | N
                               "results/<config stem>)")
         target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
         check_output_dir(target)
+        _check_outputs(target, [f"{sub}.h5", "filters.yaml"], [f"{sub}_"])
+        _WRITING["to"] = target
         loaded = load_config(config, sets or [])
         _warn_unread(loaded)
         with OutputStage(target, sub) as stage:
@@ -218,9 +291,22 @@ def _write_plain(text: str) -> None:
     sys.stdout.flush()
 
 
+#: most samples of a campaign (as analyses.margins.monte_carlo): each is a full analysis
+MAX_MONTE_CARLO = 100_000
+#: a seed of numpy's SeedSequence and scipy's RandomState (config.schema.MAX_SEED)
+MAX_SEED = 2**32 - 1
 McOpt = Annotated[int | None, typer.Option(
-    "--monte-carlo", min=1, help="run a Monte Carlo campaign of N dispersed samples into "
-    "OUT/<name>_campaign.h5 (docs/campaigns.md)", show_default=False)]
+    "--monte-carlo", min=1, max=MAX_MONTE_CARLO, help="run a Monte Carlo campaign of N "
+    "dispersed samples into OUT/<name>_campaign.h5, N at most 100,000 (docs/campaigns.md)",
+    show_default=False)]
+
+
+def _seed(value: int) -> int:
+    """A campaign's ``--seed``: refused (exit 2) before the plan unless 0 .. 2**32 - 1."""
+    if not 0 <= value <= MAX_SEED:
+        raise ConfigError(f"--seed {value}: a seed is an integer from 0 to {MAX_SEED:,} "
+                          "(2^32 - 1; numpy's SeedSequence takes no negative seed)")
+    return value
 WorkersOpt = Annotated[int | None, typer.Option(
     "--workers", min=1, help="campaign: Dask LocalCluster processes; 1 runs serially in "
     r"this process \[default: the machine's cores]", show_default=False)]
@@ -263,10 +349,14 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
             raise ConfigError("--out '': the output directory is empty")
         target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
         check_output_dir(target)
+        final, partial = campaign_paths(target, sub)
+        _check_outputs(target, [final.name, partial.name], [f"{sub}_campaign_"])
+        if target.is_dir():
+            remove_stale_temporaries(target)      # stages of killed runs
+        _WRITING["to"] = target
         loaded = load_config(config, sets or [])
         _warn_unread(loaded)
         command = "lvdyn " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        partial = campaign_paths(target, sub)[1]
         try:
             with _progress(quiet) as step:
                 plan = planner(loaded, step)
@@ -278,7 +368,8 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
                 err.print(f"{'interrupted' if code == 130 else 'terminated'}: the samples "
                           f"done are kept in {partial}; --resume continues", markup=False)
             else:
-                err.print("interrupted: no output written", markup=False)
+                err.print(f"{'interrupted' if code == 130 else 'terminated'}: no output "
+                          "written", markup=False)
             raise typer.Exit(code) from None
         written = [outcome.path]
         if not no_plots:
@@ -320,12 +411,24 @@ def validate(config: ConfigArg, sets: SetOpt = None) -> None:
 
 def _preflight(loaded: Any) -> None:
     """The pre-computation checks (``check(loaded)``) of every analysis whose config
-    section (``analyses.<section>``) the config file names."""
+    section (``analyses.<section>``) the config file names with something other than its
+    defaults.  A section at its defaults is checked when its command runs: the resolved
+    config (this command's output) writes every section out, and must validate again
+    exactly as the config it came from."""
     from launcher_cli.registry import ANALYSES, resolve
 
     for a in ANALYSES:
-        if a.check is not None and ("analyses", a.section) in loaded.locations:
-            resolve(a.check)(loaded)
+        if a.check is None or ("analyses", a.section) not in loaded.locations:
+            continue
+        section = getattr(loaded.config.analyses, a.section, None)
+        if section is None:
+            continue
+        try:
+            if section == type(section)():      # at its defaults: not asked for
+                continue
+        except (TypeError, ValueError):        # a section without defaults: always named
+            pass
+        resolve(a.check)(loaded)
 
 
 @app.command(epilog="Example: lvdyn show results/launcher/modes.h5\n\n" + _EXIT_CODES)
@@ -473,7 +576,7 @@ def _analysis_command(a: Analysis) -> Callable[..., None]:
                     kw["trajectory"] = trajectory
                 if "progress" in params:
                     kw["progress"] = step
-                return plan_fn(loaded, monte_carlo, s, **kw)
+                return plan_fn(loaded, monte_carlo, _seed(s), **kw)
 
             outcome = _campaign(a.name, config, out_dir, extra, no_plots, plot_format,
                                 quiet, plan, workers, scheduler, resume, chunk)
@@ -547,12 +650,17 @@ def report(results: Annotated[Path, typer.Argument(help="results directory", sho
            ) -> None:
     """One self-contained HTML page from the results files under a directory (nothing is
     recomputed): verdicts first, then a section per analysis."""
-    from launcher_cli.io.report import write_report
+    with _guard():
+        from launcher_cli.io.report import write_report
 
-    try:
+        page_path = out_file if out_file is not None else results / "report" / "index.html"
+        check_output_file(page_path, "--out")
+        if summary is not None:
+            check_output_file(summary, "--summary")
+        _WRITING["to"] = page_path
         page, summ = write_report(results, out_file, summary)
-    except LvdynError as exc:
-        raise _fail(exc) from None
+    for line in summ.get("failures", []):
+        err.print(f"report: {line}", markup=False)
     out.print(f"{summ['n_passed']} requirement(s) met, {summ['n_failed']} not met; "
               f"not run: {', '.join(summ['not_run']) or 'none'}")
     out.print(f"wrote {page}" + (f" and {summary}" if summary else ""))
@@ -569,12 +677,10 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
             ) -> None:
     """Compare every dataset of the results files present in both A and B. Exit 0 when
     nothing changed beyond |b - a| <= atol + rtol |a|, 4 when something did."""
-    from launcher_cli.io.compare import compare_runs, render_comparison
+    with _guard():
+        from launcher_cli.io.compare import compare_runs, render_comparison
 
-    try:
         cmp = compare_runs(a, b, rtol, atol)
-    except LvdynError as exc:
-        raise _fail(exc) from None
     render_comparison(cmp, out, as_json)
     if cmp.changed:                         # the table (or the JSON) named the changes
         if as_json:                         # stdout is the JSON document alone

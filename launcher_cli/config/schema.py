@@ -12,7 +12,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 __all__ = [
     "Strict", "StructureTable", "Motor", "ThrustTable", "Stage", "Tank", "PendulumTable",
@@ -26,6 +33,17 @@ __all__ = [
 Pos = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
 Fraction = Annotated[float, Field(ge=0, le=1)]
+#: a seed of numpy's SeedSequence (and of scipy's legacy RandomState): 0 .. 2**32 - 1
+MAX_SEED = 2**32 - 1
+Seed = Annotated[int, Field(ge=0, le=MAX_SEED)]
+#: most time slices of an analysis: each is a full model (mesh, modes, loops) to build
+MAX_SLICES = 500
+#: the flight computer's fastest sample rate: the sampled loop's state and the frequency
+#: grids up to its Nyquist frequency grow with it [Hz]
+MAX_SAMPLE_RATE_HZ = 10_000.0
+#: the speed of sound a flight-point table's velocity / Mach may imply: the US76
+#: atmosphere's 275..340 m/s below 86 km, with margin for a warmer or colder day [m/s]
+SPEED_OF_SOUND_RANGE_M_S = (200.0, 450.0)
 
 
 class Strict(BaseModel):
@@ -35,6 +53,14 @@ class Strict(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True,
                               populate_by_name=True, strict=True)
+
+
+def _ordered_bounds(name: str, b: list[float], strict: bool = True) -> list[float]:
+    """A [lower, upper] pair: lower below upper (or equal, a fixed value, if not strict)."""
+    if len(b) == 2 and ((b[0] >= b[1]) if strict else (b[0] > b[1])):
+        raise ValueError(f"{name}: x_l = {b[0]} {'>=' if strict else '>'} x_u = {b[1]}: the "
+                         "lower bound must be below the upper")
+    return b
 
 
 def _increasing(name: str, xs: list[float], strict: bool = True) -> list[float]:
@@ -127,7 +153,7 @@ class Stage(Strict):
     length_m: Pos = Field(description="length along the axis, from forward_station_m aft [m]")
     diameter_m: Pos = Field(description="outer diameter [m]")
     inert_mass_kg: Pos = Field(description="checked against structure + point masses (1 %) [kg]")
-    propellant_mass_kg: NonNeg = Field(description="solid propellant at ignition [kg]")
+    propellant_mass_kg: Pos = Field(description="solid propellant at ignition [kg]")
     grain: Grain | None = Field(None, description="propellant extent; default the whole stage")
     motor: Motor = Field(description="the solid motor")
     structure: StructureTable = Field(description="beam properties of the stage's inert structure")
@@ -168,7 +194,7 @@ class Tank(Strict):
     kinematic_viscosity_m2_s: Pos = Field(
         description="liquid kinematic viscosity, for the smooth-wall damping [m^2/s]")
     fill_fraction: Fraction = Field(1.0, description="epsilon at lift-off [1]")
-    baffle_damping_ratio: NonNeg | None = Field(
+    baffle_damping_ratio: Annotated[float, Field(ge=0, lt=1)] | None = Field(
         None, description="replaces the smooth-wall (Stephens) damping when given [1]")
     pendulum: PendulumTable | None = Field(
         None, description=(
@@ -257,8 +283,8 @@ class SecondOrderActuator(Strict):
 
 class GridFins(Strict):
     station_m: float = Field(description="x of the fins, from the nose tip [m]")
-    count: Annotated[int, Field(ge=1)] = Field(
-        4, description="fins of the cruciform; count / 2 act in pitch [1]")
+    count: Annotated[int, Field(ge=2, le=16, multiple_of=2)] = Field(
+        4, description="fins of the cruciform, an even number; count / 2 act in pitch [1]")
     area_m2: Pos = Field(description="planform area of one fin [m^2]")
     normal_force_slope_per_rad: Pos = Field(description="per fin, on its own area [1/rad]")
     max_deflection_deg: Pos = Field(20.0, description="deflection limit [deg]")
@@ -288,7 +314,8 @@ class SensorBlend(Strict):
 
     station_m: float = Field(description="the second sensor's station [m, from the nose]")
     time_s: list[NonNeg] = Field(min_length=1, description="schedule times [s]")
-    weight: list[float] = Field(min_length=1, description="w of the second sensor [1]")
+    weight: list[Fraction] = Field(min_length=1, description="w of the second sensor, "
+                                   "0 .. 1 [1]")
 
     @field_validator("time_s")
     @classmethod
@@ -369,7 +396,8 @@ class UpperModuleControl(Strict):
 
 
 class Autopilot(Strict):
-    sample_rate_hz: Pos = Field(50.0, description="flight computer sample rate [Hz]")
+    sample_rate_hz: Annotated[float, Field(gt=0, le=MAX_SAMPLE_RATE_HZ)] = Field(
+        50.0, description="flight computer sample rate, at most 10 kHz [Hz]")
     computation_delay_s: NonNeg = Field(0.0, description=(
         "computation delay of the flight computer [s]"))
     gains: GainSchedule | None = Field(None, description="fin gain schedule versus flight time")
@@ -432,8 +460,11 @@ class Dispersion(Strict):
         description="distribution of the fraction d: normal, uniform, truncated_normal, or "
         "search (uniform over +-range_fraction, and the verdict scans search_points values "
         "of it for the worst instead of taking its two ends)")
-    sigma_fraction: NonNeg | None = Field(None, description="normal, truncated_normal [1]")
-    range_fraction: NonNeg | None = Field(None, description="uniform half-width [1]")
+    sigma_fraction: Annotated[float, Field(ge=0, lt=1)] | None = Field(
+        None, description="normal, truncated_normal, below 1 [1]")
+    range_fraction: Annotated[float, Field(ge=0, lt=1)] | None = Field(
+        None, description="uniform half-width, below 1 (at 1 the dispersed quantity "
+        "reaches zero) [1]")
     truncation_sigmas: Pos | None = Field(None, description="truncated_normal: |d| at most "
                                           "this many sigma [1]")
     search_points: Annotated[int, Field(ge=2, le=1001)] = Field(
@@ -447,6 +478,13 @@ class Dispersion(Strict):
             raise ValueError(f"a {self.kind} dispersion needs range_fraction")
         if self.kind == "truncated_normal" and self.truncation_sigmas is None:
             raise ValueError("a truncated_normal dispersion needs truncation_sigmas")
+        if self.kind == "truncated_normal" and self.sigma_fraction is not None and \
+                self.truncation_sigmas is not None and \
+                self.sigma_fraction * self.truncation_sigmas >= 1:
+            raise ValueError(f"sigma_fraction x truncation_sigmas = "
+                             f"{self.sigma_fraction * self.truncation_sigmas:g}: the "
+                             "truncated fraction must stay below 1 (at 1 the dispersed "
+                             "quantity reaches zero)")
         return self
 
 
@@ -533,7 +571,8 @@ class Vehicle(Strict):
         default_factory=dict, description="keys: " + ", ".join(DISPERSION_KEYS))
     dispersion_correlations: list[Correlation] = Field(
         default_factory=list, description="correlated pairs of vehicle.dispersions")
-    structural_damping_ratio: NonNeg = Field(0.005, description="bending modes [1]")
+    structural_damping_ratio: Annotated[float, Field(ge=0, lt=1)] = Field(
+        0.005, description="bending modes, below 1 (a structure is underdamped) [1]")
     model_terms: ModelTerms = Field(default_factory=ModelTerms, description=(
         "switches of the bending coupling terms of the pitch loop"))
 
@@ -565,6 +604,14 @@ class TargetOrbit(Strict):
     inclination_deg: Annotated[float, Field(ge=0, le=180)] = Field(98.2, description=(
         "inclination [deg]"))
 
+    @model_validator(mode="after")
+    def _apsides(self) -> TargetOrbit:
+        if self.apogee_altitude_m < self.perigee_altitude_m:
+            raise ValueError(f"apogee_altitude_m = {self.apogee_altitude_m} m is below "
+                             f"perigee_altitude_m = {self.perigee_altitude_m} m (the apogee "
+                             "is the orbit's highest point)")
+        return self
+
 
 class Guidance(Strict):
     """Vertical rise, pitch kick, gravity turn through stage 1, then a linear pitch
@@ -579,6 +626,11 @@ class Guidance(Strict):
     pitch_rate_bounds_deg_s: list[float] = Field(default_factory=lambda: [-1.0, 0.3],
                                                  min_length=2, max_length=2,
         description="bracket of the solved programme pitch rate [deg/s]")
+
+    @field_validator("pitch_rate_bounds_deg_s")
+    @classmethod
+    def _bracket(cls, v: list[float]) -> list[float]:
+        return _ordered_bounds("pitch_rate_bounds_deg_s", v)
 
 
 class AttitudeControl(Strict):
@@ -640,7 +692,8 @@ class Mission(Strict):
 
 class ModesSettings(Strict):
     times_s: list[NonNeg] | None = Field(
-        None, description="flight times [s]; default lift-off and each stage's burn-out")
+        None, max_length=MAX_SLICES,
+        description="flight times [s]; default lift-off and each stage's burn-out")
     times_from: Literal["trajectory"] | None = Field(
         None, description="'trajectory': fly the ascent and take the flight-condition times "
         "(analyses.trajectory) instead of times_s")
@@ -682,7 +735,8 @@ class HopfSettings(Strict):
     max_step: Pos = Field(0.05, description="largest continuation step in epsilon [1]")
     min_step: Pos = Field(1e-5, description="smallest continuation step in epsilon [1]")
     tolerance: Pos = Field(1e-9, description="|Re lambda| < tolerance |lambda| at each point [1]")
-    max_points: Annotated[int, Field(ge=10)] = Field(4000, description="most points per branch [1]")
+    max_points: Annotated[int, Field(ge=10, le=100_000)] = Field(
+        4000, description="most points per branch [1]")
     eps_floor: Annotated[float, Field(gt=0, lt=0.5)] = Field(
         0.01, description="below it the SP-106 pendulum geometry is frozen [1]")
     time_s: NonNeg | None = Field(None, description="flight time of the upper-module phase "
@@ -690,8 +744,19 @@ class HopfSettings(Strict):
     path: list[PathPoint] = Field(default_factory=list, description="drain-out path")
     initial_slosh_rad: list[float] = Field(default_factory=lambda: [0.01, 0.01],
                                            description="slosh angles at t = 0 [rad]")
-    simulation_points: Annotated[int, Field(ge=10)] = Field(
+    simulation_points: Annotated[int, Field(ge=10, le=1_000_000)] = Field(
         4000, description="output points of the drain-out simulation [1]")
+
+    @field_validator("path")
+    @classmethod
+    def _drains(cls, v: list[PathPoint]) -> list[PathPoint]:
+        for i, (a, b) in enumerate(zip(v, v[1:], strict=False)):
+            for k in (0, 1):
+                if b.eps[k] > a.eps[k]:
+                    raise ValueError(f"path[{i + 1}]: tank {k + 1} goes from epsilon "
+                                     f"{a.eps[k]} to {b.eps[k]}: a drain-out path never "
+                                     "refills a tank (each fill fraction non-increasing)")
+        return v
 
 
 class BenchmarkPlant(Strict):
@@ -819,7 +884,8 @@ class SdreFosSettings(Strict):
         description="the truth plant's actuator")
     sensors: SensorSettings = Field(default_factory=SensorSettings,
         description="the truth plant's sensor errors")
-    seed: int = Field(0, description="seed of the sensor noise and dispersion cases [1]")
+    seed: Seed = Field(0, description="seed of the sensor noise and dispersion cases "
+                       "(0 .. 2^32 - 1) [1]")
     cases: dict[str, CaseSettings] = Field(default_factory=lambda: {
         "nominal": CaseSettings(), "aero_150": CaseSettings(aero_scale=1.5),
         "aero_50": CaseSettings(aero_scale=0.5)}, description="truth-plant cases by name")
@@ -885,14 +951,17 @@ class FlexibleSettings(Strict):
 class TrajectorySettings(Strict):
     rtol: Pos = Field(1e-9, description="DOP853 relative tolerance; the absolute tolerances "
                       "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad [1]")
-    max_step_s: Pos = Field(2.0, description="largest integration step [s]")
+    max_step_s: Annotated[float, Field(ge=1e-3)] = Field(
+        2.0, description="largest integration step, at least 1 ms [s]")
     shooting_rtol: Pos = Field(1e-7, description="tolerance of the apogee-shooting runs [1]")
     flight_condition_times_s: list[NonNeg] | None = Field(
-        None, description="default: every flight_condition_interval_s to stage-1 burn-out, "
+        None, max_length=MAX_SLICES,
+        description="default: every flight_condition_interval_s to stage-1 burn-out, "
         "and max qbar [s]")
-    flight_condition_interval_s: Pos = Field(
+    flight_condition_interval_s: Annotated[float, Field(ge=0.5)] = Field(
         5.0, description="interval of the default flight-condition times [s]")
-    output_interval_s: Pos = Field(0.5, description="time-history sampling [s]")
+    output_interval_s: Annotated[float, Field(ge=0.01)] = Field(
+        0.5, description="time-history sampling, at least 0.01 s [s]")
     model: Literal["rigid", "flexible"] = Field(
         "rigid", description="rigid: the 6-DOF with first-order fin lags and the continuous "
         "fin law (fast, for orbit campaigns); flexible: stage 1 with the bending modes, "
@@ -904,7 +973,8 @@ class TrajectorySettings(Strict):
 class FlightPointTable(Strict):
     """Flight conditions given directly, for users without a trajectory."""
 
-    time_s: list[NonNeg] = Field(min_length=1, description="flight time [s]")
+    time_s: list[NonNeg] = Field(min_length=1, max_length=MAX_SLICES,
+                                 description="flight time [s]")
     velocity_m_s: list[Pos] = Field(description="air-relative speed [m/s]")
     dynamic_pressure_Pa: list[NonNeg] = Field(description="[Pa]")
     mach: list[NonNeg] = Field(description="[1]")
@@ -918,31 +988,42 @@ class FlightPointTable(Strict):
             v = getattr(self, k)
             if v is not None and len(v) != len(self.time_s):
                 raise ValueError(f"{k} must have one value per time_s entry")
+        lo, hi = SPEED_OF_SOUND_RANGE_M_S
+        for i, (v, m) in enumerate(zip(self.velocity_m_s, self.mach, strict=True)):
+            if m > 0.05 and not lo <= v / m <= hi:
+                raise ValueError(f"entry {i}: velocity_m_s {v} at mach {m} is a speed of "
+                                 f"sound of {v / m:.1f} m/s, outside {lo:g}..{hi:g} m/s (the "
+                                 "US76 atmosphere's, with margin): velocity and Mach disagree")
         return self
 
 
 class MarginRequirements(Strict):
     """Stability-margin requirements (common practice: REFERENCES.md, D-CASES)."""
 
-    aero_gain_margin_db: float = Field(6.0, description="low-frequency gain reduction [dB]")
-    rigid_gain_margin_db: float = Field(6.0, description="rigid-body gain increase [dB]")
-    phase_margin_deg: float = Field(30.0, description="rigid-body phase margin [deg]")
-    delay_margin_s: float = Field(0.1, description="extra loop delay tolerated [s]")
+    aero_gain_margin_db: NonNeg = Field(6.0, description="low-frequency gain reduction, "
+                                        "at least 0 [dB]")
+    rigid_gain_margin_db: NonNeg = Field(6.0, description="rigid-body gain increase, at "
+                                         "least 0 [dB]")
+    phase_margin_deg: Annotated[float, Field(ge=0, le=180)] = Field(
+        30.0, description="rigid-body phase margin, 0 .. 180 [deg]")
+    delay_margin_s: NonNeg = Field(0.1, description="extra loop delay tolerated [s]")
     delay_margin_crossings: Literal["rigid", "all"] = Field(
         "rigid", description="which gain crossings the delay margin is judged at: 'rigid' "
         "the rigid-body and drift crossings (a phase-stabilised slosh or bending mode is "
         "judged by mode_phase_margin_deg), 'all' every crossing")
-    mode_peak_gain_db: float = Field(-6.0, description="gain-stabilised mode peak |L| at "
-                                     "most [dB]")
-    mode_phase_margin_deg: float = Field(30.0, description="phase-stabilised mode phase "
-                                         "margin at least [deg]")
+    mode_peak_gain_db: Annotated[float, Field(le=0)] = Field(
+        -6.0, description="gain-stabilised mode peak |L| at most, at most 0 (a mode above "
+        "0 dB is not gain-stabilised) [dB]")
+    mode_phase_margin_deg: Annotated[float, Field(ge=0, le=180)] = Field(
+        30.0, description="phase-stabilised mode phase margin at least, 0 .. 180 [deg]")
 
 
 class MarginsSettings(Strict):
     """Frequency-domain stability of the pitch loop over flight time and dispersions."""
 
     times_s: list[NonNeg] | None = Field(
-        None, description="flight times [s]; default the whole fin phase (from the time the "
+        None, max_length=MAX_SLICES,
+        description="flight times [s]; default the whole fin phase (from the time the "
         "vehicle reaches start_speed_m_s to stage-1 burn-out) every slice_spacing_s or "
         "closer, refined near the limits; or flight_points.time_s")
     slice_spacing_s: Annotated[float, Field(gt=0, le=60)] = Field(
@@ -977,7 +1058,7 @@ class MarginsSettings(Strict):
                                       "+-this many sigma [1]")
     monte_carlo: Annotated[int, Field(ge=0, le=100000)] = Field(
         0, description="dispersed Monte Carlo cases [1]")
-    seed: int = Field(0, description="seed of the Monte Carlo cases [1]")
+    seed: Seed = Field(0, description="seed of the Monte Carlo cases (0 .. 2^32 - 1) [1]")
     campaign_engine: Literal["exact", "batched"] = Field(
         "exact", description="margins --monte-carlo: 'exact' evaluates each sample as a "
         "margins case; 'batched' each chunk's loops at once (batch_margins, stability from a "
@@ -989,13 +1070,14 @@ class MarginsSettings(Strict):
     verify: Annotated[int, Field(ge=0, le=1000000)] = Field(
         0, description="out-of-sample verification: vehicles drawn from the dispersions and "
         "judged at every slice on the batched sampled engine (0: none) [1]")
-    verify_seed: int = Field(1, description="seed of the verification vehicles (their own "
+    verify_seed: Seed = Field(1, description="seed of the verification vehicles (their own "
                              "stream, disjoint from the Monte Carlo design cases) [1]")
     max_failure_probability: Annotated[float, Field(gt=0, lt=1)] = Field(
         0.0027, description="largest acceptable 95 % upper Clopper-Pearson bound on the "
         "probability that a vehicle fails a requirement at some slice [1]")
     plot_times_s: list[NonNeg] | None = Field(
-        None, description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
+        None, max_length=MAX_SLICES,
+        description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
     requirements: MarginRequirements = Field(default_factory=MarginRequirements,
         description="the stability-margin requirements")
 
@@ -1051,6 +1133,19 @@ class FilterOptSettings(Strict):
     bounds: dict[str, list[Pos]] = Field(
         default_factory=dict, description="per-parameter bounds [x_l, x_u] (SI) overriding "
         "the three above")
+
+    @field_validator("gain_bounds_factor", "frequency_bounds_rad_s", "zeta_n_bounds",
+                     "zeta_d_bounds")
+    @classmethod
+    def _lo_hi(cls, v: list[float], info: ValidationInfo) -> list[float]:
+        return _ordered_bounds(str(info.field_name), v, strict=False)
+
+    @field_validator("bounds")
+    @classmethod
+    def _each_lo_hi(cls, v: dict[str, list[float]]) -> dict[str, list[float]]:
+        for name, b in v.items():
+            _ordered_bounds(f"bounds.{name}", b, strict=False)
+        return v
     max_phase_lag_deg: NonNeg = Field(10.0, description="C2: filter phase lag at every "
                                       "design case's rigid crossover at most [deg]")
     max_gain_change_db: NonNeg = Field(1.0, description="C2: |filter gain| there at most [dB]")
@@ -1066,7 +1161,7 @@ class FilterOptSettings(Strict):
     pareto_weights: list[Fraction] = Field(
         [0.2, 0.5, 0.8], description="weight on the rigid-body margins (1 - w on the modes) "
         "of each point of the Pareto sweep [1]")
-    seed: int = Field(0, description="seed of differential_evolution [1]")
+    seed: Seed = Field(0, description="seed of differential_evolution (0 .. 2^32 - 1) [1]")
     popsize: Annotated[int, Field(ge=2, le=100)] = Field(
         6, description="differential_evolution population per free parameter [1]")
     maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(
