@@ -1,0 +1,149 @@
+"""The bounds of ``scripts/filter_opt_bound.py`` (docs/filter-opt.md "The shipped vehicle")
+against independent computations.
+
+test: reference, tolerance, why
+
+- test_closed_form_rigid_loop_is_the_model_loop: ``pitch_loop.loop`` (state space) of the
+  rigid, drift-free loop with unit filters; 1e-9 relative (two evaluations of the same
+  rational function and delay, rounding only).
+- test_closed_form_margins_match_loop_margins: ``physics.margins.loop_margins`` (crossings
+  refined to machine precision) on that loop; 2e-4 relative on PM and delay margin, 0.01 dB
+  on the gain margins: the closed form interpolates crossings linearly in log w on 6,000
+  points over 5.6 decades (step 2.2e-3 in ln w; the error of a linear interpolation is
+  below step^2 x curvature, ~1e-5 here, 2e-4 leaves a factor 20).
+- test_pure_rate_feedback_reaches_the_phase_available: with K_a = 0 the PD's lead is exactly
+  90 deg, so loop_margins' delay margin equals the bound (1e-4 relative: its crossing
+  refined, the bound evaluated at it); with K_a > 0 it is below the bound (strict).
+- test_slope_floor_is_the_worst_corner: a dense search over every unit's error in the box
+  (41 points per unit, corners included); the maximum of a convex function on a box is at
+  a corner, so equal to 1e-12.
+- test_blend_floor_is_the_least_worst_case_over_weights: brute force over 20,001 weights x
+  the box's corners; the closed form is the minimum, found to the grid step x (|s1| + |s2|).
+- test_delay_bound_is_the_best_feasible_gain_pair: loop_margins on the returned pair in
+  every case gives its worst-case delay margin (2e-4 relative, as above) and a finer gain
+  grid finds no feasible pair better by more than the grid's resolution (5 %).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from launcher_cli.physics.margins import loop_margins
+from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, disperse, loop
+
+_spec = importlib.util.spec_from_file_location(
+    "filter_opt_bound", Path(__file__).resolve().parents[1] / "scripts" / "filter_opt_bound.py")
+assert _spec is not None and _spec.loader is not None
+B = importlib.util.module_from_spec(_spec)
+sys.modules["filter_opt_bound"] = B
+_spec.loader.exec_module(B)
+
+
+def _fp(mu_alpha: float = 1.5, mu_c: float = 1.1) -> FlightPoint:
+    inertia, arm = 1.0e5, 8.0
+    return FlightPoint(time=50.0, velocity=500.0, dynamic_pressure=3e4, mach=1.5,
+                       thrust=0.0, axial_force=0.0, mass=1.0e4, cg=10.0,
+                       pitch_inertia=inertia, body_mass=1.0e4, body_cg=10.0,
+                       body_inertia=inertia, normal_force_slope=mu_alpha * inertia / 1.0,
+                       cp_station=9.0, effector="fins", effector_station=10.0 + arm,
+                       effector_force=mu_c * inertia / arm, actuator_kind="second",
+                       actuator_frequency=70.0, actuator_damping=0.7,
+                       actuator_time_constants=(0.002,), actuator_delay=0.02,
+                       imu_station=5.0, gyro_station=5.0, imu_bandwidth=None,
+                       gyro_bandwidth=300.0, imu_anti_alias=78.5, gyro_anti_alias=78.5,
+                       phase="fins")
+
+
+AP = Autopilot(9.0, 3.6, sample_rate=50.0, computation_delay=0.01)
+
+
+def _model(fp: FlightPoint, ap: Autopilot):
+    lp = loop(fp, ap, drift=False)
+    return lp, loop_margins((lp.A, lp.B, lp.C, lp.D), lp.delay)
+
+
+def test_closed_form_rigid_loop_is_the_model_loop():
+    fp = _fp()
+    assert fp.mu_alpha == pytest.approx(1.5) and fp.mu_c == pytest.approx(1.1)
+    w = np.geomspace(0.01, 300.0, 500)
+    lp, _ = _model(fp, AP)
+    ref = lp.response(w)
+    got = B.rigid_response(fp, np.array([AP.attitude_gain]), np.array([AP.rate_gain]), w,
+                           B.total_delay(fp, AP))[0]
+    assert np.max(np.abs(got / ref - 1)) < 1e-9
+
+
+@pytest.mark.parametrize("ka,kr", [(9.0, 3.6), (4.0, 2.0), (12.0, 6.0)])
+def test_closed_form_margins_match_loop_margins(ka, kr):
+    fp = _fp()
+    ap = replace(AP, attitude_gain=ka, rate_gain=kr)
+    _, ref = _model(fp, ap)
+    r = B.rigid_margins(fp, np.array([ka]), np.array([kr]), B.total_delay(fp, ap))
+    assert r.pm_deg[0] == pytest.approx(ref.phase_margin, rel=2e-4)
+    assert r.dm_s[0] == pytest.approx(ref.delay_margin, rel=2e-4)
+    assert r.wc[0] == pytest.approx(ref.crossover_omega, rel=2e-4)
+    assert r.aero_gm_db[0] == pytest.approx(ref.aero_gain_margin, abs=0.01)
+    assert r.rigid_gm_db[0] == pytest.approx(ref.rigid_gain_margin, abs=0.01)
+
+
+def test_pure_rate_feedback_reaches_the_phase_available():
+    fp = _fp(mu_alpha=-0.5)           # aerodynamically stable: pure rate feedback closes
+    for kr in (2.0, 5.0, 8.0):
+        ap = replace(AP, attitude_gain=0.0, rate_gain=kr)
+        _, ref = _model(fp, ap)
+        bound, _ = B.phase_available_dm(fp, ap, ref.crossover_omega)
+        assert ref.delay_margin == pytest.approx(bound, rel=1e-4)
+        ap2 = replace(ap, attitude_gain=1.0)
+        _, ref2 = _model(fp, ap2)
+        assert ref2.delay_margin < B.phase_available_dm(fp, ap2, ref2.crossover_omega)[0]
+
+
+@pytest.mark.parametrize("slopes,weights", [((0.012, -0.006), (0.33, 0.67)),
+                                            ((0.01, 0.004), (0.5, 0.5)),
+                                            ((-0.02, 0.03, 0.005), (0.2, 0.3, 0.5))])
+def test_slope_floor_is_the_worst_corner(slopes, weights):
+    e = 0.2
+    grid = np.linspace(-e, e, 41)
+    best = max(abs(sum(w * s * (1 + x) for w, s, x in zip(weights, slopes, es, strict=True)))
+               for es in itertools.product(grid, repeat=len(slopes)))
+    assert B.slope_floor(np.array(slopes), np.array(weights), e) == pytest.approx(best,
+                                                                                  abs=1e-12)
+
+
+@pytest.mark.parametrize("s1,s2", [(0.012, -0.006), (-0.003, 0.02), (0.01, 0.004)])
+def test_blend_floor_is_the_least_worst_case_over_weights(s1, s2):
+    e = 0.2
+    w = np.linspace(0.0, 1.0, 20001)
+    worst = np.max([np.abs((1 - w) * s1 * (1 + a) + w * s2 * (1 + b))
+                    for a in (-e, e) for b in (-e, e)], axis=0)
+    floor, w_best = B.blend_floor(s1, s2, e)
+    step = (abs(s1) + abs(s2)) * (w[1] - w[0])
+    assert floor == pytest.approx(worst.min(), abs=step)
+    assert floor <= worst.min() + 1e-15
+    assert worst[np.argmin(np.abs(w - w_best))] == pytest.approx(floor, abs=step)
+
+
+def test_delay_bound_is_the_best_feasible_gain_pair():
+    fp = _fp()
+    cases = [{}, {"normal_force_slope": 0.3, "control_effectiveness": -0.3},
+             {"normal_force_slope": -0.3, "control_effectiveness": 0.3}, {"delay": 0.2}]
+    db = B.delay_margin_bound(fp, AP, 20.0, cases, np.geomspace(0.25, 4, 21))
+    assert db.n_feasible > 0
+    worst = np.inf
+    for vals in cases:
+        fpd = disperse(fp, {k: v for k, v in vals.items() if k != "delay"}, 20.0)
+        ap = replace(AP, attitude_gain=db.ka, rate_gain=db.kr)
+        lp = loop(fpd, ap, drift=False)
+        ref = loop_margins((lp.A, lp.B, lp.C, lp.D), lp.delay * (1 + vals.get("delay", 0.0)))
+        assert ref.phase_margin >= 30.0 and ref.aero_gain_margin >= 6.0
+        worst = min(worst, ref.delay_margin)
+    assert db.best_dm_s == pytest.approx(worst, rel=2e-4)
+    fine = B.delay_margin_bound(fp, AP, 20.0, cases, np.geomspace(0.25, 4, 61))
+    assert fine.best_dm_s <= db.best_dm_s * 1.05
