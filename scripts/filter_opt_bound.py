@@ -118,8 +118,8 @@ def rigid_response(fp: FlightPoint, ka: F | float, kr: F | float, w: F, tau: flo
     """Closed-form L(jw) of the rigid PD loop (no drift, slosh, bending; unit filters),
     negative feedback; ``ka``, ``kr`` broadcast against ``w`` [rad/s]."""
     sa, sr = sensor_responses(fp, w)
-    plant = fp.mu_c * fp.effectiveness * actuator_response(fp, w) * np.exp(-1j * w * tau) / (-(w * w)
-                                                                          - fp.mu_alpha)
+    gain = fp.mu_c * fp.effectiveness
+    plant = gain * actuator_response(fp, w) * np.exp(-1j * w * tau) / (-(w * w) - fp.mu_alpha)
     return plant * (np.asarray(ka)[..., None] * sa + 1j * w * np.asarray(kr)[..., None] * sr)
 
 
