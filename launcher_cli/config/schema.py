@@ -1022,6 +1022,20 @@ class FilterOptWeights(Strict):
     rigid_effect: Pos = Field(10.0, description="C2 (phase lag, gain change) excess [1]")
 
 
+class FilterOptPareto(Strict):
+    """The Pareto front of competing objectives by NSGA-II (pymoo)."""
+
+    objectives: list[Literal["rigid_phase_margin", "bending_attenuation", "filter_lag"]] = \
+        Field(["rigid_phase_margin", "bending_attenuation", "filter_lag"], min_length=2,
+              description="objectives of the front (each minimised: minus the worst rigid "
+              "phase margin [deg], the worst bending peak [dB], the worst filter lag at the "
+              "rigid crossovers [deg])")
+    pop_size: Annotated[int, Field(ge=4, le=1000)] = Field(
+        24, description="NSGA-II population [1]")
+    n_gen: Annotated[int, Field(ge=1, le=10000)] = Field(
+        10, description="NSGA-II generations [1]")
+
+
 class FilterOptSettings(Strict):
     """Bending-filter design by constrained optimisation (paper Sec. VI-A, Eqs. 20-21)."""
 
@@ -1066,7 +1080,10 @@ class FilterOptSettings(Strict):
     pareto_weights: list[Fraction] = Field(
         [0.2, 0.5, 0.8], description="weight on the rigid-body margins (1 - w on the modes) "
         "of each point of the Pareto sweep [1]")
-    seed: int = Field(0, description="seed of differential_evolution [1]")
+    pareto: FilterOptPareto | None = Field(
+        None, description="the Pareto front by NSGA-II (pymoo) over the same design "
+        "variables and design cases; none: only the weighted-sum sweep")
+    seed: int = Field(0, description="seed of differential_evolution (and NSGA-II) [1]")
     popsize: Annotated[int, Field(ge=2, le=100)] = Field(
         6, description="differential_evolution population per free parameter [1]")
     maxiter: Annotated[int, Field(ge=0, le=10000)] = Field(

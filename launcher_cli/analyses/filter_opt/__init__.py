@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from scipy.optimize import differential_evolution, minimize
 
 from launcher_cli.analyses import stability as M
+from launcher_cli.analyses.filter_opt.pareto import OBJECTIVES, ParetoFront, nsga2_front
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
@@ -527,6 +528,7 @@ class FilterOptResult:
     nichols: dict[str, tuple[str, F, NDArray[np.complex128]]]
     source: str
     gains: dict[str, list[float]] | None = None     # the designed schedule (free gains)
+    front: ParetoFront | None = None                # NSGA-II (analyses.filter_opt.pareto)
 
 
 def _with_filters(loaded: LoadedConfig, att: tuple[Section, ...], rate: tuple[Section, ...],
@@ -596,6 +598,36 @@ def pareto_metrics(s: Score) -> dict[str, float]:
             "worst_bending_peak_db": float(np.nanmax(pk[:, :nb])) if nb and np.isfinite(
                 pk[:, :nb]).any() else math.nan,
             "feasible": float(feasible(s))}
+
+
+def pareto_objectives(s: Score, names: list[str]) -> F:
+    """The minimised objectives of :mod:`.pareto` for a scored design."""
+    b = s.batch
+    out = []
+    for n in names:
+        if n == "rigid_phase_margin":
+            pm = np.nan_to_num(b.phase_margin, nan=0.0)
+            out.append(-float(np.min(pm)) if pm.size else 0.0)
+        elif n == "bending_attenuation":
+            bend = [i for i, r in enumerate(s.req_names) if r.startswith("mode:bending")]
+            pk = b.mode_peak_gain_db[:, :len(bend)]
+            out.append(float(np.nanmax(pk)) if np.isfinite(pk).any() else -100.0)
+        else:
+            out.append(float(s.phase_lag_deg))
+    return np.array(out)
+
+
+def pareto_front(prob: Problem, names: list[str], pop_size: int, n_gen: int,
+                 seed: int) -> ParetoFront:
+    """The NSGA-II front of ``names`` over the problem's design variables (its bounds), each
+    candidate scored by :func:`score`; a candidate the evaluation cannot score gets 1e6."""
+    def fun(x: F) -> F:
+        try:
+            return pareto_objectives(score(prob, x), names)
+        except (MarginsError, ArithmeticError, np.linalg.LinAlgError, ValueError):
+            return np.full(len(names), 1e6)
+    return nsga2_front(fun, prob.space.lower, prob.space.upper, len(names), pop_size, n_gen,
+                       seed, list(names))
 
 
 def feasible(s: Score) -> bool:
@@ -671,6 +703,9 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
         o = optimise(prob, opt.x, None, rigid_weight=float(lam), global_stage=False)
         s = score(prob, o.x)            # the metrics at the common (0.5) weighting
         pareto.append({"weight": float(lam), "x": o.x, **pareto_metrics(s)})
+    pset = cfg.analyses.filter_opt.pareto
+    front = (pareto_front(prob, list(pset.objectives), pset.pop_size, pset.n_gen,
+                          cfg.analyses.filter_opt.seed) if pset is not None else None)
     misses = _misses(prob, opt, after, ep, judged)
     nichols = {}
     for tag, sco, ap_list in (("before", initial, prob.autopilots),
@@ -684,7 +719,7 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
                         ev.loop.response(omega))
     del v
     return FilterOptResult(prob, x0, opt, initial, before, after, att, rate, exact, ep, checks,
-                           pareto, misses, nichols, source, gains)
+                           pareto, misses, nichols, source, gains, front)
 
 
 def _misses(prob: Problem, opt: Optimum, after: M.MarginsResult, ep: NDArray[np.bool_],
@@ -833,6 +868,16 @@ def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> N
         for k in ("rigid_excess", "mode_excess", "worst_phase_margin_deg",
                   "worst_bending_peak_db"):
             out.attributes.setdefault(pg, {})[f"chosen_{k}"] = chosen[k]
+    if res.front is not None:
+        fg = f"{g}/pareto_front"
+        out.add(f"{fg}/objective_names", res.front.names, "1", "minimised objectives")
+        out.add(f"{fg}/objective_units", [OBJECTIVES[n][0] for n in res.front.names], "1",
+                "units of each objective")
+        out.add(f"{fg}/f", res.front.f, "1", "objectives of each front point (units per "
+                "objective_units)")
+        out.add(f"{fg}/x", res.front.x, "1", "design of each front point (SI per x_names)")
+        out.attributes[fg] = {"method": "pymoo NSGA-II", "evaluations":
+                              res.front.n_evaluations}
     for tag, (label, omega, resp) in res.nichols.items():
         ng = f"{g}/nichols/{tag}"
         out.add(f"{ng}/omega", omega, "rad s-1", "frequency")
@@ -906,6 +951,13 @@ def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
                            f"worst PM {p['worst_phase_margin_deg']:.1f} deg, worst bending "
                            f"peak {p['worst_bending_peak_db']:.1f} dB"
                            + (" (feasible)" if p["feasible"] else ""))
+    if res.front is not None:
+        out.summary.append(f"  pareto front (NSGA-II, {res.front.n_evaluations} evaluations):"
+                           f" {len(res.front.f)} non-dominated points of "
+                           + " vs ".join(res.front.names))
+    out.summary.append("  optimiser's scoring: the continuous loop (half-sample delay) on "
+                       "filter-opt's own design cases; the final check and margins_after: "
+                       "the sampled loop (Requirements.judge)")
     if res.misses:
         out.summary.append("the best design still misses:")
         out.summary += [f"  {m}" for m in res.misses]
@@ -913,6 +965,9 @@ def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
         out.summary.append("the optimised filters meet every requirement on every design case")
     out.summary.append("filters: filters.yaml beside the results file"
                        + ("; gain schedule: gains.yaml" if res.gains is not None else ""))
+    out.summary.append("verdict: not this run (its design cases are what it was tuned on) but "
+                       "`lvdyn margins` with the written filters over the whole fin phase, "
+                       "plus `--verify N` on vehicles drawn apart from every design case")
 
 
 def _sweep_of(prob: Problem) -> list[str]:
