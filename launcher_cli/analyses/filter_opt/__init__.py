@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 from scipy.optimize import differential_evolution, minimize
 
 from launcher_cli.analyses import stability as M
-from launcher_cli.analyses.filter_opt.pareto import OBJECTIVES, ParetoFront, nsga2_front
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
+from launcher_cli.analyses.filter_opt.pareto import OBJECTIVES, ParetoFront, nsga2_front
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
 from launcher_cli.errors import AnalysisError, ConfigError
