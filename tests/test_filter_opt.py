@@ -349,3 +349,30 @@ def test_filter_opt_file_opens_as_labelled_arrays(run_dir):
     g = open_groups(out / "filter-opt.h5")
     assert g["/filter-opt/margins_after"]["phase_margin"].dims == ("time", "case_names")
     assert "/filter-opt/history" in g
+
+
+def test_design_cases_and_verification_vehicles_are_disjoint():
+    """filter-opt's design cases (the vertex set x bending sweep it is tuned on) and margins'
+    --verify vehicles (their own stream) share no vehicle: a design's verdict is never its
+    own cases.  Reference: the two sets compared value by value (exact: a vehicle is the
+    same only if every dispersion value is)."""
+    from launcher_cli.analyses.margins.verify import verification_draws
+    from launcher_cli.config import load_config
+    from launcher_cli.model.flight_point import vehicle_dispersions
+
+    loaded = load_config(CONFIGS / "launcher.yaml")
+    v, st = loaded.config.vehicle, loaded.config.analyses.margins
+    design = FO.design_case_values(loaded)
+    disp = vehicle_dispersions(v, st.n_modes)
+    draws = verification_draws(disp, 300, st.verify_seed, v.dispersion_correlations)
+    keys = sorted(disp)
+
+    def vec(d):
+        return tuple(float(d.get(k, 0.0)) for k in keys)
+
+    dset = {vec(d) for d in design}
+    assert len(design) > 50
+    assert not any(vec(d) in dset for d in draws)
+    # every verification vehicle disperses many quantities at once; no design case does
+    assert min(sum(x != 0 for x in vec(d)) for d in draws) > max(
+        sum(x != 0 for x in vec(d)) for d in design)

@@ -45,8 +45,9 @@ from launcher_cli.physics.filter_design import (
 from launcher_cli.physics.margins import MarginsError
 from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Section, disperse, open_plant
 
-__all__ = ["FilterOptResult", "Problem", "build_problem", "optimise", "run", "infeasible",
-           "filters_yaml", "RIGID_REQS"]
+__all__ = ["FilterOptResult", "Problem", "build_problem", "design_case_values", "base_cases",
+           "optimise", "run", "infeasible", "filters_yaml", "RIGID_REQS", "pareto_front",
+           "pareto_objectives"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -253,6 +254,29 @@ def _sweep(loaded: LoadedConfig) -> F:
         else np.zeros(1)
 
 
+def base_cases(loaded: LoadedConfig) -> list[tuple[str, dict[str, float]]]:
+    """Nominal and the vertices of every dispersion but the bending frequency (swept on its
+    own): margins' bounded vertex set without Monte Carlo cases."""
+    v = require_vehicle(loaded.config, loaded.path, "filter-opt")
+    st = loaded.config.analyses.margins
+    others = v.model_copy(update={"dispersions": {k: d for k, d in v.dispersions.items()
+                                                  if k != "bending_frequency"}})
+    return M.design_cases(others, st.model_copy(update={"monte_carlo": 0}), loaded.where)
+
+
+def design_case_values(loaded: LoadedConfig) -> list[dict[str, float]]:
+    """Every design case's dispersion values per slice (:func:`base_cases` x the bending
+    sweep), as :func:`build_problem` builds them."""
+    out = []
+    for _, vals in base_cases(loaded):
+        for b in _sweep(loaded):
+            vv = dict(vals)
+            if b:
+                vv["bending_frequency"] = float(b)
+            out.append(vv)
+    return out
+
+
 def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
     """Design cases: slices x (nominal and the vertices of every dispersion but the bending
     frequency) x the bending-frequency sweep; their open plants stacked."""
@@ -263,9 +287,7 @@ def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
     pts = flight_points(cfg, conds, st.n_modes, st.element_length_m, st.slosh, w)
     aps = [replace(autopilot_at(cfg, fp, w), attitude_filter=space.attitude,
                    rate_filter=space.rate) for fp in pts]
-    others = v.model_copy(update={"dispersions": {k: d for k, d in v.dispersions.items()
-                                                  if k != "bending_frequency"}})
-    base = M.design_cases(others, st.model_copy(update={"monte_carlo": 0}), w)
+    base = base_cases(loaded)
     length = M.vehicle_length(v)
     mode_names = [f"bending_{j + 1}" for j in range(st.n_modes)]
     tanks = v.upper_module.tanks if (v.upper_module is not None and st.slosh) else []
