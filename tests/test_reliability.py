@@ -457,7 +457,7 @@ def _modes_file(tmp_path: Path, name: str) -> Path:
 def test_compare_lists_provenance_only_attributes_apart(tmp_path):
     """A resumed campaign differs from an uninterrupted one by its root attribute
     ``resumed`` (and the tool version of a later run): listed, exit 0; a real attribute
-    change still exits 4."""
+    change (the file type) still exits 4."""
     import shutil
 
     import h5py
@@ -474,7 +474,9 @@ def test_compare_lists_provenance_only_attributes_apart(tmp_path):
     assert "provenance only (not a change): modes.h5 /@resumed" in r.stdout
     assert "/@tool_version" in r.stdout
     with h5py.File(b, "a") as f:
-        f.attrs["format_version"] = "2.1"          # not provenance: a change
+        # not provenance: a change (format_version is provenance too: files of two format
+        # versions compare, test_registry)
+        f.attrs["filetype"] = "lvdyn/hopf-locus"
     r = lvdyn("compare", str(tmp_path / "a"), str(tmp_path / "b"))
     assert r.returncode == 4, r.stdout + r.stderr
 
