@@ -28,6 +28,21 @@ def _grid(res: MarginsResult, get: Callable[[MarginReport], float], discrete: bo
     return out
 
 
+def _per_mode(res: MarginsResult, disc: bool, attr: str) -> np.ndarray:
+    """A per-mode margin report field (``attr``: a dict mode -> value) of every slice and
+    case, (slices, cases, modes), NaN where the report (or the mode) is missing."""
+    out = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
+    for k, row in enumerate(res.evaluations):
+        for c, ev in enumerate(row):
+            rep = ev.discrete if disc else ev.report
+            if rep is None:
+                continue
+            values = getattr(rep, attr)
+            for j, m in enumerate(res.mode_names):
+                out[k, c, j] = values.get(m, np.nan)
+    return out
+
+
 def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
     """The margins datasets of ``res`` under the group ``g`` (``/margins`` for ``lvdyn
     margins``; ``filter-opt`` writes the same layout under ``margins_before``/``_after``)."""
@@ -54,28 +69,13 @@ def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
                 "closed loop stable (poles, cross-checked by the Nyquist count)", dims=tc)
         out.add(f"{base}/crossover_frequency", _grid(res, lambda r: r.crossover_omega, disc),
                 "rad s-1", "rigid-body gain crossover", dims=tc)
-        peak = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
-        for k, row in enumerate(res.evaluations):
-            for c, ev in enumerate(row):
-                rep = ev.discrete if disc else ev.report
-                if rep is None:
-                    continue
-                for j, m in enumerate(res.mode_names):
-                    peak[k, c, j] = rep.mode_peak_gain_db.get(m, np.nan)
-        out.add(f"{base}/mode_peak_gain", peak, "dB", "peak open-loop gain near each mode",
-                dims=tcm)
+        out.add(f"{base}/mode_peak_gain", _per_mode(res, disc, "mode_peak_gain_db"), "dB",
+                "peak open-loop gain near each mode", dims=tcm)
     for disc, base in ((False, g), (True, f"{g}/discrete")):
         if disc and not any(ev.discrete for row in res.evaluations for ev in row):
             continue
-        pm = np.full((len(res.times), len(res.case_names), len(res.mode_names)), np.nan)
-        for k, row in enumerate(res.evaluations):
-            for c, ev in enumerate(row):
-                rep = ev.discrete if disc else ev.report
-                if rep is None:
-                    continue
-                for j, m in enumerate(res.mode_names):
-                    pm[k, c, j] = rep.mode_phase_margin_deg.get(m, np.nan)
-        out.add(f"{base}/mode_phase_margin", pm, "degree", ("sampled loop: " if disc else "")
+        out.add(f"{base}/mode_phase_margin", _per_mode(res, disc, "mode_phase_margin_deg"),
+                "degree", ("sampled loop: " if disc else "")
                 + "phase margin of a phase-stabilised mode (NaN: gain-stabilised)", dims=tcm)
     # every crossing
     rows = [(k, c, x) for k, row in enumerate(res.evaluations) for c, ev in enumerate(row)
