@@ -88,7 +88,8 @@ def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
            progress: Callable[[int, int, str], None] | None = None) -> Verification:
     """Judge ``n`` vehicles drawn from ``vehicle.dispersions`` (expanded per unit and mode) at
     every slice of ``res`` on the batched sampled engine (the verdict's rule,
-    ``Requirements.judge``); a vehicle fails if it misses any requirement at any slice."""
+    ``Requirements.judge``); a vehicle fails if it misses any requirement at any slice (its
+    first failure, in slice order, is recorded, and it is not judged at the later slices)."""
     from launcher_cli.analyses.stability.evaluation import evaluate_batch, vehicle_length
     from launcher_cli.model.flight_point import vehicle_dispersions
     from launcher_cli.physics.pitch_loop import disperse
@@ -102,15 +103,16 @@ def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
     total = len(res.points) * n
     done = 0
     for fp, ap in zip(res.points, res.autopilots, strict=True):
-        for s0 in range(0, n, chunk):
-            part = draws[s0:s0 + chunk]
+        # a vehicle that failed at an earlier slice has its verdict: judge only the others
+        alive = [i for i in range(n) if i not in first]
+        done += n - len(alive)
+        for s0 in range(0, len(alive), chunk):
+            idx = alive[s0:s0 + chunk]
+            part = [draws[i] for i in idx]
             bs = evaluate_batch(fp, ap, part, length, st, res.mode_names, st.drift,
                                 st.discrete, continuous=False, crossings=False)
             n_fb += bs.n_fallback
-            for j, (ev, vals) in enumerate(zip(bs.evaluations, part, strict=True)):
-                i = s0 + j
-                if i in first:
-                    continue
+            for i, ev, vals in zip(idx, bs.evaluations, part, strict=True):
                 mu = disperse(fp, vals, length).mu_alpha
                 verdicts = reqs.verdicts(ev.margins_at(mu, reqs.delay_name, True))
                 bad = next((q.name + ": " + w for q, w in zip(reqs, verdicts, strict=True)
