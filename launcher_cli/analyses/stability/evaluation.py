@@ -227,9 +227,45 @@ def _memo(fn: Callable[..., MarginReport], *args: Any, **kw: Any) -> MarginRepor
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         tmp.write_bytes(pickle.dumps(rep, protocol=4))
         os.replace(tmp, path)          # whole or absent, for a concurrent reader
+        global _PRUNED
+        if not _PRUNED:                # once per process: the cache stays bounded
+            _PRUNED = True
+            prune_cache(Path(where))
     except OSError:
         pass
     return rep
+
+
+#: most entries kept under ``$LVDYN_MARGINS_CACHE`` (a few kB each)
+CACHE_MAX_ENTRIES = 20000
+_PRUNED = False
+
+
+def prune_cache(where: Path, keep: int = CACHE_MAX_ENTRIES) -> int:
+    """Remove the least recently written entries of a margins cache beyond ``keep``, and
+    temporaries of writers that are gone (older than an hour); the number removed."""
+    import time
+
+    entries = []
+    removed = 0
+    now = time.time()
+    for p in where.glob("*/*"):
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        if p.name.startswith("."):
+            if now - st.st_mtime > 3600:
+                p.unlink(missing_ok=True)
+                removed += 1
+            continue
+        if p.suffix == ".pkl":
+            entries.append((st.st_mtime, p))
+    entries.sort()
+    for _, p in entries[:max(0, len(entries) - keep)]:
+        p.unlink(missing_ok=True)
+        removed += 1
+    return removed
 
 
 def mode_frequencies(fp: FlightPoint) -> dict[str, float]:
