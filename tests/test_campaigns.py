@@ -425,7 +425,8 @@ def test_a_failed_write_leaves_the_campaign_resumable(tmp_path, monkeypatch):
     assert e.value.exit_code == 1 and "\n" not in str(e.value)
     final, partial = campaign_paths(tmp_path / "cut", "margins")
     assert not final.exists()
-    assert [c.name for c in H.chunk_dir(partial).iterdir()] == ["chunk-000000000-00002.npz"]
+    assert sorted(c.name for c in H.chunk_dir(partial).iterdir()) == [
+        H.OWNER, "chunk-000000000-00002.npz"]        # no half-written chunk
     monkeypatch.setattr(H.np, "savez", real_savez)
     real_copy = H.shutil.copyfile
 

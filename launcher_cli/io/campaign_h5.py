@@ -75,6 +75,43 @@ def _strings(data: Any) -> tuple[Any, Any]:
     return np.array(list(data), dtype=object), h5py.string_dtype()
 
 
+#: the file in a campaign's chunk directory naming the process that writes it
+OWNER = "OWNER"
+
+
+def running_owner(chunks: Path) -> int | None:
+    """The process id of a live run that writes the campaign of ``chunks`` (this machine),
+    or None (none recorded, or that process is gone)."""
+    try:
+        host, pid_text = (chunks / OWNER).read_text().split()
+        pid = int(pid_text)
+    except (OSError, ValueError):
+        return None
+    if host != os.uname().nodename or pid == os.getpid():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:         # alive, another user's
+        return pid
+    return pid
+
+
+def _start_over(partial: Path) -> str:
+    return (f"delete {partial} and {chunk_dir(partial)} to start again")
+
+
+def _claim(chunks: Path) -> None:
+    """Record this process as the campaign's writer (and drop the temporaries of the
+    writers before it, which are gone)."""
+    for t in chunks.glob(".*.tmp"):
+        t.unlink(missing_ok=True)
+    tmp = chunks / f".{OWNER}.{os.getpid()}"
+    tmp.write_text(f"{os.uname().nodename} {os.getpid()}\n")
+    os.replace(tmp, chunks / OWNER)
+
+
 class CampaignFile:
     """The partial file of one campaign: created fresh, or reopened for ``--resume``."""
 
@@ -105,6 +142,7 @@ class CampaignFile:
             with h5py.File(self.path, "w") as f:
                 self._header(f, config_yaml, command)
             self.chunks.mkdir()
+            _claim(self.chunks)
         except OSError as exc:
             self.path.unlink(missing_ok=True)
             shutil.rmtree(self.chunks, ignore_errors=True)
@@ -162,12 +200,17 @@ class CampaignFile:
         if not self.path.exists():
             raise ConfigError(f"{self.path}: --resume: no partial campaign to resume here "
                               "(run without --resume to start one)")
+        live = running_owner(self.chunks)
+        if live is not None:
+            raise ConfigError(f"{self.path}: --resume: process {live} is still running this "
+                              "campaign; wait for it to finish, or stop it (Ctrl-C or "
+                              "SIGTERM keep its samples) and resume then")
         try:
             f = h5py.File(self.path, "r")
         except OSError as exc:
             raise ConfigError(f"{self.path}: --resume: the partial file cannot be opened "
-                              f"({exc}); it may have been cut mid-write: delete it and start "
-                              "again") from None
+                              f"({exc}); it may have been cut mid-write: "
+                              f"{_start_over(self.path)}") from None
         try:
             stored = f["/provenance/config_yaml"][()]
             stored = stored.decode() if isinstance(stored, bytes) else str(stored)
@@ -190,14 +233,16 @@ class CampaignFile:
         if why:
             f.close()
             raise ConfigError(f"{self.path}: --resume: this is a different campaign ({why}); "
-                              "run without --resume to start again")
+                              f"resume it with the config, seed and N it was started with, or "
+                              f"{_start_over(self.path)}")
         f.close()
 
     def _read_chunks(self) -> None:
         """The finished chunks of earlier sessions (files under their final names only)."""
         if not self.chunks.is_dir():
             raise ConfigError(f"{self.chunks}: --resume: the partial campaign's chunk "
-                              "directory is missing; delete the partial file to start again")
+                              f"directory is missing; {_start_over(self.path)}")
+        _claim(self.chunks)
         for c in sorted(self.chunks.glob("chunk-*.npz")):
             with np.load(c, allow_pickle=False) as z:
                 idx = z["index"]
@@ -308,8 +353,12 @@ def campaign_store(out_dir: Path, plan: CampaignPlan, config_yaml: str, command:
 
     def open_file() -> CampaignFile:
         if not resume and partial.exists():
+            live = running_owner(chunk_dir(partial))
+            if live is not None:
+                raise ConfigError(f"{partial}: process {live} is running a campaign into this "
+                                  "directory; give this one another --out, or wait for it")
             raise ConfigError(f"{partial}: an unfinished campaign is here: continue it with "
-                              "--resume, or delete the file to start again")
+                              f"--resume, or {_start_over(partial)}")
         return CampaignFile(partial, plan, config_yaml, command, resume, final)
 
     return open_file
