@@ -85,3 +85,36 @@ def test_the_advice_after_a_refused_resume_works(tmp_path):
     shutil.rmtree(chunk_dir(partial))
     out = C.run_campaign(other, campaign_store(tmp_path, other, yaml, "x"), workers=1)
     assert out.path.exists()
+
+
+def test_ctrl_c_of_a_two_worker_campaign_is_one_line(tmp_path):
+    """Issue 25 class 7: Ctrl-C at the terminal reaches the whole process group (the CLI and
+    its Dask workers, simulated by SIGINT to the group); the CLI answers it alone: exit 130,
+    one line, no worker traceback, the samples done kept for --resume."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "out"
+
+    def child_setup():
+        os.setsid()                                   # its own process group, as a terminal's
+        signal.signal(signal.SIGINT, signal.SIG_DFL)  # a background shell may ignore it
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "launcher_cli", "margins", str(CONFIGS / "launcher.yaml"),
+         *[a for s in CHEAP for a in ("--set", s)], "--monte-carlo", "40", "--workers", "2",
+         "--chunk", "1", "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=child_setup)
+    chunks = chunk_dir(campaign_paths(out, "margins")[1])
+    deadline = time.monotonic() + 180                 # a hang guard, not a timing assertion
+    while not (chunks.is_dir() and any(chunks.glob("chunk-*.npz"))):
+        assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
+        time.sleep(0.1)
+    os.killpg(p.pid, signal.SIGINT)
+    _, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines() == [
+        f"interrupted: the samples done are kept in {campaign_paths(out, 'margins')[1]}; "
+        "--resume continues"], stderr

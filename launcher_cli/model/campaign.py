@@ -20,6 +20,7 @@ samples the store has not got, and hands it the statistics.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import uuid
@@ -163,6 +164,24 @@ def cluster_workers(client: Any) -> int:
         return default_workers()
 
 
+def _ignore_sigint() -> Any:
+    """Ignore SIGINT in this process (its previous handler), where that can be done: from
+    the main thread only (else None and nothing changed)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _restore_sigint(previous: Any) -> None:
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGINT, previous)
+
+
 def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | None = None,
             scheduler: str | None = None, chunk: int | None = None,
             progress: Progress | None = None, client: Any = None,
@@ -214,9 +233,18 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
     own: list[Any] = [client] if own_client else []
     try:
         if client is None:
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
-                                   processes=True, host="127.0.0.1",
-                                   dashboard_address="127.0.0.1:0")
+            # the worker processes start with SIGINT ignored (inherited across exec; Python
+            # then installs no KeyboardInterrupt handler): a Ctrl-C at the terminal reaches
+            # the whole process group, and this process alone answers it (it closes the
+            # cluster), instead of every worker printing its traceback
+            previous = _ignore_sigint()
+            try:
+                cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                       processes=True, host="127.0.0.1",
+                                       dashboard_address="127.0.0.1:0",
+                                       silence_logs=logging.ERROR)
+            finally:
+                _restore_sigint(previous)
             own.append(cluster)
             client = Client(cluster)
             own.insert(0, client)
@@ -234,6 +262,11 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
                 report(*res)
         finally:
             client.cancel(list(futures))
+    except BaseException:
+        # interrupted (Ctrl-C, SIGTERM) or failed: the cluster is torn down mid-work, and
+        # its heartbeats and pending messages would log their tracebacks while it closes
+        logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+        raise
     finally:
         for obj in own:
             obj.close()
