@@ -71,3 +71,14 @@ def test_default_slices_cover_the_fin_phase_and_refine_where_a_verdict_changes()
         assert has_mid == differs, (times[a], times[b])
         changed += differs
     assert changed, "the shipped launcher's verdict changes somewhere in its fin phase"
+
+
+def test_a_plot_time_is_a_slice_of_its_own():
+    """Issue 25 class 10: ``plot_times_s: [33.3]`` plots t = 33.3 s (the slice is added), not
+    the nearest slice; exact times."""
+    loaded = load_config(CONFIGS / "launcher.yaml", [
+        "analyses.margins.times_s=[30.0, 51.0]", "analyses.margins.vertices=false",
+        "analyses.margins.n_modes=1", "analyses.margins.plot_times_s=[33.3]"])
+    res = compute_margins(loaded)
+    assert list(res.times) == [30.0, 33.3, 51.0]
+    assert [res.times[k] for k in res.plot_slices] == [33.3]

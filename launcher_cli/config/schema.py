@@ -1077,7 +1077,8 @@ class MarginsSettings(Strict):
         "probability that a vehicle fails a requirement at some slice [1]")
     plot_times_s: list[NonNeg] | None = Field(
         None, max_length=MAX_SLICES,
-        description="slices for Bode/Nichols plots [s]; default the max-qbar slice")
+        description="flight times of the Bode/Nichols plots, each judged as a slice of its own "
+        "(added where it is not one) [s]; default the max-qbar slice")
     requirements: MarginRequirements = Field(default_factory=MarginRequirements,
         description="the stability-margin requirements")
 

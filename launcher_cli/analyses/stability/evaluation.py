@@ -566,6 +566,16 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
             judge(new_pts, [autopilot_at(cfg, fp, w) for fp in new_pts])
             pts = pts + new_pts
             aps = aps + [autopilot_at(cfg, fp, w) for fp in new_pts]
+    # the slices plotted are where the user asked (not the nearest slice): each one not a
+    # slice already is added as one
+    extra = [float(x) for x in (st.plot_times_s or [])
+             if not any(abs(fp.time - x) <= 1e-9 for fp in pts)]
+    if extra and conditions is None:
+        more, _ = conditions_for(loaded, trajectory, progress, times=sorted(set(extra)))
+        new_pts = flight_points(cfg, more, st.n_modes, st.element_length_m, st.slosh, w)
+        judge(new_pts, [autopilot_at(cfg, fp, w) for fp in new_pts])
+        pts = pts + new_pts
+        aps = aps + [autopilot_at(cfg, fp, w) for fp in new_pts]
     order = sorted(range(len(pts)), key=lambda i: pts[i].time)
     pts = [pts[i] for i in order]
     aps = [aps[i] for i in order]
