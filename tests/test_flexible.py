@@ -36,6 +36,11 @@ test: reference, tolerance, why
 - test_discrete_filters_equal_the_margins_sampled_loop: ``pitch_loop.discrete_loop``'s
   controller block driven by the same plant-state sequence, step for step; rounding of two
   realisations of the same matrices (1e-12 relative to the signal).
+- test_the_frequency_response_probe_measures_the_margins_loop: margins' sampled loop
+  (``pitch_loop.discrete_loop`` of the flight point at the window's centre, max qbar), the
+  issue's 1 dB and 5 deg at 2, 3.5 and 5 rad/s (away from the modes and slosh; the
+  difference is the 6-DOF's time variation over the 12 s window, the second plane and the
+  nonlinear terms the frozen loop leaves out: measured 0.4 dB and 2.5 deg).
 """
 
 from __future__ import annotations
@@ -51,7 +56,13 @@ import launcher_cli.analyses.trajectory as traj
 import launcher_cli.model.ascent as ASC
 from launcher_cli.config import load_config
 from launcher_cli.io.trajectory_plots import plot_flexible
-from launcher_cli.model.flexible import flex_tables, hermite_curvature
+from launcher_cli.model.flexible import (
+    conditions_along,
+    flex_tables,
+    hermite_curvature,
+    integrate,
+    prepare_flexible,
+)
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.earth import enu_basis, launch_state
@@ -294,3 +305,53 @@ def test_a_gust_drives_the_fins_to_their_rate_limit(tmp_path):
     assert any("RATE LIMIT reached" in line for line in out.summary)
     paths = plot_flexible(run, tmp_path, "png")
     assert any(p.name.endswith("flex_fins.png") and p.stat().st_size > 0 for p in paths)
+
+
+@pytest.fixture(scope="module")
+def max_qbar():
+    """The rigid ascent, its stage-1 compiled flight and the (whole-second) time of max
+    qbar."""
+    lc = load_config(CONFIGS / "launcher.yaml")
+    res = ASC.fly(lc)
+    best = (0.0, 0.0)
+    for seg in res.segments:
+        if seg.t[0] >= res.mission.t_bo1 - 1e-9:
+            break
+        tt = np.linspace(seg.t[0], seg.t[-1], 200)
+        o = seg.model.outputs(tt, np.array([seg.sol(x) for x in tt]))
+        i = int(np.argmax(o["qbar"]))
+        best = max(best, (float(o["qbar"][i]), float(tt[i])))
+    return res, res.segments[0].model, float(round(best[1]))
+
+
+def _window(res, fm, t0: float, t1: float, overrides: list[str]):
+    """The flexible model flown over [t0, t1] [s] from the rigid ascent's state (2 modes)."""
+    lx = load_config(CONFIGS / "launcher.yaml", ["analyses.trajectory.flexible.n_modes=2",
+                                                 "analyses.trajectory.flexible."
+                                                 "mode_interval_s=20", *overrides])
+    pb = prepare_flexible(lx.config, fm, res.state_at, t0, t1, res.state_at(t0))
+    return lx, integrate(pb)
+
+
+def _margins_loop(lx, fm, res, t: float):
+    """margins' sampled loop at time t: the flight point of the rigid ascent's conditions."""
+    st = lx.config.analyses.trajectory.flexible
+    c = conditions_along(fm, res.state_at, np.array([t]))
+    fp = flight_points(lx.config, c, st.n_modes, st.element_length_m, st.slosh)[0]
+    ap = autopilot_at(lx.config, fp)
+    return fp, ap, discrete_loop(fp, ap)
+
+
+def test_the_frequency_response_probe_measures_the_margins_loop(max_qbar, tmp_path):
+    res, fm, tq = max_qbar
+    omegas = [2.0, 3.5, 5.0]
+    lx, run = _window(res, fm, tq - 7, tq + 6, [
+        f"analyses.trajectory.excitation={{start_s: {tq - 6}, end_s: {tq + 6}, "
+        f"frequencies_rad_s: {omegas}, amplitude_deg: 0.1}}"])
+    fr = run.frequency_response
+    assert fr is not None and fr.time == pytest.approx(tq)
+    _, _, loop = _margins_loop(lx, fm, res, fr.time)
+    ref = loop.response(np.array(omegas))
+    np.testing.assert_allclose(fr.gain_db, 20 * np.log10(np.abs(ref)), atol=1.0)
+    dphi = np.degrees(np.angle(fr.response / ref))
+    assert np.all(np.abs(dphi) < 5.0), dphi

@@ -153,6 +153,18 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
     for k, name in enumerate(ld.sensor_names):
         lines.append(f"peak bending deflection at {name} ({ld.sensor_stations[k]:g} m): "
                      f"{1e3 * np.abs(ld.bending_deflection[:, k]).max():.2f} mm")
+    fr = run.frequency_response
+    if fr is not None:
+        w = "/trajectory/frequency_response"
+        out.add(f"{w}/time", fr.time, "s", "centre of the excitation window")
+        out.add(f"{w}/omega", fr.omega, "rad s-1", "excitation frequency", dims=(f"{w}/omega",))
+        out.add(f"{w}/gain_db", fr.gain_db, "dB", "identified broken-loop gain |L| at the "
+                "pitch actuator command", dims=(f"{w}/omega",))
+        out.add(f"{w}/phase_deg", fr.phase_deg, "deg", "identified broken-loop phase of L "
+                "(negative feedback)", dims=(f"{w}/omega",))
+        lines.append(f"frequency response at t = {fr.time:g} s: " + ", ".join(
+            f"{o:g} rad/s {g:.2f} dB {p:.1f} deg"
+            for o, g, p in zip(fr.omega, fr.gain_db, fr.phase_deg, strict=True)))
     for k, x in enumerate(ld.load_stations):
         lines.append(f"peak bending moment at {x:g} m: "
                      f"{np.abs(ld.bending_moment[:, k]).max() / 1e3:.1f} kN m")

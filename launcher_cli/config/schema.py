@@ -925,6 +925,43 @@ class Gust(Strict):
     shear_altitude_m: float = Field(0.0, description="altitude where the shear starts [m]")
 
 
+class Excitation(Strict):
+    """The frequency-response probe of the flexible ascent: a multi-sine added to the pitch
+    actuator command (the sampled computer's output, before the actuator and its delays)
+    over [start_s, end_s]; the broken-loop response there is identified from the flown
+    signals (docs/trajectory.md)."""
+
+    start_s: NonNeg = Field(description="start of the excitation (flight time) [s]")
+    end_s: Pos = Field(description="end of the excitation (flight time) [s]")
+    frequencies_rad_s: list[Pos] = Field(min_length=1, max_length=16, description=(
+        "the multi-sine's frequencies, each with at least one whole period in the window "
+        "after the settling period (one period of the lowest) [rad/s]"))
+    amplitude_deg: Pos = Field(0.1, description="amplitude of each sinusoid [deg]")
+
+    @model_validator(mode="after")
+    def _window(self) -> Excitation:
+        if self.end_s <= self.start_s:
+            raise ValueError("end_s must be after start_s")
+        return self
+
+
+class LoopPerturbation(Strict):
+    """The margin probe of the flexible ascent: over [start_s, end_s] the pitch actuator
+    command is the computer's output times gain_scale, delayed by extra_delay_s more
+    (docs/trajectory.md)."""
+
+    start_s: NonNeg = Field(description="start of the perturbation (flight time) [s]")
+    end_s: Pos = Field(description="end of the perturbation (flight time) [s]")
+    gain_scale: Pos = Field(1.0, description="factor on the pitch command [1]")
+    extra_delay_s: NonNeg = Field(0.0, description="delay added to the pitch command [s]")
+
+    @model_validator(mode="after")
+    def _window(self) -> LoopPerturbation:
+        if self.end_s <= self.start_s:
+            raise ValueError("end_s must be after start_s")
+        return self
+
+
 class FlexibleSettings(Strict):
     """The flexible ascent's model (``analyses.trajectory.model: flexible``): stage 1 flown
     with the bending modes, the slosh pendulums, the second-order fin actuators, the sensors
@@ -968,6 +1005,12 @@ class TrajectorySettings(Strict):
         "slosh, actuators, sensors and the sampled flight computer [1]")
     flexible: FlexibleSettings = Field(default_factory=FlexibleSettings,
                                        description="the flexible model's settings")
+    excitation: Excitation | None = Field(
+        None, description="frequency-response probe of the flexible ascent (model: "
+        "flexible); none: no excitation")
+    loop_perturbation: LoopPerturbation | None = Field(
+        None, description="margin probe of the flexible ascent (model: flexible): gain "
+        "and delay at the pitch actuator command over a window; none: the nominal loop")
 
 
 class FlightPointTable(Strict):

@@ -50,13 +50,16 @@ from launcher_cli.physics.flight.flexible import (
     FlexTables,
     Layout,
     advance,
+    advance_split,
+    identify_response,
+    multisine,
 )
 from launcher_cli.physics.pitch_loop import FlightPoint
 
 __all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs",
            "flex_tables", "flex_params", "fly_flexible", "SampledSolution", "steps_per_sample",
            "conditions_along", "node_times", "FlexProblem", "prepare_flexible",
-           "integrate"]
+           "integrate", "Probe", "FrequencyResponse"]
 
 F = NDArray[np.float64]
 
@@ -87,6 +90,76 @@ class FlexRun:
     sample_rate_hz: float
     loads: Loads | None = None   # set by the analysis (:func:`loads`)
     nfev: int = 0                # right-hand-side evaluations
+    control: F | None = None     # (n, 2) the computer's output before the probes [rad]
+    frequency_response: FrequencyResponse | None = None   # the excitation probe's result
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """The broken-loop response identified by the excitation probe."""
+
+    time: float          # the window's centre [s]
+    omega: F             # [rad/s]
+    response: NDArray[np.complex128]   # L(j omega), negative feedback [1]
+
+    @property
+    def gain_db(self) -> F:
+        return np.asarray(20 * np.log10(np.abs(self.response)), dtype=float)
+
+    @property
+    def phase_deg(self) -> F:
+        return np.asarray(np.degrees(np.angle(self.response)), dtype=float)
+
+
+@dataclass(frozen=True)
+class Probe:
+    """The probes at the pitch actuator command (SI): the multi-sine over
+    [exc_start, exc_end) and the gain and extra delay over [pert_start, pert_end)."""
+
+    exc_start: float = 0.0
+    exc_end: float = 0.0
+    omegas: tuple[float, ...] = ()
+    amplitude: float = 0.0         # [rad]
+    pert_start: float = 0.0
+    pert_end: float = 0.0
+    gain_scale: float = 1.0
+    extra_delay: float = 0.0
+
+    def excited(self, t: float) -> bool:
+        return bool(self.omegas) and self.exc_start - 1e-9 <= t < self.exc_end - 1e-9
+
+    def perturbed(self, t: float) -> bool:
+        return self.pert_start - 1e-9 <= t < self.pert_end - 1e-9
+
+
+def probe_of(cfg: Config, t0: float, t1: float, dt: float) -> Probe:
+    """The probes of ``analyses.trajectory`` checked against the flexible stage 1
+    [t0, t1] [s] and the computer's sample period dt [s]."""
+    st = cfg.analyses.trajectory
+    kw: dict = {}
+    ex, lp = st.excitation, st.loop_perturbation
+    for key, w in (("excitation", ex), ("loop_perturbation", lp)):
+        if w is not None and (w.start_s < t0 - 1e-9 or w.end_s > t1 + 1e-9):
+            raise ConfigError(f"config: analyses.trajectory.{key}: the window [{w.start_s:g}, "
+                              f"{w.end_s:g}] s is not within the flexible stage 1 "
+                              f"[{t0:.2f}, {t1:.2f}] s")
+    if ex is not None:
+        om = tuple(float(w) for w in ex.frequencies_rad_s)
+        if max(om) >= np.pi / dt:
+            raise ConfigError("config: analyses.trajectory.excitation.frequencies_rad_s: "
+                              f"at or above the computer's Nyquist frequency {np.pi / dt:g} "
+                              "rad/s")
+        settle = 2 * np.pi / min(om)
+        if ex.end_s - ex.start_s < 2 * settle:
+            raise ConfigError("config: analyses.trajectory.excitation: the window must be at "
+                              "least two periods of the lowest frequency (one to settle, one "
+                              f"to identify): {2 * settle:.2f} s")
+        kw.update(exc_start=ex.start_s, exc_end=ex.end_s, omegas=om,
+                  amplitude=float(np.radians(ex.amplitude_deg)))
+    if lp is not None:
+        kw.update(pert_start=lp.start_s, pert_end=lp.end_s, gain_scale=lp.gain_scale,
+                  extra_delay=lp.extra_delay_s)
+    return Probe(**kw)
 
 
 class SampledSolution:
@@ -227,6 +300,7 @@ class FlexProblem:
     attitude_filter: tuple
     rate_filter: tuple
     prewarp: bool
+    probe: Probe = Probe()
 
 
 def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
@@ -269,7 +343,8 @@ def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1
     y = np.zeros(model.layout.size)
     y[:N_RIGID] = y0
     return FlexProblem(cfg, model, pts, ts, dt, n_sub, nd, delay - nd * dt, y, gains,
-                       ap0.attitude_filter, ap0.rate_filter, st.prewarp)
+                       ap0.attitude_filter, ap0.rate_filter, st.prewarp,
+                       probe_of(cfg, t0, t1, dt))
 
 
 def _scipy_advance(model: FlexModel, method: str, rtol: float, atol: F):
@@ -321,29 +396,62 @@ def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
             return sp(t, y, h, frac, u_old, u_new, n)
     comp = Computer(pb.attitude_filter, pb.rate_filter, dt, pb.prewarp)
     nd, frac = pb.nd, pb.frac
+    pr = pb.probe
+    # the pitch command's delay while the margin probe's extra delay acts
+    nd_p = int(np.floor((nd * dt + frac + pr.extra_delay) / dt + 1e-12))
+    frac_p = nd * dt + frac + pr.extra_delay - nd_p * dt
+    om = np.asarray(pr.omegas, float)
     y = pb.y0.copy()
     ys = np.empty((len(ts), lay.size))
     cmds = np.zeros((len(ts), 2))
+    ctrl = np.zeros((len(ts), 2))
     sensed = np.zeros((len(ts), 4))
     applied = np.zeros((len(ts), 2))
+
+    def past(j: int, p: int) -> float:
+        return float(cmds[j, p]) if j >= 0 else 0.0
+
     for k, t in enumerate(ts):
         ys[k] = y
         sensed[k] = model.measure(float(t), y)
-        cmds[k] = comp.command(sensed[k], *pb.gains[k])
+        ctrl[k] = comp.command(sensed[k], *pb.gains[k])
+        cmds[k] = ctrl[k]
+        pert = pr.perturbed(float(t))
+        if pert:
+            cmds[k, 0] *= pr.gain_scale
+        if pr.excited(float(t)):
+            cmds[k, 0] += float(multisine(np.array([t]), om, pr.amplitude)[0])
         if k == len(ts) - 1:
             break
-        u_new = cmds[k - nd] if k - nd >= 0 else np.zeros(2)
-        u_old = cmds[k - nd - 1] if k - nd - 1 >= 0 else np.zeros(2)
-        applied[k] = u_new
         h = float(ts[k + 1] - t)
         m_sub = pb.n_sub if abs(h - dt) < 1e-12 else max(1, int(np.ceil(pb.n_sub * h / dt)))
-        y = step(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
+        if pert and pr.extra_delay > 0:
+            u_new = np.array([past(k - nd_p, 0), past(k - nd, 1)])
+            u_old = np.array([past(k - nd_p - 1, 0), past(k - nd - 1, 1)])
+            applied[k] = u_new
+            if method != "rk4":
+                raise AnalysisError("trajectory (flexible): the extra-delay probe runs on "
+                                    "the compiled RK4 only")
+            y = advance_split(model, float(t), y, h, np.array([min(frac_p, h), min(frac, h)]),
+                              u_old, u_new, m_sub)
+        else:
+            u_new = cmds[k - nd] if k - nd >= 0 else np.zeros(2)
+            u_old = cmds[k - nd - 1] if k - nd - 1 >= 0 else np.zeros(2)
+            applied[k] = u_new
+            y = step(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
         if not np.all(np.isfinite(y)):
             raise AnalysisError(f"trajectory (flexible): the state is not finite at t = "
                                 f"{ts[k + 1]:.3f} s (the loop diverged)")
     run = FlexRun(ts, ys, cmds, sensed, applied, lay, model.tables, model.params, model,
                   pb.points, pb.n_sub, 1.0 / dt)
     run.nfev = (nfev[0] if nfev is not None else 4 * pb.n_sub * (len(ts) - 1))
+    run.control = ctrl
+    if pr.omegas:
+        # identified after one period of the lowest frequency (the loop's transient)
+        t_a = pr.exc_start + 2 * np.pi / float(om.min())
+        run.frequency_response = FrequencyResponse(
+            0.5 * (pr.exc_start + pr.exc_end), om,
+            identify_response(ts, cmds[:, 0], ctrl[:, 0], om, t_a, pr.exc_end))
     return run
 
 

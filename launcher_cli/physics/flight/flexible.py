@@ -114,7 +114,8 @@ __all__ = ["MODE_COLS", "PEND_COLS", "FlexTables", "FlexParams", "Layout", "layo
            "Computer", "N_RIGID", "P_ACT_WN", "P_ACT_ZETA", "P_FIN_MAX", "P_FIN_RATE",
            "P_IMU_BW", "P_GYRO_BW", "P_IMU_AA", "P_GYRO_AA", "P_NOZZLE", "P_FOLLOWER",
            "P_BEND_AERO", "P_GUST_T0", "P_GUST_LEN", "P_GUST_E", "P_GUST_N",
-           "P_SHEAR", "P_SHEAR_ALT", "N_FLEX_PARAMS", "M_OMEGA", "M_ZETA", "M_MASS", "M_Z_FIN",
+           "P_SHEAR", "P_SHEAR_ALT", "advance_split", "multisine", "identify_response",
+           "N_FLEX_PARAMS", "M_OMEGA", "M_ZETA", "M_MASS", "M_Z_FIN",
            "M_S_FIN", "M_Z_CP", "M_S_CP", "M_Z_NOZ", "M_S_NOZ", "M_S_IMU", "M_S_GYRO",
            "Q_MASS", "Q_LENGTH", "Q_HINGE", "Q_ZETA", "FlexModel"]
 
@@ -632,6 +633,60 @@ def advance(model: FlexModel, t: float, y: F, dt: float, frac: float, u_old: F, 
     n2 = max(1, n_sub - n1)
     y1 = model.step(t, t + frac, n1, y, u_old)
     return model.step(t + frac, t + dt, n2, y1, u_new)
+
+
+def advance_split(model: FlexModel, t: float, y: F, dt: float, fracs: F, u_old: F, u_new: F,
+                  n_sub: int) -> F:
+    """:func:`advance` with a delay fraction per plane: plane p's command is ``u_old[p]``
+    over [t, t + fracs[p]) and ``u_new[p]`` over [t + fracs[p], t + dt) [s] (the margin
+    probe's extra pitch delay); the period is cut at each fraction, ``n_sub`` RK4 steps in
+    all shared by length (at least one a piece)."""
+    cuts = sorted({0.0, dt, *(float(f) for f in fracs if 1e-12 < f < dt - 1e-12)})
+    yy = y
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        u = np.array([u_old[p] if a < fracs[p] - 1e-12 else u_new[p] for p in range(2)])
+        yy = model.step(t + a, t + b, max(1, int(round(n_sub * (b - a) / dt))), yy, u)
+    return yy
+
+
+def multisine(t: F, omegas: F, amplitude: float) -> F:
+    """The probe's multi-sine ``a sum_j sin(w_j t + p_j)`` at times t [s] (amplitude a
+    [rad] each, w_j [rad/s]), Schroeder's phases ``p_j = -pi j (j - 1) / n`` (a low crest
+    factor; Schroeder, IEEE Trans. Inf. Theory 16, 1970)."""
+    n = len(omegas)
+    ph = -np.pi * np.arange(n) * (np.arange(n) - 1) / n
+    return amplitude * np.sin(np.outer(np.asarray(t, float), omegas) + ph).sum(axis=1)
+
+
+def identify_response(t: F, u: F, c: F, omegas: F, t0: float, t1: float
+                      ) -> NDArray[np.complex128]:
+    """The broken-loop response ``L(j w) = -C(j w) / U(j w)`` at each probe frequency from
+    sampled signals: u the actuator command, c the computer's output [rad], times t [s].
+
+    For each w_j, the samples of the last whole number of its periods ending at t1 and
+    starting no earlier than t0 are fitted by least squares with the cosine and sine of
+    every probe frequency plus a quadratic trend (the ascent's own slow command): the
+    correlation with each sinusoid over whole periods, the other sinusoids and the trend
+    removed from it.  Raises ValueError if a frequency has no whole period in [t0, t1]."""
+    out = np.empty(len(omegas), dtype=complex)
+    t = np.asarray(t, float)
+    for j, w in enumerate(omegas):
+        per = 2 * np.pi / w
+        n_per = int(np.floor((t1 - t0) / per + 1e-9))
+        if n_per < 1:
+            raise ValueError(f"no whole period of {w:g} rad/s in [{t0:g}, {t1:g}] s")
+        sel = (t >= t1 - n_per * per - 1e-9) & (t < t1 - 1e-9)
+        ts = t[sel]
+        tm = 0.5 * (ts[0] + ts[-1])
+        cols = [np.ones_like(ts), ts - tm, (ts - tm) ** 2]
+        for ww in omegas:
+            cols += [np.cos(ww * ts), np.sin(ww * ts)]
+        a = np.column_stack(cols)
+        i = 3 + 2 * j
+        cu = np.linalg.lstsq(a, u[sel], rcond=None)[0]
+        cc = np.linalg.lstsq(a, c[sel], rcond=None)[0]
+        out[j] = -(cc[i] - 1j * cc[i + 1]) / (cu[i] - 1j * cu[i + 1])
+    return out
 
 
 # ----------------------------------------------------------------------------- computer
