@@ -41,6 +41,15 @@ test: reference, tolerance, why
   issue's 1 dB and 5 deg at 2, 3.5 and 5 rad/s (away from the modes and slosh; the
   difference is the 6-DOF's time variation over the 12 s window, the second plane and the
   nonlinear terms the frozen loop leaves out: measured 0.4 dB and 2.5 deg).
+- test_the_margin_probe_diverges_beyond_the_delay_margin: the delay margin of margins'
+  sampled loop (``discrete_loop_margins``, as ``lvdyn margins``) at max qbar, slosh off
+  (with slosh the loop's gain crosses 0 dB four more times at the slosh resonance near
+  7.4 rad/s, and the rigid gain margin is taken at the first bending mode's phase
+  crossing: neither is the rigid body's alone; slosh off leaves one gain crossing, at
+  3.7 rad/s, a sixth of the first mode).  The issue's 30 %: 1.3 times the margin as extra
+  pitch delay must diverge (the attitude deviation from the nominal flight grows more than
+  10-fold from the second to the tenth second: measured 46) and 0.7 times stay bounded
+  (less than 2-fold: measured 0.6).
 """
 
 from __future__ import annotations
@@ -82,6 +91,7 @@ from launcher_cli.physics.flight.flexible import (
     FlexTables,
 )
 from launcher_cli.physics.flight.guidance import CoastLaw
+from launcher_cli.physics.margins.loop import discrete_loop_margins
 from launcher_cli.physics.pitch_loop import discrete_loop, open_plant, plant
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -355,3 +365,35 @@ def test_the_frequency_response_probe_measures_the_margins_loop(max_qbar, tmp_pa
     np.testing.assert_allclose(fr.gain_db, 20 * np.log10(np.abs(ref)), atol=1.0)
     dphi = np.degrees(np.angle(fr.response / ref))
     assert np.all(np.abs(dphi) < 5.0), dphi
+
+
+def _growth(res, fm, tq: float, extra: list[str], nominal) -> float:
+    """The margin probe's divergence measure: the largest deviation of the sensed pitch
+    attitude from the nominal flight in the last second of the 10 s perturbation over that
+    in its second second (the first holds the switch-on transient)."""
+    t1 = tq + 10
+    _, r = _window(res, fm, tq - 1, t1, extra)
+    dev = np.abs(r.sensed[:, 0] - nominal.sensed[:, 0])
+    late = dev[(r.time >= t1 - 1) & (r.time < t1)].max()
+    early = dev[(r.time >= tq + 1) & (r.time < tq + 2)].max()
+    return float(late / early)
+
+
+def test_the_margin_probe_diverges_beyond_the_delay_margin(max_qbar):
+    res, fm, tq = max_qbar
+    base = ["analyses.trajectory.flexible.slosh=false"]
+    lx, nominal = _window(res, fm, tq - 1, tq + 10, base)
+    _, _, loop = _margins_loop(lx, fm, res, tq)
+    rep = discrete_loop_margins((loop.A, loop.B, loop.C, loop.D), loop.dt)
+    gains = [c for c in rep.crossings if c.kind == "gain"]
+    assert len(gains) == 1 and gains[0].omega < 0.5 * min(
+        m.omega for m in _margins_loop(lx, fm, res, tq)[0].modes)   # cleanly defined
+    assert rep.stable
+    dm = rep.delay_margin
+
+    def probe(f: float) -> list[str]:
+        return [*base, f"analyses.trajectory.loop_perturbation={{start_s: {tq}, end_s: "
+                f"{tq + 10}, extra_delay_s: {f * dm}}}"]
+
+    assert _growth(res, fm, tq, probe(1.3), nominal) > 10.0
+    assert _growth(res, fm, tq, probe(0.7), nominal) < 2.0
