@@ -50,6 +50,13 @@ test: reference, tolerance, why
   pitch delay must diverge (the attitude deviation from the nominal flight grows more than
   10-fold from the second to the tenth second: measured 46) and 0.7 times stay bounded
   (less than 2-fold: measured 0.6).
+- test_identify_response_recovers_a_known_discrete_loop: the analytic response
+  ``b / (z - a)`` of a first-order discrete system under the multi-sine on ramps, 1e-9
+  relative (the quadratic trend removes the ramps exactly and the transient is a^500 =
+  1e-23: rounding of the least squares only).
+- test_the_frequency_response_is_written_with_units: the datasets of the analysis equal the
+  run's identified response (exactly) with their units; the summary line.
+- test_a_probe_window_outside_stage_1_is_a_config_error: the key named.
 """
 
 from __future__ import annotations
@@ -64,6 +71,7 @@ from scipy.optimize import curve_fit
 import launcher_cli.analyses.trajectory as traj
 import launcher_cli.model.ascent as ASC
 from launcher_cli.config import load_config
+from launcher_cli.errors import ConfigError
 from launcher_cli.io.trajectory_plots import plot_flexible
 from launcher_cli.model.flexible import (
     conditions_along,
@@ -89,6 +97,8 @@ from launcher_cli.physics.flight.flexible import (
     FlexModel,
     FlexParams,
     FlexTables,
+    identify_response,
+    multisine,
 )
 from launcher_cli.physics.flight.guidance import CoastLaw
 from launcher_cli.physics.margins.loop import discrete_loop_margins
@@ -397,3 +407,44 @@ def test_the_margin_probe_diverges_beyond_the_delay_margin(max_qbar):
 
     assert _growth(res, fm, tq, probe(1.3), nominal) > 10.0
     assert _growth(res, fm, tq, probe(0.7), nominal) < 2.0
+
+
+def test_identify_response_recovers_a_known_discrete_loop():
+    dt, a, b = 0.02, 0.9, 0.3
+    omegas = np.array([1.3, 2.9, 6.1])
+    t = dt * np.arange(1500)
+    u = multisine(t, omegas, 1e-3) + 0.05 + 0.01 * t          # the probe on a slow trend
+    y = np.zeros_like(t)
+    for k in range(len(t) - 1):
+        y[k + 1] = a * y[k] + b * u[k]
+    c = -y + 1e-4 * (t - 10.0) ** 2                             # and a trend of its own
+    got = identify_response(t, u, c, omegas, 10.0, t[-1])
+    ref = b / (np.exp(1j * omegas * dt) - a)
+    # the ramp in u leaves a ramp in y that the quadratic removes exactly; the transient
+    # a^500 is 1e-23
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+def test_the_frequency_response_is_written_with_units():
+    lc = load_config(CONFIGS / "launcher.yaml", [
+        "analyses.trajectory.model=flexible", "analyses.trajectory.flexible.n_modes=2",
+        "analyses.trajectory.excitation={start_s: 45, end_s: 57, frequencies_rad_s: [2.0, "
+        "3.5], amplitude_deg: 0.1}"])
+    out = traj.run(lc)
+    fr = out.payload[0].flex.frequency_response
+    w = "/trajectory/frequency_response"
+    units = {k: out.datasets[f"{w}/{k}"].units for k in ("time", "omega", "gain_db",
+                                                          "phase_deg")}
+    assert units == {"time": "s", "omega": "rad s-1", "gain_db": "dB", "phase_deg": "deg"}
+    assert out.datasets[f"{w}/time"].data == pytest.approx(51.0)
+    np.testing.assert_array_equal(out.datasets[f"{w}/gain_db"].data,
+                                  20 * np.log10(np.abs(fr.response)))
+    assert any(line.startswith("frequency response at t = 51 s") for line in out.summary)
+
+
+def test_a_probe_window_outside_stage_1_is_a_config_error(max_qbar):
+    res, fm, tq = max_qbar
+    with pytest.raises(ConfigError, match="analyses.trajectory.loop_perturbation"):
+        _window(res, fm, tq - 1, tq + 1, [
+            f"analyses.trajectory.loop_perturbation={{start_s: {tq}, end_s: {tq + 5}, "
+            "gain_scale: 2.0}"])
