@@ -36,6 +36,27 @@ test: reference, tolerance, why
 - test_discrete_filters_equal_the_margins_sampled_loop: ``pitch_loop.discrete_loop``'s
   controller block driven by the same plant-state sequence, step for step; rounding of two
   realisations of the same matrices (1e-12 relative to the signal).
+- test_the_frequency_response_probe_measures_the_margins_loop: margins' sampled loop
+  (``pitch_loop.discrete_loop`` of the flight point at the window's centre, max qbar), the
+  issue's 1 dB and 5 deg at 2, 3.5 and 5 rad/s (away from the modes and slosh; the
+  difference is the 6-DOF's time variation over the 12 s window, the second plane and the
+  nonlinear terms the frozen loop leaves out: measured 0.4 dB and 2.5 deg).
+- test_the_margin_probe_diverges_beyond_the_delay_margin: the delay margin of margins'
+  sampled loop (``discrete_loop_margins``, as ``lvdyn margins``) at max qbar, slosh off
+  (with slosh the loop's gain crosses 0 dB four more times at the slosh resonance near
+  7.4 rad/s, and the rigid gain margin is taken at the first bending mode's phase
+  crossing: neither is the rigid body's alone; slosh off leaves one gain crossing, at
+  3.7 rad/s, a sixth of the first mode).  The issue's 30 %: 1.3 times the margin as extra
+  pitch delay must diverge (the attitude deviation from the nominal flight grows more than
+  10-fold from the second to the tenth second: measured 46) and 0.7 times stay bounded
+  (less than 2-fold: measured 0.6).
+- test_identify_response_recovers_a_known_discrete_loop: the analytic response
+  ``b / (z - a)`` of a first-order discrete system under the multi-sine on ramps, 1e-9
+  relative (the quadratic trend removes the ramps exactly and the transient is a^500 =
+  1e-23: rounding of the least squares only).
+- test_the_frequency_response_is_written_with_units: the datasets of the analysis equal the
+  run's identified response (exactly) with their units; the summary line.
+- test_a_probe_window_outside_stage_1_is_a_config_error: the key named.
 """
 
 from __future__ import annotations
@@ -50,8 +71,15 @@ from scipy.optimize import curve_fit
 import launcher_cli.analyses.trajectory as traj
 import launcher_cli.model.ascent as ASC
 from launcher_cli.config import load_config
+from launcher_cli.errors import ConfigError
 from launcher_cli.io.trajectory_plots import plot_flexible
-from launcher_cli.model.flexible import flex_tables, hermite_curvature
+from launcher_cli.model.flexible import (
+    conditions_along,
+    flex_tables,
+    hermite_curvature,
+    integrate,
+    prepare_flexible,
+)
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.earth import enu_basis, launch_state
@@ -69,8 +97,11 @@ from launcher_cli.physics.flight.flexible import (
     FlexModel,
     FlexParams,
     FlexTables,
+    identify_response,
+    multisine,
 )
 from launcher_cli.physics.flight.guidance import CoastLaw
+from launcher_cli.physics.margins.loop import discrete_loop_margins
 from launcher_cli.physics.pitch_loop import discrete_loop, open_plant, plant
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -294,3 +325,126 @@ def test_a_gust_drives_the_fins_to_their_rate_limit(tmp_path):
     assert any("RATE LIMIT reached" in line for line in out.summary)
     paths = plot_flexible(run, tmp_path, "png")
     assert any(p.name.endswith("flex_fins.png") and p.stat().st_size > 0 for p in paths)
+
+
+@pytest.fixture(scope="module")
+def max_qbar():
+    """The rigid ascent, its stage-1 compiled flight and the (whole-second) time of max
+    qbar."""
+    lc = load_config(CONFIGS / "launcher.yaml")
+    res = ASC.fly(lc)
+    best = (0.0, 0.0)
+    for seg in res.segments:
+        if seg.t[0] >= res.mission.t_bo1 - 1e-9:
+            break
+        tt = np.linspace(seg.t[0], seg.t[-1], 200)
+        o = seg.model.outputs(tt, np.array([seg.sol(x) for x in tt]))
+        i = int(np.argmax(o["qbar"]))
+        best = max(best, (float(o["qbar"][i]), float(tt[i])))
+    return res, res.segments[0].model, float(round(best[1]))
+
+
+def _window(res, fm, t0: float, t1: float, overrides: list[str]):
+    """The flexible model flown over [t0, t1] [s] from the rigid ascent's state (2 modes)."""
+    lx = load_config(CONFIGS / "launcher.yaml", ["analyses.trajectory.flexible.n_modes=2",
+                                                 "analyses.trajectory.flexible."
+                                                 "mode_interval_s=20", *overrides])
+    pb = prepare_flexible(lx.config, fm, res.state_at, t0, t1, res.state_at(t0))
+    return lx, integrate(pb)
+
+
+def _margins_loop(lx, fm, res, t: float):
+    """margins' sampled loop at time t: the flight point of the rigid ascent's conditions."""
+    st = lx.config.analyses.trajectory.flexible
+    c = conditions_along(fm, res.state_at, np.array([t]))
+    fp = flight_points(lx.config, c, st.n_modes, st.element_length_m, st.slosh)[0]
+    ap = autopilot_at(lx.config, fp)
+    return fp, ap, discrete_loop(fp, ap)
+
+
+def test_the_frequency_response_probe_measures_the_margins_loop(max_qbar, tmp_path):
+    res, fm, tq = max_qbar
+    omegas = [2.0, 3.5, 5.0]
+    lx, run = _window(res, fm, tq - 7, tq + 6, [
+        f"analyses.trajectory.excitation={{start_s: {tq - 6}, end_s: {tq + 6}, "
+        f"frequencies_rad_s: {omegas}, amplitude_deg: 0.1}}"])
+    fr = run.frequency_response
+    assert fr is not None and fr.time == pytest.approx(tq)
+    _, _, loop = _margins_loop(lx, fm, res, fr.time)
+    ref = loop.response(np.array(omegas))
+    np.testing.assert_allclose(fr.gain_db, 20 * np.log10(np.abs(ref)), atol=1.0)
+    dphi = np.degrees(np.angle(fr.response / ref))
+    assert np.all(np.abs(dphi) < 5.0), dphi
+
+
+def _growth(res, fm, tq: float, extra: list[str], nominal) -> float:
+    """The margin probe's divergence measure: the largest deviation of the sensed pitch
+    attitude from the nominal flight in the last second of the 10 s perturbation over that
+    in its second second (the first holds the switch-on transient)."""
+    t1 = tq + 10
+    _, r = _window(res, fm, tq - 1, t1, extra)
+    dev = np.abs(r.sensed[:, 0] - nominal.sensed[:, 0])
+    late = dev[(r.time >= t1 - 1) & (r.time < t1)].max()
+    early = dev[(r.time >= tq + 1) & (r.time < tq + 2)].max()
+    return float(late / early)
+
+
+def test_the_margin_probe_diverges_beyond_the_delay_margin(max_qbar):
+    res, fm, tq = max_qbar
+    base = ["analyses.trajectory.flexible.slosh=false"]
+    lx, nominal = _window(res, fm, tq - 1, tq + 10, base)
+    _, _, loop = _margins_loop(lx, fm, res, tq)
+    rep = discrete_loop_margins((loop.A, loop.B, loop.C, loop.D), loop.dt)
+    gains = [c for c in rep.crossings if c.kind == "gain"]
+    assert len(gains) == 1 and gains[0].omega < 0.5 * min(
+        m.omega for m in _margins_loop(lx, fm, res, tq)[0].modes)   # cleanly defined
+    assert rep.stable
+    dm = rep.delay_margin
+
+    def probe(f: float) -> list[str]:
+        return [*base, f"analyses.trajectory.loop_perturbation={{start_s: {tq}, end_s: "
+                f"{tq + 10}, extra_delay_s: {f * dm}}}"]
+
+    assert _growth(res, fm, tq, probe(1.3), nominal) > 10.0
+    assert _growth(res, fm, tq, probe(0.7), nominal) < 2.0
+
+
+def test_identify_response_recovers_a_known_discrete_loop():
+    dt, a, b = 0.02, 0.9, 0.3
+    omegas = np.array([1.3, 2.9, 6.1])
+    t = dt * np.arange(1500)
+    u = multisine(t, omegas, 1e-3) + 0.05 + 0.01 * t          # the probe on a slow trend
+    y = np.zeros_like(t)
+    for k in range(len(t) - 1):
+        y[k + 1] = a * y[k] + b * u[k]
+    c = -y + 1e-4 * (t - 10.0) ** 2                             # and a trend of its own
+    got = identify_response(t, u, c, omegas, 10.0, t[-1])
+    ref = b / (np.exp(1j * omegas * dt) - a)
+    # the ramp in u leaves a ramp in y that the quadratic removes exactly; the transient
+    # a^500 is 1e-23
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+def test_the_frequency_response_is_written_with_units():
+    lc = load_config(CONFIGS / "launcher.yaml", [
+        "analyses.trajectory.model=flexible", "analyses.trajectory.flexible.n_modes=2",
+        "analyses.trajectory.excitation={start_s: 45, end_s: 57, frequencies_rad_s: [2.0, "
+        "3.5], amplitude_deg: 0.1}"])
+    out = traj.run(lc)
+    fr = out.payload[0].flex.frequency_response
+    w = "/trajectory/frequency_response"
+    units = {k: out.datasets[f"{w}/{k}"].units for k in ("time", "omega", "gain_db",
+                                                          "phase_deg")}
+    assert units == {"time": "s", "omega": "rad s-1", "gain_db": "dB", "phase_deg": "deg"}
+    assert out.datasets[f"{w}/time"].data == pytest.approx(51.0)
+    np.testing.assert_array_equal(out.datasets[f"{w}/gain_db"].data,
+                                  20 * np.log10(np.abs(fr.response)))
+    assert any(line.startswith("frequency response at t = 51 s") for line in out.summary)
+
+
+def test_a_probe_window_outside_stage_1_is_a_config_error(max_qbar):
+    res, fm, tq = max_qbar
+    with pytest.raises(ConfigError, match="analyses.trajectory.loop_perturbation"):
+        _window(res, fm, tq - 1, tq + 1, [
+            f"analyses.trajectory.loop_perturbation={{start_s: {tq}, end_s: {tq + 5}, "
+            "gain_scale: 2.0}"])
