@@ -24,7 +24,7 @@ from overhead.
 
 ``agreement`` = largest relative difference between the two files' result arrays; it
 must be within the margin engine's accuracy (1e-9 relative, 1e-12 absolute: the
-agreement of its two engines, tests/test_campaigns.py), not 0, since the workers are other
+agreement of its two engines, tests/unit/test_campaigns.py), not 0, since the workers are other
 processes with another BLAS thread count; statuses must be equal."""
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ TABLE = ("analyses.margins.flight_points={time_s: [30.0, 72.0, 100.0], velocity_
          "[300.0, 938.0, 1600.0], dynamic_pressure_Pa: [30000.0, 45000.0, 20000.0], "
          "mach: [0.9, 2.9, 5.0]}")
 N = int(os.environ.get("BENCH_CAMPAIGN_N", "24"))
-#: the margin engine's accuracy (tests/test_campaigns.py)
+#: the margin engine's accuracy (tests/unit/test_campaigns.py)
 RTOL, ATOL = 1e-9, 1e-12
 
 

@@ -39,7 +39,7 @@ L, EI, M_L, NE, NM = 10.0, 2e7, 100.0, 2000, 10
 
 
 def _stepped() -> tuple[Segments, PointMasses]:
-    """tests/test_beam.py's STEPPED beam: three segments, three point masses."""
+    """tests/unit/test_beam.py's STEPPED beam: three segments, three point masses."""
     edges = np.array([0.0, 3.0, 7.0, 10.0])
     m, e = np.array([100.0, 60.0, 150.0]), np.array([2e7, 5e6, 3e7])
     pts = np.array([(2.0, 50.0, 3.0), (7.5, 80.0, 0.0), (10.0, 40.0, 1.0)])

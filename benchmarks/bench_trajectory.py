@@ -219,7 +219,7 @@ def main() -> None:
         return float(np.linalg.norm(pos - ref))
 
     # one ascent flown with each right-hand side (the reference is slow: rtol 1e-7), both
-    # by scipy's DOP853 (the fixed-step test is tests/test_trajectory.py)
+    # by scipy's DOP853 (the fixed-step test is tests/unit/test_trajectory.py)
     pos_f, n_f, wall_f = run(1e-7, integrator="scipy")
     pos_r, n_r, wall_r = run(1e-7, reference=True, integrator="scipy")
     ascent = {"rtol": 1e-7, "integrator": "scipy DOP853",

@@ -2,7 +2,7 @@
 filters and gains alone cannot meet it: bounds computed from the model's own flight points.
 
 Not part of the analysis; behind docs/filter-opt.md "The shipped vehicle".  Three bounds,
-each a function here (tested in tests/test_filter_bounds.py against an independent
+each a function here (tested in tests/unit/test_filter_bounds.py against an independent
 computation) and printed per slice by ``main``:
 
 1. **Rigid-body delay margin** (:func:`delay_margin_bound`).  The rigid pitch loop with

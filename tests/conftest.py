@@ -1,13 +1,58 @@
+"""Shared paths, fixtures and helpers of the test suite.
+
+``tests/unit/`` holds fast in-process tests of one module each; ``tests/integration/`` the
+tests that run the CLI (in a subprocess or typer's CliRunner), the make rules and whole
+analyses end to end.  Paths and the CLI helpers both use live here.
+"""
+
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+DATA = ROOT / "tests" / "data"
+LAUNCHER = str(CONFIGS / "launcher.yaml")
+AVUM = str(CONFIGS / "avum.yaml")
+#: the modes analysis at one time on a coarse mesh: a run in well under a second
+FAST_MODES = ["--set", "analyses.modes.times_s=[0.0]",
+              "--set", "analyses.modes.element_length_m=0.5"]
 
 
 @pytest.fixture
 def configs() -> Path:
     return CONFIGS
+
+
+def lvdyn(*args: str, cwd: Path | None = None, umask: int | None = None,
+          code: str | None = None) -> subprocess.CompletedProcess:
+    """Run the CLI (or ``code`` before it, e.g. a patch) in a fresh interpreter."""
+    pre = None if umask is None else (lambda: os.umask(umask))
+    prog = [sys.executable, "-c", (code or "") + "\nfrom launcher_cli.cli import main\n"
+            "import sys\nsys.argv[0] = 'lvdyn'\nmain()", *args]
+    return subprocess.run(prog, capture_output=True, text=True, cwd=cwd, preexec_fn=pre,
+                          check=False, timeout=600)
+
+
+def one_line(r: subprocess.CompletedProcess, *needles: str, bug: bool = False) -> str:
+    """The run printed exactly one line on stderr, no traceback, containing ``needles``.
+
+    Unless ``bug`` (a test of the internal-error report itself), the line is not the
+    internal error's "this is a bug" either."""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    assert bug or "this is a bug" not in r.stderr, r.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+def listing(d: Path) -> list[str]:
+    """The sorted names in directory ``d`` (empty when it does not exist)."""
+    return sorted(p.name for p in d.iterdir()) if d.exists() else []

@@ -1,6 +1,6 @@
 """Config keys that no analysis reads: a user who sets one gets a warning naming it.
 
-Every other schema field is read by at least one analysis (``tests/test_config_usage.py``
+Every other schema field is read by at least one analysis (``tests/unit/test_config_usage.py``
 checks that each field of the schema is either read somewhere in the package or listed here,
 so a new unread key cannot slip in silently).
 """

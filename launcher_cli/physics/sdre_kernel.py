@@ -19,7 +19,7 @@ step's time depend on how the machine's BLAS is built and threaded.  The Stein e
 of each Newton step is solved for the n (n + 1) / 2 independent entries of the symmetric
 P (21 unknowns for 6 states, against 36 for the full Kronecker form), the singular values
 of the rank test by one-sided Jacobi rotations (as accurate as LAPACK's SVD).
-Checked against the numpy implementation in ``tests/test_sdre.py``.
+Checked against the numpy implementation in ``tests/unit/test_sdre.py``.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ reference and the compiled right-hand side.
 The formulas and layer constants of ``fluids.ATMOSPHERE_1976`` (its layer bases in
 geopotential altitude, lapse rates, base temperatures and pressures, g0 and the Earth
 radius of the geopotential conversion), written out so that numba compiles them;
-tests/test_trajectory.py checks them against ``fluids`` itself and the published table.
+tests/unit/test_trajectory.py checks them against ``fluids`` itself and the published table.
 Above ``TOP`` (86 km) density and pressure are 0 (a clean vacuum for the ascent) and the
 temperature and speed of sound those of 86 km, so Mach stays defined; below 0 the
 sea-level state.

@@ -8,7 +8,7 @@ per-call Python overhead, on the same kernels (:mod:`~launcher_cli.physics.fligh
 The reference takes its tables as Python callables of time; here they are pre-sampled
 arrays, interpolated exactly as the reference interpolates them (``np.interp`` on the same
 nodes), so the two right-hand sides agree to rounding and the trajectory flown with either
-is the same (``tests/test_trajectory.py``: 1e-6 m and 1e-9 rad at the last solid burn-out):
+is the same (``tests/unit/test_trajectory.py``: 1e-6 m and 1e-9 rad at the last solid burn-out):
 
 - mass properties per phase (mass, CG, roll and transverse inertia at the phase's nodes; a
   phase holds [a, b); past the last phase its last row);

@@ -1,7 +1,7 @@
 """The geodetic inverse (numba): ECEF position to WGS-84 latitude, longitude and height,
 in closed form (Heikkinen 1982, as in Zhu 1994), on the constants of
 :mod:`launcher_cli.physics.earth`.  The one geodetic routine of the flight (the reference
-and the compiled right-hand side, the ground event); tests/test_trajectory.py checks it
+and the compiled right-hand side, the ground event); tests/unit/test_trajectory.py checks it
 against pymap3d's iterative inverse.
 """
 

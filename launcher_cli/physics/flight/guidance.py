@@ -17,7 +17,7 @@ and ``packed()``, its mode number and parameter vector for the compiled right-ha
 The vector's layout is the ``G_*`` indices below, used by the packers, by :func:`unpack`
 and by :func:`command_kernel`, the same laws compiled (numba) for
 :mod:`launcher_cli.physics.flight.compiled` and checked against the reference by
-``tests/test_trajectory.py``.
+``tests/unit/test_trajectory.py``.
 """
 
 from __future__ import annotations

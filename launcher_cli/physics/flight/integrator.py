@@ -21,7 +21,7 @@ Events known to the compiled loop (``EVENT_*``): the ground (geodetic altitude +
 always on), apogee (``r . v``), circular orbit (``|v_go| - cut-off``).  The two rounding
 differences from scipy are the order of the stage sums (dot products here are written as
 loops) and the same for the dense polynomial; an adaptive step sequence amplifies them to
-the integrator's own error level only (tests/test_trajectory.py).
+the integrator's own error level only (tests/unit/test_trajectory.py).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@ by every column of a table.
 
 :func:`locate` finds the interval, :func:`interp_at` interpolates in it with the arithmetic
 of numpy's C code (``arr_interp``: ``slope (x - xp[j]) + fp[j]``, the ends held), so the
-compiled tables and the reference's ``np.interp`` agree to the bit (tests/test_trajectory.py
+compiled tables and the reference's ``np.interp`` agree to the bit (tests/unit/test_trajectory.py
 checks it against ``np.interp``).
 """
 

@@ -3,7 +3,7 @@ and the compiled right-hand side, and the conversion from a rotation matrix the 
 state needs once (numpy).
 
 ``dq/dt = q (x) (0, omega) / 2`` with ``omega`` the body rate (:func:`quat_rate`);
-:func:`quat_to_dcm` the body-to-inertial rotation matrix.  tests/test_trajectory.py checks
+:func:`quat_to_dcm` the body-to-inertial rotation matrix.  tests/unit/test_trajectory.py checks
 them against scipy's ``Rotation``.
 """
 

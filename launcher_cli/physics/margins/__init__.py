@@ -34,7 +34,7 @@ width.  Sign changes of ``log |L|`` (gain) and of ``Im L / |L|`` with ``Re L < 0
 bracket the crossings, which are refined to machine precision (Illinois regula falsi in
 :func:`loop_margins`, safeguarded Newton in :func:`batch_margins`; the batch kernel also
 subdivides an interval whose end slopes point to a hidden pair of roots).  The two paths
-share nothing but the grid rule and find the same crossings (``tests/test_loop_margins.py``).
+share nothing but the grid rule and find the same crossings (``tests/unit/test_loop_margins.py``).
 
 *Stability.*  Closed-loop poles: eigenvalues of ``A - B (1 + D)^-1 C``, the delay in series
 as a Pade approximant whose order rises (from ``ceil(w delay / 2) + 1``, w the highest

@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 from pydantic import BaseModel
-from typer.testing import CliRunner
 
-from launcher_cli.cli import app
 from launcher_cli.config import schema
 from launcher_cli.config.usage import NOT_READ
 
-from .conftest import CONFIGS
+from ..conftest import ROOT
 
-PKG = Path(__file__).resolve().parents[1] / "launcher_cli"
+PKG = ROOT / "launcher_cli"
 
 
 def test_every_schema_field_is_read_or_listed_as_unread():
@@ -33,12 +30,3 @@ def test_every_schema_field_is_read_or_listed_as_unread():
                 if not re.search(r"\." + re.escape(f) + r"\b", src):
                     missing.append(f"{cls.__name__}.{f}")
     assert not missing, f"config keys no code reads: {missing}"
-
-
-def test_an_unread_key_is_a_warning_naming_it():
-    r = CliRunner().invoke(app, ["validate", str(CONFIGS / "launcher.yaml")])
-    assert r.exit_code == 0 and "warning" not in r.output      # the shipped config is clean
-    r = CliRunner().invoke(app, ["validate", str(CONFIGS / "launcher.yaml"), "--set",
-                                 "vehicle.aerodynamics.reference_length_m=3.0"])
-    assert r.exit_code == 0
-    assert "vehicle.aerodynamics.reference_length_m: no analysis reads this key" in r.output

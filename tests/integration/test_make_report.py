@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from ..conftest import ROOT
+
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
 
 PLAN = {("modes", "avum"), ("hopf-locus", "avum"), ("modes", "launcher"),

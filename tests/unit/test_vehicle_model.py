@@ -22,7 +22,7 @@ from launcher_cli.physics.propulsion import burned_fraction, stage_sequence
 
 @pytest.fixture(scope="module")
 def vehicle(configs=None):
-    from tests.conftest import CONFIGS
+    from ..conftest import CONFIGS
     return load_config(CONFIGS / "launcher.yaml").config.vehicle
 
 

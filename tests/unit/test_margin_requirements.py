@@ -31,7 +31,7 @@ from launcher_cli.analyses.margins.verify import failure_probability_upper
 from launcher_cli.config import load_config
 from launcher_cli.physics.margins import loop_margins
 
-from .conftest import CONFIGS
+from ..conftest import CONFIGS
 
 ONE = ("analyses.margins.flight_points={time_s: [72.0], velocity_m_s: [938.0], "
        "dynamic_pressure_Pa: [45000.0], mach: [2.9]}")

@@ -62,7 +62,7 @@ from launcher_cli.physics.pitch_loop import (
     unit_key,
 )
 
-from .conftest import CONFIGS
+from ..conftest import CONFIGS
 
 BIG = 1.0e15
 

@@ -30,7 +30,6 @@ import importlib.util
 import itertools
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,8 +37,10 @@ import pytest
 from launcher_cli.physics.margins import loop_margins
 from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, disperse, loop
 
+from ..conftest import ROOT
+
 _spec = importlib.util.spec_from_file_location(
-    "filter_opt_bound", Path(__file__).resolve().parents[1] / "scripts" / "filter_opt_bound.py")
+    "filter_opt_bound", ROOT / "scripts" / "filter_opt_bound.py")
 assert _spec is not None and _spec.loader is not None
 B = importlib.util.module_from_spec(_spec)
 sys.modules["filter_opt_bound"] = B

@@ -1,4 +1,7 @@
-"""Monte Carlo campaigns: sampler, statistics, serial vs Dask, resume, failures, CLI.
+"""In-process tests; the CLI runs of the same subject are in
+tests/integration/test_campaigns_cli.py.  The references and tolerances of both modules:
+
+Monte Carlo campaigns: sampler, statistics, serial vs Dask, resume, failures, CLI.
 
 Independent references: scipy.stats (binomtest intervals, spearmanr, truncnorm, kstest);
 the Gaussian-copula rank correlation rho_S = 6/pi arcsin(rho/2) (Kruskal 1958); numpy's
@@ -33,7 +36,6 @@ import h5py
 import numpy as np
 import pytest
 from scipy import stats
-from typer.testing import CliRunner
 
 from launcher_cli.analyses import margins as M
 from launcher_cli.analyses.campaign_cases import (
@@ -42,7 +44,6 @@ from launcher_cli.analyses.campaign_cases import (
 )
 from launcher_cli.analyses.margins import campaign as MC
 from launcher_cli.analyses.sdre_fos import sdre_plan
-from launcher_cli.cli import app
 from launcher_cli.config import load_config
 from launcher_cli.config.schema import Correlation, Dispersion
 from launcher_cli.io.campaign_h5 import CampaignFile, campaign_paths, campaign_store
@@ -50,9 +51,8 @@ from launcher_cli.model import campaign as C
 from launcher_cli.model.dispersions import dispersion_draws, dispersion_sample
 from launcher_cli.physics import statistics as S
 
-from .conftest import CONFIGS
+from ..conftest import CONFIGS
 
-runner = CliRunner()
 # one slice from a table, continuous loop only: a margins sample costs ~0.2 s
 TABLE = ("analyses.margins.flight_points={time_s: [72.0], velocity_m_s: [938.0], "
          "dynamic_pressure_Pa: [45000.0], mach: [2.9]}")
@@ -61,11 +61,6 @@ SDRE_TABLE = ("analyses.sdre_fos.plant.flight_points={time_s: [40.0, 51.0, 60.0]
               "velocity_m_s: [420.0, 534.47, 640.0], dynamic_pressure_Pa: [45000.0, "
               "52074.3, 48000.0], mach: [1.4, 1.811, 2.1], thrust_N: [2.3e6, 2255473.0, "
               "2.2e6]}")
-# a given pitch rate (no apogee shooting) and loose tolerances: an ascent in ~2 s
-ASCENT = ["mission.guidance.upper_pitch_rate_deg_s=-0.18", "analyses.trajectory.rtol=1e-6",
-          "analyses.trajectory.output_interval_s=2.0",
-          "mission.dispersions={thrust: {kind: normal, sigma_fraction: 0.01}, isp: "
-          "{kind: truncated_normal, sigma_fraction: 0.005, truncation_sigmas: 3.0}}"]
 
 
 
@@ -74,7 +69,7 @@ def run_campaign_file(plan, out_dir, config_yaml, command, resume=False, **kw):
     return C.run_campaign(plan, campaign_store(out_dir, plan, config_yaml, command, resume),
                           **kw)
 
-def _margins_plan(n=6, seed=3):
+def margins_plan(n=6, seed=3):
     loaded = load_config(CONFIGS / "launcher.yaml", CHEAP)
     return loaded, M.campaign_plan(loaded, n, seed)
 
@@ -176,18 +171,6 @@ def test_correlations_act_on_the_standard_normals():
     assert np.std(x[:, 1]) == pytest.approx(0.3, rel=5 / np.sqrt(2 * n))
 
 
-def test_a_non_positive_definite_correlation_is_a_config_error(tmp_path):
-    r = runner.invoke(app, ["validate", str(CONFIGS / "launcher.yaml"), "--set",
-                            "vehicle.dispersion_correlations=[{a: mass, b: normal_force_slope, "
-                            "rho: 0.9}, {a: normal_force_slope, b: control_effectiveness, rho: "
-                            "0.9}, {a: mass, b: control_effectiveness, rho: -0.9}]"])
-    assert r.exit_code == 2
-    assert "not positive definite" in r.output
-    r = runner.invoke(app, ["validate", str(CONFIGS / "launcher.yaml"), "--set",
-                            "vehicle.dispersion_correlations=[{a: mass, b: wind, rho: 0.5}]"])
-    assert r.exit_code == 2 and "'wind' is not a dispersion" in r.output
-
-
 def test_every_ascent_dispersion_changes_the_dispersed_config():
     loaded = load_config(CONFIGS / "launcher.yaml", [
         "mission.atmosphere.wind={altitude_m: [0.0, 10000.0], east_m_s: [5.0, 30.0], "
@@ -243,7 +226,7 @@ def test_serial_and_two_worker_cluster_give_identical_files(tmp_path, cluster_cl
     OPENBLAS_NUM_THREADS=1 there) and so round differently: bit-identity is not a property
     of the campaign.  A verdict could only flip for a margin within rounding of its limit;
     the nearest here is 1.9e-3 dB from it (bending_1 of sample 0)."""
-    loaded, plan = _margins_plan(6)
+    loaded, plan = margins_plan(6)
     yaml = loaded.resolved_yaml()
     a = run_campaign_file(plan, tmp_path / "serial", yaml, "x", workers=1, chunk=4)
     b = run_campaign_file(plan, tmp_path / "dask", yaml, "x", client=cluster_client, chunk=1)
@@ -367,7 +350,7 @@ class _Stop(KeyboardInterrupt):
 def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, monkeypatch):
     """Serial runs in this process: each sample is the same sequence of operations whatever
     the chunking and the interruption, so the files are bit-identical."""
-    loaded, plan = _margins_plan(6)
+    loaded, plan = margins_plan(6)
     yaml = loaded.resolved_yaml()
     full = run_campaign_file(plan, tmp_path / "full", yaml, "x", workers=1, chunk=2)
 
@@ -407,7 +390,7 @@ def test_a_failed_write_leaves_the_campaign_resumable(tmp_path, monkeypatch):
     from launcher_cli.errors import AnalysisError
     from launcher_cli.io import campaign_h5 as H
 
-    loaded, plan = _margins_plan(6)
+    loaded, plan = margins_plan(6)
     yaml = loaded.resolved_yaml()
     full = run_campaign_file(plan, tmp_path / "full", yaml, "x", workers=1, chunk=2)
     real_savez, calls = np.savez, []
@@ -443,7 +426,7 @@ def test_a_failed_write_leaves_the_campaign_resumable(tmp_path, monkeypatch):
 
 
 def test_resume_of_another_campaign_is_refused(tmp_path):
-    loaded, plan = _margins_plan(4)
+    loaded, plan = margins_plan(4)
     with pytest.raises(KeyboardInterrupt):
         run_campaign_file(plan, tmp_path, loaded.resolved_yaml(), "x", workers=1, chunk=1,
                           progress=lambda d, t, w: (_ for _ in ()).throw(_Stop()) if d else 0)
@@ -453,46 +436,12 @@ def test_resume_of_another_campaign_is_refused(tmp_path):
                           workers=1)
 
 
-def test_a_failing_sample_is_recorded_and_the_campaign_exits_1(tmp_path, monkeypatch):
-    _, plan = _margins_plan(5)
-    bad = plan.values(2)
-    real = MC._campaign_sample
-
-    def flaky(ctx, vals):
-        if vals == bad:
-            raise np.linalg.LinAlgError("singular matrix in sample two")
-        return real(ctx, vals)
-
-    monkeypatch.setattr(MC, "_campaign_sample", flaky)
-    args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path), "--seed", "3",
-            "--monte-carlo", "5", "--workers", "1", "--no-plots"]
-    for s in CHEAP:
-        args += ["--set", s]
-    r = runner.invoke(app, args)
-    assert r.exit_code == 1, r.output
-    assert "sample 2: LinAlgError: singular matrix in sample two" in r.output
-    assert "1 of 5 samples failed" in r.output
-    assert "P(stable) = " in r.output and "worst sample" in r.output
-    with h5py.File(tmp_path / "margins_campaign.h5", "r") as f:
-        assert f.attrs["complete"] == 1
-        assert list(f["/campaign/status"][()]) == [1, 1, 2, 1, 1]
-        assert "singular matrix" in f["/campaign/error"][2].decode()
-        assert np.isnan(f["/campaign/results/phase_margin"][2]).all()
-        # a computed sample has its margins (the aero GM exists for every sample here; a
-        # dispersed crossover inside a mode band leaves the rigid PM undefined, as margins says)
-        assert np.isnan(f["/campaign/results/aero_gain_margin"][2]).all()
-        assert np.isfinite(f["/campaign/results/aero_gain_margin"][3]).all()
-        assert f["/campaign/statistics/n_ok"][()] == 4
-        p = f["/campaign/statistics/probability"][()]
-        assert np.all((p >= 0) & (p <= 1))
-
-
 def _raises_outside_the_sample_guard(ctx, samples):
     raise RuntimeError("the whole chunk broke")
 
 
 def test_a_chunk_that_raises_fails_its_samples_not_the_campaign(tmp_path, cluster_client):
-    loaded, plan = _margins_plan(4)
+    loaded, plan = margins_plan(4)
     plan.evaluate = _raises_outside_the_sample_guard
     for kw in ({"workers": 1}, {"client": cluster_client}):
         out = run_campaign_file(plan, tmp_path / str(len(kw)) / next(iter(kw)),
@@ -500,46 +449,6 @@ def test_a_chunk_that_raises_fails_its_samples_not_the_campaign(tmp_path, cluste
         assert out.n_failed == 4
         assert all("task failed: RuntimeError: the whole chunk broke" in m
                    for _, m in out.errors)
-
-
-# ----------------------------------------------------------------------------- analyses
-
-def test_trajectory_campaign_through_the_cli(tmp_path):
-    # the mission's dispersions only (the parameter names checked below); that the
-    # vehicle's keys act on the ascent is tested above, and the shipped vehicle's
-    # dispersions fly (docs/campaigns.md: 8 of 8 samples reach orbit)
-    args = ["trajectory", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
-            "--monte-carlo", "2", "--workers", "1", "--quiet", "--set", "vehicle.dispersions={}"]
-    for s in ASCENT:
-        args += ["--set", s]
-    r = runner.invoke(app, args)
-    assert r.exit_code == 0, r.output
-    with h5py.File(tmp_path / "trajectory_campaign.h5", "r") as f:
-        names = [x.decode() for x in f["/campaign/parameter_names"][()]]
-        assert names == ["thrust", "isp"]
-        per = f["/campaign/results/perigee_altitude"][()]
-        q = f["/campaign/results/max_dynamic_pressure"][()]
-        assert np.all(f["/campaign/status"][()] == 1)
-        assert abs(per[0] - per[1]) > 1e3 and np.all((q > 2e4) & (q < 1e5))
-        assert f["/campaign/statistics/percentiles"].shape == (9, len(S.PERCENTILES))
-    assert sorted(p.name for p in tmp_path.glob("*.png"))[0].startswith("trajectory_campaign")
-
-
-def test_resume_without_a_partial_campaign_is_bad_input(tmp_path):
-    args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
-            "--monte-carlo", "2", "--workers", "1", "--resume"]
-    for s in CHEAP:
-        args += ["--set", s]
-    r = runner.invoke(app, args)
-    assert r.exit_code == 2 and "no partial campaign to resume" in r.output
-
-
-def test_wind_dispersion_without_a_wind_profile_is_bad_input(tmp_path):
-    r = runner.invoke(app, ["trajectory", str(CONFIGS / "launcher.yaml"), "--out",
-                            str(tmp_path), "--monte-carlo", "2", "--set",
-                            "mission.dispersions={wind: {kind: normal, sigma_fraction: 0.2}}"])
-    assert r.exit_code == 2 and "no wind profile" in r.output
-    assert not list(tmp_path.glob("*.h5"))
 
 
 def test_sdre_campaign_samples_are_the_analysis_dispersion_cases():
@@ -550,7 +459,7 @@ def test_sdre_campaign_samples_are_the_analysis_dispersion_cases():
     sets = [SDRE_TABLE, "analyses.sdre_fos.duration_s=1.0", "analyses.sdre_fos.command=null",
             "analyses.sdre_fos.seed=3"]
     plan = sdre_plan(load_config(CONFIGS / "launcher.yaml", sets), 2, 3)
-    _, mplan = _margins_plan(2, seed=3)
+    _, mplan = margins_plan(2, seed=3)
     for i in range(2):
         mv = mplan.values(i)
         assert plan.values(i) == {k: mv[k] for k in plan.parameter_names}
@@ -588,27 +497,6 @@ def test_control_effectiveness_changes_the_ascent():
         ends.append(res.state_at(res.segments[-1].t[-1]))
     moved = float(np.linalg.norm(ends[1][:3] - ends[0][:3]))
     assert moved > 1e3, moved
-
-
-def test_a_bad_scheduler_address_is_bad_input_and_writes_nothing(tmp_path):
-    """A malformed --scheduler is exit 2 naming the flag, before any partial file exists
-    (a partial file would block the next run)."""
-    args = ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path / "o"),
-            "--monte-carlo", "2", "--scheduler", "notaurl", "--no-plots"]
-    for s in CHEAP:
-        args += ["--set", s]
-    r = runner.invoke(app, args)
-    assert r.exit_code == 2 and "--scheduler 'notaurl'" in r.output, r.output
-    assert not list(tmp_path.rglob("*.h5"))
-
-
-@pytest.mark.parametrize("flag", [["--workers", "2"], ["--resume"], ["--chunk", "3"],
-                                  ["--scheduler", "tcp://127.0.0.1:1"]])
-def test_campaign_flags_without_monte_carlo_are_bad_input(tmp_path, flag):
-    r = runner.invoke(app, ["trajectory", str(CONFIGS / "launcher.yaml"), "--out",
-                            str(tmp_path), *flag])
-    assert r.exit_code == 2 and "need --monte-carlo" in r.output, r.output
-    assert not list(tmp_path.iterdir())
 
 
 def test_a_truncated_normal_vertex_stays_inside_its_support():

@@ -1,4 +1,7 @@
-"""``lvdyn filter-opt``: known answer, C1/C2 from poles and zeros, reproducibility, closing
+"""In-process tests; the CLI runs of the same subject are in
+tests/integration/test_filter_opt_cli.py.  The references and tolerances of both modules:
+
+``lvdyn filter-opt``: known answer, C1/C2 from poles and zeros, reproducibility, closing
 the design loop through ``lvdyn margins``, validation outside the design set, bad input.
 
 Tolerances and equalities:
@@ -23,22 +26,16 @@ Tolerances and equalities:
 
 from __future__ import annotations
 
-import h5py
 import numpy as np
 import pytest
-import yaml
-from typer.testing import CliRunner
 
 from launcher_cli.analyses import filter_opt as FO
 from launcher_cli.analyses import margins as M
-from launcher_cli.cli import app
 from launcher_cli.config.schema import FilterOptSettings, MarginRequirements, MarginsSettings
 from launcher_cli.physics.filter_design import DesignSpace
 from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Mode, Section, disperse
 
-from .conftest import CONFIGS
-
-runner = CliRunner()
+from ..conftest import CONFIGS
 
 # ----------------------------------------------------------------------------- known answer
 # A rigid vehicle theta/delta = mu_c / (s^2 - mu_alpha) (mu_alpha = 1 s^-2, mu_c = 5 s^-2),
@@ -205,150 +202,6 @@ def test_batched_inner_evaluation_equals_the_single_loop_margins(single_mode):
             assert np.isfinite(a) == np.isfinite(b)
             if np.isfinite(a):
                 assert b == pytest.approx(a, abs=1e-6)
-
-
-# ----------------------------------------------------------------------------- the CLI run
-
-TABLE = ("analyses.margins.flight_points={time_s: [30.0, 72.0], velocity_m_s: [300.0, 938.0],"
-         " dynamic_pressure_Pa: [30000.0, 45000.0], mach: [0.9, 2.9]}")
-SMALL = ["--set", TABLE, "--set", "analyses.margins.times_s=null",
-         "--set", "analyses.margins.discrete=false",
-         "--set", "vehicle.dispersions={control_effectiveness: {kind: uniform, "
-                  "range_fraction: 0.3}, bending_frequency: {kind: uniform, "
-                  "range_fraction: 0.15}}",
-         "--set", "analyses.filter_opt={popsize: 3, maxiter: 2, polish_maxiter: 2, "
-                  "pareto_weights: [0.5], bending_sweep_points: 2, check_cases: "
-                  "[{bending_frequency: 0.3}], free_gains: true}"]
-
-
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("filter_opt")
-    r = runner.invoke(app, ["filter-opt", str(CONFIGS / "launcher.yaml"), "--out", str(out),
-                            "--allow-infeasible", "--no-plots", *SMALL])
-    assert r.exit_code == 0, r.output
-    return out, r.output
-
-
-def test_results_contract_and_margins_layout(run_dir):
-    out, _ = run_dir
-    with h5py.File(out / "filter-opt.h5") as f, h5py.File(out / "filter-opt.h5") as g:
-        for k in ("x", "attitude/zeros", "attitude/poles", "rate/zeros", "rate/poles",
-                  "history/objective", "pareto/weight", "pareto/rigid_excess"):
-            assert f"/filter-opt/{k}" in f, k
-        assert f["/filter-opt/attitude/zeros"].dtype.kind == "c"
-        for tag in ("before", "after"):
-            m = f[f"/filter-opt/margins_{tag}"]
-            nt, nc = len(m["time"][()]), len(m["case_names"][()])
-            for name in M.MARGIN_NAMES:
-                assert m[name].shape == (nt, nc)
-            assert m["pass"].shape[:2] == (nt, nc)
-            assert "slices/0/A" in m
-        del g
-
-
-def test_c1_c2_hold_from_the_returned_poles_and_zeros(run_dir):
-    """C1: every returned zero and pole in the open left half-plane.  C2: F(j w) rebuilt from
-    the poles and zeros alone (unit DC gain) at each design case's and each margins case's
-    rigid crossover: phase lag <= 10 deg, |gain| <= 1 dB."""
-    out, _ = run_dir
-    with h5py.File(out / "filter-opt.h5") as f:
-        wc = np.concatenate([f["/filter-opt/design_cases/exact_after/crossover_frequency"][()],
-                             f["/filter-opt/margins_after/crossover_frequency"][()].ravel()])
-        feasible_c2 = "C2" not in run_dir[1]
-        for which in ("attitude", "rate"):
-            z, p = f[f"/filter-opt/{which}/zeros"][()], f[f"/filter-opt/{which}/poles"][()]
-            assert np.all(z.real < 0) and np.all(p.real < 0)
-            w = wc[np.isfinite(wc)]
-            s = 1j * w[:, None]
-            resp = np.prod((s - z) / (s - p), axis=1) * np.real(np.prod(-p) / np.prod(-z))
-            lag = -np.degrees(np.angle(resp))
-            gain = 20 * np.log10(np.abs(resp))
-            if feasible_c2:
-                assert lag.max() <= 10.0 + 0.5 and np.abs(gain).max() <= 1.0 + 0.1
-
-
-def test_filters_yaml_closes_the_loop_through_lvdyn_margins(run_dir, tmp_path):
-    """``lvdyn margins`` with the written filters and gain schedule (free_gains) reproduces
-    filter-opt's margins_after."""
-    out, _ = run_dir
-    filt = yaml.safe_load((out / "filters.yaml").read_text())
-    flow = yaml.safe_dump(filt, default_flow_style=True, width=10_000).strip()
-    gains = yaml.safe_load((out / "gains.yaml").read_text())
-    shipped = yaml.safe_load((CONFIGS / "vehicles" / "small_solid.yaml").read_text())
-    shipped = shipped["autopilot"]["gains"]
-    # the two slices (30 s, 72 s) sit on schedule points 1 and 5: exactly those are free
-    with h5py.File(out / "filter-opt.h5") as f:
-        names = [n.decode() if isinstance(n, bytes) else n for n in f["/filter-opt/x_names"][()]]
-        np.testing.assert_array_equal(f["/filter-opt/gains/attitude"][()], gains["attitude"])
-    assert sorted(n for n in names if n.startswith("gains.")) == [
-        "gains.1.attitude", "gains.1.rate", "gains.5.attitude", "gains.5.rate"]
-    for k in ("attitude", "rate"):
-        moved = [i for i, (a, b) in enumerate(zip(gains[k], shipped[k], strict=True)) if a != b]
-        assert set(moved) <= {1, 5}
-    assert gains != {k: shipped[k] for k in gains}            # the design moved some gain
-    gflow = yaml.safe_dump(gains, default_flow_style=True, width=10_000).strip()
-    r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
-                            "--quiet", "--no-plots", *SMALL[:8],
-                            "--set", f"vehicle.autopilot.filters={flow}",
-                            "--set", f"vehicle.autopilot.gains={gflow}"])
-    assert r.exit_code == 0, r.output
-    with h5py.File(out / "filter-opt.h5") as f, h5py.File(tmp_path / "margins.h5") as g:
-        for name in (*M.MARGIN_NAMES, "mode_peak_gain"):
-            np.testing.assert_allclose(g[f"/margins/{name}"][()],
-                                       f[f"/filter-opt/margins_after/{name}"][()],
-                                       rtol=1e-9, atol=1e-9, equal_nan=True)
-        np.testing.assert_array_equal(g["/margins/pass"][()],
-                                      f["/filter-opt/margins_after/pass"][()])
-
-
-def test_check_cases_table_is_printed_and_infeasible_exits_3(run_dir, tmp_path):
-    """The one rule for a missed requirement (errors.RequirementMissed): exit 3 with
-    --fail-on-violation, after the results are written; 0 without it."""
-    _, text = run_dir
-    assert "validation outside the design set" in text and "bending_frequency=+0.3" in text
-    r = runner.invoke(app, ["filter-opt", str(CONFIGS / "launcher.yaml"), "--out",
-                            str(tmp_path), "--quiet", "--no-plots", "--fail-on-violation",
-                            *SMALL])
-    if "the optimised filters meet every requirement" in text:
-        assert r.exit_code == 0
-    else:                                         # the shipped gains cannot meet every one
-        assert r.exit_code == 3 and "requirement missed" in r.output
-        assert (tmp_path / "filter-opt.h5").exists()
-
-
-@pytest.mark.parametrize("sets,text", [
-    (["analyses.filter_opt.bounds={attitude.0.wn_rad_s: [50.0, 20.0]}"],
-     "x_l = 50.0 > x_u = 20.0"),
-    (["analyses.filter_opt.free=[attitude.3.wn_rad_s]"], "is not a filter parameter"),
-    (["analyses.filter_opt.free=[attitude.0.omega]"], "is not a filter parameter"),
-    (["analyses.filter_opt.bounds={attitude.0.wn_rad_s: [40.0, 60.0]}"],
-     "outside its bounds"),
-    (["analyses.filter_opt.check_cases=[{bendy: 0.1}]"], "unknown key"),
-    (["analyses.filter_opt.free=[gains.9.rate]"], "nor a schedule gain (gains.0..8"),
-    (["analyses.filter_opt.free=[gains.1.integral]"], "is not a filter parameter"),
-    (["analyses.filter_opt.bounds={gains.1.rate: [100.0, 200.0]}",
-      "analyses.filter_opt.free_gains=true"], "is outside its bounds [100, 200]"),
-])
-def test_bad_input_exit_2(tmp_path, sets, text):
-    args = ["filter-opt", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path), "--quiet"]
-    for s in sets:
-        args += ["--set", s]
-    r = runner.invoke(app, args)
-    assert r.exit_code == 2, r.output
-    assert text in r.output and "analyses.filter_opt" in r.output
-    assert "line" in r.output or "--set" in r.output
-    assert not (tmp_path / "filter-opt.h5").exists()
-
-
-def test_filter_opt_file_opens_as_labelled_arrays(run_dir):
-    """The results contract (issue 11): xarray + h5netcdf open every group of the file."""
-    from .test_hardening import open_groups
-
-    out, _ = run_dir
-    g = open_groups(out / "filter-opt.h5")
-    assert g["/filter-opt/margins_after"]["phase_margin"].dims == ("time", "case_names")
-    assert "/filter-opt/history" in g
 
 
 def test_design_cases_and_verification_vehicles_are_disjoint():

@@ -43,7 +43,7 @@ from launcher_cli.physics.pitch_loop import (
     sections_response,
 )
 
-from .conftest import CONFIGS
+from ..conftest import CONFIGS
 
 MAXQ = Conditions(72.0, 938.0, 45000.0, 2.9)
 
@@ -98,7 +98,7 @@ def test_bending_generalised_force_and_sensor_slopes(fp72):
     """Each mode is driven by Z(x_fin) F / M_i per unit deflection and seen by the IMU with its
     slope (the paper's Eq. 14 with the point force of REFERENCES.md, C-BEND; sensor equation).
     The pendulums' hinge coupling is off here: it puts the pendulum accelerations into the
-    mode's row (tested in tests/test_uncertainty.py)."""
+    mode's row (tested in tests/unit/test_uncertainty.py)."""
     fp72 = replace(fp72, slosh_bending=False)
     sys = plant(fp72)
     for md in fp72.modes:

@@ -62,6 +62,8 @@ from launcher_cli.physics.margins import (
     loop_margins,
 )
 
+from ..conftest import DATA
+
 MU_A, MU_C, W_A, Z_A, KA, KR = 3.38, 4.56, 70.0, 0.7, 1.5, 0.4
 S = control.tf("s")
 ACT = W_A**2 / (S**2 + 2 * Z_A * W_A * S + W_A**2)
@@ -505,9 +507,8 @@ def test_marginal_closed_loop_pole_does_not_contradict_the_nyquist_count():
     the pole count calls it marginal, the Nyquist count on the axis includes it. Pade orders
     2-26 (python-control) and a 2e6-point brute-force Nyquist sum agree on that; the verdict
     is stable with the marginal pair named, not a MarginsError."""
-    from pathlib import Path
 
-    z = np.load(Path(__file__).parent / "data" / "marginal_slosh_loop.npz")
+    z = np.load(DATA / "marginal_slosh_loop.npz")
     delay = float(z["delay"]) * float(z["dscale"])
     modes = {f"m{i}": float(w) for i, w in enumerate(z["modes"])}
     rep = loop_margins((z["A"], z["B"], z["C"], z["D"]), delay, modes=modes,

@@ -9,7 +9,7 @@ test: reference, tolerance, why
   the front spread over most of it (f1 from below 0.1 to above 3 of its 0..4).
 - test_non_dominated_is_the_pairwise_rule: a brute-force double loop over random points.
 - test_filter_front_points_are_mutually_non_dominated: the filter front of the single-mode
-  problem (tests/test_filter_opt.py) checked pair by pair (exact comparisons: the rule has
+  problem (tests/unit/test_filter_opt.py) checked pair by pair (exact comparisons: the rule has
   no tolerance); and each point's objectives recomputed from its design by ``score``
   (equal: the same deterministic evaluation).
 """

@@ -1,4 +1,7 @@
-"""Hopf locus against brute force; the shipped example's drain-out behaviour; bad input.
+"""In-process tests; the CLI runs of the same subject are in
+tests/integration/test_hopf_cli.py.  The references and tolerances of both modules:
+
+Hopf locus against brute force; the shipped example's drain-out behaviour; bad input.
 
 Tolerances against a reference (u = machine epsilon):
 
@@ -20,16 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from launcher_cli.analyses.hopf import build_slosh_vehicle, compute_hopf
-from launcher_cli.cli import app
 from launcher_cli.config import load_config
 from launcher_cli.physics.continuation import newton_point
 from launcher_cli.physics.hopf import eigen_at, hopf_test_function, max_real
-from tests.conftest import CONFIGS
 
-runner = CliRunner()
+from ..conftest import CONFIGS
 
 
 @pytest.fixture(scope="module")
@@ -136,36 +136,6 @@ def test_map_matches_pointwise_eigenvalues(example):
     i, j = 3, 7
     ev = eigen_at(sv, np.array([res.map_eps[i], res.map_eps[j]]))
     assert res.map_max_real[j, i] == pytest.approx(ev.real.max(), abs=1e-14)
-
-
-@pytest.mark.parametrize("override, code, text", [
-    ("vehicle.upper_module.tanks.0.fill_fraction=1.2", 2, "fill_fraction"),
-    ("vehicle.upper_module.tanks.1.bottom_station_m=9.0", 2, "outside the upper module"),
-    ("analyses.hopf.path.1.eps=[1.1, 0.0]", 2, "must stay in the square"),
-    ("vehicle.autopilot.upper_module=null", 2, "autopilot.upper_module"),
-])
-def test_bad_input_exit_2(tmp_path, override, code, text):
-    r = runner.invoke(app, ["hopf", str(CONFIGS / "avum.yaml"), "--out", str(tmp_path),
-                            "--set", override])
-    assert r.exit_code == code, r.output
-    assert text in r.output
-    assert not (tmp_path / "hopf-locus.h5").exists()
-
-
-def test_no_equilibrium_exits_1(tmp_path):
-    """Zero attitude gain with a disturbance moment: no equilibrium exists."""
-    r = runner.invoke(app, ["hopf", str(CONFIGS / "avum.yaml"), "--out", str(tmp_path),
-                            "--set", "vehicle.autopilot.upper_module.attitude_gain_N_m_per_rad=0",
-                            "--set", "vehicle.autopilot.upper_module.disturbance_moment_N_m=5"])
-    assert r.exit_code == 1, r.output
-    assert "equilibrium" in r.output and "eps =" in r.output
-    assert not (tmp_path / "hopf-locus.h5").exists()
-
-
-def test_launcher_without_tanks_names_the_key(tmp_path):
-    r = runner.invoke(app, ["hopf", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
-                            "--set", "vehicle.upper_module.tanks=[]"])
-    assert r.exit_code == 2 and "vehicle.upper_module.tanks" in r.output
 
 
 def test_pendulum_table_reproduces_the_sp106_path():

@@ -30,7 +30,8 @@ from launcher_cli.cli import app
 from launcher_cli.io.h5 import write_results
 from launcher_cli.io.report import build_report, command_config
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+from ..conftest import CONFIGS
+
 runner = CliRunner()
 
 # the shipped configs, reduced: (subcommand, config, overrides)

@@ -23,7 +23,7 @@ from launcher_cli.config import load_config
 from launcher_cli.model.conditions import phase_times
 from launcher_cli.model.mass import stage_times
 
-from .conftest import CONFIGS
+from ..conftest import CONFIGS
 
 
 def test_phase_times_cover_the_phase():

@@ -28,7 +28,6 @@ test: reference, tolerance, why
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,7 +46,7 @@ from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.margins import batch_sampled_margins, zoh_modal
 from launcher_cli.physics.pitch_loop import discrete_controller, discrete_loop, disperse, open_plant
 
-ROOT = Path(__file__).resolve().parents[1]
+from ..conftest import ROOT
 
 
 def _small_plant() -> tuple[np.ndarray, np.ndarray, np.ndarray]:

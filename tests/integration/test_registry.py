@@ -41,7 +41,8 @@ from launcher_cli.io.report import ANALYSES as REPORT_ANALYSES
 from launcher_cli.io.report import build_report
 from launcher_cli.io.report_sections import READERS
 
-ROOT = Path(__file__).resolve().parents[1]
+from ..conftest import ROOT
+
 runner = CliRunner()
 OTHER_COMMANDS = {"validate", "show", "report", "compare"}
 

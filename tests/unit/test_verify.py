@@ -18,8 +18,6 @@ test: reference, tolerance, why
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.stats import binom
@@ -34,7 +32,7 @@ from launcher_cli.config import load_config
 from launcher_cli.model.flight_point import vehicle_dispersions
 from launcher_cli.physics.pitch_loop import disperse
 
-ROOT = Path(__file__).resolve().parents[1]
+from ..conftest import ROOT
 
 
 @pytest.mark.parametrize(("k", "n"), [(0, 100), (1, 2000), (7, 2000), (30, 300)])
