@@ -91,7 +91,9 @@ HISTORY_UNITS = {
 def _samples(res: TrajectoryResult, dt: float) -> tuple[F, F, list[tuple[Model, slice]]]:
     """Time samples of every segment (one per time stamp, see :class:`TrajectoryHistory`)
     with the model each was flown with."""
-    ts, ys, models = [], [], []
+    ts: list[F] = []
+    ys: list[F] = []
+    models: list[tuple[Model, slice]] = []
     n_done = 0
     for s in res.segments:
         n = max(2, int(np.ceil((s.t[-1] - s.t[0]) / dt)) + 1)
@@ -125,7 +127,7 @@ def _reference_outputs(fm: FlightModel, ts: F, ys: F) -> dict[str, F]:
                "v_rel_x": vr[0], "v_rel_y": vr[1], "v_rel_z": vr[2], "x_body_x": c[0, 0],
                "x_body_y": c[1, 0], "x_body_z": c[2, 0], "rho": d["rho"], "p": d["p"]}
         for k, val in row.items():
-            cols.setdefault(k, []).append(float(val))  # type: ignore[arg-type]
+            cols.setdefault(k, []).append(float(val))
     return {k: np.asarray(val) for k, val in cols.items()}
 
 
@@ -184,7 +186,7 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
             "thrust", "mu_alpha", "mu_c_fins", "mu_c_jets", "altitude"]
     out: dict[str, list[float]] = {k: [] for k in keys}
     tanks = v.upper_module.tanks if v.upper_module else []
-    prop = {tk.name: [] for tk in tanks}
+    prop: dict[str, list[float]] = {tk.name: [] for tk in tanks}
     tt = np.array([float(np.clip(t, 0.0, min(res.t_end, ms.t_last))) for t in times])
     d = _ascent_outputs(ms, tt, np.array([res.state_at(t) for t in tt]).reshape(-1, 15))
     s_ref = v.aerodynamics.reference_area_m2 if v.aerodynamics else 0.0
@@ -208,6 +210,6 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
             prop[tk.name].append(tk.density_kg_m3 * np.pi * tk.radius_m**2 * tk.height_m *
                                  tk.fill_fraction)
     res_out = {k: np.asarray(vv) for k, vv in out.items()}
-    for k, vv in prop.items():
-        res_out[f"propellant/{k}"] = np.asarray(vv)
+    for name, vv in prop.items():
+        res_out[f"propellant/{name}"] = np.asarray(vv)
     return res_out

@@ -285,8 +285,9 @@ def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] |
             raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
                               f"analyses.margins.times_s: t = {x} s is outside the flight in "
                               f"{path} ({lo:.1f} to {hi:.1f} s)")
-        conds.append(Conditions(float(x), *(float(np.interp(x, t, hist[k])) for k in (
-            "relative_speed", "dynamic_pressure", "mach", "thrust"))))
+        vel, qbar, mach, thrust = (float(np.interp(x, t, hist[k])) for k in (
+            "relative_speed", "dynamic_pressure", "mach", "thrust"))
+        conds.append(Conditions(float(x), vel, qbar, mach, thrust))
     return conds, f"trajectory file {path}"
 
 
@@ -346,9 +347,10 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
                         f"{loaded.where('analyses', 'margins', 'times_s')}: analyses.margins."
                         f"times_s: t = {x} s is outside analyses.margins.flight_points "
                         f"({fp.time_s[0]} to {fp.time_s[-1]} s)")
+                vel, qbar, mach = (float(np.interp(x, fp.time_s, vals)) for vals in (
+                    fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach))
                 conds.append(Conditions(
-                    x, *(float(np.interp(x, fp.time_s, vals)) for vals in (
-                        fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach)),
+                    x, vel, qbar, mach,
                     None if fp.thrust_N is None else float(np.interp(x, fp.time_s,
                                                                      fp.thrust_N))))
             return conds, "analyses.margins.flight_points"
@@ -398,9 +400,9 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
         x = float(t[int(np.argmax(hist["dynamic_pressure"]))]) if time is None else time
         if not float(t[0]) <= x <= float(t[-1]):
             raise ConfigError(f"{key}: t = {x} s is outside the flight in {trajectory}")
-        return Conditions(x, *(float(np.interp(x, t, hist[k])) for k in (
-            "relative_speed", "dynamic_pressure", "mach", "thrust"))), \
-            f"trajectory file {trajectory}"
+        vel, qbar, mach, thrust = (float(np.interp(x, t, hist[k])) for k in (
+            "relative_speed", "dynamic_pressure", "mach", "thrust"))
+        return Conditions(x, vel, qbar, mach, thrust), f"trajectory file {trajectory}"
     if table is not None:
         tt = table.time_s
         if time is None:
@@ -411,10 +413,10 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
             if not tt[0] <= x <= tt[-1]:
                 raise ConfigError(f"{key}: t = {x} s is outside the flight_points table "
                                   f"({tt[0]} to {tt[-1]} s)")
-        vals = [float(np.interp(x, tt, v)) for v in (table.velocity_m_s,
-                                                     table.dynamic_pressure_Pa, table.mach)]
-        thrust = None if table.thrust_N is None else float(np.interp(x, tt, table.thrust_N))
-        return Conditions(float(x), *vals, thrust), "the flight_points table"
+        vel, qbar, mach = (float(np.interp(x, tt, v)) for v in (
+            table.velocity_m_s, table.dynamic_pressure_Pa, table.mach))
+        th = None if table.thrust_N is None else float(np.interp(x, tt, table.thrust_N))
+        return Conditions(float(x), vel, qbar, mach, th), "the flight_points table"
     from launcher_cli.model.ascent import fly
     from launcher_cli.model.ascent_history import flight_conditions
 
@@ -424,5 +426,6 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
                           f"{res.t_end:.1f} s)")
     fc = flight_conditions(loaded, res, None if time is None else [time])
     i = int(np.argmax(fc["dynamic_pressure"])) if time is None else 0
-    return Conditions(float(fc["time"][i]), *(float(fc[k][i]) for k in fields)), \
+    vel, qbar, mach, thrust = (float(fc[k][i]) for k in fields)
+    return Conditions(float(fc["time"][i]), vel, qbar, mach, thrust), \
         "the ascent flown by trajectory"

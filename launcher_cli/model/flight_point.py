@@ -226,6 +226,7 @@ def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
     out = []
     for k, c in enumerate(conds):
         phase = vm.phase_at(c.time)
+        a_taus: tuple[float, ...]            # the actuator's first-order lags [s]
         if phase == "fins":
             assert fins is not None
             eff, station, force = "fins", fins.station, fins.pitch_force_per_rad(
