@@ -70,6 +70,20 @@ def station_table(v: Vehicle) -> dict[str, float]:
 
 
 def mesh_check(length: float, element_length: float) -> None:
+    """Refuse a mesh finer than the element limit, naming the key and the smallest length.
+
+    Parameters
+    ----------
+    length : float
+        Vehicle length [m].
+    element_length : float
+        Requested beam element length [m].
+
+    Raises
+    ------
+    ConfigError
+        When ``length / element_length`` exceeds ``MAX_ELEMENTS``.
+    """
     n = length / element_length
     if n > MAX_ELEMENTS:
         raise ConfigError(f"{KEY}.element_length_m = {element_length:g} m: the {length:.2f} m "
@@ -79,6 +93,25 @@ def mesh_check(length: float, element_length: float) -> None:
 
 
 def modes_check(n_modes: int, n_nodes: int, t: float, element_length: float) -> None:
+    """Refuse more elastic modes than the mesh has, naming the key and the slice.
+
+    Parameters
+    ----------
+    n_modes : int
+        Requested number of elastic modes.
+    n_nodes : int
+        Number of beam nodes of the mesh at time ``t``.
+    t : float
+        Flight time of the slice [s].
+    element_length : float
+        Beam element length [m] (for the message).
+
+    Raises
+    ------
+    ConfigError
+        When ``n_modes`` exceeds ``2 n_nodes - 3`` (the degrees of freedom less the two
+        rigid-body modes, less one).
+    """
     available = 2 * n_nodes - 3          # degrees of freedom less the rigid pair, less one
     if n_modes > available:
         raise ConfigError(f"{KEY}.n_modes = {n_modes}: the mesh at t = {t:g} s has "

@@ -36,13 +36,36 @@ class BeamModel:
 
 
 def stage_times(v: Vehicle) -> list[StageTimes]:
+    """Ignition, burn-out and separation times of each solid stage.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config: each stage's burn time, ignition delay and separation delay [s].
+
+    Returns
+    -------
+    list of StageTimes
+        One per stage, in flight order, times [s] from lift-off.
+    """
     return stage_sequence([float(s.motor.burn_time_s or 0.0) for s in v.stages],
                           [s.motor.ignition_delay_s for s in v.stages],
                           [s.motor.separation_delay_s for s in v.stages])
 
 
 def default_mode_times(v: Vehicle) -> list[float]:
-    """Lift-off and each stage's burn-out."""
+    """Lift-off and each stage's burn-out.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config.
+
+    Returns
+    -------
+    list of float
+        ``0`` and each solid stage's burn-out time [s].
+    """
     return [0.0] + [st.burnout for st in stage_times(v)]
 
 
@@ -85,7 +108,25 @@ def _add_line_mass(rows: list[list[float]], a: float, b: float, q: float) -> lis
 
 
 def tank_liquid(t: Tank, fill: float) -> tuple[float, float, float]:
-    """Liquid mass [kg], CG station [m] and frozen transverse inertia [kg m^2] at a fill."""
+    """Liquid mass [kg], CG station [m] and frozen transverse inertia [kg m^2] at a fill.
+
+    Parameters
+    ----------
+    t : Tank
+        The tank config (radius, height and bottom station [m], density [kg/m^3]).
+    fill : float
+        Fill fraction of the tank's height [1].
+
+    Returns
+    -------
+    mass : float
+        Liquid mass [kg] of the cylinder of liquid.
+    cg : float
+        Its centre-of-mass station [m] (stations grow aft).
+    inertia : float
+        Its transverse inertia about its own centre of mass [kg m^2], the liquid frozen
+        (solid cylinder).
+    """
     h = fill * t.height_m
     mass = t.density_kg_m3 * np.pi * t.radius_m**2 * h
     cg = t.bottom_station_m - 0.5 * h

@@ -43,6 +43,19 @@ NODES_SOLID, NODES_COAST, NODES_BURN = 25, 2, 15
 
 
 def part_diameters(v: Vehicle) -> list[tuple[float, float, float]]:
+    """The outer diameter of each part, for the roll inertia of its beam segments.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config.
+
+    Returns
+    -------
+    list of (float, float, float)
+        Forward station [m], aft station [m] and diameter [m] of each part (a stage's or
+        the upper module's diameter; ``OTHER_PART_DIAMETER_M`` for the others).
+    """
     out = []
     for _, name, fwd, aft, _ in vehicle_parts(v):
         d = OTHER_PART_DIAMETER_M
@@ -55,7 +68,28 @@ def part_diameters(v: Vehicle) -> list[tuple[float, float, float]]:
     return out
 
 
-def mass_row(v: Vehicle, t: float, fills: list[float] | None, diam) -> tuple[float, ...]:
+def mass_row(v: Vehicle, t: float, fills: list[float] | None,
+             diam: list[tuple[float, float, float]]) -> tuple[float, ...]:
+    """Mass properties of the whole vehicle at one flight time.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config.
+    t : float
+        Flight time [s].
+    fills : list of float or None
+        Fill fraction [1] of each upper-module tank (None: as loaded).
+    diam : list of (float, float, float)
+        :func:`part_diameters` of the vehicle (stations and diameters [m]).
+
+    Returns
+    -------
+    tuple of float
+        Mass [kg], centre-of-mass station [m], roll inertia [kg m^2] (solid discs of each
+        segment at its part's radius, point masses at ``POINT_MASS_ROLL_GYRATION_M2``, the
+        payload's own) and pitch inertia [kg m^2].
+    """
     b = beam_at(v, t, tank_fill=fills)
     mp = mass_properties(b.segments, b.points)
     s = b.segments
@@ -70,7 +104,32 @@ def mass_row(v: Vehicle, t: float, fills: list[float] | None, diam) -> tuple[flo
     return mp.mass, mp.cg, i_roll, mp.pitch_inertia
 
 
-def mass_table(v: Vehicle, t0: float, t1: float, n: int, diam, fills_of=None):
+def mass_table(v: Vehicle, t0: float, t1: float, n: int,
+               diam: list[tuple[float, float, float]],
+               fills_of: Callable[[float], list[float]] | None = None) -> tuple[F, F]:
+    """:func:`mass_row` at ``n`` equally spaced times of one phase [t0, t1).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config.
+    t0, t1 : float
+        Start and end of the phase [s]; the row at ``t1`` is taken just before it (the
+        phase's own configuration, not the next one's).
+    n : int
+        Number of nodes.
+    diam : list of (float, float, float)
+        :func:`part_diameters` of the vehicle.
+    fills_of : callable, optional
+        Tank fill fractions [1] at a time [s] (None: as loaded).
+
+    Returns
+    -------
+    ts : ndarray
+        The node times [s], shape (n,).
+    rows : ndarray
+        Mass [kg], CG station [m], roll and pitch inertia [kg m^2] at each node, (n, 4).
+    """
     ts = np.linspace(t0, t1, n)
     rows = np.array([mass_row(v, t if t < t1 else t1 - 1e-9 * max(1, t1), None if fills_of is
                             None else fills_of(t), diam) for t in ts])

@@ -49,6 +49,21 @@ Aero = Callable[[float], tuple[float, float, float]]
 
 
 def grid_fins(v: Vehicle) -> GridFins | None:
+    """The vehicle's grid fins as the physics layer's effector.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (stations in m, areas in m^2, angles in deg, rates in deg/s).
+
+    Returns
+    -------
+    GridFins or None
+        The fins (station [m], count, area [m^2], normal-force slope [1/rad], deflection limit
+        [rad], rate limit [rad/s]) with their second-order actuator (natural frequency
+        [rad/s], damping ratio [1], delay [s]; ideal when the config gives none), or None
+        when the vehicle has no grid fins.
+    """
     gf = v.effectors.grid_fins
     if gf is None:
         return None
@@ -61,6 +76,19 @@ def grid_fins(v: Vehicle) -> GridFins | None:
 
 
 def lateral_jets(v: Vehicle) -> LateralJets | None:
+    """The vehicle's lateral jets as the physics layer's effector.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config.
+
+    Returns
+    -------
+    LateralJets or None
+        The jets (station [m], thrust [N], interaction factor [1], roll arm [m]) with their
+        first-order actuator (time constant [s], delay [s]), or None without jets.
+    """
     lj = v.effectors.lateral_jets
     if lj is None:
         return None
@@ -69,6 +97,19 @@ def lateral_jets(v: Vehicle) -> LateralJets | None:
 
 
 def tank_geometry(tanks: Sequence[Tank]) -> TankGeometry:
+    """The upper-module tanks as the slosh model's arrays, one entry per tank.
+
+    Parameters
+    ----------
+    tanks : sequence of Tank
+        The tank configs.
+
+    Returns
+    -------
+    TankGeometry
+        Radius [m], height [m], bottom station [m], liquid density [kg/m^3], kinematic
+        viscosity [m^2/s] and baffle damping ratio [1] (NaN: no baffle) of each tank.
+    """
     return TankGeometry(
         np.array([tk.radius_m for tk in tanks]), np.array([tk.height_m for tk in tanks]),
         np.array([tk.bottom_station_m for tk in tanks]),
@@ -80,7 +121,25 @@ def tank_geometry(tanks: Sequence[Tank]) -> TankGeometry:
 
 def pendulum_override(tanks: Sequence[Tank]
                       ) -> Callable[[int, float], tuple[float, float, float, float]] | None:
-    """Pendulum tables versus fill, where every tank gives one (``None``: SP-106)."""
+    """Pendulum tables versus fill, where every tank gives one (``None``: SP-106).
+
+    Parameters
+    ----------
+    tanks : sequence of Tank
+        The tank configs; either all or none give a ``pendulum`` table.
+
+    Returns
+    -------
+    callable or None
+        ``f(i, fill)`` of tank ``i`` at fill fraction ``fill`` [1]: pendulum mass [kg],
+        length [m], hinge station [m] and damping ratio [1], linear in the table; None
+        when no tank gives a table (the SP-106 pendulum applies).
+
+    Raises
+    ------
+    ValueError
+        When some tanks give a table and others do not.
+    """
     if not any(tk.pendulum is not None for tk in tanks):
         return None
     tabs = [tk.pendulum for tk in tanks]
@@ -99,7 +158,21 @@ def pendulum_override(tanks: Sequence[Tank]
 
 
 def thrust_of(v: Vehicle) -> Callable[[float], tuple[float, float]]:
-    """Vacuum thrust [N] and nozzle exit area [m^2] of the solid stage burning at time t."""
+    """Vacuum thrust [N] and nozzle exit area [m^2] of the solid stage burning at time t.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config: each solid stage's thrust table (or constant thrust, or
+        propellant mass, vacuum Isp and burn time) and nozzle exit area.
+
+    Returns
+    -------
+    callable
+        ``thrust(t)`` at flight time ``t`` [s]: the burning stage's vacuum thrust [N] (linear
+        in its table, time from its ignition) and nozzle exit area [m^2]; ``(0, 0)`` when no
+        solid stage burns.
+    """
     times = stage_times(v)
     funcs = []
     for s, st in zip(v.stages, times, strict=True):
@@ -123,7 +196,21 @@ def thrust_of(v: Vehicle) -> Callable[[float], tuple[float, float]]:
 
 
 def phase_at(v: Vehicle, t: float) -> str:
-    """``"fins"``, ``"jets"`` (solid stages attached) or ``"upper_module"`` at time t."""
+    """``"fins"``, ``"jets"`` (solid stages attached) or ``"upper_module"`` at time t.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config.
+    t : float
+        Flight time [s].
+
+    Returns
+    -------
+    str
+        ``"fins"`` before the first stage's burn-out when the vehicle has grid fins,
+        ``"jets"`` until the last solid stage separates, then ``"upper_module"``.
+    """
     times = stage_times(v)
     if v.effectors.grid_fins is not None and times and t < times[0].burnout:
         return "fins"
