@@ -251,7 +251,29 @@ def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F
     """Time [s] and the histories ``relative_speed`` [m/s], ``dynamic_pressure`` [Pa],
     ``mach``, ``thrust`` [N] (and the file's flight-condition times as ``fc_time``) of a
     trajectory results file, after checking that it comes from the config's vehicle and
-    mission (a ConfigError names the first differing key)."""
+    mission (a ConfigError names the first differing key).
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config the file must have been flown with (its vehicle and mission).
+    path : Path
+        The ``trajectory`` results file (``--trajectory``).
+
+    Returns
+    -------
+    t : ndarray
+        Time [s], increasing.
+    histories : dict of str to ndarray
+        ``relative_speed`` [m/s], ``dynamic_pressure`` [Pa], ``mach`` [1], ``thrust`` [N]
+        on ``t``, and ``fc_time`` [s] (the file's flight-condition times).
+
+    Raises
+    ------
+    ConfigError
+        When the file is damaged, not a trajectory file, or flown with another vehicle or
+        mission (naming the first differing key).
+    """
     with open_results(path, "trajectory") as f:
         stored, t, hist = _read_trajectory(f, Path(path))
     now = loaded.config.model_dump(mode="json")
@@ -294,7 +316,27 @@ def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] |
 def phase_times(t: F, speed: F, t_end: float, spacing: float, start_speed: float) -> F:
     """The default slices of the fin phase [s]: from the first time ``t`` at which
     ``speed`` [m/s] reaches ``start_speed`` to ``t_end`` (stage-1 burn-out, the end of the
-    fin phase), evenly spaced at most ``spacing`` apart, both ends included."""
+    fin phase), evenly spaced at most ``spacing`` apart, both ends included.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times of the ascent [s], increasing.
+    speed : ndarray
+        Air-relative speed [m/s] at ``t``.
+    t_end : float
+        End of the fin phase [s].
+    spacing : float
+        Largest spacing of the slices [s].
+    start_speed : float
+        Speed [m/s] at which the phase starts (linear between the samples around it).
+
+    Returns
+    -------
+    ndarray
+        The slice times [s]: empty when the speed never reaches ``start_speed`` before
+        ``t_end``, the start alone when it does so only at ``t_end`` or later.
+    """
     t, speed = np.asarray(t, dtype=float), np.asarray(speed, dtype=float)
     fast = np.flatnonzero((speed >= start_speed) & (t <= t_end))
     if not len(fast):
@@ -324,7 +366,27 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
 
     ``times`` [s] overrides ``analyses.margins.times_s`` (the refinement of the slices).
     Without either, from a trajectory (file or flown), the slices cover the fin phase
-    (:func:`phase_times`)."""
+    (:func:`phase_times`).
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config: ``analyses.margins`` (its ``flight_points`` table, ``times_s``, the
+        fin-phase spacing and start speed) and the vehicle.
+    trajectory : Path, optional
+        A ``trajectory`` results file to take the conditions from (``--trajectory``).
+    progress : Progress, optional
+        Where the ascent flown here reports its progress.
+    times : list of float, optional
+        Slice times [s] overriding ``analyses.margins.times_s``.
+
+    Returns
+    -------
+    conditions : list of Conditions
+        The flight conditions (SI) of each slice.
+    source : str
+        Where they came from, for the run's summary.
+    """
     cfg = loaded.config
     st = cfg.analyses.margins
     if times is not None:
@@ -393,7 +455,30 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
     """The flight conditions at ``time`` [s] (None: at maximum dynamic pressure), and where
     they came from: a ``--trajectory`` results file (which must come from the same vehicle
     and mission), a table given in the config, or else the ascent flown by ``trajectory``
-    (as ``margins`` takes its slices).  ``key`` is the config path named in errors."""
+    (as ``margins`` takes its slices).  ``key`` is the config path named in errors.
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config (its vehicle and mission; the ascent is flown from it when neither
+        ``table`` nor ``trajectory`` is given).
+    time : float or None
+        Flight time [s]; None: the time of maximum dynamic pressure.
+    key : str
+        The config key named in errors (a time outside the flight).
+    table : FlightPointTable, optional
+        A flight-point table (times [s], speeds [m/s], dynamic pressures [Pa], Mach [1],
+        thrusts [N]), linear between its rows.
+    trajectory : Path, optional
+        A ``trajectory`` results file.
+
+    Returns
+    -------
+    conditions : Conditions
+        The flight conditions (SI) at the time.
+    source : str
+        Where they came from.
+    """
     fields = ("velocity", "dynamic_pressure", "mach", "thrust")
     if trajectory is not None:
         t, hist = trajectory_history(loaded, trajectory)
