@@ -1,33 +1,17 @@
-"""The CLI runs (typer's CliRunner) of the tests below; the in-process tests are in
-tests/unit/test_campaigns.py.  The references and tolerances of both modules:
+"""Monte Carlo campaigns through the CLI (typer's CliRunner): the config checks, a failing
+sample, a trajectory campaign, resume, the scheduler; the sampler, statistics, serial vs
+Dask and resume in-process are tests/unit/test_campaigns.py.
 
-Monte Carlo campaigns: sampler, statistics, serial vs Dask, resume, failures, CLI.
+References and tolerances:
 
-Independent references: scipy.stats (binomtest intervals, spearmanr, truncnorm, kstest);
-the Gaussian-copula rank correlation rho_S = 6/pi arcsin(rho/2) (Kruskal 1958); numpy's
-SeedSequence.spawn.  Sampling tolerances are several standard errors of the statistic at
-the sample size used (seeded, so the tests are deterministic).
-
-Tolerances and equalities:
-
-- test_binomial_intervals_match_scipy_binomtest: scipy.stats.binomtest; Wilson 1e-12 (a
-  closed form: rounding of a few operations on numbers <= 1, measured 5e-21) and
-  Clopper-Pearson 1e-10 (beta quantiles by root finding: scipy's and ours each converge to
-  ~1e-14, measured 2.5e-15).
-- test_spearman_matches_scipy_with_ties_and_nans: scipy.stats.spearmanr; 1e-12 absolute on a
-  correlation in [-1, 1] built from ranks (rounding of sums over 200 terms, measured 1e-16).
-- test_sample_i_is_spawn_child_i_and_independent_of_n: SeedSequence.spawn; 1e-15 relative
-  (a scaling by sigma_fraction).
-- test_serial_and_two_worker_cluster_give_identical_files: not bit-identical (the workers
-  are other processes with another BLAS thread count); floats within the margin engine's
-  accuracy rtol 1e-9 / atol 1e-12, everything else (samples, statuses, verdicts) exactly.
-- test_resume_after_an_interruption_gives_the_uninterrupted_file, test_a_campaign_sample_
-  is_the_margins_case_of_the_same_draw, test_the_batched_engine_agrees_with_the_exact_one
-  (chunks), test_sdre_campaign_samples_are_the_analysis_dispersion_cases: bit-identical,
-  provably: the same process runs the same per-sample sequence of operations (serial
-  workers; the chunk only groups samples whose loops are evaluated one by one).
-- test_the_batched_engine_agrees_with_the_exact_one (engines): our two margin engines, 1e-9
-  (both refine crossings to machine precision), mode peaks 0.01 dB (see its docstring).
+- the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
+  the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
+  messages).
+- test_a_failing_sample_is_recorded_and_the_campaign_exits_1: the sample patched to raise
+  is the one recorded failed (its index and message), every other sample ok; exact.
+- test_trajectory_campaign_through_the_cli: the parameter names and statuses exactly; the two
+  samples' perigees differ by more than 1 km (the dispersions act) and the maximum dynamic
+  pressure lies in this vehicle class's 20-100 kPa; the statistics' shape.
 """
 
 from __future__ import annotations

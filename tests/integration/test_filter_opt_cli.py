@@ -1,27 +1,19 @@
-"""The CLI runs (typer's CliRunner) of the tests below; the in-process tests are in
-tests/unit/test_filter_opt.py.  The references and tolerances of both modules:
+"""``lvdyn filter-opt`` end to end (typer's CliRunner): the results contract, C1/C2 from the
+returned poles and zeros, the written filters closing the loop through ``lvdyn margins``,
+the check-cases table and exit 3, bad input; the optimiser in-process is
+tests/unit/test_filter_opt.py.
 
-``lvdyn filter-opt``: known answer, C1/C2 from poles and zeros, reproducibility, closing
-the design loop through ``lvdyn margins``, validation outside the design set, bad input.
+References and tolerances (the other tests' in their docstrings):
 
-Tolerances and equalities:
-
-- test_batched_inner_evaluation_equals_the_single_loop_margins: our batched engine against
-  loop_margins; 1e-7 relative / 1e-9 absolute on margins (both refine crossings to machine
-  precision; measured 2e-15 relative), 1e-6 deg on a mode's phase margin (measured
-  2e-13), 0.02 dB on a mode's peak (the batched engine's zoom on a sharp resonance: up to
-  2.4e-3 dB on the shipped blended gyros, test_campaigns.py; measured 4e-8 dB here).
-- test_single_mode_notch_is_found_from_a_poor_start, test_stop_when_feasible_...: verdicts
-  of the exact engine on the optimum; its worst normalised requirement excess is -0.52,
-  far from the 0 boundary, so rounding cannot flip them (the optimiser's path itself may
-  differ between machines; only properties of any feasible optimum are asserted).
 - test_filters_yaml_closes_the_loop_through_lvdyn_margins: ``lvdyn margins`` with the
   written filters against filter-opt's margins_after; the same computation on the same
   numbers (YAML writes floats by repr, an exact round trip) in the same process, so equal
   to rounding (measured identical); 1e-9 is the engine's accuracy.  Verdicts exactly.
-- test_same_seed_same_result, test_stop_when_feasible_... (history prefix), test_the_
-  returned_design_is_the_best_feasible_candidate: exact equality, provably: the same
-  process runs the same seeded sequence of operations twice.
+- test_results_contract_and_margins_layout, test_filter_opt_file_opens_as_labelled_arrays:
+  the declared layout (paths, ``units``, dimensions); exact.
+- the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
+  the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
+  messages).
 """
 
 from __future__ import annotations

@@ -1,22 +1,11 @@
-"""The CLI runs (typer's CliRunner) of the tests below; the in-process tests are in
-tests/unit/test_hopf.py.  The references and tolerances of both modules:
+"""``lvdyn hopf`` through the CLI (typer's CliRunner): bad input, no equilibrium, a launcher
+without tanks; the locus against brute force in-process is tests/unit/test_hopf.py.
 
-Hopf locus against brute force; the shipped example's drain-out behaviour; bad input.
+References and tolerances:
 
-Tolerances against a reference (u = machine epsilon):
-
-- test_continuation_agrees_with_bisection_along_lines: bisection (1e-13) of numpy's max
-  Re(lambda) against our Newton point (1e-12) on the same function: they differ by the two
-  root finders' tolerances and the rounding of Re(lambda) over its slope (|Re lambda| at the
-  roots measured at most 1.2e-14; |u - c| at most 2.8e-14); 1e-8.  The normwise bound
-  kappa 8 n u ||J|| / slope (3e-7 here: ||J|| = 1.3e4 is badly scaled) is far from the
-  balanced eigensolver's actual error, so the tolerance is not taken from it.
-- test_every_locus_point_is_converged: our corrector's residual; 1e-9 |lambda| (measured
-  1.4e-11 |lambda|, the corrector's own stopping rule).
-- test_map_matches_pointwise_eigenvalues: the map's entry is the same eigenvalue
-  computation at the same point in this process: 1e-14 absolute (measured identical).
-- test_pendulum_table_reproduces_the_sp106_path: linear interpolation of a 400-point
-  table; 2e-3 relative, 2e-4 absolute (the interpolation error: measured at 3 % of it).
+- the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
+  the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
+  messages).
 """
 
 from __future__ import annotations

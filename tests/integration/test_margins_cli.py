@@ -1,5 +1,5 @@
 """The CLI runs (typer's CliRunner) of the tests below; the in-process tests are in
-tests/unit/test_margins.py.  The references and tolerances of both modules:
+tests/unit/test_margins.py.  References and tolerances:
 
 ``lvdyn margins`` end to end: results contract, cases, requirements, bad input.
 
@@ -12,22 +12,6 @@ Tolerances and equalities:
   process: measured identical).
 - test_delay_requirement_judges_the_configured_crossings: the stored crossings' minimum;
   1e-12 (a minimum of the same stored numbers: exact, measured identical).
-- test_pade_order_follows_the_band_with_loop_gain: python-control's Pade-12 closed-loop
-  poles, counted by sign: the nearest to the axis is at Re = -2.1e-3, its own error (Newton
-  step of 1 + L Pade, evaluated by hand) 2e-15.
-- test_discrete_margins_converge_to_the_continuous_ones: a convergence rate (differences
-  91 down to 6.6e-3 deg, far above the engine's rounding).
-- test_blended_sensors_slopes_against_the_nodal_shape: np.gradient of the nodal shape (a
-  first-order difference between nodes); 2 % of the largest slope.
-- test_vertices_and_monte_carlo_cases_are_seeded_and_stable: the case count from the
-  config by hand (one at a time at each dispersion's scan points, per sensor unit and mode,
-  then 2^m corners); exact.
-- test_discrete_margins_at_high_sample_rates: strict xfail recording the sampled-loop
-  engine's lost crossing at 1 kHz and above; 0.1 deg against the continuous loop.
-- test_summary_states_the_shortfall_and_how_each_mode_is_judged: the stored datasets of the
-  same run (min over cases, limit - worst); exact to the printed 3-4 significant digits.
-- test_wrapped_phase_lies_in_its_window_and_is_congruent: the definition (window, mod 360);
-  1e-12 turns.
 - test_plots_and_report_show_the_verdicts_numbers: the stored per-case values (min/max,
   pass flags); exact.
 """

@@ -1,43 +1,16 @@
-"""The CLI runs (typer's CliRunner) of the tests below; the in-process tests are in
-tests/unit/test_sdre.py.  The references and tolerances of both modules:
+"""``lvdyn sdre-fos-sim`` and ``validate`` through the CLI (typer's CliRunner): an
+unobservable sensor set, bad settings, a user expression plant end to end, an
+ill-conditioned FOS; the Riccati, FOS and integration tests in-process are
+tests/unit/test_sdre.py.
 
-SDRE-FOS: Riccati and gains against scipy/python-control, FOS exactness, the benchmark's
-SDC, zero-order hold against scipy.signal, the seed example, integration convergence, and
-bad input.
+References and tolerances:
 
-Tolerances against a reference (u = machine epsilon; a third party's accuracy is never
-asserted, only used, as its own residual computed here allows):
-
-- test_expm_small_matches_scipy: scipy.linalg.expm; 2 x 16 n max(kappa_exp, 1) u relative,
-  kappa_exp from scipy.linalg.expm_cond (each result's error ~ condition x backward error).
-- test_zoh_matches_scipy_cont2discrete_at_both_rates: scipy.signal.cont2discrete; the same
-  expm bound on [g h], x (N + 1) at the slow rate (ours is the N-th power).
-- test_fos_blocks_are_the_errata_definitions: the blocks from numpy matrix powers;
-  componentwise 2 N (n + 1) u |C| |g|^j (|h|) (rounding of both product orders).
-- test_sdre_gain_on_lti_plant_equals_discrete_lqr, test_compiled_step_matches_numpy_
-  implementation, test_batched_newton_matches_scipy, test_integral_gain_on_lti_plant_equals_
-  lqr_of_the_augmented_system: scipy.linalg.solve_discrete_are, control.dlqr, SLICOT SB02OD
-  (``dare``); P and K within the sum of both solutions' first-order error bounds, each
-  ||res||_F / sep (sep: smallest singular value of I - kron(Acl', Acl'), computed here),
-  x 2 (``_same_dare_solution``).  Ours: its residual within the rounding of the residual's
-  own evaluation (4 n u |G'||P||G| ..., Higham 2002, 3.5).
-- test_compiled_step_matches_numpy_implementation (FOS gains): kernel against the numpy path,
-  8 cond(C0)^2 u relative (normal equations, Higham 2002, 20.4).
-- test_closed_loop_eigenvalues_with_fos_are_those_of_g_minus_hk_plus_zeros: numpy eig of
-  the lifted loop against eig(G - HK) and zeros; kappa(lambda) ||big|| u (cond(C0)^2 + n^2),
-  kappa from left and right eigenvectors (the spectral projector for the semisimple zero).
-- test_benchmark_sdc_reproduces_f_on_random_states: A(x) x = f(x) exactly in exact
-  arithmetic; 256 u (|A| |x| + |f|) componentwise (measured at most 31 u).
-- test_observability_index_and_fos_rank_test_are_one_tolerance: integer indices decided by
-  sigma_min / sigma_max against RANK_TOL = 1e-7; the nearest ratios are 8.9e-8 (N = 8) and
-  1.3e-7 (N = 9), 11 % and 30 % from it, while rounding moves a ratio by ~u / ratio (2e-9).
-- test_fos_estimate_is_exact_on_noise_free_lti_plant, test_fos_estimate_exact_with_a_
-  second_order_actuator: against the RK4 truth; 1e-10 absolute (measured 1.2e-14) and 1e-8
-  of each state's range: the truth's own RK4 truncation at 10 steps per Delta with the
-  60 rad/s actuator (measured 6.56e-9, the same to five digits on every BLAS kernel tried:
-  truncation, not rounding).
-- The other closed-loop runs (settling, README figures) are lvdyn's own results; their
-  docstrings state the measured values and margins.
+- the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
+  the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
+  messages).
+- test_user_expression_plant_runs_end_to_end: exit 0; x1 settles within 10 % of its initial
+  0.3 (a stable LQR loop of the oscillator); the gain's layout, one dataset per state on the
+  time grid; exact.
 """
 
 from __future__ import annotations

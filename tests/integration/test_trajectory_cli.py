@@ -1,52 +1,23 @@
-"""The CLI runs (typer's CliRunner) of the tests below; the in-process tests are in
-tests/unit/test_trajectory.py.  The references and tolerances of both modules:
+"""``lvdyn trajectory`` end to end (typer's CliRunner): the shipped ascent's results
+contract, bad input, ``modes`` and ``margins`` taking their slices from the trajectory file;
+the 6-DOF physics against its references in-process is tests/unit/test_trajectory.py.
 
-6-DOF trajectory: rocket equation, torque-free motion, orbits with and without J2,
-US76 against published values, attitude algebra against scipy, geodetic against pymap3d,
-the shipped ascent, bad input; the physics tests run on both right-hand sides (the readable
-reference ``physics.flight.reference.rhs`` and the compiled ``physics.flight.compiled``),
-and the compiled path flies the reference's ascent.  The kernels both share (geodetic,
-atmosphere, gravity, quaternion, interpolation) are each tested against an independent
-implementation (pymap3d, fluids, closed-form orbits, scipy's Rotation, numpy).
+References and tolerances:
 
-Tolerances against a reference (u = machine epsilon):
-
-- test_rocket_equation_..., test_torque_free_axisymmetric_body, test_point_mass_orbit_...,
-  test_attitude_kinematics_...: scipy's DOP853 at rtol 1e-12 on our right-hand sides
-  against closed forms; the stated rtol per step accumulates over the 9..1188 steps to
-  ~N rtol (at most 1.2e-9); 1e-9 relative (1e-8 absolute on w, 1e-9 on the DCM); measured
-  at most 2e-11.
-- test_j2_nodal_regression_...: 1 %, the first-order secular J2 rate against the
-  orbit-averaged drift of the integrated orbit (measured 1.5e-4).
-- test_us76_against_published_table: the table's printed digits, 1e-3 (speed of sound
-  1e-4).
-- test_us76_kernel_matches_fluids: ``fluids.ATMOSPHERE_1976`` (an independent
-  implementation of the same formulas, run by numpy with its own SIMD exp/log/power, chosen
-  by the CPU) against the compiled kernel (libm): a few ulps times the exponents (<= 34),
-  below 1e-14; 1e-13.
-- test_quaternion_algebra_against_scipy_rotation: scipy's Rotation, products of unit
-  quaternion components (a few u); atol 1e-14 (with assert_allclose's default rtol 1e-7).
-- test_fast_geodetic_matches_pymap3d: pymap3d's forward map is a closed form (error ~u R =
-  1e-9 m, 1e-16 rad), so the tolerances (1e-9 deg, 1 mm) are our closed-form inverse's;
-  the compiled kernel and its Python (``py_func``) run: the same IEEE operations, equal.
-- test_interpolation_kernel_is_numpys_interp: ``np.interp`` itself; equal to the bit (the
-  kernel repeats numpy's arithmetic, which the compiled tables rely on to agree with the
-  reference's ``np.interp`` tables).
-- test_guidance_layout_round_trips: the laws themselves: a law rebuilt from its packed
-  vector (``unpack``) packs to the same vector and commands the same frame (equal: the
-  same numbers in the same code).
-- test_pymap3d_against_published_wgs84_values: the published constants' digits (1e-4 m, and
-  1e-6 m for a); pymap3d's inverse at the pole (iterative, used by physics.earth) to the 1 mm
-  the trajectory needs, not to its last digits (measured 1.8e-7 m).
-- test_the_compiled_path_flies_the_reference_ascent: fixed-step RK4, so the step times do
-  not depend on the right-hand side: exactly equal on any machine; states 1e-6 m, 1e-9 rad
-  (the two right-hand sides agree to rounding, amplified by the ascent).
-- test_compiled_dop853_is_scipys_dop853: the same algorithm: equal evaluation counts as
-  long as no step's error norm lies within the estimate's rounding of the acceptance
-  threshold 1 (the step times differ by 1.3e-5 relative, i.e. error norms by ~1e-4; the
-  nearest norm to 1 is 1.6e-2 away, measured); times 1e-4, states 1e-6 m.
-- test_compiled_integrator_stops_at_the_ground_like_scipy: the ground times (54.234151,
-  54.234149 s) differ by 2.6e-6 s, 8.5e-4 s from a 0.01 s rounding boundary of the message.
+- test_shipped_ascent_results_contract: the layout (shapes per time sample, one sample per
+  time stamp, the events named); the quaternion's norm 1 to 1e-12 (rounding of the
+  normalised state); the orbit within 25 km and 0.5 deg of the paper's 700 km / 98.2 deg
+  target (the guidance's accuracy on this vehicle); lift-off mass within 1 % of 135.6 t.
+- test_trajectory_file_opens_as_labelled_arrays: the declared layout (``units``,
+  dimensions); exact.
+- test_modes_take_their_time_slices_from_the_trajectory: the (patched) flight-condition
+  times; exact.
+- test_margins_take_their_flight_points_from_the_trajectory_file: ``np.interp`` of the
+  file's dynamic pressure at the slice times, 1e-12 relative (the same interpolation of the
+  same numbers); a file of another vehicle is exit 2 naming the differing key.
+- the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
+  the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
+  messages).
 """
 
 from __future__ import annotations

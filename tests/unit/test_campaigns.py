@@ -1,5 +1,5 @@
 """In-process tests; the CLI runs of the same subject are in
-tests/integration/test_campaigns_cli.py.  The references and tolerances of both modules:
+tests/integration/test_campaigns_cli.py.  References and tolerances:
 
 Monte Carlo campaigns: sampler, statistics, serial vs Dask, resume, failures, CLI.
 

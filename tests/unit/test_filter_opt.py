@@ -1,5 +1,5 @@
 """In-process tests; the CLI runs of the same subject are in
-tests/integration/test_filter_opt_cli.py.  The references and tolerances of both modules:
+tests/integration/test_filter_opt_cli.py.  References and tolerances:
 
 ``lvdyn filter-opt``: known answer, C1/C2 from poles and zeros, reproducibility, closing
 the design loop through ``lvdyn margins``, validation outside the design set, bad input.
@@ -15,10 +15,6 @@ Tolerances and equalities:
   of the exact engine on the optimum; its worst normalised requirement excess is -0.52,
   far from the 0 boundary, so rounding cannot flip them (the optimiser's path itself may
   differ between machines; only properties of any feasible optimum are asserted).
-- test_filters_yaml_closes_the_loop_through_lvdyn_margins: ``lvdyn margins`` with the
-  written filters against filter-opt's margins_after; the same computation on the same
-  numbers (YAML writes floats by repr, an exact round trip) in the same process, so equal
-  to rounding (measured identical); 1e-9 is the engine's accuracy.  Verdicts exactly.
 - test_same_seed_same_result, test_stop_when_feasible_... (history prefix), test_the_
   returned_design_is_the_best_feasible_candidate: exact equality, provably: the same
   process runs the same seeded sequence of operations twice.

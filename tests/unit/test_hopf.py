@@ -1,5 +1,5 @@
 """In-process tests; the CLI runs of the same subject are in
-tests/integration/test_hopf_cli.py.  The references and tolerances of both modules:
+tests/integration/test_hopf_cli.py.  References and tolerances:
 
 Hopf locus against brute force; the shipped example's drain-out behaviour; bad input.
 

@@ -1,17 +1,10 @@
 """In-process tests; the CLI runs of the same subject are in
-tests/integration/test_margins_cli.py.  The references and tolerances of both modules:
+tests/integration/test_margins_cli.py.  References and tolerances:
 
 ``lvdyn margins`` end to end: results contract, cases, requirements, bad input.
 
 Tolerances and equalities:
 
-- test_stored_loop_reproduces_the_stored_margins: our engine on the stored matrices against
-  the stored margins; 1e-9 relative / absolute, the engine's accuracy (crossings refined to
-  machine precision; our two engines agree to it, test_loop_margins.py), what another
-  tool's evaluation of the same loop may differ by (here the same computation in the same
-  process: measured identical).
-- test_delay_requirement_judges_the_configured_crossings: the stored crossings' minimum;
-  1e-12 (a minimum of the same stored numbers: exact, measured identical).
 - test_pade_order_follows_the_band_with_loop_gain: python-control's Pade-12 closed-loop
   poles, counted by sign: the nearest to the axis is at Re = -2.1e-3, its own error (Newton
   step of 1 + L Pade, evaluated by hand) 2e-15.
@@ -28,8 +21,6 @@ Tolerances and equalities:
   same run (min over cases, limit - worst); exact to the printed 3-4 significant digits.
 - test_wrapped_phase_lies_in_its_window_and_is_congruent: the definition (window, mod 360);
   1e-12 turns.
-- test_plots_and_report_show_the_verdicts_numbers: the stored per-case values (min/max,
-  pass flags); exact.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """In-process tests; the CLI runs of the same subject are in
-tests/integration/test_sdre_cli.py.  The references and tolerances of both modules:
+tests/integration/test_sdre_cli.py.  References and tolerances:
 
 SDRE-FOS: Riccati and gains against scipy/python-control, FOS exactness, the benchmark's
 SDC, zero-order hold against scipy.signal, the seed example, integration convergence, and

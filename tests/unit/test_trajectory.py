@@ -1,5 +1,5 @@
 """In-process tests; the CLI runs of the same subject are in
-tests/integration/test_trajectory_cli.py.  The references and tolerances of both modules:
+tests/integration/test_trajectory_cli.py.  References and tolerances:
 
 6-DOF trajectory: rocket equation, torque-free motion, orbits with and without J2,
 US76 against published values, attitude algebra against scipy, geodetic against pymap3d,
