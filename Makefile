@@ -19,12 +19,10 @@ $(STAMP): pyproject.toml $(LOCK)
 	touch $(STAMP)
 
 # mypy checks physics and the vehicle-model layer; the modules they import (config, ...) are
-# read for their types but not yet judged (--follow-imports=silent).  model/flexible.py is
-# left out until its one error (an np.intp assigned to an int) is fixed where it is edited.
+# read for their types but not yet judged (--follow-imports=silent).
 lint: $(STAMP)
 	$(BIN)/ruff check launcher_cli tests benchmarks scripts
-	$(BIN)/mypy --follow-imports=silent --exclude 'launcher_cli/model/flexible\.py' \
-	  launcher_cli/physics launcher_cli/model
+	$(BIN)/mypy --follow-imports=silent launcher_cli/physics launcher_cli/model
 	$(BIN)/lint-imports
 
 # The linters and the docs build side by side (one core each), then pytest over every core

@@ -230,10 +230,10 @@ def flex_tables(points: list[FlightPoint]) -> FlexTables:
     # no mass there; its geometry is the nearest time's, so its angle stays defined
     for i in range(npd):
         ks = np.flatnonzero(have[:, i])
-        for k in np.flatnonzero(~have[:, i]):
-            near = ks[np.argmin(np.abs(ks - k))]
-            pend[k, i] = pend[near, i]
-            pend[k, i, Q_MASS] = 0.0
+        for empty in np.flatnonzero(~have[:, i]):
+            near = int(ks[np.argmin(np.abs(ks - empty))])
+            pend[empty, i] = pend[near, i]
+            pend[empty, i, Q_MASS] = 0.0
     return FlexTables(np.array([fp.time for fp in points]), modes, pend)
 
 

@@ -62,7 +62,6 @@ test: reference, tolerance, why
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -104,7 +103,7 @@ from launcher_cli.physics.flight.guidance import CoastLaw
 from launcher_cli.physics.margins.loop import discrete_loop_margins
 from launcher_cli.physics.pitch_loop import discrete_loop, open_plant, plant
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+from ..conftest import CONFIGS
 
 
 @pytest.fixture(scope="module")

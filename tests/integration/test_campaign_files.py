@@ -24,7 +24,7 @@ from launcher_cli.errors import ConfigError
 from launcher_cli.io.campaign_h5 import OWNER, campaign_paths, campaign_store, chunk_dir
 from launcher_cli.model import campaign as C
 
-from .conftest import CONFIGS
+from ..conftest import CONFIGS
 
 TABLE = ("analyses.margins.flight_points={time_s: [72.0], velocity_m_s: [938.0], "
          "dynamic_pressure_Pa: [45000.0], mach: [2.9]}")
