@@ -26,11 +26,13 @@ lint: $(STAMP)
 	$(BIN)/lint-imports
 
 # The linters and the docs build side by side (one core each), then pytest over every core
-# (pytest-xdist; each test module stays on one worker, so its module-scoped fixtures are
-# computed once); the ten slowest tests are listed at the end.
+# (pytest-xdist, work stealing: an idle worker takes tests from the busy one; a module's
+# fixtures may then be computed on both, which costs less than the idle core did with
+# --dist loadscope: 4 min 39 s against 5 min 02 s of pytest from cold numba caches, measured
+# 2026-12-20); the ten slowest tests are listed at the end.
 test: $(STAMP)
 	$(MAKE) --no-print-directory -j2 lint docs
-	$(BIN)/pytest -q -n auto --dist loadscope --durations=10
+	$(BIN)/pytest -q -n auto --dist worksteal --durations=10
 
 # The documentation site (docs/, Sphinx): docs/_build/html/index.html.  Warnings are errors,
 # so a config field without a unit, a broken link or a docstring that does not parse fails.
