@@ -22,12 +22,22 @@ from launcher_cli.model.ascent_history import (
     flight_conditions,
     history,
 )
-from launcher_cli.model.flexible import FlexRun, Loads, loads
+from launcher_cli.model.flexible import (
+    FlexRun,
+    Loads,
+    SampledSolution,
+    conditions_along,
+    loads,
+)
 from launcher_cli.model.flight_model import Segment, TrajectoryResult, build_mission
+from launcher_cli.model.flight_point import flight_points
+from launcher_cli.model.vehicle import autopilot_at
+from launcher_cli.physics.flight.flexible import N_RIGID
 from launcher_cli.physics.flight.guidance import target_plane_normal
+from launcher_cli.physics.pitch_loop import discrete_loop
 
 __all__ = ["TrajectoryResult", "TrajectoryHistory", "Segment", "fly", "flight_conditions",
-           "history", "run", "build_mission", "target_plane_normal"]
+           "history", "run", "build_mission", "target_plane_normal", "predicted_response"]
 
 Progress = Callable[[int, int, str], None]
 
@@ -85,6 +95,38 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
 
 
 FX = "/trajectory/flex"
+
+
+def _worst(x: np.ndarray) -> float:
+    return float(x[int(np.argmax(np.abs(x)))])
+
+
+def _curve_grid(omega: np.ndarray, rate_hz: float) -> np.ndarray:
+    """200 log-spaced frequencies [rad/s] from a third of the lowest excitation frequency to
+    ten times the highest, below the computer's Nyquist frequency."""
+    top = min(10 * float(np.max(omega)), 0.999 * np.pi * rate_hz)
+    return np.geomspace(float(np.min(omega)) / 3, top, 200)
+
+
+def predicted_response(loaded: LoadedConfig, run: FlexRun, t: float,
+                       omega: np.ndarray) -> np.ndarray:
+    """margins' sampled loop L(j omega) [1] (negative feedback, broken at the pitch actuator
+    command) at flight time ``t`` [s] on the flown flexible stage 1, at ``omega`` [rad/s].
+
+    The flight point is :func:`launcher_cli.model.flight_point.flight_points` of the
+    conditions flown at ``t`` (speed, dynamic pressure, Mach, thrust of the flexible run's
+    rigid state) with the flexible model's modes, element length and slosh setting, the
+    autopilot :func:`launcher_cli.model.vehicle.autopilot_at` and the loop
+    :func:`launcher_cli.physics.pitch_loop.discrete_loop` with margins' ``drift``: the
+    vehicle model and the loop of ``lvdyn margins`` at that time, nothing re-derived."""
+    cfg = loaded.config
+    st = cfg.analyses.trajectory.flexible
+    sol = SampledSolution(run.time, run.y[:, :N_RIGID])
+    c = conditions_along(run.model.rigid, sol, np.array([float(t)]))
+    fp = flight_points(cfg, c, st.n_modes, st.element_length_m, st.slosh, loaded.where)[0]
+    ap = autopilot_at(cfg, fp, loaded.where)
+    loop = discrete_loop(fp, ap, cfg.analyses.margins.drift, st.prewarp)
+    return np.asarray(loop.response(np.asarray(omega, float)), dtype=complex)
 
 
 def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) -> list[str]:
@@ -165,6 +207,27 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
         lines.append(f"frequency response at t = {fr.time:g} s: " + ", ".join(
             f"{o:g} rad/s {g:.2f} dB {p:.1f} deg"
             for o, g, p in zip(fr.omega, fr.gain_db, fr.phase_deg, strict=True)))
+        pred = predicted_response(loaded, run, fr.time, fr.omega)
+        g_p = 20 * np.log10(np.abs(pred))
+        ph_p = np.degrees(np.angle(pred))
+        out.add(f"{w}/predicted_gain_db", g_p, "dB", "margins' sampled loop |L| at the "
+                "window's centre (the flight point of the flown conditions)",
+                dims=(f"{w}/omega",))
+        out.add(f"{w}/predicted_phase_deg", ph_p, "deg", "margins' sampled loop phase of L "
+                "at the window's centre", dims=(f"{w}/omega",))
+        wc = _curve_grid(fr.omega, run.sample_rate_hz)
+        curve = predicted_response(loaded, run, fr.time, wc)
+        c = f"{w}/predicted_curve"
+        out.add(f"{c}/omega", wc, "rad s-1", "frequency grid of the predicted loop",
+                dims=(f"{c}/omega",))
+        out.add(f"{c}/gain_db", 20 * np.log10(np.abs(curve)), "dB", "margins' sampled loop "
+                "|L| at the window's centre", dims=(f"{c}/omega",))
+        out.add(f"{c}/phase_deg", np.degrees(np.angle(curve)), "deg", "margins' sampled loop "
+                "phase of L at the window's centre", dims=(f"{c}/omega",))
+        dg = fr.gain_db - g_p
+        dph = np.degrees(np.angle(fr.response / pred))
+        lines.append(f"measured minus predicted (margins' loop): gain {_worst(dg):+.2f} dB, "
+                     f"phase {_worst(dph):+.1f} deg (largest of {len(dg)} frequencies)")
     for k, x in enumerate(ld.load_stations):
         lines.append(f"peak bending moment at {x:g} m: "
                      f"{np.abs(ld.bending_moment[:, k]).max() / 1e3:.1f} kN m")

@@ -29,6 +29,7 @@ from launcher_cli.io.margins_plots import (
 )
 from launcher_cli.io.plots import new_figure
 from launcher_cli.io.report import Figure, Section, Table, Verdict
+from launcher_cli.io.trajectory_plots import frequency_response_figure, loads_figure
 
 __all__ = ["READERS", "ORBIT_TOLERANCE", "MARGIN_NAMES"]
 
@@ -243,7 +244,102 @@ def read_trajectory(f: h5py.File, sec: Section) -> None:
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("flight time [s]")
     sec.figures.append(Figure("Attitude and control during the powered ascent", _png(fig)))
+    if "flex" in g:
+        _flexible_loads(f, g, sec, kn)
+    if "frequency_response" in g:
+        _frequency_response(g["frequency_response"], sec, kn)
     sec.key_numbers = kn
+
+
+def _peak(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    """max |x| over every axis but time, and its time."""
+    a = np.abs(x).reshape(len(t), -1).max(axis=1)
+    i = int(np.argmax(a))
+    return float(a[i]), float(t[i])
+
+
+def _flexible_loads(f: h5py.File, g: h5py.Group, sec: Section, kn: dict[str, Any]) -> None:
+    """The flexible stage 1's loads (``/trajectory/flex``): peak q-alpha, fin deflection and
+    rate against their limits, bending deflection at the sensor stations, bending moment at
+    the load stations, slosh angles; one figure through the gust."""
+    x = g["flex"]
+    t = _arr(x, "time")
+    fin_max = float(x.attrs.get("fin_max_deflection_rad", np.nan))
+    fin_rate = float(x.attrs.get("fin_max_rate_rad_s", np.nan))
+    gust = _dig(_config(f), "analyses", "trajectory", "flexible", "gust")
+    rows, cls = [], []
+
+    def row(label: str, value: str, when: float, limit: str = "", ok: bool | None = None):
+        rows.append([label, value, f"{when:.2f}", limit,
+                     "" if ok is None else ("within" if ok else "AT LIMIT")])
+        cls.append("" if ok is None else ("pass" if ok else "fail"))
+
+    qa, tq = _peak(t, _arr(x, "q_alpha"))
+    row("peak q-alpha", f"{qa / 1e3:.2f} kPa rad", tq)
+    kn["flex_peak_q_alpha_Pa_rad"] = qa
+    d, td = _peak(t, _arr(x, "fin_deflection"))
+    row("peak fin deflection", f"{np.degrees(d):.2f} deg", td, f"{np.degrees(fin_max):.1f} deg",
+        bool(d < fin_max * (1 - 1e-6)))
+    r, tr = _peak(t, _arr(x, "fin_rate"))
+    row("peak fin rate", f"{np.degrees(r):.1f} deg/s", tr, f"{np.degrees(fin_rate):.1f} deg/s",
+        bool(r < fin_rate * (1 - 1e-6)))
+    kn["flex_peak_fin_deflection_rad"], kn["flex_peak_fin_rate_rad_s"] = d, r
+    names = [f"{v:g} m" for v in _arr(x, "sensor_station")]
+    defl = _arr(x, "bending_deflection")
+    for i, name in enumerate(names):
+        v, tv = _peak(t, defl[:, i])
+        row(f"peak bending deflection at the sensor station {name}", f"{1e3 * v:.2f} mm", tv)
+    bm = _arr(x, "bending_moment")
+    for i, st in enumerate(_arr(x, "load_station")):
+        v, tv = _peak(t, bm[:, i])
+        row(f"peak bending moment at {st:g} m", f"{v / 1e3:.1f} kN m", tv)
+        kn[f"flex_peak_bending_moment_{st:g}m_N_m"] = v
+    slosh = _arr(x, "slosh_angle") if "slosh_angle" in x else None
+    if slosh is not None:
+        for k in range(slosh.shape[2]):
+            v, tv = _peak(t, slosh[:, :, k])
+            row(f"peak slosh angle, tank {k + 1}", f"{np.degrees(v):.3f} deg", tv)
+    sec.tables.append(Table("Flexible stage 1: loads (peaks over both planes)",
+                            ["load", "peak", "at t [s]", "limit", ""], rows, cls))
+    g_t = (float(gust["time_s"]), float(gust["duration_s"])) if isinstance(gust, dict) \
+        else None
+    fig = loads_figure(t, _arr(x, "fin_deflection"), _arr(x, "fin_rate"), fin_max, fin_rate,
+                       _arr(x, "q_alpha"), defl, names,
+                       slosh if slosh is not None and slosh.shape[2] else None, g_t)
+    sec.figures.append(Figure("Flexible stage 1: fins against their limits, q-alpha, bending "
+                              "at the sensors and slosh" + (" (orange: the gust)" if g_t
+                                                            else ""), _png(fig)))
+
+
+def _frequency_response(fr: h5py.Group, sec: Section, kn: dict[str, Any]) -> None:
+    """The excitation probe's identified broken-loop response against margins' loop at the
+    window's centre (both written by the analysis: ``predicted_*``)."""
+    w, gm, pm = _arr(fr, "omega"), _arr(fr, "gain_db"), _arr(fr, "phase_deg")
+    t = float(_arr(fr, "time"))
+    if "predicted_gain_db" not in fr:
+        sec.notes.append(f"frequency response at t = {t:g} s identified; no predicted loop in "
+                         "the file")
+        return
+    gp, pp = _arr(fr, "predicted_gain_db"), _arr(fr, "predicted_phase_deg")
+    dg = gm - gp
+    dp = (pm - pp + 180.0) % 360.0 - 180.0
+    sec.tables.append(Table(
+        f"Frequency-response probe at t = {t:g} s: identified against margins' loop",
+        ["omega [rad/s]", "identified [dB]", "predicted [dB]", "difference [dB]",
+         "identified [deg]", "predicted [deg]", "difference [deg]"],
+        [[_num(a, ".3g"), f"{b:.2f}", f"{c:.2f}", f"{e:+.2f}", f"{h:.1f}", f"{i:.1f}",
+          f"{j:+.1f}"] for a, b, c, e, h, i, j in zip(w, gm, gp, dg, pm, pp, dp, strict=True)]))
+    kn["frequency_response_max_gain_difference_dB"] = float(np.abs(dg).max())
+    kn["frequency_response_max_phase_difference_deg"] = float(np.abs(dp).max())
+    sec.notes.append(f"frequency-response probe at t = {t:g} s: the identified loop agrees "
+                     f"with margins' within {np.abs(dg).max():.2f} dB and "
+                     f"{np.abs(dp).max():.1f} deg at {len(w)} frequencies")
+    c = fr["predicted_curve"] if "predicted_curve" in fr else None
+    if c is not None:
+        fig = frequency_response_figure(w, gm, pm, _arr(c, "omega"), _arr(c, "gain_db"),
+                                        _arr(c, "phase_deg"), t)
+        sec.figures.append(Figure(f"Broken-loop response at t = {t:g} s: identified in flight "
+                                  "(points) over margins' predicted loop (line)", _png(fig)))
 
 
 # ----------------------------------------------------------------------------- hopf

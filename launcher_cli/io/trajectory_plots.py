@@ -8,7 +8,7 @@ import numpy as np
 
 from launcher_cli.io.plots import new_figure, save_figure
 
-__all__ = ["plot_trajectory", "plot_flexible"]
+__all__ = ["plot_trajectory", "plot_flexible", "loads_figure", "frequency_response_figure"]
 
 
 def _events(ax, events) -> None:
@@ -145,3 +145,66 @@ def _gust(axes, p) -> None:
     if p.gust_length > 0:
         for ax in axes:
             ax.axvspan(p.gust_t0, p.gust_t0 + p.gust_length, color="orange", alpha=0.2)
+
+
+def loads_figure(t, fin, rate, fin_max: float, fin_rate: float, q_alpha, deflection,
+                 sensor_names: list[str], slosh=None, gust: tuple[float, float] | None = None):
+    """The flexible stage 1's loads on one figure (arrays of ``/trajectory/flex``, SI): fin
+    deflection (n, 2) [rad] and rate [rad/s] against their limits, q-alpha (n,) [Pa rad],
+    bending deflection at the sensor stations (n, n_s, 2) [m] and slosh angles (n, 2,
+    n_tanks) [rad]; ``gust``: (start, duration) [s] shaded."""
+    fig, axes = new_figure(5 if slosh is not None else 4, 1, 10.0, 11.0, sharex=True)
+    planes = ("pitch", "yaw")
+    for k, pl in enumerate(planes):
+        axes[0].plot(t, np.degrees(fin[:, k]), lw=0.8, label=pl)
+        axes[1].plot(t, np.degrees(rate[:, k]), lw=0.8, label=pl)
+    for ax, lim, label in ((axes[0], fin_max, "fin deflection [deg]"),
+                           (axes[1], fin_rate, "fin rate [deg/s]")):
+        for sgn in (1, -1):
+            ax.axhline(sgn * np.degrees(lim), color="r", ls="--", lw=0.8,
+                       label="limit" if sgn > 0 else None)
+        ax.set_ylabel(label)
+    axes[2].plot(t, np.asarray(q_alpha) / 1e3, lw=0.9)
+    axes[2].set_ylabel("q-alpha [kPa rad]")
+    for i, name in enumerate(sensor_names):
+        for k, pl in enumerate(planes):
+            axes[3].plot(t, 1e3 * deflection[:, i, k], lw=0.7, label=f"{name}, {pl}")
+    axes[3].set_ylabel("bending at sensors [mm]")
+    if slosh is not None:
+        for k, pl in enumerate(planes):
+            for i in range(slosh.shape[2]):
+                axes[4].plot(t, np.degrees(slosh[:, k, i]), lw=0.7, label=f"tank {i + 1}, {pl}")
+        axes[4].set_ylabel("slosh angle [deg]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, ncol=2)
+        if gust is not None and gust[1] > 0:
+            ax.axvspan(gust[0], gust[0] + gust[1], color="orange", alpha=0.2)
+    axes[-1].set_xlabel("flight time [s]")
+    return fig
+
+
+def frequency_response_figure(omega, gain_db, phase_deg, curve_omega, curve_gain_db,
+                              curve_phase_deg, time: float):
+    """Bode figure: the broken-loop response identified in flight (points) over margins'
+    predicted sampled loop at the same time (line); omega [rad/s], gains [dB], phases
+    [deg], ``time`` [s] the window's centre."""
+    fig, axes = new_figure(2, 1, 8.0, 6.5, sharex=True)
+    axes[0].semilogx(curve_omega, curve_gain_db, "-", lw=1.0, label="margins' loop (predicted)")
+    axes[0].semilogx(omega, gain_db, "o", ms=6, mfc="none", label="identified in flight")
+    axes[0].axhline(0.0, color="0.5", lw=0.6)
+    # phases unwrapped along the line; each point put on the line's branch at its frequency
+    cp = np.degrees(np.unwrap(np.radians(curve_phase_deg)))
+    ref = np.interp(np.log(omega), np.log(curve_omega), cp)
+    pts = np.asarray(phase_deg) + 360.0 * np.round((ref - np.asarray(phase_deg)) / 360.0)
+    axes[1].semilogx(curve_omega, cp, "-", lw=1.0)
+    axes[1].semilogx(omega, pts, "o", ms=6, mfc="none")
+    axes[0].set_ylabel("|L| [dB]")
+    axes[1].set_ylabel("phase of L [deg]")
+    axes[1].set_xlabel("frequency [rad/s]")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Broken-loop response at the pitch actuator command, t = {time:g} s")
+    return fig
