@@ -455,3 +455,70 @@ def test_sdre_results_of_format_1_are_still_read(shipped, tmp_path):
     (v,) = summ["verdicts"]
     assert v["analysis"] == "sdre-fos-sim" and v["where"] == "case 'aero_50'"
     assert "could not be read" not in html and "Per-case metrics" in html
+
+
+def test_the_flexible_trajectory_section_shows_loads_and_the_predicted_loop(tmp_path):
+    """The flexible ascent with a gust, two load stations and the frequency-response probe
+    at max qbar, written and read back by the report.
+
+    References: (1) the predicted loop is margins' sampled loop built here from the same
+    vehicle-model functions (``flight_points`` at the flown conditions of the window's
+    centre, ``autopilot_at``, ``discrete_loop``): equal to rounding (1e-9 dB); (2) the
+    identified response agrees with it within issue 24's 1 dB and 5 deg (measured 0.42 dB,
+    2.5 deg); (3) every peak of the loads table is ``max |x|`` of its dataset computed here
+    from the file, to the table's printed digits; (4) the figures are PNG images."""
+    import launcher_cli.analyses.trajectory as traj
+    from launcher_cli.config import load_config
+    from launcher_cli.io.report import Section
+    from launcher_cli.io.report_sections import read_trajectory
+    from launcher_cli.model.flexible import SampledSolution, conditions_along
+    from launcher_cli.model.flight_point import flight_points
+    from launcher_cli.model.vehicle import autopilot_at
+    from launcher_cli.physics.pitch_loop import discrete_loop
+
+    om = [2.0, 3.5, 5.0]
+    lc = load_config(CONFIGS / "launcher.yaml", [
+        "mission.guidance.upper_pitch_rate_deg_s=-0.18", "analyses.trajectory.rtol=1e-6",
+        "analyses.trajectory.output_interval_s=5.0", "analyses.trajectory.model=flexible",
+        "analyses.trajectory.flexible.n_modes=2", "analyses.trajectory.flexible."
+        "mode_interval_s=20", "analyses.trajectory.flexible.load_stations_m=[10.0, 20.0]",
+        "analyses.trajectory.flexible.gust={time_s: 30.0, duration_s: 2.0, east_m_s: 10.0}",
+        f"analyses.trajectory.excitation={{start_s: 45, end_s: 57, frequencies_rad_s: {om}, "
+        "amplitude_deg: 0.1}"])
+    out = traj.run(lc)
+    run = out.payload[0].flex
+    st = lc.config.analyses.trajectory.flexible
+    c = conditions_along(run.model.rigid, SampledSolution(run.time, run.y[:, :15]),
+                         np.array([51.0]))
+    fp = flight_points(lc.config, c, st.n_modes, st.element_length_m, st.slosh)[0]
+    ref = discrete_loop(fp, autopilot_at(lc.config, fp)).response(np.array(om))
+    path = write_results(out, tmp_path / "launcher", "analyses: {trajectory: {flexible: "
+                         "{gust: {time_s: 30.0, duration_s: 2.0}}}}\n", "lvdyn trajectory")
+    sec = Section("trajectory", "launcher", "launcher/trajectory.h5")
+    with h5py.File(path, "r") as f:
+        w = f["/trajectory/frequency_response"]
+        assert w["predicted_gain_db"].attrs["units"] == "dB"
+        assert w["predicted_curve/omega"].attrs["units"] == "rad s-1"
+        np.testing.assert_allclose(w["predicted_gain_db"][()], 20 * np.log10(np.abs(ref)),
+                                   atol=1e-9)
+        dg = w["gain_db"][()] - w["predicted_gain_db"][()]
+        dp = np.degrees(np.angle(run.frequency_response.response / ref))
+        assert np.abs(dg).max() < 1.0 and np.abs(dp).max() < 5.0
+        x = f["/trajectory/flex"]
+        peaks = {"peak q-alpha": f"{np.abs(x['q_alpha'][()]).max() / 1e3:.2f} kPa rad",
+                 "peak fin rate": f"{np.degrees(np.abs(x['fin_rate'][()]).max()):.1f} deg/s",
+                 "peak bending moment at 20 m":
+                     f"{np.abs(x['bending_moment'][:, 1]).max() / 1e3:.1f} kN m"}
+        read_trajectory(f, sec)
+    loads = next(t for t in sec.tables if t.caption.startswith("Flexible stage 1: loads"))
+    got = {r[0]: r[1] for r in loads.rows}
+    for k, v in peaks.items():
+        assert got[k] == v, k
+    assert any(r[0].startswith("peak slosh angle, tank 2") for r in loads.rows)
+    fr = next(t for t in sec.tables if t.caption.startswith("Frequency-response probe"))
+    assert [float(r[3]) for r in fr.rows] == pytest.approx(dg, abs=0.006)
+    assert any(f"within {np.abs(dg).max():.2f} dB" in n for n in sec.notes)
+    figs = [g for g in sec.figures if "predicted loop" in g.caption or "q-alpha" in g.caption]
+    assert len(figs) == 2
+    for g in figs:
+        assert mpimg.imread(io.BytesIO(base64.b64decode(g.uri.split(",", 1)[1]))).ndim == 3
