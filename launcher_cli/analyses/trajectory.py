@@ -110,15 +110,31 @@ def _curve_grid(omega: np.ndarray, rate_hz: float) -> np.ndarray:
 
 def predicted_response(loaded: LoadedConfig, run: FlexRun, t: float,
                        omega: np.ndarray) -> np.ndarray:
-    """margins' sampled loop L(j omega) [1] (negative feedback, broken at the pitch actuator
-    command) at flight time ``t`` [s] on the flown flexible stage 1, at ``omega`` [rad/s].
+    """margins' sampled loop at a flight time of the flown flexible stage 1.
 
     The flight point is :func:`launcher_cli.model.flight_point.flight_points` of the
     conditions flown at ``t`` (speed, dynamic pressure, Mach, thrust of the flexible run's
     rigid state) with the flexible model's modes, element length and slosh setting, the
     autopilot :func:`launcher_cli.model.vehicle.autopilot_at` and the loop
     :func:`launcher_cli.physics.pitch_loop.discrete_loop` with margins' ``drift``: the
-    vehicle model and the loop of ``lvdyn margins`` at that time, nothing re-derived."""
+    vehicle model and the loop of ``lvdyn margins`` at that time, nothing re-derived.
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config the run was flown with.
+    run : FlexRun
+        The flown flexible stage 1.
+    t : float
+        Flight time [s].
+    omega : numpy.ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        L(j omega) [1], complex, negative feedback, broken at the pitch actuator command.
+    """
     cfg = loaded.config
     st = cfg.analyses.trajectory.flexible
     sol = SampledSolution(run.time, run.y[:, :N_RIGID])
