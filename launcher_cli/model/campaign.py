@@ -236,13 +236,17 @@ def execute(plan: CampaignPlan, todo: Sequence[int], sink: Sink, workers: int | 
             # the worker processes start with SIGINT ignored (inherited across exec; Python
             # then installs no KeyboardInterrupt handler): a Ctrl-C at the terminal reaches
             # the whole process group, and this process alone answers it (it closes the
-            # cluster), instead of every worker printing its traceback
+            # cluster), instead of every worker printing its traceback.  The workers log at
+            # CRITICAL only: a task's failure reaches this process as the future's exception
+            # (kept per sample), while what a worker logs at ERROR is transport (a heartbeat
+            # to a scheduler that an interrupted run has already closed, printed as a
+            # traceback from another process, which no logger here can quieten)
             previous = _ignore_sigint()
             try:
                 cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                        processes=True, host="127.0.0.1",
                                        dashboard_address="127.0.0.1:0",
-                                       silence_logs=logging.ERROR)
+                                       silence_logs=logging.CRITICAL)
             finally:
                 _restore_sigint(previous)
             own.append(cluster)
