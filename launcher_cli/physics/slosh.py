@@ -122,61 +122,67 @@ def state_size(p: SloshParams) -> int:
 
 def rhs(x: F, p: SloshParams) -> F:
     """Time derivative of ``(theta, q, phi, phi', [M_c])``; complex-safe (complex step)."""
+    return rhs_rows(np.asarray(x)[None, :], p)[0]
+
+
+def rhs_rows(x: F, p: SloshParams) -> F:
+    """:func:`rhs` of every row of ``x`` (shape ``(k, state_size(p))``) at once: the same
+    arithmetic on each row, the ``k`` linear systems solved by one batched call."""
     n = p.n
-    q = x[1]
-    phi = x[2:2 + n]
-    phid = x[2 + n:2 + 2 * n]
-    m_cmd = -(p.k_theta * x[0] + p.k_q * q)
-    mc = x[2 + 2 * n] if p.tau > 0 else m_cmd
+    k = x.shape[0]
+    q = x[:, 1]
+    phi = x[:, 2:2 + n]
+    phid = x[:, 2 + n:2 + 2 * n]
+    m_cmd = -(p.k_theta * x[:, 0] + p.k_q * q)
+    mc = x[:, 2 + 2 * n] if p.tau > 0 else m_cmd
     fc = mc / p.lever
     s, co = np.sin(phi), np.cos(phi)
-    psid = q + phid
+    psid = q[:, None] + phid
+    q2 = (q**2)[:, None]
     mt = p.m0 + np.sum(p.m)
     dt = np.result_type(x, float)
-    a = np.zeros((3 + n, 3 + n), dtype=dt)
-    r = np.zeros(3 + n, dtype=dt)
+    a = np.zeros((k, 3 + n, 3 + n), dtype=dt)
+    r = np.zeros((k, 3 + n), dtype=dt)
     m, l, b = p.m, p.l, p.b
     # unknowns: a1, a2, theta'', phi''_1..n
-    a[0, 0] = mt
-    a[0, 2] = np.sum(m * l * s)
-    a[0, 3:] = m * l * s
-    r[0] = p.thrust + np.sum(m * (b * q**2 - l * psid**2 * co))
-    a[1, 1] = mt
-    a[1, 2] = np.sum(m * (b - l * co))
-    a[1, 3:] = -m * l * co
-    r[1] = fc - np.sum(m * l * psid**2 * s)
-    a[2, 1] = np.sum(m * b)
-    a[2, 2] = p.i0 + np.sum(m * b * (b - l * co))
-    a[2, 3:] = -m * b * l * co
-    r[2] = p.lever * fc + p.disturbance + np.sum(m * p.cm * phid) - np.sum(
-        m * b * l * psid**2 * s)
+    a[:, 0, 0] = mt
+    a[:, 0, 2] = np.sum(m * l * s, axis=1)
+    a[:, 0, 3:] = m * l * s
+    r[:, 0] = p.thrust + np.sum(m * (b * q2 - l * psid**2 * co), axis=1)
+    a[:, 1, 1] = mt
+    a[:, 1, 2] = np.sum(m * (b - l * co), axis=1)
+    a[:, 1, 3:] = -m * l * co
+    r[:, 1] = fc - np.sum(m * l * psid**2 * s, axis=1)
+    a[:, 2, 1] = np.sum(m * b)
+    a[:, 2, 2] = p.i0 + np.sum(m * b * (b - l * co), axis=1)
+    a[:, 2, 3:] = -m * b * l * co
+    r[:, 2] = p.lever * fc + p.disturbance + np.sum(m * p.cm * phid, axis=1) - np.sum(
+        m * b * l * psid**2 * s, axis=1)
     # pendulum rows divided by m_i l_i: regular as the liquid (m_i) goes to zero
     idx = np.arange(n)
-    a[3 + idx, 0] = s
-    a[3 + idx, 1] = -co
-    a[3 + idx, 2] = l - b * co
-    a[3 + idx, 3 + idx] = l
-    r[3:] = -p.cm * phid / l + b * q**2 * s
-    z = np.linalg.solve(a, r)
+    a[:, 3 + idx, 0] = s
+    a[:, 3 + idx, 1] = -co
+    a[:, 3 + idx, 2] = l - b * co
+    a[:, 3 + idx, 3 + idx] = l
+    r[:, 3:] = -p.cm * phid / l + b * q2 * s
+    z = np.linalg.solve(a, r[..., None])[..., 0]
     out = np.empty_like(x, dtype=dt)
-    out[0] = q
-    out[1] = z[2]
-    out[2:2 + n] = phid
-    out[2 + n:2 + 2 * n] = z[3:]
+    out[:, 0] = q
+    out[:, 1] = z[:, 2]
+    out[:, 2:2 + n] = phid
+    out[:, 2 + n:2 + 2 * n] = z[:, 3:]
     if p.tau > 0:
-        out[2 + 2 * n] = (m_cmd - mc) / p.tau
+        out[:, 2 + 2 * n] = (m_cmd - mc) / p.tau
     return out
 
 
 def jacobian(x: F, p: SloshParams, h: float = 1e-30) -> F:
-    """df/dx by complex-step differentiation (exact to round-off; Squire and Trapp 1998)."""
+    """df/dx by complex-step differentiation (exact to round-off; Squire and Trapp 1998):
+    the ``len(x)`` perturbed states evaluated as the rows of one :func:`rhs_rows` call."""
     nx = len(x)
-    jac = np.empty((nx, nx))
-    for j in range(nx):
-        xc = x.astype(complex)
-        xc[j] += 1j * h
-        jac[:, j] = rhs(xc, p).imag / h
-    return jac
+    xc = np.tile(np.asarray(x, dtype=complex), (nx, 1))
+    xc[np.arange(nx), np.arange(nx)] += 1j * h
+    return np.ascontiguousarray((rhs_rows(xc, p).imag / h).T)
 
 
 def equilibrium(p: SloshParams, x0: F | None = None, tol: float = 1e-12,
