@@ -7,12 +7,15 @@ analyses end to end.  Paths and the CLI helpers both use live here.
 
 from __future__ import annotations
 
+import atexit
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from tests.cli_server import CliServer
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -29,9 +32,19 @@ def configs() -> Path:
     return CONFIGS
 
 
+_SERVER = CliServer()
+atexit.register(_SERVER.close)
+
+
 def lvdyn(*args: str, cwd: Path | None = None, umask: int | None = None,
           code: str | None = None) -> subprocess.CompletedProcess:
-    """Run the CLI (or ``code`` before it, e.g. a patch) in a fresh interpreter."""
+    """Run the CLI (or ``code`` before it, e.g. a patch) in a fresh interpreter: a child of
+    the pre-imported fork server (tests/cli_server.py) where it can stand in for one, else
+    a new process."""
+    if code is None and os.environ.get("LVDYN_TEST_NO_SERVER") is None:
+        r = _SERVER.run(list(args), cwd, umask, timeout=600)
+        if r is not None:
+            return r
     pre = None if umask is None else (lambda: os.umask(umask))
     prog = [sys.executable, "-c", (code or "") + "\nfrom launcher_cli.cli import main\n"
             "import sys\nsys.argv[0] = 'lvdyn'\nmain()", *args]
