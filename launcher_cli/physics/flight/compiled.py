@@ -36,13 +36,19 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from launcher_cli.physics.earth import J2, OMEGA_E
+from launcher_cli.physics.earth import OMEGA_E
 from launcher_cli.physics.flight.atmosphere import TOP, us76_kernel
 from launcher_cli.physics.flight.geodetic import eci_altitude, geodetic
-from launcher_cli.physics.flight.gravity import gravity_j2
 from launcher_cli.physics.flight.guidance import N_GUIDANCE_PARAMS, command_kernel
 from launcher_cli.physics.flight.interpolation import interp, interp_at, locate
 from launcher_cli.physics.flight.quaternion import quat_rate, quat_to_dcm, unit_quat
+from launcher_cli.physics.flight.rigid_body import (
+    aero_body_forces,
+    attitude_error,
+    euler_rates,
+    roll_jet_moment,
+    translation_rates,
+)
 from launcher_cli.physics.flight.vector import clip, norm3
 
 __all__ = ["CompiledFlight", "OUTPUTS", "compile_flight", "rhs_kernel", "derive_kernel",
@@ -147,18 +153,7 @@ def rhs_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, 
     fb0, fb1, fb2 = thrust, 0.0, 0.0
     mb0, mb1, mb2 = 0.0, 0.0, 0.0
     if p[I_HAS_AERO] != 0.0 and qbar > 0:
-        j = locate(mach, aero[0])
-        c_a = interp_at(mach, aero[0], aero[1], j)
-        c_na = interp_at(mach, aero[0], aero[2], j)
-        xcp = interp_at(mach, aero[0], aero[3], j)
-        cross = math.hypot(vb[1], vb[2])
-        at = math.atan2(cross, vb[0])
-        s_ref = p[I_S_REF]
-        fa0, fa1, fa2 = -qbar * s_ref * c_a, 0.0, 0.0
-        if cross > 1e-9:
-            cn = qbar * s_ref * c_na * math.sin(at)
-            fa1 = -cn * vb[1] / cross
-            fa2 = -cn * vb[2] / cross
+        fa0, fa1, fa2, _n_alpha, xcp = aero_body_forces(qbar, mach, vb, p[I_S_REF], aero)
         fb0 += fa0
         fb1 += fa1
         fb2 += fa2
@@ -168,16 +163,8 @@ def rhs_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, 
     # attitude control
     r, v, w = y[0:3], y[3:6], y[10:13]
     cc = command_kernel(t, r, v, int(p[I_MODE]), p[I_GUIDANCE:I_GAIN_N])
-    # e = c^T cc: only its off-diagonal terms enter phi
-    e21 = c[0, 2] * cc[0, 1] + c[1, 2] * cc[1, 1] + c[2, 2] * cc[2, 1]
-    e12 = c[0, 1] * cc[0, 2] + c[1, 1] * cc[1, 2] + c[2, 1] * cc[2, 2]
-    e02 = c[0, 0] * cc[0, 2] + c[1, 0] * cc[1, 2] + c[2, 0] * cc[2, 2]
-    e20 = c[0, 2] * cc[0, 0] + c[1, 2] * cc[1, 0] + c[2, 2] * cc[2, 0]
-    e10 = c[0, 1] * cc[0, 0] + c[1, 1] * cc[1, 0] + c[2, 1] * cc[2, 0]
-    e01 = c[0, 0] * cc[0, 1] + c[1, 0] * cc[1, 1] + c[2, 0] * cc[2, 1]
-    phi0, phi1, phi2 = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+    phi0, phi1, phi2 = attitude_error(c, cc)
     wr, wp, zeta2 = p[I_WN_ROLL], p[I_WN], 2 * p[I_ZETA]
-    m_des0 = ix * (wr * wr * phi0 - zeta2 * wr * w[0])
     m_des1 = it * (wp * wp * phi1 - zeta2 * wp * w[1])
     m_des2 = it * (wp * wp * phi2 - zeta2 * wp * w[2])
     dp, dy = y[13], y[14]
@@ -212,7 +199,7 @@ def rhs_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, 
     if jet_force > 0 or jet_roll > 0:
         l_jet = abs(xcg - p[I_JET_STATION])
         lim_pitch = jet_force * l_jet
-        mb0 += clip(m_des0 - 0.0, -jet_roll, jet_roll)
+        mb0 += roll_jet_moment(ix, phi0, w[0], wr, p[I_ZETA], jet_roll)
         if not gain_law:             # with the fin loop the jets carry roll only
             mb1 += clip(m_des1 - m_fin1, -lim_pitch, lim_pitch)
             mb2 += clip(m_des2 - m_fin2, -lim_pitch, lim_pitch)
@@ -223,18 +210,8 @@ def rhs_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, 
     else:
         ddp = ddy = 0.0
     out = np.empty(15)
-    for i in range(3):
-        out[i] = v[i]
-        out[3 + i] = (c[i, 0] * fb0 + c[i, 1] * fb1 + c[i, 2] * fb2) / m
-    if p[I_GRAVITY] != 0.0:
-        gx, gy, gz = gravity_j2(r[0], r[1], r[2], J2 if p[I_J2ON] != 0.0 else 0.0)
-        out[3] += gx
-        out[4] += gy
-        out[5] += gz
-    iw0, iw1, iw2 = ix * w[0], it * w[1], it * w[2]
-    out[10] = (mb0 - (w[1] * iw2 - w[2] * iw1)) / ix
-    out[11] = (mb1 - (w[2] * iw0 - w[0] * iw2)) / it
-    out[12] = (mb2 - (w[0] * iw1 - w[1] * iw0)) / it
+    translation_rates(out, v, r, c, fb0, fb1, fb2, m, p[I_GRAVITY] != 0.0, p[I_J2ON] != 0.0)
+    out[10], out[11], out[12] = euler_rates(w, ix, it, mb0, mb1, mb2)
     out[6], out[7], out[8], out[9] = quat_rate(q, w)
     out[13] = ddp
     out[14] = ddy
