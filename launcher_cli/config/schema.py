@@ -925,6 +925,24 @@ class Gust(Strict):
     shear_altitude_m: float = Field(0.0, description="altitude where the shear starts [m]")
 
 
+class SensorErrors(Strict):
+    """Errors of the flexible ascent's sensed signals, added to what the flight computer
+    reads at each sample (after the sensors' lags and anti-alias filters): a constant bias
+    and a white Gaussian noise per channel (drawn from ``seed``, independent per sample,
+    channel and plane)."""
+
+    imu_bias_deg: list[float] = Field([0.0, 0.0], min_length=2, max_length=2, description=(
+        "attitude reading's bias, [pitch, yaw] plane [deg]"))
+    gyro_bias_deg_s: list[float] = Field([0.0, 0.0], min_length=2, max_length=2,
+                                         description="rate reading's bias, [pitch, yaw] "
+                                         "plane [deg/s]")
+    imu_noise_deg: NonNeg = Field(0.0, description="standard deviation of the attitude "
+                                  "reading's noise, each sample [deg]")
+    gyro_noise_deg_s: NonNeg = Field(0.0, description="standard deviation of the rate "
+                                     "reading's noise, each sample [deg/s]")
+    seed: int = Field(0, ge=0, description="seed of the noise's random generator [1]")
+
+
 class Excitation(Strict):
     """The frequency-response probe of the flexible ascent: a multi-sine added to the pitch
     actuator command (the sampled computer's output, before the actuator and its delays)
@@ -983,6 +1001,8 @@ class FlexibleSettings(Strict):
                               "mission wind only")
     load_stations_m: list[float] = Field(default_factory=list, description="stations of "
                                          "the bending-moment output [m]")
+    sensor_errors: SensorErrors | None = Field(None, description="bias and noise of the "
+                                               "sensed signals; none: exact sensors")
 
 
 class TrajectorySettings(Strict):

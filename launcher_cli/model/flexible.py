@@ -38,8 +38,16 @@ from launcher_cli.physics.flight.flexible import (
     M_Z_NOZ,
     M_ZETA,
     MODE_COLS,
+    N_PROBE,
     N_RIGID,
     PEND_COLS,
+    PR_AMPLITUDE,
+    PR_EXC_END,
+    PR_EXC_START,
+    PR_EXTRA_DELAY,
+    PR_GAIN_SCALE,
+    PR_PERT_END,
+    PR_PERT_START,
     Q_HINGE,
     Q_LENGTH,
     Q_MASS,
@@ -51,6 +59,7 @@ from launcher_cli.physics.flight.flexible import (
     Layout,
     advance,
     advance_split,
+    fly_kernel,
     identify_response,
     multisine,
 )
@@ -59,7 +68,7 @@ from launcher_cli.physics.pitch_loop import FlightPoint
 __all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs",
            "flex_tables", "flex_params", "fly_flexible", "SampledSolution", "steps_per_sample",
            "conditions_along", "node_times", "FlexProblem", "prepare_flexible",
-           "integrate", "Probe", "FrequencyResponse"]
+           "integrate", "Probe", "FrequencyResponse", "sensor_offsets"]
 
 F = NDArray[np.float64]
 
@@ -301,6 +310,8 @@ class FlexProblem:
     rate_filter: tuple
     prewarp: bool
     probe: Probe = Probe()
+    sensor_offsets: F | None = None   # (n, 4) the sensor errors added to each sample's
+    #                                   (theta_0, q_0, theta_1, q_1) [rad, rad/s]; None: 0
 
 
 def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
@@ -344,7 +355,22 @@ def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1
     y[:N_RIGID] = y0
     return FlexProblem(cfg, model, pts, ts, dt, n_sub, nd, delay - nd * dt, y, gains,
                        ap0.attitude_filter, ap0.rate_filter, st.prewarp,
-                       probe_of(cfg, t0, t1, dt))
+                       probe_of(cfg, t0, t1, dt), sensor_offsets(cfg, len(ts)))
+
+
+def sensor_offsets(cfg: Config, n: int) -> F | None:
+    """(n, 4) the sensor errors of ``analyses.trajectory.flexible.sensor_errors`` at n
+    samples, added to the sensed (theta_0, q_0, theta_1, q_1) [rad, rad/s]: the biases plus
+    independent Gaussian noise of the configured standard deviations, drawn from its seed
+    (numpy's default generator, one draw of (n, 4) standard normals); None without them."""
+    se = cfg.analyses.trajectory.flexible.sensor_errors
+    if se is None:
+        return None
+    bias = np.radians([se.imu_bias_deg[0], se.gyro_bias_deg_s[0], se.imu_bias_deg[1],
+                       se.gyro_bias_deg_s[1]])
+    sigma = np.radians([se.imu_noise_deg, se.gyro_noise_deg_s] * 2)
+    noise = np.random.default_rng(se.seed).standard_normal((n, 4))
+    return np.asarray(bias + sigma * noise, dtype=float)
 
 
 def _scipy_advance(model: FlexModel, method: str, rtol: float, atol: F):
@@ -377,12 +403,70 @@ def _scipy_advance(model: FlexModel, method: str, rtol: float, atol: F):
 
 
 def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
-              atol: F | None = None) -> FlexRun:
+              atol: F | None = None, compiled: bool = True) -> FlexRun:
     """Fly the sample loop of ``pb``: each sample the computer reads the sensors and
     computes its command, which reaches the actuator after the loop's delay; between samples
     the vehicle is integrated by the compiled RK4 (``method="rk4"``, ``pb.n_sub`` steps a
     sample) or by scipy's ``solve_ivp`` (``method`` a scipy method name, ``rtol``,
-    ``atol``: the benchmark's reference)."""
+    ``atol``: the benchmark's reference).
+
+    With ``method="rk4"`` the whole loop runs compiled
+    (:func:`~launcher_cli.physics.flight.flexible.fly_kernel`); ``compiled=False`` runs it
+    in Python (:class:`~launcher_cli.physics.flight.flexible.Computer`,
+    :func:`~launcher_cli.physics.flight.flexible.advance`), the loop the scipy methods
+    fly and the compiled loop's test reference."""
+    if method == "rk4" and compiled:
+        ys, cmds, ctrl, sensed, applied = _fly_compiled(pb)
+        nfev = None
+    else:
+        ys, cmds, ctrl, sensed, applied, nfev = _fly_python(pb, method, rtol, atol)
+    model, ts, dt, pr = pb.model, pb.times, pb.dt, pb.probe
+    run = FlexRun(ts, ys, cmds, sensed, applied, model.layout, model.tables, model.params,
+                  model, pb.points, pb.n_sub, 1.0 / dt)
+    run.nfev = (nfev[0] if nfev is not None else 4 * pb.n_sub * (len(ts) - 1))
+    run.control = ctrl
+    if pr.omegas:
+        om = np.asarray(pr.omegas, float)
+        # identified after one period of the lowest frequency (the loop's transient)
+        t_a = pr.exc_start + 2 * np.pi / float(om.min())
+        run.frequency_response = FrequencyResponse(
+            0.5 * (pr.exc_start + pr.exc_end), om,
+            identify_response(ts, cmds[:, 0], ctrl[:, 0], om, t_a, pr.exc_end))
+    return run
+
+
+def _offsets(pb: FlexProblem) -> F:
+    return (np.zeros((len(pb.times), 4)) if pb.sensor_offsets is None
+            else np.ascontiguousarray(pb.sensor_offsets, dtype=float))
+
+
+def _not_finite(t: float) -> AnalysisError:
+    return AnalysisError(f"trajectory (flexible): the state is not finite at t = {t:.3f} s "
+                         "(the loop diverged)")
+
+
+def _fly_compiled(pb: FlexProblem) -> tuple[F, F, F, F, F]:
+    """The sample loop by :func:`~launcher_cli.physics.flight.flexible.fly_kernel`."""
+    comp = Computer(pb.attitude_filter, pb.rate_filter, pb.dt, pb.prewarp)
+    pr = pb.probe
+    probe = np.zeros(N_PROBE)
+    probe[[PR_EXC_START, PR_EXC_END, PR_AMPLITUDE]] = pr.exc_start, pr.exc_end, pr.amplitude
+    probe[[PR_PERT_START, PR_PERT_END]] = pr.pert_start, pr.pert_end
+    probe[[PR_GAIN_SCALE, PR_EXTRA_DELAY]] = pr.gain_scale, pr.extra_delay
+    fa = [np.ascontiguousarray(x, dtype=float) for x in comp.fa]
+    fr = [np.ascontiguousarray(x, dtype=float) for x in comp.fr]
+    ys, cmds, ctrl, sensed, applied, bad = fly_kernel(  # type: ignore[call-arg]
+        np.ascontiguousarray(pb.times, dtype=float), float(pb.dt), int(pb.n_sub), int(pb.nd),
+        float(pb.frac), np.ascontiguousarray(pb.gains, dtype=float), *fa, *fr, probe,
+        np.asarray(pr.omegas, dtype=float), _offsets(pb),
+        np.ascontiguousarray(pb.y0, dtype=float), *pb.model.kernel_args)
+    if bad >= 0:
+        raise _not_finite(float(pb.times[bad]))
+    return ys, cmds, ctrl, sensed, applied
+
+
+def _fly_python(pb: FlexProblem, method: str, rtol: float, atol: F | None):
+    """The sample loop in Python, each period by ``advance`` (RK4) or by scipy."""
     model, ts, dt = pb.model, pb.times, pb.dt
     lay = model.layout
     nfev = None
@@ -401,6 +485,7 @@ def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
     nd_p = int(np.floor((nd * dt + frac + pr.extra_delay) / dt + 1e-12))
     frac_p = nd * dt + frac + pr.extra_delay - nd_p * dt
     om = np.asarray(pr.omegas, float)
+    offsets = _offsets(pb)
     y = pb.y0.copy()
     ys = np.empty((len(ts), lay.size))
     cmds = np.zeros((len(ts), 2))
@@ -413,7 +498,7 @@ def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
 
     for k, t in enumerate(ts):
         ys[k] = y
-        sensed[k] = model.measure(float(t), y)
+        sensed[k] = model.measure(float(t), y) + offsets[k]
         ctrl[k] = comp.command(sensed[k], *pb.gains[k])
         cmds[k] = ctrl[k]
         pert = pr.perturbed(float(t))
@@ -440,19 +525,8 @@ def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
             applied[k] = u_new
             y = step(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
         if not np.all(np.isfinite(y)):
-            raise AnalysisError(f"trajectory (flexible): the state is not finite at t = "
-                                f"{ts[k + 1]:.3f} s (the loop diverged)")
-    run = FlexRun(ts, ys, cmds, sensed, applied, lay, model.tables, model.params, model,
-                  pb.points, pb.n_sub, 1.0 / dt)
-    run.nfev = (nfev[0] if nfev is not None else 4 * pb.n_sub * (len(ts) - 1))
-    run.control = ctrl
-    if pr.omegas:
-        # identified after one period of the lowest frequency (the loop's transient)
-        t_a = pr.exc_start + 2 * np.pi / float(om.min())
-        run.frequency_response = FrequencyResponse(
-            0.5 * (pr.exc_start + pr.exc_end), om,
-            identify_response(ts, cmds[:, 0], ctrl[:, 0], om, t_a, pr.exc_end))
-    return run
+            raise _not_finite(float(ts[k + 1]))
+    return ys, cmds, ctrl, sensed, applied, nfev
 
 
 def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,

@@ -79,12 +79,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from launcher_cli.physics.earth import J2, OMEGA_E
+from launcher_cli.physics.earth import OMEGA_E
 from launcher_cli.physics.flight.compiled import (
     I_FIN_K,
     I_FIN_STATION,
@@ -101,10 +102,16 @@ from launcher_cli.physics.flight.compiled import (
     CompiledFlight,
     derive_kernel,
 )
-from launcher_cli.physics.flight.gravity import gravity_j2
 from launcher_cli.physics.flight.guidance import N_GUIDANCE_PARAMS, command_kernel
-from launcher_cli.physics.flight.interpolation import interp_at, locate
-from launcher_cli.physics.flight.quaternion import quat_rate
+from launcher_cli.physics.flight.interpolation import locate
+from launcher_cli.physics.flight.quaternion import quat_rate, quat_to_dcm, unit_quat
+from launcher_cli.physics.flight.rigid_body import (
+    aero_body_forces,
+    attitude_error,
+    euler_rates,
+    roll_jet_moment,
+    translation_rates,
+)
 from launcher_cli.physics.flight.vector import clip
 from launcher_cli.physics.pitch_loop import Section, filter_system, series
 
@@ -117,7 +124,9 @@ __all__ = ["MODE_COLS", "PEND_COLS", "FlexTables", "FlexParams", "Layout", "layo
            "P_SHEAR", "P_SHEAR_ALT", "advance_split", "multisine", "identify_response",
            "N_FLEX_PARAMS", "M_OMEGA", "M_ZETA", "M_MASS", "M_Z_FIN",
            "M_S_FIN", "M_Z_CP", "M_S_CP", "M_Z_NOZ", "M_S_NOZ", "M_S_IMU", "M_S_GYRO",
-           "Q_MASS", "Q_LENGTH", "Q_HINGE", "Q_ZETA", "FlexModel"]
+           "Q_MASS", "Q_LENGTH", "Q_HINGE", "Q_ZETA", "FlexModel", "fly_kernel",
+           "N_PROBE", "PR_EXC_START", "PR_EXC_END", "PR_AMPLITUDE", "PR_PERT_START",
+           "PR_PERT_END", "PR_GAIN_SCALE", "PR_EXTRA_DELAY"]
 
 F = NDArray[np.float64]
 
@@ -235,21 +244,32 @@ def layout(n_modes: int, n_pend: int) -> Layout:
 # ----------------------------------------------------------------------------- kernels
 
 @njit(cache=True)
-def _row(tab, t, tt):  # pragma: no cover - compiled
-    """Linear interpolation of the rows of ``tab`` (n_t, n, c) at time t (held outside)."""
+def _span(t, tt):  # pragma: no cover - compiled
+    """(j0, j1, w): the table rows at time t are ``tab[j0] + w (tab[j1] - tab[j0])``
+    (linear between the flight times ``tt``, held outside them)."""
     n_t = tt.shape[0]
-    out = np.empty((tab.shape[1], tab.shape[2]))
     if n_t == 1 or t <= tt[0]:
-        out[:, :] = tab[0]
-        return out
+        return 0, 0, 0.0
     if t >= tt[n_t - 1]:
-        out[:, :] = tab[n_t - 1]
-        return out
+        return n_t - 1, n_t - 1, 0.0
     j = locate(t, tt)
-    w = (t - tt[j]) / (tt[j + 1] - tt[j])
+    return j, j + 1, (t - tt[j]) / (tt[j + 1] - tt[j])
+
+
+@njit(cache=True)
+def _row_into(out, tab, j0, j1, w):  # pragma: no cover - compiled
+    """``out[:, :] = tab[j0] + w (tab[j1] - tab[j0])`` (see :func:`_span`)."""
     for a in range(tab.shape[1]):
         for b in range(tab.shape[2]):
-            out[a, b] = tab[j, a, b] + w * (tab[j + 1, a, b] - tab[j, a, b])
+            out[a, b] = tab[j0, a, b] + w * (tab[j1, a, b] - tab[j0, a, b])
+
+
+@njit(cache=True)
+def _row(tab, t, tt):  # pragma: no cover - compiled
+    """Linear interpolation of the rows of ``tab`` (n_t, n, c) at time t (held outside)."""
+    out = np.empty((tab.shape[1], tab.shape[2]))
+    j0, j1, w = _span(t, tt)
+    _row_into(out, tab, j0, j1, w)
     return out
 
 
@@ -274,15 +294,8 @@ def _gust(t, alt, fp):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _attitude_error(t, y, c, i_mode, g):  # pragma: no cover - compiled
-    """(phi_y, phi_z): the small rotation from the body to the commanded frame."""
-    cc = command_kernel(t, y[0:3], y[3:6], i_mode, g)
-    e12 = c[0, 1] * cc[0, 2] + c[1, 1] * cc[1, 2] + c[2, 1] * cc[2, 2]
-    e21 = c[0, 2] * cc[0, 1] + c[1, 2] * cc[1, 1] + c[2, 2] * cc[2, 1]
-    e02 = c[0, 0] * cc[0, 2] + c[1, 0] * cc[1, 2] + c[2, 0] * cc[2, 2]
-    e20 = c[0, 2] * cc[0, 0] + c[1, 2] * cc[1, 0] + c[2, 2] * cc[2, 0]
-    e10 = c[0, 1] * cc[0, 0] + c[1, 1] * cc[1, 0] + c[2, 1] * cc[2, 0]
-    e01 = c[0, 0] * cc[0, 1] + c[1, 0] * cc[1, 1] + c[2, 0] * cc[2, 1]
-    return 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+    """(phi_x, phi_y, phi_z): the small rotation from the body to the commanded frame."""
+    return attitude_error(c, command_kernel(t, y[0:3], y[3:6], i_mode, g))
 
 
 @njit(cache=True)
@@ -331,13 +344,39 @@ def air_kernel(ts, ys, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind
 
 
 @njit(cache=True)
-def measure_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
-                   th_f, th_n, aero, wind, fp, tt, modes, pend):  # pragma: no cover
-    """The sensed (theta_0, q_0, theta_1, q_1): the last filter state of each channel, or
-    the raw reading where a channel has no filter."""
-    out = np.empty(4)
-    c = derive_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind)[0]
-    raw = _raw_sensors(t, y, c, lay, p, i_mode, _row(modes, t, tt))
+def _reading(i, phy, phz, y, lay, md):  # pragma: no cover - compiled
+    """The unfiltered reading i of (theta_0, q_0, theta_1, q_1) of the blended units:
+    the rigid attitude error or rate plus the bending slopes times the modal coordinates
+    (``phy``, ``phz``: the attitude error's body y and z components [rad])."""
+    nm, e0, er0 = lay[0], lay[2], lay[3]
+    k, ch = i // 2, i % 2
+    if i == 0:
+        x = -phy
+    elif i == 1:
+        x = y[11]
+    elif i == 2:
+        x = phz
+    else:
+        x = -y[12]
+    if ch == 0:
+        for j in range(nm):
+            x += md[j, M_S_IMU] * y[e0 + k * nm + j]
+    else:
+        for j in range(nm):
+            x += md[j, M_S_GYRO] * y[er0 + k * nm + j]
+    return x
+
+
+@njit(cache=True)
+def _measure_into(out, t, y, lay, p, i_mode, fp, tt, modes, md):  # pragma: no cover
+    """The sensed (theta_0, q_0, theta_1, q_1) into ``out``: the last filter state of each
+    channel, or the raw reading where a channel has no filter (``md``: workspace for the
+    interpolated mode table)."""
+    j0, j1, w = _span(t, tt)
+    _row_into(md, modes, j0, j1, w)
+    c = quat_to_dcm(unit_quat(y[6:10]))
+    _phx, phy, phz = _attitude_error(t, y, c, i_mode, p[I_GUIDANCE:I_GUIDANCE
+                                                          + N_GUIDANCE_PARAMS])
     s0 = lay[5]
     for k in range(2):
         for ch in range(2):
@@ -349,166 +388,154 @@ def measure_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t
             elif bw > 0:
                 out[2 * k + ch] = y[o]
             else:
-                out[2 * k + ch] = raw[2 * k + ch]
+                out[2 * k + ch] = _reading(2 * k + ch, phy, phz, y, lay, md)
+
+
+@njit(cache=True)
+def measure_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
+                   th_f, th_n, aero, wind, fp, tt, modes, pend):  # pragma: no cover
+    """The sensed (theta_0, q_0, theta_1, q_1): the last filter state of each channel, or
+    the raw reading where a channel has no filter."""
+    out = np.empty(4)
+    md = np.empty((modes.shape[1], modes.shape[2]))
+    _measure_into(out, t, y, lay, p, i_mode, fp, tt, modes, md)
     return out
 
 
 @njit(cache=True)
-def _raw_sensors(t, y, c, lay, p, i_mode, md):  # pragma: no cover - compiled
-    """The unfiltered (theta_0, q_0, theta_1, q_1) of the blended units at (t, y)."""
-    nm = lay[0]
-    _phx, phy, phz = _attitude_error(t, y, c, i_mode, p[I_GUIDANCE:I_GUIDANCE
-                                                          + N_GUIDANCE_PARAMS])
-    w = y[10:13]
-    raw = np.empty(4)
-    raw[0], raw[1], raw[2], raw[3] = -phy, w[1], phz, -w[2]
-    e0, er0 = lay[2], lay[3]
-    for k in range(2):
-        for j in range(nm):
-            raw[2 * k] += md[j, M_S_IMU] * y[e0 + k * nm + j]
-            raw[2 * k + 1] += md[j, M_S_GYRO] * y[er0 + k * nm + j]
-    return raw
+def _plane_loads(y, e0, er0, nm, k, md, f_cp, n_alpha, n_fin, d, vel, thrust, bend_aero,
+                 follower):  # pragma: no cover - compiled
+    """(body normal force at the cp, fin force, thrust follower) [N] of plane k: the rigid
+    loads ``f_cp`` and ``n_fin d`` with the bending-induced incidence and the follower of
+    the modal coordinates (module docstring)."""
+    f_fin = n_fin * d
+    f_noz = 0.0
+    for j in range(nm):
+        eta = y[e0 + k * nm + j]
+        etad = y[er0 + k * nm + j]
+        if bend_aero:
+            f_cp -= n_alpha * (md[j, M_S_CP] * eta + md[j, M_Z_CP] * etad / vel)
+            f_fin -= n_fin * (md[j, M_S_FIN] * eta + md[j, M_Z_FIN] * etad / vel)
+        if follower:
+            f_noz -= thrust * md[j, M_S_NOZ] * eta
+    return f_cp, f_fin, f_noz
 
 
 @njit(cache=True)
-def flex_rhs_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
-                    th_f, th_n, aero, wind, fp, tt, modes, pend):  # pragma: no cover
-    """dy/dt of the flexible vehicle (module docstring) with the fin commands ``u`` (2,)
-    [rad] (after their delay) held.  ``lay``: (n_modes, n_pend, eta, eta_rate, phi,
-    sensors, phi_rate) offsets; ``p``: the rigid parameter vector; ``i_mode``:
-    the guidance law's mode."""
+def _slosh_plane(out, k, y, ph0, pr0, npd, pd, m, it, xcg, alpha0, fx, f_lat, w, axis):
+    # pragma: no cover - compiled
+    """(dA, theta'') of plane k with its pendulums (the module docstring's lateral, moment
+    and pendulum equations), the pendulums' angle rates and accelerations into ``out``.
+    The pendulum rows are eliminated (each is ``l phi'' = r - cos(phi) dA - (l - b
+    cos(phi)) theta''``), leaving a 2 x 2 system in (dA, theta'') solved by Cramer's rule.
+    ``alpha0``: the plane's angular acceleration without the pendulums; ``axis``: the
+    plane's lateral body axis (2: z, 1: y) for the hinge's centripetal term."""
+    if npd == 0:
+        return 0.0, alpha0
+    a00, a01, a10, a11 = m, 0.0, 0.0, it
+    r0, r1 = 0.0, it * alpha0
+    w0, w1, w2 = w[0], w[1], w[2]
+    for i in range(npd):
+        mi, li, hi, zi = pd[i, Q_MASS], pd[i, Q_LENGTH], pd[i, Q_HINGE], pd[i, Q_ZETA]
+        ph = y[ph0 + k * npd + i]
+        phd = y[pr0 + k * npd + i]
+        cph, sph = math.cos(ph), math.sin(ph)
+        b = xcg - hi
+        xb = hi + li * cph
+        # centripetal acceleration of the hinge w x (w x r_h), r_h = b along body x
+        wxr0, wxr1, wxr2 = w1 * 0.0 - w2 * 0.0, w2 * b - w0 * 0.0, w0 * 0.0 - w1 * b
+        cen0 = w1 * wxr2 - w2 * wxr1
+        cen_lat = w0 * wxr1 - w1 * wxr0 if axis == 2 else w2 * wxr0 - w0 * wxr2
+        fhx = fx + cen0
+        fhz = f_lat + cen_lat
+        wi = math.sqrt(fhx / li) if fhx > 0 else 0.0
+        c0 = mi * li * cph
+        c1 = (xb - xcg) * mi * li * cph
+        r0 += mi * li * sph * phd * phd
+        r1 += (xb - xcg) * mi * li * sph * phd * phd - mi * li * sph * fhx
+        ri = -fhx * sph - cph * fhz - 2 * zi * wi * li * phd
+        gi = li - b * cph
+        a00 -= c0 * cph / li
+        a01 -= c0 * gi / li
+        r0 -= c0 * ri / li
+        a10 -= c1 * cph / li
+        a11 -= c1 * gi / li
+        r1 -= c1 * ri / li
+        out[ph0 + k * npd + i] = phd
+        out[pr0 + k * npd + i] = ri          # the pendulum row's right side, for now
+    det = a00 * a11 - a01 * a10
+    da = (r0 * a11 - a01 * r1) / det
+    th2 = (a00 * r1 - a10 * r0) / det
+    for i in range(npd):
+        li, hi = pd[i, Q_LENGTH], pd[i, Q_HINGE]
+        cph = math.cos(y[ph0 + k * npd + i])
+        o = pr0 + k * npd + i
+        out[o] = (out[o] - cph * da - (li - (xcg - hi) * cph) * th2) / li
+    return da, th2
+
+
+@njit(cache=True)
+def _flex_rhs(out, t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f,
+              th_n, aero, wind, fp, tt, modes, pend, md, pd):  # pragma: no cover
+    """:func:`flex_rhs_kernel` into ``out``; ``md``, ``pd``: workspaces for the
+    interpolated mode and pendulum tables."""
     nm, npd = lay[0], lay[1]
     e0, er0, ph0, s0, pr0 = lay[2], lay[3], lay[4], lay[5], lay[6]
     (c, q, m, xcg, ix, it, lat, lon, alt, rho, mach, qbar, speed, vb, thrust,
      v_rel) = _air(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind, fp)
-    md = _row(modes, t, tt)
-    pd = _row(pend, t, tt)
-    s_ref = p[I_S_REF]
-    fb0, fb1, fb2 = thrust, 0.0, 0.0
-    # plane loads: lateral force and moment about the frozen CG, (pitch, yaw)
-    flat = np.zeros(2)
-    mom = np.zeros(2)
-    n_alpha = 0.0
-    xcp = xcg
+    j0, j1, wt = _span(t, tt)
+    _row_into(md, modes, j0, j1, wt)
+    _row_into(pd, pend, j0, j1, wt)
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    r, v, w = y[0:3], y[3:6], y[10:13]
+    phx, phy, phz = _attitude_error(t, y, c, i_mode, p[I_GUIDANCE:I_GUIDANCE
+                                                         + N_GUIDANCE_PARAMS])
+    # plane loads: the body's normal force at the cp (per plane: body z, body y), the fins,
+    # the thrust follower; lateral force and moment about the frozen CG
+    fb0 = thrust
+    f_cp0, f_cp1, n_alpha, xcp = 0.0, 0.0, 0.0, xcg
     if p[I_HAS_AERO] != 0.0 and qbar > 0:
-        j = locate(mach, aero[0])
-        c_a = interp_at(mach, aero[0], aero[1], j)
-        c_na = interp_at(mach, aero[0], aero[2], j)
-        xcp = interp_at(mach, aero[0], aero[3], j)
-        n_alpha = qbar * s_ref * c_na
-        cross = math.hypot(vb[1], vb[2])
-        at = math.atan2(cross, vb[0])
-        fb0 += -qbar * s_ref * c_a
-        if cross > 1e-9:
-            cn = qbar * s_ref * c_na * math.sin(at)
-            flat[0] += -cn * vb[2] / cross
-            flat[1] += -cn * vb[1] / cross
-    f_cp = flat.copy()                     # the body's normal force at the cp, per plane
+        fa0, fa1, fa2, n_alpha, xcp = aero_body_forces(qbar, mach, vb, p[I_S_REF], aero)
+        fb0 += fa0
+        f_cp0, f_cp1 = fa2, fa1
     fins_active = p[I_FINS_ACTIVE] != 0.0
     n_fin = qbar * p[I_FIN_K] if fins_active else 0.0
     x_fin = p[I_FIN_STATION]
     x_noz = fp[P_NOZZLE]
-    f_fin = np.zeros(2)
-    f_noz = np.zeros(2)
-    dfl = (y[13], y[14])
     vel = max(speed, 1.0)
-    for k in range(2):
-        f_fin[k] = n_fin * dfl[k]
-        for j in range(nm):
-            eta = y[e0 + k * nm + j]
-            etad = y[er0 + k * nm + j]
-            if fp[P_BEND_AERO] != 0.0:
-                f_cp[k] -= n_alpha * (md[j, M_S_CP] * eta + md[j, M_Z_CP] * etad / vel)
-                f_fin[k] -= n_fin * (md[j, M_S_FIN] * eta + md[j, M_Z_FIN] * etad / vel)
-            if fp[P_FOLLOWER] != 0.0:
-                f_noz[k] -= thrust * md[j, M_S_NOZ] * eta
-        flat[k] = f_cp[k] + f_fin[k] + f_noz[k]
-        mom[k] = (xcp - xcg) * f_cp[k] + (x_fin - xcg) * f_fin[k] + (x_noz - xcg) * f_noz[k]
-    fb2 += flat[0]
-    fb1 += flat[1]
+    bend_aero, follower = fp[P_BEND_AERO] != 0.0, fp[P_FOLLOWER] != 0.0
+    fc0, ff0, fn0 = _plane_loads(y, e0, er0, nm, 0, md, f_cp0, n_alpha, n_fin, y[13], vel,
+                                 thrust, bend_aero, follower)
+    fc1, ff1, fn1 = _plane_loads(y, e0, er0, nm, 1, md, f_cp1, n_alpha, n_fin, y[14], vel,
+                                 thrust, bend_aero, follower)
+    fb2 = fc0 + ff0 + fn0
+    fb1 = fc1 + ff1 + fn1
+    mb1 = (xcp - xcg) * fc0 + (x_fin - xcg) * ff0 + (x_noz - xcg) * fn0
+    mb2 = -((xcp - xcg) * fc1 + (x_fin - xcg) * ff1 + (x_noz - xcg) * fn1)
     mb0 = 0.0
-    mb1 = mom[0]
-    mb2 = -mom[1]
-    # roll: the jets' roll law of the rigid model
-    w = y[10:13]
-    r = y[0:3]
-    v = y[3:6]
-    if p[I_JET_ROLL] > 0:
-        phx, _phy, _phz = _attitude_error(t, y, c, i_mode, p[I_GUIDANCE:I_GUIDANCE
-                                                                 + N_GUIDANCE_PARAMS])
-        wr, zeta2 = p[I_WN_ROLL], 2 * p[I_ZETA]
-        mb0 += clip(ix * (wr * wr * phx - zeta2 * wr * w[0]), -p[I_JET_ROLL], p[I_JET_ROLL])
-    out = np.zeros(y.shape[0])
-    for i in range(3):
-        out[i] = v[i]
-        out[3 + i] = (c[i, 0] * fb0 + c[i, 1] * fb1 + c[i, 2] * fb2) / m
-    if p[I_GRAVITY] != 0.0:
-        gx, gy, gz = gravity_j2(r[0], r[1], r[2], J2 if p[I_J2ON] != 0.0 else 0.0)
-        out[3] += gx
-        out[4] += gy
-        out[5] += gz
-    iw0, iw1, iw2 = ix * w[0], it * w[1], it * w[2]
-    out[10] = (mb0 - (w[1] * iw2 - w[2] * iw1)) / ix
-    a_y = (mb1 - (w[2] * iw0 - w[0] * iw2)) / it
-    a_z = (mb2 - (w[0] * iw1 - w[1] * iw0)) / it
+    if p[I_JET_ROLL] > 0:        # roll: the jets' roll law of the rigid model
+        mb0 += roll_jet_moment(ix, phx, w[0], p[I_WN_ROLL], p[I_ZETA], p[I_JET_ROLL])
+    translation_rates(out, v, r, c, fb0, fb1, fb2, m, p[I_GRAVITY] != 0.0,
+                      p[I_J2ON] != 0.0)
+    out[10], a_y, a_z = euler_rates(w, ix, it, mb0, mb1, mb2)
     out[6], out[7], out[8], out[9] = quat_rate(q, w)
     # slosh: per plane, the pendulums' coupled accelerations (module docstring)
-    alpha0 = (a_y, -a_z)
     fx = fb0 / m
-    f_lat = (fb2 / m, fb1 / m)
-    th2 = np.empty(2)
-    dA = np.zeros(2)
-    lat_axis = (2, 1)
-    for k in range(2):
-        if npd == 0:
-            th2[k] = alpha0[k]
-            continue
-        n = 2 + npd
-        mat = np.zeros((n, n))
-        rhs = np.zeros(n)
-        mat[0, 0] = m
-        mat[1, 1] = it
-        rhs[1] = it * alpha0[k]
-        for i in range(npd):
-            mi, li, hi, zi = pd[i, Q_MASS], pd[i, Q_LENGTH], pd[i, Q_HINGE], pd[i, Q_ZETA]
-            ph = y[ph0 + k * npd + i]
-            phd = y[pr0 + k * npd + i]
-            cph, sph = math.cos(ph), math.sin(ph)
-            b = xcg - hi
-            xb = hi + li * cph
-            # centripetal acceleration of the hinge (r_h = b along body x)
-            rh = np.array([b, 0.0, 0.0])
-            wxr = np.array([w[1] * rh[2] - w[2] * rh[1], w[2] * rh[0] - w[0] * rh[2],
-                            w[0] * rh[1] - w[1] * rh[0]])
-            cent = np.array([w[1] * wxr[2] - w[2] * wxr[1], w[2] * wxr[0] - w[0] * wxr[2],
-                             w[0] * wxr[1] - w[1] * wxr[0]])
-            fhx = fx + cent[0]
-            fhz = f_lat[k] + cent[lat_axis[k]]
-            wi = math.sqrt(fhx / li) if fhx > 0 else 0.0
-            mat[0, 2 + i] = mi * li * cph
-            rhs[0] += mi * li * sph * phd * phd
-            mat[1, 2 + i] = (xb - xcg) * mi * li * cph
-            rhs[1] += (xb - xcg) * mi * li * sph * phd * phd - mi * li * sph * fhx
-            mat[2 + i, 2 + i] = li
-            mat[2 + i, 1] = li - b * cph
-            mat[2 + i, 0] = cph
-            rhs[2 + i] = -fhx * sph - cph * fhz - 2 * zi * wi * li * phd
-        sol = np.linalg.solve(mat, rhs)
-        dA[k] = sol[0]
-        th2[k] = sol[1]
-        for i in range(npd):
-            out[ph0 + k * npd + i] = y[pr0 + k * npd + i]
-            out[pr0 + k * npd + i] = sol[2 + i]
+    da0, th0 = _slosh_plane(out, 0, y, ph0, pr0, npd, pd, m, it, xcg, a_y, fx, fb2 / m, w, 2)
+    da1, th1 = _slosh_plane(out, 1, y, ph0, pr0, npd, pd, m, it, xcg, -a_z, fx, fb1 / m, w,
+                            1)
     for i in range(3):
-        out[3 + i] += c[i, 2] * dA[0] + c[i, 1] * dA[1]
-    out[11] = th2[0]
-    out[12] = -th2[1]
+        out[3 + i] += c[i, 2] * da0 + c[i, 1] * da1
+    out[11] = th0
+    out[12] = -th1
     # bending
     for k in range(2):
+        f_cp, f_fin, f_noz = (fc0, ff0, fn0) if k == 0 else (fc1, ff1, fn1)
         for j in range(nm):
             ie, ir = e0 + k * nm + j, er0 + k * nm + j
             om, ze, gm = md[j, M_OMEGA], md[j, M_ZETA], md[j, M_MASS]
-            qj = md[j, M_Z_FIN] * f_fin[k] + md[j, M_Z_CP] * f_cp[k] + md[j, M_Z_NOZ] * f_noz[k]
+            qj = md[j, M_Z_FIN] * f_fin + md[j, M_Z_CP] * f_cp + md[j, M_Z_NOZ] * f_noz
             out[ie] = y[ir]
             out[ir] = qj / gm - 2 * ze * om * y[ir] - om * om * y[ie]
     # actuators: second order, rate and position limits
@@ -529,50 +556,231 @@ def flex_rhs_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_
             out[13 + k] = rate
             out[N_RIGID + k] = acc
     # sensors: lag then anti-alias filter, per channel
-    raw = _raw_sensors(t, y, c, lay, p, i_mode, md)
     for k in range(2):
         for ch in range(2):
             o = s0 + 6 * k + 3 * ch
             bw = fp[P_IMU_BW + ch]
             aa = fp[P_IMU_AA + ch]
-            x_in = raw[2 * k + ch]
+            x_in = _reading(2 * k + ch, phy, phz, y, lay, md)
             if bw > 0:
                 out[o] = bw * (x_in - y[o])
                 x_in = y[o]
             if aa > 0:
                 out[o + 1] = y[o + 2]
                 out[o + 2] = aa * aa * (x_in - y[o + 1]) - math.sqrt(2.0) * aa * y[o + 2]
+
+
+@njit(cache=True)
+def flex_rhs_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
+                    th_f, th_n, aero, wind, fp, tt, modes, pend):  # pragma: no cover
+    """dy/dt of the flexible vehicle (module docstring) with the fin commands ``u`` (2,)
+    [rad] (after their delay) held.  ``lay``: (n_modes, n_pend, eta, eta_rate, phi,
+    sensors, phi_rate) offsets; ``p``: the rigid parameter vector; ``i_mode``:
+    the guidance law's mode."""
+    out = np.empty(y.shape[0])
+    md = np.empty((modes.shape[1], modes.shape[2]))
+    pd = np.empty((pend.shape[1], pend.shape[2]))
+    _flex_rhs(out, t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f,
+              th_n, aero, wind, fp, tt, modes, pend, md, pd)
     return out
+
+
+@njit(cache=True)
+def _rk4_into(t0, t1, n, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
+              th_f, th_n, aero, wind, fp, tt, modes, pend, ws, md, pd):
+    # pragma: no cover - compiled
+    """``n`` RK4 steps from t0 to t1 [s] with ``u`` held, ``y`` advanced in place; ``ws``
+    (5, size), ``md``, ``pd``: workspaces."""
+    h = (t1 - t0) / n
+    k1, k2, k3, k4, ya = ws[0], ws[1], ws[2], ws[3], ws[4]
+    size = y.shape[0]
+    fmax, rmax = fp[P_FIN_MAX], fp[P_FIN_RATE]
+    for s in range(n):
+        t = t0 + s * h
+        _flex_rhs(k1, t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f,
+                  th_n, aero, wind, fp, tt, modes, pend, md, pd)
+        for i in range(size):
+            ya[i] = y[i] + h / 2 * k1[i]
+        _flex_rhs(k2, t + h / 2, ya, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg,
+                  th_t, th_f, th_n, aero, wind, fp, tt, modes, pend, md, pd)
+        for i in range(size):
+            ya[i] = y[i] + h / 2 * k2[i]
+        _flex_rhs(k3, t + h / 2, ya, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg,
+                  th_t, th_f, th_n, aero, wind, fp, tt, modes, pend, md, pd)
+        for i in range(size):
+            ya[i] = y[i] + h * k3[i]
+        _flex_rhs(k4, t + h, ya, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
+                  th_f, th_n, aero, wind, fp, tt, modes, pend, md, pd)
+        for i in range(size):
+            y[i] = y[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
+        # the hard stops: a step that crossed a limit ends on it
+        for k in range(2):
+            y[13 + k] = clip(y[13 + k], -fmax, fmax)
+            y[N_RIGID + k] = clip(y[N_RIGID + k], -rmax, rmax)
+        nq = math.sqrt(y[6] ** 2 + y[7] ** 2 + y[8] ** 2 + y[9] ** 2)
+        for i in range(6, 10):
+            y[i] /= nq
 
 
 @njit(cache=True)
 def _rk4(t0, t1, n, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t,
          th_f, th_n, aero, wind, fp, tt, modes, pend):  # pragma: no cover - compiled
-    h = (t1 - t0) / n
     yy = y.copy()
-    for s in range(n):
-        t = t0 + s * h
-        k1 = flex_rhs_kernel(t, yy, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n,
-                             th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend)
-        k2 = flex_rhs_kernel(t + h / 2, yy + h / 2 * k1, u, lay, p, i_mode, m_ab, m_t,
-                             m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes,
-                             pend)
-        k3 = flex_rhs_kernel(t + h / 2, yy + h / 2 * k2, u, lay, p, i_mode, m_ab, m_t,
-                             m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes,
-                             pend)
-        k4 = flex_rhs_kernel(t + h, yy + h * k3, u, lay, p, i_mode, m_ab, m_t,
-                             m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes,
-                             pend)
-        yy = yy + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        # the hard stops: a step that crossed a limit ends on it
-        fmax, rmax = fp[P_FIN_MAX], fp[P_FIN_RATE]
-        for k in range(2):
-            yy[13 + k] = clip(yy[13 + k], -fmax, fmax)
-            yy[N_RIGID + k] = clip(yy[N_RIGID + k], -rmax, rmax)
-        nq = math.sqrt(yy[6] ** 2 + yy[7] ** 2 + yy[8] ** 2 + yy[9] ** 2)
-        for i in range(6, 10):
-            yy[i] /= nq
+    ws = np.empty((5, y.shape[0]))
+    md = np.empty((modes.shape[1], modes.shape[2]))
+    pd = np.empty((pend.shape[1], pend.shape[2]))
+    _rk4_into(t0, t1, n, yy, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f,
+              th_n, aero, wind, fp, tt, modes, pend, ws, md, pd)
     return yy
+
+
+# probe vector of :func:`fly_kernel`
+PR_EXC_START, PR_EXC_END, PR_AMPLITUDE, PR_PERT_START, PR_PERT_END = 0, 1, 2, 3, 4
+PR_GAIN_SCALE, PR_EXTRA_DELAY = 5, 6
+N_PROBE = 7
+
+
+@njit(cache=True)
+def _multisine_at(t, omegas, amplitude):  # pragma: no cover - compiled
+    """:func:`multisine` at one time t [s]."""
+    n = omegas.shape[0]
+    s = 0.0
+    for j in range(n):
+        s += math.sin(omegas[j] * t + -math.pi * j * (j - 1) / n)
+    return amplitude * s
+
+
+@njit(cache=True)
+def _filter_step(x, a, b, c, d, v):  # pragma: no cover - compiled
+    """One sample of a discrete filter (A, B, C, D) of state ``x`` (advanced in place) with
+    the input v: its output ``C x + D v``."""
+    n = x.shape[0]
+    y = d[0, 0] * v
+    acc = 0.0
+    for i in range(n):
+        acc += c[0, i] * x[i]
+    y += acc
+    xn = np.empty(n)
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += a[i, j] * x[j]
+        xn[i] = s + b[i, 0] * v
+    for i in range(n):
+        x[i] = xn[i]
+    return y
+
+
+@njit(cache=True)
+def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_b, fr_c,
+               fr_d, probe, omegas, offsets, y0, lay, p, i_mode, m_ab, m_t, m_rows, m_n,
+               th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend):
+    # pragma: no cover - compiled
+    """The sample loop of the flexible stage 1, compiled: at each sample time ``ts[k]`` [s]
+    the computer reads the sensors (plus ``offsets[k]``, the sensor errors), filters them
+    (the discrete filters (A, B, C, D) of attitude ``fa_*`` and rate ``fr_*``), computes
+    ``u = -(K_a y_att + K_r y_rate + K_i x_int)`` (``gains[k]``), the probes act on the
+    pitch command (``probe``: :data:`N_PROBE` values, ``omegas`` [rad/s]), and the vehicle
+    is integrated to the next sample by RK4, the command reaching the actuator ``nd``
+    samples and ``frac`` [s] later (:func:`advance`, :func:`advance_split`).
+
+    Returns (states (n, size), commands (n, 2), computer outputs (n, 2), sensed (n, 4),
+    applied (n, 2), the first sample whose state is not finite or -1)."""
+    n = ts.shape[0]
+    size = y0.shape[0]
+    ys = np.empty((n, size))
+    cmds = np.zeros((n, 2))
+    ctrl = np.zeros((n, 2))
+    sensed = np.zeros((n, 4))
+    applied = np.zeros((n, 2))
+    xa = np.zeros((2, fa_a.shape[0]))
+    xr = np.zeros((2, fr_a.shape[0]))
+    xi = np.zeros(2)
+    ws = np.empty((5, size))
+    md = np.empty((modes.shape[1], modes.shape[2]))
+    pd = np.empty((pend.shape[1], pend.shape[2]))
+    y = y0.copy()
+    u_old = np.zeros(2)
+    u_new = np.zeros(2)
+    u = np.zeros(2)
+    meas = np.empty(4)
+    gain_scale, extra = probe[PR_GAIN_SCALE], probe[PR_EXTRA_DELAY]
+    # the pitch command's delay while the margin probe's extra delay acts
+    nd_p = int(math.floor((nd * dt + frac + extra) / dt + 1e-12))
+    frac_p = nd * dt + frac + extra - nd_p * dt
+    cuts = np.empty(4)
+    for k in range(n):
+        t = ts[k]
+        ys[k] = y
+        _measure_into(meas, t, y, lay, p, i_mode, fp, tt, modes, md)
+        for i in range(4):
+            sensed[k, i] = meas[i] + offsets[k, i]
+        ka, kr, ki = gains[k, 0], gains[k, 1], gains[k, 2]
+        for pl in range(2):
+            ya = _filter_step(xa[pl], fa_a, fa_b, fa_c, fa_d, sensed[k, 2 * pl])
+            yr = _filter_step(xr[pl], fr_a, fr_b, fr_c, fr_d, sensed[k, 2 * pl + 1])
+            ctrl[k, pl] = -(ka * ya + kr * yr + ki * xi[pl])
+            xi[pl] += dt * ya
+            cmds[k, pl] = ctrl[k, pl]
+        pert = probe[PR_PERT_START] - 1e-9 <= t < probe[PR_PERT_END] - 1e-9
+        if pert:
+            cmds[k, 0] *= gain_scale
+        if (omegas.shape[0] > 0 and probe[PR_EXC_START] - 1e-9 <= t
+                < probe[PR_EXC_END] - 1e-9):
+            cmds[k, 0] += _multisine_at(t, omegas, probe[PR_AMPLITUDE])
+        if k == n - 1:
+            break
+        h = ts[k + 1] - t
+        m_sub = n_sub if abs(h - dt) < 1e-12 else max(1, int(math.ceil(n_sub * h / dt)))
+        if pert and extra > 0:
+            # advance_split: plane 0 delayed by nd_p samples and frac_p, plane 1 as usual
+            for pl in range(2):
+                ndq = nd_p if pl == 0 else nd
+                u_new[pl] = cmds[k - ndq, pl] if k - ndq >= 0 else 0.0
+                u_old[pl] = cmds[k - ndq - 1, pl] if k - ndq - 1 >= 0 else 0.0
+            f0, f1 = min(frac_p, h), min(frac, h)
+            nc = 0
+            for x in (0.0, h, f0, f1):
+                if x == 0.0 or x == h or 1e-12 < x < h - 1e-12:
+                    new = True
+                    for i in range(nc):
+                        if cuts[i] == x:
+                            new = False
+                    if new:
+                        cuts[nc] = x
+                        nc += 1
+            cs = np.sort(cuts[:nc])
+            for i in range(nc - 1):
+                a, b = cs[i], cs[i + 1]
+                u[0] = u_old[0] if a < f0 - 1e-12 else u_new[0]
+                u[1] = u_old[1] if a < f1 - 1e-12 else u_new[1]
+                _rk4_into(t + a, t + b, max(1, int(np.rint(m_sub * (b - a) / h))), y, u,
+                          lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n,
+                          aero, wind, fp, tt, modes, pend, ws, md, pd)
+        else:
+            for pl in range(2):
+                u_new[pl] = cmds[k - nd, pl] if k - nd >= 0 else 0.0
+                u_old[pl] = cmds[k - nd - 1, pl] if k - nd - 1 >= 0 else 0.0
+            fr = min(frac, h)
+            # advance: u_old over [t, t + fr), u_new over [t + fr, t + h)
+            if fr <= 1e-12:
+                _rk4_into(t, t + h, m_sub, y, u_new, lay, p, i_mode, m_ab, m_t, m_rows,
+                          m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend,
+                          ws, md, pd)
+            else:
+                n1 = max(1, int(np.rint(m_sub * fr / h)))
+                n2 = max(1, m_sub - n1)
+                _rk4_into(t, t + fr, n1, y, u_old, lay, p, i_mode, m_ab, m_t, m_rows, m_n,
+                          th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend, ws, md,
+                          pd)
+                _rk4_into(t + fr, t + h, n2, y, u_new, lay, p, i_mode, m_ab, m_t, m_rows,
+                          m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend,
+                          ws, md, pd)
+        applied[k, 0], applied[k, 1] = u_new[0], u_new[1]
+        for i in range(size):
+            if not math.isfinite(y[i]):
+                return ys, cmds, ctrl, sensed, applied, k + 1
+    return ys, cmds, ctrl, sensed, applied, -1
 
 
 def _lay_vec(lay: Layout) -> NDArray[np.int64]:
@@ -592,7 +800,11 @@ class FlexModel:
     def layout(self) -> Layout:
         return layout(self.tables.n_modes, self.tables.n_pendulums)
 
-    def _args(self) -> tuple:
+    @cached_property
+    def kernel_args(self) -> tuple:
+        """The kernels' arguments after (t, y, u), built once: (layout vector, rigid
+        parameters, guidance mode, the rigid tables, the flexible parameters, the flight
+        times and the mode and pendulum tables)."""
         r = self.rigid
         return (_lay_vec(self.layout), r.params, int(r.params[I_MODE]), r.mass_ab,
                 r.mass_t, r.mass_rows, r.mass_n, r.thrust_seg, r.thrust_t, r.thrust_f,
@@ -602,11 +814,11 @@ class FlexModel:
 
     def rhs(self, t: float, y: F, u: F) -> F:
         """dy/dt at (t, y) with the delayed fin commands ``u`` (2,) [rad]."""
-        return flex_rhs_kernel(t, np.asarray(y, float), np.asarray(u, float), *self._args())
+        return flex_rhs_kernel(t, np.asarray(y, float), np.asarray(u, float), *self.kernel_args)
 
     def measure(self, t: float, y: F) -> F:
         """The sensed (theta_pitch, q_pitch, theta_yaw, q_yaw) [rad, rad/s]."""
-        return measure_kernel(t, np.asarray(y, float), np.zeros(2), *self._args())
+        return measure_kernel(t, np.asarray(y, float), np.zeros(2), *self.kernel_args)
 
     def air(self, ts: F, ys: F) -> F:
         """(qbar [Pa], total angle of attack, alpha, beta [rad]) per sample (rows of
@@ -619,7 +831,7 @@ class FlexModel:
 
     def step(self, t0: float, t1: float, n: int, y: F, u: F) -> F:
         """``n`` RK4 steps from t0 to t1 [s] with ``u`` held."""
-        return _rk4(t0, t1, n, np.asarray(y, float), np.asarray(u, float), *self._args())
+        return _rk4(t0, t1, n, np.asarray(y, float), np.asarray(u, float), *self.kernel_args)
 
 
 def advance(model: FlexModel, t: float, y: F, dt: float, frac: float, u_old: F, u_new: F,
