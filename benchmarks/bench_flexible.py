@@ -3,7 +3,8 @@
 Problem: the flexible ascent of configs/launcher.yaml (``analyses.trajectory.model:
 flexible``: four modes per plane, the two upper-module tanks, the 50 Hz computer) from
 lift-off to stage-1 burn-out, the issue's item 4.  "Ours" is the shipped path: the sample
-loop with the compiled RK4 (``physics.flight.flexible``, ``steps_per_sample`` automatic:
+loop compiled whole (``physics.flight.flexible.fly_kernel``: sensors, filters, gains,
+probes, delayed command and the RK4 between samples, ``steps_per_sample`` automatic:
 h w <= 0.5 on the oscillators, h / tau <= 1 on the lags).  The competitors are scipy's
 ``solve_ivp`` (DOP853, RK45) on the same compiled right-hand side, one call per half
 sample (the held command changes at the delay's fraction of a sample), the same computer.
@@ -12,7 +13,11 @@ Accuracy: against the same loop with RK4 at eight times the steps, the position 
 burn-out [m] and the largest fin-deflection difference over the flight [rad].  Equal
 accuracy: for each scipy method the largest rtol of 1e-2, 1e-3, ... whose two errors are
 both at most ours (atol = rtol times 1 km, 1 m/s, then 1e-2 for every angle and rate),
-its time (one run: each costs tens of seconds).  ``ratio`` = the best competitor's
+its time best of three as ours (the rtol search one run each).  The scipy right-hand side
+is the same compiled kernel with its arguments built once (``FlexModel.kernel_args``);
+At rtol 1e-2 DOP853 already takes about one step per half sample (14 evaluations a
+call: the held command's switches restart it each time), so a looser rtol would not make
+it cheaper.  ``ratio`` = the best competitor's
 integration time at equal accuracy / ours (target 5); the whole flexible stage 1 (the
 flight points, modes and pendulums at 23 times, then the loop) warm must take at most 20 s
 (the issue's).
@@ -88,7 +93,10 @@ def main() -> None:
             rows.append(row)
             print(row, flush=True)
             if e[0] <= e_ours[0] and e[1] <= e_ours[1]:
-                at_equal[method] = row
+                # timed as ours is: best of three
+                dt = min(dt, best_time(lambda m=method, r=rtol: integrate(
+                    pb, m, r, r * scale), 2)[0])
+                at_equal[method] = row | {"seconds": dt, "best_of": 3}
                 break
     best = min(at_equal, key=lambda m: at_equal[m]["seconds"]) if at_equal else None
     ratio = at_equal[best]["seconds"] / t_ours if best else float("inf")

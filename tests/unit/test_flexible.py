@@ -57,6 +57,18 @@ test: reference, tolerance, why
 - test_the_frequency_response_is_written_with_units: the datasets of the analysis equal the
   run's identified response (exactly) with their units; the summary line.
 - test_a_probe_window_outside_stage_1_is_a_config_error: the key named.
+- test_the_compiled_loop_is_the_python_loop: the sample loop in Python (``integrate(...,
+  compiled=False)``: :class:`Computer`, :func:`advance`, :func:`advance_split`, the loop
+  the scipy methods fly), both probes and the sensor errors on, 4 s at max qbar: the same
+  arithmetic up to the order of a few sums (BLAS dot products in Computer), 1e-9 of each
+  state's size and 1e-12 rad on the commands (measured 2e-14 and 3e-17).
+- test_sensor_noise_and_bias_have_the_configured_statistics: the configured bias and
+  white Gaussian noise, read back as the sensed signal minus the exact sensor reading of
+  the flown state, 10 s (501 samples, two planes pooled: n = 1002 per kind): the mean
+  within 4 sigma / sqrt(n), the sample standard deviation within 4 / sqrt(2 (n - 1)) of
+  sigma (its standard error), the lag-1 correlation within 4 / sqrt(501) of zero
+  (measured std / sigma 0.968 and 0.997 against 0.089; means 0.02 and 0.10 sigma against
+  0.13); the same seed, the same draw.
 """
 
 from __future__ import annotations
@@ -447,3 +459,51 @@ def test_a_probe_window_outside_stage_1_is_a_config_error(max_qbar):
         _window(res, fm, tq - 1, tq + 1, [
             f"analyses.trajectory.loop_perturbation={{start_s: {tq}, end_s: {tq + 5}, "
             "gain_scale: 2.0}"])
+
+
+def _problem(res, fm, t0: float, t1: float, overrides: list[str]):
+    """:func:`_window`'s flexible problem, not flown."""
+    lx = load_config(CONFIGS / "launcher.yaml", ["analyses.trajectory.flexible.n_modes=2",
+                                                 "analyses.trajectory.flexible."
+                                                 "mode_interval_s=20", *overrides])
+    return prepare_flexible(lx.config, fm, res.state_at, t0, t1, res.state_at(t0))
+
+
+ERRORS = ("analyses.trajectory.flexible.sensor_errors={imu_bias_deg: [0.2, -0.1], "
+          "gyro_bias_deg_s: [0.05, 0.0], imu_noise_deg: 0.02, gyro_noise_deg_s: 0.1, "
+          "seed: 7}")
+
+
+def test_the_compiled_loop_is_the_python_loop(max_qbar):
+    res, fm, tq = max_qbar
+    pb = _problem(res, fm, tq - 1, tq + 3, [
+        ERRORS, f"analyses.trajectory.excitation={{start_s: {tq - 1}, end_s: {tq + 2}, "
+        "frequencies_rad_s: [5.0, 9.0], amplitude_deg: 0.1}",
+        f"analyses.trajectory.loop_perturbation={{start_s: {tq}, end_s: {tq + 3}, "
+        "gain_scale: 1.2, extra_delay_s: 0.05}"])
+    fast, slow = integrate(pb), integrate(pb, compiled=False)
+    scale = np.abs(slow.y).max(axis=0) + 1e-300       # each state's own size
+    assert np.all(np.abs(fast.y - slow.y).max(axis=0) <= 1e-9 * scale)
+    for a, b in ((fast.command, slow.command), (fast.control, slow.control),
+                 (fast.applied, slow.applied), (fast.sensed, slow.sensed)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def test_sensor_noise_and_bias_have_the_configured_statistics(max_qbar):
+    res, fm, tq = max_qbar
+    run = integrate(_problem(res, fm, tq - 1, tq + 9, [ERRORS]))
+    exact = np.array([run.model.measure(float(t), y) for t, y in zip(run.time, run.y,
+                                                                      strict=True)])
+    err = run.sensed - exact                     # what the computer read beyond the sensors
+    bias = np.radians([0.2, 0.05, -0.1, 0.0])
+    for cols, sigma in (((0, 2), np.radians(0.02)), ((1, 3), np.radians(0.1))):
+        e = (err[:, cols] - bias[list(cols)]).ravel()
+        n = e.size
+        assert abs(e.mean()) < 4 * sigma / np.sqrt(n)
+        assert abs(e.std(ddof=1) / sigma - 1) < 4 / np.sqrt(2 * (n - 1))
+        for c in cols:                           # white: no correlation sample to sample
+            x = err[:, c] - bias[c]
+            assert abs(np.corrcoef(x[:-1], x[1:])[0, 1]) < 4 / np.sqrt(len(x))
+    # seeded: the same seed, the same draw
+    again = integrate(_problem(res, fm, tq - 1, tq + 9, [ERRORS]))
+    np.testing.assert_array_equal(again.sensed, run.sensed)
