@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test report bench lint clean upgrade-deps docs
+.PHONY: test report bench lint clean upgrade-deps docs warm-flight warm-loops
 
 # Every target installs the exact versions of constraints.txt (transitive included; the build
 # backend too), so a new release upstream cannot break a fresh clone.  `make upgrade-deps`
@@ -25,14 +25,18 @@ lint: $(STAMP)
 	$(BIN)/mypy --follow-imports=silent launcher_cli/physics launcher_cli/model
 	$(BIN)/lint-imports
 
-# The linters and the docs build side by side (one core each), then pytest over every core
-# (pytest-xdist, work stealing: an idle worker takes tests from the busy one; a module's
-# fixtures may then be computed on both, which costs less than the idle core did with
-# --dist loadscope: 4 min 39 s against 5 min 02 s of pytest from cold numba caches, measured
-# 2026-12-20); the ten slowest tests are listed at the end.
+# The linters, the docs build and numba's compilation of the kernels into their cache
+# (scripts/warm_numba.py: once here, instead of by both pytest workers at once) side by
+# side, then pytest over every core (pytest-xdist, work stealing: an idle worker takes tests
+# from the busy one; a module's fixtures may then be computed on both, which costs less than
+# the idle core did with --dist loadscope: 4 min 39 s against 5 min 02 s of pytest from cold
+# numba caches, measured 2026-12-20); the ten slowest tests are listed at the end.
 test: $(STAMP)
-	$(MAKE) --no-print-directory -j2 lint docs
+	$(MAKE) --no-print-directory -j4 lint docs warm-flight warm-loops
 	$(BIN)/pytest -q -n auto --dist worksteal --durations=10
+
+warm-flight warm-loops: $(STAMP)
+	$(BIN)/python scripts/warm_numba.py $(@:warm-%=%)
 
 # The documentation site (docs/, Sphinx): docs/_build/html/index.html.  Warnings are errors,
 # so a config field without a unit, a broken link or a docstring that does not parse fails.
