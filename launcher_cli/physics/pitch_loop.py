@@ -94,7 +94,7 @@ __all__ = ["Pendulum", "Mode", "FlightPoint", "Section", "Autopilot", "LinearSys
            "rigid_plant", "plant", "filter_system", "loop", "discrete_loop", "series", "disperse",
            "sections_response", "open_plant", "controller", "discrete_controller", "unit_key",
            "effector_key",
-           "member_keys"]
+           "member_keys", "dispersion_arrays", "PlantStack", "open_plants"]
 
 F = NDArray[np.float64]
 
@@ -813,3 +813,296 @@ def disperse(fp: FlightPoint, d: dict[str, float], length: float) -> FlightPoint
         fp.actuator_frequency * bw,
         actuator_time_constants=tuple(t / bw for t in fp.actuator_time_constants),
         pendulums=pend, modes=tuple(modes))
+
+
+# ------------------------------------------------------- batched assembly (many vehicles)
+
+def dispersion_arrays(cases: list[dict[str, float]]) -> dict[str, F]:
+    """Dispersion fractions of many vehicles by name: ``{name: (n,) array}`` (a name absent
+    from a case is 0 there), the input of :func:`open_plants`."""
+    keys = dict.fromkeys(k for c in cases for k in c)
+    return {k: np.array([c.get(k, 0.0) for c in cases], dtype=float) for k in keys}
+
+
+@dataclass
+class PlantStack:
+    """The open plants (:func:`open_plant`) of many dispersed vehicles at one flight point,
+    stacked: ``A`` (n, ns, ns), ``B`` (n, ns, 1), ``C`` (n, 2, ns) (``D`` is zero),
+    ``delay`` (n,) the actuator's delay [s], ``mu_alpha`` (n,) [s^-2], ``accel`` (n,)
+    [m/s^2] and ``mode_omega`` the frequency of each bending mode and slosh pendulum by
+    name (:func:`~launcher_cli.analyses.stability.evaluation.mode_frequencies`) (n,)
+    [rad/s]."""
+
+    A: F
+    B: F
+    C: F
+    delay: F
+    mu_alpha: F
+    accel: F
+    mode_omega: dict[str, F]
+
+
+def _series_stack(s1: tuple[F, F, F, F], s2: tuple[F, F, F, F]) -> tuple[F, F, F, F]:
+    """:func:`series` of stacked (or broadcast) state spaces ``(A, B, C, D)``."""
+    a1, b1, c1, d1 = s1
+    a2, b2, c2, d2 = s2
+    nb = np.broadcast_shapes(a1.shape[:-2], a2.shape[:-2])
+    n1, n2 = a1.shape[-1], a2.shape[-1]
+    a = np.zeros(nb + (n1 + n2, n1 + n2))
+    a[..., :n1, :n1] = a1
+    a[..., n1:, n1:] = a2
+    a[..., n1:, :n1] = b2 @ c1
+    def bc(x: F) -> F:
+        return np.broadcast_to(x, nb + x.shape[-2:])
+
+    b = np.concatenate([bc(b1), bc(b2 @ d1)], axis=-2)
+    c = np.concatenate([bc(d2 @ c1), bc(c2)], axis=-1)
+    return a, b, c, d2 @ d1
+
+
+def open_plants(fp: FlightPoint, d: dict[str, F], n: int, length: float,
+                drift: bool = True, modes: bool = True) -> PlantStack:
+    """:func:`open_plant` of :func:`disperse` ``(fp, case, length)`` for ``n`` cases at once.
+
+    Parameters
+    ----------
+    fp : FlightPoint
+        The nominal flight point (SI).
+    d : dict[str, numpy.ndarray]
+        Dispersion fractions by name, each (n,) [1] (:func:`dispersion_arrays`; an absent
+        name is 0); as :func:`disperse` reads them.
+    n : int
+        Number of vehicles.
+    length : float
+        Vehicle length [m] (the ``cg`` and ``centre_of_pressure`` shifts).
+    drift : bool
+        Keep the lateral drift (as :func:`plant`).
+    modes : bool
+        False: the bending modes removed (slosh kept), as ``replace(fp, modes=())``.
+
+    Returns
+    -------
+    PlantStack
+        The plants, equal to the per-vehicle assembly to rounding (the same operations in
+        the same order, on arrays).
+    """
+    one = np.ones(n)
+
+    def g(k: str) -> F:
+        return 1.0 + d[k] if k in d else one
+
+    def dd(k: str) -> F:
+        return d[k] if k in d else 0.0 * one
+
+    mass = g("mass")
+    inertia = mass * g("pitch_inertia")
+    dx = dd("cg") * length
+    pend = fp.pendulums
+    p_mass = [p.mass * mass * g("slosh_mass") for p in pend]
+    p_len = [p.length / g("slosh_frequency") ** 2 for p in pend]
+    p_zeta = [p.damping_ratio * g("slosh_damping") for p in pend]
+    m0, x0b, i0 = fp.body_mass * mass, fp.body_cg + dx, fp.body_inertia * inertia
+    for p_old, pm in zip(pend, p_mass, strict=True):
+        dm = pm - p_old.mass * mass
+        moved = dm != 0
+        if np.any(moved):
+            xp = p_old.hinge_station + p_old.length
+            m1 = m0 - dm
+            if np.any(moved & (m1 <= 0)):
+                raise ArithmeticError("slosh_mass: the pendulums would outweigh the body")
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x1 = (m0 * x0b - dm * xp) / m1
+                i1 = i0 - dm * (xp - x0b) ** 2 - m1 * (x1 - x0b) ** 2
+            i0 = np.where(moved, i1, i0)
+            m0, x0b = np.where(moved, m1, m0), np.where(moved, x1, x0b)
+    all_slopes = g("mode_slope") * g("sensor_slope")
+    all_eff = g("effector_displacement")
+    md = fp.modes if modes else ()
+
+    def blend(m: Mode, units: tuple[str, ...], slopes: tuple[float, ...],
+              weights: tuple[float, ...]) -> F:
+        if len(units) != len(slopes):
+            us = [x * all_slopes for x in slopes]
+        else:
+            us = [x * all_slopes * g(unit_key(u, m.name))
+                  for u, x in zip(units, slopes, strict=True)]
+        return np.einsum("u,un->n", np.asarray(weights), np.array(us))
+
+    m_omega = [m.omega * g("bending_frequency") for m in md]
+    m_zeta = [m.damping_ratio * g("structural_damping") for m in md]
+    m_gm = [m.generalized_mass * mass for m in md]
+    m_imu = [blend(m, fp.imu_units, m.imu_slopes, m.imu_weights) for m in md]
+    m_gyro = [blend(m, fp.gyro_units, m.gyro_slopes, m.gyro_weights) for m in md]
+    e = [all_eff * g(effector_key(m.name)) for m in md]
+    m_edisp = [m.effector_displacement * ek for m, ek in zip(md, e, strict=True)]
+    m_eslope = [m.effector_slope * ek for m, ek in zip(md, e, strict=True)]
+    bw = g("actuator_bandwidth")
+    tot_mass = fp.mass * mass
+    cg = fp.cg + dx
+    p_inertia = fp.pitch_inertia * inertia
+    axial = fp.axial_force * g("axial_force")
+    nfs = fp.normal_force_slope * g("normal_force_slope")
+    cp = fp.cp_station + dd("centre_of_pressure") * length
+    eff = fp.effectiveness * g("control_effectiveness")
+    accel = (fp.thrust - axial) / tot_mass
+    mu_alpha = nfs * (cg - cp) / p_inertia
+
+    # ---- the vehicle (plant), as :func:`plant` and :func:`_bending_terms`
+    npd, nm = len(pend), len(md)
+    a = accel
+    x0 = x0b
+    big_m = m0 + sum(p_mass, 0.0 * one)      # as fp.body_mass + sum(...) in plant()
+    na = nfs
+    v = fp.velocity
+    if fp.effector == "fins":
+        f_per_u = fp.effector_force * one
+    else:
+        arm0 = fp.effector_station - x0b
+        if np.any(np.abs(arm0) < 1e-9):
+            raise ArithmeticError("the jets are at the CG: no control moment")
+        f_per_u = 1.0 / arm0
+    f_per_u = f_per_u * eff
+    l_e = fp.effector_station - x0
+    nv = 2 + npd + nm
+    npos = 1 + npd + nm
+    mm = np.zeros((n, nv, nv))
+    cv = np.zeros((n, nv, nv))
+    kp = np.zeros((n, nv, npos))
+    bu = np.zeros((n, nv))
+    iz, ith = 0, 1
+    alpha_v = np.zeros(nv)
+    alpha_p = np.zeros(npos)
+    if drift and v > 0:
+        alpha_v[iz] = 1.0 / v
+    alpha_p[0] = 1.0
+    mm[:, 0, iz] = big_m
+    for i, p in enumerate(pend):
+        b = x0 - p.hinge_station
+        mm[:, 0, ith] += p_mass[i] * (p_len[i] - b)
+        mm[:, 0, 2 + i] = p_mass[i] * p_len[i]
+    kp[:, 0, 0] += -(fp.thrust - axial)
+    cv[:, 0] += -na[:, None] * alpha_v
+    kp[:, 0] += -na[:, None] * alpha_p
+    bu[:, 0] = f_per_u
+    mm[:, 1, ith] = i0
+    arm_cp = (na * (x0 - cp))[:, None]
+    cv[:, 1] += arm_cp * alpha_v
+    kp[:, 1] += arm_cp * alpha_p
+    bu[:, 1] = l_e * f_per_u
+    for i, p in enumerate(pend):
+        b = x0 - p.hinge_station
+        pm_, pl_ = p_mass[i], p_len[i]
+        mm[:, 1, iz] -= pm_ * b
+        mm[:, 1, ith] -= pm_ * b * (pl_ - b)
+        mm[:, 1, 2 + i] -= pm_ * b * pl_
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = np.where(a > 0, np.sqrt(np.where(a > 0, a / pl_, 0.0)), 0.0)
+        c = 2 * p_zeta[i] * w * pm_ * pl_**2
+        kp[:, 1, 0] += pm_ * a * b
+        cv[:, 1, 2 + i] += c
+        r = 2 + i
+        mm[:, r, iz] = 1.0
+        mm[:, r, ith] = pl_ - b
+        mm[:, r, r] = pl_
+        kp[:, r, 0] = -a
+        kp[:, r, 1 + i] = -a
+        cv[:, r, r] = -2 * p_zeta[i] * w * pl_
+    for j, m in enumerate(md):
+        r = 2 + npd + j
+        mm[:, r, r] = 1.0
+        cv[:, r, r] = -2 * m_zeta[j] * m_omega[j]
+        kp[:, r, 1 + npd + j] = -m_omega[j] ** 2
+        cv[:, r] += (-m.cp_displacement * na / m_gm[j])[:, None] * alpha_v
+        kp[:, r] += (-m.cp_displacement * na / m_gm[j])[:, None] * alpha_p
+        bu[:, r] = m_edisp[j] * f_per_u / m_gm[j]
+    if nm:
+        ie, ive = 1 + npd, 2 + npd
+
+        def rows_at(x: float, disp: list[F]) -> F:
+            row = np.zeros((n, nv))
+            row[:, 0], row[:, 1] = 1.0, x - x0
+            for j in range(nm):
+                row[:, 2 + npd + j] = disp[j] / m_gm[j]
+            return row
+
+        if fp.thrust_follower and fp.nozzle_station is not None and fp.thrust:
+            rows = rows_at(fp.nozzle_station, [m.nozzle_displacement * one for m in md])
+            for k, mk in enumerate(md):
+                kp[:, :, ie + k] += rows * (-fp.thrust * mk.nozzle_slope)
+        if fp.bending_aerodynamics:
+            places = [(nfs, cp, [m.cp_displacement * one for m in md],
+                       [m.cp_slope * one for m in md])]
+            if fp.effector == "fins":
+                places.append((f_per_u, fp.effector_station + 0.0 * one, m_edisp, m_eslope))
+            for n_a, xs, disp, slope in places:
+                if not np.any(n_a):
+                    continue
+                row = np.zeros((n, nv))
+                row[:, 0], row[:, 1] = 1.0, xs - x0
+                for j in range(nm):
+                    row[:, 2 + npd + j] = disp[j] / m_gm[j]
+                for k in range(nm):
+                    kp[:, :, ie + k] += row * (-n_a * slope[k])[:, None]
+                    if v > 0:
+                        cv[:, :, ive + k] += row * (-n_a * disp[k] / v)[:, None]
+        if fp.slosh_bending and npd:
+            for j, m in enumerate(md):
+                if len(m.hinge_displacements) != npd:
+                    continue
+                r = 2 + npd + j
+                for i in range(npd):
+                    h = m.hinge_displacements[i]
+                    mm[:, 2 + i, r] += h
+                    mm[:, r, 1] += p_mass[i] * p_len[i] * h / m_gm[j]
+                    mm[:, r, 2 + i] += p_mass[i] * p_len[i] * h / m_gm[j]
+    if not drift:
+        keep = [k for k in range(nv) if k != iz]
+        mm, cv = mm[:, keep][:, :, keep], cv[:, keep][:, :, keep]
+        kp, bu = kp[:, keep], bu[:, keep]
+        nv -= 1
+    minv = np.linalg.inv(mm)
+    off = 1 if drift else 0
+    ns = npos + nv
+    am = np.zeros((n, ns, ns))
+    for k in range(npos):
+        am[:, k, npos + off + k] = 1.0
+    am[:, npos:, :npos] = minv @ kp
+    am[:, npos:, npos:] = minv @ cv
+    bm = np.zeros((n, ns, 1))
+    bm[:, npos:, 0] = (minv @ bu[:, :, None])[:, :, 0]
+    cm = np.zeros((n, 2, ns))
+    cm[:, 0, 0] = 1.0
+    cm[:, 1, npos + off] = 1.0
+    for j in range(nm):
+        cm[:, 0, 1 + npd + j] = m_imu[j]
+        cm[:, 1, npos + off + 1 + npd + j] = m_gyro[j]
+    veh = (am, bm, cm, np.zeros((1, 2, 1)))
+
+    # ---- the actuator, as :func:`_actuator`
+    act: tuple[F, F, F, F] = (np.zeros((1, 0, 0)), np.zeros((1, 0, 1)), np.zeros((1, 1, 0)),
+                              np.ones((1, 1, 1)))
+    if fp.actuator_kind == "second" and fp.actuator_frequency is not None:
+        w, z = fp.actuator_frequency * bw, fp.actuator_damping
+        sec = np.zeros((n, 2, 2))
+        sec[:, 0, 1] = 1.0
+        sec[:, 1, 0], sec[:, 1, 1] = -w * w, -2 * z * w
+        bsec = np.zeros((n, 2, 1))
+        bsec[:, 1, 0] = w * w
+        act = _series_stack(act, (sec, bsec, np.array([[[1.0, 0.0]]]), np.zeros((1, 1, 1))))
+    for tau in fp.actuator_time_constants:
+        if tau > 0:
+            t = tau / bw
+            act = _series_stack(act, ((-1.0 / t)[:, None, None], (1.0 / t)[:, None, None],
+                                      np.ones((1, 1, 1)), np.zeros((1, 1, 1))))
+    sens = _sensors(fp)
+    full = _series_stack(_series_stack(act, veh), (sens.A[None], sens.B[None], sens.C[None],
+                                                   sens.D[None]))
+    ab, bb, cb, _ = (np.broadcast_to(x, (n,) + x.shape[1:]) for x in full)
+    freqs: dict[str, F] = {m.name: w_ for m, w_ in zip(md, m_omega, strict=True)}
+    for p, pl_ in zip(pend, p_len, strict=True):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            freqs[f"slosh_{p.name}"] = np.where(accel > 0, np.sqrt(
+                np.where(accel > 0, accel / pl_, 0.0)), np.nan)
+    return PlantStack(np.ascontiguousarray(ab), np.ascontiguousarray(bb),
+                      np.ascontiguousarray(cb), fp.actuator_delay + 0.0 * one, mu_alpha,
+                      accel, freqs)

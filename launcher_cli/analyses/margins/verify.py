@@ -85,17 +85,29 @@ def verification_draws(disp: dict[str, Any], n: int, seed: int,
 
 
 def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
-           progress: Callable[[int, int, str], None] | None = None) -> Verification:
+           progress: Callable[[int, int, str], None] | None = None,
+           per_vehicle: bool = False) -> Verification:
     """Judge ``n`` vehicles drawn from ``vehicle.dispersions`` (expanded per unit and mode) at
     every slice of ``res`` on the batched sampled engine (the verdict's rule,
     ``Requirements.judge``); a vehicle fails if it misses any requirement at any slice (its
-    first failure, in slice order, is recorded, and it is not judged at the later slices)."""
-    from launcher_cli.analyses.stability.evaluation import evaluate_batch, vehicle_length
+    first failure, in slice order, is recorded, and it is not judged at the later slices).
+
+    The open plants of a slice's vehicles are assembled at once
+    (:func:`~launcher_cli.analyses.stability.evaluation.judge_sampled`) where the flight
+    computer samples; ``per_vehicle=True`` (or a continuous computer) assembles each
+    vehicle's plant on its own (:func:`~launcher_cli.analyses.stability.evaluation.
+    evaluate_batch`), the same verdict more slowly (the benchmark's alternative)."""
+    from launcher_cli.analyses.stability.evaluation import (
+        evaluate_batch,
+        judge_sampled,
+        vehicle_length,
+    )
     from launcher_cli.model.flight_point import vehicle_dispersions
-    from launcher_cli.physics.pitch_loop import disperse
+    from launcher_cli.physics.pitch_loop import disperse, dispersion_arrays
 
     disp = vehicle_dispersions(v, st.n_modes)
     draws = verification_draws(disp, n, st.verify_seed, v.dispersion_correlations)
+    arrays = dispersion_arrays(draws)
     length = vehicle_length(v)
     reqs = res.requirements
     first: dict[int, tuple[str, float]] = {}
@@ -106,17 +118,26 @@ def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
         # a vehicle that failed at an earlier slice has its verdict: judge only the others
         alive = [i for i in range(n) if i not in first]
         done += n - len(alive)
+        fast = not per_vehicle and st.discrete and ap.sample_rate > 0
         for s0 in range(0, len(alive), chunk):
             idx = alive[s0:s0 + chunk]
             part = [draws[i] for i in idx]
-            bs = evaluate_batch(fp, ap, part, length, st, res.mode_names, st.drift,
-                                st.discrete, continuous=False, crossings=False)
-            n_fb += bs.n_fallback
-            for i, ev, vals in zip(idx, bs.evaluations, part, strict=True):
-                mu = disperse(fp, vals, length).mu_alpha
-                verdicts = reqs.verdicts(ev.margins_at(mu, reqs.delay_name, True))
-                bad = next((q.name + ": " + w for q, w in zip(reqs, verdicts, strict=True)
-                            if w), None)
+            if fast:
+                sel = np.asarray(idx)
+                bad_of, fb = judge_sampled(fp, ap, part, length, st, res.mode_names, reqs,
+                                           st.drift, {k: x[sel] for k, x in arrays.items()})
+                n_fb += fb
+            else:
+                bs = evaluate_batch(fp, ap, part, length, st, res.mode_names, st.drift,
+                                    st.discrete, continuous=False, crossings=False)
+                n_fb += bs.n_fallback
+                bad_of = []
+                for ev, vals in zip(bs.evaluations, part, strict=True):
+                    mu = disperse(fp, vals, length).mu_alpha
+                    verdicts = reqs.verdicts(ev.margins_at(mu, reqs.delay_name, True))
+                    bad_of.append(next((q.name + ": " + w for q, w in
+                                        zip(reqs, verdicts, strict=True) if w), None))
+            for i, bad in zip(idx, bad_of, strict=True):
                 if bad:
                     first[i] = (bad, fp.time)
             done += len(part)

@@ -45,12 +45,15 @@ from launcher_cli.physics.pitch_loop import (
     Autopilot,
     FlightPoint,
     LinearSystem,
+    PlantStack,
     controller,
     discrete_controller,
     discrete_loop,
     disperse,
+    dispersion_arrays,
     loop,
     open_plant,
+    open_plants,
     series,
 )
 
@@ -846,3 +849,84 @@ def evaluate_batch(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]]
         evs.append(Evaluation(full_c, reps.get(("full", True), [None] * n)[i], loops_full[i],
                               modes[i], (float(rngs[i][0]), float(rngs[i][1])), rig_c, rig_d))
     return BatchSlice(evs, n_fb)
+
+
+def sampled_stack(plants: PlantStack, taus: F, ap: Autopilot, mode_omega: F, band: float
+                  ) -> dict[str, np.ndarray]:
+    """:func:`sampled_batch` of stacked open plants of one structure
+    (:func:`~launcher_cli.physics.pitch_loop.open_plants`) with their loop delays ``taus``
+    [s]: one call of the batched sampled engine."""
+    dt = 1.0 / ap.sample_rate
+    ctl = discrete_controller(ap, dt)
+    return batch_sampled_margins(plants.A, plants.B, plants.C, taus, dt, ctl.A, ctl.B, ctl.C,
+                                 ctl.D, mode_omega=mode_omega, band=band)
+
+
+def judge_sampled(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]],
+                  length: float, st: MarginsSettings, mode_names: list[str],
+                  reqs: Requirements, drift: bool = True,
+                  arrays: dict[str, F] | None = None) -> tuple[list[str | None], int]:
+    """The sampled verdict of many vehicles at one slice, as :func:`evaluate_batch`
+    (``continuous=False``) then :meth:`Evaluation.margins_at` and
+    :meth:`Requirements.verdicts` judge them, with the open plants assembled for all the
+    vehicles at once (:func:`~launcher_cli.physics.pitch_loop.open_plants`).
+
+    ``arrays``: the cases as :func:`~launcher_cli.physics.pitch_loop.dispersion_arrays`
+    (computed from ``cases`` when not given).  Returns per vehicle its first missed
+    requirement (``"<name>: <why>"``, None: all met) and how many sampled loops fell back
+    to the exact engine.  Needs a sampling flight computer (``ap.sample_rate > 0``).
+    """
+    if ap.sample_rate <= 0:
+        raise ValueError("judge_sampled needs a sampling flight computer")
+    n = len(cases)
+    d = dispersion_arrays(cases) if arrays is None else arrays
+    dsc = 1.0 + d["delay"] if "delay" in d else np.ones(n)
+    full = open_plants(fp, d, n, length, drift, modes=True)
+    mw = np.array([full.mode_omega.get(nm, np.full(n, np.nan)) for nm in mode_names]
+                  ).reshape(len(mode_names), n).T
+    present = np.isfinite(mw)
+    kinds: list[tuple[str, PlantStack]] = [("full", full)]
+    if fp.modes:
+        kinds.append(("rigid", open_plants(fp, d, n, length, drift, modes=False)))
+    n_fb = 0
+    reps: dict[str, list[MarginReport | None]] = {}
+    for kind, ps in kinds:
+        taus = ps.delay + ap.computation_delay * dsc
+        kw = mw if kind == "full" else np.zeros((n, 0))
+        knames = mode_names if kind == "full" else []
+        r = sampled_stack(ps, taus, ap, kw, st.mode_band)
+        out: list[MarginReport | None] = []
+        for i in range(n):
+            if r["ill_conditioned"][i]:
+                n_fb += 1
+                fpd = disperse(fp, cases[i], length)
+                if kind == "rigid":
+                    fpd = replace(fpd, modes=())
+                out.append(discrete_report(fpd, ap, cases[i], st, drift,
+                                           mode_frequencies(fpd)))
+            else:
+                out.append(_report_of(r, i, knames, list(present[i]) if kind == "full"
+                                      else [], int(r["n_unstable"][i]), 0, False))
+        reps[kind] = out
+    act_w = (None if fp.actuator_frequency is None else
+             fp.actuator_frequency * (1.0 + d["actuator_bandwidth"])
+             if "actuator_bandwidth" in d else fp.actuator_frequency * np.ones(n))
+    first: list[str | None] = []
+    for i in range(n):
+        fr = reps["full"][i]
+        assert fr is not None
+        rig = None
+        if "rigid" in reps:
+            modes_i = {k: float(w[i]) for k, w in full.mode_omega.items() if np.isfinite(w[i])}
+            top = [1.5 * w for w in modes_i.values()]
+            if act_w is not None and act_w[i]:
+                top.append(1.5 * float(act_w[i]))
+            top.append(np.pi * ap.sample_rate)
+            rng = (1e-4, float(max(top + [10.0])))
+            rr = reps["rigid"][i]
+            rig = None if rr is None else _noted(rr, _range_note(rng, modes_i, ap))
+        verdicts = reqs.verdicts(loop_margins_of(fr, rig, float(full.mu_alpha[i]),
+                                                 reqs.delay_name))
+        first.append(next((q.name + ": " + w for q, w in zip(reqs, verdicts, strict=True)
+                           if w), None))
+    return first, n_fb
