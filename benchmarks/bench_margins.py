@@ -314,10 +314,89 @@ def verify_main(fin_phase: bool = False) -> None:
         "met": all(r["met"] for r in rec.values() if isinstance(r, dict))})
 
 
+N_ALT = 100                      # vehicles the per-vehicle alternative judges (its cost)
+
+
+def verify_phase_main(n_alt: int = N_ALT) -> None:
+    """``--verify 2000`` at whole-phase scale: 2,000 vehicles judged at every default slice of
+    the fin phase (74 slices from 4.5 s to burn-out), sampled loop included.
+
+    The shipped design fails every vehicle within the first slices, where the early exit
+    (a failed vehicle is not judged again) ends the work; to measure a design whose vehicles
+    survive, the benchmark judges every vehicle at every slice (``verify(judge_failed=True)``:
+    the same verdict, the work of a design that passes).  Timed: the verification itself
+    (``verify``) on the nominal slices (``vertices=false``: the design cases are not part of
+    it).  The alternative: the previous path, each vehicle's plant assembled on its own
+    (``per_vehicle=True``), on the first ``n_alt`` vehicles at every slice, and the
+    vectorised path on the same vehicles; agreement: the vehicles whose first failure
+    (requirement text and slice) differs between the two (0 wanted)."""
+    import time
+    from pathlib import Path
+
+    from launcher_cli.analyses.margins.verify import verify
+    from launcher_cli.analyses.stability.evaluation import compute_margins
+    from launcher_cli.config import load_config
+
+    root = Path(__file__).resolve().parents[1]
+    loaded = load_config(root / "configs" / "launcher.yaml", ["analyses.margins.vertices=false"])
+    cfg = loaded.config
+    st = cfg.analyses.margins
+    res = compute_margins(loaded)
+    n_sl = len(res.times)
+
+    def timed(n: int, per_vehicle: bool) -> tuple[float, float, Any]:
+        t, c = time.perf_counter(), time.process_time()
+        ver = verify(res, cfg.vehicle, st, n, per_vehicle=per_vehicle, judge_failed=True)
+        return time.perf_counter() - t, time.process_time() - c, ver
+
+    verify(res, cfg.vehicle, st, 8, judge_failed=True)           # warm-up (compiled kernels)
+    t_alt, c_alt, v_alt = timed(n_alt, True)
+    t_sub, c_sub, v_sub = timed(n_alt, False)
+    t_all, c_all, v_all = timed(VERIFY_N, False)
+    differ = sum(1 for a, b in ((v_alt, v_sub),) for i in range(n_alt)
+                 if (i in a.failed) != (i in b.failed))
+    differ += int(v_alt.failed_requirement != v_sub.failed_requirement
+                  or list(v_alt.failed_time) != list(v_sub.failed_time))
+    # the 2,000-vehicle run's first n_alt vehicles are the same draws
+    head = [i for i in v_all.failed if i < n_alt]
+    differ += int(head != v_sub.failed)
+    per_alt = t_alt / (n_alt * n_sl)
+    per_new = t_all / (VERIFY_N * n_sl)
+    write("margins_verify_phase", {
+        "problem": f"lvdyn margins --verify {VERIFY_N} over the whole fin phase: {VERIFY_N} "
+                   f"vehicles x {n_sl} slices, sampled loop (and its bending-free loop) on "
+                   "the batched sampled engine, every vehicle judged at every slice",
+        "slices": n_sl, "vehicles": VERIFY_N,
+        "time_s": t_all, "cpu_s": c_all, "target": VERIFY_TARGET_S,
+        "met": bool(t_all <= VERIFY_TARGET_S and differ == 0),
+        "per_vehicle_slice_ms": 1e3 * per_new,
+        "alternative_per_vehicle_slice_ms": 1e3 * per_alt,
+        "alternative_vehicles": n_alt, "alternative_time_s": t_alt, "alternative_cpu_s": c_alt,
+        "alternative_extrapolated_s": per_alt * VERIFY_N * n_sl,
+        "same_vehicles_vectorised_time_s": t_sub,
+        "ratio": per_alt / per_new, "agreement": differ,
+        "n_failures": v_all.n_failures, "fallbacks": v_all.n_fallback,
+        "note": "judge_failed=True: every vehicle judged at every slice (the shipped design "
+                "fails them all early; this is the work of a design that survives). time_s: "
+                "wall time of verify() alone (the nominal margins computed before it are "
+                "not counted), on a 2-core machine shared with other jobs (cpu_s: CPU "
+                "seconds of this process, both threads). alternative: the previous "
+                "per-vehicle plant assembly on the first alternative_vehicles vehicles, its "
+                "cost per vehicle-slice extrapolated to the whole run; ratio: the "
+                "alternative's per-vehicle-slice wall time over ours; agreement: vehicles "
+                "whose verdict (first missed requirement, its text and slice) differs "
+                "between the two paths, and whether the 2,000-vehicle run's first "
+                f"{n_alt} verdicts differ (0: identical)"})
+
+
 if __name__ == "__main__":
     import sys
 
+    # make bench: the ratio against python-control, then --verify 2000 over the whole phase
     if "--verify" in sys.argv:
         verify_main("--fin-phase" in sys.argv)
     else:
-        main()
+        if "--verify-phase" not in sys.argv:
+            main()
+        if "--ratio" not in sys.argv:
+            verify_phase_main()

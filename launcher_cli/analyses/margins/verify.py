@@ -86,7 +86,7 @@ def verification_draws(disp: dict[str, Any], n: int, seed: int,
 
 def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
            progress: Callable[[int, int, str], None] | None = None,
-           per_vehicle: bool = False) -> Verification:
+           per_vehicle: bool = False, judge_failed: bool = False) -> Verification:
     """Judge ``n`` vehicles drawn from ``vehicle.dispersions`` (expanded per unit and mode) at
     every slice of ``res`` on the batched sampled engine (the verdict's rule,
     ``Requirements.judge``); a vehicle fails if it misses any requirement at any slice (its
@@ -96,7 +96,9 @@ def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
     (:func:`~launcher_cli.analyses.stability.evaluation.judge_sampled`) where the flight
     computer samples; ``per_vehicle=True`` (or a continuous computer) assembles each
     vehicle's plant on its own (:func:`~launcher_cli.analyses.stability.evaluation.
-    evaluate_batch`), the same verdict more slowly (the benchmark's alternative)."""
+    evaluate_batch`), the same verdict more slowly (the benchmark's alternative).
+    ``judge_failed=True`` judges the failed vehicles at the later slices too (the same
+    verdict; the cost of a design whose vehicles survive, for the benchmark)."""
     from launcher_cli.analyses.stability.evaluation import (
         evaluate_batch,
         judge_sampled,
@@ -116,7 +118,7 @@ def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
     done = 0
     for fp, ap in zip(res.points, res.autopilots, strict=True):
         # a vehicle that failed at an earlier slice has its verdict: judge only the others
-        alive = [i for i in range(n) if i not in first]
+        alive = [i for i in range(n) if judge_failed or i not in first]
         done += n - len(alive)
         fast = not per_vehicle and st.discrete and ap.sample_rate > 0
         for s0 in range(0, len(alive), chunk):
@@ -138,7 +140,7 @@ def verify(res: Any, v: Any, st: Any, n: int, chunk: int = 500,
                     bad_of.append(next((q.name + ": " + w for q, w in
                                         zip(reqs, verdicts, strict=True) if w), None))
             for i, bad in zip(idx, bad_of, strict=True):
-                if bad:
+                if bad and i not in first:
                     first[i] = (bad, fp.time)
             done += len(part)
             if progress:

@@ -159,11 +159,17 @@ def _drefine(pz, rz, d, dt, nd, a, b, fa, fb, which):  # pragma: no cover - comp
 
 @njit(cache=True, nogil=True)
 def _dmag(pz, rz, d, dt, w):  # pragma: no cover - compiled
-    z = complex(math.cos(w * dt), math.sin(w * dt))
-    g = d + 0j
+    """``|d + sum r / (z - p)|`` at ``z = e^(jwT)``, in real arithmetic (``r conj(z - p) /
+    |z - p|^2``: no complex division, whose scaling branches cost twice as much)."""
+    zr, zi = math.cos(w * dt), math.sin(w * dt)
+    gr, gi = d.real, d.imag
     for k in range(pz.shape[0]):
-        g += rz[k] / (z - pz[k])
-    return abs(g)
+        er, ei = zr - pz[k].real, zi - pz[k].imag
+        q = 1.0 / (er * er + ei * ei)
+        rr, ri = rz[k].real, rz[k].imag
+        gr += (rr * er + ri * ei) * q
+        gi += (ri * er - rr * ei) * q
+    return math.hypot(gr, gi)
 
 
 @njit(cache=True, nogil=True)
@@ -444,6 +450,7 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
     ak, bk = np.asarray(Ak, dtype=float), np.asarray(Bk, dtype=float)
     ck, dk = np.asarray(Ck, dtype=float), np.asarray(Dk, dtype=float)
     ak, bk, ck, dk = (np.broadcast_to(x, (nl,) + x.shape[-2:]) for x in (ak, bk, ck, dk))
+    shared_k = nl > 0 and all(x.strides[0] == 0 for x in (ak, bk, ck, dk))
     mw = (np.zeros((nl, 0)) if mode_omega is None
           else np.asarray(mode_omega, dtype=float).reshape(nl, -1))
 
@@ -451,7 +458,14 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
         lam, res, cond_p = _modal(a[k], b[k], c[k])
         res = res[:, :, 0, :]                                      # (nl, n_out, n)
         p, a0, bb, nd = zoh_modal(lam, res, dt, tau[k])
-        q, rc, cond_k = _modal(ak[k], bk[k], ck[k])
+        if shared_k:
+            # one controller for every loop: its modal form once
+            q1, rc1, ck1 = _modal(ak[:1], bk[:1], ck[:1])
+            nk_ = p.shape[0]
+            q, rc = np.repeat(q1, nk_, axis=0), np.repeat(rc1, nk_, axis=0)
+            cond_k = np.repeat(ck1, nk_, axis=0)
+        else:
+            q, rc, cond_k = _modal(ak[k], bk[k], ck[k])
         rc = rc[:, 0, :, :]                                        # (nl, n_out, nk)
         d_k = dk[k][:, 0, :]                                       # (nl, n_out)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -531,28 +545,87 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
 def _closed_loop(pz: np.ndarray, rz: np.ndarray, d0: np.ndarray, nd: np.ndarray,
                  tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unstable and marginal closed-loop eigenvalue counts of the modal realisations
-    (grouped by delay length, one batched eigenvalue call per group)."""
+    (grouped by delay length and by the number of complex pole pairs, one batched
+    eigenvalue call per group).
+
+    The poles of a real loop come in exact conjugate pairs (the eigenvalues of real
+    matrices, through ``exp``): each pair ``(p, conj p)`` with the residue ``r`` of its
+    upper member is realised as the real block ``[[Re p, -Im p], [Im p, Re p]]`` (input
+    ``(s, 0)``, output ``2 (Re r, -Im r) / s``, ``s = sqrt |r|``), a real pole by itself,
+    so the closed-loop matrix is real and its eigenvalues cost a quarter of the complex
+    one's.  A loop whose poles are not so paired is realised in complex form."""
     nl, n = pz.shape
     n_uns = np.zeros(nl, np.int64)
     marg = np.zeros(nl, np.int64)
+    up, lo = pz.imag > 0, pz.imag < 0
+    n_up = up.sum(axis=1)
+    paired = n_up == lo.sum(axis=1)
+    for cnt in np.unique(n_up[paired]):
+        rows = np.nonzero(paired & (n_up == cnt))[0]
+        k_up = int(cnt)
+        p_up = pz[rows][up[rows]].reshape(rows.size, k_up)
+        p_lo = pz[rows][lo[rows]].reshape(rows.size, k_up)
+        real = ~(up[rows] | lo[rows])
+        ok = (np.sort(p_up, axis=1) == np.sort(np.conj(p_lo), axis=1)).all(axis=1)
+        r_re = rz[rows][real].reshape(rows.size, n - 2 * k_up)
+        ok &= (np.abs(r_re.imag) <= 1e-8 * np.abs(r_re)).all(axis=1) | (r_re.size == 0)
+        paired[rows[~ok]] = False
     for m1 in np.unique(nd):
-        sel = np.nonzero(nd == m1)[0]
+        # complex form: the loops not paired
+        sel = np.nonzero((nd == m1) & ~paired)[0]
         k = int(m1)
-        size = n + k
-        acl = np.zeros((sel.size, size, size), complex)
-        idx = np.arange(n)
-        acl[:, idx, idx] = pz[sel]
-        scale = np.sqrt(np.abs(rz[sel]))
-        g = np.where(scale > 0, scale, 1.0)
-        h = np.where(scale > 0, rz[sel] / g, 0.0)
-        last = n + k - 1                                    # d_(m+1)
-        acl[:, :n, last] = g
-        acl[:, n, :n] = -h
-        acl[:, n, last] += -d0[sel]
-        for j in range(1, k):
-            acl[:, n + j, n + j - 1] = 1.0
-        mag = np.abs(np.linalg.eigvals(acl))
-        t = tol[sel][:, None]
-        n_uns[sel] = (mag > 1 + t).sum(axis=1)
-        marg[sel] = (np.abs(mag - 1) <= t).sum(axis=1)
+        if sel.size:
+            acl = np.zeros((sel.size, n + k, n + k), complex)
+            idx = np.arange(n)
+            acl[:, idx, idx] = pz[sel]
+            scale = np.sqrt(np.abs(rz[sel]))
+            g = np.where(scale > 0, scale, 1.0)
+            h = np.where(scale > 0, rz[sel] / g, 0.0)
+            _close(acl, g, h, d0[sel], n, k)
+            _count(np.abs(np.linalg.eigvals(acl)), tol[sel], sel, n_uns, marg)
+        for cnt in np.unique(n_up[(nd == m1) & paired]):
+            sel = np.nonzero((nd == m1) & paired & (n_up == cnt))[0]
+            ku = int(cnt)
+            nr = n - 2 * ku
+            pu = pz[sel][up[sel]].reshape(sel.size, ku)
+            ru = rz[sel][up[sel]].reshape(sel.size, ku)
+            real = ~(up[sel] | lo[sel])
+            pr = pz[sel][real].reshape(sel.size, nr).real
+            rr = rz[sel][real].reshape(sel.size, nr).real
+            acl_r = np.zeros((sel.size, n + k, n + k))
+            g = np.zeros((sel.size, n))
+            h = np.zeros((sel.size, n))
+            i0, i1 = 2 * np.arange(ku), 2 * np.arange(ku) + 1
+            acl_r[:, i0, i0], acl_r[:, i1, i1] = pu.real, pu.real
+            acl_r[:, i0, i1], acl_r[:, i1, i0] = -pu.imag, pu.imag
+            su = np.sqrt(np.abs(ru))
+            su = np.where(su > 0, su, 1.0)
+            g[:, i0] = su
+            h[:, i0], h[:, i1] = 2 * ru.real / su, -2 * ru.imag / su
+            ir = 2 * ku + np.arange(nr)
+            acl_r[:, ir, ir] = pr
+            sr = np.sqrt(np.abs(rr))
+            sr = np.where(sr > 0, sr, 1.0)
+            g[:, ir], h[:, ir] = sr, rr / sr
+            _close(acl_r, g, h, d0[sel].real, n, k)
+            _count(np.abs(np.linalg.eigvals(acl_r)), tol[sel], sel, n_uns, marg)
     return n_uns, marg
+
+
+def _close(acl: np.ndarray, g: np.ndarray, h: np.ndarray, d0: np.ndarray, n: int, k: int
+           ) -> None:
+    """Close the loop in place: ``x(k+1) = A x + g d_(m+1)``, ``d_1(k+1) = -(h x + D
+    d_(m+1))``, ``d_(j+1)(k+1) = d_j(k)`` (``A`` already in ``acl[:, :n, :n]``)."""
+    last = n + k - 1                                    # d_(m+1)
+    acl[:, :n, last] = g
+    acl[:, n, :n] = -h
+    acl[:, n, last] += -d0
+    for j in range(1, k):
+        acl[:, n + j, n + j - 1] = 1.0
+
+
+def _count(mag: np.ndarray, tol: np.ndarray, sel: np.ndarray, n_uns: np.ndarray,
+           marg: np.ndarray) -> None:
+    t = tol[:, None]
+    n_uns[sel] = (mag > 1 + t).sum(axis=1)
+    marg[sel] = (np.abs(mag - 1) <= t).sum(axis=1)
