@@ -116,9 +116,14 @@ def _deval(pz, rz, d, dt, nd, w):  # pragma: no cover - compiled
     g = d + 0j
     gp = 0j
     for k in range(pz.shape[0]):
-        t = rz[k] / (z - pz[k])
+        # 1 / (z - p) as conj(z - p) / |z - p|^2: no complex division (its scaling
+        # branches cost twice as much)
+        e = z - pz[k]
+        q = 1.0 / (e.real * e.real + e.imag * e.imag)
+        inv = complex(e.real * q, -e.imag * q)
+        t = rz[k] * inv
         g += t
-        gp -= t / (z - pz[k])
+        gp -= t * inv
     ph = -w * dt * nd
     lv = g * complex(math.cos(ph), math.sin(ph))
     dlog = 1j * dt * z * gp / g - 1j * dt * nd
