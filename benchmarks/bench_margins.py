@@ -374,7 +374,11 @@ def verify_phase_main(n_alt: int = N_ALT) -> None:
         "alternative_vehicles": n_alt, "alternative_time_s": t_alt, "alternative_cpu_s": c_alt,
         "alternative_extrapolated_s": per_alt * VERIFY_N * n_sl,
         "same_vehicles_vectorised_time_s": t_sub,
-        "ratio": per_alt / per_new, "agreement": differ,
+        "cpu_per_vehicle_slice_ms": 1e3 * c_all / (VERIFY_N * n_sl),
+        "alternative_cpu_per_vehicle_slice_ms": 1e3 * c_alt / (n_alt * n_sl),
+        "ratio": (c_alt / (n_alt * n_sl)) / (c_all / (VERIFY_N * n_sl)),
+        "ratio_wall": per_alt / per_new,
+        "cpu_s_over_cores": c_all / 2.0, "agreement": differ,
         "n_failures": v_all.n_failures, "fallbacks": v_all.n_fallback,
         "note": "judge_failed=True: every vehicle judged at every slice (the shipped design "
                 "fails them all early; this is the work of a design that survives). time_s: "
@@ -383,8 +387,14 @@ def verify_phase_main(n_alt: int = N_ALT) -> None:
                 "seconds of this process, both threads). alternative: the previous "
                 "per-vehicle plant assembly on the first alternative_vehicles vehicles, its "
                 "cost per vehicle-slice extrapolated to the whole run; ratio: the "
-                "alternative's per-vehicle-slice wall time over ours; agreement: vehicles "
-                "whose verdict (first missed requirement, its text and slice) differs "
+                "alternative's CPU time per vehicle-slice over ours (ratio_wall: the same in wall "
+                "time, which a shared machine's load swings between the runs); "
+                "cpu_s_over_cores: the run's CPU seconds over the 2 cores, the wall time "
+                "on an idle machine if the threads shared the work perfectly (about 90 % "
+                "of it is in the threaded engine); the alternative shares this branch's "
+                "faster sampled engine, only its plant assembly is per vehicle; "
+                "agreement: vehicles whose verdict (first missed requirement, its text "
+                "and slice) differs "
                 "between the two paths, and whether the 2,000-vehicle run's first "
                 f"{n_alt} verdicts differ (0: identical)"})
 
