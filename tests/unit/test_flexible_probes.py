@@ -32,6 +32,28 @@ test: reference, tolerance, why
   deviations from the nominal flight grow by the same forced response at 0.7 and 1.3
   times, 0.041 and 0.048 s-1 over 51-81 s).  Asserted from margins' own loop: the margin
   is the slosh crossing's and the growth rate at 1.3 times is below ln(10) / t_bo1.
+- test_the_bending_moment_is_the_free_beams_statics: the bending moment of the flight
+  (``model.flexible.loads``, the mode-displacement sum ``EI sum_j Z_j'' eta_j``) against
+  the statics of the free beam, written here from the beam's mass distribution alone (no
+  modes): a lateral force F at the fin station balanced by the inertia-relief loads of the
+  rigid-body accelerations ``a = F / M``, ``alpha = F (x_f - x_c) / I`` (segments' linear
+  m(x) and the point masses with their rotary inertia), ``M(x) = int_0^x q (x - s) ds``
+  from the free nose.  The load case is flown: the vehicle of the flight point at 40 s
+  (mass and thrust held, no gravity, no body normal force, no slosh) through air with the
+  fin command held in both planes and a critically damped 1 rad/s actuator, so that the
+  modes follow the load quasi-statically (the error (w_a / w_1)^2 = 2.2e-3 of the first
+  mode's share; measured 3e-4 against the static modal sum); F is read from the state (the
+  fin's bending-induced incidence included).  Tolerances are fractions of the peak moment
+  over the stations 5-25 m (nose to fin; the kink at the fin station itself converges
+  slowest).  The mode-displacement series converges slowly for a moment: its terms go as
+  ``Z_j(x_f) EI Z_j'' / (M_j w_j^2) ~ 1/j^2`` (w_j ~ j^2), so its tail after N modes goes
+  as 1/N: with 4 modes (the issue's configuration) the truncation measured here is 6.9 %
+  (tolerance 10 %); with 16 modes 1.0 %, where the 1/N tail from 4 modes predicts at most
+  6.9 % x 4 / 16 = 1.73 % (tolerance 2 %, the quasi-static 0.2 % included); and the error
+  must fall from 4 to 16 modes by more than 3 times (measured 7), the signature of
+  truncation rather than a wrong stiffness, shape or sign (a sign error is 200 %, a wrong
+  EI or generalised mass scales every station).  Both planes carry the same moment per
+  unit force (the yaw plane's sign convention).
 
 The predicted loop written beside the frequency-response probe is tested with the report
 section that shows it (tests/integration/test_report.py).
@@ -144,3 +166,96 @@ def test_the_slosh_delay_margin_cannot_diverge_within_stage_1(rigid):
     lp = _loop(lx, fm, res, 51.0, 1.3 * rep.delay_margin)          # 1.3 x the margin
     growth = np.log(np.abs(np.linalg.eigvals(lp.A - lp.B @ lp.C)).max()) / lp.dt
     assert 0.0 < growth < np.log(10.0) / res.mission.t_bo1
+
+
+def _free_beam_moment(beam, x_f: float, stations: np.ndarray) -> np.ndarray:
+    """Statics of the free beam: the bending moment EI w'' [N m per N] at ``stations``
+    under a unit lateral force at x_f balanced by the inertia relief of the rigid-body
+    accelerations, integrated from the free nose (exact: 4-point Gauss on the cubic
+    integrand of each linear-density segment)."""
+    from launcher_cli.physics.massprops import mass_properties
+
+    seg, pts = beam.segments, beam.points
+    mp = mass_properties(seg, pts)
+    a0, alpha = 1.0 / mp.mass, (x_f - mp.cg) / mp.pitch_inertia
+    gx, gw = np.polynomial.legendre.leggauss(4)
+    out = np.zeros(len(stations))
+    for i, x in enumerate(stations):
+        for x0, x1, m0, m1 in zip(seg.x0, seg.x1, seg.m0, seg.m1, strict=True):
+            b = min(x1, x)
+            if b <= x0:
+                continue
+            s = x0 + (b - x0) * 0.5 * (gx + 1)
+            m = m0 + (m1 - m0) * (s - x0) / (x1 - x0)
+            out[i] -= 0.5 * (b - x0) * np.sum(gw * m * (a0 + alpha * (s - mp.cg)) * (x - s))
+        for xp, mm, ip in zip(pts.x, pts.m, pts.inertia, strict=True):
+            if xp < x:      # the point mass's inertial force, and its inertial couple
+                out[i] += -mm * (a0 + alpha * (xp - mp.cg)) * (x - xp) + ip * alpha
+        if x_f < x:
+            out[i] += x - x_f
+    return out
+
+
+def test_the_bending_moment_is_the_free_beams_statics():
+    from launcher_cli.model.flexible import FlexRun, flex_tables, loads
+    from launcher_cli.model.flight_point import Conditions
+    from launcher_cli.model.mass import beam_at
+    from launcher_cli.physics.earth import enu_basis, launch_state
+    from launcher_cli.physics.flight.compiled import compile_flight
+    from launcher_cli.physics.flight.flexible import (
+        M_OMEGA,
+        M_S_FIN,
+        M_Z_FIN,
+        N_RIGID,
+        FlexModel,
+        FlexParams,
+    )
+    from launcher_cli.physics.flight.guidance import CoastLaw
+    from launcher_cli.physics.flight.quaternion import dcm_to_quat
+
+    stations = np.array([5.0, 10.0, 15.0, 20.0, 25.0])
+    cfg = load_config(CONFIGS / "launcher.yaml", [
+        f"analyses.trajectory.flexible.load_stations_m={stations.tolist()}"]).config
+    fp16 = replace(flight_points(cfg, [Conditions(40.0, 450.0, 40e3, 1.4)], n_modes=16)[0],
+                   pendulums=())
+    x_f, fin_k, speed, w_a = fp16.effector_station, 0.5, 300.0, 1.0
+    ref = _free_beam_moment(beam_at(cfg.vehicle, 40.0), x_f, stations)
+    lat, lon = np.radians(5.2), np.radians(-52.8)
+    r0, v0 = launch_state(lat, lon, 1000.0)
+    east, north, up = enu_basis(lat, lon)
+    rows = np.array([[fp16.mass, fp16.cg, 0.1 * fp16.pitch_inertia, fp16.pitch_inertia]] * 2)
+    rigid = compile_flight([(0.0, 1e3, np.array([0.0, 1e3]), rows)], [],
+                           (np.array([0.0, 10.0]), np.zeros(2), np.zeros(2),
+                            np.full(2, fp16.cg)), None, CoastLaw().packed(), s_ref=1.0,
+                           wn=1.0, zeta=0.7, wn_roll=1.0, fin_k=fin_k, fin_station=x_f,
+                           gravity=False, atmosphere=True, j2=False, fins_active=True)
+    errors = {}
+    for n_modes in (4, 16):
+        fp = replace(fp16, modes=fp16.modes[:n_modes])
+        tab = flex_tables([fp])
+        model = FlexModel(rigid, tab, FlexParams(w_a, 1.0, 0.35, 1.0,
+                                                 nozzle_station=float(fp.nozzle_station)))
+        lay = model.layout
+        y = np.zeros(lay.size)
+        y[0:3], y[3:6] = r0, v0 + speed * east
+        y[6:10] = dcm_to_quat(np.column_stack([east, north, up]))   # flying along x
+        t1 = 12.0          # the actuator's critically damped rise settled to 1e-4
+        y = model.step(0.0, t1, int(np.ceil(t1 * tab.modes[0, :, M_OMEGA].max())), y,
+                       np.radians([2.0, -1.0]))
+        run = FlexRun(np.array([t1]), y[None, :], np.zeros((1, 2)), np.zeros((1, 4)),
+                      np.zeros((1, 2)), lay, tab, model.params, model, [fp], 1, 50.0)
+        moment = loads(cfg, run).bending_moment[0]
+        qbar = model.air(run.time, y[None, :N_RIGID])[0, 0]
+        md = tab.modes[0]
+        worst = 0.0
+        for k in range(2):
+            eta = y[lay.eta + k * n_modes:lay.eta + (k + 1) * n_modes]
+            rate = y[lay.eta_rate + k * n_modes:lay.eta_rate + (k + 1) * n_modes]
+            force = qbar * fin_k * (y[13 + k] - md[:, M_S_FIN] @ eta
+                                    - md[:, M_Z_FIN] @ rate / speed)
+            assert abs(force) > 100.0                       # a load, in both planes
+            worst = max(worst, np.abs(moment[:, k] / force - ref).max() / np.abs(ref).max())
+        errors[n_modes] = worst
+    assert errors[16] < 0.02
+    assert errors[4] < 0.10
+    assert errors[4] > 3 * errors[16]
