@@ -4,8 +4,10 @@ analyses' own ``campaign_plan`` and ``sdre_plan``).
 Every sample is the analysis' own model run on a dispersed input, never a second copy:
 
 - ``trajectory``: the config with the sample's dispersions applied
-  (:func:`dispersed_ascent_config`, pydantic ``model_copy`` of the vehicle and mission)
-  flown by :func:`launcher_cli.model.ascent.fly`;
+  (:func:`dispersed_ascent_config`, pydantic ``model_copy`` of the vehicle, the mission and
+  the flexible ascent's gust) flown by :func:`launcher_cli.model.ascent.fly`, with the
+  flexible model's stage-1 loads (:func:`launcher_cli.model.flexible.loads`) when
+  ``analyses.trajectory.model`` is ``flexible``;
 - ``sdre-fos-sim``: the truth plant of ``sdre_fos.dispersed_truth`` simulated by the
   analysis' closed loop, measured by its ``case_metrics``.
 
@@ -22,14 +24,14 @@ import numpy as np
 from launcher_cli.analyses.common import require_vehicle
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.checks import vehicle_parts
-from launcher_cli.config.schema import Config, ThrustTable
+from launcher_cli.config.schema import MISSION_DISPERSION_KEYS, Config, ThrustTable
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.campaign import CampaignPlan, Quantity, each_sample
 from launcher_cli.model.dispersions import sample_matrix
 from launcher_cli.physics.propulsion import G0
 
 __all__ = ["trajectory_plan", "dispersed_ascent_config", "ASCENT_VEHICLE_KEYS",
-           "MISSION_STREAM"]
+           "MISSION_STREAM", "GUST_KEYS"]
 
 #: spawn-key suffix of the mission's dispersions
 MISSION_STREAM = 1
@@ -49,7 +51,9 @@ def dispersed_ascent_config(cfg: Config, vals: dict[str, float]) -> Config:
     (solid stages' and the upper module's Isp x (1 + d)); vehicle ``normal_force_slope``
     (C_N_alpha table x (1 + d)), ``centre_of_pressure`` (stations + d x vehicle length) and
     ``control_effectiveness`` (the delivered effector force x (1 + d), as ``margins`` applies
-    it to mu_c: the grid fins' C_N_delta and the lateral jets' thrust)."""
+    it to mu_c: the grid fins' C_N_delta and the lateral jets' thrust); mission ``gust``
+    (the flexible ascent's gust: peak east and north components x (1 + d)) and
+    ``gust_time`` (its start time x (1 + d))."""
     v = cfg.vehicle
     assert v is not None
     mission = cfg.mission
@@ -102,7 +106,19 @@ def dispersed_ascent_config(cfg: Config, vals: dict[str, float]) -> Config:
             eu["lateral_jets"] = ef.lateral_jets.model_copy(update={
                 "thrust_N": ef.lateral_jets.thrust_N * fc})
         upd["effectors"] = ef.model_copy(update=eu)
-    return cfg.model_copy(update={"vehicle": v.model_copy(update=upd), "mission": mission})
+    analyses = cfg.analyses
+    gust = analyses.trajectory.flexible.gust
+    if gust is not None and ("gust" in vals or "gust_time" in vals):
+        fg = 1.0 + vals.get("gust", 0.0)
+        gust = gust.model_copy(update={"east_m_s": gust.east_m_s * fg,
+                                       "north_m_s": gust.north_m_s * fg,
+                                       "time_s": gust.time_s * (1.0 + vals.get("gust_time",
+                                                                               0.0))})
+        st = analyses.trajectory
+        analyses = analyses.model_copy(update={"trajectory": st.model_copy(update={
+            "flexible": st.flexible.model_copy(update={"gust": gust})})})
+    return cfg.model_copy(update={"vehicle": v.model_copy(update=upd), "mission": mission,
+                                  "analyses": analyses})
 
 
 # ----------------------------------------------------------------------------- trajectory
@@ -118,6 +134,33 @@ _ASCENT_QUANTITIES = {
     "max_dynamic_pressure_time": ("s", "time of maximum dynamic pressure", 1),
     "pitch_rate": ("degree s-1", "pitch programme rate (solved or given)", 1),
 }
+#: the flexible stage 1's loads (``analyses.trajectory.model: flexible``), per sample
+_FLEXIBLE_QUANTITIES = {
+    "max_q_alpha": ("Pa", "peak dynamic pressure x total angle of attack of the flexible "
+                    "stage 1, the gust included [Pa rad]", 1),
+    "max_q_alpha_time": ("s", "time of the peak q-alpha", 1),
+    "max_fin_deflection": ("rad", "peak grid-fin deflection (either plane)", 1),
+    "max_fin_rate": ("rad s-1", "peak grid-fin deflection rate (either plane)", 1),
+}
+#: with analyses.trajectory.flexible.load_stations_m
+_MOMENT_QUANTITY = {
+    "max_bending_moment": ("N m", "peak |bending moment| over the load stations and "
+                           "planes (EI sum Z'' eta)", 1),
+}
+#: mission dispersions that act on the flexible ascent's gust
+GUST_KEYS = ("gust", "gust_time")
+
+
+def _quantity_table(cfg: Config) -> dict[str, tuple[str, str, int]]:
+    """The trajectory campaign's per-sample quantities: the orbit and ascent's, and with
+    the flexible model its stage-1 loads."""
+    q = dict(_ASCENT_QUANTITIES)
+    st = cfg.analyses.trajectory
+    if st.model == "flexible":
+        q.update(_FLEXIBLE_QUANTITIES)
+        if st.flexible.load_stations_m:
+            q.update(_MOMENT_QUANTITY)
+    return q
 
 
 def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
@@ -131,6 +174,13 @@ def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
                           "scales mission.atmosphere.wind, and there is no wind profile")
     from launcher_cli.model.flight_model import build_mission
 
+    for key in GUST_KEYS:
+        if key in cfg.mission.dispersions and (cfg.analyses.trajectory.model != "flexible"
+                                               or cfg.analyses.trajectory.flexible.gust
+                                               is None):
+            raise ConfigError(f"{w('mission', 'dispersions', key)}: mission.dispersions."
+                              f"{key} disperses analyses.trajectory.flexible.gust, which "
+                              "only analyses.trajectory.model: flexible flies: set both")
     build_mission(cfg, w)            # the ascent's own checks, before any sample runs
     vkeys = {k: d for k, d in v.dispersions.items() if k in ASCENT_VEHICLE_KEYS}
     if vkeys and v.aerodynamics is None:
@@ -138,7 +188,7 @@ def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
     if not cfg.mission.dispersions and not vkeys:
         raise ConfigError(f"{w('mission')}: mission.dispersions: 'lvdyn trajectory "
                           "--monte-carlo' needs ascent dispersions (mission.dispersions: "
-                          "wind, thrust, isp; or vehicle.dispersions "
+                          f"{', '.join(MISSION_DISPERSION_KEYS)}; or vehicle.dispersions "
                           f"{', '.join(ASCENT_VEHICLE_KEYS)})")
     names_v, pv = sample_matrix(v.dispersions, v.dispersion_correlations, n, seed, None)
     keep = [names_v.index(k) for k in vkeys]
@@ -146,12 +196,13 @@ def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
                          seed, MISSION_STREAM)
     names = [names_v[j] for j in keep] + names_m
     params = np.hstack([pv[:, keep], pm]).reshape(n, len(names))
-    q = {k: Quantity(u, ln) for k, (u, ln, _) in _ASCENT_QUANTITIES.items()}
+    table = _quantity_table(cfg)
+    q = {k: Quantity(u, ln) for k, (u, ln, _) in table.items()}
     unused = [k for k in v.dispersions if k not in vkeys]
     notes = [f"  vehicle dispersions the ascent does not carry (linear-loop only): "
              f"{', '.join(unused)}"] if unused else []
     return CampaignPlan("trajectory", n, seed, names, params, q,
-                        {k: s for k, (_, _, s) in _ASCENT_QUANTITIES.items()}, [],
+                        {k: s for k, (_, _, s) in table.items()}, [],
                         recipe=loaded, prepare=_same, evaluate=_trajectory_evaluate,
                         notes=notes)
 
@@ -177,7 +228,26 @@ def _trajectory_sample(loaded: LoadedConfig, vals: dict[str, float]) -> dict[str
             "inclination_error": o["inclination_rad"] - t["inclination_rad"],
             "max_dynamic_pressure": float(h.dynamic_pressure[i]),
             "max_dynamic_pressure_time": float(h.time[i]),
-            "pitch_rate": res.pitch_rate_deg_s}
+            "pitch_rate": res.pitch_rate_deg_s, **_flexible_loads(d.config, res)}
+
+
+def _flexible_loads(cfg: Config, res: Any) -> dict[str, float]:
+    """The peak loads of a flexible stage 1 (:func:`launcher_cli.model.flexible.loads`, as
+    the analysis writes them), or none for the rigid model."""
+    if res.flex is None:
+        return {}
+    from launcher_cli.model.flexible import loads
+
+    run = res.flex
+    ld = loads(cfg, run)
+    lay = run.layout
+    i = int(np.argmax(ld.q_alpha))
+    out = {"max_q_alpha": float(ld.q_alpha[i]), "max_q_alpha_time": float(run.time[i]),
+           "max_fin_deflection": float(np.abs(run.y[:, 13:15]).max()),
+           "max_fin_rate": float(np.abs(run.y[:, lay.act_rate:lay.act_rate + 2]).max())}
+    if ld.bending_moment.size:
+        out["max_bending_moment"] = float(np.abs(ld.bending_moment).max())
+    return out
 
 
 def _trajectory_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:

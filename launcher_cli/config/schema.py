@@ -530,6 +530,9 @@ MISSION_DISPERSION_KEYS: dict[str, str] = {
               "given (the burnt mass follows the burn time): a total-impulse scatter",
     "isp": "every solid stage's and the upper module's vacuum Isp x (1 + d) (a solid "
            "thrust computed from the Isp scales with it; a thrust table does not)",
+    "gust": "the flexible ascent's gust (analyses.trajectory.flexible.gust): its peak east "
+            "and north components x (1 + d)",
+    "gust_time": "the flexible ascent's gust: its start time_s x (1 + d)",
 }
 
 

@@ -28,6 +28,15 @@ Tolerances and equalities:
   workers; the chunk only groups samples whose loops are evaluated one by one).
 - test_the_batched_engine_agrees_with_the_exact_one (engines): our two margin engines, 1e-9
   (both refine crossings to machine precision), mode peaks 0.01 dB (see its docstring).
+- test_a_flexible_campaign_sample_is_the_single_run_of_its_draw: ``lvdyn trajectory``'s
+  own run (``analyses.trajectory.run`` and its /trajectory/flex datasets) on the sample's
+  dispersed config; bit-identical, provably (the same process flies the same config
+  through the same operations: the fixed-step RK4 sample loop and the compiled DOP853).
+  The gust dispersion's effect: the larger of two gusts gives the larger peak loads
+  (an ordering, no tolerance).
+- test_gust_dispersions_scale_the_flexible_gust: the keys' definitions (x (1 + d)), exact
+  in binary for the fractions chosen (1.25, 0.9 x 50 = 45 rounds to 45 exactly).
+- test_gust_dispersions_need_the_flexible_gust: the key named, exit 2 (a ConfigError).
 """
 
 from __future__ import annotations
@@ -519,3 +528,90 @@ def test_a_truncated_normal_vertex_stays_inside_its_support():
                            loaded.where)
     assert sorted(c[1]["mass"] for c in cases if c[0].startswith("vertex")) == \
         pytest.approx([-0.04, 0.04])
+
+
+#: a cheap flexible ascent (about 1 s): the pitch rate given, one mode, no slosh, a 25 Hz
+#: computer (half the samples of the Python sample loop), 6 RK4 steps a sample, flight
+#: points 40 s apart, a strong gust at 50 s that sets the peak loads, the mission's gust
+#: the only dispersion
+FLEX_CAMPAIGN = ["mission.guidance.upper_pitch_rate_deg_s=-0.18",
+                 "analyses.trajectory.rtol=1e-6", "analyses.trajectory.output_interval_s=2.0",
+                 "analyses.trajectory.model=flexible",
+                 "analyses.trajectory.flexible.mode_interval_s=40",
+                 "analyses.trajectory.flexible.n_modes=1",
+                 "analyses.trajectory.flexible.steps_per_sample=6",
+                 "analyses.trajectory.flexible.slosh=false",
+                 "vehicle.autopilot.sample_rate_hz=25",
+                 "analyses.trajectory.flexible.load_stations_m=[10.0, 20.0]",
+                 "analyses.trajectory.flexible.gust={time_s: 50.0, duration_s: 2.0, "
+                 "east_m_s: 50.0}", "vehicle.dispersions={}",
+                 "mission.dispersions={gust: {kind: uniform, range_fraction: 0.4}}"]
+
+
+def test_a_flexible_campaign_sample_is_the_single_run_of_its_draw():
+    """``trajectory --monte-carlo`` with the flexible model: sample i is ``lvdyn
+    trajectory`` (``analyses.trajectory.run``, the analysis path and its datasets) on the
+    sample's dispersed config, bit-identical (the same process runs the same operations on
+    the same config); the per-sample loads are those datasets' peaks.  The gust dispersion
+    acts on the loads: the two draws' gusts differ (peak 50 m/s x (1 + d)), and the larger
+    gust gives the larger peak q-alpha, fin deflection and rate and bending moment: the
+    gust at 50 s sets the peaks (asserted for q-alpha, whose peak is in the gust for both
+    draws; without it the peak is 2.4 kPa rad at 30 s, with the draws' 57.8 and 63.7 m/s
+    6.8 and 7.5 kPa rad at 51 s).  The cheap settings (one mode, 25 Hz, 6 RK4 steps a
+    sample, h w = 1 on the actuator, within RK4's stability) are the same in both runs."""
+    from launcher_cli.analyses import trajectory as traj
+    from launcher_cli.config import LoadedConfig
+
+    loaded = load_config(CONFIGS / "launcher.yaml", FLEX_CAMPAIGN)
+    plan = trajectory_plan(loaded, 2, 5)
+    assert plan.parameter_names == ["gust"]
+    for k in ("max_q_alpha", "max_q_alpha_time", "max_fin_deflection", "max_fin_rate",
+              "max_bending_moment"):
+        assert k in plan.quantities and k in plan.summary
+    assert plan.quantities["max_bending_moment"].units == "N m"
+    out = C.run_chunk(plan.prepare, plan.evaluate, "t", plan.recipe, [0, 1],
+                      [plan.values(0), plan.values(1)])[1]
+    d = [plan.values(i)["gust"] for i in range(2)]
+    assert abs(d[0] - d[1]) > 0.1
+    big = int(np.argmax(d))
+    cfg = dispersed_ascent_config(loaded.config, plan.values(big))
+    assert cfg.analyses.trajectory.flexible.gust.east_m_s == 50.0 * (1 + d[big])
+    single = traj.run(LoadedConfig(cfg, loaded.path, loaded.locations))
+    ds = {k.rsplit("/", 1)[1]: v.data for k, v in single.datasets.items()
+          if k.startswith("/trajectory/flex/")}
+    res = single.payload[0]
+    i = int(np.argmax(ds["q_alpha"]))
+    assert out[big] == {**{k: out[big][k] for k in out[big]},
+                        "max_q_alpha": ds["q_alpha"][i],
+                        "max_q_alpha_time": ds["time"][i],
+                        "max_fin_deflection": np.abs(ds["fin_deflection"]).max(),
+                        "max_fin_rate": np.abs(ds["fin_rate"]).max(),
+                        "max_bending_moment": np.abs(ds["bending_moment"]).max(),
+                        "perigee_altitude": res.orbit["perigee_altitude_m"],
+                        "apogee_altitude": res.orbit["apogee_altitude_m"]}
+    small = 1 - big
+    assert 50.0 <= out[small]["max_q_alpha_time"] <= 52.0      # in the gust, both
+    assert 50.0 <= out[big]["max_q_alpha_time"] <= 52.0
+    for k in ("max_q_alpha", "max_fin_deflection", "max_fin_rate", "max_bending_moment"):
+        assert out[big][k] > out[small][k], k
+
+
+def test_gust_dispersions_need_the_flexible_gust():
+    for sets in (["analyses.trajectory.model=rigid"],
+                 ["analyses.trajectory.flexible.gust=null"]):
+        loaded = load_config(CONFIGS / "launcher.yaml", [*FLEX_CAMPAIGN, *sets])
+        with pytest.raises(Exception, match=r"mission\.dispersions\.gust disperses"):
+            trajectory_plan(loaded, 2, 0)
+
+
+def test_gust_dispersions_scale_the_flexible_gust():
+    loaded = load_config(CONFIGS / "launcher.yaml", [
+        *FLEX_CAMPAIGN, "analyses.trajectory.flexible.gust={time_s: 50.0, duration_s: 2.0, "
+        "east_m_s: 30.0, north_m_s: -20.0}"])
+    g0 = loaded.config.analyses.trajectory.flexible.gust
+    g = dispersed_ascent_config(loaded.config, {"gust": 0.25, "gust_time": -0.1}) \
+        .analyses.trajectory.flexible.gust
+    assert (g.east_m_s, g.north_m_s, g.time_s, g.duration_s) == (37.5, -25.0, 45.0, 2.0)
+    assert (g0.east_m_s, g0.time_s) == (30.0, 50.0)                # the original untouched
+    assert dispersed_ascent_config(loaded.config, {"wind": 0.1}).analyses == \
+        loaded.config.analyses

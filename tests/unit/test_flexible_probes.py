@@ -50,7 +50,7 @@ test: reference, tolerance, why
   as 1/N: with 4 modes (the issue's configuration) the truncation measured here is 6.9 %
   (tolerance 10 %); with 16 modes 1.0 %, where the 1/N tail from 4 modes predicts at most
   6.9 % x 4 / 16 = 1.73 % (tolerance 2 %, the quasi-static 0.2 % included); and the error
-  must fall from 4 to 16 modes by more than 3 times (measured 7), the signature of
+  must fall from 4 to 16 modes by more than 3 times (measured 6.7), the signature of
   truncation rather than a wrong stiffness, shape or sign (a sign error is 200 %, a wrong
   EI or generalised mass scales every station).  Both planes carry the same moment per
   unit force (the yaw plane's sign convention).
