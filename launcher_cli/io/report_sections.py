@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 import yaml
 
+from launcher_cli.io.filter_opt_plots import history_figure, pareto_front_figure
 from launcher_cli.io.margins_plots import (
     bode_figure,
     group_getter,
@@ -774,11 +775,16 @@ def read_filter_opt(f: h5py.File, sec: Section) -> None:
                                 ["margin", "units", "before", "after", "change"], rows))
         sec.key_numbers = {n: {"before": r[2], "after": r[3]} for n, *r in
                            ((row[0], *row[1:]) for row in rows)}
-    if "x" in g:
-        x = np.atleast_1d(np.asarray(g["x"][()], dtype=float))
-        sec.tables.append(Table(f"Optimised parameters x [{_units(g['x'])}]",
-                                ["index", "value"],
-                                [[str(i), _num(v, ".6g")] for i, v in enumerate(x)]))
+    if "sections/natural_frequency" in g:
+        sec.tables.append(_filter_sections_table(g["sections"]))
+    if "gains/time_s" in g:
+        gg = g["gains"]
+        cols = [k for k in ("attitude", "rate", "integral") if k in gg]
+        rows = [[_num(t, "g")] + [f"{_num(gg[f'{k}_before'][i])} -> {_num(gg[k][i])}"
+                                  for k in cols]
+                for i, t in enumerate(np.atleast_1d(gg["time_s"][()]))]
+        sec.tables.append(Table("Designed gain schedule (before -> after)",
+                                ["t [s]"] + [f"{k} [{_units(gg[k])}]" for k in cols], rows))
     filt = [n for n in ("attitude", "rate") if f"{n}/zeros" in g and f"{n}/poles" in g]
     if filt:
         roots = np.concatenate([np.atleast_1d(g[f"{n}/{r}"][()]) for n in filt
@@ -805,28 +811,44 @@ def read_filter_opt(f: h5py.File, sec: Section) -> None:
     if "margins_after" in g:
         sec.figures.append(Figure("Margins after optimisation against flight time",
                                   _margins_plot(g["margins_after"], "After optimisation")))
-    if "pareto" in g:
+    if "pareto/rigid_excess" in g and "pareto/mode_excess" in g:
         pg = g["pareto"]
-        cols = [(n, np.asarray(pg[n][()], dtype=float)) for n in pg
-                if isinstance(pg[n], h5py.Dataset) and pg[n].dtype.kind in "fiu"]
-        pts = None
-        two = [c for c in cols if c[1].ndim == 2 and c[1].shape[1] >= 2]
-        one = [c for c in cols if c[1].ndim == 1]
-        if two:
-            pts = (two[0][1][:, 0], two[0][1][:, 1], f"{two[0][0]}[:, 0]",
-                   f"{two[0][0]}[:, 1]")
-        elif len(one) >= 2 and len(one[0][1]) == len(one[1][1]):
-            pts = (one[0][1], one[1][1], f"{one[0][0]} [{_units(pg[one[0][0]])}]",
-                   f"{one[1][0]} [{_units(pg[one[1][0]])}]")
-        if pts is not None:
-            fig, ax = new_figure(1, 1, 7.0, 5.0)
-            o = np.argsort(pts[0])
-            ax.plot(pts[0][o], pts[1][o], "o-", ms=4)
-            ax.set_xlabel(pts[2])
-            ax.set_ylabel(pts[3])
-            ax.grid(alpha=0.3)
-            sec.figures.append(Figure("Pareto front", _png(fig)))
-    if "history/objective" in g:
+        xs, ys = (np.atleast_1d(np.asarray(pg[k][()], dtype=float))
+                  for k in ("rigid_excess", "mode_excess"))
+        fig, ax = new_figure(1, 1, 7.0, 5.0)
+        o = np.argsort(xs)
+        ax.plot(xs[o], ys[o], "o-", ms=4, label="weighted-sum sweep")
+        if "weight" in pg:
+            for w, x, y in zip(np.atleast_1d(pg["weight"][()]), xs, ys, strict=True):
+                ax.annotate(f"w={w:.2f}", (x, y), fontsize=7)
+        ax.axvline(0, color="k", lw=0.6)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_xlabel("worst rigid-body requirement excess [1] (< 0 met)")
+        ax.set_ylabel("worst mode requirement excess [1] (< 0 met)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        sec.figures.append(Figure("Weighted-sum sweep: rigid-body against mode requirements",
+                                  _png(fig)))
+    if "pareto_front/f" in g:
+        fg = g["pareto_front"]
+        fr = np.asarray(fg["f"][()], dtype=float)
+        names = _strings(fg["objective_names"])
+        sec.figures.append(Figure(
+            f"Pareto front (pymoo NSGA-II): {len(fr)} non-dominated designs of "
+            + " vs ".join(names), _png(pareto_front_figure(
+                fr, names, _strings(fg["objective_units"])))))
+    if "history/candidates/objective" in g:
+        hc = g["history/candidates"]
+        ok = np.atleast_1d(np.asarray(hc["feasible"][()], dtype=bool))
+        obj = np.atleast_1d(np.asarray(hc["objective"][()], dtype=float))
+        sec.figures.append(Figure(
+            "Design history: every candidate's objective, feasible (every requirement and "
+            "C2 on every design case) or not", _png(history_figure(
+                np.atleast_1d(hc["evaluation"][()]), obj, ok, _strings(hc["stage"])))))
+        first = int(np.argmax(ok)) + 1 if ok.any() else 0
+        sec.notes.append(f"{len(obj)} candidates, {int(ok.sum())} feasible; first feasible: "
+                         + (f"evaluation {first}" if first else "none"))
+    elif "history/objective" in g:
         h = np.atleast_1d(np.asarray(g["history/objective"][()], dtype=float))
         fig, ax = new_figure(1, 1, 7.0, 3.5)
         ax.plot(np.arange(len(h)), h, "k.-")
@@ -835,6 +857,29 @@ def read_filter_opt(f: h5py.File, sec: Section) -> None:
         ax.grid(alpha=0.3)
         sec.figures.append(Figure("Optimisation history", _png(fig)))
         sec.notes.append(f"objective {h[0]:.4g} -> {h[-1]:.4g} in {len(h)} iterations")
+
+
+def _filter_sections_table(sg: h5py.Group) -> Table:
+    """The designed filters per Eq. 20 section, with the mode each serves."""
+    ch, kind, serves = (_strings(sg[k]) for k in ("channel", "kind", "serves"))
+    a = {k: np.atleast_1d(np.asarray(sg[k][()], dtype=float)) for k in (
+        "natural_frequency", "zeta_n", "damping_frequency", "zeta_d", "acting_frequency",
+        "mode_frequency", "mode_time", "gain_at_mode")}
+    idx = np.atleast_1d(sg["index"][()])
+    rows = []
+    for i in range(len(ch)):
+        srv = "none (unit section)" if serves[i] == "none" else (
+            f"{serves[i]} ({_num(a['mode_frequency'][i], '.3g')} rad/s at "
+            f"{_num(a['mode_time'][i], 'g')} s; {_num(a['gain_at_mode'][i], '+.1f')} dB)")
+        rows.append([f"F_{ch[i]}", str(int(idx[i])), _num(a["natural_frequency"][i]),
+                     _num(a["zeta_n"][i], ".3g"), _num(a["damping_frequency"][i]),
+                     _num(a["zeta_d"][i], ".3g"), kind[i], _num(a["acting_frequency"][i]),
+                     srv])
+    return Table("Designed filters per Eq. 20 section: (w_d/w_n)^2 (s^2 + 2 zeta_n w_n s + "
+                 "w_n^2) / (s^2 + 2 zeta_d w_d s + w_d^2); the mode each serves is the nominal "
+                 "mode nearest to where it acts, at a design slice",
+                 ["filter", "section", "w_n [rad/s]", "zeta_n", "w_d [rad/s]", "zeta_d",
+                  "kind", "acts at [rad/s]", "serves (gain there)"], rows)
 
 
 READERS: dict[str, Callable[[h5py.File, Section], None]] = {

@@ -11,6 +11,16 @@ References and tolerances (the other tests' in their docstrings):
   to rounding (measured identical); 1e-9 is the engine's accuracy.  Verdicts exactly.
 - test_results_contract_and_margins_layout, test_filter_opt_file_opens_as_labelled_arrays:
   the declared layout (paths, ``units``, dimensions); exact.
+- test_sections_round_trip_to_their_polynomials: each reported section (w_n, zeta_n, w_d,
+  zeta_d) against the roots of its realised numerator and denominator polynomials
+  (``numpy.roots``; w = sqrt(r1 r2), zeta = -(r1 + r2) / (2 w), which holds for real and
+  complex pairs); 1e-9 relative: the polynomials come from the loop's state-space
+  realisation (``ss2tf``: eigenvalues of a 2 x 2 companion matrix, then their polynomial),
+  accurate to ~1e-14 relative, and the roots' symmetric functions are well conditioned
+  even for a double root.  The gain at the mode served from those polynomials at j w
+  (1e-9 dB, the same accuracy); the mode served against the nearest nominal mode (log
+  distance) of margins_after's per-slice ``mode_frequency`` (exact: the same numbers).
+  The design history: one candidate per evaluation, the first feasible index as recorded.
 - the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
   the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
   messages).
@@ -140,6 +150,54 @@ def test_check_cases_table_is_printed_and_infeasible_exits_3(run_dir, tmp_path):
     else:                                         # the shipped gains cannot meet every one
         assert r.exit_code == 3 and "requirement missed" in r.output
         assert (tmp_path / "filter-opt.h5").exists()
+
+
+def test_sections_round_trip_to_their_polynomials(run_dir):
+    out, text = run_dir
+    with h5py.File(out / "filter-opt.h5") as f:
+        sg = f["/filter-opt/sections"]
+        for k, u in (("natural_frequency", "rad s-1"), ("damping_frequency", "rad s-1"),
+                     ("zeta_n", "1"), ("numerator_b0", "rad2 s-2"), ("gain_at_mode", "dB")):
+            assert sg[k].attrs["units"] == u
+        ch = [c.decode() if isinstance(c, bytes) else c for c in sg["channel"][()]]
+        serves = [c.decode() if isinstance(c, bytes) else c for c in sg["serves"][()]]
+        n_att = len(f["/filter-opt/attitude/sections"][()])
+        assert ch == ["attitude"] * n_att + ["rate"] * len(f["/filter-opt/rate/sections"][()])
+        # nominal modes at the design slices, from margins' own per-slice record
+        ma = f["/filter-opt/margins_after"]
+        frames = []
+        for k, t in enumerate(ma["time"][()]):
+            sl = ma[f"slices/{k}"]
+            for m, w in zip(sl["mode_names"][()], sl["mode_frequency"][()], strict=True):
+                frames.append((m.decode() if isinstance(m, bytes) else m, float(w), float(t)))
+        for i in range(len(ch)):
+            num = np.array([sg[f"numerator_b{j}"][i] for j in (2, 1, 0)])
+            den = np.array([1.0, sg["denominator_a1"][i], sg["denominator_a0"][i]])
+            for poly, wk, zk in ((num, "natural_frequency", "zeta_n"),
+                                 (den, "damping_frequency", "zeta_d")):
+                r = np.roots(poly)
+                w = np.sqrt(np.real(np.prod(r)))
+                z = -np.real(np.sum(r)) / (2 * w)
+                assert w == pytest.approx(sg[wk][i], rel=1e-9)
+                assert z == pytest.approx(sg[zk][i], rel=1e-9)
+            assert np.polyval(num, 0.0) / np.polyval(den, 0.0) == pytest.approx(1.0, rel=1e-9)
+            if serves[i] == "none":
+                assert sg["natural_frequency"][i] == sg["damping_frequency"][i]
+                continue
+            act = sg["acting_frequency"][i]
+            best = min(frames, key=lambda fr: abs(np.log(act / fr[1])))
+            assert (serves[i], sg["mode_frequency"][i], sg["mode_time"][i]) == best
+            s = 1j * best[1]
+            g = 20 * np.log10(abs(np.polyval(num, s) / np.polyval(den, s)))
+            assert g == pytest.approx(sg["gain_at_mode"][i], abs=1e-9)
+        hc = f["/filter-opt/history/candidates"]
+        n = len(hc["objective"][()])
+        assert n == f["/filter-opt"].attrs["evaluations"] and hc["x"].shape[0] == n
+        np.testing.assert_array_equal(hc["evaluation"][()], np.arange(1, n + 1))
+        ok = hc["feasible"][()]
+        assert hc.attrs["first_feasible_evaluation"] == (int(np.argmax(ok)) + 1 if ok.any()
+                                                          else 0)
+    assert "designed filters, per Eq. 20 section" in text and "first feasible candidate" in text
 
 
 @pytest.mark.parametrize("sets,text", [

@@ -15,6 +15,15 @@ Tolerances and equalities:
   of the exact engine on the optimum; its worst normalised requirement excess is -0.52,
   far from the 0 boundary, so rounding cannot flip them (the optimiser's path itself may
   differ between machines; only properties of any feasible optimum are asserted).
+- test_every_candidate_is_recorded_with_its_feasibility: each recorded candidate's
+  objective and feasibility against its design scored again by ``score`` and ``feasible``
+  (exact: the same deterministic evaluation); the best-so-far of the record against the
+  returned design (Deb's rule, exact).
+- test_section_rows_name_the_mode_each_section_serves: hand-made sections whose kind and
+  mode are known by construction (a notch at 30 rad/s beside modes at 8 and 28 rad/s, a
+  low-pass from 20 to 80 rad/s acting at their geometric mean 40 rad/s, a unit section);
+  the gain at the mode against the closed form of one section at j w (1e-12 dB: the same
+  arithmetic in another order).
 - test_same_seed_same_result, test_stop_when_feasible_... (history prefix), test_the_
   returned_design_is_the_best_feasible_candidate: exact equality, provably: the same
   process runs the same seeded sequence of operations twice.
@@ -225,3 +234,39 @@ def test_design_cases_and_verification_vehicles_are_disjoint():
     # every verification vehicle disperses many quantities at once; no design case does
     assert min(sum(x != 0 for x in vec(d)) for d in draws) > max(
         sum(x != 0 for x in vec(d)) for d in design)
+
+
+def test_every_candidate_is_recorded_with_its_feasibility(single_mode):
+    prob, _, opt = single_mode
+    c = opt.candidates
+    assert [x.evaluation for x in c] == list(range(1, opt.evaluations + 1))
+    assert c[0].stage == "initial" and {x.stage for x in c} <= {
+        "initial", "differential_evolution", "slsqp"}
+    ff = opt.first_feasible
+    assert ff is not None and not any(x.feasible for x in c[:ff.evaluation - 1])
+    for cand in (c[0], ff, c[-1]):
+        s = FO.score(prob, cand.x)
+        assert s.objective == cand.objective and FO.feasible(s) == cand.feasible
+    best = min((not x.feasible, x.objective) for x in c)
+    assert (not FO.feasible(opt.score), opt.score.objective) == best
+
+
+def test_section_rows_name_the_mode_each_section_serves():
+    from launcher_cli.analyses.filter_opt.sections import section_rows
+
+    notch, low, unit = (Section(30.0, 0.05, 30.0, 0.5), Section(80.0, 0.7, 20.0, 0.7),
+                        Section(100.0, 0.7, 100.0, 0.7))
+    frames = [("slosh_a", 8.0, 20.0), ("bending_1", 28.0, 20.0), ("bending_1", 33.0, 60.0),
+              ("bending_2", 45.0, 60.0)]
+    rows = section_rows((notch,), (low, unit), frames)
+    assert [(r.channel, r.index, r.kind) for r in rows] == [
+        ("attitude", 0, "notch"), ("rate", 0, "low-pass"), ("rate", 1, "unit")]
+    assert rows[0].acting_frequency == 30.0 and rows[0].serves == "bending_1"
+    assert (rows[0].mode_frequency, rows[0].mode_time) == (28.0, 20.0)   # |ln 30/28| < ln 33/30
+    assert rows[1].acting_frequency == pytest.approx(40.0, rel=1e-15)
+    assert (rows[1].serves, rows[1].mode_frequency) == ("bending_2", 45.0)
+    assert rows[2].serves == "none" and np.isnan(rows[2].mode_frequency)
+    s = 1j * 28.0
+    ref = (30.0**2 / 30.0**2) * (s * s + 2 * 0.05 * 30 * s + 900) / (s * s + 2 * 0.5 * 30 * s
+                                                                      + 900)
+    assert rows[0].gain_at_mode_db == pytest.approx(20 * np.log10(abs(ref)), abs=1e-12)

@@ -15,6 +15,7 @@ final design is re-evaluated case by case as margins judges it (the batched engi
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -28,6 +29,7 @@ from scipy.optimize import differential_evolution, minimize
 from launcher_cli.analyses import stability as M
 from launcher_cli.analyses.common import AnalysisResult, require_vehicle
 from launcher_cli.analyses.filter_opt.pareto import OBJECTIVES, ParetoFront, nsga2_front
+from launcher_cli.analyses.filter_opt.sections import SectionRow, mode_frames, section_rows
 from launcher_cli.analyses.stability.evaluation import evaluate_batch
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
@@ -49,7 +51,7 @@ from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Section, dis
 
 __all__ = ["FilterOptResult", "Problem", "build_problem", "design_case_values", "base_cases",
            "optimise", "run", "infeasible", "filters_yaml", "RIGID_REQS", "pareto_front",
-           "pareto_objectives"]
+           "pareto_objectives", "Candidate", "designed_sections"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -424,6 +426,18 @@ def score(prob: Problem, x: F, rigid_weight: float = 0.5) -> Score:
 # ----------------------------------------------------------------------------- optimiser
 
 @dataclass
+class Candidate:
+    """One design the optimiser scored, in evaluation order."""
+
+    evaluation: int            # 1-based
+    stage: str                 # "initial", "differential_evolution", "slsqp"
+    objective: float           # inf: the evaluation could not score it
+    feasible: bool             # every requirement and C2 met on every design case
+    elapsed_s: float           # wall time since optimise() began [s] (not written)
+    x: F = field(default_factory=lambda: np.zeros(0))    # the design (SI per x_names)
+
+
+@dataclass
 class Optimum:
     x: F
     score: Score
@@ -431,6 +445,12 @@ class Optimum:
     evaluations: int
     de_message: str
     polish_message: str
+    candidates: list[Candidate] = field(default_factory=list)
+
+    @property
+    def first_feasible(self) -> Candidate | None:
+        """The first candidate meeting every requirement and C2 (None: none did)."""
+        return next((c for c in self.candidates if c.feasible), None)
 
 
 def optimise(prob: Problem, x0: F, progress: Progress | None = None,
@@ -448,6 +468,9 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     best_score: list[Score | None] = [None]     # the candidate behind best (None: none yet)
     count = [0]
     history: list[tuple[str, int, float]] = []
+    candidates: list[Candidate] = []
+    stage = ["initial"]
+    t_start = time.perf_counter()
 
     u0 = np.clip((np.asarray(x0, dtype=float) - lo) / span, 0.0, 1.0)
     # the start design as given, not lo + u0 span (a last-bit round trip): a run that keeps
@@ -464,6 +487,10 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
             except (MarginsError, ArithmeticError, np.linalg.LinAlgError, ValueError):
                 s = None  # type: ignore[assignment]
             count[0] += 1
+            candidates.append(Candidate(count[0], stage[0], math.inf if s is None
+                                        else float(s.objective),
+                                        s is not None and feasible(s),
+                                        time.perf_counter() - t_start, np.array(x)))
             if s is None:
                 return Score(1e6, np.zeros((0, 0)), [], np.zeros(0), 0, 0, 0, 0,
                              None)  # type: ignore[arg-type]
@@ -483,6 +510,7 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     total = (n_de if global_stage else 0) + n_pol
     de_msg = "skipped"
     if global_stage and n_de > 0 and len(u0):
+        stage[0] = "differential_evolution"
         gen = [0]
 
         def cb(intermediate_result: Any) -> bool:
@@ -502,6 +530,7 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
     u_best = np.clip((best[1] - lo) / span, 0.0, 1.0)
     pol_msg = "skipped"
     if n_pol > 0 and len(u0):
+        stage[0] = "slsqp"
         s0 = sc(u_best)
         wc = s0.batch.crossover_omega
         wc = wc[np.isfinite(wc)]
@@ -529,7 +558,8 @@ def optimise(prob: Problem, x0: F, progress: Progress | None = None,
         pol_msg = str(pol.message)
     history.append(("final", count[0], best[0]))
     x_best = np.asarray(best[1], dtype=float)
-    return Optimum(x_best, sc((x_best - lo) / span), history, count[0], de_msg, pol_msg)
+    return Optimum(x_best, sc((x_best - lo) / span), history, count[0], de_msg, pol_msg,
+                   candidates)
 
 
 # ----------------------------------------------------------------------------- the analysis
@@ -844,6 +874,20 @@ def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> N
                     f"|F_{which}| {tag}")
             out.add(f"{g}/{which}/bode_{tag}/phase_deg", np.degrees(np.unwrap(np.angle(r))),
                     "degree", f"arg F_{which} {tag}")
+    _write_sections(designed_sections(res), out, f"{g}/sections")
+    cand = opt.candidates
+    hc = f"{g}/history/candidates"
+    out.add(f"{hc}/evaluation", np.array([c.evaluation for c in cand], dtype=np.int64), "1",
+            "objective evaluation (1-based, in order)")
+    out.add(f"{hc}/objective", np.array([c.objective for c in cand]), "1",
+            "objective of the candidate (inf: not scorable)")
+    out.add(f"{hc}/feasible", np.array([c.feasible for c in cand], dtype=bool), "1",
+            "every requirement and C2 met on every design case (batched evaluation)")
+    out.add(f"{hc}/stage", [c.stage for c in cand], "1", "optimiser stage")
+    out.add(f"{hc}/x", np.array([c.x for c in cand]).reshape(len(cand), len(prob.space.names)),
+            "1", "design of each candidate (SI per x_names)")
+    ff = opt.first_feasible
+    out.attributes[hc] = {"first_feasible_evaluation": ff.evaluation if ff else 0}
     hist = opt.history
     out.add(f"{g}/history/objective", np.array([h[2] for h in hist]), "1",
             "best objective so far")
@@ -941,6 +985,66 @@ def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> N
     _summary(res, out)
 
 
+def designed_sections(res: FilterOptResult) -> list[SectionRow]:
+    """The designed filters per Eq. 20 section, each with the mode it serves among the
+    nominal modes at the design slices (:mod:`.sections`)."""
+    prob = res.problem
+    frames = mode_frames([fp.time for fp in prob.points],
+                         [M.mode_frequencies(fp) for fp in prob.points])
+    return section_rows(res.attitude, res.rate, frames)
+
+
+def _write_sections(rows: list[SectionRow], out: AnalysisResult, sg: str) -> None:
+    out.add(f"{sg}/channel", [r.channel for r in rows], "1",
+            "filter of the section: attitude (F_att) or rate (F_rate)")
+    out.add(f"{sg}/index", np.array([r.index for r in rows], dtype=np.int64), "1",
+            "section index within its filter")
+    for k, units, ln in (
+            ("natural_frequency", "rad s-1", "w_n, natural frequency of the zeros (Eq. 20)"),
+            ("zeta_n", "1", "damping ratio of the zeros"),
+            ("damping_frequency", "rad s-1", "w_d, damping frequency: natural frequency of "
+             "the poles (Eq. 20)"),
+            ("zeta_d", "1", "damping ratio of the poles"),
+            ("acting_frequency", "rad s-1", "where the section acts: w_n (notch), w_d (peak), "
+             "sqrt(w_n w_d) (low-pass, lead)"),
+            ("mode_frequency", "rad s-1", "nominal frequency of the mode served, at "
+             "mode_time (NaN: none)"),
+            ("mode_time", "s", "design slice of mode_frequency"),
+            ("gain_at_mode", "dB", "|section| at mode_frequency (< 0: attenuates)")):
+        attr = "gain_at_mode_db" if k == "gain_at_mode" else k
+        out.add(f"{sg}/{k}", np.array([getattr(r, attr) for r in rows]), units, ln)
+    out.add(f"{sg}/kind", [r.kind for r in rows], "1",
+            "notch, peak, low-pass, lead or unit (analyses/filter_opt/sections.py)")
+    out.add(f"{sg}/serves", [r.serves for r in rows], "1",
+            "mode the section serves (nearest nominal mode at a design slice; none: F = 1)")
+    # the section as the loop runs it (from its state-space realisation): numerator
+    # b2 s^2 + b1 s + b0, monic denominator s^2 + a1 s + a0
+    for k, j, units in (("numerator_b2", 0, "1"), ("numerator_b1", 1, "rad s-1"),
+                        ("numerator_b0", 2, "rad2 s-2")):
+        out.add(f"{sg}/{k}", np.array([r.numerator[j] for r in rows]), units,
+                f"coefficient of s^{2 - j} in the numerator b2 s^2 + b1 s + b0 (realised)")
+    for k, j, units in (("denominator_a1", 1, "rad s-1"), ("denominator_a0", 2, "rad2 s-2")):
+        out.add(f"{sg}/{k}", np.array([r.denominator[j] / r.denominator[0] for r in rows]),
+                units, f"coefficient of s^{2 - j} in the denominator s^2 + a1 s + a0 "
+                "(realised)")
+
+
+def section_lines(rows: list[SectionRow]) -> list[str]:
+    """The section table as text lines (the CLI summary)."""
+    head = (f"{'filter':<8} {'#':>2} {'w_n rad/s':>10} {'zeta_n':>7} {'w_d rad/s':>10} "
+            f"{'zeta_d':>7} {'kind':<8} {'acts at':>8}  serves (nominal mode at a design "
+            "slice)")
+    out = [head]
+    for r in rows:
+        srv = ("none (unit section)" if r.serves == "none" else
+               f"{r.serves} {r.mode_frequency:.3g} rad/s at {r.mode_time:g} s, "
+               f"{r.gain_at_mode_db:+.1f} dB there")
+        out.append(f"{r.channel:<8} {r.index:>2} {r.natural_frequency:>10.4g} "
+                   f"{r.zeta_n:>7.3g} {r.damping_frequency:>10.4g} {r.zeta_d:>7.3g} "
+                   f"{r.kind:<8} {r.acting_frequency:>8.4g}  {srv}")
+    return out
+
+
 def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
     prob, opt = res.problem, res.optimum
     nc, ns = len(prob.cases), len(prob.points)
@@ -958,10 +1062,12 @@ def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
                 out.summary.append(f"  gains.{k}: " + ", ".join(
                     f"{t:g} s: {a:.3g}" for t, a in zip(res.gains["time_s"], res.gains[k],
                                                           strict=True)))
-    for which, secs in (("attitude", res.attitude), ("rate", res.rate)):
-        out.summary.append(f"  F_{which}: " + "; ".join(
-            f"wn {s.wn:.3g} rad/s zn {s.zeta_n:.3g} wd {s.wd:.3g} rad/s zd {s.zeta_d:.3g}"
-            for s in secs))
+    out.summary.append("  designed filters, per Eq. 20 section (w_n: zeros, w_d: poles):")
+    out.summary += [f"    {line}" for line in section_lines(designed_sections(res))]
+    ff = opt.first_feasible
+    out.summary.append("  first feasible candidate: " + (
+        f"evaluation {ff.evaluation} of {opt.evaluations} ({ff.stage})" if ff else
+        f"none of {opt.evaluations} evaluations"))
     for tag, mr in (("before", res.before), ("after", res.after)):
         bad = int((~mr.passed.all(axis=2)).sum())
         tot = mr.passed.shape[0] * mr.passed.shape[1]
