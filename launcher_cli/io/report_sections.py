@@ -827,8 +827,22 @@ def read_filter_opt(f: h5py.File, sec: Section) -> None:
         ax.set_ylabel("worst mode requirement excess [1] (< 0 met)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        sec.figures.append(Figure("Weighted-sum sweep: rigid-body against mode requirements",
+        sec.figures.append(Figure("Pareto front of the weighted-sum sweep: rigid-body against "
+                                  "mode requirements",
                                   _png(fig)))
+    elif "pareto" in g:                   # another layout: its first two 1-D series
+        pg = g["pareto"]
+        one = [(n, np.asarray(pg[n][()], dtype=float)) for n in pg
+               if isinstance(pg[n], h5py.Dataset) and pg[n].dtype.kind in "fiu"
+               and pg[n].ndim == 1]
+        if len(one) >= 2 and len(one[0][1]) == len(one[1][1]):
+            fig, ax = new_figure(1, 1, 7.0, 5.0)
+            o = np.argsort(one[0][1])
+            ax.plot(one[0][1][o], one[1][1][o], "o-", ms=4)
+            ax.set_xlabel(f"{one[0][0]} [{_units(pg[one[0][0]])}]")
+            ax.set_ylabel(f"{one[1][0]} [{_units(pg[one[1][0]])}]")
+            ax.grid(alpha=0.3)
+            sec.figures.append(Figure("Pareto front", _png(fig)))
     if "pareto_front/f" in g:
         fg = g["pareto_front"]
         fr = np.asarray(fg["f"][()], dtype=float)

@@ -51,7 +51,7 @@ from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Section, dis
 
 __all__ = ["FilterOptResult", "Problem", "build_problem", "design_case_values", "base_cases",
            "optimise", "run", "infeasible", "filters_yaml", "RIGID_REQS", "pareto_front",
-           "pareto_objectives", "Candidate", "designed_sections"]
+           "pareto_objectives", "Candidate", "designed_sections", "with_design", "gains_dict"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -585,7 +585,7 @@ class FilterOptResult:
     front: ParetoFront | None = None                # NSGA-II (analyses.filter_opt.pareto)
 
 
-def _with_filters(loaded: LoadedConfig, att: tuple[Section, ...], rate: tuple[Section, ...],
+def with_design(loaded: LoadedConfig, att: tuple[Section, ...], rate: tuple[Section, ...],
                   gains: dict[str, list[float]] | None = None) -> LoadedConfig:
     """The config with the designed filters (and gain schedule, if free)."""
     cfg = loaded.config
@@ -707,13 +707,13 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     att, rate = prob.space.decode(opt.x)
     # before: the start design (analyses.filter_opt.initial, or the vehicle's filters)
     att0, rate0 = prob.space.decode(x0)
-    before = M.compute_margins(_with_filters(loaded, att0, rate0, gains_dict(prob, x0)),
+    before = M.compute_margins(with_design(loaded, att0, rate0, gains_dict(prob, x0)),
                                conditions=(conds, source))
     gains = gains_dict(prob, opt.x)
     if (att, rate, gains) == (att0, rate0, gains_dict(prob, x0)):
         after = before                 # the design kept the start: the same margins
     else:
-        after = M.compute_margins(_with_filters(loaded, att, rate, gains),
+        after = M.compute_margins(with_design(loaded, att, rate, gains),
                                   conditions=(conds, source))
     st = cfg.analyses.margins
     # every design case of the final design judged as margins judges its cases
