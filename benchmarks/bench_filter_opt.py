@@ -28,7 +28,9 @@ objective values agree, which is what is checked) and EXTRAPOLATED: its mean tim
 evaluation x the number of evaluations of our run.  Its inner evaluation replaces
 ``CaseStack.evaluate`` only: each design case's loop ``ss(A, B, C, D)`` in series with a Pade
 approximant of the loop delay (``control.pade``, the order ours uses for stability),
-``control.stability_margins(returnall=True)`` for every crossing (classified by the same rule,
+``control.stability_margins(returnall=True)`` for every crossing (where its polynomial form
+overflows, on the larger loops, its margins of ``control.frd`` on 20,000 points; counted in
+``agreement``) (classified by the same rule,
 ``physics.margins.classify.classify``), ``control.frequency_response`` on 2,000 points per mode band
 for the mode peaks, and ``control.feedback(sys).poles()`` for closed-loop stability.
 Agreement: the objective of each of the K candidates by both evaluations (max relative
@@ -67,6 +69,7 @@ from launcher_cli.physics.filter_design import BatchResult, CaseStack  # noqa: E
 from launcher_cli.physics.margins.classify import classify  # noqa: E402
 
 TARGET = 10.0
+PC_FRD_FALLBACKS = [0]      # design-case loops python-control's polynomial margins fail on
 CONFIG = ROOT / "configs" / "launcher.yaml"
 
 
@@ -83,12 +86,20 @@ def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
             if tau[i] > 0:
                 num, den = control.pade(float(tau[i]), self.pade_order)
                 sys_ = control.series(sys_, control.ss(control.tf(num, den)))
+            lo, hi = self.omega_range[case]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                gm, pm, _, wpc, wgc, _ = control.stability_margins(sys_, returnall=True)
+                try:
+                    gm, pm, _, wpc, wgc, _ = control.stability_margins(sys_, returnall=True)
+                except np.linalg.LinAlgError:
+                    # its polynomial form overflows for the larger loops (slosh, four modes):
+                    # python-control's own frequency-response margins on a dense grid
+                    PC_FRD_FALLBACKS[0] += 1
+                    grid = np.geomspace(lo / 2, hi * 2, 20_000)
+                    gm, pm, _, wpc, wgc, _ = control.stability_margins(
+                        control.frd(sys_, grid), returnall=True)
             wg, pmg = np.atleast_1d(np.asarray(wgc, float)), np.atleast_1d(np.asarray(pm, float))
             wp, gmv = np.atleast_1d(np.asarray(wpc, float)), np.atleast_1d(np.asarray(gm, float))
-            lo, hi = self.omega_range[case]
             okg = np.isfinite(wg) & (wg > 0) & (wg >= lo) & (wg <= hi)
             okp = np.isfinite(wp) & np.isfinite(gmv) & (wp >= lo) & (wp <= hi) & (gmv > 0)
             wg, pmg, wp, gmv = wg[okg], pmg[okg], wp[okp], gmv[okp]
@@ -186,8 +197,11 @@ def main() -> None:
 
     # its verification (the closest design's when none is feasible)
     x_ver = ff.x if ff else opt.x
+    print(f"[bench] ours: {len(seen)} evaluations in {t_run:.1f} s, first feasible: "
+          f"{ff.evaluation if ff else None}", file=sys.stderr, flush=True)
     ver = (_verify(loaded, prob, x_ver, v_slices, n_verify, design_conds)
            if n_verify >= 0 else None)
+    print(f"[bench] verification: {ver}", file=sys.stderr, flush=True)
 
     # python-control on the first K candidates of the same sequence
     sub = seen[:k_pc]
@@ -258,6 +272,7 @@ def main() -> None:
         "agreement": {"max_relative_difference_objective_first_k": float(rel.max()),
                       "objectives_ours_first_k": ours_obj.tolist(),
                       "objectives_python_control_first_k": pc.tolist(),
+                      "python_control_frd_fallback_loops": PC_FRD_FALLBACKS[0],
                       "same_best_candidate_first_k": bool(np.argmin(pc) == np.argmin(ours_obj)),
                       "design_equals_lvdyn_filter_opt_run": same_as_cli},
         "design": {"objective": s.objective, "feasible": feasible,

@@ -21,6 +21,10 @@ References and tolerances (the other tests' in their docstrings):
   (1e-9 dB, the same accuracy); the mode served against the nearest nominal mode (log
   distance) of margins_after's per-slice ``mode_frequency`` (exact: the same numbers).
   The design history: one candidate per evaluation, the first feasible index as recorded.
+- test_report_section_shows_sections_history_and_front: the report's filter-opt section
+  read from the run's file: one table row per stored section (its w_n as written), the
+  history figure's note counting the file's candidates and feasible ones, the front's
+  figure naming its point count; exact (the same numbers, formatted).
 - the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
   the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
   messages).
@@ -53,7 +57,7 @@ SMALL = ["--set", TABLE, "--set", "analyses.margins.times_s=null",
                   "range_fraction: 0.15}}",
          "--set", "analyses.filter_opt={popsize: 3, maxiter: 2, polish_maxiter: 2, "
                   "pareto_weights: [0.5], bending_sweep_points: 2, check_cases: "
-                  "[{bending_frequency: 0.3}], free_gains: true}"]
+                  "[{bending_frequency: 0.3}], free_gains: true, pareto: {pop_size: 4, n_gen: 2}}"]
 
 
 @pytest.fixture(scope="module")
@@ -198,6 +202,25 @@ def test_sections_round_trip_to_their_polynomials(run_dir):
         assert hc.attrs["first_feasible_evaluation"] == (int(np.argmax(ok)) + 1 if ok.any()
                                                           else 0)
     assert "designed filters, per Eq. 20 section" in text and "first feasible candidate" in text
+
+
+def test_report_section_shows_sections_history_and_front(run_dir):
+    from launcher_cli.io.report import Section
+    from launcher_cli.io.report_sections import read_filter_opt
+
+    out, _ = run_dir
+    sec = Section("filter-opt", "launcher", "filter-opt.h5")
+    with h5py.File(out / "filter-opt.h5") as f:
+        read_filter_opt(f, sec)
+        wn = f["/filter-opt/sections/natural_frequency"][()]
+        ok = f["/filter-opt/history/candidates/feasible"][()]
+        n_front = len(f["/filter-opt/pareto_front/f"][()])
+    tab = next(t for t in sec.tables if t.caption.startswith("Designed filters per Eq. 20"))
+    assert [float(r[2]) for r in tab.rows] == pytest.approx(list(wn), rel=1e-3)
+    caps = [fg.caption for fg in sec.figures]
+    assert any(c.startswith("Design history") for c in caps)
+    assert any(c.startswith(f"Pareto front (pymoo NSGA-II): {n_front} ") for c in caps)
+    assert f"{len(ok)} candidates, {int(ok.sum())} feasible" in " ".join(sec.notes)
 
 
 @pytest.mark.parametrize("sets,text", [
