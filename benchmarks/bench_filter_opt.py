@@ -16,8 +16,9 @@ Then its **verification** (the issue's "time to a verified design"), the verdict
 margins' own slices (``BENCH_FILTER_OPT_VERIFY_SLICES=phase``, the default: the whole fin
 phase, refined; ``design``: filter-opt's design slices only, cheaper) and ``verify`` on N
 vehicles drawn apart from every design case (``BENCH_FILTER_OPT_VERIFY``, default 2000;
-0: margins only, -1: no verification).  Without a feasible candidate (the shipped problem has none: the delay
-margin at the slosh crossings from about 70 s, ``scripts/filter_opt_bound.py``), the
+0: margins only, -1: no verification).  Without a feasible candidate (the shipped problem
+has none: the delay margin at the slosh crossings from about 70 s,
+``scripts/filter_opt_bound.py``), the
 returned design (the closest by the objective) is verified instead, so the record carries
 its verdict, and ``reached_a_feasible_design`` is false.  The verification runs the same
 code whichever optimiser found the design, so the ratio is that of the optimisations.
