@@ -776,7 +776,7 @@ def read_filter_opt(f: h5py.File, sec: Section) -> None:
         sec.key_numbers = {n: {"before": r[2], "after": r[3]} for n, *r in
                            ((row[0], *row[1:]) for row in rows)}
     if "sections/natural_frequency" in g:
-        sec.tables.append(_filter_sections_table(g["sections"]))
+        sec.tables.append(filter_sections_table(g["sections"]))
     if "gains/time_s" in g:
         gg = g["gains"]
         cols = [k for k in ("attitude", "rate", "integral") if k in gg]
@@ -873,7 +873,7 @@ def read_filter_opt(f: h5py.File, sec: Section) -> None:
         sec.notes.append(f"objective {h[0]:.4g} -> {h[-1]:.4g} in {len(h)} iterations")
 
 
-def _filter_sections_table(sg: h5py.Group) -> Table:
+def filter_sections_table(sg: h5py.Group) -> Table:
     """The designed filters per Eq. 20 section, with the mode each serves."""
     ch, kind, serves = (_strings(sg[k]) for k in ("channel", "kind", "serves"))
     a = {k: np.atleast_1d(np.asarray(sg[k][()], dtype=float)) for k in (

@@ -21,10 +21,11 @@ References and tolerances (the other tests' in their docstrings):
   (1e-9 dB, the same accuracy); the mode served against the nearest nominal mode (log
   distance) of margins_after's per-slice ``mode_frequency`` (exact: the same numbers).
   The design history: one candidate per evaluation, the first feasible index as recorded.
-- test_report_section_shows_sections_history_and_front: the report's filter-opt section
-  read from the run's file: one table row per stored section (its w_n as written), the
-  history figure's note counting the file's candidates and feasible ones, the front's
-  figure naming its point count; exact (the same numbers, formatted).
+- test_report_section_shows_sections_history_and_front: the report's section table and the
+  history and front figures drawn from the run's file: one row per stored section (its w_n
+  as written, to the 4 digits shown; the mode it serves), the history's legend counting the
+  file's feasible and infeasible candidates, one front panel per pair of objectives; exact
+  (the same numbers, formatted).
 - the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
   the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
   messages).
@@ -205,22 +206,33 @@ def test_sections_round_trip_to_their_polynomials(run_dir):
 
 
 def test_report_section_shows_sections_history_and_front(run_dir):
-    from launcher_cli.io.report import Section
-    from launcher_cli.io.report_sections import read_filter_opt
+    """The report's pieces of the filter-opt section, from the run's file (the margins
+    figures of the whole section are the margins report's, tested there)."""
+    from launcher_cli.io.filter_opt_plots import history_figure, pareto_front_figure
+    from launcher_cli.io.report_sections import filter_sections_table
 
     out, _ = run_dir
-    sec = Section("filter-opt", "launcher", "filter-opt.h5")
     with h5py.File(out / "filter-opt.h5") as f:
-        read_filter_opt(f, sec)
+        tab = filter_sections_table(f["/filter-opt/sections"])
         wn = f["/filter-opt/sections/natural_frequency"][()]
-        ok = f["/filter-opt/history/candidates/feasible"][()]
-        n_front = len(f["/filter-opt/pareto_front/f"][()])
-    tab = next(t for t in sec.tables if t.caption.startswith("Designed filters per Eq. 20"))
+        serves = f["/filter-opt/sections/serves"][()]
+        hc = f["/filter-opt/history/candidates"]
+        fig = history_figure(hc["evaluation"][()], hc["objective"][()], hc["feasible"][()],
+                             [s.decode() for s in hc["stage"][()]])
+        ok = hc["feasible"][()]
+        fg = f["/filter-opt/pareto_front"]
+        front = pareto_front_figure(fg["f"][()], [s.decode() for s in fg["objective_names"][()]],
+                                    [s.decode() for s in fg["objective_units"][()]])
+        n_obj = fg["f"].shape[1]
     assert [float(r[2]) for r in tab.rows] == pytest.approx(list(wn), rel=1e-3)
-    caps = [fg.caption for fg in sec.figures]
-    assert any(c.startswith("Design history") for c in caps)
-    assert any(c.startswith(f"Pareto front (pymoo NSGA-II): {n_front} ") for c in caps)
-    assert f"{len(ok)} candidates, {int(ok.sum())} feasible" in " ".join(sec.notes)
+    assert [r[8].split(" ")[0] for r in tab.rows] == [s.decode() for s in serves]
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert f"infeasible ({int((~ok).sum())})" in labels and f"feasible ({int(ok.sum())})" in labels
+    assert len(front.axes) >= n_obj * (n_obj - 1) // 2
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    plt.close(front)
 
 
 @pytest.mark.parametrize("sets,text", [
