@@ -11,6 +11,21 @@ References and tolerances (the other tests' in their docstrings):
   to rounding (measured identical); 1e-9 is the engine's accuracy.  Verdicts exactly.
 - test_results_contract_and_margins_layout, test_filter_opt_file_opens_as_labelled_arrays:
   the declared layout (paths, ``units``, dimensions); exact.
+- test_sections_round_trip_to_their_polynomials: each reported section (w_n, zeta_n, w_d,
+  zeta_d) against the roots of its realised numerator and denominator polynomials
+  (``numpy.roots``; w = sqrt(r1 r2), zeta = -(r1 + r2) / (2 w), which holds for real and
+  complex pairs); 1e-9 relative: the polynomials come from the loop's state-space
+  realisation (``ss2tf``: eigenvalues of a 2 x 2 companion matrix, then their polynomial),
+  accurate to ~1e-14 relative, and the roots' symmetric functions are well conditioned
+  even for a double root.  The gain at the mode served from those polynomials at j w
+  (1e-9 dB, the same accuracy); the mode served against the nearest nominal mode (log
+  distance) of margins_after's per-slice ``mode_frequency`` (exact: the same numbers).
+  The design history: one candidate per evaluation, the first feasible index as recorded.
+- test_report_section_shows_sections_history_and_front: the report's section table and the
+  history and front figures drawn from the run's file: one row per stored section (its w_n
+  as written, to the 4 digits shown; the mode it serves), the history's legend counting the
+  file's feasible and infeasible candidates, one front panel per pair of objectives; exact
+  (the same numbers, formatted).
 - the bad-input and exit-code tests: the contract of docs/errors.md (exit 2, one line naming
   the key or ``--set``, nothing written; exit 1 naming what failed); exact (exit codes and
   messages).
@@ -43,7 +58,7 @@ SMALL = ["--set", TABLE, "--set", "analyses.margins.times_s=null",
                   "range_fraction: 0.15}}",
          "--set", "analyses.filter_opt={popsize: 3, maxiter: 2, polish_maxiter: 2, "
                   "pareto_weights: [0.5], bending_sweep_points: 2, check_cases: "
-                  "[{bending_frequency: 0.3}], free_gains: true}"]
+                  "[{bending_frequency: 0.3}], free_gains: true, pareto: {pop_size: 4, n_gen: 2}}"]
 
 
 @pytest.fixture(scope="module")
@@ -140,6 +155,84 @@ def test_check_cases_table_is_printed_and_infeasible_exits_3(run_dir, tmp_path):
     else:                                         # the shipped gains cannot meet every one
         assert r.exit_code == 3 and "requirement missed" in r.output
         assert (tmp_path / "filter-opt.h5").exists()
+
+
+def test_sections_round_trip_to_their_polynomials(run_dir):
+    out, text = run_dir
+    with h5py.File(out / "filter-opt.h5") as f:
+        sg = f["/filter-opt/sections"]
+        for k, u in (("natural_frequency", "rad s-1"), ("damping_frequency", "rad s-1"),
+                     ("zeta_n", "1"), ("numerator_b0", "rad2 s-2"), ("gain_at_mode", "dB")):
+            assert sg[k].attrs["units"] == u
+        ch = [c.decode() if isinstance(c, bytes) else c for c in sg["channel"][()]]
+        serves = [c.decode() if isinstance(c, bytes) else c for c in sg["serves"][()]]
+        n_att = len(f["/filter-opt/attitude/sections"][()])
+        assert ch == ["attitude"] * n_att + ["rate"] * len(f["/filter-opt/rate/sections"][()])
+        # nominal modes at the design slices, from margins' own per-slice record
+        ma = f["/filter-opt/margins_after"]
+        frames = []
+        for k, t in enumerate(ma["time"][()]):
+            sl = ma[f"slices/{k}"]
+            for m, w in zip(sl["mode_names"][()], sl["mode_frequency"][()], strict=True):
+                frames.append((m.decode() if isinstance(m, bytes) else m, float(w), float(t)))
+        for i in range(len(ch)):
+            num = np.array([sg[f"numerator_b{j}"][i] for j in (2, 1, 0)])
+            den = np.array([1.0, sg["denominator_a1"][i], sg["denominator_a0"][i]])
+            for poly, wk, zk in ((num, "natural_frequency", "zeta_n"),
+                                 (den, "damping_frequency", "zeta_d")):
+                r = np.roots(poly)
+                w = np.sqrt(np.real(np.prod(r)))
+                z = -np.real(np.sum(r)) / (2 * w)
+                assert w == pytest.approx(sg[wk][i], rel=1e-9)
+                assert z == pytest.approx(sg[zk][i], rel=1e-9)
+            assert np.polyval(num, 0.0) / np.polyval(den, 0.0) == pytest.approx(1.0, rel=1e-9)
+            if serves[i] == "none":
+                assert sg["natural_frequency"][i] == sg["damping_frequency"][i]
+                continue
+            act = sg["acting_frequency"][i]
+            best = min(frames, key=lambda fr: abs(np.log(act / fr[1])))
+            assert (serves[i], sg["mode_frequency"][i], sg["mode_time"][i]) == best
+            s = 1j * best[1]
+            g = 20 * np.log10(abs(np.polyval(num, s) / np.polyval(den, s)))
+            assert g == pytest.approx(sg["gain_at_mode"][i], abs=1e-9)
+        hc = f["/filter-opt/history/candidates"]
+        n = len(hc["objective"][()])
+        assert n == f["/filter-opt"].attrs["evaluations"] and hc["x"].shape[0] == n
+        np.testing.assert_array_equal(hc["evaluation"][()], np.arange(1, n + 1))
+        ok = hc["feasible"][()]
+        assert hc.attrs["first_feasible_evaluation"] == (int(np.argmax(ok)) + 1 if ok.any()
+                                                          else 0)
+    assert "designed filters, per Eq. 20 section" in text and "first feasible candidate" in text
+
+
+def test_report_section_shows_sections_history_and_front(run_dir):
+    """The report's pieces of the filter-opt section, from the run's file (the margins
+    figures of the whole section are the margins report's, tested there)."""
+    from launcher_cli.io.filter_opt_plots import history_figure, pareto_front_figure
+    from launcher_cli.io.report_sections import filter_sections_table
+
+    out, _ = run_dir
+    with h5py.File(out / "filter-opt.h5") as f:
+        tab = filter_sections_table(f["/filter-opt/sections"])
+        wn = f["/filter-opt/sections/natural_frequency"][()]
+        serves = f["/filter-opt/sections/serves"][()]
+        hc = f["/filter-opt/history/candidates"]
+        fig = history_figure(hc["evaluation"][()], hc["objective"][()], hc["feasible"][()],
+                             [s.decode() for s in hc["stage"][()]])
+        ok = hc["feasible"][()]
+        fg = f["/filter-opt/pareto_front"]
+        front = pareto_front_figure(fg["f"][()], [s.decode() for s in fg["objective_names"][()]],
+                                    [s.decode() for s in fg["objective_units"][()]])
+        n_obj = fg["f"].shape[1]
+    assert [float(r[2]) for r in tab.rows] == pytest.approx(list(wn), rel=1e-3)
+    assert [r[8].split(" ")[0] for r in tab.rows] == [s.decode() for s in serves]
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert f"infeasible ({int((~ok).sum())})" in labels and f"feasible ({int(ok.sum())})" in labels
+    assert len(front.axes) >= n_obj * (n_obj - 1) // 2
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    plt.close(front)
 
 
 @pytest.mark.parametrize("sets,text", [
