@@ -688,12 +688,40 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
         raise _fail(ResultsDiffer(f"{len(cmp.changes)} change(s) beyond tolerance"))
 
 
+def _usage_line(exc: Any) -> str:
+    """A click usage error (a bad option value, an unknown option, a missing argument) as
+    one line naming the option and the command's help, instead of typer's boxed text."""
+    msg = " ".join(exc.format_message().split())
+    ctx = getattr(exc, "ctx", None)
+    cmd = ctx.command_path if ctx is not None else "lvdyn"
+    return f"usage error: {cmd}: {msg} (see '{cmd} --help')"
+
+
 def main() -> None:
-    """Console entry point.  After a Ctrl-C, exit with 130 at once: a KeyboardInterrupt that
-    arrived inside an extension module's import makes CPython re-raise SIGINT at shutdown
-    (exit -2) even though lvdyn handled it and cleaned up."""
+    """Console entry point.  A usage error (click's: a bad option value, an unknown option
+    or command, a missing argument) is one line, exit 2, like every other bad input.  After a
+    Ctrl-C, exit with 130 at once: a KeyboardInterrupt that arrived inside an extension
+    module's import makes CPython re-raise SIGINT at shutdown (exit -2) even though lvdyn
+    handled it and cleaned up."""
+    # typer's own copy of click's exceptions, reached through the one it exports
+    bases = {c.__name__: c for c in typer.BadParameter.__mro__}
+    usage_error, click_exception = bases["UsageError"], bases["ClickException"]
     try:
-        app()
+        try:
+            rv = app(standalone_mode=False)
+        except usage_error as exc:
+            if type(exc).__name__ == "NoArgsIsHelpError":   # bare 'lvdyn': the help
+                exc.show()
+                raise SystemExit(exc.exit_code) from None
+            err.print(_usage_line(exc), markup=False)
+            raise SystemExit(2) from None
+        except click_exception as exc:
+            err.print(f"error: {' '.join(exc.format_message().split())}", markup=False)
+            raise SystemExit(exc.exit_code) from None
+        except typer.Abort:
+            err.print("interrupted: no output written", markup=False)
+            raise SystemExit(130) from None
+        raise SystemExit(rv if isinstance(rv, int) else 0)
     except SystemExit as exc:
         if exc.code == 130:
             sys.stdout.flush()

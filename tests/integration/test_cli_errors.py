@@ -27,6 +27,8 @@ are exact), except where a test says so.
 - a Python warning is one line without a source path; margins without stages names margins;
   validate and show do not wrap when piped; each subcommand's help has an example, its
   config section and the exit codes.
+- final sweep (scripts/reliability_sweep.py): a usage error (a bad option value, a missing
+  argument) is one line naming the option and the command's help, exit 2.
 """
 
 from __future__ import annotations
@@ -470,3 +472,19 @@ def test_margins_without_stages_names_margins_not_trajectory(tmp_path):
     assert r.returncode == 2, r.stderr
     line = one_line(r, "analyses.margins", "flight_points")
     assert "'lvdyn trajectory'" not in line
+
+
+# --- final sweep (scripts/reliability_sweep.py) ---------------------------------------------
+
+@pytest.mark.parametrize("args, needles", [
+    (["margins", LAUNCHER, "--monte-carlo", "1000000000000"], ["'--monte-carlo'", "100000"]),
+    (["margins", LAUNCHER, "--seed", "1e23", "--monte-carlo", "2"], ["'--seed'"]),
+    (["modes", AVUM, "--plot-format", "jpg"], ["'--plot-format'", "'jpg'"]),
+    (["validate"], ["Missing argument"]),
+])
+def test_a_usage_error_is_one_line(args, needles):
+    """A bad option value, an unknown option or a missing argument: one line naming it and
+    the command's help, exit 2 (it was typer's six-line box, the number wrapped)."""
+    r = lvdyn(*args)
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"usage error: lvdyn {args[0]}:", *needles, f"'lvdyn {args[0]} --help'")
