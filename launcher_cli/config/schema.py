@@ -967,13 +967,17 @@ class FlexibleSettings(Strict):
     with the bending modes, the slosh pendulums, the second-order fin actuators, the sensors
     at their stations and the sampled flight computer (docs/trajectory.md)."""
 
-    n_modes: int = Field(4, ge=0, description="bending modes per lateral plane [1]")
-    element_length_m: Pos = Field(0.15, description="beam element length of the modes [m]")
-    mode_interval_s: Pos = Field(5.0, description="interval of the flight times at which "
+    n_modes: Annotated[int, Field(ge=0, le=20)] = Field(
+        4, description="bending modes per lateral plane, at most 20 [1]")
+    element_length_m: Annotated[float, Field(ge=0.01)] = Field(
+        0.15, description="beam element length of the modes, at least 0.01 m [m]")
+    mode_interval_s: Annotated[float, Field(ge=0.5)] = Field(
+        5.0, description="interval, at least 0.5 s, of the flight times at which "
                                  "the modes and pendulums are computed (interpolated "
                                  "between) [s]")
     slosh: bool = Field(True, description="the tanks' slosh pendulums (SP-106) [1]")
-    steps_per_sample: int | None = Field(None, ge=1, description="RK4 steps per flight "
+    steps_per_sample: int | None = Field(None, ge=1, le=1000, description="RK4 steps "
+                                         "(at most 1000) per flight "
                                          "computer sample; default: h w <= 0.5 on the "
                                          "fastest mode, actuator and anti-alias filter, h / "
                                          "tau <= 1 on the sensor lags [1]")
@@ -1069,8 +1073,9 @@ class MarginsSettings(Strict):
         description="flight times [s]; default the whole fin phase (from the time the "
         "vehicle reaches start_speed_m_s to stage-1 burn-out) every slice_spacing_s or "
         "closer, refined near the limits; or flight_points.time_s")
-    slice_spacing_s: Annotated[float, Field(gt=0, le=60)] = Field(
-        2.0, description="largest spacing of the default slices over the fin phase [s]")
+    slice_spacing_s: Annotated[float, Field(ge=0.25, le=60)] = Field(
+        2.0, description="largest spacing of the default slices over the fin phase, "
+        "0.25 to 60 s (at most 500 slices) [s]")
     start_speed_m_s: Pos = Field(
         30.0, description="the default slices start when the vehicle's air-relative speed "
         "reaches this (the linear model's angle of attack theta + z'/V is undefined at "

@@ -305,6 +305,12 @@ SDRE = str(CONFIGS / "sdre_benchmark.yaml")
     (LAUNCHER, "analyses.margins.times_s",
      "[" + ", ".join(str(i) for i in range(501)) + "]", "500"),
     (SDRE, "analyses.sdre_fos.duration_s", "1e5", "2,000,000"),
+    # found by the final sweep: the flexible ascent's sizes and the slice spacing were open
+    (LAUNCHER, "analyses.trajectory.flexible.n_modes", "100000", "20"),
+    (LAUNCHER, "analyses.trajectory.flexible.steps_per_sample", "1000000000", "1000"),
+    (LAUNCHER, "analyses.trajectory.flexible.mode_interval_s", "1e-9", "0.5"),
+    (LAUNCHER, "analyses.trajectory.flexible.element_length_m", "1e-6", "0.01"),
+    (LAUNCHER, "analyses.margins.slice_spacing_s", "1e-9", "0.25"),
 ])
 def test_validate_refuses_a_size_beyond_its_limit(config, key, value, limit):
     r = lvdyn("validate", config, "--set", f"{key}={value}")
