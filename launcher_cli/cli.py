@@ -295,6 +295,10 @@ def _write_plain(text: str) -> None:
 MAX_MONTE_CARLO = 100_000
 #: a seed of numpy's SeedSequence and scipy's RandomState (config.schema.MAX_SEED)
 MAX_SEED = 2**32 - 1
+#: most local worker processes of a campaign (each one a Python process with the models)
+MAX_WORKERS = 256
+#: most --verify vehicles (as analyses.margins.verify)
+MAX_VERIFY = 1_000_000
 McOpt = Annotated[int | None, typer.Option(
     "--monte-carlo", min=1, max=MAX_MONTE_CARLO, help="run a Monte Carlo campaign of N "
     "dispersed samples into OUT/<name>_campaign.h5, N at most 100,000 (docs/campaigns.md)",
@@ -308,8 +312,9 @@ def _seed(value: int) -> int:
                           "(2^32 - 1; numpy's SeedSequence takes no negative seed)")
     return value
 WorkersOpt = Annotated[int | None, typer.Option(
-    "--workers", min=1, help="campaign: Dask LocalCluster processes; 1 runs serially in "
-    r"this process \[default: the machine's cores]", show_default=False)]
+    "--workers", min=1, max=MAX_WORKERS, help="campaign: Dask LocalCluster processes, at "
+    r"most 256; 1 runs serially in this process \[default: the machine's cores]",
+    show_default=False)]
 SchedulerOpt = Annotated[str | None, typer.Option(
     "--scheduler", help="campaign: submit to the Dask scheduler at ADDRESS "
     "(e.g. tcp://host:8786)", show_default=False)]
@@ -483,7 +488,8 @@ FailOpt = Annotated[bool, typer.Option(
     "--fail-on-violation", help="exit 3 when a requirement is missed (after writing the "
     "results)")]
 VerifyOpt = Annotated[int | None, typer.Option(
-    "--verify", min=0, help="judge N vehicles drawn from the dispersions at every slice "
+    "--verify", min=0, max=MAX_VERIFY, help="judge N vehicles (at most 1,000,000) drawn "
+    "from the dispersions at every slice "
     "(analyses.margins.verify; with --fail-on-violation exit 3 when the failure-probability "
     "bound exceeds analyses.margins.max_failure_probability)", show_default=False)]
 AllowOpt = Annotated[bool, typer.Option(

@@ -243,7 +243,10 @@ def parse_override(text: str) -> tuple[list[str | int], Any]:
         value = None if node is None else _to_python(node, yaml.SafeLoader(raw), "--set", (),
                                                      Locations())
     except yaml.YAMLError as exc:
-        raise ConfigError(f"--set '{text}': the value is not valid YAML ({exc})") from None
+        mark = getattr(exc, "problem_mark", None)
+        why = " ".join(str(getattr(exc, "problem", None) or exc).split())
+        at = f" at column {mark.column + 1} of the value" if mark is not None else ""
+        raise ConfigError(f"--set '{text}': the value is not valid YAML ({why}{at})") from None
     return parts, value
 
 

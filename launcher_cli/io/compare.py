@@ -27,7 +27,7 @@ import h5py
 import numpy as np
 
 from launcher_cli.errors import ConfigError
-from launcher_cli.io.h5 import open_results
+from launcher_cli.io.h5 import check_readable, open_results
 from launcher_cli.registry import legacy_name
 
 __all__ = ["Change", "Comparison", "compare_runs", "compare_files", "render_comparison",
@@ -211,6 +211,8 @@ def compare_files(pa: Path, pb: Path, rtol: float, atol: float,
     """Changes from ``pa`` to ``pb`` and the number of datasets compared. ConfigError if
     either is not an lvdyn results file."""
     label = label or pb.name
+    for p in (pa, pb):
+        check_readable(p)
     with open_results(pa) as fa, open_results(pb) as fb:
         out: list[Change] = []
         if fa.attrs["filetype"] != fb.attrs["filetype"]:

@@ -21,7 +21,8 @@ from launcher_cli.errors import ConfigError
 from launcher_cli.io.staging import unique_temp_name
 from launcher_cli.model.conditions import open_results
 
-__all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_results"]
+__all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_results",
+           "check_readable"]
 
 # 2.0: sdre-fos-sim results moved from /sim (units "SI" on mixed arrays) to /sdre_fos, one
 # dataset per state and input with UDUNITS units; dimension scales everywhere.
@@ -128,6 +129,27 @@ def read_dataset(path: str | Path, name: str) -> np.ndarray:
         return np.asarray(f[name][()])
 
 
+def check_readable(path: str | Path) -> None:
+    """Visit every object of a results file (after :func:`open_results` accepted it), so that
+    a damaged inside (a bad symbol table, a cut B-tree: HDF5's ``RuntimeError``) is bad input
+    naming the file, not an internal error.
+
+    Raises
+    ------
+    ConfigError
+        When an object of the file cannot be read.
+    """
+    def touch(name: str, obj: Any) -> None:
+        list(obj.attrs.keys())
+
+    with open_results(path) as f:
+        try:
+            f.visititems(touch)
+        except (RuntimeError, KeyError, OSError) as exc:
+            raise ConfigError(f"{path}: truncated or corrupted HDF5 file (an object cannot "
+                              f"be read: {' '.join(str(exc).split())})") from None
+
+
 def describe(path: str | Path) -> str:
     """A text listing of a results file: attributes, groups, datasets, shapes, units."""
     lines: list[str] = []
@@ -156,12 +178,24 @@ def describe(path: str | Path) -> str:
             lines.append(f"  layout: format {f.attrs.get('format_version', '')} names, read "
                          f"as today's (the analysis' command for its file type and top "
                          f"group, {FORMAT_VERSION})")
-        f.visititems(visit)
+        try:
+            f.visititems(visit)
+        except (RuntimeError, KeyError, OSError) as exc:
+            raise ConfigError(f"{path}: truncated or corrupted HDF5 file (an object cannot "
+                              f"be read: {' '.join(str(exc).split())})") from None
         if "/provenance/config_yaml" not in f:
             raise ConfigError(f"{path}: tagged '{f.attrs.get('filetype')}' but it has no "
                               "/provenance/config_yaml: not a complete lvdyn results file "
                               "(written by another program, or truncated)")
         cfg = f["/provenance/config_yaml"][()]
         cfg = cfg.decode() if isinstance(cfg, bytes) else str(cfg)
+        import yaml
+
+        try:
+            yaml.safe_load(cfg)
+        except yaml.YAMLError as exc:
+            why = " ".join(str(getattr(exc, "problem", None) or exc).split())
+            raise ConfigError(f"{path}: the stored config (/provenance/config_yaml) is not "
+                              f"valid YAML ({why})") from None
         lines.append(f"  provenance: resolved config, {len(cfg.splitlines())} lines")
     return "\n".join(lines)

@@ -494,3 +494,21 @@ def test_a_usage_error_is_one_line(args, needles):
     r = lvdyn(*args)
     assert r.returncode == 2, r.stderr
     one_line(r, f"usage error: lvdyn {args[0]}:", *needles, f"'lvdyn {args[0]} --help'")
+
+
+@pytest.mark.parametrize("option, value, limit", [("--workers", "100000000", "256"),
+                                                  ("--verify", "10000000", "1000000")])
+def test_campaign_and_verify_options_are_bounded(tmp_path, option, value, limit):
+    """--workers had no bound (10^8 local processes: no answer in 120 s); --verify's bound
+    was reported as a --set the user never typed."""
+    extra = ["--monte-carlo", "2"] if option == "--workers" else []
+    r = lvdyn("margins", LAUNCHER, "--out", str(tmp_path / "o"), *extra, option, value)
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"'{option}'", limit)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_set_value_that_is_not_yaml_is_one_line():
+    r = lvdyn("validate", AVUM, "--set", "analyses.modes.times_s=[1,")
+    assert r.returncode == 2
+    one_line(r, "--set 'analyses.modes.times_s=[1,'", "not valid YAML", "column 4")

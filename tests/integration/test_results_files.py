@@ -14,6 +14,8 @@ docs/errors.md and the declared layouts (groups, ``units``, provenance attribute
   file as truncated.
 - provenance: two copies of one results file differing by ``resumed`` and ``tool_version``
   compare equal (exit 0, listed), a real attribute change exits 4.
+- a file whose inside is damaged (a bad symbol table: HDF5's RuntimeError on visiting it) is
+  exit 2 naming it in show and compare; show refuses a stored config that is not YAML.
 - report: a format-99 copy, a copy without provenance and a truncated trajectory file are
   three named failures in the summary JSON and on the page, with no verdicts.
 """
@@ -293,3 +295,24 @@ def test_report_names_untrusted_files_as_failures(tmp_path, trajectory_file):
     assert r.stderr.count("not trusted") == 3
     page = (res / "report" / "index.html").read_text()
     assert page.count("not trusted") >= 3
+
+
+def _corrupted_inside(src: Path, dst: Path) -> None:
+    """The file's bytes past its superblock overwritten: it opens, its objects do not."""
+    raw = bytearray(src.read_bytes())
+    raw[4096:4096 + 8192] = b"\xff" * len(raw[4096:4096 + 8192])
+    dst.write_bytes(bytes(raw))
+
+
+def test_a_file_damaged_inside_is_bad_input_in_show_and_compare(tmp_path):
+    a = _modes_file(tmp_path, "a")
+    (tmp_path / "b").mkdir()
+    bad = tmp_path / "b" / "modes.h5"
+    _corrupted_inside(a, bad)
+    for r in (lvdyn("show", str(bad)), lvdyn("compare", str(a.parent), str(bad.parent))):
+        assert r.returncode == 2, r.stderr
+        one_line(r, str(bad), "truncated or corrupted")
+    _bad_stored_config(a, bad)
+    r = lvdyn("show", str(bad))
+    assert r.returncode == 2, r.stderr
+    one_line(r, str(bad), "stored config", "not valid YAML")
