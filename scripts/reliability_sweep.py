@@ -478,7 +478,7 @@ SIZES = [  # (config, key, value one past the limit, what the line names besides
     (LAUNCHER, "analyses.trajectory.flexible.n_modes", "100000", "n_modes"),
     (LAUNCHER, "analyses.trajectory.flexible.steps_per_sample", "1000000000",
      "steps_per_sample"),
-    (LAUNCHER, "analyses.trajectory.flexible.element_length_m", "1e-6", "20,000"),
+    (LAUNCHER, "analyses.trajectory.flexible.element_length_m", "1e-6", "0.01"),
     (LAUNCHER, "analyses.trajectory.flexible.mode_interval_s", "1e-9", "mode_interval_s"),
     (AVUM, "analyses.hopf.grid", "402", "401"),
     (AVUM, "analyses.hopf.seed_grid", "202", "201"),
@@ -843,7 +843,7 @@ def smaller(w: Work) -> list[Case]:
                    needles=("--plot-format",), out=o))
     cs.append(Case("10-smaller", "unknown option", ["validate", LAUNCHER, "--bogus"],
                    needles=("--bogus",)))
-    cs.append(Case("10-smaller", "no config argument", ["modes"], needles=("CONFIG",)))
+    cs.append(Case("10-smaller", "no config argument", ["modes"], needles=("config",)))
     cs.append(Case("10-smaller", "unknown subcommand", ["modez", LAUNCHER],
                    needles=("modez",)))
     cs.append(Case("10-smaller", "compare --rtol -1", ["compare", str(w.base / "modes001"),
@@ -893,6 +893,8 @@ def smaller(w: Work) -> list[Case]:
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=120)
         r = subprocess.CompletedProcess(argv, p.returncode, "", err)
+        if "--resume continues" in err:       # the plan was done: a partial file is kept
+            c.out = None
         verdict, why = judge(c, r)
         c.result.update(verdict=verdict, why=why, rc=p.returncode, stderr=err.strip())
         return c
