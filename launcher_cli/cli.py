@@ -295,6 +295,10 @@ def _write_plain(text: str) -> None:
 MAX_MONTE_CARLO = 100_000
 #: a seed of numpy's SeedSequence and scipy's RandomState (config.schema.MAX_SEED)
 MAX_SEED = 2**32 - 1
+#: most local worker processes of a campaign (each one a Python process with the models)
+MAX_WORKERS = 256
+#: most --verify vehicles (as analyses.margins.verify)
+MAX_VERIFY = 1_000_000
 McOpt = Annotated[int | None, typer.Option(
     "--monte-carlo", min=1, max=MAX_MONTE_CARLO, help="run a Monte Carlo campaign of N "
     "dispersed samples into OUT/<name>_campaign.h5, N at most 100,000 (docs/campaigns.md)",
@@ -308,8 +312,9 @@ def _seed(value: int) -> int:
                           "(2^32 - 1; numpy's SeedSequence takes no negative seed)")
     return value
 WorkersOpt = Annotated[int | None, typer.Option(
-    "--workers", min=1, help="campaign: Dask LocalCluster processes; 1 runs serially in "
-    r"this process \[default: the machine's cores]", show_default=False)]
+    "--workers", min=1, max=MAX_WORKERS, help="campaign: Dask LocalCluster processes, at "
+    r"most 256; 1 runs serially in this process \[default: the machine's cores]",
+    show_default=False)]
 SchedulerOpt = Annotated[str | None, typer.Option(
     "--scheduler", help="campaign: submit to the Dask scheduler at ADDRESS "
     "(e.g. tcp://host:8786)", show_default=False)]
@@ -483,7 +488,8 @@ FailOpt = Annotated[bool, typer.Option(
     "--fail-on-violation", help="exit 3 when a requirement is missed (after writing the "
     "results)")]
 VerifyOpt = Annotated[int | None, typer.Option(
-    "--verify", min=0, help="judge N vehicles drawn from the dispersions at every slice "
+    "--verify", min=0, max=MAX_VERIFY, help="judge N vehicles (at most 1,000,000) drawn "
+    "from the dispersions at every slice "
     "(analyses.margins.verify; with --fail-on-violation exit 3 when the failure-probability "
     "bound exceeds analyses.margins.max_failure_probability)", show_default=False)]
 AllowOpt = Annotated[bool, typer.Option(
@@ -688,12 +694,40 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
         raise _fail(ResultsDiffer(f"{len(cmp.changes)} change(s) beyond tolerance"))
 
 
+def _usage_line(exc: Any) -> str:
+    """A click usage error (a bad option value, an unknown option, a missing argument) as
+    one line naming the option and the command's help, instead of typer's boxed text."""
+    msg = " ".join(exc.format_message().split())
+    ctx = getattr(exc, "ctx", None)
+    cmd = ctx.command_path if ctx is not None else "lvdyn"
+    return f"usage error: {cmd}: {msg} (see '{cmd} --help')"
+
+
 def main() -> None:
-    """Console entry point.  After a Ctrl-C, exit with 130 at once: a KeyboardInterrupt that
-    arrived inside an extension module's import makes CPython re-raise SIGINT at shutdown
-    (exit -2) even though lvdyn handled it and cleaned up."""
+    """Console entry point.  A usage error (click's: a bad option value, an unknown option
+    or command, a missing argument) is one line, exit 2, like every other bad input.  After a
+    Ctrl-C, exit with 130 at once: a KeyboardInterrupt that arrived inside an extension
+    module's import makes CPython re-raise SIGINT at shutdown (exit -2) even though lvdyn
+    handled it and cleaned up."""
+    # typer's own copy of click's exceptions, reached through the one it exports
+    bases = {c.__name__: c for c in typer.BadParameter.__mro__}
+    usage_error, click_exception = bases["UsageError"], bases["ClickException"]
     try:
-        app()
+        try:
+            rv = app(standalone_mode=False)
+        except usage_error as exc:
+            if type(exc).__name__ == "NoArgsIsHelpError":   # bare 'lvdyn': the help
+                exc.show()
+                raise SystemExit(exc.exit_code) from None
+            err.print(_usage_line(exc), markup=False)
+            raise SystemExit(2) from None
+        except click_exception as exc:
+            err.print(f"error: {' '.join(exc.format_message().split())}", markup=False)
+            raise SystemExit(exc.exit_code) from None
+        except typer.Abort:
+            err.print("interrupted: no output written", markup=False)
+            raise SystemExit(130) from None
+        raise SystemExit(rv if isinstance(rv, int) else 0)
     except SystemExit as exc:
         if exc.code == 130:
             sys.stdout.flush()

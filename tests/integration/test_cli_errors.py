@@ -27,6 +27,8 @@ are exact), except where a test says so.
 - a Python warning is one line without a source path; margins without stages names margins;
   validate and show do not wrap when piped; each subcommand's help has an example, its
   config section and the exit codes.
+- final sweep (scripts/reliability_sweep.py): a usage error (a bad option value, a missing
+  argument) is one line naming the option and the command's help, exit 2.
 """
 
 from __future__ import annotations
@@ -303,6 +305,12 @@ SDRE = str(CONFIGS / "sdre_benchmark.yaml")
     (LAUNCHER, "analyses.margins.times_s",
      "[" + ", ".join(str(i) for i in range(501)) + "]", "500"),
     (SDRE, "analyses.sdre_fos.duration_s", "1e5", "2,000,000"),
+    # found by the final sweep: the flexible ascent's sizes and the slice spacing were open
+    (LAUNCHER, "analyses.trajectory.flexible.n_modes", "100000", "20"),
+    (LAUNCHER, "analyses.trajectory.flexible.steps_per_sample", "1000000000", "1000"),
+    (LAUNCHER, "analyses.trajectory.flexible.mode_interval_s", "1e-9", "0.5"),
+    (LAUNCHER, "analyses.trajectory.flexible.element_length_m", "1e-6", "0.01"),
+    (LAUNCHER, "analyses.margins.slice_spacing_s", "1e-9", "0.25"),
 ])
 def test_validate_refuses_a_size_beyond_its_limit(config, key, value, limit):
     r = lvdyn("validate", config, "--set", f"{key}={value}")
@@ -470,3 +478,37 @@ def test_margins_without_stages_names_margins_not_trajectory(tmp_path):
     assert r.returncode == 2, r.stderr
     line = one_line(r, "analyses.margins", "flight_points")
     assert "'lvdyn trajectory'" not in line
+
+
+# --- final sweep (scripts/reliability_sweep.py) ---------------------------------------------
+
+@pytest.mark.parametrize("args, needles", [
+    (["margins", LAUNCHER, "--monte-carlo", "1000000000000"], ["'--monte-carlo'", "100000"]),
+    (["margins", LAUNCHER, "--seed", "1e23", "--monte-carlo", "2"], ["'--seed'"]),
+    (["modes", AVUM, "--plot-format", "jpg"], ["'--plot-format'", "'jpg'"]),
+    (["validate"], ["Missing argument"]),
+])
+def test_a_usage_error_is_one_line(args, needles):
+    """A bad option value, an unknown option or a missing argument: one line naming it and
+    the command's help, exit 2 (it was typer's six-line box, the number wrapped)."""
+    r = lvdyn(*args)
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"usage error: lvdyn {args[0]}:", *needles, f"'lvdyn {args[0]} --help'")
+
+
+@pytest.mark.parametrize("option, value, limit", [("--workers", "100000000", "256"),
+                                                  ("--verify", "10000000", "1000000")])
+def test_campaign_and_verify_options_are_bounded(tmp_path, option, value, limit):
+    """--workers had no bound (10^8 local processes: no answer in 120 s); --verify's bound
+    was reported as a --set the user never typed."""
+    extra = ["--monte-carlo", "2"] if option == "--workers" else []
+    r = lvdyn("margins", LAUNCHER, "--out", str(tmp_path / "o"), *extra, option, value)
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"'{option}'", limit)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_set_value_that_is_not_yaml_is_one_line():
+    r = lvdyn("validate", AVUM, "--set", "analyses.modes.times_s=[1,")
+    assert r.returncode == 2
+    one_line(r, "--set 'analyses.modes.times_s=[1,'", "not valid YAML", "column 4")
