@@ -93,6 +93,15 @@ for line in sys.stdin:
 '''
 
 
+#: set by pytest to the running test's name: the child gets the current one, and it is no
+#: difference in how the interpreter started
+_PER_TEST = {"PYTEST_CURRENT_TEST"}
+
+
+def _startup_env(env: os._Environ[str] | dict[str, str]) -> dict[str, str]:
+    return {k: v for k, v in env.items() if k not in _PER_TEST}
+
+
 class CliServer:
     """One fork server (started on first use), answering one command at a time."""
 
@@ -129,7 +138,7 @@ class CliServer:
         """The command's result, or None where the server cannot stand in for a subprocess."""
         if self._proc is None and self.usable:
             self._start()
-        if self._proc is None or dict(os.environ) != self._env:
+        if self._proc is None or _startup_env(os.environ) != _startup_env(self._env):
             return None
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._n += 1

@@ -36,6 +36,12 @@ _SERVER = CliServer()
 atexit.register(_SERVER.close)
 
 
+@pytest.fixture
+def cli_server() -> CliServer:
+    """The fork server every :func:`lvdyn` run of this process goes through."""
+    return _SERVER
+
+
 def lvdyn(*args: str, cwd: Path | None = None, umask: int | None = None,
           code: str | None = None) -> subprocess.CompletedProcess:
     """Run the CLI (or ``code`` before it, e.g. a patch) in a fresh interpreter: a child of

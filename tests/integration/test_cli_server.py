@@ -15,8 +15,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.cli_server import CliServer
-
 from ..conftest import AVUM, FAST_MODES, LAUNCHER, listing
 
 
@@ -39,21 +37,17 @@ def _same(text: str, d: Path) -> list[str]:
     (["validate", LAUNCHER, "--set", "analyses.margins.seed=-1"], None),
     (["modes", AVUM, *FAST_MODES, "--no-plots", "--out", "out"], 0o077),
 ])
-def test_a_server_run_is_a_fresh_interpreter_run(tmp_path, args, umask):
-    server = CliServer()
-    try:
-        runs = []
-        for k, run in enumerate((lambda d: server.run(args, d, umask, 300),
-                                 lambda d: _fresh(args, d, umask))):
-            d = tmp_path / str(k)
-            d.mkdir()
-            r = run(d)
-            assert r is not None
-            modes = {p.name: p.stat().st_mode for p in (d / "out").glob("*")}
-            runs.append((r.returncode, _same(r.stdout, d), _same(r.stderr, d),
-                         listing(d / "out"), modes))
-        assert runs[0][:3] == runs[1][:3]
-        assert runs[0][3:] == runs[1][3:]
-        assert runs[0][0] == (2 if args[0] == "validate" else 0)
-    finally:
-        server.close()
+def test_a_server_run_is_a_fresh_interpreter_run(tmp_path, cli_server, args, umask):
+    runs = []
+    for k, run in enumerate((lambda d: cli_server.run(args, d, umask, 300),
+                             lambda d: _fresh(args, d, umask))):
+        d = tmp_path / str(k)
+        d.mkdir()
+        r = run(d)
+        assert r is not None
+        modes = {p.name: p.stat().st_mode for p in (d / "out").glob("*")}
+        runs.append((r.returncode, _same(r.stdout, d), _same(r.stderr, d),
+                     listing(d / "out"), modes))
+    assert runs[0][:3] == runs[1][:3]
+    assert runs[0][3:] == runs[1][3:]
+    assert runs[0][0] == (2 if args[0] == "validate" else 0)

@@ -101,14 +101,17 @@ def tmm_frequencies(lengths, m, ei, points, n, ga=None, ri=None, w_max=None):
     def jumps(t, x, om):
         for px, pm, pi in points:
             if abs(px - x) < 1e-12:
-                j = np.eye(4)
-                j[3, 0] = -pm * om**2
-                j[2, 1] = -pi * om**2
+                j = np.broadcast_to(np.eye(4), (*np.shape(om), 4, 4)).copy()
+                j[..., 3, 0] = -pm * om**2
+                j[..., 2, 1] = -pi * om**2
                 t = j @ t
         return t
 
     def det(om):
-        t = np.eye(4)
+        """The free-free determinant at every frequency of ``om`` (the segments' matrix
+        exponentials of all frequencies taken by one batched call)."""
+        om = np.asarray(om, dtype=float)
+        t = np.broadcast_to(np.eye(4), (*om.shape, 4, 4))
         x = 0.0
         cuts = sorted(set(edges) | {p[0] for p in points})
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
@@ -116,18 +119,20 @@ def tmm_frequencies(lengths, m, ei, points, n, ga=None, ri=None, w_max=None):
             k = int(np.searchsorted(edges, 0.5 * (a + b)) - 1)
             c = 0.0 if ga is None else 1.0 / ga[k]
             r = 0.0 if ri is None else ri[k]
-            A = np.array([[0, 1, 0, c], [0, 0, 1 / ei[k], 0], [0, -r * om**2, 0, -1],
-                          [-m[k] * om**2, 0, 0, 0]], dtype=float)
+            A = np.zeros((*om.shape, 4, 4))
+            A[..., 0, 1], A[..., 0, 3], A[..., 1, 2] = 1.0, c, 1.0 / ei[k]
+            A[..., 2, 1], A[..., 2, 3], A[..., 3, 0] = -r * om**2, -1.0, -m[k] * om**2
             t = sla.expm(A * (b - a)) @ t
             x = b
-        return np.linalg.det(jumps(t, x, om)[2:4, 0:2])
+        return np.linalg.det(jumps(t, x, om)[..., 2:4, 0:2])
 
     grid = np.linspace(0.5, w_max, 4000)
-    vals = [det(w) for w in grid]
+    vals = det(grid)
     roots = []
     for i in range(len(grid) - 1):
         if np.sign(vals[i]) != np.sign(vals[i + 1]):
-            roots.append(brentq(det, grid[i], grid[i + 1], xtol=1e-13, rtol=1e-15))
+            roots.append(brentq(lambda w: float(det(w)), grid[i], grid[i + 1], xtol=1e-13,
+                                rtol=1e-15))
         if len(roots) == n:
             break
     return np.array(roots)
