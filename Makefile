@@ -27,13 +27,14 @@ lint: $(STAMP)
 
 # The linters, the docs build and numba's compilation of the kernels into their cache
 # (scripts/warm_numba.py: once here, instead of by both pytest workers at once) side by
-# side, then pytest over every core (pytest-xdist, work stealing: an idle worker takes tests
-# from the busy one; a module's fixtures may then be computed on both, which costs less than
-# the idle core did with --dist loadscope: 4 min 39 s against 5 min 02 s of pytest from cold
-# numba caches, measured 2026-12-20); the ten slowest tests are listed at the end.
+# side, then pytest over every core (pytest-xdist --dist loadgroup: the tests of a module
+# that computes a fixture once per module run on one worker, handed out first; every other
+# test is scheduled alone and fills the cores at the end, see tests/conftest.py; work
+# stealing split those modules and computed their fixtures twice); the ten slowest tests
+# are listed at the end.
 test: $(STAMP)
 	$(MAKE) --no-print-directory -j4 lint docs warm-flight warm-loops
-	$(BIN)/pytest -q -n auto --dist worksteal --durations=10
+	$(BIN)/pytest -q -n auto --dist loadgroup --durations=10
 
 warm-flight warm-loops: $(STAMP)
 	$(BIN)/python scripts/warm_numba.py $(@:warm-%=%)

@@ -75,3 +75,25 @@ def one_line(r: subprocess.CompletedProcess, *needles: str, bug: bool = False) -
 def listing(d: Path) -> list[str]:
     """The sorted names in directory ``d`` (empty when it does not exist)."""
     return sorted(p.name for p in d.iterdir()) if d.exists() else []
+
+
+def _module_fixture(item: pytest.Item) -> bool:
+    """The test uses a fixture of its own module computed once per module (or wider)."""
+    info = getattr(item, "_fixtureinfo", None)
+    defs = getattr(info, "name2fixturedefs", {}) or {}
+    return any(d.scope in ("module", "package", "session") and d.baseid.endswith(".py")
+               for ds in defs.values() for d in ds)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """For pytest-xdist's ``--dist loadgroup``: the tests of a module whose fixture is
+    computed once per module form one group (one worker computes it, instead of both after
+    a work split), and those groups are handed out first, the longest work first; every
+    other test is scheduled on its own and fills the cores at the end."""
+    grouped: dict[str, int] = {}
+    for it in items:
+        if _module_fixture(it):
+            mod = it.nodeid.split("::")[0]
+            it.add_marker(pytest.mark.xdist_group(mod))
+            grouped[mod] = grouped.get(mod, 0) + 1
+    items.sort(key=lambda it: 0 if it.nodeid.split("::")[0] in grouped else 1)

@@ -54,7 +54,7 @@ from ..conftest import CONFIGS
 W_MODE = 30.0
 
 
-def _single_mode_problem(fo: FilterOptSettings) -> FO.Problem:
+def single_mode_problem(fo: FilterOptSettings) -> FO.Problem:
     inertia, arm = 1.0e4, 5.0
     mode = Mode("bending_1", W_MODE, 0.005, 1000.0, 1.0, 0.0, 0.05, 0.15)
     fp = FlightPoint(time=10.0, velocity=300.0, dynamic_pressure=0.0, mach=1.0, thrust=0.0,
@@ -98,7 +98,7 @@ def _exact_pass(prob: FO.Problem, x: np.ndarray) -> np.ndarray:
 @pytest.fixture(scope="module")
 def single_mode():
     fo = FilterOptSettings(popsize=5, maxiter=15, polish_maxiter=5, seed=3)
-    prob = _single_mode_problem(fo)
+    prob = single_mode_problem(fo)
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     return prob, x0, FO.optimise(prob, x0)
 
@@ -131,8 +131,8 @@ def test_stop_when_feasible_ends_the_global_stage_at_the_first_feasible_generati
     # (its history equals the full run's up to the stop), its design meets every requirement
     # by the single-loop path, and it costs fewer evaluations
     kw = {"popsize": 5, "maxiter": 15, "polish_maxiter": 0, "seed": 3}
-    full_p = _single_mode_problem(FilterOptSettings(**kw))
-    stop_p = _single_mode_problem(FilterOptSettings(**kw, stop_when_feasible=True))
+    full_p = single_mode_problem(FilterOptSettings(**kw))
+    stop_p = single_mode_problem(FilterOptSettings(**kw, stop_when_feasible=True))
     x0 = full_p.space.encode(full_p.space.attitude, full_p.space.rate)
     full, stop = FO.optimise(full_p, x0), FO.optimise(stop_p, x0)
     de_full = [h for h in full.history if h[0] == "differential_evolution"]
@@ -153,7 +153,7 @@ def test_the_returned_design_is_the_best_feasible_candidate(monkeypatch):
     lowest objectives are infeasible; the same seeded run (its sequence depends on the
     objective only) must then return the lowest objective above that threshold."""
     fo = FilterOptSettings(popsize=5, maxiter=6, polish_maxiter=4, seed=3)
-    prob = _single_mode_problem(fo)
+    prob = single_mode_problem(fo)
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     seen: list[float] = []
     real = FO.score
@@ -169,17 +169,17 @@ def test_the_returned_design_is_the_best_feasible_candidate(monkeypatch):
     assert free.score.objective < thr                  # unconstrained: the lowest objective
     seen.clear()
     monkeypatch.setattr(FO, "feasible", lambda s: s.batch is not None and s.objective > thr)
-    opt = FO.optimise(_single_mode_problem(fo), x0)
+    opt = FO.optimise(single_mode_problem(fo), x0)
     ok = [o for o in seen if o > thr]
     assert ok and opt.score.objective == pytest.approx(min(ok), rel=1e-12)
 
 
 def test_same_seed_same_result():
     fo = FilterOptSettings(popsize=3, maxiter=3, polish_maxiter=2, seed=11)
-    a = FO.optimise(_single_mode_problem(fo), _single_mode_problem(fo).space.encode(
+    a = FO.optimise(single_mode_problem(fo), single_mode_problem(fo).space.encode(
         (Section(70.0, 0.05, 70.0, 0.5),), (Section(70.0, 0.05, 70.0, 0.5),
                                             Section(100.0, 0.7, 100.0, 0.7))))
-    prob = _single_mode_problem(fo)
+    prob = single_mode_problem(fo)
     b = FO.optimise(prob, prob.space.encode(prob.space.attitude, prob.space.rate))
     np.testing.assert_array_equal(a.x, b.x)
     assert a.score.objective == b.score.objective

@@ -22,7 +22,7 @@ from launcher_cli.analyses import filter_opt as FO
 from launcher_cli.analyses.filter_opt.pareto import non_dominated, nsga2_front
 from launcher_cli.config.schema import FilterOptSettings
 
-from .test_filter_opt import _single_mode_problem
+from .test_filter_opt import single_mode_problem
 
 
 def test_schaffer_front_is_found():
@@ -45,7 +45,7 @@ def test_non_dominated_is_the_pairwise_rule():
 
 
 def test_filter_front_points_are_mutually_non_dominated():
-    prob = _single_mode_problem(FilterOptSettings(seed=2))
+    prob = single_mode_problem(FilterOptSettings(seed=2))
     names = ["rigid_phase_margin", "bending_attenuation", "filter_lag"]
     fr = FO.pareto_front(prob, names, 8, 3, 2)
     assert len(fr.f) >= 1 and fr.f.shape[1] == 3
