@@ -139,10 +139,12 @@ class CampaignFile:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         shutil.rmtree(self.chunks, ignore_errors=True)     # chunks of a deleted partial file
         try:
-            with h5py.File(self.path, "w") as f:
-                self._header(f, config_yaml, command)
+            # the writer is named before the partial file exists: a run that finds the
+            # partial file (or only the chunk directory) finds its live writer too
             self.chunks.mkdir()
             _claim(self.chunks)
+            with h5py.File(self.path, "w") as f:
+                self._header(f, config_yaml, command)
         except OSError as exc:
             self.path.unlink(missing_ok=True)
             shutil.rmtree(self.chunks, ignore_errors=True)
@@ -197,14 +199,16 @@ class CampaignFile:
 
     def _reopen(self, config_yaml: str) -> None:
         p = self.plan
-        if not self.path.exists():
-            raise ConfigError(f"{self.path}: --resume: no partial campaign to resume here "
-                              "(run without --resume to start one)")
+        # a live writer first: it may be creating the partial file (its chunk directory
+        # comes first) or finishing (the partial file removed before its chunks)
         live = running_owner(self.chunks)
         if live is not None:
             raise ConfigError(f"{self.path}: --resume: process {live} is still running this "
                               "campaign; wait for it to finish, or stop it (Ctrl-C or "
                               "SIGTERM keep its samples) and resume then")
+        if not self.path.exists():
+            raise ConfigError(f"{self.path}: --resume: no partial campaign to resume here "
+                              "(run without --resume to start one)")
         try:
             f = h5py.File(self.path, "r")
         except OSError as exc:
@@ -352,11 +356,13 @@ def campaign_store(out_dir: Path, plan: CampaignPlan, config_yaml: str, command:
     final, partial = campaign_paths(out_dir, plan.subcommand)
 
     def open_file() -> CampaignFile:
-        if not resume and partial.exists():
+        if not resume:
+            # a live writer holds the chunk directory from before its partial file exists
             live = running_owner(chunk_dir(partial))
             if live is not None:
                 raise ConfigError(f"{partial}: process {live} is running a campaign into this "
                                   "directory; give this one another --out, or wait for it")
+        if not resume and partial.exists():
             raise ConfigError(f"{partial}: an unfinished campaign is here: continue it with "
                               f"--resume, or {_start_over(partial)}")
         return CampaignFile(partial, plan, config_yaml, command, resume, final)

@@ -8,6 +8,10 @@ Test: reference, tolerance, why
   live writer (its pid in the chunk directory's OWNER file); exact messages and exit paths.
 - test_the_advice_after_a_refused_resume_works: the advice followed literally (the two paths
   it names deleted) lets a fresh run start; exact.
+- test_a_writer_whose_partial_file_is_not_there_yet_is_named: a live child process in the
+  OWNER file of a chunk directory with no partial file beside it (a run starting, or
+  finishing: the partial file is removed before its chunks); --resume and a plain run are
+  both refused naming its pid, and the chunk directory is left alone; exact messages.
 """
 
 from __future__ import annotations
@@ -85,6 +89,27 @@ def test_the_advice_after_a_refused_resume_works(tmp_path):
     shutil.rmtree(chunk_dir(partial))
     out = C.run_campaign(other, campaign_store(tmp_path, other, yaml, "x"), workers=1)
     assert out.path.exists()
+
+
+def test_a_writer_whose_partial_file_is_not_there_yet_is_named(tmp_path):
+    import os
+    from types import SimpleNamespace
+
+    plan = SimpleNamespace(subcommand="margins", n=2, quantities={})   # only opened
+    partial = campaign_paths(tmp_path, "margins")[1]
+    chunks = chunk_dir(partial)
+    chunks.mkdir()
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (chunks / OWNER).write_text(f"{os.uname().nodename} {child.pid}\n")
+        with pytest.raises(ConfigError, match=f"process {child.pid} is still running"):
+            campaign_store(tmp_path, plan, "", "x", resume=True)()
+        with pytest.raises(ConfigError, match=f"process {child.pid} is running a campaign"):
+            campaign_store(tmp_path, plan, "", "x")()
+    finally:
+        child.kill()
+        child.wait()
+    assert (chunks / OWNER).exists() and not partial.exists()
 
 
 def test_ctrl_c_of_a_two_worker_campaign_is_one_line(tmp_path):
