@@ -17,9 +17,9 @@ import numpy as np
 
 from launcher_cli import __version__
 from launcher_cli.analyses.common import AnalysisResult
-from launcher_cli.errors import ConfigError
 from launcher_cli.io.staging import unique_temp_name
 from launcher_cli.model.conditions import open_results
+from launcher_cli.model.results_check import check_complete, damaged
 
 __all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_results",
            "check_readable"]
@@ -130,24 +130,18 @@ def read_dataset(path: str | Path, name: str) -> np.ndarray:
 
 
 def check_readable(path: str | Path) -> None:
-    """Visit every object of a results file (after :func:`open_results` accepted it), so that
-    a damaged inside (a bad symbol table, a cut B-tree: HDF5's ``RuntimeError``) is bad input
-    naming the file, not an internal error.
+    """Check a results file as ``lvdyn show`` does before listing it: read by
+    :func:`open_results` (file type, format version, every object readable), then complete
+    (:func:`launcher_cli.model.results_check.check_complete`: the stored config, valid
+    YAML, and the analysis' top group).
 
     Raises
     ------
     ConfigError
-        When an object of the file cannot be read.
+        Naming the file and the problem.
     """
-    def touch(name: str, obj: Any) -> None:
-        list(obj.attrs.keys())
-
     with open_results(path) as f:
-        try:
-            f.visititems(touch)
-        except (RuntimeError, KeyError, OSError) as exc:
-            raise ConfigError(f"{path}: truncated or corrupted HDF5 file (an object cannot "
-                              f"be read: {' '.join(str(exc).split())})") from None
+        check_complete(f, path)
 
 
 def describe(path: str | Path) -> str:
@@ -178,24 +172,10 @@ def describe(path: str | Path) -> str:
             lines.append(f"  layout: format {f.attrs.get('format_version', '')} names, read "
                          f"as today's (the analysis' command for its file type and top "
                          f"group, {FORMAT_VERSION})")
+        cfg = check_complete(f, path)
         try:
-            f.visititems(visit)
-        except (RuntimeError, KeyError, OSError) as exc:
-            raise ConfigError(f"{path}: truncated or corrupted HDF5 file (an object cannot "
-                              f"be read: {' '.join(str(exc).split())})") from None
-        if "/provenance/config_yaml" not in f:
-            raise ConfigError(f"{path}: tagged '{f.attrs.get('filetype')}' but it has no "
-                              "/provenance/config_yaml: not a complete lvdyn results file "
-                              "(written by another program, or truncated)")
-        cfg = f["/provenance/config_yaml"][()]
-        cfg = cfg.decode() if isinstance(cfg, bytes) else str(cfg)
-        import yaml
-
-        try:
-            yaml.safe_load(cfg)
-        except yaml.YAMLError as exc:
-            why = " ".join(str(getattr(exc, "problem", None) or exc).split())
-            raise ConfigError(f"{path}: the stored config (/provenance/config_yaml) is not "
-                              f"valid YAML ({why})") from None
+            f.visititems(visit)     # every object's attributes were listed by open_results
+        except (RuntimeError, KeyError, OSError, ValueError) as exc:
+            raise damaged(path, exc) from None      # ... an attribute's value, a dimension
         lines.append(f"  provenance: resolved config, {len(cfg.splitlines())} lines")
     return "\n".join(lines)

@@ -30,6 +30,7 @@ import numpy as np
 from launcher_cli import __version__
 from launcher_cli.errors import ConfigError, LvdynError
 from launcher_cli.model.conditions import open_results
+from launcher_cli.model.results_check import trajectory_arrays
 from launcher_cli.registry import ANALYSES as REGISTRY
 from launcher_cli.registry import resolve
 
@@ -128,40 +129,49 @@ _KIND_OF_FILE = {fname: kind for kind, _, fname in ANALYSES}
 
 
 def untrusted_reason(path: Path) -> str | None:
-    """Why ``lvdyn show`` would refuse this lvdyn results file (the same checks: file type,
-    a format version this lvdyn reads, the resolved config in ``/provenance/config_yaml``),
-    or None when it can be trusted."""
-    from launcher_cli.io.h5 import open_results
+    """Why this results file cannot be trusted, or None when it can: the checks of ``lvdyn
+    show`` (:func:`launcher_cli.io.h5.check_readable`: a readable lvdyn file of a format
+    version this lvdyn reads, every object readable, the stored config there and valid
+    YAML, the analysis' top group there), a file named as an analysis' results
+    (``trajectory.h5``) that holds that analysis' results, and for a trajectory file the
+    checks of ``--trajectory`` (:func:`launcher_cli.model.results_check.trajectory_arrays`:
+    its histories there, finite, on an increasing time)."""
+    from launcher_cli.io.h5 import check_readable
 
     try:
+        check_readable(path)
         with open_results(path) as f:
-            if "/provenance/config_yaml" not in f:
-                return ("it has no /provenance/config_yaml: not a complete lvdyn results "
-                        "file (written by another program, or truncated)")
+            kind = _kind(f)
+            named = _KIND_OF_FILE.get(path.name)
+            if named is not None and kind != named:
+                return (f"named {path.name} (the {named} results file) but tagged "
+                        f"'lvdyn/{kind}'")
+            if kind == "trajectory":
+                trajectory_arrays(f, path)
     except LvdynError as exc:
         return str(exc).removeprefix(f"{path}: ")
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:
         return f"cannot be read ({' '.join(str(exc).split())})"
     return None
 
 
 def find_results(root: Path) -> tuple[list[Path], list[str]]:
     """Every lvdyn results file under ``root`` (sorted), and one line per skipped file (not
-    HDF5, or not lvdyn's).  A file tagged as lvdyn's that cannot be trusted, or an
-    unreadable file with an analysis' results name (``trajectory.h5``), is found: its
-    section then names the failure (:func:`untrusted_reason`)."""
+    HDF5, or not lvdyn's).  A file tagged as lvdyn's, or any file with an analysis' results
+    name (``trajectory.h5``: unreadable, foreign or damaged), is found: when it cannot be
+    trusted its section names the failure (:func:`untrusted_reason`)."""
     found, skipped = [], []
     for p in sorted(root.rglob("*.h5")):
         if any(part.startswith(".") for part in p.relative_to(root).parts):
+            continue
+        if p.name in _KIND_OF_FILE:
+            found.append(p)
             continue
         try:
             with h5py.File(p, "r") as f:
                 ok = _text(f.attrs.get("filetype", "")).startswith("lvdyn/")
         except OSError as exc:
-            if p.name in _KIND_OF_FILE:
-                found.append(p)
-            else:
-                skipped.append(f"{p.relative_to(root)}: not a readable HDF5 file ({exc})")
+            skipped.append(f"{p.relative_to(root)}: not a readable HDF5 file ({exc})")
             continue
         if ok:
             found.append(p)
@@ -178,11 +188,11 @@ def _read_section(path: Path, root: Path) -> Section:
         kind = _KIND_OF_FILE.get(path.name, "")
         if not kind:
             try:
-                with open_results(path) as f:
+                with h5py.File(path, "r") as f:
                     kind = _kind(f)
-            except OSError:
-                kind = path.stem
-        return Section(kind=kind, config=config, path=str(rel),
+            except (OSError, RuntimeError):
+                pass
+        return Section(kind=kind or path.stem, config=config, path=str(rel),
                        provenance={"results file": str(rel)},
                        error=f"not trusted: {why}")
     with open_results(path) as f:
@@ -197,8 +207,7 @@ def _read_section(path: Path, root: Path) -> Section:
             "results file": str(rel),
             "format version": _text(f.attrs.get("format_version", "")),
         }
-        if "/provenance/config_yaml" in f:
-            sec.config_yaml = _text(f["/provenance/config_yaml"][()])
+        sec.config_yaml = _text(f["/provenance/config_yaml"][()])
         reader = _readers().get(kind)
         if reader is None:
             sec.notes.append(f"no report section for filetype 'lvdyn/{kind}'; "
@@ -206,9 +215,12 @@ def _read_section(path: Path, root: Path) -> Section:
             return sec
         try:
             reader(f, sec)
-        except (KeyError, ValueError, IndexError, TypeError, LvdynError) as exc:
-            # a malformed or partial file: say so in its section, keep the report
-            sec.error = f"could not be read ({type(exc).__name__}: {exc})"
+        except (KeyError, ValueError, IndexError, TypeError, OSError, RuntimeError,
+                LvdynError) as exc:
+            # a file show reads whose results are not in the documented layout: no
+            # verdict from it, a named failure
+            sec.verdicts = []
+            sec.error = f"not trusted: its results cannot be read ({type(exc).__name__}: {exc})"
     return sec
 
 

@@ -29,6 +29,7 @@ from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import FlightPointTable
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.flight_point import Conditions
+from launcher_cli.model.results_check import check_objects, trajectory_arrays
 from launcher_cli.registry import ANALYSES, legacy_name
 
 __all__ = ["trajectory_history", "conditions_at", "conditions_for", "READABLE_MAJORS",
@@ -58,8 +59,10 @@ def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
     Returns
     -------
     h5py.File
-        Open for reading; the caller closes it.  A missing, non-HDF5, foreign or
-        unreadable-version file is a :class:`ConfigError` naming the path.
+        Open for reading; the caller closes it.  A missing, non-HDF5, foreign,
+        unreadable-version or damaged file (an object that cannot be read:
+        :func:`launcher_cli.model.results_check.check_objects`) is a :class:`ConfigError`
+        naming the path.
     """
     p = Path(path)
     if not p.exists():
@@ -87,6 +90,11 @@ def open_results(path: str | Path, subcommand: str | None = None) -> h5py.File:
         f.close()               # the version read before: a closed file has no attributes
         raise ConfigError(f"{p}: format version {version} is not "
                           f"readable by this lvdyn (reads {', '.join(READABLE_MAJORS)}.x)")
+    try:
+        check_objects(f, p)         # a damaged inside: bad input naming the file
+    except ConfigError:
+        f.close()
+        raise
     if major in LEGACY_MAJORS:
         filetype, renames = legacy_renames(ft, list(f))
         if filetype != ft or renames:
@@ -199,34 +207,9 @@ def _has_hdf5_signature(p: Path) -> bool:
 
 def _read_trajectory(f: h5py.File, path: Path) -> tuple[str, F, dict[str, F]]:
     """The stored config and the histories of an open trajectory file; a missing, corrupt
-    or inconsistent part is a ConfigError naming the file and the dataset."""
-    names = ["/provenance/config_yaml", "/trajectory/time"] + [
-        f"/trajectory/{k}" for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")]
-    for name in names:
-        if name not in f:
-            raise ConfigError(f"{path}: --trajectory: tagged 'lvdyn/trajectory' but it has no "
-                              f"{name}: not a complete trajectory results file (written by "
-                              "another program, or truncated); re-run 'lvdyn trajectory'")
-    try:
-        stored = f["/provenance/config_yaml"][()]
-        g = f["/trajectory"]
-        t = np.asarray(g["time"][()], dtype=float)
-        hist = {k: np.asarray(g[k][()], dtype=float)
-                for k in ("relative_speed", "dynamic_pressure", "mach", "thrust")}
-        hist["fc_time"] = np.asarray(g["flight_conditions/time"][()], dtype=float) \
-            if "flight_conditions/time" in g else t
-    except (OSError, ValueError, TypeError, KeyError) as exc:
-        why = " ".join(str(exc).split())
-        raise ConfigError(f"{path}: --trajectory: its datasets cannot be read (corrupted or "
-                          f"truncated: {why}); re-run 'lvdyn trajectory'") from None
-    stored = stored.decode("utf-8", "replace") if isinstance(stored, bytes) else str(stored)
-    for k, v in [("time", t), *hist.items()]:
-        if v.ndim != 1 or (len(v) != len(t) and k != "fc_time") or not np.all(np.isfinite(v)):
-            raise ConfigError(f"{path}: --trajectory: /trajectory/{k} is not a finite 1-D "
-                              f"history of {len(t)} values (shape {v.shape})")
-    if len(t) < 2 or np.any(np.diff(t) <= 0):
-        raise ConfigError(f"{path}: --trajectory: /trajectory/time is not increasing")
-    return stored, t, hist
+    or inconsistent part is a ConfigError naming the file and the dataset (the checks
+    ``lvdyn report`` makes too: :func:`launcher_cli.model.results_check.trajectory_arrays`)."""
+    return trajectory_arrays(f, path, "--trajectory: ")
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str | None:

@@ -214,7 +214,7 @@ def test_report_from_shipped_results(shipped, tmp_path):
                 "sdre-fos-sim-sdre_benchmark", "margins-launcher", "filter-opt-launcher"):
         assert sub in p.ids, sub
     assert "Not run" not in html               # every analysis has a section
-    assert "could not be read" not in html
+    assert "could not be read" not in html and "not trusted" not in html
     # self-contained: every image embedded, and each one a PNG matplotlib can read
     assert len(p.imgs) >= 12
     for src in p.imgs:
@@ -306,13 +306,26 @@ def test_missing_analysis_is_one_line_and_still_builds(shipped, tmp_path):
     assert "not run: trajectory, margins, filter-opt" in r.output
 
 
-def test_a_malformed_file_gets_an_error_line_not_a_failure(tmp_path):
+def test_a_malformed_file_is_a_named_failure(tmp_path):
+    """Issue 25 class 8: a trajectory file without its histories is refused as
+    ``--trajectory`` refuses it; a modes file show reads but whose results are not in the
+    documented layout gives no verdict either: both "not trusted", failures, all_passed
+    false."""
     res = AnalysisResult("trajectory")
     res.add("/trajectory/time", np.arange(3.0), "s", "t")       # nothing else
     write_results(res, tmp_path / "broken", "x: 1\n", "lvdyn trajectory broken.yaml")
+    res = AnalysisResult("modes")
+    res.add("/modes/time", np.arange(3.0), "s", "t")            # no frequency
+    write_results(res, tmp_path / "partial", "x: 1\n", "lvdyn modes partial.yaml")
     html, summ = build_report(tmp_path)
-    assert "could not be read (KeyError" in html
-    assert summ["results"]["broken/trajectory.h5"]["error"].startswith("could not be read")
+    assert summ["results"]["broken/trajectory.h5"]["error"] == (
+        "not trusted: tagged 'lvdyn/trajectory' but it has no /trajectory/relative_speed: "
+        "not a complete trajectory results file (written by another program, or "
+        "truncated); re-run 'lvdyn trajectory'")
+    assert summ["results"]["partial/modes.h5"]["error"].startswith(
+        "not trusted: its results cannot be read (KeyError")
+    assert len(summ["failures"]) == 2 and summ["all_passed"] is False
+    assert html.count("not trusted") >= 2
     assert not parse(html).errors
 
 
@@ -454,7 +467,7 @@ def test_sdre_results_of_format_1_are_still_read(shipped, tmp_path):
     html, summ = build_report(root)
     (v,) = summ["verdicts"]
     assert v["analysis"] == "sdre-fos-sim" and v["where"] == "case 'aero_50'"
-    assert "could not be read" not in html and "Per-case metrics" in html
+    assert "not trusted" not in html and "Per-case metrics" in html
 
 
 def test_the_flexible_trajectory_section_shows_loads_and_the_predicted_loop(tmp_path):

@@ -18,6 +18,16 @@ docs/errors.md and the declared layouts (groups, ``units``, provenance attribute
   exit 2 naming it in show and compare; show refuses a stored config that is not YAML.
 - report: a format-99 copy, a copy without provenance and a truncated trajectory file are
   three named failures in the summary JSON and on the page, with no verdicts.
+- report reads through the checks of show and of --trajectory (issue 25, class 8, second
+  round): a foreign file, a file damaged inside, one without its /trajectory group, a
+  stored config that is not YAML, a repeated time, a NaN history and a modes file named
+  trajectory.h5, each a trajectory.h5 of its own folder, are each one named "not trusted"
+  failure (summary, stderr), all_passed false, no verdict from
+  them; exact (names and counts).
+- margins --trajectory on a file damaged inside (the readability check in open_results) is
+  exit 2 naming the file; show on a file tagged lvdyn/trajectory without its group is exit
+  2 naming the group; compare with one side without provenance, with a stored config that
+  is not YAML, or without its analysis group is exit 2 naming that file, not 4; exact.
 """
 
 from __future__ import annotations
@@ -194,8 +204,16 @@ def _time_not_increasing(src: Path, dst: Path) -> None:
         t[3] = t[2]
 
 
+def _corrupted_inside(src: Path, dst: Path) -> None:
+    """The file's bytes past its superblock overwritten: it opens, its objects do not."""
+    raw = bytearray(src.read_bytes())
+    raw[4096:4096 + 8192] = b"\xff" * len(raw[4096:4096 + 8192])
+    dst.write_bytes(bytes(raw))
+
+
 @pytest.mark.parametrize("make, needles", [
     (_truncated, ["truncated or corrupted"]),
+    (_corrupted_inside, ["truncated or corrupted"]),
     (_without_group, ["tagged 'lvdyn/trajectory'", "/trajectory/time"]),
     (_bad_stored_config, ["stored config", "not valid YAML"]),
     (_time_not_increasing, ["/trajectory/time is not increasing"]),
@@ -234,7 +252,7 @@ def _modes_file(tmp_path: Path, name: str) -> Path:
 def test_compare_lists_provenance_only_attributes_apart(tmp_path):
     """A resumed campaign differs from an uninterrupted one by its root attribute
     ``resumed`` (and the tool version of a later run): listed, exit 0; a real attribute
-    change (the file type) still exits 4."""
+    change (a dataset's units) still exits 4."""
     import shutil
 
     import h5py
@@ -252,8 +270,8 @@ def test_compare_lists_provenance_only_attributes_apart(tmp_path):
     assert "/@tool_version" in r.stdout
     with h5py.File(b, "a") as f:
         # not provenance: a change (format_version is provenance too: files of two format
-        # versions compare, test_registry)
-        f.attrs["filetype"] = "lvdyn/hopf-locus"
+        # versions compare, test_registry; another file type without its group is bad input)
+        f["/modes/frequency"].attrs["units"] = "rad/s"
     r = lvdyn("compare", str(tmp_path / "a"), str(tmp_path / "b"))
     assert r.returncode == 4, r.stdout + r.stderr
 
@@ -297,13 +315,6 @@ def test_report_names_untrusted_files_as_failures(tmp_path, trajectory_file):
     assert page.count("not trusted") >= 3
 
 
-def _corrupted_inside(src: Path, dst: Path) -> None:
-    """The file's bytes past its superblock overwritten: it opens, its objects do not."""
-    raw = bytearray(src.read_bytes())
-    raw[4096:4096 + 8192] = b"\xff" * len(raw[4096:4096 + 8192])
-    dst.write_bytes(bytes(raw))
-
-
 def test_a_file_damaged_inside_is_bad_input_in_show_and_compare(tmp_path):
     a = _modes_file(tmp_path, "a")
     (tmp_path / "b").mkdir()
@@ -316,3 +327,88 @@ def test_a_file_damaged_inside_is_bad_input_in_show_and_compare(tmp_path):
     r = lvdyn("show", str(bad))
     assert r.returncode == 2, r.stderr
     one_line(r, str(bad), "stored config", "not valid YAML")
+
+
+def _foreign(src: Path, dst: Path) -> None:
+    with h5py.File(dst, "w") as f:
+        f["x"] = [1.0, 2.0]
+
+
+def _without_provenance(src: Path, dst: Path) -> None:
+    import shutil
+
+    shutil.copy(src, dst)
+    with h5py.File(dst, "a") as f:
+        del f["/provenance"]
+
+
+def _nan_history(src: Path, dst: Path) -> None:
+    import shutil
+
+    shutil.copy(src, dst)
+    with h5py.File(dst, "a") as f:
+        f["/trajectory/mach"][1] = np.nan
+
+
+def _modes_named_trajectory(src: Path, dst: Path) -> None:
+    from launcher_cli.analyses.common import AnalysisResult
+    from launcher_cli.io.h5 import write_results
+
+    res = AnalysisResult("modes")
+    res.add("/modes/frequency", np.array([[1.0, 2.0]]), "Hz", "natural frequency")
+    written = write_results(res, dst.parent / "m", "a: 1\n", "lvdyn modes x.yaml")
+    written.rename(dst)
+    written.parent.rmdir()
+
+
+DAMAGES = {"foreign": (_foreign, "not an lvdyn results file"),
+           "inside": (_corrupted_inside, "truncated or corrupted"),
+           "nogroup": (_without_group, "/trajectory"),
+           "badyaml": (_bad_stored_config, "not valid YAML"),
+           "timeflat": (_time_not_increasing, "/trajectory/time is not increasing"),
+           "nan": (_nan_history, "/trajectory/mach is not a finite"),
+           "wrongtype": (_modes_named_trajectory, "tagged 'lvdyn/modes'")}
+
+
+def test_report_trusts_a_trajectory_file_only_as_show_and_trajectory_do(tmp_path,
+                                                                        trajectory_file):
+    import json
+
+    res = tmp_path / "res"
+    for name, (make, _) in DAMAGES.items():
+        (res / name).mkdir(parents=True)
+        make(trajectory_file, res / name / "trajectory.h5")
+    summary = tmp_path / "s.json"
+    r = lvdyn("report", str(res), "--summary", str(summary))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(summary.read_text())
+    assert len(s["failures"]) == len(DAMAGES), s["failures"]
+    for name, (_, needle) in DAMAGES.items():
+        line = [f for f in s["failures"] if f.startswith(f"{name}/trajectory.h5: ")]
+        assert len(line) == 1 and "not trusted: " in line[0] and needle in line[0], \
+            (name, s["failures"])
+    assert s["all_passed"] is False and s["skipped"] == []
+    assert not any(v["config"] in DAMAGES for v in s["verdicts"])
+    assert r.stderr.count("not trusted") == len(DAMAGES), r.stderr
+
+
+def test_show_and_compare_refuse_an_incomplete_file(tmp_path, trajectory_file):
+    from typer.testing import CliRunner
+
+    from launcher_cli.cli import app
+
+    def run(*args):                     # in this process: a refusal before any work
+        r = CliRunner().invoke(app, list(args))
+        return r.exit_code, " ".join(r.output.split())
+
+    bad = tmp_path / "nogroup" / "trajectory.h5"
+    bad.parent.mkdir()
+    _without_group(trajectory_file, bad)
+    code, text = run("show", str(bad))
+    assert code == 2 and str(bad) in text and "no /trajectory group" in text, text
+    for make, needle in ((_without_provenance, "no /provenance/config_yaml"),
+                         (_bad_stored_config, "not valid YAML"),
+                         (_without_group, "no /trajectory group")):
+        make(trajectory_file, bad)
+        code, text = run("compare", str(trajectory_file.parent), str(bad.parent))
+        assert code == 2 and str(bad) in text and needle in text, text
