@@ -146,7 +146,9 @@ def check_complete(f: h5py.File, path: str | Path) -> str:
 def trajectory_arrays(f: h5py.File, path: str | Path, what: str = ""
                       ) -> tuple[str, F, dict[str, F]]:
     """The stored config and the histories of an open trajectory results file, checked:
-    every dataset there, readable, finite, 1-D on ``/trajectory/time``, which increases.
+    every dataset there, readable, finite, 1-D on ``/trajectory/time``, which increases;
+    every other history of ``/trajectory`` on that time (``alpha``, ``position_eci``, ...)
+    finite too.
 
     Parameters
     ----------
@@ -198,4 +200,17 @@ def trajectory_arrays(f: h5py.File, path: str | Path, what: str = ""
                               f"history of {len(t)} values (shape {v.shape})")
     if len(t) < 2 or np.any(np.diff(t) <= 0):
         raise ConfigError(f"{path}: {what}/trajectory/time is not increasing")
+    for k, ds in g.items():                 # every other history on the time: finite too
+        if k in hist or not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "fc" \
+                or not ds.shape or ds.shape[0] != len(t):
+            continue
+        try:
+            finite = bool(np.all(np.isfinite(ds[()])))
+        except (OSError, RuntimeError, ValueError, TypeError) as exc:
+            raise ConfigError(f"{path}: {what}/trajectory/{k} cannot be read (corrupted or "
+                              f"truncated: {_one_line(exc)}); re-run 'lvdyn trajectory'"
+                              ) from None
+        if not finite:
+            raise ConfigError(f"{path}: {what}/trajectory/{k} holds a value that is not "
+                              "finite (NaN or inf); re-run 'lvdyn trajectory'")
     return stored, t, hist

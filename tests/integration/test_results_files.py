@@ -20,9 +20,9 @@ docs/errors.md and the declared layouts (groups, ``units``, provenance attribute
   three named failures in the summary JSON and on the page, with no verdicts.
 - report reads through the checks of show and of --trajectory (issue 25, class 8, second
   round): a foreign file, a file damaged inside, one without its /trajectory group, a
-  stored config that is not YAML, a repeated time, a NaN history and a modes file named
-  trajectory.h5, each a trajectory.h5 of its own folder, are each one named "not trusted"
-  failure (summary, stderr), all_passed false, no verdict from
+  stored config that is not YAML, a repeated time, a NaN in a history (the angle of attack)
+  and a modes file named trajectory.h5, each a trajectory.h5 of its own folder, are each
+  one named "not trusted" failure (summary, stderr), all_passed false, no verdict from
   them; exact (names and counts).
 - margins --trajectory on a file damaged inside (the readability check in open_results) is
   exit 2 naming the file; show on a file tagged lvdyn/trajectory without its group is exit
@@ -347,7 +347,7 @@ def _nan_history(src: Path, dst: Path) -> None:
 
     shutil.copy(src, dst)
     with h5py.File(dst, "a") as f:
-        f["/trajectory/mach"][1] = np.nan
+        f["/trajectory/alpha"][1] = np.nan          # not a history --trajectory uses
 
 
 def _modes_named_trajectory(src: Path, dst: Path) -> None:
@@ -366,7 +366,7 @@ DAMAGES = {"foreign": (_foreign, "not an lvdyn results file"),
            "nogroup": (_without_group, "/trajectory"),
            "badyaml": (_bad_stored_config, "not valid YAML"),
            "timeflat": (_time_not_increasing, "/trajectory/time is not increasing"),
-           "nan": (_nan_history, "/trajectory/mach is not a finite"),
+           "nan": (_nan_history, "/trajectory/alpha holds a value that is not finite"),
            "wrongtype": (_modes_named_trajectory, "tagged 'lvdyn/modes'")}
 
 
