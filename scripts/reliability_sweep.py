@@ -758,7 +758,8 @@ def campaigns(w: Work) -> list[Case]:
     o4 = w.fresh("conc")
 
     def concurrent(c: Case) -> Case:
-        argv = [*base, "--out", str(o4), "--monte-carlo", "16", "--workers", "1",
+        # 100 samples (about 20 s): 16 were done in 3 s, before the second run had started
+        argv = [*base, "--out", str(o4), "--monte-carlo", "100", "--workers", "1",
                 "--chunk", "1"]
         p = subprocess.Popen([LVDYN, *argv], stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)

@@ -206,6 +206,10 @@ class CampaignFile:
             raise ConfigError(f"{self.path}: --resume: process {live} is still running this "
                               "campaign; wait for it to finish, or stop it (Ctrl-C or "
                               "SIGTERM keep its samples) and resume then")
+        if not self.path.exists() and self.final.exists():     # e.g. a writer just done
+            raise ConfigError(f"{self.path}: --resume: no partial campaign to resume here: "
+                              f"the campaign in {self.final} is finished (run without "
+                              "--resume to compute it again)")
         if not self.path.exists():
             raise ConfigError(f"{self.path}: --resume: no partial campaign to resume here "
                               "(run without --resume to start one)")

@@ -11,7 +11,8 @@ Test: reference, tolerance, why
 - test_a_writer_whose_partial_file_is_not_there_yet_is_named: a live child process in the
   OWNER file of a chunk directory with no partial file beside it (a run starting, or
   finishing: the partial file is removed before its chunks); --resume and a plain run are
-  both refused naming its pid, and the chunk directory is left alone; exact messages.
+  both refused naming its pid, and the chunk directory is left alone; once the writer is
+  gone and its finished file is there, --resume names that file; exact messages.
 """
 
 from __future__ import annotations
@@ -110,6 +111,9 @@ def test_a_writer_whose_partial_file_is_not_there_yet_is_named(tmp_path):
         child.kill()
         child.wait()
     assert (chunks / OWNER).exists() and not partial.exists()
+    campaign_paths(tmp_path, "margins")[0].write_bytes(b"")   # the writer finished since
+    with pytest.raises(ConfigError, match="margins_campaign.h5 is finished"):
+        campaign_store(tmp_path, plan, "", "x", resume=True)()
 
 
 def test_ctrl_c_of_a_two_worker_campaign_is_one_line(tmp_path):
