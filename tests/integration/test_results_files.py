@@ -213,7 +213,6 @@ def _corrupted_inside(src: Path, dst: Path) -> None:
 
 @pytest.mark.parametrize("make, needles", [
     (_truncated, ["truncated or corrupted"]),
-    (_corrupted_inside, ["truncated or corrupted"]),
     (_without_group, ["tagged 'lvdyn/trajectory'", "/trajectory/time"]),
     (_bad_stored_config, ["stored config", "not valid YAML"]),
     (_time_not_increasing, ["/trajectory/time is not increasing"]),
@@ -403,6 +402,12 @@ def test_show_and_compare_refuse_an_incomplete_file(tmp_path, trajectory_file):
 
     bad = tmp_path / "nogroup" / "trajectory.h5"
     bad.parent.mkdir()
+    _corrupted_inside(trajectory_file, bad)          # open_results reads every object
+    code, text = run("margins", LAUNCHER, "--trajectory", str(bad), "--out",
+                     str(tmp_path / "o"), "--no-plots", "--set",
+                     "analyses.margins.times_s=[50.0]")
+    assert code == 2 and str(bad) in text and "truncated or corrupted" in text, text
+    assert listing(tmp_path / "o") == []
     _without_group(trajectory_file, bad)
     code, text = run("show", str(bad))
     assert code == 2 and str(bad) in text and "no /trajectory group" in text, text
