@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test report bench lint clean upgrade-deps docs warm-flight warm-loops
+.PHONY: test report bench lint clean upgrade-deps docs
 
 # Every target installs the exact versions of constraints.txt (transitive included; the build
 # backend too), so a new release upstream cannot break a fresh clone.  `make upgrade-deps`
@@ -25,19 +25,16 @@ lint: $(STAMP)
 	$(BIN)/mypy --follow-imports=silent launcher_cli/physics launcher_cli/model
 	$(BIN)/lint-imports
 
-# The linters, the docs build and numba's compilation of the kernels into their cache
-# (scripts/warm_numba.py: once here, instead of by both pytest workers at once) side by
-# side, then pytest over every core (pytest-xdist --dist loadgroup: the tests of a module
-# that computes a fixture once per module run on one worker, handed out first; every other
-# test is scheduled alone and fills the cores at the end, see tests/conftest.py; work
-# stealing split those modules and computed their fixtures twice); the ten slowest tests
-# are listed at the end.
+# The linters and the docs build side by side (one core each), then pytest over every core
+# (pytest-xdist --dist loadgroup: the tests of a module that computes a fixture once per
+# module run on one worker, handed out first; every other test is scheduled alone and fills
+# the cores at the end, see tests/conftest.py; work stealing split those modules and
+# computed their fixtures twice).  numba compiles its kernels in the tests that first call
+# them: compiling them all beforehand, beside the linters, cost 95 s there to save 51 s of
+# pytest (measured 2026-12-20).  The ten slowest tests are listed at the end.
 test: $(STAMP)
-	$(MAKE) --no-print-directory -j4 lint docs warm-flight warm-loops
+	$(MAKE) --no-print-directory -j2 lint docs
 	$(BIN)/pytest -q -n auto --dist loadgroup --durations=10
-
-warm-flight warm-loops: $(STAMP)
-	$(BIN)/python scripts/warm_numba.py $(@:warm-%=%)
 
 # The documentation site (docs/, Sphinx): docs/_build/html/index.html.  Warnings are errors,
 # so a config field without a unit, a broken link or a docstring that does not parse fails.
