@@ -159,10 +159,13 @@ def test_show_reads_the_old_layout(tmp_path):
 
 @pytest.fixture(scope="module")
 def trajectory_file(tmp_path_factory):
-    """A real trajectory results file of the shipped launcher (coarse output)."""
+    """A real trajectory results file of the shipped launcher (coarse output and
+    tolerance: the tests damage it, its numbers are not checked)."""
     out = tmp_path_factory.mktemp("traj")
     r = lvdyn("trajectory", LAUNCHER, "--out", str(out), "--no-plots", "-q",
-              "--set", "analyses.trajectory.output_interval_s=2.0")
+              "--set", "analyses.trajectory.output_interval_s=2.0",
+              "--set", "analyses.trajectory.rtol=1e-6",
+              "--set", "mission.guidance.upper_pitch_rate_deg_s=-0.1909")
     assert r.returncode == 0, r.stderr
     return out / "trajectory.h5"
 
