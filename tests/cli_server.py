@@ -11,9 +11,10 @@ exit status a subprocess would have (negative for a signal).  The child runs the
 handlers an interpreter would run before it exits.
 
 What the server cannot give is a run that patches a module before the CLI imports it (the
-``code`` of :func:`tests.conftest.lvdyn`), or a startup that differs from the server's (the
-environment at start): those runs use a plain subprocess, and so does every run when the
-server's own start printed anything (an import-time warning would then be hidden).
+``code`` of :func:`tests.conftest.lvdyn`): those runs use a plain subprocess, and so does
+every run when the server's own start printed anything (an import-time warning would then
+be hidden).  When the environment has changed since the server started (a library the
+tests import may set a variable), the server is restarted in the new one.
 """
 
 from __future__ import annotations
@@ -136,9 +137,11 @@ class CliServer:
     def run(self, args: list[str], cwd: Path | None, umask: int | None,
             timeout: float) -> subprocess.CompletedProcess | None:
         """The command's result, or None where the server cannot stand in for a subprocess."""
+        if self._proc is not None and _startup_env(os.environ) != _startup_env(self._env):
+            self.close()                # a library set a variable: start as a new process would
         if self._proc is None and self.usable:
             self._start()
-        if self._proc is None or _startup_env(os.environ) != _startup_env(self._env):
+        if self._proc is None:
             return None
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._n += 1
