@@ -12,10 +12,12 @@ STAMP := $(VENV)/.installed
 LOCK := constraints.txt
 PIP_LOCKED := $(BIN)/pip install --quiet --disable-pip-version-check -c $(LOCK)
 
+# --no-compile: pip would byte-compile every module of every package (41 s of the build
+# against 18 s without, measured 2026-12-20); Python compiles the ones a run imports.
 $(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
 	$(PIP_LOCKED) pip
-	$(PIP_LOCKED) --build-constraint $(LOCK) -e '.[test,docs]'
+	$(PIP_LOCKED) --no-compile --build-constraint $(LOCK) -e '.[test,docs]'
 	touch $(STAMP)
 
 # mypy checks physics and the vehicle-model layer; the modules they import (config, ...) are
