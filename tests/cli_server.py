@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -133,6 +134,11 @@ class CliServer:
             if self._proc.stdout:
                 self._proc.stdout.close()
             self._proc = None
+
+    def shutdown(self) -> None:
+        """Stop the server and remove its directory of outputs (at the process's exit)."""
+        self.close()
+        shutil.rmtree(self._dir, ignore_errors=True)
 
     def run(self, args: list[str], cwd: Path | None, umask: int | None,
             timeout: float) -> subprocess.CompletedProcess | None:

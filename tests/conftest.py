@@ -33,7 +33,7 @@ def configs() -> Path:
 
 
 _SERVER = CliServer()
-atexit.register(_SERVER.close)
+atexit.register(_SERVER.shutdown)
 
 
 @pytest.fixture
