@@ -21,16 +21,14 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 _SERVER = r'''
-import atexit, importlib, io, json, os, sys, traceback
+import atexit, importlib, io, json, os, signal, sys, time, traceback
 import launcher_cli.cli
 from launcher_cli.registry import ANALYSES
 for _a in ANALYSES:                     # each analysis's modules, as its command imports them
@@ -87,10 +85,19 @@ for line in sys.stdin:
                 sys.stderr.flush()
             finally:
                 os._exit(code & 0xFF)
-    reply.write(json.dumps({"pid": pid}) + "\n")
-    reply.flush()
-    _, status = os.waitpid(pid, 0)
-    reply.write(json.dumps({"returncode": os.waitstatus_to_exitcode(status)}) + "\n")
+    deadline, timed_out = time.monotonic() + req["timeout"], False
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() > deadline:         # the run's timeout, as subprocess.run's
+            os.kill(pid, signal.SIGKILL)
+            _, status = os.waitpid(pid, 0)
+            timed_out = True
+            break
+        time.sleep(0.005)
+    reply.write(json.dumps({"returncode": os.waitstatus_to_exitcode(status),
+                            "timed_out": timed_out}) + "\n")
     reply.flush()
 '''
 
@@ -153,18 +160,15 @@ class CliServer:
         self._n += 1
         out, err = self._dir / f"{self._n}.out", self._dir / f"{self._n}.err"
         req = {"args": list(args), "cwd": str(cwd or os.getcwd()), "umask": umask,
-               "env": dict(os.environ), "stdout": str(out), "stderr": str(err)}
+               "env": dict(os.environ), "stdout": str(out), "stderr": str(err),
+               "timeout": timeout}
         self._proc.stdin.write(json.dumps(req) + "\n")
         self._proc.stdin.flush()
-        pid = json.loads(self._proc.stdout.readline())["pid"]
-        ready, _, _ = select.select([self._proc.stdout], [], [], timeout)
-        if not ready:
-            os.kill(pid, signal.SIGKILL)
-            self._proc.stdout.readline()
+        reply = json.loads(self._proc.stdout.readline())   # the server enforces the timeout
+        if reply["timed_out"]:
             raise subprocess.TimeoutExpired(args, timeout)
-        code = json.loads(self._proc.stdout.readline())["returncode"]
-        result = subprocess.CompletedProcess(["lvdyn", *args], code, out.read_text(),
-                                             err.read_text())
+        result = subprocess.CompletedProcess(["lvdyn", *args], reply["returncode"],
+                                             out.read_text(), err.read_text())
         out.unlink()
         err.unlink()
         return result
