@@ -265,7 +265,7 @@ def test_a_campaign_sample_is_the_margins_case_of_the_same_draw(sets):
     test_the_batched_engine_agrees_with_the_exact_one); the verdicts exactly."""
     loaded = load_config(CONFIGS / "launcher.yaml", CHEAP + sets)
     plan = M.campaign_plan(loaded, 3, 4)
-    out = C.run_chunk(plan.prepare, plan.evaluate, "t", plan.recipe, [0, 1, 2],
+    out = C.run_chunk(plan.prepare, plan.evaluate, "batched-margins", plan.recipe, [0, 1, 2],
                       [plan.values(i) for i in range(3)])[1]
     ref = M.compute_margins(load_config(CONFIGS / "launcher.yaml", CHEAP + sets + [
         "analyses.margins.vertices=false", "analyses.margins.monte_carlo=3",
@@ -569,7 +569,7 @@ def test_a_flexible_campaign_sample_is_the_single_run_of_its_draw():
               "max_bending_moment"):
         assert k in plan.quantities and k in plan.summary
     assert plan.quantities["max_bending_moment"].units == "N m"
-    out = C.run_chunk(plan.prepare, plan.evaluate, "t", plan.recipe, [0, 1],
+    out = C.run_chunk(plan.prepare, plan.evaluate, "flexible-gust", plan.recipe, [0, 1],
                       [plan.values(0), plan.values(1)])[1]
     d = [plan.values(i)["gust"] for i in range(2)]
     assert abs(d[0] - d[1]) > 0.1
