@@ -122,7 +122,8 @@ ANALYSES: tuple[Analysis, ...] = (
         name="trajectory", section="trajectory", title="Trajectory",
         help="6-DOF ascent to orbit and the flight conditions the other analyses use; with "
              "--monte-carlo N, N dispersed ascents (mission.dispersions).",
-        run=_A + "trajectory:run", campaign=_A + "campaign_cases:trajectory_plan",
+        run=_A + "trajectory:run", check=_A + "trajectory:check",
+        campaign=_A + "campaign_cases:trajectory_plan",
         plot=_IO + "trajectory_plots:plot_trajectory", report=_REPORT + "read_trajectory",
         runs_when=("mission",)),
     Analysis(
@@ -138,7 +139,8 @@ ANALYSES: tuple[Analysis, ...] = (
         name="filter-opt", section="filter_opt", title="Bending-filter optimisation",
         help="Bending filters by constrained optimisation over every flight slice and "
              "dispersion.",
-        run=_A + "filter_opt:run", requirements=_A + "filter_opt:infeasible",
+        run=_A + "filter_opt:run", check=_A + "filter_opt:check",
+        requirements=_A + "filter_opt:infeasible",
         plot=_IO + "filter_opt_plots:plot_filter_opt", report=_REPORT + "read_filter_opt",
         runs_when=("analyses", "filter_opt"), trajectory=True, legacy=("filter_opt",)),
     Analysis(

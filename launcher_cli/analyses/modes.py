@@ -23,6 +23,7 @@ from launcher_cli.model.bending import (
     modes_check,
     station_table,
 )
+from launcher_cli.model.conditions import check_times
 from launcher_cli.model.mass import BeamModel, beam_at, default_mode_times
 from launcher_cli.physics.beam import hermite_field, make_mesh
 
@@ -34,12 +35,15 @@ Progress = Callable[[int, int, str], None]
 
 
 def check(loaded: LoadedConfig) -> None:
-    """Before computing: the mesh is not too fine for the limit and has room for
+    """Before computing: the times inside the mass timeline (:func:`check_times`), the mesh
+    is not too fine for the limit and has room for
     ``n_modes`` modes at lift-off (the later, shorter slices are checked as they come)."""
     cfg = loaded.config
     if cfg.vehicle is None:
         return
     st = cfg.analyses.modes
+    if st.times_from != "trajectory":
+        check_times(loaded, st.times_s, "analyses", "modes", "times_s", model="mass")
     beam = beam_at(cfg.vehicle, 0.0)
     x0, x1 = beam.x_range
     try:

@@ -22,6 +22,7 @@ from launcher_cli.model.ascent_history import (
     flight_conditions,
     history,
 )
+from launcher_cli.model.conditions import check_times
 from launcher_cli.model.flexible import (
     FlexRun,
     Loads,
@@ -53,7 +54,15 @@ _FC_UNITS = {"time": ("s", "flight time"), "velocity": ("m s-1", "air-relative s
              "altitude": ("m", "geodetic altitude")}
 
 
+def check(loaded: LoadedConfig) -> None:
+    """Before flying: the flight-condition times inside the solid ascent
+    (:func:`launcher_cli.model.conditions.check_times`)."""
+    check_times(loaded, loaded.config.analyses.trajectory.flight_condition_times_s,
+                "analyses", "trajectory", "flight_condition_times_s")
+
+
 def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResult:
+    check(loaded)
     res = fly(loaded, progress)
     st = loaded.config.analyses.trajectory
     h = history(res, st.output_interval_s)

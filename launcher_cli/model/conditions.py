@@ -29,11 +29,12 @@ from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import FlightPointTable
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.flight_point import Conditions
+from launcher_cli.model.mass import time_domains
 from launcher_cli.model.results_check import check_objects, trajectory_arrays
 from launcher_cli.registry import ANALYSES, legacy_name
 
 __all__ = ["trajectory_history", "conditions_at", "conditions_for", "READABLE_MAJORS",
-           "open_results", "legacy_renames"]
+           "open_results", "legacy_renames", "check_times"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -296,6 +297,48 @@ def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] |
     return conds, f"trajectory file {path}"
 
 
+def check_times(loaded: LoadedConfig, times: list[float] | None, *key: str,
+                model: str = "conditions") -> None:
+    """Refuse a flight time beyond the part of the flight a model covers (the one rule of
+    ``validate`` and every run, from the stage timeline alone:
+    :func:`launcher_cli.model.mass.time_domains`).
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config (its vehicle; a vehicle without solid stages has no timeline and any time
+        is accepted).
+    times : list of float or None
+        The times [s] (None: the defaults, inside by construction).
+    *key : str
+        The config path of the times, named in the error.
+    model : {"conditions", "mass"}
+        "conditions": the pitch-plane flight conditions, which end at the last solid
+        burn-out; "mass": the modes model's mass timeline, which ends at the last separation.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key and line (or the ``--set``), the time and the domain.
+    """
+    v = loaded.config.vehicle
+    dom = None if v is None or not times else time_domains(v)
+    if dom is None:
+        return
+    if model == "conditions":
+        end = dom.conditions_end
+        what = (f"the last solid burn-out ({end:g} s), where the flight conditions of the "
+                "pitch-plane model end")
+    else:
+        end = dom.mass_end
+        what = (f"the last separation ({end:g} s), after which the modes model's vehicle "
+                "does not change (its upper-module tanks stay at their loaded fill)")
+    for x in times or []:
+        if x > end + 1e-9:
+            raise ConfigError(f"{loaded.where(*key)}: {'.'.join(key)}: t = {x:g} s is after "
+                              f"{what}; give times from 0 to {end:g} s")
+
+
 def phase_times(t: F, speed: F, t_end: float, spacing: float, start_speed: float) -> F:
     """The default slices of the fin phase [s]: from the first time ``t`` at which
     ``speed`` [m/s] reaches ``start_speed`` to ``t_end`` (stage-1 burn-out, the end of the
@@ -343,7 +386,8 @@ def _fin_phase_end(loaded: LoadedConfig, t_last: float) -> float:
 
 
 def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
-                   progress: Progress | None = None, times: list[float] | None = None
+                   progress: Progress | None = None, times: list[float] | None = None,
+                   times_key: tuple[str, ...] = ("analyses", "margins", "times_s")
                    ) -> tuple[list[Conditions], str]:
     """Flight conditions of every slice, and a line saying where they came from.
 
@@ -362,6 +406,8 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
         Where the ascent flown here reports its progress.
     times : list of float, optional
         Slice times [s] overriding ``analyses.margins.times_s``.
+    times_key : tuple of str
+        The config path of the slice times, named in errors (``times``' key when given).
 
     Returns
     -------
@@ -374,6 +420,8 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
     st = cfg.analyses.margins
     if times is not None:
         st = st.model_copy(update={"times_s": list(times)})
+    if trajectory is not None or st.flight_points is None:
+        check_times(loaded, st.times_s, *times_key)
     if trajectory is not None:
         if st.times_s is None:
             t, hist = trajectory_history(loaded, trajectory)
@@ -389,8 +437,8 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
             for x in st.times_s:
                 if not fp.time_s[0] <= x <= fp.time_s[-1]:
                     raise ConfigError(
-                        f"{loaded.where('analyses', 'margins', 'times_s')}: analyses.margins."
-                        f"times_s: t = {x} s is outside analyses.margins.flight_points "
+                        f"{loaded.where(*times_key)}: {'.'.join(times_key)}: t = {x} s is "
+                        "outside analyses.margins.flight_points "
                         f"({fp.time_s[0]} to {fp.time_s[-1]} s)")
                 vel, qbar, mach = (float(np.interp(x, fp.time_s, vals)) for vals in (
                     fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach))
@@ -419,12 +467,6 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
         grid = phase_times(np.array(ts), speed, _fin_phase_end(loaded, res.t_end),
                            st.slice_spacing_s, st.start_speed_m_s)
         st = st.model_copy(update={"times_s": [float(x) for x in grid]})
-    if st.times_s is not None:
-        for x in st.times_s:
-            if not 0.0 <= x <= res.t_end:
-                raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
-                                  f"analyses.margins.times_s: t = {x} s is outside the flight "
-                                  f"(0 to {res.t_end:.1f} s)")
     fc = flight_conditions(loaded, res, st.times_s)
     return [Conditions(float(fc["time"][i]), float(fc["velocity"][i]),
                        float(fc["dynamic_pressure"][i]), float(fc["mach"][i]),
@@ -463,6 +505,10 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
         Where they came from.
     """
     fields = ("velocity", "dynamic_pressure", "mach", "thrust")
+    dom = None if loaded.config.vehicle is None else time_domains(loaded.config.vehicle)
+    if table is None and time is not None and dom is not None and time > dom.conditions_end:
+        raise ConfigError(f"{key}: t = {time:g} s is after the last solid burn-out "
+                          f"({dom.conditions_end:g} s), where the flight conditions end")
     if trajectory is not None:
         t, hist = trajectory_history(loaded, trajectory)
         x = float(t[int(np.argmax(hist["dynamic_pressure"]))]) if time is None else time
@@ -489,9 +535,6 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
     from launcher_cli.model.ascent_history import flight_conditions
 
     res = fly(loaded)
-    if time is not None and not 0.0 <= time <= res.t_end:
-        raise ConfigError(f"{key}: t = {time} s is outside the flight (0 to "
-                          f"{res.t_end:.1f} s)")
     fc = flight_conditions(loaded, res, None if time is None else [time])
     i = int(np.argmax(fc["dynamic_pressure"])) if time is None else 0
     vel, qbar, mach, thrust = (float(fc[k][i]) for k in fields)

@@ -19,7 +19,8 @@ from launcher_cli.config.schema import Stage, StructureTable, Tank, ThrustTable,
 from launcher_cli.physics.beam import PointMasses, Segments
 from launcher_cli.physics.propulsion import StageTimes, burned_fraction, stage_sequence
 
-__all__ = ["BeamModel", "stage_times", "beam_at", "default_mode_times", "tank_liquid"]
+__all__ = ["BeamModel", "stage_times", "beam_at", "default_mode_times", "tank_liquid",
+           "time_domains", "TimeDomains"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,45 @@ def default_mode_times(v: Vehicle) -> list[float]:
         ``0`` and each solid stage's burn-out time [s].
     """
     return [0.0] + [st.burnout for st in stage_times(v)]
+
+
+@dataclass(frozen=True)
+class TimeDomains:
+    """The flight times [s] each model of the vehicle covers, known from the config alone
+    (the stage timeline), so that ``validate`` and every run apply one rule.
+
+    ``conditions_end``: the last solid burn-out.  The pitch-plane flight conditions (speed,
+    dynamic pressure, Mach, thrust, mass properties of the ascent tables) end there: after it
+    the upper composite coasts and burns outside the fin and jet phases.  ``mass_end``: the
+    last event of the mass model, the last solid separation or the fairing jettison, later of
+    the two; after it the modes model's vehicle no longer changes (the upper-module tanks are
+    held at their loaded fill, the circularisation burn is not modelled there).
+    """
+
+    conditions_end: float
+    mass_end: float
+
+
+def time_domains(v: Vehicle) -> TimeDomains | None:
+    """The time domains of the vehicle's models (None for a vehicle without solid stages,
+    whose models do not change with flight time).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config: each stage's burn time, ignition and separation delays [s], the
+        fairing's jettison time [s].
+
+    Returns
+    -------
+    TimeDomains or None
+        The last solid burn-out and the last mass event [s] from lift-off.
+    """
+    times = stage_times(v)
+    if not times:
+        return None
+    last = [times[-1].separation] + ([v.fairing.jettison_time_s] if v.fairing else [])
+    return TimeDomains(times[-1].burnout, max(last))
 
 
 def _table_segments(t: StructureTable) -> list[list[float]]:

@@ -319,6 +319,41 @@ def test_validate_refuses_a_size_beyond_its_limit(config, key, value, limit):
     assert r.stdout == ""
 
 
+# found by the final sweep: a time beyond the flight passed validate (margins refused it only
+# after flying the ascent; modes ran it at the final mass).  One static rule now: the flight
+# conditions end at the last solid burn-out (333 s), the modes model's mass timeline at the
+# last separation (343 s); validate and the run refuse the same times.
+@pytest.mark.parametrize("key, value, end", [
+    ("analyses.modes.times_s", "[1e6]", "343"),
+    ("analyses.modes.times_s", "[343.5]", "343"),
+    ("analyses.margins.times_s", "[1e6]", "333"),
+    ("analyses.margins.times_s", "[50.0, 333.5]", "333"),
+    ("analyses.margins.plot_times_s", "[400.0]", "333"),
+    ("analyses.filter_opt.times_s", "[400.0]", "333"),
+    ("analyses.trajectory.flight_condition_times_s", "[340.0]", "333"),
+])
+def test_validate_refuses_a_time_beyond_the_model_it_selects(key, value, end):
+    r = lvdyn("validate", LAUNCHER, "--set", f"{key}={value}")
+    assert r.returncode == 2, r.stderr
+    one_line(r, f"--set {key}=", f"from 0 to {end} s")
+    assert r.stdout == ""
+
+
+@pytest.mark.parametrize("key, value", [("analyses.modes.times_s", "[343.0]"),
+                                        ("analyses.margins.times_s", "[333.0]")])
+def test_validate_accepts_the_last_time_of_the_model(key, value):
+    r = lvdyn("validate", LAUNCHER, "--set", f"{key}={value}")
+    assert r.returncode == 0, r.stderr
+
+
+def test_modes_run_refuses_the_time_validate_refuses(tmp_path):
+    out = tmp_path / "o"
+    r = lvdyn("modes", LAUNCHER, "--set", "analyses.modes.times_s=[1e6]", "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    one_line(r, "analyses.modes.times_s", "from 0 to 343 s")
+    assert listing(out) == []
+
+
 def test_monte_carlo_option_is_capped_like_the_config_key(tmp_path):
     out = tmp_path / "o"
     r = lvdyn("margins", LAUNCHER, "--monte-carlo", "1000000000000", "--out", str(out))

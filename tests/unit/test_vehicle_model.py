@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from launcher_cli.config import load_config
-from launcher_cli.model.mass import beam_at, stage_times
+from launcher_cli.model.mass import beam_at, stage_times, time_domains
 from launcher_cli.physics.beam import PointMasses, Segments
 from launcher_cli.physics.massprops import mass_properties
 from launcher_cli.physics.propulsion import burned_fraction, stage_sequence
@@ -55,6 +55,26 @@ def test_stage_separation_removes_the_stage(vehicle):
     burnt = s2.propellant_mass_kg * burned_fraction(t - times[1].ignition, 77.0)
     assert mp.mass == pytest.approx(total_config_mass(vehicle, skip=("stage1",)) - burnt,
                                     rel=0.01)
+
+
+def test_time_domains_end_where_the_flown_ascent_and_the_mass_model_say(vehicle):
+    """The static ends validate checks times against, against two other views of the same
+    vehicle: the events of the ascent flown by trajectory (its last burn-out, the time its
+    flight conditions end), and the beam model itself (its last change is the mass end:
+    the beam differs just before it and not at all 1000 s after it)."""
+    from launcher_cli.model.ascent import fly
+
+    from ..conftest import CONFIGS
+    dom = time_domains(vehicle)
+    res = fly(load_config(CONFIGS / "launcher.yaml"), stop_at_last_burnout=True)
+    burnouts = [t for name, t in res.events if name.endswith("burn-out")]
+    assert dom.conditions_end == max(burnouts) == res.mission.t_last
+    before, at, after = (beam_at(vehicle, t) for t in (dom.mass_end - 0.01, dom.mass_end,
+                                                       dom.mass_end + 1000.0))
+    assert before.parts != at.parts
+    assert at.parts == after.parts
+    assert mass_properties(at.segments, at.points).mass == \
+        mass_properties(after.segments, after.points).mass
 
 
 def test_burned_fraction_from_thrust_table_is_impulse_fraction():

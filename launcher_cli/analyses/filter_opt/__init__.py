@@ -34,6 +34,7 @@ from launcher_cli.analyses.stability.evaluation import evaluate_batch
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
 from launcher_cli.errors import AnalysisError, ConfigError
+from launcher_cli.model.conditions import check_times
 from launcher_cli.model.dispersions import vertex_half_width
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
@@ -696,10 +697,12 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     --trajectory``) instead of flying the ascent again."""
     cfg = loaded.config
     v = require_vehicle(cfg, loaded.path, "filter-opt")
-    design_space(loaded)                         # bad input before any flight is flown
+    check(loaded)                                # bad input before any flight is flown
     fo = cfg.analyses.filter_opt
-    conds, source = M.conditions_for(loaded, trajectory, progress,
-                                     times=None if fo is None else fo.times_s)
+    own = fo is not None and fo.times_s is not None
+    conds, source = M.conditions_for(
+        loaded, trajectory, progress, times=fo.times_s if own else None,
+        times_key=("analyses", "filter_opt" if own else "margins", "times_s"))
     prob = build_problem(loaded, conds)
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     initial = score(prob, x0)
@@ -839,6 +842,15 @@ def _worst_value(name: str, vals: list[float]) -> str:
 def infeasible(result: AnalysisResult) -> list[str]:
     """The requirements the optimised design still misses (empty: it meets every one)."""
     return list(result.payload.misses)
+
+
+def check(loaded: LoadedConfig) -> None:
+    """Before computing (``lvdyn validate`` runs it too): the design space and the design
+    slices' times inside the solid ascent (:func:`launcher_cli.model.conditions.check_times`)."""
+    design_space(loaded)
+    fo = loaded.config.analyses.filter_opt
+    if fo is not None and loaded.config.analyses.margins.flight_points is None:
+        check_times(loaded, fo.times_s, "analyses", "filter_opt", "times_s")
 
 
 def run(loaded: LoadedConfig, progress: Progress | None = None,

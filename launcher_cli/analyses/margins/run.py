@@ -26,7 +26,7 @@ from launcher_cli.analyses.stability.results import (
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import Config
 from launcher_cli.errors import AnalysisError
-from launcher_cli.model.conditions import conditions_for
+from launcher_cli.model.conditions import check_times, conditions_for
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.pitch_loop import disperse, loop
@@ -37,11 +37,15 @@ Progress = Callable[[int, int, str], None]
 
 def check(loaded: LoadedConfig) -> None:
     """What a run checks before computing (``lvdyn validate`` runs it too): a vehicle, the
-    flight-point times against the table, the number of vertices, the gains of each phase."""
+    flight-point times against the table or the flight (:func:`check_times`), the number of
+    vertices, the gains of each phase."""
     cfg = loaded.config
     v = require_vehicle(cfg, loaded.path, "margins")
     st = cfg.analyses.margins
     design_cases(v, st.model_copy(update={"monte_carlo": 0}), loaded.where)
+    if st.flight_points is None:
+        check_times(loaded, st.times_s, "analyses", "margins", "times_s")
+        check_times(loaded, st.plot_times_s, "analyses", "margins", "plot_times_s")
     if st.flight_points is not None:
         conds, _ = conditions_for(loaded)
         pts = flight_points(cfg, conds, 0, st.element_length_m, False, loaded.where)
