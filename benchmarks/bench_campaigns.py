@@ -46,7 +46,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TABLE = ("analyses.margins.flight_points={time_s: [30.0, 72.0, 100.0], velocity_m_s: "
          "[300.0, 938.0, 1600.0], dynamic_pressure_Pa: [30000.0, 45000.0, 20000.0], "
          "mach: [0.9, 2.9, 5.0]}")
-N = int(os.environ.get("BENCH_CAMPAIGN_N", "24"))
+#: samples: each process prepares the campaign's context once (the nominal loops, about 1 s),
+#: work no cluster can share; at 24 samples that fixed part held the efficiency at 0.74-0.79
+#: on idle cores (measured 2026-12-20), at 64 it is 0.86 (a real campaign has thousands)
+N = int(os.environ.get("BENCH_CAMPAIGN_N", "64"))
 #: the margin engine's accuracy (tests/unit/test_campaigns.py)
 RTOL, ATOL = 1e-9, 1e-12
 
