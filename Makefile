@@ -20,11 +20,13 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(PIP_LOCKED) --no-compile --build-constraint $(LOCK) -e '.[test,docs]'
 	touch $(STAMP)
 
-# mypy checks physics and the vehicle-model layer; the modules they import (config, ...) are
-# read for their types but not yet judged (--follow-imports=silent).
+# mypy checks the config layer (with pydantic's plugin), the table of analyses, physics and
+# the vehicle-model layer; the modules they import are read for their types but not judged
+# (--follow-imports=silent).
+MYPY_PATHS := launcher_cli/config launcher_cli/registry.py launcher_cli/physics launcher_cli/model
 lint: $(STAMP)
 	$(BIN)/ruff check launcher_cli tests benchmarks scripts
-	$(BIN)/mypy --follow-imports=silent launcher_cli/physics launcher_cli/model
+	$(BIN)/mypy --follow-imports=silent $(MYPY_PATHS)
 	$(BIN)/lint-imports
 
 # The linters and the docs build side by side (one core each), then pytest over every core

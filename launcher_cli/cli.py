@@ -710,7 +710,7 @@ def main() -> None:
     module's import makes CPython re-raise SIGINT at shutdown (exit -2) even though lvdyn
     handled it and cleaned up."""
     # typer's own copy of click's exceptions, reached through the one it exports
-    bases = {c.__name__: c for c in typer.BadParameter.__mro__}
+    bases: dict[str, Any] = {c.__name__: c for c in typer.BadParameter.__mro__}
     usage_error, click_exception = bases["UsageError"], bases["ClickException"]
     try:
         try:

@@ -188,4 +188,5 @@ def resolve(dotted: str) -> Callable[..., Any]:
     module, _, attr = dotted.partition(":")
     if not attr:
         raise ValueError(f"{dotted!r}: not a 'module:attribute' path")
-    return getattr(importlib.import_module(module), attr)  # type: ignore[no-any-return]
+    obj: Callable[..., Any] = getattr(importlib.import_module(module), attr)
+    return obj

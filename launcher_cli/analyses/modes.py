@@ -61,7 +61,9 @@ def check(loaded: LoadedConfig) -> None:
 def _beam_stations(beam: BeamModel) -> tuple[F, F, F]:
     """Stations with values; a repeated station marks a step in the properties."""
     s = beam.segments
-    xs, ms, es = [], [], []
+    xs: list[float] = []
+    ms: list[float] = []
+    es: list[float] = []
     for i in range(len(s.x0)):
         first = (s.x0[i], s.m0[i], s.ei0[i])
         if not xs or (xs[-1], ms[-1], es[-1]) != first:

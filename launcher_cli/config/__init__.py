@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 from pydantic import ValidationError
@@ -53,7 +54,7 @@ def _describe_input(v: object) -> str:
     return f"got {text}, {kind}"
 
 
-def _union_noise(errors: list, e: dict) -> bool:
+def _union_noise(errors: list, e: Any) -> bool:
     """A union member's type mismatch next to a real error of another member for the same
     value (a thrust table: 'not a number' beside 'not monotonic') only misleads.  Pydantic
     puts the member's tag (e.g. 'constrained-float') at the end of such a location."""

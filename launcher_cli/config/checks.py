@@ -18,10 +18,10 @@ def _table_mass(t: StructureTable) -> float:
 
 def vehicle_parts(v: Vehicle) -> list[tuple[tuple, str, float, float, StructureTable]]:
     """(config path, part name, forward, aft, structure) from nose to tail."""
-    parts = []
+    parts: list[tuple[tuple, str, float, float, StructureTable]] = []
     if v.fairing is not None:
-        s = v.fairing.structure
-        parts.append((("vehicle", "fairing"), "fairing", s.station_m[0], s.station_m[-1], s))
+        f = v.fairing.structure
+        parts.append((("vehicle", "fairing"), "fairing", f.station_m[0], f.station_m[-1], f))
     if v.upper_module is not None:
         u = v.upper_module
         parts.append((("vehicle", "upper_module"), u.name, u.forward_station_m,

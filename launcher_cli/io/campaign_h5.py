@@ -274,7 +274,7 @@ class CampaignFile:
         idx = np.asarray(indices, dtype=np.int64)[order]
         outs = [outs[int(k)] for k in order]
         status = np.array([2 if isinstance(o, str) else 1 for o in outs], dtype=np.int8)
-        blocks = {}
+        blocks: dict[str, Any] = {}
         for qname, qq in self.plan.quantities.items():
             block = np.full((len(idx),) + qq.shape, np.nan)
             for r, o in enumerate(outs):

@@ -88,7 +88,7 @@ def write_results(result: AnalysisResult, out_dir: Path, config_yaml: str,
 def _default_dims(result: AnalysisResult, path: str, data: Any) -> tuple[str | None, ...]:
     """A 1-D dataset of the length of its group's ``time`` dataset lies on that time.  Only
     1-D: h5netcdf refuses a variable with some axes labelled and others not."""
-    shape = np.shape(data) if not isinstance(data, str) else ()
+    shape: tuple[int, ...] = np.shape(data) if not isinstance(data, str) else ()
     group = path.rsplit("/", 1)[0]
     t = result.datasets.get(f"{group}/time")
     if len(shape) != 1 or t is None or f"{group}/time" == path or np.ndim(t.data) != 1 or \

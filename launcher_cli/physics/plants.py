@@ -7,6 +7,7 @@ state-dependent coefficient factorisation ``A(x) x + B(x) u = f(x) + B(x) u`` of
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -21,8 +22,11 @@ F = NDArray[np.float64]
 
 
 class Plant(Protocol):
-    state_names: list[str]
-    input_names: list[str]
+    @property
+    def state_names(self) -> Sequence[str]: ...
+
+    @property
+    def input_names(self) -> Sequence[str]: ...
 
     def f(self, x: F) -> F: ...            # drift f(x)
     def b(self, x: F) -> F: ...            # input matrix B(x), (n, m)
