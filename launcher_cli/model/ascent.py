@@ -112,7 +112,33 @@ class _Phase:
 
 def release(ms: Mission) -> tuple[float, F]:
     """Hold-down release time (sea-level thrust first exceeds the weight) and the state of
-    the pad then (at rest on the rotating Earth)."""
+    the pad then (at rest on the rotating Earth).
+
+    Parameters
+    ----------
+    ms : Mission
+        The mission (:func:`~launcher_cli.model.flight_model.build_mission`): the thrust
+        schedule, the mass tables and the pad's state at t = 0 (ECI position ``r0`` [m],
+        inertial velocity ``v0`` [m/s], attitude ``q0`` [1]).
+
+    Returns
+    -------
+    t_rel : float
+        Release time [s], flight time from stage-1 ignition: the first of
+        ``RELEASE_SEARCH_N`` times evenly over [0, min(``RELEASE_SEARCH_S``, stage-1
+        burn-out)] at which the sea-level thrust ``T_vac - p_0 A_e`` [N] exceeds the weight
+        ``m g0`` [N].
+    y0 : ndarray
+        The state at release, shape (15,): ECI position [m], inertial velocity [m/s],
+        attitude quaternion (body to ECI, scalar first) [1], body rates [rad/s] (the
+        Earth's rotation seen in body axes) and the pitch and yaw fin deflections [rad]
+        (zero); the layout of :mod:`launcher_cli.physics.flight.reference`.
+
+    Raises
+    ------
+    AnalysisError
+        When the thrust never exceeds the weight within the search window.
+    """
     for tt in np.linspace(0.0, min(RELEASE_SEARCH_S, ms.t_bo1), RELEASE_SEARCH_N):
         tv, ae = ms.thrust(float(tt))
         m_now = props_from_tables(ms.tables, float(tt))[0]
@@ -323,7 +349,53 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
     Python right-hand side instead of the compiled one (same physics; slow).
     ``integrator``: "compiled" (DOP853 in compiled code, :mod:`physics.flight.integrator`)
     or "scipy" (``solve_ivp``, the reference); ``method`` other than "DOP853" (an RK45,
-    LSODA, ... name or an ``OdeSolver`` class) always goes to scipy."""
+    LSODA, ... name or an ``OdeSolver`` class) always goes to scipy.
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config with its source locations (``mission``, ``vehicle`` and
+        ``analyses.trajectory``; the locations name a bad key in the message).
+    progress : callable, optional
+        ``progress(done, total, message)``, called after each of the four phases (stage 1,
+        pitch programme, coast, end).
+    rtol : float, optional
+        Relative tolerance [1] of the integration; None: ``analyses.trajectory.rtol``.  The
+        shooting runs of the pitch rate use ``analyses.trajectory.shooting_rtol``.
+    method : str or scipy.integrate.OdeSolver, default "DOP853"
+        The integration method; anything but "DOP853" is flown by ``solve_ivp``.
+    stop_at_last_burnout : bool, default False
+        Stop at the last solid burn-out (no coast, no circularisation); the events are then
+        in schedule order.
+    atol : float or ndarray, optional
+        Absolute tolerance, in the state's units (a scalar or one per state, shape (15,));
+        None: ``rtol`` times :data:`~launcher_cli.model.flight_model.ATOL_SCALE`.
+    reference : bool, default False
+        Fly the readable Python right-hand side instead of the compiled one.
+    integrator : {"compiled", "scipy"}, default "compiled"
+        The integration loop for the compiled right-hand side.
+
+    Returns
+    -------
+    TrajectoryResult
+        The flown segments, the events (name, flight time [s]) in time order, the pitch
+        programme's rate [deg/s], the orbit reached and the target (altitudes [m],
+        inclination [rad], semi-major axis [m], eccentricity [1]), the mission, the count of
+        right-hand-side evaluations, notes, and the flexible stage-1 run (or None).
+
+    Raises
+    ------
+    ConfigError
+        When the config has no vehicle or no solid stage, the pitch kick does not start
+        before stage-1 burn-out, or the grid fins fly without a gain schedule or with
+        non-zero integral gains.
+    ValueError
+        When ``integrator`` is neither "compiled" nor "scipy".
+    AnalysisError
+        When the flight fails: no lift-off, no pitch rate in the bounds reaching the target
+        apogee, an integrator failure, a ground impact, or the flexible model asked for with
+        ``reference=True``.
+    """
     cfg = loaded.config
     require_vehicle(cfg, loaded.path, "trajectory")
     st = cfg.analyses.trajectory

@@ -138,7 +138,21 @@ def _outputs(fm: Model, ts: F, ys: F) -> dict[str, F]:
 
 
 def history(res: TrajectoryResult, dt: float) -> TrajectoryHistory:
-    """The time history sampled at ``dt`` or finer (:class:`TrajectoryHistory`)."""
+    """The time history sampled at ``dt`` or finer (:class:`TrajectoryHistory`).
+
+    Parameters
+    ----------
+    res : TrajectoryResult
+        The flown ascent (:func:`launcher_cli.model.ascent.fly`).
+    dt : float
+        Largest sample interval [s]; each segment is sampled evenly at ``dt`` or finer, its
+        ends included.
+
+    Returns
+    -------
+    TrajectoryHistory
+        One array per ``/trajectory`` dataset, units in :data:`HISTORY_UNITS`.
+    """
     ts, ys, models = _samples(res, dt)
     parts = [_outputs(fm, ts[sl], ys[sl]) for fm, sl in models]
     o = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -168,7 +182,33 @@ def _ascent_outputs(ms: Mission, ts: F, ys: F) -> dict[str, F]:
 def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
                       times: list[float] | None = None) -> dict[str, F]:
     """Frozen-time quantities for the pitch-plane linear model at the requested times
-    (default: every flight_condition_interval_s to stage-1 burn-out and at max qbar)."""
+    (default: every flight_condition_interval_s to stage-1 burn-out and at max qbar).
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config (``analyses.trajectory.flight_condition_times_s`` and
+        ``flight_condition_interval_s`` [s]).
+    res : TrajectoryResult
+        The flown ascent.
+    times : list of float, optional
+        Flight times [s], each clipped to [0, min(end of the flight, last solid burn-out)];
+        None: ``flight_condition_times_s`` when given, else every
+        ``flight_condition_interval_s`` from 0 to stage-1 burn-out and the time of maximum
+        dynamic pressure (on 0.5 s samples).
+
+    Returns
+    -------
+    dict of str to ndarray
+        One value per time: ``time`` [s], ``velocity`` (air-relative speed) [m/s],
+        ``dynamic_pressure`` [Pa], ``mach`` [1], ``mass`` [kg], ``cg`` (station) [m],
+        ``pitch_inertia`` [kg m^2], ``thrust`` [N], ``mu_alpha`` (aerodynamic moment per
+        angle of attack over pitch inertia, ``qbar S C_N_alpha (x_cg - x_cp) / I``)
+        [1/s^2], ``mu_c_fins`` (fin pitch moment per rad of deflection over inertia)
+        [1/s^2], ``mu_c_jets`` (the jets' pitch moment over inertia) [rad/s^2],
+        ``altitude`` [m], and ``propellant/<tank>`` (each upper-module tank's liquid mass as
+        loaded) [kg].
+    """
     cfg = loaded.config
     ms = res.mission
     v = ms.vehicle

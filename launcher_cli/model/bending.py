@@ -43,18 +43,45 @@ class ModeSlice:
 
     @property
     def omega(self) -> F:
+        """Circular frequencies [rad/s] of the modes, shape (n_modes,)."""
         return 2 * np.pi * self.frequency_hz
 
 
 @dataclass(frozen=True)
 class ModesResult:
+    """The modes at every requested time (:func:`compute_modes`).
+
+    Attributes
+    ----------
+    slices : list of ModeSlice
+        One per flight time, in the order asked.
+    station_x : dict of str to float
+        The named sensor and effector stations [m] (:func:`station_table`).
+    theory : str
+        The beam theory (``"euler-bernoulli"`` or ``"timoshenko"``).
+    """
+
     slices: list[ModeSlice]
+
     station_x: dict[str, float]       # name -> station [m]
     theory: str
 
 
 def station_table(v: Vehicle) -> dict[str, float]:
-    """Sensor and actuator stations [m] named in the vehicle config."""
+    """Sensor and actuator stations [m] named in the vehicle config.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (``sensors`` and ``effectors``).
+
+    Returns
+    -------
+    dict of str to float
+        Station [m] (from the nose, positive aft) of each configured unit, by name:
+        ``imu``, ``imu_blend``, ``rate_gyro``, ``rate_gyro_blend``, ``grid_fins``,
+        ``lateral_jets``.
+    """
     out = {}
     for key in ("imu", "rate_gyro"):
         s = getattr(v.sensors, key)
@@ -122,7 +149,41 @@ def modes_check(n_modes: int, n_nodes: int, t: float, element_length: float) -> 
 def compute_modes(v: Vehicle, times: list[float], n_modes: int = 4,
                   element_length: float = 0.15, theory: str = "euler-bernoulli",
                   progress: Progress | None = None) -> ModesResult:
-    """Bending modes at each flight time [s]; all slices share the lift-off mesh nodes."""
+    """Bending modes at each flight time [s]; all slices share the lift-off mesh nodes.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (structure tables, propellant, point masses, stage times).
+    times : list of float
+        Flight times [s] of the slices.
+    n_modes : int, default 4
+        Number of elastic modes per slice.
+    element_length : float, default 0.15
+        Beam element length [m] of the lift-off mesh.
+    theory : {"euler-bernoulli", "timoshenko"}, default "euler-bernoulli"
+        Beam theory; Timoshenko needs ``shear_stiffness_N`` in every structure table.
+    progress : callable, optional
+        ``progress(done, total, message)``, called after each slice.
+
+    Returns
+    -------
+    ModesResult
+        One :class:`ModeSlice` per time (frequencies [Hz], shapes [1] and slopes [1/m] at
+        the mesh nodes [m] and at the named stations, generalized masses [kg]), the
+        stations [m] of :func:`station_table` and the theory.
+
+    Raises
+    ------
+    ConfigError
+        When the mesh would exceed ``MAX_ELEMENTS`` elements or has fewer degrees of freedom
+        than ``n_modes`` needs (:func:`mesh_check`, :func:`modes_check`).
+    ValueError
+        When no part of the vehicle is attached at a time
+        (:func:`launcher_cli.model.mass.beam_at`).
+    AnalysisError
+        When Timoshenko theory lacks a shear stiffness or the eigen-solution fails.
+    """
     timo = theory == "timoshenko"
     stations = station_table(v)
     sx = np.array(list(stations.values()), dtype=float)

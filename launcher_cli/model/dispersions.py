@@ -42,7 +42,25 @@ F = NDArray[np.float64]
 
 def correlation_matrix(keys: list[str], correlations: Sequence[Any] = ()) -> F:
     """The correlation matrix (len(keys), len(keys)) of the standard normals behind the
-    dispersions ``keys``, from ``{a, b, rho}`` entries (the schema checks it)."""
+    dispersions ``keys``, from ``{a, b, rho}`` entries (the schema checks it).
+
+    Parameters
+    ----------
+    keys : list of str
+        The dispersion keys, in the order of the matrix's rows.
+    correlations : sequence of Correlation, default ()
+        Entries with ``a``, ``b`` (keys of ``keys``) and their correlation ``rho`` [1].
+
+    Returns
+    -------
+    ndarray
+        The symmetric correlation matrix [1], ones on the diagonal.
+
+    Raises
+    ------
+    KeyError
+        When an entry names a key not in ``keys`` (the schema refuses such a config first).
+    """
     m = np.eye(len(keys))
     idx = {k: i for i, k in enumerate(keys)}
     for c in correlations:
@@ -60,7 +78,28 @@ def dispersion_sample(dispersions: dict[str, Any], seed: int, index: int,
     the mission's dispersions beside the vehicle's), one
     standard normal per dispersion in the config's order, correlated through the Cholesky
     factor of ``correlations``, then each mapped to its own distribution (normal, uniform,
-    truncated normal: :func:`launcher_cli.physics.statistics.from_standard_normal`)."""
+    truncated normal: :func:`launcher_cli.physics.statistics.from_standard_normal`).
+
+    Parameters
+    ----------
+    dispersions : dict of str to Dispersion
+        The dispersions by key (``kind``, ``sigma_fraction`` or ``range_fraction`` [1],
+        ``truncation_sigmas`` [1]); a ``search`` dispersion is drawn as a uniform.
+    seed : int
+        The set's seed.
+    index : int
+        The draw's index in the set (0, 1, ...).
+    correlations : sequence of Correlation, default ()
+        Correlations [1] of the standard normals (:func:`correlation_matrix`).
+    stream : int, optional
+        An independent stream of the same draw; None: the main stream.
+
+    Returns
+    -------
+    dict of str to float
+        Each dispersion's draw ``d``, a fraction [1] of its parameter's nominal value.
+
+    """
     keys = list(dispersions)
     key = (index,) if stream is None else (index, stream)
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
@@ -79,7 +118,22 @@ def dispersion_sample(dispersions: dict[str, Any], seed: int, index: int,
 def vertex_half_width(d: Any, normal_vertex_sigmas: float) -> float:
     """The vertex of one dispersion (a fraction): a uniform's range; a normal's
     ``normal_vertex_sigmas`` sigma; a truncated normal's the same, but never beyond its
-    truncation (its support ends there)."""
+    truncation (its support ends there).
+
+    Parameters
+    ----------
+    d : Dispersion
+        The dispersion (``kind``, ``sigma_fraction`` or ``range_fraction`` [1],
+        ``truncation_sigmas`` [1]).
+    normal_vertex_sigmas : float
+        Where a normal's vertex lies, in standard deviations [1].
+
+    Returns
+    -------
+    float
+        The half-width of the box in this dispersion, a fraction [1] (0 when its spread is
+        not given).
+    """
     if d.kind in ("uniform", "search"):
         return float(d.range_fraction or 0.0)
     k = float(normal_vertex_sigmas)
@@ -91,14 +145,53 @@ def vertex_half_width(d: Any, normal_vertex_sigmas: float) -> float:
 def dispersion_draws(dispersions: dict[str, Any], n: int, seed: int,
                      correlations: Sequence[Any] = ()) -> list[dict[str, float]]:
     """``n`` seeded draws (fractions) from ``vehicle.dispersions``
-    (:func:`dispersion_sample` for 0..n-1; ``margins`` and ``sdre-fos-sim``)."""
+    (:func:`dispersion_sample` for 0..n-1; ``margins`` and ``sdre-fos-sim``).
+
+    Parameters
+    ----------
+    dispersions : dict of str to Dispersion
+        The dispersions by key.
+    n : int
+        Number of draws.
+    seed : int
+        The set's seed.
+    correlations : sequence of Correlation, default ()
+        Correlations [1] of the standard normals.
+
+    Returns
+    -------
+    list of dict of str to float
+        Draw 0..n-1, each dispersion a fraction [1].
+    """
     return [dispersion_sample(dispersions, seed, i, correlations) for i in range(n)]
 
 
 def sample_matrix(dispersions: dict[str, Any], correlations: Any, n: int, seed: int,
                   stream: int | None) -> tuple[list[str], np.ndarray]:
     """The dispersion names and the (n, len(names)) matrix of samples 0..n-1
-    (:func:`dispersion_sample` with ``stream``), for a campaign plan."""
+    (:func:`dispersion_sample` with ``stream``), for a campaign plan.
+
+    Parameters
+    ----------
+    dispersions : dict of str to Dispersion
+        The dispersions by key.
+    correlations : sequence of Correlation
+        Correlations [1] of the standard normals (empty: independent).
+    n : int
+        Number of samples.
+    seed : int
+        The set's seed.
+    stream : int or None
+        The stream of :func:`dispersion_sample` (None: the main stream).
+
+    Returns
+    -------
+    names : list of str
+        The dispersion keys, in the order of ``dispersions``.
+    samples : ndarray
+        Sample ``i``'s fraction [1] of dispersion ``names[j]`` at ``[i, j]``, shape
+        (n, len(names)).
+    """
     names = list(dispersions)
     rows = [dispersion_sample(dispersions, seed, i, correlations, stream) for i in range(n)]
     return names, np.array([[r[k] for k in names] for r in rows]).reshape(n, len(names))
@@ -109,7 +202,21 @@ def expand_members(dispersions: dict[str, Any], members: dict[str, list[str]]
     """``dispersions`` with each family (:data:`FAMILIES`) replaced, in place, by one
     dispersion per member of ``members[family]`` (e.g. ``sensor_slope[imu.blend,bending_1]``)
     with the family's distribution; a member given in ``dispersions`` itself keeps its own.
-    A family without members is dropped; a member key without its family stays as given."""
+    A family without members is dropped; a member key without its family stays as given.
+
+    Parameters
+    ----------
+    dispersions : dict of str to Dispersion
+        The dispersions by key, families (:data:`FAMILIES`) among them.
+    members : dict of str to list of str
+        The member keys of each family (e.g.
+        :func:`launcher_cli.model.flight_point.dispersion_members`).
+
+    Returns
+    -------
+    dict of str to Dispersion
+        The dispersions with the families expanded, in the order of ``dispersions``.
+    """
     out: dict[str, Any] = {}
     for k, d in dispersions.items():
         if k in FAMILIES:
@@ -123,7 +230,20 @@ def expand_members(dispersions: dict[str, Any], members: dict[str, list[str]]
 def scan_points(d: Any, normal_vertex_sigmas: float = 3.0) -> F:
     """The values (fractions) a verdict judges of one dispersion: a ``search`` dispersion's
     ``search_points`` values evenly over ``[-range, +range]`` (ends included; an odd count
-    includes 0); any other kind's two vertices ``-h, +h`` (:func:`vertex_half_width`)."""
+    includes 0); any other kind's two vertices ``-h, +h`` (:func:`vertex_half_width`).
+
+    Parameters
+    ----------
+    d : Dispersion
+        The dispersion.
+    normal_vertex_sigmas : float, default 3.0
+        Where a normal's vertex lies, in standard deviations [1].
+
+    Returns
+    -------
+    ndarray
+        The values, fractions [1], in increasing order.
+    """
     if d.kind == "search":
         r = float(d.range_fraction or 0.0)
         return np.linspace(-r, r, int(d.search_points))
@@ -139,7 +259,31 @@ def vertex_set(dispersions: dict[str, Any], normal_vertex_sigmas: float = 3.0,
     dispersions named in ``corners`` (``"corner+-+"``, signs in the order given).  The
     nominal case is not included; cases equal to an earlier one are dropped (a zero-width
     dispersion).  ``corners`` must name dispersions of ``dispersions``, at most
-    ``max_corner_keys`` of them (2^m cases)."""
+    ``max_corner_keys`` of them (2^m cases).
+
+    Parameters
+    ----------
+    dispersions : dict of str to Dispersion
+        The dispersions by key (families already expanded).
+    normal_vertex_sigmas : float, default 3.0
+        Where a normal's vertex lies, in standard deviations [1].
+    corners : sequence of str, default ()
+        The keys whose corners are all taken, in the order of the names' signs.
+    max_corner_keys : int, default 10
+        Largest number of keys ``corners`` may name.
+
+    Returns
+    -------
+    list of (str, dict of str to float)
+        Each case's name and the fraction [1] of each dispersion it moves (the others
+        nominal, 0).
+
+    Raises
+    ------
+    ValueError
+        When ``corners`` names a key that is not in ``dispersions`` or more than
+        ``max_corner_keys`` keys.
+    """
     bad = [k for k in corners if k not in dispersions]
     if bad:
         raise ValueError(f"corner dispersions {', '.join(bad)} are not dispersions here")

@@ -61,6 +61,24 @@ ATOL_SCALE = np.array([1e3] * 3 + [1.0] * 3 + [1e-2] * 4 + [1e-2] * 3 + [1e-2] *
 
 @dataclass
 class Segment:
+    """One integrated span of the flight with its dense output.
+
+    Attributes
+    ----------
+    name : str
+        What the span is (``"12.0-30.5 s"``, ``"coast"``, ``"upper-module burn"``).
+    t : ndarray
+        The integrator's time steps [s], shape (n,).
+    y : ndarray
+        The states at ``t``, shape (n, 15) (the layout of
+        :mod:`launcher_cli.physics.flight.reference`: ECI position [m], inertial velocity
+        [m/s], quaternion [1], body rates [rad/s], fin deflections [rad]).
+    sol : callable
+        The dense output: the state (15,) at a time [s] within the span.
+    model : FlightModel or CompiledFlight, optional
+        The flight model the span was flown with.
+    """
+
     name: str
     t: F
     y: F
@@ -68,7 +86,18 @@ class Segment:
     model: Model | None = None
 
     def until(self, t_end: float) -> Segment:
-        """This segment cut at ``t_end`` (its dense output kept)."""
+        """This segment cut at ``t_end`` (its dense output kept).
+
+        Parameters
+        ----------
+        t_end : float
+            The new end [s], within the span.
+
+        Returns
+        -------
+        Segment
+            The steps before ``t_end`` and the state at ``t_end`` from the dense output.
+        """
         keep = self.t < t_end
         y_end = np.asarray(self.sol(t_end))  # type: ignore[operator]
         return Segment(self.name, np.append(self.t[keep], t_end),
@@ -77,6 +106,32 @@ class Segment:
 
 @dataclass
 class TrajectoryResult:
+    """A flown ascent (:func:`launcher_cli.model.ascent.fly`).
+
+    Attributes
+    ----------
+    segments : list of Segment
+        The flown spans in time order, from release.
+    events : list of (str, float)
+        Each event's name and flight time [s].
+    pitch_rate_deg_s : float
+        The pitch programme's rate [deg/s].
+    orbit : dict of str to float
+        The orbit at the end: ``perigee_altitude_m``, ``apogee_altitude_m``,
+        ``semi_major_axis_m`` [m], ``inclination_rad`` [rad], ``eccentricity`` [1].
+    target : dict of str to float
+        The target orbit: ``perigee_altitude_m``, ``apogee_altitude_m`` [m],
+        ``inclination_rad`` [rad].
+    mission : Mission
+        The mission flown.
+    rhs_evaluations : int
+        Right-hand-side evaluations of the whole flight, the shooting runs included.
+    notes : list of str
+        What the flight decided (the pitch rate solved, the burn's cut-off, ...).
+    flex : FlexRun or None
+        The flexible stage-1 run (:mod:`launcher_cli.model.flexible`), or None.
+    """
+
     segments: list[Segment]
     events: list[tuple[str, float]]
     pitch_rate_deg_s: float
@@ -88,7 +143,24 @@ class TrajectoryResult:
     flex: Any = None             # model.flexible.FlexRun of a flexible stage 1, else None
 
     def state_at(self, t: float) -> F:
-        """The state at t; before release (hold-down) the state at release."""
+        """The state at t; before release (hold-down) the state at release.
+
+        Parameters
+        ----------
+        t : float
+            Flight time [s].
+
+        Returns
+        -------
+        ndarray
+            The state (15,): ECI position [m], inertial velocity [m/s], quaternion [1],
+            body rates [rad/s], fin deflections [rad].
+
+        Raises
+        ------
+        ValueError
+            When ``t`` is after the end of the flight.
+        """
         if t < self.segments[0].t[0]:
             return np.asarray(self.segments[0].y[0])
         for s in self.segments:
@@ -98,11 +170,50 @@ class TrajectoryResult:
 
     @property
     def t_end(self) -> float:
+        """The end of the flight [s]."""
         return float(self.segments[-1].t[-1])
 
 
 @dataclass
 class Mission:
+    """The ascent's inputs built from the config (:func:`build_mission`).
+
+    Attributes
+    ----------
+    cfg : Config
+        The config.
+    vehicle : Vehicle
+        Its vehicle.
+    r0, v0 : ndarray
+        ECI position [m] and inertial velocity [m/s] of the pad at t = 0, shape (3,).
+    q0 : ndarray
+        Attitude at t = 0 (body to ECI, scalar first) [1], shape (4,): body x up, body y
+        the launch-plane normal.
+    y_plane : ndarray
+        The launch-plane normal (body y at lift-off), ECI unit vector [1], shape (3,).
+    breakpoints : list of (float, str)
+        Scheduled events (flight time [s], name) in time order: ignitions, pitch kick,
+        burn-outs, separations, fairing jettison.
+    t_bo1, t_last : float
+        Stage-1 and last solid-stage burn-out [s].
+    diam : list of (float, float, float)
+        :func:`~launcher_cli.model.mass_tables.part_diameters` of the vehicle [m].
+    thrust : callable
+        ``thrust(t)``: vacuum thrust [N] and nozzle exit area [m^2] at flight time t [s].
+    aero : callable or None
+        :func:`~launcher_cli.model.vehicle.aero_of` of the vehicle.
+    tables : list of (float, float, ndarray, ndarray)
+        :func:`~launcher_cli.model.mass_tables.solid_tables` of the solid phases.
+    thrust_table : list
+        :func:`~launcher_cli.model.mass_tables.thrust_table` of ``thrust``.
+    aero_table : tuple of ndarray, optional
+        Mach [1], ``C_A`` [1], ``C_N_alpha`` [1/rad], centre-of-pressure station [m].
+    wind_table : tuple of ndarray, optional
+        Altitude [m], east and north wind [m/s].
+    fin_gains : tuple of ndarray, optional
+        The fin loop's gain schedule: time [s], ``K_a`` [rad/rad], ``K_r`` [s].
+    """
+
     cfg: Config
     vehicle: Vehicle
     r0: F
@@ -123,6 +234,30 @@ class Mission:
 
 
 def build_mission(cfg: Config, where: Callable[..., str]) -> Mission:
+    """The mission of a config: launch state, event schedule, mass, thrust, aerodynamic
+    and wind tables, and the fin gains.
+
+    Parameters
+    ----------
+    cfg : Config
+        The config (``vehicle``, ``mission.launch_site`` with its latitude, longitude and
+        azimuth [deg] and altitude [m], ``mission.guidance`` [s, deg],
+        ``mission.atmosphere.wind``).
+    where : callable
+        ``where(*key_path)``: the config location (``"file, line N"``) of a key, for the
+        messages.
+
+    Returns
+    -------
+    Mission
+        The ascent's inputs, SI.
+
+    Raises
+    ------
+    ConfigError
+        When the vehicle has no solid stage, the pitch kick does not start before stage-1
+        burn-out, or the grid fins lack a gain schedule or have non-zero integral gains.
+    """
     v = cfg.vehicle
     if v is None or not v.stages:
         raise ConfigError(f"{where()}: vehicle.stages: 'lvdyn trajectory' needs a vehicle "
@@ -209,7 +344,28 @@ def _control(ms: Mission, fins_on: bool) -> dict[str, object]:
 
 
 def reference_model(ms: Mission, command, tables, thrust, fins: bool = True) -> FlightModel:
-    """The reference flight model (Python callables; :func:`physics.flight.reference.rhs`)."""
+    """The reference flight model (Python callables; :func:`physics.flight.reference.rhs`).
+
+    Parameters
+    ----------
+    ms : Mission
+        The mission (aerodynamics, wind, effectors, attitude control, fin gains).
+    command : callable
+        ``command(t, r, v)``: the commanded frame ``C_ci`` (3, 3) at flight time ``t`` [s],
+        ECI position ``r`` [m] and velocity ``v`` [m/s] (a guidance law's ``command``).
+    tables : list of (float, float, ndarray, ndarray)
+        Mass tables per phase [a, b) [s]: node times [s] (n,) and rows (n, 4) of mass
+        [kg], CG station [m], roll and pitch inertia [kg m^2].
+    thrust : callable
+        ``thrust(t)``: vacuum thrust [N] and nozzle exit area [m^2] at ``t`` [s].
+    fins : bool, default True
+        Whether the grid fins are active (False: the jets alone control).
+
+    Returns
+    -------
+    FlightModel
+        The model :func:`launcher_cli.physics.flight.reference.rhs` flies.
+    """
     wind = ms.wind_table
     wind_fn = None
     if wind is not None:
@@ -225,7 +381,26 @@ def reference_model(ms: Mission, command, tables, thrust, fins: bool = True) -> 
 
 def compiled_model(ms: Mission, law: GuidanceLaw, tables, thrust: ThrustTableRows,
                     fins: bool = True) -> CompiledFlight:
-    """The same model pre-sampled for the compiled right-hand side."""
+    """The same model pre-sampled for the compiled right-hand side.
+
+    Parameters
+    ----------
+    ms : Mission
+        The mission (aerodynamic and wind tables, effectors, attitude control, fin gains).
+    law : GuidanceLaw
+        The guidance law (its ``packed()`` parameters).
+    tables : list of (float, float, ndarray, ndarray)
+        Mass tables per phase [a, b) [s], as in :func:`reference_model`.
+    thrust : list
+        Thrust node tables (:func:`~launcher_cli.model.mass_tables.thrust_table`).
+    fins : bool, default True
+        Whether the grid fins are active.
+
+    Returns
+    -------
+    CompiledFlight
+        The compiled model.
+    """
     return compile_flight(tables, thrust, ms.aero_table, ms.wind_table, law.packed(),
                           **_control(ms, fins))  # type: ignore[arg-type]
 
@@ -258,12 +433,66 @@ class Flight:
     counter: _Counter = field(default_factory=_Counter)
 
     def model(self, law: GuidanceLaw, tables, thrust: ThrustSchedule, fins: bool = True) -> Model:
+        """The flight model of a phase, reference or compiled as :attr:`reference` says.
+
+        Parameters
+        ----------
+        law : GuidanceLaw
+            The phase's guidance law.
+        tables : list of (float, float, ndarray, ndarray)
+            Mass tables per phase [a, b) [s], as in :func:`reference_model`.
+        thrust : ThrustSchedule
+            The phase's thrust (vacuum thrust [N], exit area [m^2] versus time [s]).
+        fins : bool, default True
+            Whether the grid fins are active.
+
+        Returns
+        -------
+        FlightModel or CompiledFlight
+            The model.
+        """
         if self.reference:
             return reference_model(self.ms, law.command, tables, thrust.of, fins)
         return compiled_model(self.ms, law, tables, thrust.table, fins)
 
     def integrate(self, fm: Model, t0: float, t1: float, y0: F, max_step: float | None = None,
                   events=None, rtol: float | None = None, dense: bool = True):
+        """Integrate one span with this flight's settings (the compiled DOP853 or
+        ``solve_ivp``), counting the right-hand-side evaluations.
+
+        Parameters
+        ----------
+        fm : FlightModel or CompiledFlight
+            The flight model.
+        t0, t1 : float
+            Start and end of the span [s].
+        y0 : ndarray
+            The state at ``t0``, shape (15,).
+        max_step : float, optional
+            Largest step [s]; None: :attr:`max_step`.
+        events : list of callable, optional
+            Terminal events (:func:`terminal`); the compiled integrator takes one.
+        rtol : float, optional
+            Relative tolerance [1]; None: :attr:`rtol`.
+        dense : bool, default True
+            Keep the dense output.
+
+        Returns
+        -------
+        sol : object
+            The integrator's solution (``t`` [s], ``sol``, ``t_events`` [s], ``nfev``,
+            ...).
+        y : ndarray
+            The states at ``sol.t``, shape (15, n), quaternions renormalised.
+
+        Raises
+        ------
+        ValueError
+            When the compiled integrator is given more than one event.
+        AnalysisError
+            When the integrator fails or the vehicle hits the ground
+            (``GROUND_MARGIN_M`` below the ellipsoid).
+        """
         return _integrate(fm, t0, t1, y0, self.rtol if rtol is None else rtol, self.atol,
                           self.max_step if max_step is None else max_step, self.counter,
                           events, self.method, dense, self.integrator)
@@ -331,7 +560,27 @@ def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
 
 def terminal(fn, kind: int, direction: int = -1, **par):
     """A terminal event: ``fn`` for scipy, ``kind`` (and ``par``: ``normal``, ``cutoff``)
-    for the compiled integrator (the same function, :mod:`physics.flight.integrator`)."""
+    for the compiled integrator (the same function, :mod:`physics.flight.integrator`).
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(t, y)``: zero at the event (flight time ``t`` [s], state ``y``).
+    kind : int
+        The compiled integrator's event (``EVENT_APOGEE``, ``EVENT_CIRCULAR``).
+    direction : int, default -1
+        scipy's event direction (-1: ``fn`` falling through zero; the compiled integrator
+        always takes -1).
+    **par
+        ``normal``: the target-plane normal, ECI unit vector [1] (3,); ``cutoff``: the
+        ``v_go`` cut-off [m/s].
+
+    Returns
+    -------
+    callable
+        ``fn`` itself, with ``terminal``, ``direction``, ``kind`` and ``par`` set as
+        attributes.
+    """
     fn.terminal = True
     fn.direction = direction
     fn.kind = kind

@@ -94,7 +94,39 @@ def assemble(conditions: Conditions, *, thrust: float, body: Body, aero: Aerodyn
              effector: Effector, sensors: Sensors, pendulums: tuple[Pendulum, ...] = (),
              modes: tuple[Mode, ...] = (), phase: str = "", **more: Any) -> FlightPoint:
     """The physics layer's flight point from the named records (``more``: further
-    :class:`FlightPoint` fields, e.g. the sensor units and the model-term switches)."""
+    :class:`FlightPoint` fields, e.g. the sensor units and the model-term switches).
+
+    Parameters
+    ----------
+    conditions : Conditions
+        Flight time [s], air-relative speed [m/s], dynamic pressure [Pa] and Mach [1].
+    thrust : float
+        Thrust [N].
+    body : Body
+        Mass [kg], CG station [m] and pitch inertia [kg m^2] of the whole vehicle and of the
+        non-sloshing body.
+    aero : Aerodynamics
+        Axial force [N], normal-force slope [N/rad] and centre-of-pressure station [m].
+    effector : Effector
+        The effector (station [m], force [N/rad] or [N]) and its actuator ([rad/s], [1],
+        [s]).
+    sensors : Sensors
+        IMU and rate-gyro stations [m] and bandwidths [rad/s].
+    pendulums : tuple of Pendulum, default ()
+        The slosh pendulums (mass [kg], length [m], hinge station [m], damping ratio [1]).
+    modes : tuple of Mode, default ()
+        The bending modes (:func:`modes_at`).
+    phase : str, default ""
+        The flight phase (``"fins"``, ``"jets"``, ``"upper_module"``).
+    **more
+        Further :class:`~launcher_cli.physics.pitch_loop.FlightPoint` fields, in their own
+        units.
+
+    Returns
+    -------
+    FlightPoint
+        The physics layer's flight point, SI.
+    """
     c = conditions
     return FlightPoint(**more,
         time=c.time, velocity=c.velocity, dynamic_pressure=c.dynamic_pressure, mach=c.mach,
@@ -118,7 +150,33 @@ def modes_at(slice_, *, effector: float, cp: float, imu: Sequence[tuple[float, f
     """Mode data from a ModeSlice at the effector, the centre of pressure, each sensor unit
     (``imu``, ``gyro``: ``(station, weight)`` per unit, in the order of the flight point's
     unit names), the nozzle and each pendulum hinge (stations [m]; held at the beam's ends
-    beyond them)."""
+    beyond them).
+
+    Parameters
+    ----------
+    slice_ : ModeSlice
+        The modes at the flight point's time
+        (:func:`~launcher_cli.model.bending.compute_modes`).
+    effector : float
+        Effector station [m].
+    cp : float
+        Centre-of-pressure station [m].
+    imu, gyro : sequence of (float, float)
+        Station [m] and blending weight [1] of each IMU and rate-gyro unit.
+    zeta : float
+        Structural damping ratio [1] of every mode.
+    nozzle : float, optional
+        Station [m] where the thrust acts; None: no nozzle data (its displacement and slope
+        are 0).
+    hinges : sequence of float, default ()
+        Hinge station [m] of each pendulum.
+
+    Returns
+    -------
+    tuple of Mode
+        One per mode (``bending_1``, ...): circular frequency [rad/s], damping ratio [1],
+        generalized mass [kg], displacements [1] and slopes [1/m] at those stations.
+    """
     vec = np.empty((2 * len(slice_.nodes), len(slice_.frequency_hz)))
     vec[0::2, :], vec[1::2, :] = slice_.shape.T, slice_.slope.T
     xn = nozzle if nozzle is not None else effector
@@ -147,7 +205,20 @@ def sensor_units(v: Vehicle, t: float) -> dict[str, list[tuple[str, float, float
     [1]), ...], "gyro": [...]}``.  A unit is named by its config key (``imu``,
     ``imu.blend``, ``rate_gyro``, ``rate_gyro.blend``); a unit at the station of one
     already named is that unit (one instrument, one slope error, in both channels).  A
-    missing sensor is stood in for by the other, with its blend."""
+    missing sensor is stood in for by the other, with its blend.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (``sensors``, with at least one of ``imu`` and ``rate_gyro``).
+    t : float
+        Flight time [s] (the blend weights are interpolated in time).
+
+    Returns
+    -------
+    dict of str to list of (str, float, float)
+        For ``"imu"`` and ``"gyro"``: each unit's name, station [m] and weight [1].
+    """
     imu = v.sensors.imu or v.sensors.rate_gyro
     gyro = v.sensors.rate_gyro or v.sensors.imu
     key_imu = "imu" if v.sensors.imu is not None else "rate_gyro"
@@ -169,7 +240,20 @@ def dispersion_members(v: Vehicle, n_modes: int) -> dict[str, list[str]]:
     """The members of each dispersion family for the vehicle with ``n_modes`` bending modes:
     the names :func:`launcher_cli.physics.pitch_loop.disperse` reads
     (:func:`~launcher_cli.physics.pitch_loop.unit_key` of each distinct sensor unit and
-    mode, :func:`~launcher_cli.physics.pitch_loop.effector_key` of each mode)."""
+    mode, :func:`~launcher_cli.physics.pitch_loop.effector_key` of each mode).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (its sensor units).
+    n_modes : int
+        Number of bending modes.
+
+    Returns
+    -------
+    dict of str to list of str
+        The member keys of ``sensor_slope`` and of ``effector_displacement``.
+    """
     units = list(dict.fromkeys(u for rows in sensor_units(v, 0.0).values() for u, _, _ in rows))
     modes = [f"bending_{j + 1}" for j in range(n_modes)]
     return {"sensor_slope": [unit_key(u, m) for m in modes for u in units],
@@ -179,13 +263,39 @@ def dispersion_members(v: Vehicle, n_modes: int) -> dict[str, list[str]]:
 def vehicle_dispersions(v: Vehicle, n_modes: int) -> dict[str, Any]:
     """``vehicle.dispersions`` with its families expanded for ``n_modes`` modes
     (:func:`launcher_cli.model.dispersions.expand_members`): what vertices and Monte Carlo
-    draw from."""
+    draw from.
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (``dispersions``, sensors).
+    n_modes : int
+        Number of bending modes.
+
+    Returns
+    -------
+    dict of str to Dispersion
+        The dispersions, fractions [1] of their nominal values, families expanded.
+    """
     return expand_members(v.dispersions, dispersion_members(v, n_modes))
 
 
 def anti_alias_cutoff(sensor, sample_rate_hz: float) -> float | None:
     """A sensor's anti-alias cut-off [rad/s]: ``anti_alias_hz`` (``"auto"``: a quarter of
-    the flight computer's sample rate; 0 or None: no filter)."""
+    the flight computer's sample rate; 0 or None: no filter).
+
+    Parameters
+    ----------
+    sensor : Sensor
+        The sensor config (``anti_alias_hz`` [Hz], ``"auto"``, 0 or None).
+    sample_rate_hz : float
+        The flight computer's sample rate [Hz].
+
+    Returns
+    -------
+    float or None
+        The cut-off [rad/s], or None without a filter.
+    """
     f = sensor.anti_alias_hz
     if f == "auto":
         f = sample_rate_hz / 4.0
@@ -195,7 +305,41 @@ def anti_alias_cutoff(sensor, sample_rate_hz: float) -> float | None:
 def flight_points(cfg: Config, conds: Sequence[Conditions], n_modes: int = 2,
                   element_length: float = 0.15, slosh: bool = True,
                   where: Callable[..., str] | None = None) -> list[FlightPoint]:
-    """The frozen vehicle at each flight condition (see the module docstring)."""
+    """The frozen vehicle at each flight condition (see the module docstring).
+
+    Parameters
+    ----------
+    cfg : Config
+        The config (``vehicle``; ``analyses.hopf.eps_floor`` [1], the fill below which the
+        SP-106 pendulum geometry is frozen).
+
+
+    conds : sequence of Conditions
+        The flight conditions (time [s], air-relative speed [m/s], dynamic pressure [Pa],
+        Mach [1], thrust [N], tank fills [1]).
+    n_modes : int, default 2
+        Number of bending modes (0: rigid).
+    element_length : float, default 0.15
+        Beam element length [m] of the modes.
+    slosh : bool, default True
+        Model the upper-module tanks' slosh pendulums (when the vehicle accelerates).
+    where : callable, optional
+        ``where(*key_path)``: the config location of a key, for the messages.
+
+    Returns
+    -------
+    list of FlightPoint
+        One per condition, SI.
+
+    Raises
+    ------
+    ConfigError
+        When the config has no vehicle or no sensor, a phase needs lateral jets or the upper
+        module's autopilot that the config lacks, a sensor is off the attached vehicle, or
+        the modes' mesh is refused (:func:`launcher_cli.model.bending.compute_modes`).
+    AnalysisError
+        When the modes' eigen-solution fails.
+    """
     v = cfg.vehicle
     w = where or (lambda *p: "config")
     if v is None:

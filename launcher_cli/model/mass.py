@@ -25,6 +25,24 @@ __all__ = ["BeamModel", "stage_times", "beam_at", "default_mode_times", "tank_li
 
 @dataclass(frozen=True)
 class BeamModel:
+    """The vehicle's beam at one flight time (:func:`beam_at`).
+
+    Attributes
+    ----------
+    time : float
+        Flight time [s].
+    segments : Segments
+        The beam segments of the attached parts: stations [m], line mass [kg/m], bending
+        stiffness [N m^2], and the shear stiffness [N] where every table gives one.
+
+    points : PointMasses
+        The point masses: station [m], mass [kg], rotary inertia [kg m^2].
+    point_names : list of str
+        Each point mass's name (``payload``, ``liquid:<tank>``, configured names).
+    parts : list of str
+        The attached parts, nose first.
+    """
+
     time: float
     segments: Segments
     points: PointMasses
@@ -33,6 +51,7 @@ class BeamModel:
 
     @property
     def x_range(self) -> tuple[float, float]:
+        """Forward and aft station [m] of the attached beam."""
         return self.segments.start, self.segments.end
 
 
@@ -188,6 +207,29 @@ def beam_at(v: Vehicle, t: float, tank_fill: list[float] | None = None) -> BeamM
     """The beam (segments and point masses) of the vehicle at flight time ``t`` [s].
 
     ``tank_fill`` overrides the upper-module tanks' fill fractions (default: as loaded).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (structure tables, grains and propellant [kg], point masses,
+        payload, tanks, stage times).
+    t : float
+        Flight time [s].
+    tank_fill : list of float, optional
+        Fill fraction [1] of each upper-module tank, in config order; None or empty: as
+        loaded.
+
+    Returns
+    -------
+    BeamModel
+        The parts attached at ``t`` with the solid propellant left spread over each grain,
+        the liquids, payload and point masses.
+
+    Raises
+    ------
+    ValueError
+        When no part is attached at ``t``, or ``tank_fill`` does not give one fill per
+        tank.
     """
     times = stage_times(v)
     attached = set()

@@ -146,7 +146,24 @@ SOLID_TABLES_KEPT = 8
 
 
 def solid_tables(v: Vehicle, edges: list[float], diam) -> list:
-    """(a, b, nodes, rows) of every solid phase [a, b) (read-only arrays; cached)."""
+    """(a, b, nodes, rows) of every solid phase [a, b) (read-only arrays; cached).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config.
+    edges : list of float
+        The phases' edges [s], increasing (the scheduled events up to the last solid
+        burn-out).
+    diam : list of (float, float, float)
+        :func:`part_diameters` of the vehicle [m].
+
+    Returns
+    -------
+    list of (float, float, ndarray, ndarray)
+        Per phase: its start and end [s], ``NODES_SOLID`` node times [s] and the rows of
+        :func:`mass_table` (mass [kg], CG station [m], roll and pitch inertia [kg m^2]).
+    """
     key = (v.model_dump_json(), tuple(edges))
     if key in _SOLID_TABLES:
         _SOLID_TABLES.move_to_end(key)
@@ -166,7 +183,22 @@ def thrust_table(v: Vehicle, thrust: Callable[[float], tuple[float, float]]
                   ) -> ThrustTableRows:
     """``thrust_of(v)`` as per-stage node tables for the compiled path: the nodes of each
     stage's thrust table (or its burn), the values from ``thrust`` itself; checked against
-    it on a fine grid."""
+    it on a fine grid (tests/unit/test_trajectory.py).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (the stages' thrust tables and stage times).
+    thrust : callable
+        ``thrust(t)``: vacuum thrust [N] and nozzle exit area [m^2] at flight time ``t``
+        [s] (:func:`launcher_cli.model.vehicle.thrust_of`).
+
+    Returns
+    -------
+    list of (float, float, float, ndarray, ndarray)
+        Per burning stage: ignition and burn-out [s], nozzle exit area [m^2], node times
+        [s] from ignition and the vacuum thrust [N] at them.
+    """
     out = []
     for s, st in zip(v.stages, stage_times(v), strict=True):
         tt = s.motor.thrust_vac_N
@@ -192,7 +224,27 @@ def thrust_table(v: Vehicle, thrust: Callable[[float], tuple[float, float]]
 
 def props_from_tables(tables, t: float) -> tuple[float, float, float, float]:
     """Mass, CG, roll and transverse inertia at t from per-phase tables (a phase holds
-    [a, b); past the last phase its last row)."""
+    [a, b); past the last phase its last row).
+
+    Parameters
+    ----------
+    tables : list of (float, float, ndarray, ndarray)
+        Per phase [a, b) [s]: node times [s] and rows (mass [kg], CG station [m], roll and
+        pitch inertia [kg m^2]), as :func:`solid_tables`.
+    t : float
+        Flight time [s].
+
+    Returns
+    -------
+    mass : float
+        Mass [kg].
+    cg : float
+        CG station [m].
+    roll_inertia : float
+        Roll inertia [kg m^2].
+    pitch_inertia : float
+        Transverse (pitch) inertia [kg m^2].
+    """
     k = 0
     for i, (a, b, _, _) in enumerate(tables):
         if a <= t:

@@ -42,7 +42,20 @@ def _one_line(exc: BaseException) -> str:
 
 
 def damaged(path: str | Path, exc: BaseException) -> ConfigError:
-    """The error of a results file whose inside cannot be read (``exc``: HDF5's error)."""
+    """The error of a results file whose inside cannot be read (``exc``: HDF5's error).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file, for the message.
+    exc : BaseException
+        The error reading it raised.
+
+    Returns
+    -------
+    ConfigError
+        The error to raise (exit 2), naming the file and ``exc`` on one line.
+    """
     return ConfigError(f"{path}: truncated or corrupted HDF5 file (an object cannot be read: "
                        f"{_one_line(exc)})")
 
@@ -82,8 +95,14 @@ def expected_group(filetype: str, format_version: str = "") -> tuple[str, ...]:
     ----------
     filetype : str
         Today's file type (``lvdyn/<command>`` or ``lvdyn/<command>_campaign``).
-    format_version : str
+    format_version : str, default ""
         The file's format version (format 1 kept sdre-fos-sim's results under ``/sim``).
+
+    Returns
+    -------
+    tuple of str
+        The HDF5 paths of the possible top groups (``/campaign`` for a campaign file), or
+        ``()``.
     """
     kind = filetype.removeprefix("lvdyn/")
     if kind.endswith("_campaign") and kind.removesuffix("_campaign") in _GROUPS:

@@ -221,7 +221,21 @@ def phase_at(v: Vehicle, t: float) -> str:
 
 def aero_of(v: Vehicle) -> Aero | None:
     """``C_A``, ``C_N_alpha`` [1/rad] and the centre-of-pressure station [m] versus Mach,
-    linear in the vehicle's aerodynamic table (None: no table)."""
+    linear in the vehicle's aerodynamic table (None: no table).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The vehicle config (``aerodynamics``: Mach, axial coefficient, normal-force slope
+        [1/rad], centre-of-pressure station [m]).
+
+    Returns
+    -------
+    callable or None
+        ``aero(mach)`` at Mach ``mach`` [1]: ``C_A`` [1], ``C_N_alpha`` [1/rad] and the
+        centre-of-pressure station [m], held at the table's ends beyond it; None when the
+        vehicle has no aerodynamic table.
+    """
     if v.aerodynamics is None:
         return None
     ae = v.aerodynamics
@@ -238,7 +252,31 @@ def aero_of(v: Vehicle) -> Aero | None:
 
 def autopilot_at(cfg: Config, fp: FlightPoint, where: Callable[..., str] | None = None
                  ) -> Autopilot:
-    """The flight computer at the flight point's time (module docstring: which law)."""
+    """The flight computer at the flight point's time (module docstring: which law).
+
+    Parameters
+    ----------
+    cfg : Config
+        The config (``vehicle.autopilot``: gain schedule, upper-module gains, filters,
+        sample rate [Hz], computation delay [s]; ``mission.attitude_control`` [rad/s, 1]).
+    fp : FlightPoint
+        The flight point (its phase, time [s] and pitch inertia [kg m^2]).
+    where : callable, optional
+        ``where(*key_path)``: the config location of a key, for the messages.
+
+    Returns
+    -------
+    Autopilot
+        The gains (fins: ``K_a`` [rad/rad], ``K_r`` [s], ``K_i`` [1/s] interpolated in
+        time; jets: ``I w_n^2`` [N m/rad] and ``2 zeta w_n I`` [N m s/rad]; upper module:
+        its configured gains), the filters' sections, sample rate [Hz] and computation
+        delay [s].
+
+    Raises
+    ------
+    ConfigError
+        When the fins fly and ``vehicle.autopilot.gains`` is missing.
+    """
     v = cfg.vehicle
     assert v is not None
     w = where or (lambda *p: "config")
@@ -275,53 +313,131 @@ class VehicleModel:
 
     @classmethod
     def from_config(cls, cfg: Config) -> VehicleModel:
+        """The vehicle model of a config.
+
+        Parameters
+        ----------
+        cfg : Config
+            The config.
+
+        Returns
+        -------
+        VehicleModel
+            The model of ``cfg.vehicle``.
+
+        Raises
+        ------
+        ConfigError
+            When the config has no vehicle.
+        """
         if cfg.vehicle is None:
             raise ConfigError("config: vehicle: the vehicle model needs a vehicle")
         return cls(cfg.vehicle)
 
     @cached_property
     def stage_times(self) -> list[StageTimes]:
+        """Ignition, burn-out and separation [s] of each solid stage (:func:`stage_times`)."""
         return stage_times(self.vehicle)
 
     @cached_property
     def fins(self) -> GridFins | None:
+        """The grid fins (:func:`grid_fins`), or None."""
         return grid_fins(self.vehicle)
 
     @cached_property
     def jets(self) -> LateralJets | None:
+        """The lateral jets (:func:`lateral_jets`), or None."""
         return lateral_jets(self.vehicle)
 
     @cached_property
     def thrust(self) -> Callable[[float], tuple[float, float]]:
+        """``thrust(t)``: vacuum thrust [N] and nozzle exit area [m^2] at t [s]
+        (:func:`thrust_of`)."""
         return thrust_of(self.vehicle)
 
     @cached_property
     def aero(self) -> Aero | None:
+        """``aero(mach)``: ``C_A`` [1], ``C_N_alpha`` [1/rad], centre-of-pressure station [m]
+        (:func:`aero_of`), or None."""
         return aero_of(self.vehicle)
 
     @property
     def tanks(self) -> list[Tank]:
+        """The upper module's tank configs (none without an upper module)."""
         um = self.vehicle.upper_module
         return list(um.tanks) if um is not None else []
 
     @cached_property
     def tank_geometry(self) -> TankGeometry | None:
+        """The tanks for the slosh model (:func:`tank_geometry`), or None without tanks."""
         return tank_geometry(self.tanks) if self.tanks else None
 
     @cached_property
     def pendulum_override(self) -> Callable[[int, float], tuple[float, float, float, float]
                                             ] | None:
+        """The tanks' pendulum tables (:func:`pendulum_override`), or None: SP-106."""
         return pendulum_override(self.tanks) if self.tanks else None
 
     def phase_at(self, t: float) -> str:
+        """Which law flies at time t (:func:`phase_at`).
+
+        Parameters
+        ----------
+        t : float
+            Flight time [s].
+
+        Returns
+        -------
+        str
+            ``"fins"``, ``"jets"`` or ``"upper_module"``.
+        """
         return phase_at(self.vehicle, t)
 
     def beam_at(self, t: float, tank_fill: list[float] | None = None) -> BeamModel:
+        """The beam of the vehicle at time t (:func:`launcher_cli.model.mass.beam_at`).
+
+        Parameters
+        ----------
+        t : float
+            Flight time [s].
+        tank_fill : list of float, optional
+            Fill fraction [1] of each upper-module tank; None: as loaded.
+
+        Returns
+        -------
+        BeamModel
+            The attached parts' segments and point masses.
+
+        Raises
+        ------
+        ValueError
+            When no part is attached at ``t`` or ``tank_fill`` has the wrong length.
+        """
         return beam_at(self.vehicle, t, tank_fill)
 
 
 def require_vehicle(cfg: Config, path: Path, subcommand: str) -> Vehicle:
-    """The config's vehicle, or a ConfigError naming the missing key."""
+    """The config's vehicle, or a ConfigError naming the missing key.
+
+    Parameters
+    ----------
+    cfg : Config
+        The config.
+    path : pathlib.Path
+        The config file, for the message.
+    subcommand : str
+        The ``lvdyn`` subcommand that needs the vehicle, for the message.
+
+    Returns
+    -------
+    Vehicle
+        ``cfg.vehicle``.
+
+    Raises
+    ------
+    ConfigError
+        When the config has no vehicle.
+    """
     if cfg.vehicle is None:
         raise ConfigError(f"{path}: vehicle: 'lvdyn {subcommand}' needs a vehicle "
                           "(a 'vehicle:' key naming a vehicle file or holding one inline)")
