@@ -42,7 +42,18 @@ class TrajectoryHistory:
     finer, and where a segment starts at the time the previous one ends (a scheduled event,
     apogee, ignition) one sample is kept, the later segment's (the state is continuous; the
     mass, thrust and control there are those after the event, as the per-phase tables hold
-    [a, b)).  ``numpy.gradient`` on any history is therefore well defined."""
+    [a, b)).  ``numpy.gradient`` on any history is therefore well defined.
+
+    Each field is an ndarray over the samples (shape (n,), or (n, 3) for
+    ``position_eci``, ``velocity_eci`` and ``omega_body``, (n, 4) for ``quaternion``), in
+    the unit :data:`HISTORY_UNITS` gives for its name: ``time`` [s]; ``position_eci`` [m];
+    ``velocity_eci``, ``inertial_speed``, ``relative_speed`` [m/s]; ``quaternion``
+    [1]; ``omega_body`` [rad/s]; ``altitude`` [m]; ``latitude``, ``longitude``,
+    ``flight_path_angle``, ``alpha``, ``beta``, ``fin_pitch``, ``fin_yaw``,
+    ``pitch_angle`` [rad]; ``mach``, ``axial_load_factor`` [1]; ``dynamic_pressure``
+    [Pa]; ``mass`` [kg]; ``cg`` (station) [m]; ``roll_inertia``, ``pitch_inertia``
+    [kg m^2]; ``thrust`` [N].
+    """
 
     time: F
     position_eci: F

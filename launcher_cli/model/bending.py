@@ -29,7 +29,29 @@ KEY = "analyses.modes"
 
 @dataclass(frozen=True)
 class ModeSlice:
-    """Modes of the vehicle at one flight time."""
+    """Modes of the vehicle at one flight time.
+
+    Attributes
+    ----------
+    time : float
+        Flight time [s].
+    beam : BeamModel
+        The vehicle's beam then.
+    mass : MassProperties
+        Its mass properties (mass [kg], CG station [m], pitch inertia [kg m^2]).
+    nodes : ndarray
+        This slice's mesh nodes [m], shape (n_nodes,).
+    frequency_hz : ndarray
+        Natural frequencies [Hz], shape (n_modes,).
+    shape : ndarray
+        Displacements [1], max ``|Z| = 1``, shape (n_modes, n_nodes).
+    slope : ndarray
+        Slopes [1/m], shape (n_modes, n_nodes).
+    generalized_mass : ndarray
+        Generalized masses [kg] of the normalised shapes, shape (n_modes,).
+    stations : dict of str to (ndarray, ndarray)
+        Displacement [1] and slope [1/m] of each mode at each named station.
+    """
 
     time: float                       # [s]
     beam: BeamModel

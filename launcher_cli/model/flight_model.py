@@ -407,7 +407,15 @@ def compiled_model(ms: Mission, law: GuidanceLaw, tables, thrust: ThrustTableRow
 
 @dataclass(frozen=True)
 class ThrustSchedule:
-    """One thrust schedule in both forms: the reference's callable, the compiled table."""
+    """One thrust schedule in both forms: the reference's callable, the compiled table.
+
+    Attributes
+    ----------
+    of : callable
+        ``of(t)``: vacuum thrust [N] and nozzle exit area [m^2] at flight time t [s].
+    table : list
+        The same as node tables (:func:`~launcher_cli.model.mass_tables.thrust_table`).
+    """
 
     of: Callable[[float], tuple[float, float]]
     table: ThrustTableRows
@@ -421,7 +429,27 @@ class _Counter:
 
 @dataclass
 class Flight:
-    """What every phase needs: the mission and the integrator settings."""
+    """What every phase needs: the mission and the integrator settings.
+
+    Attributes
+    ----------
+    ms : Mission
+        The mission.
+    rtol : float
+        Relative tolerance [1].
+    atol : float or ndarray or None
+        Absolute tolerance in the state's units; None: ``rtol`` times :data:`ATOL_SCALE`.
+    method : str
+        The integration method ("DOP853", or a ``solve_ivp`` method).
+    max_step : float
+        Largest step [s].
+    reference : bool
+        Fly the readable reference right-hand side.
+    integrator : {"compiled", "scipy"}
+        The integration loop of the compiled right-hand side.
+    counter : object
+        Counts the right-hand-side evaluations (``counter.n``).
+    """
 
     ms: Mission
     rtol: float

@@ -34,7 +34,23 @@ __all__ = ["Conditions", "Body", "Aerodynamics", "Effector", "Sensors", "assembl
 
 @dataclass(frozen=True)
 class Conditions:
-    """Flight conditions at one time (SI): what the ascent gives the frozen-time models."""
+    """Flight conditions at one time (SI): what the ascent gives the frozen-time models.
+
+    Attributes
+    ----------
+    time : float
+        Flight time [s].
+    velocity : float
+        Air-relative speed [m/s].
+    dynamic_pressure : float
+        Dynamic pressure [Pa].
+    mach : float
+        Mach number [1].
+    thrust : float, optional
+        Thrust [N]; None: the vacuum thrust of the burning stage.
+    tank_fill : tuple of float, optional
+        Fill fraction [1] of each upper-module tank; None: as loaded.
+    """
 
     time: float                # [s]
     velocity: float            # air-relative [m/s]
@@ -47,7 +63,17 @@ class Conditions:
 @dataclass(frozen=True)
 class Body:
     """Mass properties: the whole vehicle with the liquids frozen, and the non-sloshing body
-    (what remains when the pendulum masses are taken out)."""
+    (what remains when the pendulum masses are taken out).
+
+    Attributes
+    ----------
+    mass, body_mass : float
+        Mass [kg] of the whole vehicle and of the non-sloshing body.
+    cg, body_cg : float
+        Their CG stations [m].
+    pitch_inertia, body_inertia : float
+        Their pitch inertias about their own CG [kg m^2].
+    """
 
     mass: float                  # [kg]
     cg: float                    # [m]
@@ -59,7 +85,17 @@ class Body:
 
 @dataclass(frozen=True)
 class Aerodynamics:
-    """The aerodynamic loads at the flight condition."""
+    """The aerodynamic loads at the flight condition.
+
+    Attributes
+    ----------
+    axial_force : float
+        ``D_A = qbar S C_A`` [N].
+    normal_force_slope : float
+        ``N_alpha = qbar S C_N_alpha`` [N/rad].
+    cp_station : float
+        Centre-of-pressure station [m].
+    """
 
     axial_force: float           # D_A = qbar S C_A [N]
     normal_force_slope: float    # N_alpha = qbar S C_N_alpha [N/rad]
@@ -68,7 +104,27 @@ class Aerodynamics:
 
 @dataclass(frozen=True)
 class Effector:
-    """The effector flying the loop and its actuator."""
+    """The effector flying the loop and its actuator.
+
+    Attributes
+    ----------
+    kind : {"fins", "jets"}
+        The effector.
+    station : float
+        Its station [m].
+    force : float
+        Fins: lateral force per rad of deflection [N/rad]; jets: ``T k`` [N].
+    actuator_kind : {"second", "first"}
+        Second order (``w_n``, ``zeta``) or first-order lags (``tau``).
+    actuator_frequency : float or None
+        Natural frequency [rad/s]; None: ideal.
+    actuator_damping : float
+        Damping ratio [1].
+    actuator_time_constants : tuple of float
+        First-order lags in series [s].
+    actuator_delay : float
+        Pure delay [s].
+    """
 
     kind: str                    # "fins" or "jets"
     station: float               # [m]
@@ -82,7 +138,15 @@ class Effector:
 
 @dataclass(frozen=True)
 class Sensors:
-    """Where the attitude and rate sensors sit and their bandwidths."""
+    """Where the attitude and rate sensors sit and their bandwidths.
+
+    Attributes
+    ----------
+    imu_station, gyro_station : float
+        IMU and rate-gyro stations [m].
+    imu_bandwidth, gyro_bandwidth : float or None
+        Their bandwidths [rad/s]; None: ideal.
+    """
 
     imu_station: float           # [m]
     gyro_station: float          # [m]

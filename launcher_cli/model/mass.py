@@ -100,6 +100,13 @@ class TimeDomains:
     last event of the mass model, the last solid separation or the fairing jettison, later of
     the two; after it the modes model's vehicle no longer changes (the upper-module tanks are
     held at their loaded fill, the circularisation burn is not modelled there).
+
+    Attributes
+    ----------
+    conditions_end : float
+        End of the flight conditions [s], the last solid burn-out.
+    mass_end : float
+        End of the mass model's changes [s].
     """
 
     conditions_end: float

@@ -306,7 +306,13 @@ def autopilot_at(cfg: Config, fp: FlightPoint, where: Callable[..., str] | None 
 class VehicleModel:
     """The vehicle of a config, built once: stage times, effectors, thrust, aerodynamics,
     tanks; the mass model at a time through :meth:`beam_at`.  Each part is built on first
-    use (a config without tanks never builds their slosh model)."""
+    use (a config without tanks never builds their slosh model).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle config (SI keys; ``_deg`` keys converted where used).
+    """
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.vehicle = vehicle
