@@ -65,7 +65,9 @@ def misses(path: Path) -> list[str]:
 
 def main(argv: list[str]) -> int:
     if not argv:
-        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
+        usage = next(ln for ln in __doc__.splitlines() if "python scripts/" in ln)
+        print("usage:", usage.strip(), file=sys.stderr)
+
         return 2
     found = [line for p in argv for line in misses(Path(p))]
     for line in found:
