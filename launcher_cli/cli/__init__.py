@@ -14,27 +14,35 @@ from __future__ import annotations
 
 import numbers
 import os
-import re
 import shlex
-import signal
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 
 from launcher_cli import __version__
+from launcher_cli.cli.runtime import (
+    DEBUG,
+    WRITING,
+    Terminated,
+    check_outputs,
+    err,
+    fail,
+    guard,
+    out,
+    progress_bar,
+    usage_line,
+    warn_unread,
+    write_plain,
+)
 from launcher_cli.errors import (
     EXIT_CODES,
     ConfigError,
-    LvdynError,
     RequirementMissed,
     ResultsDiffer,
-    disk_error,
 )
 from launcher_cli.io.staging import (
     OutputStage,
@@ -60,12 +68,6 @@ app = typer.Typer(name="lvdyn", no_args_is_help=True, add_completion=False,
                   help="Design analyses for the flight dynamics and autopilot of small launch "
                        "vehicles. Each subcommand reads one YAML config and writes one HDF5 "
                        "results file and its plots.\n\n" + _EXIT_CODES)
-# soft_wrap: never wrap long lines (piped output must read back, e.g. validate > r.yaml)
-err = Console(stderr=True, highlight=False, soft_wrap=True)
-out = Console(highlight=False, soft_wrap=True)
-_DEBUG = {"on": os.environ.get("LVDYN_DEBUG", "") not in ("", "0")}
-# where the running command writes: named by a disk error whose exception has no path
-_WRITING: dict[str, Path | None] = {"to": None}
 
 
 class PlotFormat(str, Enum):
@@ -101,152 +103,7 @@ def _main(version: Annotated[bool, typer.Option("--version", callback=_version,
           ) -> None:
     """lvdyn: launch-vehicle dynamics and autopilot design analyses."""
     if debug:
-        _DEBUG["on"] = True
-
-
-def _fail(exc: LvdynError) -> typer.Exit:
-    for line in str(exc).splitlines():
-        err.print(f"[bold red]{exc.kind}:[/] {_esc(line)}", markup=True)
-    return typer.Exit(exc.exit_code)
-
-
-def _warn_unread(loaded: Any) -> None:
-    from launcher_cli.config.usage import unread_warnings
-
-    for line in unread_warnings(loaded.locations, loaded.config):
-        err.print(f"warning: {line}", markup=False, soft_wrap=True)
-
-
-def _esc(text: str) -> str:
-    from rich.markup import escape
-
-    return escape(text)
-
-
-class _Terminated(BaseException):
-    """SIGTERM, raised in the main thread so that the output stage is cleaned up."""
-
-
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated()
-
-
-def _show_warning(message: Any, category: type[Warning], filename: str, lineno: int,
-                  file: Any = None, line: str | None = None) -> None:
-    """A Python warning as one line, without the source path and line of the library that
-    raised it (those are for --debug)."""
-    text = " ".join(str(message).split())
-    err.print(f"warning: {text} ({category.__name__})", markup=False)
-
-
-@contextmanager
-def _guard() -> Iterator[None]:
-    """Map every failure to one message and an exit code; a traceback only with --debug.
-    Python warnings (numpy's RuntimeWarning, ...) are one line each, once per message."""
-    import warnings
-
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:          # not the main thread (embedded use): leave SIGTERM alone
-        previous = None
-    shown = warnings.showwarning
-    if not _DEBUG["on"]:
-        warnings.showwarning = _show_warning
-    try:
-        yield
-    except typer.Exit:
-        raise
-    except LvdynError as exc:
-        if _DEBUG["on"]:
-            raise
-        raise _fail(exc) from None
-    except KeyboardInterrupt:
-        err.print("interrupted: no output written")
-        raise typer.Exit(130) from None
-    except _Terminated:
-        err.print("terminated: no output written")
-        raise typer.Exit(143) from None
-    except MemoryError:
-        if _DEBUG["on"]:
-            raise
-        err.print("[bold red]analysis failed:[/] out of memory (reduce the problem size: "
-                  "finer meshes, grids and more cases need more memory)", markup=True)
-        raise typer.Exit(1) from None
-    except OSError as exc:
-        if _DEBUG["on"]:
-            raise
-        disk = disk_error(exc)
-        if disk is None:
-            raise _internal(exc) from None
-        why, path = disk
-        where = _public_path(path) if path else None
-        where = where or (str(_WRITING["to"]) if _WRITING["to"] is not None else "the output")
-        err.print(f"[bold red]analysis failed:[/] {_esc(where)}: cannot write ({why})",
-                  markup=True)
-        raise typer.Exit(1) from None
-    except Exception as exc:
-        if _DEBUG["on"]:
-            raise
-        raise _internal(exc) from None
-    finally:
-        warnings.showwarning = shown
-        _WRITING["to"] = None
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-
-
-_TEMP_NAME = re.compile(r"^\.(.+)\.\d+-[0-9a-f]{8}\.tmp$")
-
-
-def _public_path(path: str) -> str:
-    """The final path of a file being written under a temporary name (``unique_temp_name``)
-    inside a private stage: ``OUT/.modes.<pid>-<hex>.tmp/.modes.h5.<pid>-<hex>.tmp`` is
-    ``OUT/modes.h5``."""
-    parts = list(Path(path).parts)
-    if not parts:
-        return path
-    m = _TEMP_NAME.match(parts[-1])
-    if m:
-        parts[-1] = m.group(1)
-    kept = [p for p in parts[:-1] if not _TEMP_NAME.match(p)] + parts[-1:]
-    return str(Path(*kept))
-
-
-def _internal(exc: BaseException) -> typer.Exit:
-    """An exception lvdyn did not expect: one line saying it is a bug."""
-    msg = " ".join(str(exc).split()) or "(no message)"
-    err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {_esc(msg)} (this is "
-              "a bug in lvdyn; run 'lvdyn --debug ...' for the traceback and report it)",
-              markup=True)
-    return typer.Exit(1)
-
-
-def _check_outputs(target: Path, names: list[str], prefixes: list[str]) -> None:
-    """Before any work: refuse the run's output files ``target/NAME`` and ``target/PREFIX*``
-    that exist and are not regular files, or are symbolic links (``check_output_file``)."""
-    paths = {target / n for n in names}
-    if target.is_dir():
-        for prefix in prefixes:
-            paths.update(p for p in target.glob(f"{prefix}*")
-                         if p.is_symlink() or not p.is_dir())
-    for p in sorted(paths):
-        check_output_file(p, "--out: output")
-
-
-@contextmanager
-def _progress(quiet: bool) -> Iterator[Callable[[int, int, str], None] | None]:
-    if quiet or not sys.stdout.isatty():
-        yield None
-        return
-    from rich.progress import Progress
-
-    with Progress(transient=True) as bar:
-        task = bar.add_task("working", total=None)
-
-        def step(done: int, total: int, what: str) -> None:
-            bar.update(task, completed=done, total=total, description=what)
-
-        yield step
+        DEBUG["on"] = True
 
 
 def _run(sub: str, config: Path, out_dir: str | Path | None, sets: list[str] | None,
@@ -254,7 +111,7 @@ def _run(sub: str, config: Path, out_dir: str | Path | None, sets: list[str] | N
          runner: Callable[..., Any], plotter: Callable[..., list[Path]] | None) -> Any:
     """Check the output directory, load the config, run, then write the results file and
     the plots into a private stage and rename them into place together."""
-    with _guard():
+    with guard():
         from launcher_cli.config import load_config
 
         if out_dir is not None and not str(out_dir).strip():
@@ -263,12 +120,12 @@ def _run(sub: str, config: Path, out_dir: str | Path | None, sets: list[str] | N
                               "results/<config stem>)")
         target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
         check_output_dir(target)
-        _check_outputs(target, [f"{sub}.h5", "filters.yaml"], [f"{sub}_"])
-        _WRITING["to"] = target
+        check_outputs(target, [f"{sub}.h5", "filters.yaml"], [f"{sub}_"])
+        WRITING["to"] = target
         loaded = load_config(config, sets or [])
-        _warn_unread(loaded)
+        warn_unread(loaded)
         with OutputStage(target, sub) as stage:
-            with _progress(quiet) as step:
+            with progress_bar(quiet) as step:
                 result = runner(loaded, progress=step)
             from launcher_cli.io.h5 import write_results
 
@@ -283,12 +140,6 @@ def _run(sub: str, config: Path, out_dir: str | Path | None, sets: list[str] | N
         for p in written:
             out.print(f"wrote {p}", markup=False)
     return result
-
-
-def _write_plain(text: str) -> None:
-    """Plain text to stdout: no markup, no wrapping (it must read back when piped)."""
-    sys.stdout.write(text if text.endswith("\n") else text + "\n")
-    sys.stdout.flush()
 
 
 #: most samples of a campaign (as analyses.margins.monte_carlo): each is a full analysis
@@ -345,7 +196,7 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
     """Load, plan and run a campaign into OUT (incremental file, renamed into place when
     finished), then plot and summarise; exit 1 after writing everything when a sample
     failed, 130/143 on an interruption (the partial file is kept for --resume)."""
-    with _guard():
+    with guard():
         from launcher_cli.config import load_config
         from launcher_cli.io.campaign_h5 import campaign_paths, campaign_store
         from launcher_cli.model.campaign import run_campaign
@@ -355,19 +206,19 @@ def _campaign(sub: str, config: Path, out_dir: str | None, sets: list[str] | Non
         target = Path(out_dir) if out_dir is not None else Path("results") / Path(config).stem
         check_output_dir(target)
         final, partial = campaign_paths(target, sub)
-        _check_outputs(target, [final.name, partial.name], [f"{sub}_campaign_"])
+        check_outputs(target, [final.name, partial.name], [f"{sub}_campaign_"])
         if target.is_dir():
             remove_stale_temporaries(target)      # stages of killed runs
-        _WRITING["to"] = target
+        WRITING["to"] = target
         loaded = load_config(config, sets or [])
-        _warn_unread(loaded)
+        warn_unread(loaded)
         command = "lvdyn " + " ".join(shlex.quote(a) for a in sys.argv[1:])
         try:
-            with _progress(quiet) as step:
+            with progress_bar(quiet) as step:
                 plan = planner(loaded, step)
                 store = campaign_store(target, plan, loaded.resolved_yaml(), command, resume)
                 outcome = run_campaign(plan, store, workers, scheduler, chunk, step)
-        except (KeyboardInterrupt, _Terminated) as exc:
+        except (KeyboardInterrupt, Terminated) as exc:
             code = 130 if isinstance(exc, KeyboardInterrupt) else 143
             if partial.exists():
                 err.print(f"{'interrupted' if code == 130 else 'terminated'}: the samples "
@@ -405,13 +256,13 @@ def validate(config: ConfigArg, sets: SetOpt = None) -> None:
     Runs every check a run makes before computing: the schema, the physical checks across
     fields, and the checks of each analysis whose section the config names (expressions,
     matrix shapes, mesh size, ...)."""
-    with _guard():
+    with guard():
         from launcher_cli.config import load_config
 
         loaded = load_config(config, sets or [])
         _preflight(loaded)
-        _warn_unread(loaded)
-        _write_plain(loaded.resolved_yaml())
+        warn_unread(loaded)
+        write_plain(loaded.resolved_yaml())
 
 
 def _preflight(loaded: Any) -> None:
@@ -439,10 +290,10 @@ def _preflight(loaded: Any) -> None:
 @app.command(epilog="Example: lvdyn show results/launcher/modes.h5\n\n" + _EXIT_CODES)
 def show(results: Annotated[Path, typer.Argument(help="an lvdyn .h5 results file")]) -> None:
     """Print what a results file holds: groups, datasets, shapes, units, provenance."""
-    with _guard():
+    with guard():
         from launcher_cli.io.h5 import describe
 
-        _write_plain(describe(results))
+        write_plain(describe(results))
 
 
 def _lazy(dotted: str) -> Callable[..., Any]:
@@ -527,7 +378,7 @@ def _fail_on_misses(a: Analysis, misses: list[str], fail: bool, quiet: bool) -> 
     if not misses:
         return
     if fail:
-        with _guard():
+        with guard():
             raise RequirementMissed([*misses, f"(results written; {a.name} without "
                                                "--fail-on-violation exits 0)"])
     if not quiet:
@@ -656,14 +507,14 @@ def report(results: Annotated[Path, typer.Argument(help="results directory", sho
            ) -> None:
     """One self-contained HTML page from the results files under a directory (nothing is
     recomputed): verdicts first, then a section per analysis."""
-    with _guard():
+    with guard():
         from launcher_cli.io.report import write_report
 
         page_path = out_file if out_file is not None else results / "report" / "index.html"
         check_output_file(page_path, "--out")
         if summary is not None:
             check_output_file(summary, "--summary")
-        _WRITING["to"] = page_path
+        WRITING["to"] = page_path
         page, summ = write_report(results, out_file, summary)
     for line in summ.get("failures", []):
         err.print(f"report: {line}", markup=False)
@@ -683,7 +534,7 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
             ) -> None:
     """Compare every dataset of the results files present in both A and B. Exit 0 when
     nothing changed beyond |b - a| <= atol + rtol |a|, 4 when something did."""
-    with _guard():
+    with guard():
         from launcher_cli.io.compare import compare_runs, render_comparison
 
         cmp = compare_runs(a, b, rtol, atol)
@@ -691,16 +542,7 @@ def compare(a: Annotated[Path, typer.Argument(help="results directory (or .h5) A
     if cmp.changed:                         # the table (or the JSON) named the changes
         if as_json:                         # stdout is the JSON document alone
             raise typer.Exit(ResultsDiffer.exit_code)
-        raise _fail(ResultsDiffer(f"{len(cmp.changes)} change(s) beyond tolerance"))
-
-
-def _usage_line(exc: Any) -> str:
-    """A click usage error (a bad option value, an unknown option, a missing argument) as
-    one line naming the option and the command's help, instead of typer's boxed text."""
-    msg = " ".join(exc.format_message().split())
-    ctx = getattr(exc, "ctx", None)
-    cmd = ctx.command_path if ctx is not None else "lvdyn"
-    return f"usage error: {cmd}: {msg} (see '{cmd} --help')"
+        raise fail(ResultsDiffer(f"{len(cmp.changes)} change(s) beyond tolerance"))
 
 
 def main() -> None:
@@ -719,7 +561,7 @@ def main() -> None:
             if type(exc).__name__ == "NoArgsIsHelpError":   # bare 'lvdyn': the help
                 exc.show()
                 raise SystemExit(exc.exit_code) from None
-            err.print(_usage_line(exc), markup=False)
+            err.print(usage_line(exc), markup=False)
             raise SystemExit(2) from None
         except click_exception as exc:
             err.print(f"error: {' '.join(exc.format_message().split())}", markup=False)
