@@ -13,7 +13,7 @@ One spelling per analysis: its command ``name`` is the stem of its results file
 Results files of format 2 and older used other spellings (``filter_opt.h5`` holding
 ``/filter_opt``; ``hopf.h5``; ``/sdre_fos`` in ``sdre-fos-sim.h5``): ``legacy`` lists them,
 and the one reader of results files translates them
-(:func:`launcher_cli.model.conditions.open_results`).
+(:func:`launcher_cli.model.results_files.open_results`).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ code 4 (the resolved config in ``/provenance/config_yaml`` is compared: a differ
 is a change).
 
 Runs of different format versions compare: every file is read through
-:func:`~launcher_cli.model.conditions.open_results`, which reads a format-2 file under
+:func:`~launcher_cli.model.results_files.open_results`, which reads a format-2 file under
 today's names (``filter_opt.h5`` pairs with ``filter-opt.h5``, ``/filter_opt`` with
 ``/filter-opt``), and the root attribute ``format_version`` is provenance too (a change of
 layout shows as datasets added or removed).

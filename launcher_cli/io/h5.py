@@ -18,8 +18,8 @@ import numpy as np
 from launcher_cli import __version__
 from launcher_cli.analyses.common import AnalysisResult
 from launcher_cli.io.staging import unique_temp_name
-from launcher_cli.model.conditions import open_results
 from launcher_cli.model.results_check import check_complete, damaged
+from launcher_cli.model.results_files import open_results
 
 __all__ = ["FORMAT_VERSION", "write_results", "describe", "read_dataset", "open_results",
            "check_readable"]

@@ -29,8 +29,8 @@ import numpy as np
 
 from launcher_cli import __version__
 from launcher_cli.errors import ConfigError, LvdynError
-from launcher_cli.model.conditions import open_results
 from launcher_cli.model.results_check import trajectory_arrays
+from launcher_cli.model.results_files import open_results
 from launcher_cli.registry import ANALYSES as REGISTRY
 from launcher_cli.registry import resolve
 

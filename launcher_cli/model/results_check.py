@@ -1,7 +1,7 @@
 """The checks of a results file read back, one implementation for every reader.
 
 ``lvdyn show``, ``compare``, ``report`` and ``--trajectory`` read results files through
-:func:`launcher_cli.model.conditions.open_results` (file type, format version, and
+:func:`launcher_cli.model.results_files.open_results` (file type, format version, and
 :func:`check_objects`: every object readable); ``show``, ``compare`` and ``report`` then
 require a complete file (:func:`check_complete`: the stored config, valid YAML, and the
 analysis' top group), and a trajectory file's histories are checked by
@@ -122,7 +122,7 @@ def check_complete(f: h5py.File, path: str | Path) -> str:
     Parameters
     ----------
     f : h5py.File
-        The file as :func:`launcher_cli.model.conditions.open_results` opened it.
+        The file as :func:`launcher_cli.model.results_files.open_results` opened it.
     path : str or pathlib.Path
         Its path, for the message.
 

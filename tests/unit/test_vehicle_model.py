@@ -119,7 +119,7 @@ def test_results_reader_names_a_foreign_or_unreadable_file(tmp_path):
     import h5py
 
     from launcher_cli.errors import ConfigError
-    from launcher_cli.model.conditions import READABLE_MAJORS, open_results
+    from launcher_cli.model.results_files import READABLE_MAJORS, open_results
 
     def make(name, filetype, version):
         path = tmp_path / name
