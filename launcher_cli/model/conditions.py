@@ -9,9 +9,10 @@ from the config's vehicle and mission.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import h5py
 import numpy as np
@@ -27,7 +28,8 @@ from launcher_cli.model.results_check import trajectory_arrays
 from launcher_cli.model.results_files import open_results
 
 __all__ = ["trajectory_history", "conditions_at", "conditions_for", "check_times",
-           "phase_times"]
+           "phase_times", "ConditionsSource", "TableSource", "TrajectoryFileSource",
+           "FlownAscent", "conditions_source"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -103,24 +105,6 @@ def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F
                               f"{part} (first difference at '{d}'); re-run 'lvdyn "
                               f"trajectory' on {loaded.path}")
     return t, hist
-
-
-def _from_trajectory_file(loaded: LoadedConfig, path: Path, times: list[float] | None
-                          ) -> tuple[list[Conditions], str]:
-    t, hist = trajectory_history(loaded, path)
-    if times is None:
-        times = [float(x) for x in hist["fc_time"]]
-    lo, hi = float(t[0]), float(t[-1])
-    conds = []
-    for x in times:
-        if not lo <= x <= hi:
-            raise ConfigError(f"{loaded.where('analyses', 'margins', 'times_s')}: "
-                              f"analyses.margins.times_s: t = {x} s is outside the flight in "
-                              f"{path} ({lo:.1f} to {hi:.1f} s)")
-        vel, qbar, mach, thrust = (float(np.interp(x, t, hist[k])) for k in (
-            "relative_speed", "dynamic_pressure", "mach", "thrust"))
-        conds.append(Conditions(float(x), vel, qbar, mach, thrust))
-    return conds, f"trajectory file {path}"
 
 
 def check_times(loaded: LoadedConfig, times: list[float] | None, *key: str,
@@ -211,6 +195,216 @@ def _fin_phase_end(loaded: LoadedConfig, t_last: float) -> float:
     return min(float(times[0].burnout) - 1e-3, t_last) if times else t_last
 
 
+class ConditionsSource(Protocol):
+    """Where the flight conditions come from (:func:`conditions_source` picks one): a table
+    in the config (:class:`TableSource`), a trajectory results file
+    (:class:`TrajectoryFileSource`) or the ascent flown now (:class:`FlownAscent`).  Each
+    answers the same three questions, so the analyses take their slices from any of them
+    the same way.
+
+    Attributes
+    ----------
+    description : str
+        Where the conditions came from, for a run's summary.
+    """
+
+    description: str
+
+    def at(self, times: Sequence[float], key: str) -> list[Conditions]:
+        """The conditions at ``times`` [s]; a time outside the source is a ConfigError
+        beginning with ``key`` (the file, key and line of the times)."""
+        ...
+
+    def max_qbar(self) -> Conditions:
+        """The conditions at the time of maximum dynamic pressure."""
+        ...
+
+    def fin_phase(self, loaded: LoadedConfig, spacing: float, start_speed: float
+                  ) -> list[float]:
+        """The default slices [s] of the fin phase (:func:`phase_times` on the source's
+        own speed history; a table's rows)."""
+        ...
+
+
+@dataclass
+class TableSource:
+    """A flight-point table of the config: linear between its rows.
+
+    Attributes
+    ----------
+    table : FlightPointTable
+        Times [s], speeds [m/s], dynamic pressures [Pa], Mach [1], thrusts [N].
+    description : str
+        Its name in messages (the config key).
+    """
+
+    table: FlightPointTable
+    description: str = "analyses.margins.flight_points"
+
+    def rows(self) -> list[Conditions]:
+        """The table's own rows, as given."""
+        fp = self.table
+        return [Conditions(fp.time_s[i], fp.velocity_m_s[i], fp.dynamic_pressure_Pa[i],
+                           fp.mach[i], None if fp.thrust_N is None else fp.thrust_N[i])
+                for i in range(len(fp.time_s))]
+
+    def at(self, times: Sequence[float], key: str) -> list[Conditions]:
+        fp = self.table
+        tt = fp.time_s
+        conds = []
+        for x in times:
+            if not tt[0] <= x <= tt[-1]:
+                raise ConfigError(f"{key}: t = {x} s is outside {self.description} "
+                                  f"({tt[0]} to {tt[-1]} s)")
+            vel, qbar, mach = (float(np.interp(x, tt, vals)) for vals in (
+                fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach))
+            th = None if fp.thrust_N is None else float(np.interp(x, tt, fp.thrust_N))
+            conds.append(Conditions(float(x), vel, qbar, mach, th))
+        return conds
+
+    def max_qbar(self) -> Conditions:
+        return self.rows()[int(np.argmax(self.table.dynamic_pressure_Pa))]
+
+    def fin_phase(self, loaded: LoadedConfig, spacing: float, start_speed: float
+                  ) -> list[float]:
+        return [float(x) for x in self.table.time_s]
+
+
+class TrajectoryFileSource:
+    """A ``trajectory`` results file (``--trajectory``), checked to come from the config's
+    vehicle and mission (:func:`trajectory_history`), its histories linear between samples.
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config the file must have been flown with.
+    path : Path
+        The results file.
+    """
+
+    def __init__(self, loaded: LoadedConfig, path: Path) -> None:
+        self.path = Path(path)
+        self.description = f"trajectory file {path}"
+        self.t, self.hist = trajectory_history(loaded, self.path)
+
+    def at(self, times: Sequence[float], key: str) -> list[Conditions]:
+        t, hist = self.t, self.hist
+        lo, hi = float(t[0]), float(t[-1])
+        conds = []
+        for x in times:
+            if not lo <= x <= hi:
+                raise ConfigError(f"{key}: t = {x} s is outside the flight in {self.path} "
+                                  f"({lo:.1f} to {hi:.1f} s)")
+            vel, qbar, mach, thrust = (float(np.interp(x, t, hist[k])) for k in (
+                "relative_speed", "dynamic_pressure", "mach", "thrust"))
+            conds.append(Conditions(float(x), vel, qbar, mach, thrust))
+        return conds
+
+    def max_qbar(self) -> Conditions:
+        x = float(self.t[int(np.argmax(self.hist["dynamic_pressure"]))])
+        return self.at([x], "")[0]
+
+    def fin_phase(self, loaded: LoadedConfig, spacing: float, start_speed: float
+                  ) -> list[float]:
+        grid = phase_times(self.t, self.hist["relative_speed"],
+                           _fin_phase_end(loaded, float(self.t[-1])), spacing, start_speed)
+        return [float(x) for x in grid]
+
+
+class FlownAscent:
+    """The ascent flown now, as ``lvdyn trajectory`` flies it
+    (:func:`launcher_cli.model.ascent.fly`), its conditions computed at each time from the
+    flown state (:func:`launcher_cli.model.ascent_history.flight_conditions`).
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config (a vehicle with its solid stages, and the mission).
+    progress : Progress, optional
+        Told when the ascent is being flown.
+    """
+
+    description = "the ascent flown by trajectory"
+
+    def __init__(self, loaded: LoadedConfig, progress: Progress | None = None) -> None:
+        from launcher_cli.model.ascent import fly
+
+        self.loaded = loaded
+        if progress:
+            progress(0, 1, "margins: flying the ascent for the flight points")
+        self.res = fly(loaded)
+
+    def _conditions(self, times: list[float] | None) -> list[Conditions]:
+        from launcher_cli.model.ascent_history import flight_conditions
+
+        fc = flight_conditions(self.loaded, self.res, times)
+        return [Conditions(float(fc["time"][i]), float(fc["velocity"][i]),
+                           float(fc["dynamic_pressure"][i]), float(fc["mach"][i]),
+                           float(fc["thrust"][i])) for i in range(len(fc["time"]))]
+
+    def at(self, times: Sequence[float], key: str) -> list[Conditions]:
+        return self._conditions([float(x) for x in times])
+
+    def max_qbar(self) -> Conditions:
+        conds = self._conditions(None)
+        return conds[int(np.argmax([c.dynamic_pressure for c in conds]))]
+
+    def fin_phase(self, loaded: LoadedConfig, spacing: float, start_speed: float
+                  ) -> list[float]:
+        from launcher_cli.model.ascent_history import flight_conditions
+
+        ts = [float(x) for x in np.arange(0.0, self.res.t_end, 0.25)]
+        speed = flight_conditions(loaded, self.res, ts)["velocity"]
+        grid = phase_times(np.array(ts), speed, _fin_phase_end(loaded, self.res.t_end),
+                           spacing, start_speed)
+        return [float(x) for x in grid]
+
+
+def conditions_source(loaded: LoadedConfig, trajectory: Path | None = None,
+                      table: FlightPointTable | None = None, table_name: str =
+                      "analyses.margins.flight_points", progress: Progress | None = None,
+                      key: str | None = None) -> ConditionsSource:
+    """The source of the flight conditions, in the order a run takes them: a trajectory
+    results file if given, else a table of the config if given, else the ascent flown now.
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config.
+    trajectory : Path, optional
+        A ``trajectory`` results file (``--trajectory``).
+    table : FlightPointTable, optional
+        A flight-point table of the config.
+    table_name : str
+        The table's name in messages.
+    progress : Progress, optional
+        Told when an ascent is flown.
+    key : str, optional
+        What asked for the conditions, named when the ascent cannot be flown (default
+        ``analyses.margins``' file, key and line).
+
+    Returns
+    -------
+    ConditionsSource
+
+    Raises
+    ------
+    ConfigError
+        A damaged or foreign trajectory file; flying the ascent without solid stages.
+    """
+    if trajectory is not None:
+        return TrajectoryFileSource(loaded, trajectory)
+    if table is not None:
+        return TableSource(table, table_name)
+    cfg = loaded.config
+    if cfg.vehicle is None or not cfg.vehicle.stages:
+        who = key or f"{loaded.where('analyses', 'margins')}: analyses.margins"
+        raise ConfigError(f"{who}: without a flight-point table or --trajectory the flight "
+                          "points come from the ascent, which needs a vehicle with its solid "
+                          f"stages (vehicle.stages); give {table_name} for this vehicle")
+    return FlownAscent(loaded, progress)
+
+
 def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
                    progress: Progress | None = None, times: list[float] | None = None,
                    times_key: tuple[str, ...] = ("analyses", "margins", "times_s")
@@ -242,62 +436,17 @@ def conditions_for(loaded: LoadedConfig, trajectory: Path | None = None,
     source : str
         Where they came from, for the run's summary.
     """
-    cfg = loaded.config
-    st = cfg.analyses.margins
-    if times is not None:
-        st = st.model_copy(update={"times_s": list(times)})
+    st = loaded.config.analyses.margins
+    ts = list(times) if times is not None else st.times_s
     if trajectory is not None or st.flight_points is None:
-        check_times(loaded, st.times_s, *times_key)
-    if trajectory is not None:
-        if st.times_s is None:
-            t, hist = trajectory_history(loaded, trajectory)
-            grid = phase_times(t, hist["relative_speed"], _fin_phase_end(loaded, float(t[-1])),
-                               st.slice_spacing_s, st.start_speed_m_s)
-            st = st.model_copy(update={"times_s": [float(x) for x in grid]})
-        return _from_trajectory_file(loaded, trajectory, st.times_s)
-    if st.flight_points is not None:
-        fp = st.flight_points
-        idx = list(range(len(fp.time_s)))
-        if st.times_s is not None:
-            conds = []
-            for x in st.times_s:
-                if not fp.time_s[0] <= x <= fp.time_s[-1]:
-                    raise ConfigError(
-                        f"{loaded.where(*times_key)}: {'.'.join(times_key)}: t = {x} s is "
-                        "outside analyses.margins.flight_points "
-                        f"({fp.time_s[0]} to {fp.time_s[-1]} s)")
-                vel, qbar, mach = (float(np.interp(x, fp.time_s, vals)) for vals in (
-                    fp.velocity_m_s, fp.dynamic_pressure_Pa, fp.mach))
-                conds.append(Conditions(
-                    x, vel, qbar, mach,
-                    None if fp.thrust_N is None else float(np.interp(x, fp.time_s,
-                                                                     fp.thrust_N))))
-            return conds, "analyses.margins.flight_points"
-        return [Conditions(fp.time_s[i], fp.velocity_m_s[i], fp.dynamic_pressure_Pa[i],
-                           fp.mach[i], None if fp.thrust_N is None else fp.thrust_N[i])
-                for i in idx], "analyses.margins.flight_points"
-    from launcher_cli.model.ascent import fly
-    from launcher_cli.model.ascent_history import flight_conditions
-
-    if cfg.vehicle is None or not cfg.vehicle.stages:
-        raise ConfigError(f"{loaded.where('analyses', 'margins')}: analyses.margins: without "
-                          "flight_points or --trajectory the flight points come from the "
-                          "ascent, which needs a vehicle with its solid stages (vehicle."
-                          "stages); give analyses.margins.flight_points for this vehicle")
-    if progress:
-        progress(0, 1, "margins: flying the ascent for the flight points")
-    res = fly(loaded)
-    if st.times_s is None:
-        ts = [float(x) for x in np.arange(0.0, res.t_end, 0.25)]
-        speed = flight_conditions(loaded, res, ts)["velocity"]
-        grid = phase_times(np.array(ts), speed, _fin_phase_end(loaded, res.t_end),
-                           st.slice_spacing_s, st.start_speed_m_s)
-        st = st.model_copy(update={"times_s": [float(x) for x in grid]})
-    fc = flight_conditions(loaded, res, st.times_s)
-    return [Conditions(float(fc["time"][i]), float(fc["velocity"][i]),
-                       float(fc["dynamic_pressure"][i]), float(fc["mach"][i]),
-                       float(fc["thrust"][i])) for i in range(len(fc["time"]))], \
-        "the ascent flown by trajectory"
+        check_times(loaded, ts, *times_key)
+    src = conditions_source(loaded, trajectory, st.flight_points, progress=progress)
+    where = f"{loaded.where(*times_key)}: {'.'.join(times_key)}"
+    if ts is None:
+        if isinstance(src, TableSource):
+            return src.rows(), src.description
+        ts = src.fin_phase(loaded, st.slice_spacing_s, st.start_speed_m_s)
+    return src.at(ts, where), src.description
 
 
 def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
@@ -330,39 +479,9 @@ def conditions_at(loaded: LoadedConfig, time: float | None, key: str,
     source : str
         Where they came from.
     """
-    fields = ("velocity", "dynamic_pressure", "mach", "thrust")
     dom = None if loaded.config.vehicle is None else time_domains(loaded.config.vehicle)
     if table is None and time is not None and dom is not None and time > dom.conditions_end:
         raise ConfigError(f"{key}: t = {time:g} s is after the last solid burn-out "
                           f"({dom.conditions_end:g} s), where the flight conditions end")
-    if trajectory is not None:
-        t, hist = trajectory_history(loaded, trajectory)
-        x = float(t[int(np.argmax(hist["dynamic_pressure"]))]) if time is None else time
-        if not float(t[0]) <= x <= float(t[-1]):
-            raise ConfigError(f"{key}: t = {x} s is outside the flight in {trajectory}")
-        vel, qbar, mach, thrust = (float(np.interp(x, t, hist[k])) for k in (
-            "relative_speed", "dynamic_pressure", "mach", "thrust"))
-        return Conditions(x, vel, qbar, mach, thrust), f"trajectory file {trajectory}"
-    if table is not None:
-        tt = table.time_s
-        if time is None:
-            i = int(np.argmax(table.dynamic_pressure_Pa))
-            x = tt[i]
-        else:
-            x = time
-            if not tt[0] <= x <= tt[-1]:
-                raise ConfigError(f"{key}: t = {x} s is outside the flight_points table "
-                                  f"({tt[0]} to {tt[-1]} s)")
-        vel, qbar, mach = (float(np.interp(x, tt, v)) for v in (
-            table.velocity_m_s, table.dynamic_pressure_Pa, table.mach))
-        th = None if table.thrust_N is None else float(np.interp(x, tt, table.thrust_N))
-        return Conditions(float(x), vel, qbar, mach, th), "the flight_points table"
-    from launcher_cli.model.ascent import fly
-    from launcher_cli.model.ascent_history import flight_conditions
-
-    res = fly(loaded)
-    fc = flight_conditions(loaded, res, None if time is None else [time])
-    i = int(np.argmax(fc["dynamic_pressure"])) if time is None else 0
-    vel, qbar, mach, thrust = (float(fc[k][i]) for k in fields)
-    return Conditions(float(fc["time"][i]), vel, qbar, mach, thrust), \
-        "the ascent flown by trajectory"
+    src = conditions_source(loaded, trajectory, table, "the flight_points table", key=key)
+    return (src.max_qbar() if time is None else src.at([time], key)[0]), src.description

@@ -24,6 +24,11 @@ docs/errors.md and the declared layouts (groups, ``units``, provenance attribute
   and a modes file named trajectory.h5, each a trajectory.h5 of its own folder, are each
   one named "not trusted" failure (summary, stderr), all_passed false, no verdict from
   them; exact (names and counts).
+- the flight-conditions sources (model.conditions): the trajectory file's conditions equal
+  the ascent flown now with the same settings, within the error of linear interpolation
+  between the file's 2 s samples, h^2/8 max|f''| with f'' taken from the flown ascent at
+  0.25 s (a second method: the bound is computed, not assumed); max qbar at the same time
+  within one output interval.
 - margins --trajectory on a file damaged inside (the readability check in open_results) is
   exit 2 naming the file; show on a file tagged lvdyn/trajectory without its group is exit
   2 naming the group; compare with one side without provenance, with a stored config that
@@ -168,6 +173,30 @@ def trajectory_file(tmp_path_factory):
               "--set", "mission.guidance.upper_pitch_rate_deg_s=-0.1909")
     assert r.returncode == 0, r.stderr
     return out / "trajectory.h5"
+
+
+def test_the_trajectory_file_source_is_the_ascent_flown_now(trajectory_file):
+    from launcher_cli.config import load_config
+    from launcher_cli.model.conditions import conditions_source
+
+    loaded = load_config(LAUNCHER, ["analyses.trajectory.output_interval_s=2.0",
+                                    "analyses.trajectory.rtol=1e-6",
+                                    "mission.guidance.upper_pitch_rate_deg_s=-0.1909"])
+    flown = conditions_source(loaded)
+    from_file = conditions_source(loaded, trajectory_file)
+    fine = np.arange(20.0, 100.0 + 1e-9, 0.25)
+    dense = flown.at(fine, "t")
+    times = [25.3, 51.0, 77.7, 99.1]
+    a, b = flown.at(times, "t"), from_file.at(times, "t")
+    h = 2.0                                      # the file's output interval [s]
+    # the sampled second difference slightly underestimates max|f''| between samples: x 1.5
+    for name in ("velocity", "dynamic_pressure", "mach"):
+        f = np.array([getattr(c, name) for c in dense])
+        bound = h**2 / 8 * np.max(np.abs(np.diff(f, 2))) / 0.25**2
+        for x, y in zip(a, b, strict=True):
+            assert abs(getattr(x, name) - getattr(y, name)) <= 1.5 * bound + \
+                1e-6 * abs(getattr(x, name)), (name, x.time)
+    assert abs(flown.max_qbar().time - from_file.max_qbar().time) <= h
 
 
 def _truncated(src: Path, dst: Path) -> None:
