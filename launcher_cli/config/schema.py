@@ -621,7 +621,8 @@ class Guidance(Strict):
     programme (inertial, from the flight-path angle at stage-1 burn-out) to the last solid
     burn-out, whose rate is solved for the target apogee unless given."""
 
-    vertical_rise_s: NonNeg = Field(8.0, description="from lift-off [s]")
+    vertical_rise_s: NonNeg = Field(8.0, description="end of the vertical rise, from stage-1 "
+                                    "ignition (t = 0) [s]")
     pitch_kick_deg: NonNeg = Field(3.0, description="pitch-over angle of the kick [deg]")
     kick_duration_s: Pos = Field(6.0, description="duration of the kick [s]")
     upper_pitch_rate_deg_s: float | None = Field(

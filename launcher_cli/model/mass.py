@@ -66,7 +66,7 @@ def stage_times(v: Vehicle) -> list[StageTimes]:
     Returns
     -------
     list of StageTimes
-        One per stage, in flight order, times [s] from lift-off.
+        One per stage, in flight order, times [s] from stage-1 ignition (t = 0).
     """
     return stage_sequence([float(s.motor.burn_time_s or 0.0) for s in v.stages],
                           [s.motor.ignition_delay_s for s in v.stages],
@@ -126,7 +126,7 @@ def time_domains(v: Vehicle) -> TimeDomains | None:
     Returns
     -------
     TimeDomains or None
-        The last solid burn-out and the last mass event [s] from lift-off.
+        The last solid burn-out and the last mass event [s] from stage-1 ignition (t = 0).
     """
     times = stage_times(v)
     if not times:

@@ -17,7 +17,7 @@ F = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class StageTimes:
-    ignition: float     # [s] from lift-off
+    ignition: float     # [s] from stage-1 ignition (t = 0)
     burnout: float      # [s]
     separation: float   # [s]
 
