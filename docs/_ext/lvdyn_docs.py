@@ -110,7 +110,7 @@ class ConfigReference(SphinxDirective):
 
         tree = config_tree(schema.Config)
         for problem in undocumented_fields([m for m, _ in tree]):
-            LOG.warning("config schema: %s (launcher_cli/config/schema.py)", problem,
+            LOG.warning("config schema: %s (launcher_cli/config/schema*.py)", problem,
                         location=(self.env.docname, self.lineno))
         lines: list[str] = []
         for model, paths in tree:
