@@ -33,6 +33,7 @@ from launcher_cli.model.flexible import (
 from launcher_cli.model.flight_model import Segment, TrajectoryResult, build_mission
 from launcher_cli.model.flight_point import flight_points
 from launcher_cli.model.vehicle import autopilot_at
+from launcher_cli.physics.flight.compiled import I_JET_ROLL
 from launcher_cli.physics.flight.flexible import N_RIGID
 from launcher_cli.physics.flight.guidance import target_plane_normal
 from launcher_cli.physics.pitch_loop import discrete_loop
@@ -191,6 +192,12 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
             "grid-fin deflection rate", (t, pl))
     out.add(f"{FX}/command", run.command, "rad", "fin command computed at the sample",
             (t, pl))
+    if run.jet_command is not None:
+        out.add(f"{FX}/roll_jet_command", run.jet_command, "N m", "roll jets' moment "
+                "command computed at the sample", (t,))
+    if run.params.valve_tau > 0:
+        out.add(f"{FX}/roll_jet_moment", y[:, lay.valve], "N m", "roll moment the jets' "
+                "valve delivers (its first-order lag's output)", (t,))
     out.add(f"{FX}/sensed_attitude", run.sensed[:, 0::2], "rad",
             "attitude error the flight computer read (bending and filters included)", (t, pl))
     out.add(f"{FX}/sensed_rate", run.sensed[:, 1::2], "rad s-1",
@@ -207,6 +214,10 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
                           "sample_rate_hz": run.sample_rate_hz}
     lines = [f"flexible stage 1: {nm} modes and {npd} pendulums per plane, "
              f"{run.sample_rate_hz:g} Hz computer, {run.steps_per_sample} RK4 steps a sample"]
+    if run.jet_command is not None:
+        jr = float(run.model.rigid.params[I_JET_ROLL])
+        lines.append(f"peak roll jet command {np.abs(run.jet_command).max():.1f} N m (limit "
+                     f"{jr:.1f}); valve lag {1e3 * p.valve_tau:g} ms")
     i = int(np.argmax(ld.q_alpha))
     lines.append(f"peak q-alpha {ld.q_alpha[i] / 1e3:.2f} kPa rad at t = {run.time[i]:.2f} s")
     d = np.abs(y[:, 13:15])

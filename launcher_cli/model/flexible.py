@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from launcher_cli.config.schema import Config
 from launcher_cli.errors import AnalysisError, ConfigError
 from launcher_cli.model.flight_point import Conditions, flight_points
-from launcher_cli.model.vehicle import autopilot_at, grid_fins
+from launcher_cli.model.vehicle import autopilot_at, grid_fins, lateral_jets
 from launcher_cli.physics.flight.compiled import CompiledFlight
 from launcher_cli.physics.flight.flexible import (
     M_MASS,
@@ -61,6 +61,7 @@ from launcher_cli.physics.flight.flexible import (
     advance_split,
     fly_kernel,
     identify_response,
+    jet_hold,
     multisine,
 )
 from launcher_cli.physics.pitch_loop import FlightPoint
@@ -101,6 +102,7 @@ class FlexRun:
     nfev: int = 0                # right-hand-side evaluations
     control: F | None = None     # (n, 2) the computer's output before the probes [rad]
     frequency_response: FrequencyResponse | None = None   # the excitation probe's result
+    jet_command: F | None = None  # (n,) the roll jets' moment command at each sample [N m]
 
 
 @dataclass(frozen=True)
@@ -258,12 +260,14 @@ def flex_params(cfg: Config, fp: FlightPoint) -> FlexParams:
     g = dict(gust_t0=gust.time_s, gust_length=gust.duration_s, gust_east=gust.east_m_s,
              gust_north=gust.north_m_s, shear=gust.shear_per_m,
              shear_altitude=gust.shear_altitude_m) if gust is not None else {}
+    jets = lateral_jets(v)
     return FlexParams(
         fp.actuator_frequency, fp.actuator_damping, fins.max_deflection, fins.max_rate,
         fp.imu_bandwidth or 0.0, fp.gyro_bandwidth or 0.0, fp.imu_anti_alias or 0.0,
         fp.gyro_anti_alias or 0.0,
         fp.nozzle_station if fp.nozzle_station is not None else 0.0,
-        fp.thrust_follower and fp.nozzle_station is not None, fp.bending_aerodynamics, **g)
+        fp.thrust_follower and fp.nozzle_station is not None, fp.bending_aerodynamics, **g,
+        valve_tau=jets.actuator.time_constant if jets is not None else 0.0)
 
 
 def steps_per_sample(tables: FlexTables, params: FlexParams, dt: float) -> int:
@@ -271,7 +275,8 @@ def steps_per_sample(tables: FlexTables, params: FlexParams, dt: float) -> int:
     w = [params.actuator_wn, params.imu_anti_alias, params.gyro_anti_alias]
     if tables.n_modes:
         w.append(float(tables.modes[:, :, M_OMEGA].max()))
-    lag = max(params.imu_bandwidth, params.gyro_bandwidth)
+    lag = max(params.imu_bandwidth, params.gyro_bandwidth,
+              1.0 / params.valve_tau if params.valve_tau > 0 else 0.0)
     return max(1, int(np.ceil(dt * max(w) / H_OMEGA_MAX)),
                int(np.ceil(dt * lag / H_LAG_MAX)))
 
@@ -312,6 +317,8 @@ class FlexProblem:
     probe: Probe = Probe()
     sensor_offsets: F | None = None   # (n, 4) the sensor errors added to each sample's
     #                                   (theta_0, q_0, theta_1, q_1) [rad, rad/s]; None: 0
+    jet_nd: int = 0           # whole samples of the roll jets' delay
+    jet_frac: float = 0.0     # the rest of it [s]
 
 
 def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,
@@ -353,9 +360,15 @@ def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1
         gains[k] = ap.attitude_gain, ap.rate_gain, ap.integral_gain
     y = np.zeros(model.layout.size)
     y[:N_RIGID] = y0
+    # the roll jets: the computation delay plus the valve's (lateral_jets, as the jet
+    # phase's actuator of flight_points)
+    jets = lateral_jets(v)
+    jet_delay = ap0.computation_delay + (jets.actuator.delay if jets is not None else 0.0)
+    nd_j = int(np.floor(jet_delay / dt + 1e-12))
     return FlexProblem(cfg, model, pts, ts, dt, n_sub, nd, delay - nd * dt, y, gains,
                        ap0.attitude_filter, ap0.rate_filter, st.prewarp,
-                       probe_of(cfg, t0, t1, dt), sensor_offsets(cfg, len(ts)))
+                       probe_of(cfg, t0, t1, dt), sensor_offsets(cfg, len(ts)), nd_j,
+                       jet_delay - nd_j * dt)
 
 
 def sensor_offsets(cfg: Config, n: int) -> F | None:
@@ -416,15 +429,16 @@ def integrate(pb: FlexProblem, method: str = "rk4", rtol: float = 1e-8,
     :func:`~launcher_cli.physics.flight.flexible.advance`), the loop the scipy methods
     fly and the compiled loop's test reference."""
     if method == "rk4" and compiled:
-        ys, cmds, ctrl, sensed, applied = _fly_compiled(pb)
+        ys, cmds, ctrl, sensed, applied, jets = _fly_compiled(pb)
         nfev = None
     else:
-        ys, cmds, ctrl, sensed, applied, nfev = _fly_python(pb, method, rtol, atol)
+        ys, cmds, ctrl, sensed, applied, jets, nfev = _fly_python(pb, method, rtol, atol)
     model, ts, dt, pr = pb.model, pb.times, pb.dt, pb.probe
     run = FlexRun(ts, ys, cmds, sensed, applied, model.layout, model.tables, model.params,
                   model, pb.points, pb.n_sub, 1.0 / dt)
     run.nfev = (nfev[0] if nfev is not None else 4 * pb.n_sub * (len(ts) - 1))
     run.control = ctrl
+    run.jet_command = jets
     if pr.omegas:
         om = np.asarray(pr.omegas, float)
         # identified after one period of the lowest frequency (the loop's transient)
@@ -445,7 +459,7 @@ def _not_finite(t: float) -> AnalysisError:
                          "(the loop diverged)")
 
 
-def _fly_compiled(pb: FlexProblem) -> tuple[F, F, F, F, F]:
+def _fly_compiled(pb: FlexProblem) -> tuple[F, F, F, F, F, F]:
     """The sample loop by :func:`~launcher_cli.physics.flight.flexible.fly_kernel`."""
     comp = Computer(pb.attitude_filter, pb.rate_filter, pb.dt, pb.prewarp)
     pr = pb.probe
@@ -455,14 +469,15 @@ def _fly_compiled(pb: FlexProblem) -> tuple[F, F, F, F, F]:
     probe[[PR_GAIN_SCALE, PR_EXTRA_DELAY]] = pr.gain_scale, pr.extra_delay
     fa = [np.ascontiguousarray(x, dtype=float) for x in comp.fa]
     fr = [np.ascontiguousarray(x, dtype=float) for x in comp.fr]
-    ys, cmds, ctrl, sensed, applied, bad = fly_kernel(  # type: ignore[call-arg]
+    ys, cmds, ctrl, sensed, applied, jets, bad = fly_kernel(  # type: ignore[call-arg]
         np.ascontiguousarray(pb.times, dtype=float), float(pb.dt), int(pb.n_sub), int(pb.nd),
-        float(pb.frac), np.ascontiguousarray(pb.gains, dtype=float), *fa, *fr, probe,
+        float(pb.frac), int(pb.jet_nd), float(pb.jet_frac),
+        np.ascontiguousarray(pb.gains, dtype=float), *fa, *fr, probe,
         np.asarray(pr.omegas, dtype=float), _offsets(pb),
         np.ascontiguousarray(pb.y0, dtype=float), *pb.model.kernel_args)
     if bad >= 0:
         raise _not_finite(float(pb.times[bad]))
-    return ys, cmds, ctrl, sensed, applied
+    return ys, cmds, ctrl, sensed, applied, jets
 
 
 def _fly_python(pb: FlexProblem, method: str, rtol: float, atol: F | None):
@@ -492,12 +507,18 @@ def _fly_python(pb: FlexProblem, method: str, rtol: float, atol: F | None):
     ctrl = np.zeros((len(ts), 2))
     sensed = np.zeros((len(ts), 4))
     applied = np.zeros((len(ts), 2))
+    jets = np.zeros(len(ts))
+    nd_j, frac_j = pb.jet_nd, pb.jet_frac
 
     def past(j: int, p: int) -> float:
         return float(cmds[j, p]) if j >= 0 else 0.0
 
+    def jet(j: int) -> float:
+        return float(jets[j]) if j >= 0 else 0.0
+
     for k, t in enumerate(ts):
         ys[k] = y
+        jets[k] = model.roll_command(float(t), y)
         sensed[k] = model.measure(float(t), y) + offsets[k]
         ctrl[k] = comp.command(sensed[k], *pb.gains[k])
         cmds[k] = ctrl[k]
@@ -510,23 +531,29 @@ def _fly_python(pb: FlexProblem, method: str, rtol: float, atol: F | None):
             break
         h = float(ts[k + 1] - t)
         m_sub = pb.n_sub if abs(h - dt) < 1e-12 else max(1, int(np.ceil(pb.n_sub * h / dt)))
-        if pert and pr.extra_delay > 0:
-            u_new = np.array([past(k - nd_p, 0), past(k - nd, 1)])
-            u_old = np.array([past(k - nd_p - 1, 0), past(k - nd - 1, 1)])
-            applied[k] = u_new
+        fr, fj = min(frac, h), min(frac_j, h)
+        probe_delay = pert and pr.extra_delay > 0
+        held = None if probe_delay else jet_hold(
+            fr, fj, h, np.array([past(k - nd - 1, 0), past(k - nd - 1, 1), jet(k - nd_j - 1)]),
+            np.array([past(k - nd, 0), past(k - nd, 1), jet(k - nd_j)]))
+        if held is None:
+            n0 = nd_p if probe_delay else nd
+            u_new = np.array([past(k - n0, 0), past(k - nd, 1), jet(k - nd_j)])
+            u_old = np.array([past(k - n0 - 1, 0), past(k - nd - 1, 1), jet(k - nd_j - 1)])
+            applied[k] = u_new[:2]
             if method != "rk4":
-                raise AnalysisError("trajectory (flexible): the extra-delay probe runs on "
-                                    "the compiled RK4 only")
-            y = advance_split(model, float(t), y, h, np.array([min(frac_p, h), min(frac, h)]),
-                              u_old, u_new, m_sub)
+                raise AnalysisError("trajectory (flexible): a period cut at two delays (the "
+                                    "extra-delay probe, the jets' own delay) runs on RK4 only")
+            f0 = min(frac_p, h) if probe_delay else fr
+            y = advance_split(model, float(t), y, h, np.array([f0, fr, fj]), u_old, u_new,
+                              m_sub)
         else:
-            u_new = cmds[k - nd] if k - nd >= 0 else np.zeros(2)
-            u_old = cmds[k - nd - 1] if k - nd - 1 >= 0 else np.zeros(2)
-            applied[k] = u_new
-            y = step(model, float(t), y, h, min(frac, h), u_old, u_new, m_sub)
+            u_old, u_new = held
+            applied[k] = u_new[:2]
+            y = step(model, float(t), y, h, fr, u_old, u_new, m_sub)
         if not np.all(np.isfinite(y)):
             raise _not_finite(float(ts[k + 1]))
-    return ys, cmds, ctrl, sensed, applied, nfev
+    return ys, cmds, ctrl, sensed, applied, jets, nfev
 
 
 def fly_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1: float,

@@ -61,7 +61,8 @@ test: reference, tolerance, why
   compiled=False)``: :class:`Computer`, :func:`advance`, :func:`advance_split`, the loop
   the scipy methods fly), both probes and the sensor errors on, 4 s at max qbar: the same
   arithmetic up to the order of a few sums (BLAS dot products in Computer), 1e-9 of each
-  state's size and 1e-12 rad on the commands (measured 2e-14 and 3e-17).
+  state's size and 1e-12 rad on the commands (measured 2e-14 and 3e-17); a roll rate at the
+  start makes the roll jets act, their commands within 1e-12 N m (measured 2e-16).
 - test_sensor_noise_and_bias_have_the_configured_statistics: the configured bias and
   white Gaussian noise, read back as the sensed signal minus the exact sensor reading of
   the flown state, 10 s (501 samples, two planes pooled: n = 1002 per kind): the mean
@@ -69,6 +70,27 @@ test: reference, tolerance, why
   sigma (its standard error), the lag-1 correlation within 4 / sqrt(501) of zero
   (measured std / sigma 0.968 and 0.997 against 0.089; means 0.02 and 0.10 sigma against
   0.13); the same seed, the same draw.
+- test_the_jets_valve_steps_as_its_lag: a held roll-jet command M0 on the still vehicle.
+  (1) The valve's state after k RK4 steps of h is ``M0 (1 - R(-h/tau)^k)``, R the RK4
+  polynomial ``1 + z + z^2/2 + z^3/6 + z^4/24`` (RK4 on the linear lag exactly, the valve
+  being decoupled): to rounding, 1e-12 of M0.  (2) The closed-form step response of the lag
+  ``M0 (1 - exp(-t / tau))`` and the roll rate it drives ``M0 / I_x (t - tau (1 - exp(-t /
+  tau)))``: within RK4's global error at h / tau = 0.1, bounded by ``max_k |R^k -
+  exp(k z)|`` (3.3e-7, computed in the test) on the valve, and the same bound times t / tau
+  on the rate.  (3) Without a lag (tau = 0) the command acts at once: the rate ``M0 t /
+  I_x``, exact for RK4 (a linear function), 1e-12 relative.
+- test_the_roll_jets_valve_is_the_margins_jet_actuator: the roll jets' commands of a flown
+  2 s window (a small roll rate at its start, the roll law unsaturated) fed to margins'
+  sampled loop of the jet phase (``pitch_loop.discrete_loop`` of ``flight_points`` at 1 s
+  after stage-1 burn-out: the jets' actuator with the lag and delay of
+  ``vehicle.effectors.lateral_jets`` and the computation delay, discretised exactly by the
+  zero-order hold with delay): its ``actuator_lag_0`` state equals the flight's valve state
+  at every sample, for the config's delay (0.01 s: the jets' command switches at the
+  sample) and for 0.005 s (it switches inside the fins' hold).  Tolerance: RK4's error on
+  the lag, at most ``|R(z) - exp(z)| / (1 - exp(z))`` of the largest command change per
+  step of the largest step ``z = -h / tau`` (computed: 6.4e-4 N m on commands up to 46 N m;
+  measured 1.2e-4 and 2.0e-4 N m), the exact ZOH's being rounding; the same commands one
+  sample late err by 28 N m.
 """
 
 from __future__ import annotations
@@ -94,7 +116,7 @@ from launcher_cli.model.flexible import (
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.earth import enu_basis, launch_state
-from launcher_cli.physics.flight.compiled import compile_flight
+from launcher_cli.physics.flight.compiled import I_JET_ROLL, compile_flight
 from launcher_cli.physics.flight.flexible import (
     M_MASS,
     M_OMEGA,
@@ -481,11 +503,13 @@ def test_the_compiled_loop_is_the_python_loop(max_qbar):
         "frequencies_rad_s: [5.0, 9.0], amplitude_deg: 0.1}",
         f"analyses.trajectory.loop_perturbation={{start_s: {tq}, end_s: {tq + 3}, "
         "gain_scale: 1.2, extra_delay_s: 0.05}"])
+    pb.y0[10] = 2e-4                             # a roll rate: the roll jets act
     fast, slow = integrate(pb), integrate(pb, compiled=False)
     scale = np.abs(slow.y).max(axis=0) + 1e-300       # each state's own size
     assert np.all(np.abs(fast.y - slow.y).max(axis=0) <= 1e-9 * scale)
     for a, b in ((fast.command, slow.command), (fast.control, slow.control),
-                 (fast.applied, slow.applied), (fast.sensed, slow.sensed)):
+                 (fast.applied, slow.applied), (fast.sensed, slow.sensed),
+                 (fast.jet_command, slow.jet_command)):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
@@ -507,3 +531,82 @@ def test_sensor_noise_and_bias_have_the_configured_statistics(max_qbar):
     # seeded: the same seed, the same draw
     again = integrate(_problem(res, fm, tq - 1, tq + 9, [ERRORS]))
     np.testing.assert_array_equal(again.sensed, run.sensed)
+
+
+def _rk4_factor(z: float) -> float:
+    """RK4's amplification of ``x' = x / tau`` over a step, z = h / tau (h < 0 decays)."""
+    return 1 + z + z * z / 2 + z ** 3 / 6 + z ** 4 / 24
+
+
+def _jet_vehicle(fp, tau: float) -> FlexModel:
+    """:func:`_still_vehicle` with roll jets (roll moment 1e4 N m) behind a valve of lag
+    tau [s], no modes, no tanks."""
+    rows = np.array([[fp.mass, fp.cg, 0.1 * fp.pitch_inertia, fp.pitch_inertia]] * 2)
+    rigid = compile_flight([(0.0, 1e3, np.array([0.0, 1e3]), rows)],
+                           [(0.0, 1e3, 0.0, np.array([0.0, 1e3]), np.array([0.0] * 2))],
+                           None, None, CoastLaw().packed(), s_ref=1.0, wn=1.0, zeta=0.7,
+                           wn_roll=1.0, gravity=False, atmosphere=False, j2=False,
+                           fins_active=False, jet_roll_moment=1e4)
+    tables = FlexTables(np.array([0.0]), np.zeros((1, 0, 11)), np.zeros((1, 0, 4)))
+    return FlexModel(rigid, tables, FlexParams(70.0, 0.7, 0.35, 1.0, valve_tau=tau))
+
+
+def test_the_jets_valve_steps_as_its_lag(point):
+    _, fp = point
+    tau, m0, n = 0.02, 300.0, 100
+    h = 0.1 * tau
+    ix = 0.1 * fp.pitch_inertia
+    model = _jet_vehicle(fp, tau)
+    iv = model.layout.valve
+    y = _y0(model)
+    t = h * np.arange(1, n + 1)
+    valve, rate = np.empty(n), np.empty(n)
+    for k in range(n):
+        y = model.step(k * h, (k + 1) * h, 1, y, np.array([0.0, 0.0, m0]))
+        valve[k], rate[k] = y[iv], y[10]
+    k = np.arange(1, n + 1)
+    np.testing.assert_allclose(valve, m0 * (1 - _rk4_factor(-h / tau) ** k), rtol=0,
+                               atol=1e-12 * m0)
+    bound = np.max(np.abs(_rk4_factor(-h / tau) ** k - np.exp(-k * h / tau)))
+    assert bound < 5e-7        # ~ k |z|^5 / 120 exp(-k |z|) at its peak k = 1/|z|: 3e-7
+    np.testing.assert_allclose(valve, m0 * (1 - np.exp(-t / tau)), rtol=0, atol=bound * m0)
+    exact = m0 / ix * (t - tau * (1 - np.exp(-t / tau)))
+    np.testing.assert_allclose(rate, exact, rtol=0,
+                               atol=bound * m0 / ix * t[-1] + 1e-12 * exact[-1])
+    # no lag: the command acts at once
+    model0 = _jet_vehicle(fp, 0.0)
+    y = model0.step(0.0, n * h, n, _y0(model0), np.array([0.0, 0.0, m0]))
+    assert y[10] == pytest.approx(m0 * n * h / ix, rel=1e-12)
+
+
+@pytest.mark.parametrize("delay", [None, 0.005])
+def test_the_roll_jets_valve_is_the_margins_jet_actuator(max_qbar, delay):
+    res, fm, tq = max_qbar
+    over = [] if delay is None else [f"vehicle.effectors.lateral_jets.delay_s={delay}"]
+    pb = _problem(res, fm, tq, tq + 2, over)
+    pb.y0[10] = 2e-4                              # a small roll rate for the roll law
+    run = integrate(pb)
+    u = run.jet_command
+    jet_roll = float(fm.params[I_JET_ROLL])       # the roll law's clip [N m]
+    assert np.abs(u).max() < 0.9 * jet_roll and np.ptp(u) > 0.1 * np.abs(u).max()
+    # margins' loop of the jet phase, from the same config
+    lx = load_config(CONFIGS / "launcher.yaml", over)
+    tj = res.mission.t_bo1 + 1.0
+    fj = flight_points(lx.config, [Conditions(tj, 1500.0, 5e3, 4.5)], n_modes=0,
+                       slosh=False)[0]
+    assert fj.phase == "jets"
+    loop = discrete_loop(fj, autopilot_at(lx.config, fj), drift=False)
+    i = loop.states.index("actuator_lag_0")
+    x = np.zeros(loop.A.shape[0])
+    ref = np.empty(len(u))
+    for k in range(len(u)):
+        ref[k] = x[i]
+        x = loop.A @ x + loop.B[:, 0] * u[k]
+    # the error bound of RK4 on the lag at the largest step of a sample's pieces
+    tau, dt = run.params.valve_tau, pb.dt
+    cuts = sorted({0.0, dt, pb.frac, pb.jet_frac})
+    h = max((b - a) / max(1, round(pb.n_sub * (b - a) / dt))
+            for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a)
+    z = -h / tau
+    tol = abs(_rk4_factor(z) - np.exp(z)) / (1 - np.exp(z)) * 2 * np.abs(u).max()
+    np.testing.assert_allclose(run.y[:, run.layout.valve], ref, rtol=0, atol=tol)

@@ -25,7 +25,7 @@ Extra states (:func:`layout`), per plane: the actuator rate d_k'; the bending co
 eta_kj and their rates (modes j of the frozen vehicle, orthonormal to its rigid modes:
 shape Z_j, slope Z_j', generalised mass M_j, frequency w_j, damping zeta_j, all
 interpolated linearly in time between the flight points they come from); the pendulum
-angles phi_ki of each tank i and their rates; the sensor filters.
+angles phi_ki of each tank i and their rates; the sensor filters; the roll jets' valve.
 
 Bending (linear, as in the pitch loop; the same "model terms"):
 ``eta_j'' + 2 zeta_j w_j eta_j' + w_j^2 eta_j = sum_s Z_j(x_s) F_s / M_j`` over the lateral
@@ -61,6 +61,14 @@ lateral accelerations and replace its two transverse angular accelerations by th
 
 Actuator (each plane): ``d'' = w_a^2 (u - d) - 2 zeta_a w_a d'``, the rate d' held within
 the rate limit and d within the position limit (hard stops), u the delayed command.
+
+Jets (roll; through the fin phase the lateral jets carry roll only, as in the rigid
+model): the computer evaluates the rigid model's roll law
+(:func:`~launcher_cli.physics.flight.rigid_body.roll_jet_moment`, clipped to the jets' roll
+moment) at each sample; the command is held, reaches the valve after the computation delay
+plus the valve's pure delay, and the valve delivers it through its first-order lag
+``m' = (u - m) / tau`` (one state; no state without a lag): the jets' actuator of the pitch
+loop's jet phase (``delay_s``, ``time_constant_s`` of ``vehicle.effectors.lateral_jets``).
 
 Sensors (each plane): the IMU reads ``theta_k + sum_j s_imu,j eta_j``, the gyro ``q_k + sum_j
 s_gyro,j eta_j'`` (s the blended slopes of the flight points), each through its
@@ -118,7 +126,8 @@ from launcher_cli.physics.pitch_loop import Section, filter_system, series
 __all__ = ["MODE_COLS", "PEND_COLS", "FlexTables", "FlexParams", "Layout", "layout",
            "flex_rhs_kernel", "measure_kernel", "air_kernel", "advance", "discrete_filter",
            "tustin",
-           "Computer", "N_RIGID", "P_ACT_WN", "P_ACT_ZETA", "P_FIN_MAX", "P_FIN_RATE",
+           "Computer", "N_RIGID", "P_VALVE_TAU", "roll_kernel", "jet_hold", "P_ACT_WN",
+           "P_ACT_ZETA", "P_FIN_MAX", "P_FIN_RATE",
            "P_IMU_BW", "P_GYRO_BW", "P_IMU_AA", "P_GYRO_AA", "P_NOZZLE", "P_FOLLOWER",
            "P_BEND_AERO", "P_GUST_T0", "P_GUST_LEN", "P_GUST_E", "P_GUST_N",
            "P_SHEAR", "P_SHEAR_ALT", "advance_split", "multisine", "identify_response",
@@ -147,7 +156,8 @@ P_IMU_BW, P_GYRO_BW, P_IMU_AA, P_GYRO_AA = 4, 5, 6, 7      # [rad/s]; 0: none
 P_NOZZLE, P_FOLLOWER, P_BEND_AERO = 8, 9, 10               # station [m], switches
 P_GUST_T0, P_GUST_LEN, P_GUST_E, P_GUST_N = 11, 12, 13, 14  # [s], [s], [m/s], [m/s]
 P_SHEAR, P_SHEAR_ALT = 15, 16                              # [m/s per m] along the gust dir, [m]
-N_FLEX_PARAMS = 17
+P_VALVE_TAU = 17                                           # the jets' valve lag [s]; 0: none
+N_FLEX_PARAMS = 18
 
 
 @dataclass(frozen=True)
@@ -197,6 +207,7 @@ class FlexParams:
     gust_north: float = 0.0
     shear: float = 0.0
     shear_altitude: float = 0.0
+    valve_tau: float = 0.0
 
     @property
     def vector(self) -> F:
@@ -210,6 +221,7 @@ class FlexParams:
         p[P_GUST_T0], p[P_GUST_LEN] = self.gust_t0, self.gust_length
         p[P_GUST_E], p[P_GUST_N] = self.gust_east, self.gust_north
         p[P_SHEAR], p[P_SHEAR_ALT] = self.shear, self.shear_altitude
+        p[P_VALVE_TAU] = self.valve_tau
         return p
 
 
@@ -226,7 +238,9 @@ class Layout:
     phi: int = 0                               # phi_ki (2 n_pend)
     phi_rate: int = 0
     sensors: int = 0                           # per plane: imu lag, imu aa (2), gyro lag,
-    size: int = 0                              # gyro aa (2): 12 in all
+    #                                            gyro aa (2): 12 in all
+    valve: int = 0                             # the roll jets' valve output [N m] (1)
+    size: int = 0
     names: list[str] = field(default_factory=list)
 
 
@@ -237,8 +251,10 @@ def layout(n_modes: int, n_pend: int) -> Layout:
     phi = eta_rate + 2 * n_modes
     phi_rate = phi + 2 * n_pend
     sensors = phi_rate + 2 * n_pend
-    size = sensors + 12
-    return Layout(n_modes, n_pend, N_RIGID, eta, eta_rate, phi, phi_rate, sensors, size)
+    valve = sensors + 12
+    size = valve + 1
+    return Layout(n_modes, n_pend, N_RIGID, eta, eta_rate, phi, phi_rate, sensors, valve,
+                  size)
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -475,6 +491,42 @@ def _slosh_plane(out, k, y, ph0, pr0, npd, pd, m, it, xcg, alpha0, fx, f_lat, w,
 
 
 @njit(cache=True)
+def _valve_moment(out, y, u, iv, tau):  # pragma: no cover - compiled
+    """The jets' valve: the moment it delivers [N m] (its state ``y[iv]``, or the command
+    ``u`` [N m] itself without a lag) and its rate ``(u - m) / tau`` into ``out[iv]`` (the
+    first-order lag ``time_constant_s`` of ``vehicle.effectors.lateral_jets``, as the pitch
+    loop's jet actuator)."""
+    if tau > 0:
+        out[iv] = (u - y[iv]) / tau
+        return y[iv]
+    out[iv] = 0.0
+    return u
+
+
+@njit(cache=True)
+def _roll_command(t, y, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n,
+                  wind):  # pragma: no cover - compiled
+    """The roll jets' moment command [N m] the computer sends at sample time t: the rigid
+    model's roll law (:func:`~launcher_cli.physics.flight.rigid_body.roll_jet_moment`,
+    clipped to the jets' roll moment) of the roll attitude error and rate at the sample."""
+    if p[I_JET_ROLL] <= 0:
+        return 0.0
+    r = derive_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind)
+    c, ix = r[0], r[4]
+    phx, _phy, _phz = _attitude_error(t, y, c, i_mode, p[I_GUIDANCE:I_GUIDANCE
+                                                          + N_GUIDANCE_PARAMS])
+    return roll_jet_moment(ix, phx, y[10], p[I_WN_ROLL], p[I_ZETA], p[I_JET_ROLL])
+
+
+@njit(cache=True)
+def roll_kernel(t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n,
+                aero, wind, fp, tt, modes, pend):  # pragma: no cover - compiled
+    """:func:`_roll_command` with the kernels' arguments (:attr:`FlexModel.kernel_args`)."""
+    return _roll_command(t, y, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n,
+                         wind)
+
+
+@njit(cache=True)
 def _flex_rhs(out, t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f,
               th_n, aero, wind, fp, tt, modes, pend, md, pd):  # pragma: no cover
     """:func:`flex_rhs_kernel` into ``out``; ``md``, ``pd``: workspaces for the
@@ -514,8 +566,8 @@ def _flex_rhs(out, t, y, u, lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t
     mb1 = (xcp - xcg) * fc0 + (x_fin - xcg) * ff0 + (x_noz - xcg) * fn0
     mb2 = -((xcp - xcg) * fc1 + (x_fin - xcg) * ff1 + (x_noz - xcg) * fn1)
     mb0 = 0.0
-    if p[I_JET_ROLL] > 0:        # roll: the jets' roll law of the rigid model
-        mb0 += roll_jet_moment(ix, phx, w[0], p[I_WN_ROLL], p[I_ZETA], p[I_JET_ROLL])
+    if p[I_JET_ROLL] > 0:        # roll: the sampled jet command u[2] through the valve
+        mb0 += _valve_moment(out, y, u[2], lay[7], fp[P_VALVE_TAU])
     translation_rates(out, v, r, c, fb0, fb1, fb2, m, p[I_GRAVITY] != 0.0,
                       p[I_J2ON] != 0.0)
     out[10], a_y, a_z = euler_rates(w, ix, it, mb0, mb1, mb2)
@@ -672,9 +724,9 @@ def _filter_step(x, a, b, c, d, v):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_b, fr_c,
-               fr_d, probe, omegas, offsets, y0, lay, p, i_mode, m_ab, m_t, m_rows, m_n,
-               th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend):
+def fly_kernel(ts, dt, n_sub, nd, frac, nd_j, frac_j, gains, fa_a, fa_b, fa_c, fa_d, fr_a,
+               fr_b, fr_c, fr_d, probe, omegas, offsets, y0, lay, p, i_mode, m_ab, m_t, m_rows,
+               m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend):
     # pragma: no cover - compiled
     """The sample loop of the flexible stage 1, compiled: at each sample time ``ts[k]`` [s]
     the computer reads the sensors (plus ``offsets[k]``, the sensor errors), filters them
@@ -682,10 +734,13 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
     ``u = -(K_a y_att + K_r y_rate + K_i x_int)`` (``gains[k]``), the probes act on the
     pitch command (``probe``: :data:`N_PROBE` values, ``omegas`` [rad/s]), and the vehicle
     is integrated to the next sample by RK4, the command reaching the actuator ``nd``
-    samples and ``frac`` [s] later (:func:`advance`, :func:`advance_split`).
+    samples and ``frac`` [s] later (:func:`advance`, :func:`advance_split`).  The roll jets'
+    moment command (:func:`_roll_command`) reaches their valve ``nd_j`` samples and
+    ``frac_j`` [s] later (the computation delay and the valve's own).
 
     Returns (states (n, size), commands (n, 2), computer outputs (n, 2), sensed (n, 4),
-    applied (n, 2), the first sample whose state is not finite or -1)."""
+    applied (n, 2), roll jet commands (n,) [N m], the first sample whose state is not finite
+    or -1)."""
     n = ts.shape[0]
     size = y0.shape[0]
     ys = np.empty((n, size))
@@ -693,6 +748,7 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
     ctrl = np.zeros((n, 2))
     sensed = np.zeros((n, 4))
     applied = np.zeros((n, 2))
+    jets = np.zeros(n)
     xa = np.zeros((2, fa_a.shape[0]))
     xr = np.zeros((2, fr_a.shape[0]))
     xi = np.zeros(2)
@@ -700,18 +756,21 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
     md = np.empty((modes.shape[1], modes.shape[2]))
     pd = np.empty((pend.shape[1], pend.shape[2]))
     y = y0.copy()
-    u_old = np.zeros(2)
-    u_new = np.zeros(2)
-    u = np.zeros(2)
+    u_old = np.zeros(3)
+    u_new = np.zeros(3)
+    u = np.zeros(3)
+    u_a = np.zeros(3)
     meas = np.empty(4)
     gain_scale, extra = probe[PR_GAIN_SCALE], probe[PR_EXTRA_DELAY]
     # the pitch command's delay while the margin probe's extra delay acts
     nd_p = int(math.floor((nd * dt + frac + extra) / dt + 1e-12))
     frac_p = nd * dt + frac + extra - nd_p * dt
-    cuts = np.empty(4)
+    cuts = np.empty(5)
     for k in range(n):
         t = ts[k]
         ys[k] = y
+        jets[k] = _roll_command(t, y, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f,
+                                th_n, wind)
         _measure_into(meas, t, y, lay, p, i_mode, fp, tt, modes, md)
         for i in range(4):
             sensed[k, i] = meas[i] + offsets[k, i]
@@ -732,15 +791,20 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
             break
         h = ts[k + 1] - t
         m_sub = n_sub if abs(h - dt) < 1e-12 else max(1, int(math.ceil(n_sub * h / dt)))
-        if pert and extra > 0:
-            # advance_split: plane 0 delayed by nd_p samples and frac_p, plane 1 as usual
+        u_new[2] = jets[k - nd_j] if k - nd_j >= 0 else 0.0
+        u_old[2] = jets[k - nd_j - 1] if k - nd_j - 1 >= 0 else 0.0
+        fr, fj = min(frac, h), min(frac_j, h)
+        if (pert and extra > 0) or (1e-12 < fj < h - 1e-12 and abs(fj - fr) > 1e-12):
+            # advance_split: plane 0 delayed by nd_p samples and frac_p (nd and frac without
+            # the probe), plane 1 as usual, the jets by their own delay
             for pl in range(2):
-                ndq = nd_p if pl == 0 else nd
+                ndq = nd_p if pl == 0 and pert and extra > 0 else nd
                 u_new[pl] = cmds[k - ndq, pl] if k - ndq >= 0 else 0.0
                 u_old[pl] = cmds[k - ndq - 1, pl] if k - ndq - 1 >= 0 else 0.0
-            f0, f1 = min(frac_p, h), min(frac, h)
+            f0 = min(frac_p, h) if pert and extra > 0 else fr
+            f1 = fr
             nc = 0
-            for x in (0.0, h, f0, f1):
+            for x in (0.0, h, f0, f1, fj):
                 if x == 0.0 or x == h or 1e-12 < x < h - 1e-12:
                     new = True
                     for i in range(nc):
@@ -754,6 +818,7 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
                 a, b = cs[i], cs[i + 1]
                 u[0] = u_old[0] if a < f0 - 1e-12 else u_new[0]
                 u[1] = u_old[1] if a < f1 - 1e-12 else u_new[1]
+                u[2] = u_old[2] if a < fj - 1e-12 else u_new[2]
                 _rk4_into(t + a, t + b, max(1, int(np.rint(m_sub * (b - a) / h))), y, u,
                           lay, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n,
                           aero, wind, fp, tt, modes, pend, ws, md, pd)
@@ -761,8 +826,12 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
             for pl in range(2):
                 u_new[pl] = cmds[k - nd, pl] if k - nd >= 0 else 0.0
                 u_old[pl] = cmds[k - nd - 1, pl] if k - nd - 1 >= 0 else 0.0
-            fr = min(frac, h)
-            # advance: u_old over [t, t + fr), u_new over [t + fr, t + h)
+            # advance: u_old over [t, t + fr), u_new over [t + fr, t + h); the jets' cut is
+            # at 0, at fr or beyond h (jet_hold)
+            u_a[0], u_a[1] = u_old[0], u_old[1]
+            u_a[2] = u_old[2] if fj > 1e-12 else u_new[2]
+            if fj > fr + 1e-12:
+                u_new[2] = u_old[2]
             if fr <= 1e-12:
                 _rk4_into(t, t + h, m_sub, y, u_new, lay, p, i_mode, m_ab, m_t, m_rows,
                           m_n, th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend,
@@ -770,7 +839,7 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
             else:
                 n1 = max(1, int(np.rint(m_sub * fr / h)))
                 n2 = max(1, m_sub - n1)
-                _rk4_into(t, t + fr, n1, y, u_old, lay, p, i_mode, m_ab, m_t, m_rows, m_n,
+                _rk4_into(t, t + fr, n1, y, u_a, lay, p, i_mode, m_ab, m_t, m_rows, m_n,
                           th_seg, th_t, th_f, th_n, aero, wind, fp, tt, modes, pend, ws, md,
                           pd)
                 _rk4_into(t + fr, t + h, n2, y, u_new, lay, p, i_mode, m_ab, m_t, m_rows,
@@ -779,13 +848,22 @@ def fly_kernel(ts, dt, n_sub, nd, frac, gains, fa_a, fa_b, fa_c, fa_d, fr_a, fr_
         applied[k, 0], applied[k, 1] = u_new[0], u_new[1]
         for i in range(size):
             if not math.isfinite(y[i]):
-                return ys, cmds, ctrl, sensed, applied, k + 1
-    return ys, cmds, ctrl, sensed, applied, -1
+                return ys, cmds, ctrl, sensed, applied, jets, k + 1
+    return ys, cmds, ctrl, sensed, applied, jets, -1
+
+
+def _u3(u: F) -> F:
+    """The kernels' command vector (pitch fin, yaw fin [rad], roll jets [N m]) from ``u``
+    (2 or 3 entries; a missing roll command is 0)."""
+    out = np.zeros(3)
+    uu = np.asarray(u, float).ravel()
+    out[:len(uu)] = uu
+    return out
 
 
 def _lay_vec(lay: Layout) -> NDArray[np.int64]:
     return np.array([lay.n_modes, lay.n_pend, lay.eta, lay.eta_rate, lay.phi, lay.sensors,
-                     lay.phi_rate], dtype=np.int64)
+                     lay.phi_rate, lay.valve], dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -813,8 +891,13 @@ class FlexModel:
                 np.ascontiguousarray(self.tables.pendulums))
 
     def rhs(self, t: float, y: F, u: F) -> F:
-        """dy/dt at (t, y) with the delayed fin commands ``u`` (2,) [rad]."""
-        return flex_rhs_kernel(t, np.asarray(y, float), np.asarray(u, float), *self.kernel_args)
+        """dy/dt at (t, y) with the delayed fin commands ``u`` [rad] (pitch, yaw) and the
+        roll jets' moment command [N m] (third, 0 if absent)."""
+        return flex_rhs_kernel(t, np.asarray(y, float), _u3(u), *self.kernel_args)
+
+    def roll_command(self, t: float, y: F) -> float:
+        """The roll jets' moment command [N m] the computer sends at sample time t."""
+        return float(roll_kernel(t, np.asarray(y, float), np.zeros(3), *self.kernel_args))
 
     def measure(self, t: float, y: F) -> F:
         """The sensed (theta_pitch, q_pitch, theta_yaw, q_yaw) [rad, rad/s]."""
@@ -831,7 +914,7 @@ class FlexModel:
 
     def step(self, t0: float, t1: float, n: int, y: F, u: F) -> F:
         """``n`` RK4 steps from t0 to t1 [s] with ``u`` held."""
-        return _rk4(t0, t1, n, np.asarray(y, float), np.asarray(u, float), *self.kernel_args)
+        return _rk4(t0, t1, n, np.asarray(y, float), _u3(u), *self.kernel_args)
 
 
 def advance(model: FlexModel, t: float, y: F, dt: float, frac: float, u_old: F, u_new: F,
@@ -847,16 +930,31 @@ def advance(model: FlexModel, t: float, y: F, dt: float, frac: float, u_old: F, 
     return model.step(t + frac, t + dt, n2, y1, u_new)
 
 
+def jet_hold(fr: float, fj: float, h: float, u_old: F, u_new: F) -> tuple[F, F] | None:
+    """The commands of :func:`advance`'s two pieces [t, t + fr) and [t + fr, t + h) with the
+    roll jets' command (entry 2) switching at ``fj`` [s] instead of ``fr`` (both already
+    clipped to h): ``fj`` at 0, at ``fr`` or at h or beyond; None when ``fj`` falls inside a
+    piece (the period must be cut there: :func:`advance_split`).  As :func:`fly_kernel`."""
+    if 1e-12 < fj < h - 1e-12 and abs(fj - fr) > 1e-12:
+        return None
+    ua, ub = np.array(u_old, float), np.array(u_new, float)
+    ua[2] = u_old[2] if fj > 1e-12 else u_new[2]
+    if fj > fr + 1e-12:
+        ub[2] = u_old[2]
+    return ua, ub
+
+
 def advance_split(model: FlexModel, t: float, y: F, dt: float, fracs: F, u_old: F, u_new: F,
                   n_sub: int) -> F:
-    """:func:`advance` with a delay fraction per plane: plane p's command is ``u_old[p]``
-    over [t, t + fracs[p]) and ``u_new[p]`` over [t + fracs[p], t + dt) [s] (the margin
-    probe's extra pitch delay); the period is cut at each fraction, ``n_sub`` RK4 steps in
-    all shared by length (at least one a piece)."""
+    """:func:`advance` with a delay fraction per command: command p (pitch, yaw fin, roll
+    jets) is ``u_old[p]`` over [t, t + fracs[p]) and ``u_new[p]`` over [t + fracs[p], t +
+    dt) [s] (the margin probe's extra pitch delay, the jets' own delay); the period is cut
+    at each fraction, ``n_sub`` RK4 steps in all shared by length (at least one a piece)."""
     cuts = sorted({0.0, dt, *(float(f) for f in fracs if 1e-12 < f < dt - 1e-12)})
     yy = y
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-        u = np.array([u_old[p] if a < fracs[p] - 1e-12 else u_new[p] for p in range(2)])
+        u = np.array([u_old[p] if a < fracs[p] - 1e-12 else u_new[p]
+                      for p in range(len(fracs))])
         yy = model.step(t + a, t + b, max(1, int(round(n_sub * (b - a) / dt))), yy, u)
     return yy
 
