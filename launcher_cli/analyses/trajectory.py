@@ -9,7 +9,7 @@ the results-file content.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 
@@ -253,6 +253,7 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
                 "at the window's centre", dims=(f"{w}/omega",))
         wc = _curve_grid(fr.omega, run.sample_rate_hz)
         curve = predicted_response(loaded, run, fr.time, wc)
+        run.frequency_response = replace(fr, curve_omega=wc, curve=curve)   # for the plot
         c = f"{w}/predicted_curve"
         out.add(f"{c}/omega", wc, "rad s-1", "frequency grid of the predicted loop",
                 dims=(f"{c}/omega",))

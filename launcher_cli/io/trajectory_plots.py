@@ -1,4 +1,9 @@
-"""Plots of ``lvdyn trajectory``: time histories, ground track, event timeline."""
+"""Plots of ``lvdyn trajectory``: time histories, ground track, event timeline; the flexible
+stage 1's loads and frequency response.
+
+One function per figure: :func:`loads_figure` and :func:`frequency_response_figure` draw
+the flexible figures both of ``lvdyn trajectory`` (:func:`plot_flexible`, from the run) and
+of the report (``io.report_sections``, from the results file)."""
 
 from __future__ import annotations
 
@@ -8,7 +13,8 @@ import numpy as np
 
 from launcher_cli.io.plots import new_figure, save_figure
 
-__all__ = ["plot_trajectory", "plot_flexible", "loads_figure", "frequency_response_figure"]
+__all__ = ["plot_trajectory", "plot_flexible", "plot_frequency_response", "loads_figure",
+           "frequency_response_figure"]
 
 
 def _events(ax, events) -> None:
@@ -87,64 +93,35 @@ def plot_trajectory(payload, out: Path, fmt: str) -> list[Path]:
 
 
 def plot_flexible(run, out: Path, fmt: str) -> list[Path]:
-    """The flexible stage 1 (``model.flexible.FlexRun`` with its loads): fin deflection and
-    rate against their limits, bending deflection at the sensor stations, slosh angles and
-    q-alpha (through the gust, if any)."""
+    """The flexible stage 1 (``model.flexible.FlexRun`` with its loads): the report's
+    figures, drawn by the same functions from the run's arrays: :func:`loads_figure` (fin
+    deflection and rate against their limits, q-alpha, bending deflection at the sensor
+    stations, slosh angles; the gust shaded) and, with the excitation probe,
+    :func:`frequency_response_figure` (the identified response over margins' predicted
+    loop, when the analysis set it: ``FrequencyResponse.curve``)."""
     ld, lay, p = run.loads, run.layout, run.params
-    t = run.time
-    planes = ("pitch", "yaw")
-    paths = []
-    fig, axes = new_figure(2, 1, 9.0, 7.0, sharex=True)
-    for k, name in enumerate(planes):
-        axes[0].plot(t, np.degrees(run.y[:, 13 + k]), lw=0.8, label=name)
-        axes[1].plot(t, np.degrees(run.y[:, lay.act_rate + k]), lw=0.8, label=name)
-    for ax, lim, label in ((axes[0], p.fin_max, "fin deflection [deg]"),
-                           (axes[1], p.fin_rate, "fin rate [deg/s]")):
-        for sgn in (1, -1):
-            ax.axhline(sgn * np.degrees(lim), color="r", ls="--", lw=0.8,
-                       label="limit" if sgn > 0 else None)
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    _gust(axes, p)
-    axes[-1].set_xlabel("flight time [s]")
-    fig.suptitle("Flexible stage 1: grid-fin actuators against their limits")
-    paths.append(save_figure(fig, out, "trajectory", "flex_fins", fmt))
-
-    fig, axes = new_figure(2, 1, 9.0, 7.0, sharex=True)
-    for i, name in enumerate(ld.sensor_names):
-        for k, pl in enumerate(planes):
-            axes[0].plot(t, 1e3 * ld.bending_deflection[:, i, k], lw=0.7,
-                         label=f"{name} ({ld.sensor_stations[i]:g} m), {pl}")
-    axes[0].set_ylabel("bending deflection at the sensors [mm]")
-    for i in range(lay.n_pend):
-        for k, pl in enumerate(planes):
-            axes[1].plot(t, np.degrees(run.y[:, lay.phi + k * lay.n_pend + i]), lw=0.7,
-                         label=f"tank {i + 1}, {pl}")
-    axes[1].set_ylabel("slosh angle [deg]")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    _gust(axes, p)
-    axes[-1].set_xlabel("flight time [s]")
-    fig.suptitle("Flexible stage 1: bending at the sensors and slosh")
-    paths.append(save_figure(fig, out, "trajectory", "flex_structure", fmt))
-
-    fig, ax = new_figure(1, 1, 9.0, 4.5)
-    ax.plot(t, ld.q_alpha / 1e3, lw=0.9)
-    ax.set_xlabel("flight time [s]")
-    ax.set_ylabel("q-alpha [kPa rad]")
-    ax.grid(True, alpha=0.3)
-    _gust([ax], p)
-    ax.set_title("Flexible stage 1: dynamic pressure times total angle of attack")
-    paths.append(save_figure(fig, out, "trajectory", "flex_q_alpha", fmt))
-    return paths
+    y = run.y
+    npd = lay.n_pend
+    slosh = (np.stack([y[:, lay.phi:lay.phi + npd], y[:, lay.phi + npd:lay.phi + 2 * npd]],
+                      axis=1) if npd else None)
+    names = [f"{x:g} m" for x in ld.sensor_stations]
+    fig = loads_figure(run.time, y[:, 13:15], y[:, lay.act_rate:lay.act_rate + 2], p.fin_max,
+                       p.fin_rate, ld.q_alpha, ld.bending_deflection, names, slosh,
+                       (p.gust_t0, p.gust_length) if p.gust_length > 0 else None)
+    return [save_figure(fig, out, "trajectory", "flex_loads", fmt)] + plot_frequency_response(
+        run, out, fmt)
 
 
-def _gust(axes, p) -> None:
-    if p.gust_length > 0:
-        for ax in axes:
-            ax.axvspan(p.gust_t0, p.gust_t0 + p.gust_length, color="orange", alpha=0.2)
+def plot_frequency_response(run, out: Path, fmt: str) -> list[Path]:
+    """The excitation probe's Bode figure of a flexible run (:func:`frequency_response_figure`
+    of the identified response and margins' predicted curve), if it has both; else none."""
+    fr = run.frequency_response
+    if fr is None or fr.curve is None:
+        return []
+    fig = frequency_response_figure(fr.omega, fr.gain_db, fr.phase_deg, fr.curve_omega,
+                                    20 * np.log10(np.abs(fr.curve)),
+                                    np.degrees(np.angle(fr.curve)), fr.time)
+    return [save_figure(fig, out, "trajectory", "flex_frequency_response", fmt)]
 
 
 def loads_figure(t, fin, rate, fin_max: float, fin_rate: float, q_alpha, deflection,
@@ -182,6 +159,8 @@ def loads_figure(t, fin, rate, fin_max: float, fin_rate: float, q_alpha, deflect
         if gust is not None and gust[1] > 0:
             ax.axvspan(gust[0], gust[0] + gust[1], color="orange", alpha=0.2)
     axes[-1].set_xlabel("flight time [s]")
+    fig.suptitle("Flexible stage 1: fins against their limits, q-alpha, bending at the "
+                 "sensors and slosh")
     return fig
 
 

@@ -112,6 +112,8 @@ class FrequencyResponse:
     time: float          # the window's centre [s]
     omega: F             # [rad/s]
     response: NDArray[np.complex128]   # L(j omega), negative feedback [1]
+    curve_omega: F | None = None   # margins' predicted loop: its frequency grid [rad/s]
+    curve: NDArray[np.complex128] | None = None   # and L(j omega) there (the analysis sets it)
 
     @property
     def gain_db(self) -> F:

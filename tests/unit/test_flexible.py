@@ -32,7 +32,7 @@ test: reference, tolerance, why
   cubic, so its second derivative is the cubic's (analytic), to rounding (1e-9 relative).
 - test_a_gust_drives_the_fins_to_their_rate_limit: the config's fin rate limit (60 deg/s),
   reached through a sharp gust and held exactly (the hard stop: equal to 1e-12); the
-  summary says so and the rate plot is written.
+  summary says so and the loads plot (``loads_figure``, the report's function) is written.
 - test_discrete_filters_equal_the_margins_sampled_loop: ``pitch_loop.discrete_loop``'s
   controller block driven by the same plant-state sequence, step for step; rounding of two
   realisations of the same matrices (1e-12 relative to the signal).
@@ -55,7 +55,9 @@ test: reference, tolerance, why
   relative (the quadratic trend removes the ramps exactly and the transient is a^500 =
   1e-23: rounding of the least squares only).
 - test_the_frequency_response_is_written_with_units: the datasets of the analysis equal the
-  run's identified response (exactly) with their units; the summary line.
+  run's identified response (exactly) with their units; the summary line; the CLI's Bode
+  plot (``frequency_response_figure``, the report's function) drawn from exactly the
+  predicted curve the file holds; the roll jets' datasets in N m.
 - test_a_probe_window_outside_stage_1_is_a_config_error: the key named.
 - test_the_compiled_loop_is_the_python_loop: the sample loop in Python (``integrate(...,
   compiled=False)``: :class:`Computer`, :func:`advance`, :func:`advance_split`, the loop
@@ -105,7 +107,7 @@ import launcher_cli.analyses.trajectory as traj
 import launcher_cli.model.ascent as ASC
 from launcher_cli.config import load_config
 from launcher_cli.errors import ConfigError
-from launcher_cli.io.trajectory_plots import plot_flexible
+from launcher_cli.io.trajectory_plots import plot_flexible, plot_frequency_response
 from launcher_cli.model.flexible import (
     conditions_along,
     flex_tables,
@@ -357,7 +359,7 @@ def test_a_gust_drives_the_fins_to_their_rate_limit(tmp_path):
     assert 50.0 <= run.time[hit[0]] <= 51.0          # in the gust, not before
     assert any("RATE LIMIT reached" in line for line in out.summary)
     paths = plot_flexible(run, tmp_path, "png")
-    assert any(p.name.endswith("flex_fins.png") and p.stat().st_size > 0 for p in paths)
+    assert any(p.name.endswith("flex_loads.png") and p.stat().st_size > 0 for p in paths)
 
 
 @pytest.fixture(scope="module")
@@ -458,7 +460,7 @@ def test_identify_response_recovers_a_known_discrete_loop():
     np.testing.assert_allclose(got, ref, rtol=1e-9)
 
 
-def test_the_frequency_response_is_written_with_units():
+def test_the_frequency_response_is_written_with_units(tmp_path):
     lc = load_config(CONFIGS / "launcher.yaml", [
         "analyses.trajectory.model=flexible", "analyses.trajectory.flexible.n_modes=2",
         "analyses.trajectory.excitation={start_s: 45, end_s: 57, frequencies_rad_s: [2.0, "
@@ -473,6 +475,17 @@ def test_the_frequency_response_is_written_with_units():
     np.testing.assert_array_equal(out.datasets[f"{w}/gain_db"].data,
                                   20 * np.log10(np.abs(fr.response)))
     assert any(line.startswith("frequency response at t = 51 s") for line in out.summary)
+    # the CLI's Bode plot draws the curve the report reads from the file
+    c = f"{w}/predicted_curve"
+    np.testing.assert_array_equal(fr.curve_omega, out.datasets[f"{c}/omega"].data)
+    np.testing.assert_array_equal(20 * np.log10(np.abs(fr.curve)),
+                                  out.datasets[f"{c}/gain_db"].data)
+    paths = plot_frequency_response(out.payload[0].flex, tmp_path, "png")
+    assert [p.name for p in paths] == ["trajectory_flex_frequency_response.png"]
+    assert paths[0].stat().st_size > 0
+    # the roll jets: command and valve output, in N m
+    assert {out.datasets[f"/trajectory/flex/{k}"].units
+            for k in ("roll_jet_command", "roll_jet_moment")} == {"N m"}
 
 
 def test_a_probe_window_outside_stage_1_is_a_config_error(max_qbar):
