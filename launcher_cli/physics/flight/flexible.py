@@ -109,6 +109,7 @@ from launcher_cli.physics.flight.compiled import (
     I_ZETA,
     CompiledFlight,
     derive_kernel,
+    mass_props_kernel,
 )
 from launcher_cli.physics.flight.guidance import N_GUIDANCE_PARAMS, command_kernel
 from launcher_cli.physics.flight.interpolation import locate
@@ -511,8 +512,8 @@ def _roll_command(t, y, p, i_mode, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, t
     clipped to the jets' roll moment) of the roll attitude error and rate at the sample."""
     if p[I_JET_ROLL] <= 0:
         return 0.0
-    r = derive_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, wind)
-    c, ix = r[0], r[4]
+    c = quat_to_dcm(unit_quat(y[6:10]))
+    _m, _xcg, ix, _it = mass_props_kernel(t, m_ab, m_t, m_rows, m_n)
     phx, _phy, _phz = _attitude_error(t, y, c, i_mode, p[I_GUIDANCE:I_GUIDANCE
                                                           + N_GUIDANCE_PARAMS])
     return roll_jet_moment(ix, phx, y[10], p[I_WN_ROLL], p[I_ZETA], p[I_JET_ROLL])
