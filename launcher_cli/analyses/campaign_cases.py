@@ -141,6 +141,10 @@ _FLEXIBLE_QUANTITIES = {
     "max_q_alpha_time": ("s", "time of the peak q-alpha", 1),
     "max_fin_deflection": ("rad", "peak grid-fin deflection (either plane)", 1),
     "max_fin_rate": ("rad s-1", "peak grid-fin deflection rate (either plane)", 1),
+    "fins_off_deflection_limit": ("1", "1 if the peak fin deflection stays below "
+                                  "grid_fins.max_deflection_deg, else 0", -1),
+    "fins_off_rate_limit": ("1", "1 if the peak fin rate stays below grid_fins."
+                            "max_rate_deg_s, else 0", -1),
 }
 #: with analyses.trajectory.flexible.load_stations_m
 _MOMENT_QUANTITY = {
@@ -201,8 +205,15 @@ def trajectory_plan(loaded: LoadedConfig, n: int, seed: int) -> CampaignPlan:
     unused = [k for k in v.dispersions if k not in vkeys]
     notes = [f"  vehicle dispersions the ascent does not carry (linear-loop only): "
              f"{', '.join(unused)}"] if unused else []
+    reqs = []
+    if cfg.analyses.trajectory.model == "flexible" and v.effectors.grid_fins is not None:
+        gf = v.effectors.grid_fins
+        reqs = [("fin deflection below its limit", "fins_off_deflection_limit",
+                 f"{gf.max_deflection_deg:g} deg"),
+                ("fin rate below its limit", "fins_off_rate_limit",
+                 f"{gf.max_rate_deg_s:g} deg/s")]
     return CampaignPlan("trajectory", n, seed, names, params, q,
-                        {k: s for k, (_, _, s) in table.items()}, [],
+                        {k: s for k, (_, _, s) in table.items()}, reqs,
                         recipe=loaded, prepare=_same, evaluate=_trajectory_evaluate,
                         notes=notes)
 
@@ -236,7 +247,7 @@ def _flexible_loads(cfg: Config, res: Any) -> dict[str, float]:
     the analysis writes them), or none for the rigid model."""
     if res.flex is None:
         return {}
-    from launcher_cli.model.flexible import loads
+    from launcher_cli.model.flexible import fin_verdicts, loads
 
     run = res.flex
     ld = loads(cfg, run)
@@ -245,6 +256,9 @@ def _flexible_loads(cfg: Config, res: Any) -> dict[str, float]:
     out = {"max_q_alpha": float(ld.q_alpha[i]), "max_q_alpha_time": float(run.time[i]),
            "max_fin_deflection": float(np.abs(run.y[:, 13:15]).max()),
            "max_fin_rate": float(np.abs(run.y[:, lay.act_rate:lay.act_rate + 2]).max())}
+    ok = fin_verdicts(run)
+    out["fins_off_deflection_limit"] = float(ok["deflection"])
+    out["fins_off_rate_limit"] = float(ok["rate"])
     if ld.bending_moment.size:
         out["max_bending_moment"] = float(np.abs(ld.bending_moment).max())
     return out

@@ -24,10 +24,12 @@ from launcher_cli.model.ascent_history import (
 )
 from launcher_cli.model.conditions import check_times
 from launcher_cli.model.flexible import (
+    AT_LIMIT,
     FlexRun,
     Loads,
     SampledSolution,
     conditions_along,
+    fin_verdicts,
     loads,
 )
 from launcher_cli.model.flight_model import Segment, TrajectoryResult, build_mission
@@ -222,12 +224,16 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
     lines.append(f"peak q-alpha {ld.q_alpha[i] / 1e3:.2f} kPa rad at t = {run.time[i]:.2f} s")
     d = np.abs(y[:, 13:15])
     r = np.abs(y[:, lay.act_rate:lay.act_rate + 2])
-    at_rate = np.flatnonzero(r.max(axis=1) >= p.fin_rate * (1 - 1e-6))
+    ok = fin_verdicts(run)
+    at_rate = np.flatnonzero(r.max(axis=1) >= p.fin_rate * (1 - AT_LIMIT))
+    at_stop = np.flatnonzero(d.max(axis=1) >= p.fin_max * (1 - AT_LIMIT))
     lines.append(f"peak fin deflection {np.degrees(d.max()):.2f} deg (limit "
                  f"{np.degrees(p.fin_max):.1f}), rate {np.degrees(r.max()):.1f} deg/s "
                  f"(limit {np.degrees(p.fin_rate):.1f})" + (
                      f"; RATE LIMIT reached {len(at_rate)} samples from t = "
-                     f"{run.time[at_rate[0]]:.2f} s" if len(at_rate) else ""))
+                     f"{run.time[at_rate[0]]:.2f} s" if not ok["rate"] else "") + (
+                     f"; DEFLECTION LIMIT reached {len(at_stop)} samples from t = "
+                     f"{run.time[at_stop[0]]:.2f} s" if not ok["deflection"] else ""))
     for k, name in enumerate(ld.sensor_names):
         lines.append(f"peak bending deflection at {name} ({ld.sensor_stations[k]:g} m): "
                      f"{1e3 * np.abs(ld.bending_deflection[:, k]).max():.2f} mm")

@@ -69,7 +69,8 @@ from launcher_cli.physics.pitch_loop import FlightPoint
 __all__ = ["FlexRun", "Loads", "loads", "hermite_curvature", "stiffness_at", "mode_signs",
            "flex_tables", "flex_params", "fly_flexible", "SampledSolution", "steps_per_sample",
            "conditions_along", "node_times", "FlexProblem", "prepare_flexible",
-           "integrate", "Probe", "FrequencyResponse", "sensor_offsets"]
+           "integrate", "Probe", "FrequencyResponse", "sensor_offsets", "fin_verdicts",
+           "AT_LIMIT"]
 
 F = NDArray[np.float64]
 
@@ -597,6 +598,23 @@ def stiffness_at(seg, x: F) -> F:
         s = (xx - seg.x0[k]) / (seg.x1[k] - seg.x0[k])
         out[i] = seg.ei0[k] * (1 - s) + seg.ei1[k] * s
     return out
+
+
+#: a peak within this fraction of its limit is at the limit (the hard stops hold the
+#: deflection and the rate exactly on it; rounding of the RK4 steps' clip)
+AT_LIMIT = 1e-6
+
+
+def fin_verdicts(run: FlexRun) -> dict[str, bool]:
+    """Whether the fins stayed off their limits over the flexible stage 1 (either plane):
+    ``deflection``: the peak deflection below ``grid_fins.max_deflection_deg``, ``rate``: the
+    peak rate below ``max_rate_deg_s``, each by :data:`AT_LIMIT` (the analysis' summary,
+    the report's table and a campaign's requirements use this rule)."""
+    lay, p = run.layout, run.params
+    d = float(np.abs(run.y[:, 13:15]).max())
+    r = float(np.abs(run.y[:, lay.act_rate:lay.act_rate + 2]).max())
+    return {"deflection": d < p.fin_max * (1 - AT_LIMIT),
+            "rate": r < p.fin_rate * (1 - AT_LIMIT)}
 
 
 def loads(cfg: Config, run: FlexRun) -> Loads:

@@ -32,7 +32,13 @@ test: reference, tolerance, why
   cubic, so its second derivative is the cubic's (analytic), to rounding (1e-9 relative).
 - test_a_gust_drives_the_fins_to_their_rate_limit: the config's fin rate limit (60 deg/s),
   reached through a sharp gust and held exactly (the hard stop: equal to 1e-12); the
-  summary says so and the loads plot (``loads_figure``, the report's function) is written.
+  summary says so and the loads plot (``loads_figure``, the report's function) is written;
+  ``fin_verdicts`` (the rule a campaign counts) says the rate limit was reached and judges
+  the deflection as the test does from the written data.
+- test_a_flexible_campaign_judges_the_fins_against_their_limits: ``trajectory
+  --monte-carlo`` with the flexible model plans the two fin requirements (deflection and
+  rate below the config's limits, 20 deg and 60 deg/s) on per-sample 0/1 quantities; no
+  sample flown (the per-sample rule is ``fin_verdicts``, tested above).
 - test_discrete_filters_equal_the_margins_sampled_loop: ``pitch_loop.discrete_loop``'s
   controller block driven by the same plant-state sequence, step for step; rounding of two
   realisations of the same matrices (1e-12 relative to the signal).
@@ -105,11 +111,13 @@ from scipy.optimize import curve_fit
 
 import launcher_cli.analyses.trajectory as traj
 import launcher_cli.model.ascent as ASC
+from launcher_cli.analyses.campaign_cases import trajectory_plan
 from launcher_cli.config import load_config
 from launcher_cli.errors import ConfigError
 from launcher_cli.io.trajectory_plots import plot_flexible, plot_frequency_response
 from launcher_cli.model.flexible import (
     conditions_along,
+    fin_verdicts,
     flex_tables,
     hermite_curvature,
     integrate,
@@ -358,6 +366,10 @@ def test_a_gust_drives_the_fins_to_their_rate_limit(tmp_path):
     hit = np.flatnonzero(np.abs(rate).max(axis=1) >= limit * (1 - 1e-9))
     assert 50.0 <= run.time[hit[0]] <= 51.0          # in the gust, not before
     assert any("RATE LIMIT reached" in line for line in out.summary)
+    # the verdict a campaign counts: the rate limit reached, the deflection's by the data
+    d = np.abs(out.datasets["/trajectory/flex/fin_deflection"].data).max()
+    fin_max = np.radians(lc.config.vehicle.effectors.grid_fins.max_deflection_deg)
+    assert fin_verdicts(run) == {"deflection": bool(d < fin_max * (1 - 1e-6)), "rate": False}
     paths = plot_flexible(run, tmp_path, "png")
     assert any(p.name.endswith("flex_loads.png") and p.stat().st_size > 0 for p in paths)
 
@@ -623,3 +635,17 @@ def test_the_roll_jets_valve_is_the_margins_jet_actuator(max_qbar, delay):
     z = -h / tau
     tol = abs(_rk4_factor(z) - np.exp(z)) / (1 - np.exp(z)) * 2 * np.abs(u).max()
     np.testing.assert_allclose(run.y[:, run.layout.valve], ref, rtol=0, atol=tol)
+
+
+def test_a_flexible_campaign_judges_the_fins_against_their_limits():
+    lc = load_config(CONFIGS / "launcher.yaml", [
+        "analyses.trajectory.model=flexible",
+        "analyses.trajectory.flexible.gust={time_s: 50.0, duration_s: 2.0, east_m_s: 50.0}",
+        "vehicle.dispersions={}", "mission.dispersions={gust: {kind: uniform, "
+        "range_fraction: 0.4}}"])
+    plan = trajectory_plan(lc, 2, 5)
+    assert plan.requirements == [
+        ("fin deflection below its limit", "fins_off_deflection_limit", "20 deg"),
+        ("fin rate below its limit", "fins_off_rate_limit", "60 deg/s")]
+    for _, q, _ in plan.requirements:
+        assert plan.quantities[q].units == "1" and plan.summary[q] == -1
