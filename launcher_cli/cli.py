@@ -531,9 +531,9 @@ def _fail_on_misses(a: Analysis, misses: list[str], fail: bool, quiet: bool) -> 
             raise RequirementMissed([*misses, f"(results written; {a.name} without "
                                                "--fail-on-violation exits 0)"])
     if not quiet:
+        hint = "; --fail-on-violation exits 3" if a.requirements else ""   # its option
         err.print(f"note: {len(misses)} requirement verdict(s) failed ({misses[0]}"
-                  f"{', ...' if len(misses) > 1 else ''}); --fail-on-violation exits 3",
-                  markup=False)
+                  f"{', ...' if len(misses) > 1 else ''}){hint}", markup=False)
 
 
 def _campaign_misses(outcome: Any) -> list[str]:
