@@ -9,7 +9,7 @@ the results-file content.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 
@@ -24,15 +24,18 @@ from launcher_cli.model.ascent_history import (
 )
 from launcher_cli.model.conditions import check_times
 from launcher_cli.model.flexible import (
+    AT_LIMIT,
     FlexRun,
     Loads,
     SampledSolution,
     conditions_along,
+    fin_verdicts,
     loads,
 )
 from launcher_cli.model.flight_model import Segment, TrajectoryResult, build_mission
 from launcher_cli.model.flight_point import flight_points
 from launcher_cli.model.vehicle import autopilot_at
+from launcher_cli.physics.flight.compiled import I_JET_ROLL
 from launcher_cli.physics.flight.flexible import N_RIGID
 from launcher_cli.physics.flight.guidance import target_plane_normal
 from launcher_cli.physics.pitch_loop import discrete_loop
@@ -191,6 +194,12 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
             "grid-fin deflection rate", (t, pl))
     out.add(f"{FX}/command", run.command, "rad", "fin command computed at the sample",
             (t, pl))
+    if run.jet_command is not None:
+        out.add(f"{FX}/roll_jet_command", run.jet_command, "N m", "roll jets' moment "
+                "command computed at the sample", (t,))
+    if run.params.valve_tau > 0:
+        out.add(f"{FX}/roll_jet_moment", y[:, lay.valve], "N m", "roll moment the jets' "
+                "valve delivers (its first-order lag's output)", (t,))
     out.add(f"{FX}/sensed_attitude", run.sensed[:, 0::2], "rad",
             "attitude error the flight computer read (bending and filters included)", (t, pl))
     out.add(f"{FX}/sensed_rate", run.sensed[:, 1::2], "rad s-1",
@@ -207,16 +216,24 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
                           "sample_rate_hz": run.sample_rate_hz}
     lines = [f"flexible stage 1: {nm} modes and {npd} pendulums per plane, "
              f"{run.sample_rate_hz:g} Hz computer, {run.steps_per_sample} RK4 steps a sample"]
+    if run.jet_command is not None:
+        jr = float(run.model.rigid.params[I_JET_ROLL])
+        lines.append(f"peak roll jet command {np.abs(run.jet_command).max():.1f} N m (limit "
+                     f"{jr:.1f}); valve lag {1e3 * p.valve_tau:g} ms")
     i = int(np.argmax(ld.q_alpha))
     lines.append(f"peak q-alpha {ld.q_alpha[i] / 1e3:.2f} kPa rad at t = {run.time[i]:.2f} s")
     d = np.abs(y[:, 13:15])
     r = np.abs(y[:, lay.act_rate:lay.act_rate + 2])
-    at_rate = np.flatnonzero(r.max(axis=1) >= p.fin_rate * (1 - 1e-6))
+    ok = fin_verdicts(run)
+    at_rate = np.flatnonzero(r.max(axis=1) >= p.fin_rate * (1 - AT_LIMIT))
+    at_stop = np.flatnonzero(d.max(axis=1) >= p.fin_max * (1 - AT_LIMIT))
     lines.append(f"peak fin deflection {np.degrees(d.max()):.2f} deg (limit "
                  f"{np.degrees(p.fin_max):.1f}), rate {np.degrees(r.max()):.1f} deg/s "
                  f"(limit {np.degrees(p.fin_rate):.1f})" + (
                      f"; RATE LIMIT reached {len(at_rate)} samples from t = "
-                     f"{run.time[at_rate[0]]:.2f} s" if len(at_rate) else ""))
+                     f"{run.time[at_rate[0]]:.2f} s" if not ok["rate"] else "") + (
+                     f"; DEFLECTION LIMIT reached {len(at_stop)} samples from t = "
+                     f"{run.time[at_stop[0]]:.2f} s" if not ok["deflection"] else ""))
     for k, name in enumerate(ld.sensor_names):
         lines.append(f"peak bending deflection at {name} ({ld.sensor_stations[k]:g} m): "
                      f"{1e3 * np.abs(ld.bending_deflection[:, k]).max():.2f} mm")
@@ -242,6 +259,7 @@ def _flexible(loaded: LoadedConfig, res: TrajectoryResult, out: AnalysisResult) 
                 "at the window's centre", dims=(f"{w}/omega",))
         wc = _curve_grid(fr.omega, run.sample_rate_hz)
         curve = predicted_response(loaded, run, fr.time, wc)
+        run.frequency_response = replace(fr, curve_omega=wc, curve=curve)   # for the plot
         c = f"{w}/predicted_curve"
         out.add(f"{c}/omega", wc, "rad s-1", "frequency grid of the predicted loop",
                 dims=(f"{c}/omega",))
