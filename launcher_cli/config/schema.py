@@ -1240,6 +1240,13 @@ class FilterOptSettings(Strict):
         "bending_frequency dispersion's vertex (0.15 without one) [1]")
     bending_sweep_points: Annotated[int, Field(ge=1, le=21)] = Field(
         3, description="bending frequencies per design case over the sweep [1]")
+    objective: Literal["weighted_sum", "closest"] = Field(
+        "weighted_sum", description="weighted_sum: the paper's weighted sum of each "
+        "requirement's worst normalised excess on the batched continuous loop; closest: the "
+        "worst normalised shortfall [1] (a requirement's shortfall in its units over its "
+        "limit: dB / 6 dB, deg / 30 deg, s / 0.1 s as shipped) over every design case and "
+        "requirement, judged as margins judges a case (the sampled loop): the closest design "
+        "to the verdict (docs/filter-opt.md)")
     weights: FilterOptWeights = Field(default_factory=FilterOptWeights,
         description="weights of the objective")
     surplus_cap: NonNeg = Field(0.5, description="a normalised surplus beyond this earns "

@@ -209,7 +209,8 @@ def test_batched_inner_evaluation_equals_the_single_loop_margins(single_mode):
                 assert b == pytest.approx(a, abs=1e-6)
 
 
-def test_design_cases_and_verification_vehicles_are_disjoint():
+@pytest.mark.parametrize("objective", ["weighted_sum", "closest"])
+def test_design_cases_and_verification_vehicles_are_disjoint(objective):
     """filter-opt's design cases (the vertex set x bending sweep it is tuned on) and margins'
     --verify vehicles (their own stream) share no vehicle: a design's verdict is never its
     own cases.  Reference: the two sets compared value by value (exact: a vehicle is the
@@ -218,7 +219,8 @@ def test_design_cases_and_verification_vehicles_are_disjoint():
     from launcher_cli.config import load_config
     from launcher_cli.model.flight_point import vehicle_dispersions
 
-    loaded = load_config(CONFIGS / "launcher.yaml")
+    loaded = load_config(CONFIGS / "launcher.yaml",
+                         [f"analyses.filter_opt.objective={objective}"])
     v, st = loaded.config.vehicle, loaded.config.analyses.margins
     design = FO.design_case_values(loaded)
     disp = vehicle_dispersions(v, st.n_modes)
@@ -270,3 +272,78 @@ def test_section_rows_name_the_mode_each_section_serves():
     ref = (30.0**2 / 30.0**2) * (s * s + 2 * 0.05 * 30 * s + 900) / (s * s + 2 * 0.5 * 30 * s
                                                                       + 900)
     assert rows[0].gain_at_mode_db == pytest.approx(20 * np.log10(abs(ref)), abs=1e-12)
+
+
+# ----------------------------------------------------------------------------- closest design
+def _closest_1d(fo: FilterOptSettings) -> FO.Problem:
+    """The single-mode problem with one free parameter: the rate filter's pole frequency
+    w_d in [40, 70] rad/s (its zeros a light notch at 70 rad/s), scored by the closest
+    objective (the worst normalised shortfall, judged as margins judges a case)."""
+    prob = single_mode_problem(fo)
+    rate = (Section(70.0, 0.05, 45.0, 0.5), Section(100.0, 0.7, 100.0, 0.7))
+    prob.space = DesignSpace(("rate.0.wd_rad_s",), np.array([40.0]), np.array([70.0]),
+                             prob.space.attitude, rate)
+    prob.lo, prob.hi = prob.space.lower.copy(), prob.space.upper.copy()
+    return prob
+
+
+def test_closest_objective_finds_the_exhaustive_search_optimum():
+    """Reference: exhaustive search of the same objective on a 13-point grid over the one
+    free parameter (h = 2.5 rad/s).  Tolerance: the true minimum lies within h/2 of a grid
+    point, so it differs from the grid's least value by at most L h / 2, L the largest
+    slope between neighbouring grid points (the objective is Lipschitz between them: no
+    margin appears or vanishes on [40, 70]; every grid design is stable and meets C2)."""
+    fo = FilterOptSettings(objective="closest", popsize=4, maxiter=3, polish_maxiter=3,
+                           seed=1)
+    prob = _closest_1d(fo)
+    grid = np.linspace(40.0, 70.0, 13)
+    j = np.array([FO.score(prob, np.array([x])).objective for x in grid])
+    assert np.all(j < 10.0)                  # no stability or C2 penalty on the grid
+    tol = float(np.max(np.abs(np.diff(j)))) / 2    # L h / 2 with L = max |dJ| / h
+    x0 = np.array([45.0])
+    opt = FO.optimise(prob, x0)
+    assert abs(opt.score.objective - j.min()) <= tol + 1e-12
+    assert opt.score.objective < FO.score(prob, x0).objective
+    # the closest objective is the worst shortfall itself (no penalty here)
+    assert opt.score.objective == pytest.approx(float(opt.score.worst.max()), abs=1e-15)
+
+
+def test_closest_shortfall_is_positive_exactly_where_the_pass_rule_fails():
+    """Reference: the one pass rule (``Requirements.judge``, margins' verdict) on the same
+    judged margins; exact (the same numbers compared with the same limits)."""
+    fo = FilterOptSettings(objective="closest")
+    prob = single_mode_problem(fo)
+    reqs = M.requirement_table(prob.st_m, prob.mode_names)
+    x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
+    seen_fail = seen_pass = False
+    for x in (x0, np.array([70.0, 70.0, 28.0, 28.0]), np.array([70.0, 70.0, 20.0, 70.0])):
+        _, ms = FO.judged_margins(prob, prob.autopilots_for(x))
+        e, names = FO.shortfall_table(prob, ms)
+        for c, m in enumerate(ms):
+            ok = dict(zip(reqs.names, reqs.judge(m), strict=True))
+            for k, name in enumerate(names):
+                assert (e[c, k] <= 0) == ok[name], (x, c, name, e[c, k])
+                seen_fail |= not ok[name]
+                seen_pass |= ok[name]
+    assert seen_fail and seen_pass
+
+
+def test_closest_objective_judges_exactly_the_design_cases(monkeypatch):
+    """Design/verification separation in the closest mode: the objective judges the
+    problem's design cases and nothing else (every loop it evaluates is one of them, each
+    once per candidate), so a --verify vehicle (disjoint from them,
+    test_design_cases_and_verification_vehicles_are_disjoint) never enters the design.
+    Reference: the cases handed to the batched engine, recorded; exact."""
+    import launcher_cli.analyses.filter_opt as fo_mod
+
+    seen: list[dict[str, float]] = []
+    real = fo_mod.evaluate_batch
+
+    def recording(fp, ap, cases, *a, **kw):
+        seen.extend(cases)
+        return real(fp, ap, cases, *a, **kw)
+
+    monkeypatch.setattr(fo_mod, "evaluate_batch", recording)
+    prob = single_mode_problem(FilterOptSettings(objective="closest"))
+    FO.score(prob, prob.space.encode(prob.space.attitude, prob.space.rate))
+    assert seen == [c[2] for c in prob.cases]

@@ -394,20 +394,127 @@ def excess_table(prob: Problem, r: BatchResult) -> tuple[F, list[str]]:
     return np.stack(cols, axis=1), names
 
 
+#: the normalised shortfall of a requirement met where its margin does not exist (an
+#: aerodynamically stable airframe's aero gain margin, an absent mode): a whole limit of
+#: surplus, so it binds only when every other requirement is met by more
+_MET_ABSENT = -1.0
+
+
+def judged_margins(prob: Problem, aps: list[Autopilot]) -> tuple[BatchResult,
+                                                                  list[M.LoopMargins]]:
+    """Every design case judged as ``margins`` judges a case: the batched engine of
+    ``analyses.stability.evaluation.evaluate_batch`` on the sampled loop where the flight
+    computer samples (the continuous loop otherwise), rigid-body margins of the loop with its
+    bending modes removed; one call per slice.  Returns the margins as a
+    :class:`BatchResult` (the rigid-body crossover [rad/s], for C2) and per case the
+    :class:`LoopMargins` the pass rule judges."""
+    st = prob.st_m
+    n = len(prob.cases)
+    by_slice: dict[int, list[int]] = {}
+    for c, (k, _, _) in enumerate(prob.cases):
+        by_slice.setdefault(k, []).append(c)
+    lm: list[M.LoopMargins | None] = [None] * n
+    cols = {k: np.full(n, np.nan) for k in ("aero_gain_margin", "rigid_gain_margin",
+                                             "phase_margin", "delay_margin",
+                                             "rigid_delay_margin", "crossover_omega")}
+    unstable = np.zeros(n, dtype=np.int64)
+    nm = len(prob.mode_names)
+    peaks, pms = np.full((n, nm), np.nan), np.full((n, nm), np.nan)
+    dname = M.delay_requirement(st)
+    for k, idx in by_slice.items():
+        bs = evaluate_batch(prob.points[k], aps[k], [prob.cases[c][2] for c in idx],
+                            prob.length, st, prob.mode_names, st.drift, st.discrete,
+                            continuous=False, crossings=False)
+        for c, ev in zip(idx, bs.evaluations, strict=True):
+            m = ev.margins_at(float(prob.mu_alpha[c]), dname, st.discrete)
+            lm[c] = m
+            full = ev.discrete if (st.discrete and ev.discrete is not None) else ev.report
+            rig = (ev.rigid_discrete if st.discrete and ev.rigid_discrete is not None
+                   else ev.rigid) or full
+            unstable[c] = 0 if m.stable else max(1, int(full.n_unstable_closed_loop))
+            cols["aero_gain_margin"][c] = m.aero_gain_margin
+            cols["rigid_gain_margin"][c] = m.rigid_gain_margin
+            cols["phase_margin"][c] = m.phase_margin
+            cols["delay_margin"][c] = full.delay_margin
+            cols["rigid_delay_margin"][c] = rig.rigid_delay_margin
+            cols["crossover_omega"][c] = rig.crossover_omega
+            for j, mode in enumerate(prob.mode_names):
+                peaks[c, j] = m.mode_peak_gain_db.get(mode, np.nan)
+                pms[c, j] = m.mode_phase_margin_deg.get(mode, np.nan)
+    r = BatchResult(unstable, cols["aero_gain_margin"], cols["rigid_gain_margin"],
+                    cols["phase_margin"], cols["delay_margin"], cols["rigid_delay_margin"],
+                    cols["crossover_omega"], peaks, pms)
+    return r, [m for m in lm if m is not None]
+
+
+def shortfall_table(prob: Problem, ms: list[M.LoopMargins]) -> tuple[F, list[str]]:
+    """The normalised shortfall of every requirement (but ``stable``) per case, by the one
+    pass rule (:meth:`Requirements.verdicts`): ``> 0`` exactly where the rule fails it.
+
+    A margin's shortfall is ``(limit - margin) / |limit|``, a mode's ``(peak - limit) /
+    |limit|`` (dB over dB), or, where the rule lets it be phase-stabilised (peak above 0 dB,
+    a phase margin found), the smaller of that and ``(limit_pm - pm) / limit_pm``: each in
+    units of its own limit, so 1 dB of gain margin or of mode peak weighs 1/6 (6 dB limits),
+    1 deg of phase margin 1/30, 0.01 s of delay margin 1/10.  A margin the rule requires but
+    that does not exist: 1 (the whole limit missing); met where it cannot exist: -1."""
+    q = prob.st_m.requirements
+    dname = M.delay_requirement(prob.st_m)
+    names = list(RIGID_REQS[:3]) + [dname] + [f"mode:{m}" for m in prob.mode_names]
+    e = np.empty((len(ms), len(names)))
+    lims = (q.aero_gain_margin_db, q.rigid_gain_margin_db, q.phase_margin_deg,
+            q.delay_margin_s)
+    for c, m in enumerate(ms):
+        vals = (m.aero_gain_margin, m.rigid_gain_margin, m.phase_margin, m.delay_margin)
+        for j, (v, lim) in enumerate(zip(vals, lims, strict=True)):
+            if np.isfinite(v):
+                e[c, j] = (lim - v) / max(abs(lim), 1e-9)
+            elif j == 0 and m.mu_alpha <= 0:
+                e[c, j] = _MET_ABSENT
+            else:
+                e[c, j] = 1.0
+        for j, mode in enumerate(prob.mode_names):
+            pk = m.mode_peak_gain_db.get(mode, np.nan)
+            pm = m.mode_phase_margin_deg.get(mode, np.nan)
+            if not np.isfinite(pk):
+                e[c, 4 + j] = _MET_ABSENT
+                continue
+            eg = (pk - q.mode_peak_gain_db) / max(abs(q.mode_peak_gain_db), 1e-9)
+            if eg > 0 and pk > 0 and np.isfinite(pm):
+                eg = min(eg, (q.mode_phase_margin_deg - pm)
+                         / max(abs(q.mode_phase_margin_deg), 1e-9))
+            e[c, 4 + j] = eg
+    return e, names
+
+
 def score(prob: Problem, x: F, rigid_weight: float = 0.5) -> Score:
-    """Objective of design ``x``: stability (O1, hard), the requirements' worst-case excess
-    over every design case (O2, O3) and C2, by a weighted sum.  ``rigid_weight`` moves the
-    weight between the rigid-body requirements (x 2 w) and the modes (x 2 (1 - w))."""
+    """Objective of design ``x``: stability (O1, hard), the requirements (O2, O3) and C2.
+
+    ``analyses.filter_opt.objective`` ``weighted_sum``: the requirements' worst-case excess
+    over every design case on the batched continuous loop, by a weighted sum;
+    ``closest``: the worst normalised shortfall over every design case and requirement,
+    judged as ``margins`` judges a case (:func:`judged_margins`, :func:`shortfall_table`).
+    ``rigid_weight`` moves the weight between the rigid-body requirements (x 2 w) and the
+    modes (x 2 (1 - w))."""
     fo = prob.fo
     wt = fo.weights
-    r = prob.stack.evaluate(prob.autopilots_for(x))
-    e, names = excess_table(prob, r)
+    aps = prob.autopilots_for(x)
+    if fo.objective == "closest":
+        r, ms = judged_margins(prob, aps)
+        e, names = shortfall_table(prob, ms)
+        worst = e.max(axis=0)
+        fac = np.array([2 * rigid_weight if n in RIGID_REQS else 2 * (1 - rigid_weight)
+                        for n in names])
+        j = float(np.max(fac * worst))
+    else:
+        r = prob.stack.evaluate(aps)
+        e, names = excess_table(prob, r)
+        worst = e.max(axis=0)      # an unstable case's margins still guide the search
+        per = np.array([getattr(wt, _WEIGHT_OF.get(n, n)) * 2 * rigid_weight
+                        if n in RIGID_REQS else wt.modes * 2 * (1 - rigid_weight)
+                        for n in names])
+        j = float(np.sum(per * (wt.violation * np.maximum(worst, 0.0)
+                                + np.maximum(worst, -fo.surplus_cap))))
     unstable = r.n_unstable > 0
-    worst = e.max(axis=0)          # an unstable case's margins still guide the search
-    per = np.array([getattr(wt, _WEIGHT_OF.get(n, n)) * 2 * rigid_weight if n in RIGID_REQS
-                    else wt.modes * 2 * (1 - rigid_weight) for n in names])
-    j = float(np.sum(per * (wt.violation * np.maximum(worst, 0.0)
-                            + np.maximum(worst, -fo.surplus_cap))))
     n_bad = int(unstable.sum())
     if n_bad:
         j += wt.stability * (1.0 + n_bad / len(unstable))
