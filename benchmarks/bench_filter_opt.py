@@ -72,6 +72,16 @@ from launcher_cli.physics.margins.classify import classify  # noqa: E402
 TARGET = 10.0
 PC_FRD_FALLBACKS = [0]      # design-case loops python-control's polynomial margins fail on
 CONFIG = ROOT / "configs" / "launcher.yaml"
+#: the benchmark's problem: the paper's weighted sum, scored by CaseStack.evaluate (the
+#: batched continuous engine this benchmark times against python-control), from unit
+#: filters, at the budget it was measured with; the shipped config's design run is the
+#: closest design (objective closest, warm-started, a reduced budget: docs/filter-opt.md)
+BENCH_SETS = ["analyses.filter_opt.objective=weighted_sum",
+              "analyses.filter_opt.initial={attitude: [], rate: []}",
+              "analyses.filter_opt.popsize=6", "analyses.filter_opt.maxiter=25",
+              "analyses.filter_opt.polish_maxiter=10",
+              "analyses.filter_opt.bending_sweep_points=3",
+              "analyses.filter_opt.stop_when_feasible=true"]
 
 
 def _pc_evaluate(self: CaseStack, autopilots) -> BatchResult:
@@ -170,7 +180,7 @@ def main() -> None:
     v_slices = os.environ.get("BENCH_FILTER_OPT_VERIFY_SLICES", "phase")
     if v_slices not in ("phase", "design"):
         raise SystemExit("BENCH_FILTER_OPT_VERIFY_SLICES: phase or design")
-    loaded = load_config(CONFIG)
+    loaded = load_config(CONFIG, BENCH_SETS)
     fo0 = loaded.config.analyses.filter_opt
     # the design slices, as lvdyn filter-opt takes them (not timed: the same for both)
     design_conds = M.conditions_for(loaded, times=fo0.times_s)

@@ -52,7 +52,8 @@ from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Section, dis
 
 __all__ = ["FilterOptResult", "Problem", "build_problem", "design_case_values", "base_cases",
            "optimise", "run", "infeasible", "filters_yaml", "RIGID_REQS", "pareto_front",
-           "pareto_objectives", "Candidate", "designed_sections", "with_design", "gains_dict"]
+           "pareto_objectives", "Candidate", "designed_sections", "with_design", "gains_dict",
+           "judged_margins", "shortfall_table", "binding", "score", "feasible"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -529,6 +530,34 @@ def score(prob: Problem, x: F, rigid_weight: float = 0.5) -> Score:
           + max(0.0, gain - fo.max_gain_change_db) / max(fo.max_gain_change_db, 1e-6))
     j += wt.rigid_effect * c2
     return Score(j, e, names, worst, n_bad, lag, gain, c2, r)
+
+
+def binding(prob: Problem, s: Score) -> dict[str, Any]:
+    """Where a scored design is farthest from meeting a requirement: the requirement, the
+    design case and its slice time [s], the normalised shortfall [1] and the shortfall in the
+    requirement's own units (the limit's units: dB, degree or s)."""
+    c, j = np.unravel_index(int(np.argmax(s.excess)), s.excess.shape)
+    k, tag, _ = prob.cases[int(c)]
+    name = s.req_names[int(j)]
+    q = prob.st_m.requirements
+    lim = {"aero_gain_margin": q.aero_gain_margin_db, "rigid_gain_margin":
+           q.rigid_gain_margin_db, "phase_margin": q.phase_margin_deg}.get(
+        name, q.delay_margin_s if name.endswith("delay_margin") else q.mode_peak_gain_db)
+    units = ("dB" if name.endswith("gain_margin") or name.startswith("mode:") else
+             "degree" if name == "phase_margin" else "s")
+    e = float(s.excess[c, j])
+    return {"requirement": name, "time_s": float(prob.points[k].time), "case": tag,
+            "shortfall": e, "shortfall_units": e * abs(lim), "units": units,
+            "unstable_cases": int(s.n_unstable_cases)}
+
+
+def binding_line(prob: Problem, s: Score, tag: str) -> str:
+    """:func:`binding` as one summary line."""
+    b = binding(prob, s)
+    return (f"  closest {tag}: worst normalised shortfall {b['shortfall']:+.4f} ({b['requirement']}"
+            f", {b['shortfall_units']:+.4g} {b['units']} short of its limit) at t = "
+            f"{b['time_s']:g} s, {b['case']}; {b['unstable_cases']} of {len(prob.cases)} "
+            "design cases unstable")
 
 
 # ----------------------------------------------------------------------------- optimiser
@@ -1082,7 +1111,12 @@ def _write(res: FilterOptResult, out: AnalysisResult, loaded: LoadedConfig) -> N
         out.add(f"{ng}/phase_deg", np.degrees(np.unwrap(np.angle(resp))), "degree",
                 f"arg L worst case {tag}")
         out.attributes[ng] = {"case": label}
+    for tag, sc_ in (("before", res.initial), ("after", opt.score)):
+        out.add(f"{g}/worst_{tag}", sc_.worst, "1", f"worst normalised excess ({prob.fo.objective}"
+                " objective; closest: shortfall over |limit|) per requirement over the design "
+                f"cases, {tag} (names: design_cases/requirement_names)")
     out.attributes[g] = {"feasible": int(not res.misses), "evaluations": opt.evaluations,
+                         "objective": prob.fo.objective,
                          "differential_evolution": opt.de_message, "slsqp": opt.polish_message,
                          "source": res.source, "pade_order_batch": prob.stack.pade_order}
     header = (f"lvdyn filter-opt on {loaded.path}: N = {prob.fo.n_sections}, seed "
@@ -1214,9 +1248,16 @@ def _summary(res: FilterOptResult, out: AnalysisResult) -> None:
         out.summary.append(f"  pareto front (NSGA-II, {res.front.n_evaluations} evaluations):"
                            f" {len(res.front.f)} non-dominated points of "
                            + " vs ".join(res.front.names))
-    out.summary.append("  optimiser's scoring: the continuous loop (half-sample delay) on "
-                       "filter-opt's own design cases; the final check and margins_after: "
-                       "the sampled loop (Requirements.judge)")
+    if prob.fo.objective == "closest":
+        out.summary.append("  optimiser's scoring (objective closest): the worst normalised "
+                           "shortfall over filter-opt's own design cases, judged as margins "
+                           "judges a case (the sampled loop, Requirements.judge)")
+        out.summary.append(binding_line(prob, res.initial, "before"))
+        out.summary.append(binding_line(prob, opt.score, "after"))
+    else:
+        out.summary.append("  optimiser's scoring: the continuous loop (half-sample delay) "
+                           "on filter-opt's own design cases; the final check and "
+                           "margins_after: the sampled loop (Requirements.judge)")
     if res.misses:
         out.summary.append("the best design still misses:")
         out.summary += [f"  {m}" for m in res.misses]
