@@ -58,7 +58,8 @@ SMALL = ["--set", TABLE, "--set", "analyses.margins.times_s=null",
                   "range_fraction: 0.15}}",
          "--set", "analyses.filter_opt={popsize: 3, maxiter: 2, polish_maxiter: 2, "
                   "pareto_weights: [0.5], bending_sweep_points: 2, check_cases: "
-                  "[{bending_frequency: 0.3}], free_gains: true, pareto: {pop_size: 4, n_gen: 2}}"]
+                  "[{bending_frequency: 0.3}], free_gains: true, pareto: {pop_size: 4, n_gen: 2}, "
+                  "objective: closest}"]
 
 
 @pytest.fixture(scope="module")
