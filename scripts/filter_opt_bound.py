@@ -339,6 +339,40 @@ def phase_available_dm(fp: FlightPoint, ap: Autopilot, w: float,
                     "sensors": math.degrees(sen), "delay": -math.degrees(w * tau)}
 
 
+@dataclass
+class SloshGainBound:
+    need_db: float         # attenuation a gain-stabilising filter must give over the band
+    lag_deg: float         # the ideal minimum-phase filter's lag at the rigid crossover
+    wc: float              # rigid crossover of the gains [rad/s]
+    pm_deg: float          # rigid PM of the gains, unit filters (closed form)
+    dm_left_s: float       # (PM - lag) / wc: the rigid delay margin left [s]
+
+
+def slosh_gain_bound(fp: FlightPoint, ap: Autopilot, band: float = 0.25,
+                     peak_db: float = -6.0, delay_fraction: float = 0.0,
+                     drift: bool = False) -> SloshGainBound:
+    """Bound 1c, the other way past the slosh: gain-stabilise it.  The loop with ``ap``'s
+    gains, unit filters and no bending mode (slosh kept, ``pitch_loop.loop``) peaks over
+    each pendulum's band (``w_s / (1 + band) .. w_s (1 + band)``) by ``need_db`` above
+    ``peak_db``; the ideal minimum-phase filter with exactly that attenuation there (unit
+    elsewhere, :func:`ideal_lag_deg`, Bode) lags ``lag_deg`` at the rigid crossover ``wc``
+    of the closed form (:func:`rigid_margins`), which leaves at most ``(PM - lag) / wc`` of
+    rigid delay margin: below the requirement, gain stabilisation fails it too."""
+    ap0 = replace(ap, attitude_filter=(), rate_filter=())
+    fpd = replace(fp, modes=())
+    w = np.geomspace(0.05, 2000.0, 20000)
+    g = 20 * np.log10(np.abs(loop(fpd, ap0, drift).response(w)))
+    need = np.zeros_like(w)
+    for ws in slosh_frequencies(fp):
+        inb = (w >= ws / (1 + band)) & (w <= ws * (1 + band))
+        need = np.maximum(need, np.where(inb, np.maximum(g - peak_db, 0.0), 0.0))
+    r = rigid_margins(fp, np.array([ap.attitude_gain]), np.array([ap.rate_gain]),
+                      total_delay(fp, ap, delay_fraction))
+    wc, pm = float(r.wc[0]), float(r.pm_deg[0])
+    lag = ideal_lag_deg(need, w, wc) if np.isfinite(wc) else math.nan
+    return SloshGainBound(float(need.max()), lag, wc, pm, math.radians(pm - lag) / wc)
+
+
 def slosh_frequencies(fp: FlightPoint) -> list[float]:
     """Each pendulum's frequency ``sqrt(a / l)`` [rad/s]."""
     return [math.sqrt(fp.accel / p.length) for p in fp.pendulums if p.length > 0]
@@ -378,7 +412,8 @@ def main(argv: list[str]) -> None:
     loaded, cfg, st, pts, length = _points(argv, slosh=True)
     q = st.requirements
     print("slosh-crossing delay margin bound (PD, no filter lead): t [s] | slosh w [rad/s] "
-          "| DM bound nominal delay / delay +20 % [s] | budget at +20 % [deg]")
+          "| DM bound nominal delay / delay +20 % [s] | budget at +20 % [deg] | or "
+          "gain-stabilised with the scheduled gains, delay +20 %")
     for fp in pts:
         ap = autopilot_at(cfg, fp)
         if fp.phase != "fins" or not fp.pendulums:
@@ -386,8 +421,12 @@ def main(argv: list[str]) -> None:
         ws = min(slosh_frequencies(fp))
         d0, _ = phase_available_dm(fp, ap, ws)
         d1, bud = phase_available_dm(fp, ap, ws, 0.2)
+        gb = slosh_gain_bound(fp, ap, st.mode_band, q.mode_peak_gain_db, 0.2)
         print(f"{fp.time:6.1f} | {ws:.2f} | {d0:.4f} / {d1:.4f} | "
-              + ", ".join(f"{k} {v:+.1f}" for k, v in bud.items()), flush=True)
+              + ", ".join(f"{k} {v:+.1f}" for k, v in bud.items())
+              + f" | gain-stabilised (1c): need {gb.need_db:.1f} dB, ideal lag "
+              f"{gb.lag_deg:.1f} deg at wc {gb.wc:.2f} rad/s, DM left {gb.dm_left_s:.4f} s",
+              flush=True)
     pts = [replace(fp, pendulums=(), body_mass=fp.mass, body_cg=fp.cg,
                    body_inertia=fp.pitch_inertia) for fp in pts]
     print("t [s] | best worst-case rigid DM [s] (gains ka, kr) | shipped (closed form) | "

@@ -19,6 +19,11 @@ test: reference, tolerance, why
   a corner, so equal to 1e-12.
 - test_blend_floor_is_the_least_worst_case_over_weights: brute force over 20,001 weights x
   the box's corners; the closed form is the minimum, found to the grid step x (|s1| + |s2|).
+- test_ideal_lag_is_the_phase_of_a_minimum_phase_filter: the closed-form phase of a
+  minimum-phase lag filter (Bode's relation is exact for it); 0.05 deg (quadrature and
+  truncation of the gain's tails, derived in the test).
+- test_slosh_gain_bound_without_slosh_leaves_the_rigid_delay_margin: loop_margins on the
+  model loop; 2e-4 relative (as the closed-form margins).
 - test_delay_bound_is_the_best_feasible_gain_pair: loop_margins on the returned pair in
   every case gives its worst-case delay margin (2e-4 relative, as above) and a finer gain
   grid finds no feasible pair better by more than the grid's resolution (5 %).
@@ -148,3 +153,29 @@ def test_delay_bound_is_the_best_feasible_gain_pair():
     assert db.best_dm_s == pytest.approx(worst, rel=2e-4)
     fine = B.delay_margin_bound(fp, AP, 20.0, cases, np.geomspace(0.25, 4, 61))
     assert fine.best_dm_s <= db.best_dm_s * 1.05
+
+
+@pytest.mark.parametrize("z,p", [(2.0, 20.0), (8.0, 30.0)])
+def test_ideal_lag_is_the_phase_of_a_minimum_phase_filter(z, p):
+    """Bode's gain-phase relation (REFERENCES.md C-BODE) on a minimum-phase lag filter
+    F = (s/p + 1)/(s/z + 1) rearranged as an attenuation: its gain alone gives its phase.
+    Reference: arg F(j w0) in closed form; 0.05 deg: the trapezoid on 20,000 log-spaced
+    points (step 8e-4 in ln w) and the truncation of the gain's tails at 0.05 and 2,000
+    rad/s (the kernel ln coth(|u|/2) ~ 2 exp(-|u|) there: below 0.01 deg)."""
+    w = np.geomspace(0.05, 2000.0, 20000)
+    f = (1j * w / p + 1) / (1j * w / z + 1)
+    need = -20 * np.log10(np.abs(f))
+    for w0 in (1.0, 4.0, 15.0):
+        ref = -np.degrees(np.angle((1j * w0 / p + 1) / (1j * w0 / z + 1)))
+        assert B.ideal_lag_deg(need, w, w0) == pytest.approx(ref, abs=0.05)
+
+
+def test_slosh_gain_bound_without_slosh_leaves_the_rigid_delay_margin():
+    """No pendulum: nothing to attenuate, no lag, and the delay margin left is the rigid
+    loop's own.  Reference: loop_margins on the model loop; 2e-4 relative (the closed
+    form's crossing interpolation, test_closed_form_margins_match_loop_margins)."""
+    fp = _fp()
+    _, ref = _model(fp, AP)
+    gb = B.slosh_gain_bound(fp, AP)
+    assert gb.need_db == 0.0 and gb.lag_deg == 0.0
+    assert gb.dm_left_s == pytest.approx(ref.delay_margin, rel=2e-4)
