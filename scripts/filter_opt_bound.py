@@ -43,6 +43,14 @@ computation) and printed per slice by ``main``:
    [rad/rad], against the shipped schedule (held at its 20 s value before 20 s) and the
    fin deflection it commands per degree of attitude error.
 
+4. **Lead from the filters at low dynamic pressure** (:func:`section_lead_bound_deg`): at
+   the first fin-phase slices the rigid crossover is far below the filters' frequency
+   bounds (0.22 rad/s at 4.48 s against w_n, w_d >= 5 rad/s), where a section within the
+   bounds leads by at most 8.6 deg: the rate filter's N + 1 = 2 sections 17 deg, far from
+   the 54.6 deg the phase margin misses there in the worst corner.
+5. **The slosh gain-stabilised** (:func:`slosh_gain_bound`, bound 1c): the attenuation the
+   slosh band needs and the ideal minimum-phase filter's lag at the rigid crossover.
+
     .venv/bin/python scripts/filter_opt_bound.py [configs/launcher.yaml] [TIMES e.g. 51,72]
     .venv/bin/python scripts/filter_opt_bound.py --yardstick [config] [TIMES]  (the old
         all-mode Bode yardstick over a gain grid)
@@ -373,6 +381,24 @@ def slosh_gain_bound(fp: FlightPoint, ap: Autopilot, band: float = 0.25,
     return SloshGainBound(float(need.max()), lag, wc, pm, math.radians(pm - lag) / wc)
 
 
+def section_lead_bound_deg(w: float, freq_bounds: tuple[float, float],
+                           zeta_n_bounds: tuple[float, float],
+                           zeta_d_bounds: tuple[float, float]) -> float:
+    """Bound 5: the most phase lead [deg] one Eq. 20 section with its coefficients inside the
+    design space's bounds can give at ``w`` [rad/s] below the lower frequency bound: the
+    zeros' lead ``atan2(2 zeta_n w_n w, w_n^2 - w^2)`` grows with zeta_n and falls with w_n,
+    the poles' lag ``atan2(2 zeta_d w_d w, w_d^2 - w^2)`` falls with w_d and grows with
+    zeta_d, so the maximum is at the corner (w_n low, zeta_n high, w_d high, zeta_d low).
+    A filter of n sections leads by at most n times this; the loop's phase moves by at most
+    its channels' largest (their gains stay within O(w^2 / w_n^2) of 1 there)."""
+    wl, wh = freq_bounds
+    if w >= wl:
+        raise ValueError("the bound holds below the lower frequency bound")
+    wn, zn, wd, zd = wl, zeta_n_bounds[1], wh, zeta_d_bounds[0]
+    return math.degrees(math.atan2(2 * zn * wn * w, wn * wn - w * w)
+                        - math.atan2(2 * zd * wd * w, wd * wd - w * w))
+
+
 def slosh_frequencies(fp: FlightPoint) -> list[float]:
     """Each pendulum's frequency ``sqrt(a / l)`` [rad/s]."""
     return [math.sqrt(fp.accel / p.length) for p in fp.pendulums if p.length > 0]
@@ -427,6 +453,11 @@ def main(argv: list[str]) -> None:
               + f" | gain-stabilised (1c): need {gb.need_db:.1f} dB, ideal lag "
               f"{gb.lag_deg:.1f} deg at wc {gb.wc:.2f} rad/s, DM left {gb.dm_left_s:.4f} s",
               flush=True)
+    fo = cfg.analyses.filter_opt
+    lead = section_lead_bound_deg(0.25, tuple(fo.frequency_bounds_rad_s),
+                                  tuple(fo.zeta_n_bounds), tuple(fo.zeta_d_bounds))
+    print(f"bound 4: one section's largest lead at 0.25 rad/s {lead:.2f} deg; "
+          f"F_rate ({fo.n_sections + 1} sections) {lead * (fo.n_sections + 1):.1f} deg")
     pts = [replace(fp, pendulums=(), body_mass=fp.mass, body_cg=fp.cg,
                    body_inertia=fp.pitch_inertia) for fp in pts]
     print("t [s] | best worst-case rigid DM [s] (gains ka, kr) | shipped (closed form) | "

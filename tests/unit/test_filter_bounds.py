@@ -24,6 +24,8 @@ test: reference, tolerance, why
   truncation of the gain's tails, derived in the test).
 - test_slosh_gain_bound_without_slosh_leaves_the_rigid_delay_margin: loop_margins on the
   model loop; 2e-4 relative (as the closed-form margins).
+- test_section_lead_bound_is_the_most_lead_in_the_box: brute force over the box's grid
+  (corners included); 1e-9 deg (the maximum is at a corner, the same value).
 - test_delay_bound_is_the_best_feasible_gain_pair: loop_margins on the returned pair in
   every case gives its worst-case delay margin (2e-4 relative, as above) and a finer gain
   grid finds no feasible pair better by more than the grid's resolution (5 %).
@@ -179,3 +181,20 @@ def test_slosh_gain_bound_without_slosh_leaves_the_rigid_delay_margin():
     gb = B.slosh_gain_bound(fp, AP)
     assert gb.need_db == 0.0 and gb.lag_deg == 0.0
     assert gb.dm_left_s == pytest.approx(ref.delay_margin, rel=2e-4)
+
+
+def test_section_lead_bound_is_the_most_lead_in_the_box():
+    """Reference: brute force over the design space's box (21 points per coefficient,
+    log-spaced frequencies, corners included) of one Eq. 20 section's complex value at j w
+    (broadcast, its angle); the bound is attained at a corner, so equal to 1e-9 deg, and
+    no point of the box exceeds it."""
+    w = 0.25
+    fb, znb, zdb = (5.0, 200.0), (0.005, 1.5), (0.05, 1.5)
+    bound = B.section_lead_bound_deg(w, fb, znb, zdb)
+    wn, zn, wd, zd = np.meshgrid(np.geomspace(*fb, 21), np.linspace(*znb, 21),
+                                 np.geomspace(*fb, 21), np.linspace(*zdb, 21), indexing="ij")
+    s = 1j * w
+    f = (wd / wn) ** 2 * (s * s + 2 * zn * wn * s + wn**2) / (s * s + 2 * zd * wd * s + wd**2)
+    best = float(np.degrees(np.angle(f)).max())
+    assert best == pytest.approx(bound, abs=1e-9)
+    assert 8.0 < bound < 9.0
