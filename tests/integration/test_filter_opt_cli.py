@@ -56,7 +56,10 @@ SMALL = ["--set", TABLE, "--set", "analyses.margins.times_s=null",
          "--set", "vehicle.dispersions={control_effectiveness: {kind: uniform, "
                   "range_fraction: 0.3}, bending_frequency: {kind: uniform, "
                   "range_fraction: 0.15}}",
-         "--set", "analyses.filter_opt={popsize: 3, maxiter: 2, polish_maxiter: 2, "
+         # the closest objective (its design cases judged on the batched engine one slice
+         # at a time, 65 ms an evaluation here) at a budget that costs what the weighted
+         # sum's popsize 3, maxiter 2, polish 2 did (10 s of CPU, measured)
+         "--set", "analyses.filter_opt={popsize: 2, maxiter: 1, polish_maxiter: 0, "
                   "pareto_weights: [0.5], bending_sweep_points: 2, check_cases: "
                   "[{bending_frequency: 0.3}], free_gains: true, pareto: {pop_size: 4, n_gen: 2}, "
                   "objective: closest}"]
