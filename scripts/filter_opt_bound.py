@@ -46,7 +46,7 @@ computation) and printed per slice by ``main``:
 4. **Lead from the filters at low dynamic pressure** (:func:`section_lead_bound_deg`): at
    the first fin-phase slices the rigid crossover is far below the filters' frequency
    bounds (0.22 rad/s at 4.48 s against w_n, w_d >= 5 rad/s), where a section within the
-   bounds leads by at most 8.6 deg: the rate filter's N + 1 = 2 sections 17 deg, far from
+   bounds leads by at most 8.5 deg: the rate filter's N + 1 = 2 sections 17 deg, far from
    the 54.6 deg the phase margin misses there in the worst corner.
 5. **The slosh gain-stabilised** (:func:`slosh_gain_bound`, bound 1c): the attenuation the
    slosh band needs and the ideal minimum-phase filter's lag at the rigid crossover.
