@@ -43,6 +43,14 @@ computation) and printed per slice by ``main``:
    [rad/rad], against the shipped schedule (held at its 20 s value before 20 s) and the
    fin deflection it commands per degree of attitude error.
 
+4. **Lead from the filters at low dynamic pressure** (:func:`section_lead_bound_deg`): at
+   the first fin-phase slices the rigid crossover is far below the filters' frequency
+   bounds (0.22 rad/s at 4.48 s against w_n, w_d >= 5 rad/s), where a section within the
+   bounds leads by at most 8.5 deg: the rate filter's N + 1 = 2 sections 17 deg, far from
+   the 54.6 deg the phase margin misses there in the worst corner.
+5. **The slosh gain-stabilised** (:func:`slosh_gain_bound`, bound 1c): the attenuation the
+   slosh band needs and the ideal minimum-phase filter's lag at the rigid crossover.
+
     .venv/bin/python scripts/filter_opt_bound.py [configs/launcher.yaml] [TIMES e.g. 51,72]
     .venv/bin/python scripts/filter_opt_bound.py --yardstick [config] [TIMES]  (the old
         all-mode Bode yardstick over a gain grid)
@@ -339,6 +347,58 @@ def phase_available_dm(fp: FlightPoint, ap: Autopilot, w: float,
                     "sensors": math.degrees(sen), "delay": -math.degrees(w * tau)}
 
 
+@dataclass
+class SloshGainBound:
+    need_db: float         # attenuation a gain-stabilising filter must give over the band
+    lag_deg: float         # the ideal minimum-phase filter's lag at the rigid crossover
+    wc: float              # rigid crossover of the gains [rad/s]
+    pm_deg: float          # rigid PM of the gains, unit filters (closed form)
+    dm_left_s: float       # (PM - lag) / wc: the rigid delay margin left [s]
+
+
+def slosh_gain_bound(fp: FlightPoint, ap: Autopilot, band: float = 0.25,
+                     peak_db: float = -6.0, delay_fraction: float = 0.0,
+                     drift: bool = False) -> SloshGainBound:
+    """Bound 1c, the other way past the slosh: gain-stabilise it.  The loop with ``ap``'s
+    gains, unit filters and no bending mode (slosh kept, ``pitch_loop.loop``) peaks over
+    each pendulum's band (``w_s / (1 + band) .. w_s (1 + band)``) by ``need_db`` above
+    ``peak_db``; the ideal minimum-phase filter with exactly that attenuation there (unit
+    elsewhere, :func:`ideal_lag_deg`, Bode) lags ``lag_deg`` at the rigid crossover ``wc``
+    of the closed form (:func:`rigid_margins`), which leaves at most ``(PM - lag) / wc`` of
+    rigid delay margin: below the requirement, gain stabilisation fails it too."""
+    ap0 = replace(ap, attitude_filter=(), rate_filter=())
+    fpd = replace(fp, modes=())
+    w = np.geomspace(0.05, 2000.0, 20000)
+    g = 20 * np.log10(np.abs(loop(fpd, ap0, drift).response(w)))
+    need = np.zeros_like(w)
+    for ws in slosh_frequencies(fp):
+        inb = (w >= ws / (1 + band)) & (w <= ws * (1 + band))
+        need = np.maximum(need, np.where(inb, np.maximum(g - peak_db, 0.0), 0.0))
+    r = rigid_margins(fp, np.array([ap.attitude_gain]), np.array([ap.rate_gain]),
+                      total_delay(fp, ap, delay_fraction))
+    wc, pm = float(r.wc[0]), float(r.pm_deg[0])
+    lag = ideal_lag_deg(need, w, wc) if np.isfinite(wc) else math.nan
+    return SloshGainBound(float(need.max()), lag, wc, pm, math.radians(pm - lag) / wc)
+
+
+def section_lead_bound_deg(w: float, freq_bounds: tuple[float, float],
+                           zeta_n_bounds: tuple[float, float],
+                           zeta_d_bounds: tuple[float, float]) -> float:
+    """Bound 5: the most phase lead [deg] one Eq. 20 section with its coefficients inside the
+    design space's bounds can give at ``w`` [rad/s] below the lower frequency bound: the
+    zeros' lead ``atan2(2 zeta_n w_n w, w_n^2 - w^2)`` grows with zeta_n and falls with w_n,
+    the poles' lag ``atan2(2 zeta_d w_d w, w_d^2 - w^2)`` falls with w_d and grows with
+    zeta_d, so the maximum is at the corner (w_n low, zeta_n high, w_d high, zeta_d low).
+    A filter of n sections leads by at most n times this; the loop's phase moves by at most
+    its channels' largest (their gains stay within O(w^2 / w_n^2) of 1 there)."""
+    wl, wh = freq_bounds
+    if w >= wl:
+        raise ValueError("the bound holds below the lower frequency bound")
+    wn, zn, wd, zd = wl, zeta_n_bounds[1], wh, zeta_d_bounds[0]
+    return math.degrees(math.atan2(2 * zn * wn * w, wn * wn - w * w)
+                        - math.atan2(2 * zd * wd * w, wd * wd - w * w))
+
+
 def slosh_frequencies(fp: FlightPoint) -> list[float]:
     """Each pendulum's frequency ``sqrt(a / l)`` [rad/s]."""
     return [math.sqrt(fp.accel / p.length) for p in fp.pendulums if p.length > 0]
@@ -378,7 +438,8 @@ def main(argv: list[str]) -> None:
     loaded, cfg, st, pts, length = _points(argv, slosh=True)
     q = st.requirements
     print("slosh-crossing delay margin bound (PD, no filter lead): t [s] | slosh w [rad/s] "
-          "| DM bound nominal delay / delay +20 % [s] | budget at +20 % [deg]")
+          "| DM bound nominal delay / delay +20 % [s] | budget at +20 % [deg] | or "
+          "gain-stabilised with the scheduled gains, delay +20 %")
     for fp in pts:
         ap = autopilot_at(cfg, fp)
         if fp.phase != "fins" or not fp.pendulums:
@@ -386,8 +447,17 @@ def main(argv: list[str]) -> None:
         ws = min(slosh_frequencies(fp))
         d0, _ = phase_available_dm(fp, ap, ws)
         d1, bud = phase_available_dm(fp, ap, ws, 0.2)
+        gb = slosh_gain_bound(fp, ap, st.mode_band, q.mode_peak_gain_db, 0.2)
         print(f"{fp.time:6.1f} | {ws:.2f} | {d0:.4f} / {d1:.4f} | "
-              + ", ".join(f"{k} {v:+.1f}" for k, v in bud.items()), flush=True)
+              + ", ".join(f"{k} {v:+.1f}" for k, v in bud.items())
+              + f" | gain-stabilised (1c): need {gb.need_db:.1f} dB, ideal lag "
+              f"{gb.lag_deg:.1f} deg at wc {gb.wc:.2f} rad/s, DM left {gb.dm_left_s:.4f} s",
+              flush=True)
+    fo = cfg.analyses.filter_opt
+    lead = section_lead_bound_deg(0.25, tuple(fo.frequency_bounds_rad_s),
+                                  tuple(fo.zeta_n_bounds), tuple(fo.zeta_d_bounds))
+    print(f"bound 4: one section's largest lead at 0.25 rad/s {lead:.2f} deg; "
+          f"F_rate ({fo.n_sections + 1} sections) {lead * (fo.n_sections + 1):.1f} deg")
     pts = [replace(fp, pendulums=(), body_mass=fp.mass, body_cg=fp.cg,
                    body_inertia=fp.pitch_inertia) for fp in pts]
     print("t [s] | best worst-case rigid DM [s] (gains ka, kr) | shipped (closed form) | "
