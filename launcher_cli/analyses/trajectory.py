@@ -82,9 +82,9 @@ def run(loaded: LoadedConfig, progress: Progress | None = None) -> AnalysisResul
         unit = "m" if k.endswith("_m") else "rad"
         out.add(f"/trajectory/orbit/target_{k}", vv, unit, "target " + k.replace("_", " "))
     fc = flight_conditions(loaded, res)
-    for k, vv in fc.items():
+    for k, column in fc.items():
         u, ln = _FC_UNITS.get(k, ("kg", f"propellant left in {k.split('/')[-1]}"))
-        out.add(f"/trajectory/flight_conditions/{k}", vv, u, ln)
+        out.add(f"/trajectory/flight_conditions/{k}", column, u, ln)
     out.attributes["/trajectory"] = {"pitch_rate_deg_s": res.pitch_rate_deg_s,
                                      "rhs_evaluations": res.rhs_evaluations,
                                      "notes": "; ".join(res.notes)}

@@ -36,8 +36,8 @@ def history_figure(evaluation: np.ndarray, objective: np.ndarray, feasible: np.n
     # best so far, feasible before infeasible
     best, key = [], (True, np.inf)
     for o, f_ in zip(obj, ok, strict=True):
-        k = (not f_, o if np.isfinite(o) else np.inf)
-        key = min(key, k)
+        rank = (not f_, o if np.isfinite(o) else np.inf)
+        key = min(key, rank)
         best.append(key[1])
     ax.step(ev, best, where="post", color="k", lw=1.0, label="best so far (feasible first)")
     if ok.any():
@@ -138,8 +138,9 @@ def plot_filter_opt(res: FilterOptResult, out_dir: Path, fmt: str = "png") -> li
         for p in res.pareto:
             ax.annotate(f"w={p['weight']:.2f}", (p["rigid_excess"], p["mode_excess"]),
                         fontsize=7)
-        c = pareto_metrics(res.optimum.score)
-        ax.plot([c["rigid_excess"]], [c["mode_excess"]], "r*", ms=14, label="chosen design")
+        chosen = pareto_metrics(res.optimum.score)
+        ax.plot([chosen["rigid_excess"]], [chosen["mode_excess"]], "r*", ms=14,
+                label="chosen design")
         ax.axvline(0, color="k", lw=0.6)
         ax.axhline(0, color="k", lw=0.6)
         ax.set_xlabel("worst rigid-body requirement excess [1] (< 0 met)")

@@ -638,7 +638,7 @@ def margins_verdicts(g: h5py.Group, analysis: str, config: str,
                 sgn = _direction(v, lim, passed, name)
             slack = sgn * (v - lim)     # < 0: violated
             if np.isfinite(slack).any():
-                k, c = np.unravel_index(np.nanargmin(slack), slack.shape)
+                k, c = (int(i) for i in np.unravel_index(np.nanargmin(slack), slack.shape))
                 value = float(v[k, c])
                 gap = float(slack[k, c])
                 worst = (f"{'min' if sgn > 0 else 'max'} {value:.4g} {unit} ({abs(gap):.3g} "
@@ -719,8 +719,8 @@ def _mode_worst(g: h5py.Group, name: str, lim: float, passed: np.ndarray, t: np.
                      + (f", phase margin {pm[kk, c]:.3g} deg" if np.isfinite(pm[kk, c]) else ""))
         where = f"t = {t[kk]:g} s, case '{cases[c]}'"
     elif k is not None:
-        c = int(np.argmax(np.where(gain_st[k], peak[k], -np.inf)))
-        where = f"t = {t[k]:g} s, case '{cases[c]}'"
+        best = int(np.argmax(np.where(gain_st[k], peak[k], -np.inf)))
+        where = f"t = {t[k]:g} s, case '{cases[best]}'"
     return "; ".join(parts) or "absent at every slice", where, k, float(len(bad)), value
 
 
