@@ -21,6 +21,18 @@ test: reference, tolerance, why
   1e-4 dB (its bounded refinement's accuracy) and at most a dense evaluation of the exact
   loop's response (20,001 log-spaced points per band) plus
   1e-3 dB (that grid's resolution on a damping ratio of 0.002) where the two differ.
+- ``test_mode_peak_is_band_maximum``: loops of two lightly damped modes 0.5-5 % apart (each
+  inside the other's band, damping ratios 1e-4 to 3e-3, the second mode's damping set so
+  its ``-24 sigma`` search point falls on the first resonance, where a search refining only
+  its best sample can sit on the lower peak), through a zero-order hold and a discrete lag;
+  reference: ``scipy.signal.cont2discrete`` of the state-space plant in series with the
+  controller's state-space form, ``|L|`` on 1,001 log points over each band plus
+  4,001 points over ``omega_d +- 4 sigma`` of each mode (spacing ``sigma / 500``).  The
+  batched peak must be at least that grid's maximum less 1e-9 dB (any grid value is a value
+  of ``|L|`` in the band; the two evaluations agree to ``cond ~ 1e2`` times the rounding)
+  and at most its maximum plus 1e-5 dB (a spacing of ``sigma / 500`` misses a resonance's
+  top by at most ``10 log10(1 + (1/1000)^2) = 4e-6`` dB; 1e-5 for a background that
+  sharpens it).
 - ``test_ill_conditioned_flagged``: a defective (Jordan) plant, whose eigenvector matrix is
   singular, must be flagged (no reference value: the flag is the contract).
 """
@@ -160,6 +172,56 @@ def test_batched_matches_exact_engine(shipped) -> None:
             g = np.geomspace(lo, hi, 20001)
             dense = float(np.max(20 * np.log10(np.abs(dsys.response(g)))))
             assert got <= max(dense, ex) + 1e-3, (n, dense, got)
+
+
+def _two_mode_plant(w1: float, z1: float, w2: float, z2: float, g1: float, g2: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A first-order lag (2 rad/s) plus two modes ``g w^2 / (s^2 + 2 z w s + w^2)``."""
+    a, b, c = np.zeros((5, 5)), np.zeros((5, 1)), np.zeros((1, 5))
+    a[0, 0], b[0, 0], c[0, 0] = -2.0, 2.0, 1.0
+    for j, (w, z, g) in enumerate(((w1, z1, g1), (w2, z2, g2))):
+        i = 1 + 2 * j
+        a[i, i + 1], a[i + 1, i], a[i + 1, i + 1] = 1.0, -w * w, -2.0 * z * w
+        b[i + 1, 0], c[0, i] = g * w * w, 1.0
+    return a, b, c
+
+
+def test_mode_peak_is_band_maximum() -> None:
+    rng = np.random.default_rng(11)
+    dt, band = 0.02, 0.25
+    ak, bk, ck, dk = (np.array([[0.5]]), np.array([[0.5]]), np.array([[1.0]]),
+                      np.array([[-0.7]]))
+    cases = []
+    for i in range(8):
+        w1 = 7.4
+        w2 = w1 * (1 + rng.uniform(0.005, 0.05))
+        z1 = 10 ** rng.uniform(-4, -2.5)
+        z2 = (w2 - w1) / 24 / w2 if i % 2 else 10 ** rng.uniform(-4, -2.5)
+        g1 = 10 ** rng.uniform(-2.5, -1)
+        cases.append((w1, z1, w2, z2, g1, g1 * 10 ** rng.uniform(-0.5, 0.5)))
+    plants = [_two_mode_plant(*c) for c in cases]
+    mw = np.array([[c[0], c[2]] for c in cases])
+    r = batch_sampled_margins(np.stack([p[0] for p in plants]),
+                              np.stack([p[1] for p in plants]),
+                              np.stack([p[2] for p in plants]), np.zeros(len(cases)), dt,
+                              ak, bk, ck, dk, mode_omega=mw, band=band)
+    assert not r["ill_conditioned"].any()
+    for i, ((a, b, c), cs) in enumerate(zip(plants, cases, strict=True)):
+        phi, gam, cd, _, _ = cont2discrete((a, b, c, np.zeros((1, 1))), dt, method="zoh")
+        for j, w in enumerate((cs[0], cs[2])):
+            grid = [np.geomspace(w / (1 + band), w * (1 + band), 1001)]
+            for wm, zm in ((cs[0], cs[1]), (cs[2], cs[3])):
+                sig, wd = zm * wm, wm * np.sqrt(1 - zm * zm)
+                grid.append(np.linspace(wd - 4 * sig, wd + 4 * sig, 4001))
+            g = np.concatenate(grid)
+            g = g[(g >= w / (1 + band)) & (g <= w * (1 + band))]
+            z = np.exp(1j * g * dt)
+            x = np.linalg.solve(z[:, None, None] * np.eye(5) - phi, np.broadcast_to(
+                gam, (g.size, 5, 1)))
+            kz = dk[0, 0] + ck[0, 0] * bk[0, 0] / (z - ak[0, 0])
+            ref = float(np.max(20 * np.log10(np.abs(kz * (cd @ x)[:, 0, 0]))))
+            got = float(r["mode_peak_gain_db"][i, j])
+            assert ref - 1e-9 <= got <= ref + 1e-5, (i, j, ref, got)
 
 
 def test_ill_conditioned_flagged() -> None:

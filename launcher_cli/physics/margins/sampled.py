@@ -178,20 +178,76 @@ def _dmag(pz, rz, d, dt, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _zoom(pk, rk, dd, dt, w0, best, half, blo, bhi):  # pragma: no cover - compiled
-    """Four zooms of 41 points over ``w0 +- half`` (each next 20 times narrower) inside
-    [blo, bhi]: the local maximum of |L~| to about ``half / 4e5``."""
-    wbest = w0
-    for _ in range(4):
-        c = wbest
-        for i in range(41):
-            x = c + half * (i - 20) / 20.0
-            if x < blo or x > bhi:
-                continue
-            v = _dmag(pk, rk, dd, dt, x)
+def _dmag2(pz, rz, d, dt, w):  # pragma: no cover - compiled
+    """``F = |G~|^2`` at ``z = e^(jwT)`` and its first two derivatives in ``w``, ``G~ = d +
+    sum r / (z - p)``: with ``S_n = sum r / (z - p)^n``, ``G~' = -jTz S_2`` and ``G~'' =
+    T^2 z S_2 - 2 T^2 z^2 S_3``; ``F' = 2 Re(conj(G~) G~')``, ``F'' = 2 (|G~'|^2 +
+    Re(conj(G~) G~''))``."""
+    z = complex(math.cos(w * dt), math.sin(w * dt))
+    g = d + 0j
+    s2 = 0j
+    s3 = 0j
+    for k in range(pz.shape[0]):
+        e = z - pz[k]
+        q = 1.0 / (e.real * e.real + e.imag * e.imag)
+        inv = complex(e.real * q, -e.imag * q)
+        t = rz[k] * inv
+        g += t
+        t = t * inv
+        s2 += t
+        s3 += t * inv
+    jtz = complex(0.0, dt) * z
+    g1 = -jtz * s2
+    g2 = dt * dt * z * (s2 - 2.0 * z * s3)
+    gc = g.conjugate()
+    f1 = 2.0 * (gc * g1).real
+    f2 = 2.0 * ((g1.real * g1.real + g1.imag * g1.imag) + (gc * g2).real)
+    return g.real * g.real + g.imag * g.imag, f1, f2
+
+
+@njit(cache=True, nogil=True)
+def _dpeak(pk, rk, dd, dt, x, best, lo, hi):  # pragma: no cover - compiled
+    """The local maximum of ``|G~|`` on ``[lo, hi]`` reached from the sample ``x`` (``|G~(x)|
+    = best``, ``lo <= x <= hi``, the neighbouring samples or the band's ends): safeguarded
+    Newton on ``F' = d|G~|^2 / dw`` (the bracket kept by the sign of ``F'``, a bisection where
+    the step leaves it or ``F'' >= 0``) to a step of ``1e-13 x``.  Returns the highest value
+    met and its frequency (never below ``best``)."""
+    wbest = x
+    for _ in range(100):
+        f, f1, f2 = _dmag2(pk, rk, dd, dt, x)
+        v = math.sqrt(f)
+        if v > best:
+            best, wbest = v, x
+        if f1 == 0.0:
+            break
+        if f1 > 0.0:
+            lo = x
+        else:
+            hi = x
+        xn = x - f1 / f2 if f2 < 0.0 else 0.5 * (lo + hi)
+        if not (xn > lo and xn < hi):
+            xn = 0.5 * (lo + hi)
+        if abs(xn - x) <= 1e-13 * abs(x) or hi - lo <= 1e-13 * abs(hi):
+            v = _dmag(pk, rk, dd, dt, xn)
             if v > best:
-                best, wbest = v, x
-        half = half / 20.0
+                best, wbest = v, xn
+            break
+        x = xn
+    return best, wbest
+
+
+@njit(cache=True, nogil=True)
+def _climb(pk, rk, dd, dt, xs, vs, cnt, blo, bhi, best, wbest):  # pragma: no cover - compiled
+    """From every local maximum of the samples ``|G~(xs[i])| = vs[i]`` (``i < cnt``,
+    ascending in ``[blo, bhi]``) to the local maximum of ``|G~|`` between its neighbours
+    (the band's ends beyond the first and last); ``best`` / ``wbest``: the highest so far."""
+    for i in range(cnt):
+        if (i > 0 and vs[i - 1] >= vs[i]) or (i + 1 < cnt and vs[i + 1] > vs[i]):
+            continue
+        b1, w1 = _dpeak(pk, rk, dd, dt, xs[i], vs[i], xs[i - 1] if i > 0 else blo,
+                        xs[i + 1] if i + 1 < cnt else bhi)
+        if b1 > best:
+            best, wbest = b1, w1
     return best, wbest
 
 
@@ -211,6 +267,8 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
     peaks = np.full((nl, nm), np.nan)
     stack_a = np.empty(64)
     stack_b = np.empty(64)
+    px = np.empty(max(48, tb.shape[0]))
+    pv = np.empty(max(48, tb.shape[0]))
     w_ny = math.pi / dt
     for il in range(nl):
         pk, rk, dd, ndl = pz[il], rz[il], d[il], nd[il]
@@ -330,8 +388,9 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
                 overflow[il] = True
         # mode peaks: max |L| over each band [w / (1 + band), min(w (1 + band), top)],
         # top 1.5 x the Nyquist frequency (as the exact engine), on 48 log points plus the
-        # images 2 pi k / T +- omega_d (+ t sigma) of every lightly damped pole, each zoomed in
-        # on (the coarse best point too)
+        # images 2 pi k / T +- omega_d (+ t sigma) of every lightly damped pole; from every
+        # local maximum of those samples, Newton on d|L|^2/dw between its neighbours
+        # (_climb): the highest local maximum met
         wtop = 1.5 * w_ny
         for jm in range(nm):
             wm = mode_w[il, jm]
@@ -342,11 +401,9 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
                 continue
             best, wbest = -1.0, blo
             for i in range(48):
-                x = blo * math.exp(math.log(bhi / blo) * i / 47)
-                v = _dmag(pk, rk, dd, dt, x)
-                if v > best:
-                    best, wbest = v, x
-            best, wbest = _zoom(pk, rk, dd, dt, wbest, best, 0.01 * wbest, blo, bhi)
+                px[i] = blo * math.exp(math.log(bhi / blo) * i / 47)
+                pv[i] = _dmag(pk, rk, dd, dt, px[i])
+            best, wbest = _climb(pk, rk, dd, dt, px, pv, 48, blo, bhi, best, wbest)
             ws = 2.0 * math.pi / dt
             for k in range(n):
                 if not (sc[k].imag > 0 and -sc[k].real <= 0.5 * sc[k].imag):
@@ -360,19 +417,15 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
                             continue
                         # every resonance (image) its own local search: the highest one
                         # need not be the best point of a coarse grid
-                        b1, w1 = -1.0, cen
+                        cnt = 0
                         for t in tb:
                             x = cen + t * sig
-                            if x < blo or x > bhi:
-                                continue
-                            v = _dmag(pk, rk, dd, dt, x)
-                            if v > b1:
-                                b1, w1 = v, x
-                        if b1 < 0:
-                            continue
-                        b1, w1 = _zoom(pk, rk, dd, dt, w1, b1, 2.0 * sig, blo, bhi)
-                        if b1 > best:
-                            best, wbest = b1, w1
+                            if blo <= x <= bhi:
+                                px[cnt] = x
+                                pv[cnt] = _dmag(pk, rk, dd, dt, x)
+                                cnt += 1
+                        best, wbest = _climb(pk, rk, dd, dt, px, pv, cnt, blo, bhi, best,
+                                             wbest)
             peaks[il, jm] = 20.0 * math.log10(best) if best > 0 else -np.inf
     return wg, lg, ng, wp, lp, npc, overflow, lost, peaks
 
