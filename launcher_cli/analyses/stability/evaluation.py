@@ -615,7 +615,8 @@ _NAN_REASONS = {
 def _report_of(r: dict[str, np.ndarray], i: int, names: list[str], present: list[bool],
                n_unstable: int, pade_order: int = 0, crossings: bool = True) -> MarginReport:
     """Loop ``i`` of a batched engine's arrays ``r`` as a :class:`MarginReport` (no disk
-    margin: NaN; open-loop and Nyquist counts not computed: -1)."""
+    margin: NaN; open-loop and Nyquist counts not computed: -1; ``n_unstable`` -1: the
+    closed-loop poles not computed, ``stable`` False and not to be judged)."""
 
     def name(code: int) -> str:
         return "rigid" if code == -1 else "drift" if code == -2 else names[code]
@@ -649,7 +650,10 @@ def _report_of(r: dict[str, np.ndarray], i: int, names: list[str], present: list
         if not np.isfinite(x):
             reasons[f"mode_phase_margin_deg:{n}"] = "no gain crossing in band: gain-stabilised"
     stable = n_unstable == 0
-    if not stable:
+    if n_unstable < 0:
+        reasons["disk_margin"] = ("closed-loop poles not computed (the stability of this "
+                                  "loop is not judged)")
+    elif not stable:
         reasons["disk_margin"] = "closed loop unstable"
     else:
         reasons["disk_margin"] = "not computed by the batched engine"
@@ -851,15 +855,17 @@ def evaluate_batch(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]]
     return BatchSlice(evs, n_fb)
 
 
-def sampled_stack(plants: PlantStack, taus: F, ap: Autopilot, mode_omega: F, band: float
-                  ) -> dict[str, np.ndarray]:
+def sampled_stack(plants: PlantStack, taus: F, ap: Autopilot, mode_omega: F, band: float,
+                  closed_loop: bool = True) -> dict[str, np.ndarray]:
     """:func:`sampled_batch` of stacked open plants of one structure
     (:func:`~launcher_cli.physics.pitch_loop.open_plants`) with their loop delays ``taus``
-    [s]: one call of the batched sampled engine."""
+    [s]: one call of the batched sampled engine (``closed_loop=False``: without the
+    closed-loop eigenvalues, ``n_unstable`` -1)."""
     dt = 1.0 / ap.sample_rate
     ctl = discrete_controller(ap, dt)
     return batch_sampled_margins(plants.A, plants.B, plants.C, taus, dt, ctl.A, ctl.B, ctl.C,
-                                 ctl.D, mode_omega=mode_omega, band=band)
+                                 ctl.D, mode_omega=mode_omega, band=band,
+                                 closed_loop=closed_loop)
 
 
 def judge_sampled(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]],
@@ -894,7 +900,9 @@ def judge_sampled(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]],
         taus = ps.delay + ap.computation_delay * dsc
         kw = mw if kind == "full" else np.zeros((n, 0))
         knames = mode_names if kind == "full" else []
-        r = sampled_stack(ps, taus, ap, kw, st.mode_band)
+        # the rigid loop's own stability is not judged (loop_margins_of takes it from the
+        # whole loop): its closed-loop eigenvalues are not computed
+        r = sampled_stack(ps, taus, ap, kw, st.mode_band, closed_loop=kind == "full")
         out: list[MarginReport | None] = []
         for i in range(n):
             if r["ill_conditioned"][i]:

@@ -206,45 +206,57 @@ def _dmag2(pz, rz, d, dt, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _dpeak(pk, rk, dd, dt, x, best, lo, hi):  # pragma: no cover - compiled
-    """The local maximum of ``|G~|`` on ``[lo, hi]`` reached from the sample ``x`` (``|G~(x)|
-    = best``, ``lo <= x <= hi``, the neighbouring samples or the band's ends): safeguarded
-    Newton on ``F' = d|G~|^2 / dw`` (the bracket kept by the sign of ``F'``, a bisection where
-    the step leaves it or ``F'' >= 0``) to a step of ``1e-13 x``.  Returns the highest value
-    met and its frequency (never below ``best``)."""
-    wbest = x
+def _dpeak(pk, rk, dd, dt, x, lo, hi):  # pragma: no cover - compiled
+    """The local maximum of ``|G~|`` in ``(lo, hi)`` reached from the sample ``x`` (higher
+    than the samples ``lo`` and ``hi``, its neighbours): each step is Newton's on ``1 / F``,
+    ``F = |G~|^2``, from the highest point so far (``x + F F' / (2 F'^2 - F F'')``; exact in
+    one step on a lone resonance, ``1 / F`` a parabola), halving the bracket on the side
+    ``F'`` points to where that step leaves it or ``1 / F`` is not convex there; a lower point
+    narrows the bracket on its side (the bracket always holds the highest point), to a step
+    of ``1e-13 x``.  Returns the highest value of ``|G~|`` met and its frequency."""
+    fb, f1, f2 = _dmag2(pk, rk, dd, dt, x)
+    wb = x
     for _ in range(100):
-        f, f1, f2 = _dmag2(pk, rk, dd, dt, x)
-        v = math.sqrt(f)
-        if v > best:
-            best, wbest = v, x
         if f1 == 0.0:
             break
-        if f1 > 0.0:
-            lo = x
-        else:
-            hi = x
-        xn = x - f1 / f2 if f2 < 0.0 else 0.5 * (lo + hi)
+        den = 2.0 * f1 * f1 - fb * f2
+        xn = wb + f1 * fb / den if den > 0.0 else lo - 1.0
         if not (xn > lo and xn < hi):
-            xn = 0.5 * (lo + hi)
-        if abs(xn - x) <= 1e-13 * abs(x) or hi - lo <= 1e-13 * abs(hi):
-            v = _dmag(pk, rk, dd, dt, xn)
-            if v > best:
-                best, wbest = v, xn
+            xn = 0.5 * (wb + (hi if f1 > 0.0 else lo))
+        if abs(xn - wb) <= 1e-13 * abs(wb):
             break
-        x = xn
-    return best, wbest
+        f, g1, g2 = _dmag2(pk, rk, dd, dt, xn)
+        if f > fb:
+            if xn > wb:
+                lo = wb
+            else:
+                hi = wb
+            fb, f1, f2, wb = f, g1, g2, xn
+        elif xn > wb:
+            hi = xn
+        else:
+            lo = xn
+        if hi - lo <= 1e-13 * abs(hi):
+            break
+    return math.sqrt(fb), wb
 
 
 @njit(cache=True, nogil=True)
-def _climb(pk, rk, dd, dt, xs, vs, cnt, blo, bhi, best, wbest):  # pragma: no cover - compiled
+def _climb(pk, rk, dd, dt, xs, vs, cnt, blo, bhi, open_lo, open_hi, best, wbest
+           ):  # pragma: no cover - compiled
     """From every local maximum of the samples ``|G~(xs[i])| = vs[i]`` (``i < cnt``,
     ascending in ``[blo, bhi]``) to the local maximum of ``|G~|`` between its neighbours
-    (the band's ends beyond the first and last); ``best`` / ``wbest``: the highest so far."""
+    (the band's end beyond the first or last sample).  ``open_lo`` / ``open_hi``: the
+    samples go on below / above the first / last one outside this set (a resonance's
+    pattern, not cut by the band): that end sample is not a start (the function may rise
+    beyond it, towards another resonance that has its own search).  ``best`` / ``wbest``:
+    the highest so far."""
     for i in range(cnt):
         if (i > 0 and vs[i - 1] >= vs[i]) or (i + 1 < cnt and vs[i + 1] > vs[i]):
             continue
-        b1, w1 = _dpeak(pk, rk, dd, dt, xs[i], vs[i], xs[i - 1] if i > 0 else blo,
+        if (i == 0 and open_lo) or (i == cnt - 1 and open_hi):
+            continue
+        b1, w1 = _dpeak(pk, rk, dd, dt, xs[i], xs[i - 1] if i > 0 else blo,
                         xs[i + 1] if i + 1 < cnt else bhi)
         if b1 > best:
             best, wbest = b1, w1
@@ -403,7 +415,8 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
             for i in range(48):
                 px[i] = blo * math.exp(math.log(bhi / blo) * i / 47)
                 pv[i] = _dmag(pk, rk, dd, dt, px[i])
-            best, wbest = _climb(pk, rk, dd, dt, px, pv, 48, blo, bhi, best, wbest)
+            best, wbest = _climb(pk, rk, dd, dt, px, pv, 48, blo, bhi, False, False, best,
+                                 wbest)
             ws = 2.0 * math.pi / dt
             for k in range(n):
                 if not (sc[k].imag > 0 and -sc[k].real <= 0.5 * sc[k].imag):
@@ -424,8 +437,9 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
                                 px[cnt] = x
                                 pv[cnt] = _dmag(pk, rk, dd, dt, x)
                                 cnt += 1
-                        best, wbest = _climb(pk, rk, dd, dt, px, pv, cnt, blo, bhi, best,
-                                             wbest)
+                        best, wbest = _climb(pk, rk, dd, dt, px, pv, cnt, blo, bhi,
+                                             cen + tb[0] * sig >= blo,
+                                             cen + tb[-1] * sig <= bhi, best, wbest)
             peaks[il, jm] = 20.0 * math.log10(best) if best > 0 else -np.inf
     return wg, lg, ng, wp, lp, npc, overflow, lost, peaks
 
@@ -457,8 +471,8 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
                           dt: float, Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray,
                           Dk: np.ndarray, *, mode_omega: np.ndarray | None = None,
                           band: float = 0.25, max_crossings: int = 64,
-                          cond_limit: float = 1e8, workers: int | None = None
-                          ) -> dict[str, np.ndarray]:
+                          cond_limit: float = 1e8, workers: int | None = None,
+                          closed_loop: bool = True) -> dict[str, np.ndarray]:
     """Crossings, classified margins, mode peaks and closed-loop stability of many sampled
     loops: a continuous plant through a zero-order hold, then a discrete controller.
 
@@ -486,6 +500,9 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
         Largest eigenvector-matrix condition number accepted [1].
     workers : int, optional
         Threads sharing the loops (default: the machine's cores).
+    closed_loop : bool
+        Count the closed-loop eigenvalues (False: ``n_unstable`` and ``marginal`` are -1,
+        for a caller that judges stability on another loop; a quarter of the work saved).
 
     Returns
     -------
@@ -556,7 +573,10 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
         lo = np.minimum(feats.min(axis=1, initial=np.inf) / 10, w_ny / 1e4)
         out = _sampled_kernel(pz, rz, d0, nd, dt, lo, T_BATCH, N_BASE_SAMPLED,
                               max_crossings, mw[k], band, tol)
-        n_uns, marg = _closed_loop(pz, rz, d0, nd, tol)
+        if closed_loop:
+            n_uns, marg = _closed_loop(pz, rz, d0, nd, tol)
+        else:
+            n_uns = marg = np.full(pz.shape[0], -1, np.int64)
         return (*out, n_uns, marg, bad)
 
     n_workers = max(1, min(int(workers or os.cpu_count() or 1), nl // 32 or 1))
