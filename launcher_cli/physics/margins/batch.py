@@ -15,82 +15,9 @@ from numba import njit
 
 from launcher_cli.physics.margins.classify import classify
 from launcher_cli.physics.margins.common import LOW_SPAN, N_BASE_BATCH, T_BATCH, MarginsError
-from launcher_cli.physics.margins.crossings import delay_margins, phase_360, pm_deg
+from launcher_cli.physics.margins.crossings import padded_crossings, phase_360
+from launcher_cli.physics.margins.scan import eval_continuous, scan_crossings
 from launcher_cli.physics.margins.stability import pade_ss
-
-
-@njit(cache=True, nogil=True)
-def _eval1(lam, res, d, tau, w):  # pragma: no cover - compiled
-    """L(jw) and d log L / dw from the poles with Im >= 0 (conjugate pairs in real form)."""
-    g_re, g_im = d, 0.0
-    p_re, p_im = 0.0, 0.0                      # dG/ds
-    w2 = w * w
-    for k in range(lam.shape[0]):
-        al, be = lam[k].real, lam[k].imag
-        x, y = res[k].real, res[k].imag
-        if be > 0.0:
-            # (2x s - 2 Re(r conj(lam))) / (s^2 - 2 al s + |lam|^2) at s = jw
-            n_re, n_im = -2.0 * (x * al + y * be), 2.0 * x * w
-            q_re, q_im = al * al + be * be - w2, -2.0 * al * w
-        elif be == 0.0:
-            # x / (s - al) = x (-al - jw) / (al^2 + w^2)
-            n_re, n_im = x, 0.0
-            q_re, q_im = -al, w
-        else:
-            continue
-        iq = 1.0 / (q_re * q_re + q_im * q_im)
-        iq_re, iq_im = q_re * iq, -q_im * iq
-        t_re = n_re * iq_re - n_im * iq_im
-        t_im = n_re * iq_im + n_im * iq_re
-        g_re += t_re
-        g_im += t_im
-        if be > 0.0:
-            # d/ds: (2x - term (2s - 2 al)) / Q
-            u_re = 2.0 * x - (t_re * (-2.0 * al) - t_im * (2.0 * w))
-            u_im = -(t_re * (2.0 * w) + t_im * (-2.0 * al))
-        else:
-            # -term / (s - al)
-            u_re, u_im = -t_re, -t_im
-        p_re += u_re * iq_re - u_im * iq_im
-        p_im += u_re * iq_im + u_im * iq_re
-    g = complex(g_re, g_im)
-    gp = complex(p_re, p_im)
-    lv = g if tau == 0.0 else g * complex(math.cos(w * tau), -math.sin(w * tau))
-    dlog = 1j * gp / g - 1j * tau
-    return lv, dlog
-
-
-@njit(cache=True, nogil=True)
-def _fvals(lv, dlog, which):  # pragma: no cover - compiled
-    """f and df/dw: which 0 -> log|L|, 1 -> Im L / |L| (sin arg L)."""
-    m = abs(lv)
-    if which == 0:
-        return math.log(m) if m > 0 else -1e300, dlog.real
-    return lv.imag / m, (lv.real / m) * dlog.imag
-
-
-@njit(cache=True, nogil=True)
-def _refine(lam, res, d, tau, a, b, fa, fb, which):  # pragma: no cover - compiled
-    """Safeguarded Newton on a bracket [a, b] with fa fb < 0."""
-    x = a - fa * (b - a) / (fb - fa)
-    if not (x > a and x < b):
-        x = 0.5 * (a + b)
-    for _ in range(100):
-        lv, dl = _eval1(lam, res, d, tau, x)
-        f, fd = _fvals(lv, dl, which)
-        if f == 0.0:
-            return x
-        if (f > 0) == (fa > 0):
-            a, fa = x, f
-        else:
-            b, fb = x, f
-        xn = x - f / fd if fd != 0.0 else 0.5 * (a + b)
-        if not (xn > a and xn < b):
-            xn = 0.5 * (a + b)
-        if abs(xn - x) <= 1e-15 * abs(x) or b - a <= 4e-16 * b:
-            return xn
-        x = xn
-    return x
 
 
 @njit(cache=True, nogil=True)
@@ -129,7 +56,7 @@ def _batch_kernel(lam, res, d, tau, lo, hi, tb, nbase, maxc):  # pragma: no cove
         lv = np.empty(m, np.complex128)
         dl = np.empty(m, np.complex128)
         for i in range(m):
-            lv[i], dl[i] = _eval1(lm, rs, dd, tt, grid[i])
+            lv[i], dl[i] = eval_continuous(lm, rs, dd, tt, grid[i])
         # DC phase crossing
         l0 = dd + 0j
         sing = False
@@ -142,59 +69,10 @@ def _batch_kernel(lam, res, d, tau, lo, hi, tb, nbase, maxc):  # pragma: no cove
             wp[il, 0] = 0.0
             lp[il, 0] = l0.real + 0j
             npc[il] = 1
-        for which in range(2):
-            for i in range(m - 1):
-                stack_a[0], stack_b[0] = grid[i], grid[i + 1]
-                top = 1
-                fa_i, da_i = _fvals(lv[i], dl[i], which)
-                fb_i, db_i = _fvals(lv[i + 1], dl[i + 1], which)
-                first = True
-                while top > 0:
-                    top -= 1
-                    a, b = stack_a[top], stack_b[top]
-                    if first:
-                        fa, da, fb, db = fa_i, da_i, fb_i, db_i
-                        first = False
-                    else:
-                        la, dla = _eval1(lm, rs, dd, tt, a)
-                        lb, dlb = _eval1(lm, rs, dd, tt, b)
-                        fa, da = _fvals(la, dla, which)
-                        fb, db = _fvals(lb, dlb, which)
-                    if fb == 0.0:
-                        continue                  # counted by the next interval as fa == 0
-                    if (fa > 0) != (fb > 0) or fa == 0.0:
-                        if fa == 0.0:
-                            x = a
-                        else:
-                            x = _refine(lm, rs, dd, tt, a, b, fa, fb, which)
-                        lx, _ = _eval1(lm, rs, dd, tt, x)
-                        if which == 0:
-                            if abs(abs(lx) - 1.0) < 1e-7:
-                                if ng[il] < maxc:
-                                    wg[il, ng[il]] = x
-                                    lg[il, ng[il]] = lx
-                                    ng[il] += 1
-                                else:
-                                    overflow[il] = True
-                        else:
-                            if lx.real < 0 and abs(lx.imag) <= 1e-7 * abs(lx):
-                                if npc[il] < maxc:
-                                    wp[il, npc[il]] = x
-                                    lp[il, npc[il]] = lx
-                                    npc[il] += 1
-                                else:
-                                    overflow[il] = True
-                        continue
-                    # same sign: do the end slopes point to a hidden pair of roots?
-                    sgn = 1.0 if fa > 0 else -1.0
-                    if sgn * da < 0 and sgn * db > 0 and top < 62 and b - a > 1e-10 * b:
-                        xs = (fb - fa + da * a - db * b) / (da - db)
-                        ys = fa + da * (xs - a)
-                        if sgn * ys < 0:
-                            mid = 0.5 * (a + b)
-                            stack_a[top], stack_b[top] = mid, b
-                            stack_a[top + 1], stack_b[top + 1] = a, mid
-                            top += 2
+        ng[il], npc[il], ov, _ = scan_crossings(0, lm, rs, complex(dd), tt, 0, grid, lv, dl,
+                                                 wg[il], lg[il], ng[il], wp[il], lp[il],
+                                                 npc[il], maxc, stack_a, stack_b)
+        overflow[il] |= ov
     return wg, lg, ng, wp, lp, npc, overflow
 
 
@@ -299,26 +177,19 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
     if over.any():
         raise MarginsError(f"more than {max_crossings} crossings in loop(s) "
                            f"{np.nonzero(over)[0][:5].tolist()}: raise max_crossings")
-    width = max(int(ng.max(initial=0)), int(npc.max(initial=0)), 1)
-    wg, lg, wp, lp = wg[:, :width], lg[:, :width], wp[:, :width], lp[:, :width]
-    og = np.argsort(np.where(np.isfinite(wg), wg, np.inf), axis=1)
-    op = np.argsort(np.where(np.isfinite(wp), wp, np.inf), axis=1)
-    wg, lg = np.take_along_axis(wg, og, 1), np.take_along_axis(lg, og, 1)
-    wp, lp = np.take_along_axis(wp, op, 1), np.take_along_axis(lp, op, 1)
+    x = padded_crossings(wg, lg, ng, wp, lp, npc)
+    wg, lp, pm, dm, wp, gdb_p = x["wc"], x["phase_lv"], x["pm"], x["dm"], x["w180"], x[
+        "phase_gain_db"]
     with np.errstate(invalid="ignore", divide="ignore"):
-        ph_g = phase_360(lg)
-        pm = pm_deg(ph_g)
-        dm = delay_margins(pm, wg)
-        gdb_p = 20 * np.log10(np.abs(lp))
-        gdb_g = 20 * np.log10(np.abs(lg))
         if mode_omega is not None:
             mode_w = np.asarray(mode_omega, dtype=float).reshape(nl, 1, -1)
         else:
             mode_w = np.array(list((modes or {}).values()), dtype=float)
         cls = classify(wg, pm, dm, wp, gdb_p, mode_w, rigid_crossover, band)
     out = {"n_gain": ng, "n_phase": npc, "wc": wg, "pm": pm, "dm": dm,
-           "gain_phase_deg": ph_g, "gain_gain_db": gdb_g, "w180": wp, "gm": -gdb_p,
-           "phase_gain_db": gdb_p, "phase_phase_deg": phase_360(lp), **cls}
+           "gain_phase_deg": x["gain_phase_deg"], "gain_gain_db": x["gain_gain_db"],
+           "w180": wp, "gm": -gdb_p, "phase_gain_db": gdb_p, "phase_phase_deg": phase_360(lp),
+           **cls}
     if mode_peaks:
         mw = np.broadcast_to(mode_w.reshape(nl if mode_w.ndim == 3 else 1, -1),
                              (nl, mode_w.shape[-1] if mode_w.size else 0))

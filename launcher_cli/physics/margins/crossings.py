@@ -97,6 +97,27 @@ def delay_margins(pm_deg: np.ndarray, w: np.ndarray) -> np.ndarray:
         return np.where(pm < 0, pm + 2 * np.pi, pm) / w
 
 
+def padded_crossings(wg: np.ndarray, lg: np.ndarray, ng: np.ndarray, wp: np.ndarray,
+                     lp: np.ndarray, npc: np.ndarray) -> dict[str, np.ndarray]:
+    """The batched engines' crossing arrays (n_loops, max_crossings), NaN-padded, cut to the
+    widest loop and sorted by frequency, with what the classification reads: ``wc`` [rad/s],
+    ``gain_lv`` (complex L), ``gain_phase_deg``, ``pm`` [deg], ``dm`` [s], ``gain_gain_db``
+    of the gain crossings; ``w180`` [rad/s], ``phase_lv``, ``phase_gain_db`` of the phase
+    crossings."""
+    width = max(int(ng.max(initial=0)), int(npc.max(initial=0)), 1)
+    wg, lg, wp, lp = wg[:, :width], lg[:, :width], wp[:, :width], lp[:, :width]
+    og = np.argsort(np.where(np.isfinite(wg), wg, np.inf), axis=1)
+    op = np.argsort(np.where(np.isfinite(wp), wp, np.inf), axis=1)
+    wg, lg = np.take_along_axis(wg, og, 1), np.take_along_axis(lg, og, 1)
+    wp, lp = np.take_along_axis(wp, op, 1), np.take_along_axis(lp, op, 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ph_g = phase_360(lg)
+        pm = pm_deg(ph_g)
+        return {"wc": wg, "gain_lv": lg, "gain_phase_deg": ph_g, "pm": pm,
+                "dm": delay_margins(pm, wg), "gain_gain_db": 20 * np.log10(np.abs(lg)),
+                "w180": wp, "phase_lv": lp, "phase_gain_db": 20 * np.log10(np.abs(lp))}
+
+
 def hidden_pairs(f: Callable[[np.ndarray], np.ndarray], grid: np.ndarray, fv: np.ndarray,
                   near: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -49,7 +49,8 @@ from numba import njit
 
 from launcher_cli.physics.margins.classify import classify
 from launcher_cli.physics.margins.common import T_BATCH, MarginsError
-from launcher_cli.physics.margins.crossings import delay_margins, phase_360, pm_deg
+from launcher_cli.physics.margins.crossings import padded_crossings, phase_360
+from launcher_cli.physics.margins.scan import eval_sampled, scan_crossings
 
 __all__ = ["zoh_modal", "batch_sampled_margins"]
 
@@ -107,59 +108,6 @@ def zoh_modal(lam: np.ndarray, res: np.ndarray, dt: float, delay: np.ndarray | f
     a0 = (res * (rest * _phi1(lam * rest))[..., None, :]).sum(axis=-1)
     b = res * (np.exp(lam * rest) * dt * _phi1(lam * dt))[..., None, :]
     return p, a0, b, m.astype(np.int64) + 1
-
-
-@njit(cache=True, nogil=True)
-def _deval(pz, rz, d, dt, nd, w):  # pragma: no cover - compiled
-    """L(e^(jwT)) and d log L / dw of ``z^-nd (d + sum r / (z - p))``."""
-    z = complex(math.cos(w * dt), math.sin(w * dt))
-    g = d + 0j
-    gp = 0j
-    for k in range(pz.shape[0]):
-        # 1 / (z - p) as conj(z - p) / |z - p|^2: no complex division (its scaling
-        # branches cost twice as much)
-        e = z - pz[k]
-        q = 1.0 / (e.real * e.real + e.imag * e.imag)
-        inv = complex(e.real * q, -e.imag * q)
-        t = rz[k] * inv
-        g += t
-        gp -= t * inv
-    ph = -w * dt * nd
-    lv = g * complex(math.cos(ph), math.sin(ph))
-    dlog = 1j * dt * z * gp / g - 1j * dt * nd
-    return lv, dlog
-
-
-@njit(cache=True, nogil=True)
-def _fv(lv, dlog, which):  # pragma: no cover - compiled
-    m = abs(lv)
-    if which == 0:
-        return math.log(m) if m > 0 else -1e300, dlog.real
-    return lv.imag / m, (lv.real / m) * dlog.imag
-
-
-@njit(cache=True, nogil=True)
-def _drefine(pz, rz, d, dt, nd, a, b, fa, fb, which):  # pragma: no cover - compiled
-    """Safeguarded Newton on a bracket [a, b] with fa fb < 0."""
-    x = a - fa * (b - a) / (fb - fa)
-    if not (x > a and x < b):
-        x = 0.5 * (a + b)
-    for _ in range(100):
-        lv, dl = _deval(pz, rz, d, dt, nd, x)
-        f, fd = _fv(lv, dl, which)
-        if f == 0.0:
-            return x
-        if (f > 0) == (fa > 0):
-            a, fa = x, f
-        else:
-            b, fb = x, f
-        xn = x - f / fd if fd != 0.0 else 0.5 * (a + b)
-        if not (xn > a and xn < b):
-            xn = 0.5 * (a + b)
-        if abs(xn - x) <= 1e-15 * abs(x) or b - a <= 4e-16 * b:
-            return xn
-        x = xn
-    return x
 
 
 @njit(cache=True, nogil=True)
@@ -313,7 +261,7 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
         lv = np.empty(m, np.complex128)
         dl = np.empty(m, np.complex128)
         for i in range(m):
-            lv[i], dl[i] = _deval(pk, rk, dd, dt, ndl, grid[i])
+            lv[i], dl[i] = eval_sampled(pk, rk, dd, dt, ndl, grid[i])
         # phase crossings at 0 (z = 1) and at pi / T (z = -1) where L is real negative
         sing0 = False
         singe = False
@@ -334,63 +282,11 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
             wp[il, 0] = 0.0
             lp[il, 0] = l0.real + 0j
             npc[il] = 1
-        for which in range(2):
-            for i in range(m - 1):
-                stack_a[0], stack_b[0] = grid[i], grid[i + 1]
-                top = 1
-                fa_i, da_i = _fv(lv[i], dl[i], which)
-                fb_i, db_i = _fv(lv[i + 1], dl[i + 1], which)
-                first = True
-                while top > 0:
-                    top -= 1
-                    a, b = stack_a[top], stack_b[top]
-                    if first:
-                        fa, da, fb, db = fa_i, da_i, fb_i, db_i
-                        first = False
-                    else:
-                        la, dla = _deval(pk, rk, dd, dt, ndl, a)
-                        lb, dlb = _deval(pk, rk, dd, dt, ndl, b)
-                        fa, da = _fv(la, dla, which)
-                        fb, db = _fv(lb, dlb, which)
-                    if fb == 0.0:
-                        continue
-                    if (fa > 0) != (fb > 0) or fa == 0.0:
-                        if fa == 0.0:
-                            x = a
-                        else:
-                            x = _drefine(pk, rk, dd, dt, ndl, a, b, fa, fb, which)
-                        lx, _ = _deval(pk, rk, dd, dt, ndl, x)
-                        ax = abs(lx)
-                        if which == 0:
-                            if abs(ax - 1.0) < 1e-7:
-                                if ng[il] < maxc:
-                                    wg[il, ng[il]] = x
-                                    lg[il, ng[il]] = lx
-                                    ng[il] += 1
-                                else:
-                                    overflow[il] = True
-                            elif 1e-9 < ax < 1e9:
-                                lost[il] = True
-                        else:
-                            if lx.real < 0 and abs(lx.imag) <= 1e-7 * ax:
-                                if npc[il] < maxc:
-                                    wp[il, npc[il]] = x
-                                    lp[il, npc[il]] = lx
-                                    npc[il] += 1
-                                else:
-                                    overflow[il] = True
-                            elif 1e-9 < ax < 1e9 and abs(lx.imag) > 1e-7 * ax:
-                                lost[il] = True
-                        continue
-                    sgn = 1.0 if fa > 0 else -1.0
-                    if sgn * da < 0 and sgn * db > 0 and top < 62 and b - a > 1e-10 * b:
-                        xs = (fb - fa + da * a - db * b) / (da - db)
-                        ys = fa + da * (xs - a)
-                        if sgn * ys < 0:
-                            mid = 0.5 * (a + b)
-                            stack_a[top], stack_b[top] = mid, b
-                            stack_a[top + 1], stack_b[top + 1] = a, mid
-                            top += 2
+        ng[il], npc[il], ov, ls = scan_crossings(1, pk, rk, dd, dt, ndl, grid, lv, dl, wg[il],
+                                                  lg[il], ng[il], wp[il], lp[il], npc[il],
+                                                  maxc, stack_a, stack_b)
+        overflow[il] |= ov
+        lost[il] |= ls
         if not singe and le.real < 0:
             if npc[il] < maxc:
                 wp[il, npc[il]] = w_ny
@@ -595,18 +491,10 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
     if (lost & ~bad).any():
         raise MarginsError(f"a crossing lost in refinement in sampled loop(s) "
                            f"{np.nonzero(lost & ~bad)[0][:5].tolist()}")
-    width = max(int(ng.max(initial=0)), int(npc.max(initial=0)), 1)
-    wg, lg, wp, lp = wg[:, :width], lg[:, :width], wp[:, :width], lp[:, :width]
-    og = np.argsort(np.where(np.isfinite(wg), wg, np.inf), axis=1)
-    op = np.argsort(np.where(np.isfinite(wp), wp, np.inf), axis=1)
-    wg, lg = np.take_along_axis(wg, og, 1), np.take_along_axis(lg, og, 1)
-    wp, lp = np.take_along_axis(wp, op, 1), np.take_along_axis(lp, op, 1)
+    x = padded_crossings(wg, lg, ng, wp, lp, npc)
+    wg, lp, pm, dm, wp, gdb_p = x["wc"], x["phase_lv"], x["pm"], x["dm"], x["w180"], x[
+        "phase_gain_db"]
     with np.errstate(invalid="ignore", divide="ignore"):
-        ph_g = phase_360(lg)
-        pm = pm_deg(ph_g)
-        dm = delay_margins(pm, wg)
-        gdb_p = 20 * np.log10(np.abs(lp))
-        gdb_g = 20 * np.log10(np.abs(lg))
         cls = classify(wg, pm, dm, wp, gdb_p, mw.reshape(nl, 1, -1), None, band)
         mpm = np.full(mw.shape, np.nan)
         for j in range(mw.shape[1]):
@@ -614,8 +502,8 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
             sel = np.where(np.isfinite(pm) & inb, np.abs(pm), np.inf).min(axis=1)
             mpm[:, j] = np.where(np.isfinite(sel), sel, np.nan)
     return {"n_gain": ng, "n_phase": npc, "wc": wg, "pm": pm, "dm": dm,
-            "gain_phase_deg": ph_g, "gain_gain_db": gdb_g, "w180": wp, "gm": -gdb_p,
-            "phase_gain_db": gdb_p, "phase_phase_deg": phase_360(lp),
+            "gain_phase_deg": x["gain_phase_deg"], "gain_gain_db": x["gain_gain_db"],
+            "w180": wp, "gm": -gdb_p, "phase_gain_db": gdb_p, "phase_phase_deg": phase_360(lp),
             "mode_peak_gain_db": peaks, "mode_phase_margin_deg": mpm,
             "n_unstable": n_uns, "marginal": marg, "ill_conditioned": bad, **cls}
 
