@@ -7,14 +7,18 @@ that feeds them."""
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
 
 from launcher_cli.physics.margins.classify import classify
-from launcher_cli.physics.margins.common import LOW_SPAN, N_BASE_BATCH, T_BATCH, MarginsError
+from launcher_cli.physics.margins.common import (
+    LOW_SPAN,
+    N_BASE_BATCH,
+    T_BATCH,
+    MarginsError,
+    threaded,
+)
 from launcher_cli.physics.margins.crossings import padded_crossings, phase_360
 from launcher_cli.physics.margins.scan import eval_continuous, scan_crossings
 from launcher_cli.physics.margins.stability import pade_ss
@@ -164,16 +168,7 @@ def batch_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         return (*_batch_kernel(lam, res, d[k], tau[k], lo, hi, T_BATCH, N_BASE_BATCH,
                                max_crossings), lam, res, hi)
 
-    n_workers = max(1, min(int(workers or os.cpu_count() or 1), nl // 64 or 1))
-    if n_workers == 1:
-        parts = [core(slice(0, nl))]
-    else:
-        edges = np.linspace(0, nl, n_workers + 1).astype(int)
-        with ThreadPoolExecutor(n_workers) as pool:
-            parts = list(pool.map(core, [slice(int(i), int(j)) for i, j in
-                                         zip(edges[:-1], edges[1:], strict=True)]))
-    wg, lg, ng, wp, lp, npc, over, lam, res, hi = (np.concatenate([p[i] for p in parts])
-                                                   for i in range(10))
+    wg, lg, ng, wp, lp, npc, over, lam, res, hi = threaded(core, nl, workers, 64)
     if over.any():
         raise MarginsError(f"more than {max_crossings} crossings in loop(s) "
                            f"{np.nonzero(over)[0][:5].tolist()}: raise max_crossings")

@@ -4,6 +4,9 @@ the error raised when a stability count cannot be settled, and the grid constant
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,3 +68,20 @@ class MarginReport:
     pade_order: int = 0
     closed_loop_poles: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
     rigid_delay_margin: float = math.nan
+
+
+def threaded(core: Callable[[slice], tuple[np.ndarray, ...]], n: int, workers: int | None,
+             per_worker: int) -> tuple[np.ndarray, ...]:
+    """``core`` over the loops ``0..n`` split into contiguous slices, one per thread (at most
+    ``workers``, default the machine's cores, and at least ``per_worker`` loops each: the
+    batched engines' kernels and LAPACK calls release the GIL), each output concatenated
+    in loop order (the result does not depend on the number of threads)."""
+    n_workers = max(1, min(int(workers or os.cpu_count() or 1), n // per_worker or 1))
+    if n_workers == 1:
+        parts = [core(slice(0, n))]
+    else:
+        edges = np.linspace(0, n, n_workers + 1).astype(int)
+        with ThreadPoolExecutor(n_workers) as pool:
+            parts = list(pool.map(core, [slice(int(i), int(j)) for i, j in
+                                         zip(edges[:-1], edges[1:], strict=True)]))
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))

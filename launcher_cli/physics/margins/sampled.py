@@ -41,14 +41,12 @@ Closed-loop stability: the eigenvalues of ``x(k+1) = diag(P) x + g d_(m+1)``,
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
 
 from launcher_cli.physics.margins.classify import classify
-from launcher_cli.physics.margins.common import T_BATCH, MarginsError
+from launcher_cli.physics.margins.common import T_BATCH, MarginsError, threaded
 from launcher_cli.physics.margins.crossings import padded_crossings, phase_360
 from launcher_cli.physics.margins.scan import eval_sampled, scan_crossings
 
@@ -475,16 +473,8 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
             n_uns = marg = np.full(pz.shape[0], -1, np.int64)
         return (*out, n_uns, marg, bad)
 
-    n_workers = max(1, min(int(workers or os.cpu_count() or 1), nl // 32 or 1))
-    if n_workers == 1:
-        parts = [core(slice(0, nl))]
-    else:
-        edges = np.linspace(0, nl, n_workers + 1).astype(int)
-        with ThreadPoolExecutor(n_workers) as pool:
-            parts = list(pool.map(core, [slice(int(i), int(j)) for i, j in
-                                         zip(edges[:-1], edges[1:], strict=True)]))
-    (wg, lg, ng, wp, lp, npc, over, lost, peaks, n_uns, marg, bad) = (
-        np.concatenate([p_[i] for p_ in parts]) for i in range(12))
+    (wg, lg, ng, wp, lp, npc, over, lost, peaks, n_uns, marg, bad) = threaded(core, nl,
+                                                                              workers, 32)
     if (over & ~bad).any():
         raise MarginsError(f"more than {max_crossings} crossings in sampled loop(s) "
                            f"{np.nonzero(over & ~bad)[0][:5].tolist()}: raise max_crossings")
