@@ -28,6 +28,8 @@ Tolerances and equalities:
   workers; the chunk only groups samples whose loops are evaluated one by one).
 - test_the_batched_engine_agrees_with_the_exact_one (engines): our two margin engines, 1e-9
   (both refine crossings to machine precision), mode peaks 0.01 dB (see its docstring).
+- test_the_batched_engine_judges_the_verdicts_loops: the exact engine's pass flags (the
+  verdict's rule on the bending-free loop's rigid-body margins), exactly (booleans).
 - test_a_flexible_campaign_sample_is_the_single_run_of_its_draw: ``lvdyn trajectory``'s
   own run (``analyses.trajectory.run`` and its /trajectory/flex datasets) on the sample's
   dispersed config; bit-identical, provably (the same process flies the same config
@@ -301,12 +303,8 @@ def test_the_batched_engine_agrees_with_the_exact_one(both_engines):
     engines store), within 1e-9; mode peaks within 0.01 dB (the shipped blended gyros
     nearly cancel the first mode: a sharp pole-zero pair whose top the batched zooms reach
     to 2.4e-3 dB; 4e-6 dB on a plain resonance).  The batched engine's pass flags are the
-    requirement rule on those whole-loop margins: equal to the rule applied to the exact
-    engine's whole-loop values (stability, rigid-body margins, delay; the mode requirements
-    within the peaks' 0.01 dB)."""
-    from launcher_cli.analyses.stability import passes_values
-    from launcher_cli.physics.pitch_loop import disperse
-
+    verdict's rule on the verdict's loops (test_the_batched_engine_judges_the_verdicts_loops),
+    not on these whole-loop margins."""
     plan, samples, b, e = both_engines
     for name in ("aero_gain_margin", "rigid_gain_margin", "phase_margin", "delay_margin",
                  "rigid_delay_margin", "stable"):
@@ -314,23 +312,9 @@ def test_the_batched_engine_agrees_with_the_exact_one(both_engines):
                                    atol=1e-12, err_msg=name)
     np.testing.assert_allclose([o["mode_peak_gain"] for o in b],
                                [o["mode_peak_gain"] for o in e], atol=1e-2)
-    pts, _, length, st, mode_names = plan.recipe
-    dname = M.delay_requirement(st)
-    for o_b, o_e, vals in zip(b, e, samples, strict=True):
-        for k, fp in enumerate(pts):
-            ref = passes_values(bool(o_e["stable"][k]), o_e["aero_gain_margin"][k],
-                                o_e["rigid_gain_margin"][k], o_e["phase_margin"][k],
-                                o_e[dname][k], {}, {}, disperse(fp, vals, length).mu_alpha,
-                                st, [])
-            np.testing.assert_array_equal(o_b["pass"][k, :5], ref)
     assert np.isnan([o["disk_margin"] for o in b]).all()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the batched campaign engine (analyses/margins/campaign.py _campaign_batched) judges "
-    "the whole continuous loop; the verdict takes the rigid-body margins of the loop with "
-    "its bending modes removed (and the sampled loop where the computer samples): not "
-    "judged by the batched engine yet"))
 def test_the_batched_engine_judges_the_verdicts_loops(both_engines):
     """The batched engine's pass flags are the verdict's (the exact engine's, which judges
     the bending-free loop's rigid-body margins): exact (booleans)."""

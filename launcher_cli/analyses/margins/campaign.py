@@ -10,16 +10,12 @@ import numpy as np
 
 from launcher_cli.analyses.common import require_vehicle
 from launcher_cli.analyses.stability.evaluation import (
-    discrete_report,
     evaluate,
-    mode_frequencies,
-    omega_range,
+    evaluate_batch,
     vehicle_length,
 )
 from launcher_cli.analyses.stability.requirements import (
     MARGIN_NAMES,
-    delay_requirement,
-    passes_values,
     requirement_table,
 )
 from launcher_cli.config import LoadedConfig
@@ -157,56 +153,30 @@ def _campaign_evaluate(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
 
 
 def _campaign_batched(ctx: Any, samples: list[dict[str, float]]) -> list[Any]:
-    """A chunk through the batched engine (:class:`~launcher_cli.physics.filter_design.
-    CaseStack`: ``batch_margins`` on every sample's loop at once, stability from
-    ``batch_unstable`` with a Pade delay), per slice; the sampled loop (when ``discrete``)
-    and the requirement check as :func:`_campaign_sample`.  No disk margin (NaN)."""
-    from launcher_cli.physics.filter_design import CaseStack
-    from launcher_cli.physics.pitch_loop import open_plant
-
+    """A chunk through the batched engines, per slice
+    (:func:`~launcher_cli.analyses.stability.evaluation.evaluate_batch`: ``batch_margins``
+    on every sample's loop at once, stability from ``batch_unstable`` with a Pade delay, the
+    sampled loop on ``batch_sampled_margins`` when ``discrete``, each loop whole and with
+    its bending modes removed); stored and judged as :func:`_campaign_sample` does (the
+    verdict's loops: the sampled loop where the computer samples, the rigid-body margins
+    of the bending-free loop).  No disk margin (NaN)."""
     pts, aps, length, st, mode_names = ctx
-    nt, ns = len(pts), len(samples)
+    nt = len(pts)
     reqs = requirement_table(st, mode_names)
+    kinds = [""] + (["discrete_"] if st.discrete else [])
     outs = [_empty_sample(nt, mode_names, reqs, st.discrete) for _ in samples]
     for k, (fp, ap) in enumerate(zip(pts, aps, strict=True)):
-        fpds = [disperse(fp, vals, length) for vals in samples]
-        modes = [mode_frequencies(f) for f in fpds]
-        rng = np.array([omega_range(f, ap, m) for f, m in zip(fpds, modes, strict=True)])
-        plants = [open_plant(f, st.drift) for f in fpds]
-        dsc = np.array([1.0 + vals.get("delay", 0.0) for vals in samples])
-        # the Pade order of the slice, not of the chunk: from the nominal loop's search range
-        # and delay, with room for the largest dispersion the rule must cover (x 1.5)
-        nom_rng = omega_range(fp, ap, mode_frequencies(fp))[1]
-        nom_delay = (open_plant(fp, st.drift).delay + ap.computation_delay
-                     + (0.5 / ap.sample_rate if ap.sample_rate else 0.0))
-        order = int(min(12, max(2, np.ceil(0.75 * nom_rng * nom_delay) + 2)))
-        stack = CaseStack(plants, np.zeros(ns, dtype=np.int64), dsc,
-                          np.array([[m.get(n, np.nan) for n in mode_names] for m in modes]
-                                   ).reshape(ns, len(mode_names)), rng, st.mode_band, order)
-        r = stack.evaluate([ap])
-        for i, vals in enumerate(samples):
-            o = outs[i]
-            vals_k = {"aero_gain_margin": r.aero_gain_margin[i],
-                      "rigid_gain_margin": r.rigid_gain_margin[i],
-                      "phase_margin": r.phase_margin[i], "delay_margin": r.delay_margin[i],
-                      "rigid_delay_margin": r.rigid_delay_margin[i]}
-            for name, x in vals_k.items():
-                o[name][k] = float(x)
-            o["stable"][k] = float(r.n_unstable[i] == 0)
-            peaks = {m: float(r.mode_peak_gain_db[i, j]) for j, m in enumerate(mode_names)}
-            pms = {m: float(r.mode_phase_margin_deg[i, j]) for j, m in enumerate(mode_names)}
-            o["mode_peak_gain"][k] = [peaks[m] for m in mode_names]
-            o["pass"][k] = passes_values(
-                r.n_unstable[i] == 0, float(vals_k["aero_gain_margin"]),
-                float(vals_k["rigid_gain_margin"]), float(vals_k["phase_margin"]),
-                float(vals_k[delay_requirement(st)]), peaks, pms, fpds[i].mu_alpha, st,
-                mode_names)
-            if st.discrete:
-                rep = discrete_report(fpds[i], ap, vals, st, st.drift, modes[i])
-                if rep is not None:
-                    for name in MARGIN_NAMES:
-                        o["discrete_" + name][k] = float(getattr(rep, name))
-                    o["discrete_stable"][k] = float(rep.stable)
+        bs = evaluate_batch(fp, ap, samples, length, st, mode_names, st.drift, st.discrete)
+        for o, ev, vals in zip(outs, bs.evaluations, samples, strict=True):
+            for pre, rep in (("", ev.report), ("discrete_", ev.discrete)):
+                if rep is None or pre not in kinds:
+                    continue
+                for name in MARGIN_NAMES:
+                    o[pre + name][k] = float(getattr(rep, name))
+                o[pre + "stable"][k] = float(rep.stable)
+            for j, m in enumerate(mode_names):
+                o["mode_peak_gain"][k, j] = ev.report.mode_peak_gain_db.get(m, np.nan)
+            o["pass"][k] = ev.judged(disperse(fp, vals, length), st, reqs)
     for o in outs:
         _campaign_summary(o, reqs, mode_names)
     return outs
