@@ -41,15 +41,14 @@ Closed-loop stability: the eigenvalues of ``x(k+1) = diag(P) x + g d_(m+1)``,
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
 
 from launcher_cli.physics.margins.classify import classify
-from launcher_cli.physics.margins.common import T_BATCH, MarginsError
-from launcher_cli.physics.margins.crossings import delay_margins, phase_360, pm_deg
+from launcher_cli.physics.margins.common import T_BATCH, MarginsError, threaded
+from launcher_cli.physics.margins.crossings import padded_crossings, phase_360
+from launcher_cli.physics.margins.scan import eval_sampled, scan_crossings
 
 __all__ = ["zoh_modal", "batch_sampled_margins"]
 
@@ -110,59 +109,6 @@ def zoh_modal(lam: np.ndarray, res: np.ndarray, dt: float, delay: np.ndarray | f
 
 
 @njit(cache=True, nogil=True)
-def _deval(pz, rz, d, dt, nd, w):  # pragma: no cover - compiled
-    """L(e^(jwT)) and d log L / dw of ``z^-nd (d + sum r / (z - p))``."""
-    z = complex(math.cos(w * dt), math.sin(w * dt))
-    g = d + 0j
-    gp = 0j
-    for k in range(pz.shape[0]):
-        # 1 / (z - p) as conj(z - p) / |z - p|^2: no complex division (its scaling
-        # branches cost twice as much)
-        e = z - pz[k]
-        q = 1.0 / (e.real * e.real + e.imag * e.imag)
-        inv = complex(e.real * q, -e.imag * q)
-        t = rz[k] * inv
-        g += t
-        gp -= t * inv
-    ph = -w * dt * nd
-    lv = g * complex(math.cos(ph), math.sin(ph))
-    dlog = 1j * dt * z * gp / g - 1j * dt * nd
-    return lv, dlog
-
-
-@njit(cache=True, nogil=True)
-def _fv(lv, dlog, which):  # pragma: no cover - compiled
-    m = abs(lv)
-    if which == 0:
-        return math.log(m) if m > 0 else -1e300, dlog.real
-    return lv.imag / m, (lv.real / m) * dlog.imag
-
-
-@njit(cache=True, nogil=True)
-def _drefine(pz, rz, d, dt, nd, a, b, fa, fb, which):  # pragma: no cover - compiled
-    """Safeguarded Newton on a bracket [a, b] with fa fb < 0."""
-    x = a - fa * (b - a) / (fb - fa)
-    if not (x > a and x < b):
-        x = 0.5 * (a + b)
-    for _ in range(100):
-        lv, dl = _deval(pz, rz, d, dt, nd, x)
-        f, fd = _fv(lv, dl, which)
-        if f == 0.0:
-            return x
-        if (f > 0) == (fa > 0):
-            a, fa = x, f
-        else:
-            b, fb = x, f
-        xn = x - f / fd if fd != 0.0 else 0.5 * (a + b)
-        if not (xn > a and xn < b):
-            xn = 0.5 * (a + b)
-        if abs(xn - x) <= 1e-15 * abs(x) or b - a <= 4e-16 * b:
-            return xn
-        x = xn
-    return x
-
-
-@njit(cache=True, nogil=True)
 def _dmag(pz, rz, d, dt, w):  # pragma: no cover - compiled
     """``|d + sum r / (z - p)|`` at ``z = e^(jwT)``, in real arithmetic (``r conj(z - p) /
     |z - p|^2``: no complex division, whose scaling branches cost twice as much)."""
@@ -178,20 +124,88 @@ def _dmag(pz, rz, d, dt, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _zoom(pk, rk, dd, dt, w0, best, half, blo, bhi):  # pragma: no cover - compiled
-    """Four zooms of 41 points over ``w0 +- half`` (each next 20 times narrower) inside
-    [blo, bhi]: the local maximum of |L~| to about ``half / 4e5``."""
-    wbest = w0
-    for _ in range(4):
-        c = wbest
-        for i in range(41):
-            x = c + half * (i - 20) / 20.0
-            if x < blo or x > bhi:
-                continue
-            v = _dmag(pk, rk, dd, dt, x)
-            if v > best:
-                best, wbest = v, x
-        half = half / 20.0
+def _dmag2(pz, rz, d, dt, w):  # pragma: no cover - compiled
+    """``F = |G~|^2`` at ``z = e^(jwT)`` and its first two derivatives in ``w``, ``G~ = d +
+    sum r / (z - p)``: with ``S_n = sum r / (z - p)^n``, ``G~' = -jTz S_2`` and ``G~'' =
+    T^2 z S_2 - 2 T^2 z^2 S_3``; ``F' = 2 Re(conj(G~) G~')``, ``F'' = 2 (|G~'|^2 +
+    Re(conj(G~) G~''))``."""
+    z = complex(math.cos(w * dt), math.sin(w * dt))
+    g = d + 0j
+    s2 = 0j
+    s3 = 0j
+    for k in range(pz.shape[0]):
+        e = z - pz[k]
+        q = 1.0 / (e.real * e.real + e.imag * e.imag)
+        inv = complex(e.real * q, -e.imag * q)
+        t = rz[k] * inv
+        g += t
+        t = t * inv
+        s2 += t
+        s3 += t * inv
+    jtz = complex(0.0, dt) * z
+    g1 = -jtz * s2
+    g2 = dt * dt * z * (s2 - 2.0 * z * s3)
+    gc = g.conjugate()
+    f1 = 2.0 * (gc * g1).real
+    f2 = 2.0 * ((g1.real * g1.real + g1.imag * g1.imag) + (gc * g2).real)
+    return g.real * g.real + g.imag * g.imag, f1, f2
+
+
+@njit(cache=True, nogil=True)
+def _dpeak(pk, rk, dd, dt, x, lo, hi):  # pragma: no cover - compiled
+    """The local maximum of ``|G~|`` in ``(lo, hi)`` reached from the sample ``x`` (higher
+    than the samples ``lo`` and ``hi``, its neighbours): each step is Newton's on ``1 / F``,
+    ``F = |G~|^2``, from the highest point so far (``x + F F' / (2 F'^2 - F F'')``; exact in
+    one step on a lone resonance, ``1 / F`` a parabola), halving the bracket on the side
+    ``F'`` points to where that step leaves it or ``1 / F`` is not convex there; a lower point
+    narrows the bracket on its side (the bracket always holds the highest point), to a step
+    of ``1e-13 x``.  Returns the highest value of ``|G~|`` met and its frequency."""
+    fb, f1, f2 = _dmag2(pk, rk, dd, dt, x)
+    wb = x
+    for _ in range(100):
+        if f1 == 0.0:
+            break
+        den = 2.0 * f1 * f1 - fb * f2
+        xn = wb + f1 * fb / den if den > 0.0 else lo - 1.0
+        if not (xn > lo and xn < hi):
+            xn = 0.5 * (wb + (hi if f1 > 0.0 else lo))
+        if abs(xn - wb) <= 1e-13 * abs(wb):
+            break
+        f, g1, g2 = _dmag2(pk, rk, dd, dt, xn)
+        if f > fb:
+            if xn > wb:
+                lo = wb
+            else:
+                hi = wb
+            fb, f1, f2, wb = f, g1, g2, xn
+        elif xn > wb:
+            hi = xn
+        else:
+            lo = xn
+        if hi - lo <= 1e-13 * abs(hi):
+            break
+    return math.sqrt(fb), wb
+
+
+@njit(cache=True, nogil=True)
+def _climb(pk, rk, dd, dt, xs, vs, cnt, blo, bhi, open_lo, open_hi, best, wbest
+           ):  # pragma: no cover - compiled
+    """From every local maximum of the samples ``|G~(xs[i])| = vs[i]`` (``i < cnt``,
+    ascending in ``[blo, bhi]``) to the local maximum of ``|G~|`` between its neighbours
+    (the band's end beyond the first or last sample).  ``open_lo`` / ``open_hi``: the
+    samples go on below / above the first / last one outside this set (a resonance's
+    pattern, not cut by the band): that end sample is not a start (the function may rise
+    beyond it, towards another resonance that has its own search).  ``best`` / ``wbest``:
+    the highest so far."""
+    for i in range(cnt):
+        if (i > 0 and vs[i - 1] >= vs[i]) or (i + 1 < cnt and vs[i + 1] > vs[i]):
+            continue
+        if (i == 0 and open_lo) or (i == cnt - 1 and open_hi):
+            continue
+        b1, w1 = _dpeak(pk, rk, dd, dt, xs[i], xs[i - 1] if i > 0 else blo,
+                        xs[i + 1] if i + 1 < cnt else bhi)
+        if b1 > best:
+            best, wbest = b1, w1
     return best, wbest
 
 
@@ -211,6 +225,8 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
     peaks = np.full((nl, nm), np.nan)
     stack_a = np.empty(64)
     stack_b = np.empty(64)
+    px = np.empty(max(48, tb.shape[0]))
+    pv = np.empty(max(48, tb.shape[0]))
     w_ny = math.pi / dt
     for il in range(nl):
         pk, rk, dd, ndl = pz[il], rz[il], d[il], nd[il]
@@ -243,7 +259,7 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
         lv = np.empty(m, np.complex128)
         dl = np.empty(m, np.complex128)
         for i in range(m):
-            lv[i], dl[i] = _deval(pk, rk, dd, dt, ndl, grid[i])
+            lv[i], dl[i] = eval_sampled(pk, rk, dd, dt, ndl, grid[i])
         # phase crossings at 0 (z = 1) and at pi / T (z = -1) where L is real negative
         sing0 = False
         singe = False
@@ -264,63 +280,11 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
             wp[il, 0] = 0.0
             lp[il, 0] = l0.real + 0j
             npc[il] = 1
-        for which in range(2):
-            for i in range(m - 1):
-                stack_a[0], stack_b[0] = grid[i], grid[i + 1]
-                top = 1
-                fa_i, da_i = _fv(lv[i], dl[i], which)
-                fb_i, db_i = _fv(lv[i + 1], dl[i + 1], which)
-                first = True
-                while top > 0:
-                    top -= 1
-                    a, b = stack_a[top], stack_b[top]
-                    if first:
-                        fa, da, fb, db = fa_i, da_i, fb_i, db_i
-                        first = False
-                    else:
-                        la, dla = _deval(pk, rk, dd, dt, ndl, a)
-                        lb, dlb = _deval(pk, rk, dd, dt, ndl, b)
-                        fa, da = _fv(la, dla, which)
-                        fb, db = _fv(lb, dlb, which)
-                    if fb == 0.0:
-                        continue
-                    if (fa > 0) != (fb > 0) or fa == 0.0:
-                        if fa == 0.0:
-                            x = a
-                        else:
-                            x = _drefine(pk, rk, dd, dt, ndl, a, b, fa, fb, which)
-                        lx, _ = _deval(pk, rk, dd, dt, ndl, x)
-                        ax = abs(lx)
-                        if which == 0:
-                            if abs(ax - 1.0) < 1e-7:
-                                if ng[il] < maxc:
-                                    wg[il, ng[il]] = x
-                                    lg[il, ng[il]] = lx
-                                    ng[il] += 1
-                                else:
-                                    overflow[il] = True
-                            elif 1e-9 < ax < 1e9:
-                                lost[il] = True
-                        else:
-                            if lx.real < 0 and abs(lx.imag) <= 1e-7 * ax:
-                                if npc[il] < maxc:
-                                    wp[il, npc[il]] = x
-                                    lp[il, npc[il]] = lx
-                                    npc[il] += 1
-                                else:
-                                    overflow[il] = True
-                            elif 1e-9 < ax < 1e9 and abs(lx.imag) > 1e-7 * ax:
-                                lost[il] = True
-                        continue
-                    sgn = 1.0 if fa > 0 else -1.0
-                    if sgn * da < 0 and sgn * db > 0 and top < 62 and b - a > 1e-10 * b:
-                        xs = (fb - fa + da * a - db * b) / (da - db)
-                        ys = fa + da * (xs - a)
-                        if sgn * ys < 0:
-                            mid = 0.5 * (a + b)
-                            stack_a[top], stack_b[top] = mid, b
-                            stack_a[top + 1], stack_b[top + 1] = a, mid
-                            top += 2
+        ng[il], npc[il], ov, ls = scan_crossings(1, pk, rk, dd, dt, ndl, grid, lv, dl, wg[il],
+                                                  lg[il], ng[il], wp[il], lp[il], npc[il],
+                                                  maxc, stack_a, stack_b)
+        overflow[il] |= ov
+        lost[il] |= ls
         if not singe and le.real < 0:
             if npc[il] < maxc:
                 wp[il, npc[il]] = w_ny
@@ -330,8 +294,9 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
                 overflow[il] = True
         # mode peaks: max |L| over each band [w / (1 + band), min(w (1 + band), top)],
         # top 1.5 x the Nyquist frequency (as the exact engine), on 48 log points plus the
-        # images 2 pi k / T +- omega_d (+ t sigma) of every lightly damped pole, each zoomed in
-        # on (the coarse best point too)
+        # images 2 pi k / T +- omega_d (+ t sigma) of every lightly damped pole; from every
+        # local maximum of those samples, Newton on d|L|^2/dw between its neighbours
+        # (_climb): the highest local maximum met
         wtop = 1.5 * w_ny
         for jm in range(nm):
             wm = mode_w[il, jm]
@@ -342,11 +307,10 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
                 continue
             best, wbest = -1.0, blo
             for i in range(48):
-                x = blo * math.exp(math.log(bhi / blo) * i / 47)
-                v = _dmag(pk, rk, dd, dt, x)
-                if v > best:
-                    best, wbest = v, x
-            best, wbest = _zoom(pk, rk, dd, dt, wbest, best, 0.01 * wbest, blo, bhi)
+                px[i] = blo * math.exp(math.log(bhi / blo) * i / 47)
+                pv[i] = _dmag(pk, rk, dd, dt, px[i])
+            best, wbest = _climb(pk, rk, dd, dt, px, pv, 48, blo, bhi, False, False, best,
+                                 wbest)
             ws = 2.0 * math.pi / dt
             for k in range(n):
                 if not (sc[k].imag > 0 and -sc[k].real <= 0.5 * sc[k].imag):
@@ -360,19 +324,16 @@ def _sampled_kernel(pz, rz, d, nd, dt, lo, tb, nbase, maxc, mode_w, band, tol
                             continue
                         # every resonance (image) its own local search: the highest one
                         # need not be the best point of a coarse grid
-                        b1, w1 = -1.0, cen
+                        cnt = 0
                         for t in tb:
                             x = cen + t * sig
-                            if x < blo or x > bhi:
-                                continue
-                            v = _dmag(pk, rk, dd, dt, x)
-                            if v > b1:
-                                b1, w1 = v, x
-                        if b1 < 0:
-                            continue
-                        b1, w1 = _zoom(pk, rk, dd, dt, w1, b1, 2.0 * sig, blo, bhi)
-                        if b1 > best:
-                            best, wbest = b1, w1
+                            if blo <= x <= bhi:
+                                px[cnt] = x
+                                pv[cnt] = _dmag(pk, rk, dd, dt, x)
+                                cnt += 1
+                        best, wbest = _climb(pk, rk, dd, dt, px, pv, cnt, blo, bhi,
+                                             cen + tb[0] * sig >= blo,
+                                             cen + tb[-1] * sig <= bhi, best, wbest)
             peaks[il, jm] = 20.0 * math.log10(best) if best > 0 else -np.inf
     return wg, lg, ng, wp, lp, npc, overflow, lost, peaks
 
@@ -404,8 +365,8 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
                           dt: float, Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray,
                           Dk: np.ndarray, *, mode_omega: np.ndarray | None = None,
                           band: float = 0.25, max_crossings: int = 64,
-                          cond_limit: float = 1e8, workers: int | None = None
-                          ) -> dict[str, np.ndarray]:
+                          cond_limit: float = 1e8, workers: int | None = None,
+                          closed_loop: bool = True) -> dict[str, np.ndarray]:
     """Crossings, classified margins, mode peaks and closed-loop stability of many sampled
     loops: a continuous plant through a zero-order hold, then a discrete controller.
 
@@ -433,6 +394,9 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
         Largest eigenvector-matrix condition number accepted [1].
     workers : int, optional
         Threads sharing the loops (default: the machine's cores).
+    closed_loop : bool
+        Count the closed-loop eigenvalues (False: ``n_unstable`` and ``marginal`` are -1,
+        for a caller that judges stability on another loop; a quarter of the work saved).
 
     Returns
     -------
@@ -503,37 +467,24 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
         lo = np.minimum(feats.min(axis=1, initial=np.inf) / 10, w_ny / 1e4)
         out = _sampled_kernel(pz, rz, d0, nd, dt, lo, T_BATCH, N_BASE_SAMPLED,
                               max_crossings, mw[k], band, tol)
-        n_uns, marg = _closed_loop(pz, rz, d0, nd, tol)
+        if closed_loop:
+            n_uns, marg = _closed_loop(pz, rz, d0, nd, tol)
+        else:
+            n_uns = marg = np.full(pz.shape[0], -1, np.int64)
         return (*out, n_uns, marg, bad)
 
-    n_workers = max(1, min(int(workers or os.cpu_count() or 1), nl // 32 or 1))
-    if n_workers == 1:
-        parts = [core(slice(0, nl))]
-    else:
-        edges = np.linspace(0, nl, n_workers + 1).astype(int)
-        with ThreadPoolExecutor(n_workers) as pool:
-            parts = list(pool.map(core, [slice(int(i), int(j)) for i, j in
-                                         zip(edges[:-1], edges[1:], strict=True)]))
-    (wg, lg, ng, wp, lp, npc, over, lost, peaks, n_uns, marg, bad) = (
-        np.concatenate([p_[i] for p_ in parts]) for i in range(12))
+    (wg, lg, ng, wp, lp, npc, over, lost, peaks, n_uns, marg, bad) = threaded(core, nl,
+                                                                              workers, 32)
     if (over & ~bad).any():
         raise MarginsError(f"more than {max_crossings} crossings in sampled loop(s) "
                            f"{np.nonzero(over & ~bad)[0][:5].tolist()}: raise max_crossings")
     if (lost & ~bad).any():
         raise MarginsError(f"a crossing lost in refinement in sampled loop(s) "
                            f"{np.nonzero(lost & ~bad)[0][:5].tolist()}")
-    width = max(int(ng.max(initial=0)), int(npc.max(initial=0)), 1)
-    wg, lg, wp, lp = wg[:, :width], lg[:, :width], wp[:, :width], lp[:, :width]
-    og = np.argsort(np.where(np.isfinite(wg), wg, np.inf), axis=1)
-    op = np.argsort(np.where(np.isfinite(wp), wp, np.inf), axis=1)
-    wg, lg = np.take_along_axis(wg, og, 1), np.take_along_axis(lg, og, 1)
-    wp, lp = np.take_along_axis(wp, op, 1), np.take_along_axis(lp, op, 1)
+    x = padded_crossings(wg, lg, ng, wp, lp, npc)
+    wg, lp, pm, dm, wp, gdb_p = x["wc"], x["phase_lv"], x["pm"], x["dm"], x["w180"], x[
+        "phase_gain_db"]
     with np.errstate(invalid="ignore", divide="ignore"):
-        ph_g = phase_360(lg)
-        pm = pm_deg(ph_g)
-        dm = delay_margins(pm, wg)
-        gdb_p = 20 * np.log10(np.abs(lp))
-        gdb_g = 20 * np.log10(np.abs(lg))
         cls = classify(wg, pm, dm, wp, gdb_p, mw.reshape(nl, 1, -1), None, band)
         mpm = np.full(mw.shape, np.nan)
         for j in range(mw.shape[1]):
@@ -541,8 +492,8 @@ def batch_sampled_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, delay: np
             sel = np.where(np.isfinite(pm) & inb, np.abs(pm), np.inf).min(axis=1)
             mpm[:, j] = np.where(np.isfinite(sel), sel, np.nan)
     return {"n_gain": ng, "n_phase": npc, "wc": wg, "pm": pm, "dm": dm,
-            "gain_phase_deg": ph_g, "gain_gain_db": gdb_g, "w180": wp, "gm": -gdb_p,
-            "phase_gain_db": gdb_p, "phase_phase_deg": phase_360(lp),
+            "gain_phase_deg": x["gain_phase_deg"], "gain_gain_db": x["gain_gain_db"],
+            "w180": wp, "gm": -gdb_p, "phase_gain_db": gdb_p, "phase_phase_deg": phase_360(lp),
             "mode_peak_gain_db": peaks, "mode_phase_margin_deg": mpm,
             "n_unstable": n_uns, "marginal": marg, "ill_conditioned": bad, **cls}
 
