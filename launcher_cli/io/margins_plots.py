@@ -223,10 +223,26 @@ def _responses(get: Getter, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return w, np.asarray(g, dtype=float), np.asarray(get(f"{f}/cases_phase_deg"), dtype=float)
 
 
+def _sampled_response(get: Getter, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Gain [dB] and unwrapped phase [deg] of the nominal sampled loop at slice ``k`` (NaN
+    above the Nyquist frequency), or None where the flight computer does not sample."""
+    g = get(f"frequency_response/{k}/sampled_gain_db")
+    if g is None:
+        return None
+    return (np.asarray(g, dtype=float),
+            np.asarray(get(f"frequency_response/{k}/sampled_phase_deg"), dtype=float))
+
+
+_SAMPLED = dict(color="tab:orange", lw=1.4, ls="--", zorder=4,
+                label="nominal, sampled loop (the verdict's)")
+
+
 def bode_figure(get: Getter, k: int) -> Any:
-    """Bode of the nominal and dispersed continuous loops at slice ``k``, phase wrapped."""
+    """Bode of the nominal and dispersed continuous loops at slice ``k``, and of the nominal
+    sampled loop (the flight computer's, up to its Nyquist frequency), phase wrapped."""
     t = np.asarray(get("time"), dtype=float)
     w, gain, phase = _responses(get, k)
+    sampled = _sampled_response(get, k)
     fig, (ag, ap) = new_figure(2, 1, 9.0, 7.0, sharex=True)
     for c in range(gain.shape[0])[::-1]:
         kw: dict[str, Any] = (dict(color="tab:blue", lw=1.6, zorder=3, label="nominal")
@@ -234,6 +250,9 @@ def bode_figure(get: Getter, k: int) -> Any:
                                                   label="dispersed" if c == 1 else None))
         ag.semilogx(w, gain[c], **kw)
         ap.semilogx(w, _broken(wrap_phase(phase[c])), **kw)
+    if sampled is not None:
+        ag.semilogx(w, sampled[0], **_SAMPLED)
+        ap.semilogx(w, _broken(wrap_phase(sampled[1])), **_SAMPLED)
     ag.axhline(0, color="k", lw=0.8)
     ap.axhline(-180.0, color="k", lw=0.6, ls=":")
     ap.set_ylim(*PHASE_WINDOW)
@@ -244,12 +263,14 @@ def bode_figure(get: Getter, k: int) -> Any:
     ag.legend(fontsize=8)
     ag.grid(True, which="both", alpha=0.3)
     ap.grid(True, which="both", alpha=0.3)
-    fig.suptitle(f"Open loop at t = {t[k]:g} s (continuous, broken at the actuator command)")
+    fig.suptitle(f"Open loop at t = {t[k]:g} s (broken at the actuator command; continuous"
+                 + (" and sampled" if sampled is not None else "") + ")")
     return fig
 
 
 def nichols_figure(get: Getter, k: int) -> Any:
-    """Nichols chart of the nominal and dispersed continuous loops at slice ``k``: phase
+    """Nichols chart of the nominal and dispersed continuous loops at slice ``k`` and of the
+    nominal sampled loop (the verdict's, up to its Nyquist frequency): phase
     wrapped to :data:`PHASE_WINDOW`, zoomed on the critical point, with the exclusion bands
     of the requirements around it: the gain margin band (a phase crossing, arg L = -180,
     must lie outside -aero .. +rigid gain margin) and the phase margin band (a gain
@@ -258,6 +279,7 @@ def nichols_figure(get: Getter, k: int) -> Any:
     req = _requirements(get)
     w, gain, phase = _responses(get, k)
     del w
+    sampled = _sampled_response(get, k)
     gm_up = req.get("rigid_gain_margin", 6.0)
     gm_dn = req.get("aero_gain_margin", 6.0)
     pm = req.get("phase_margin", 30.0)
@@ -268,6 +290,8 @@ def nichols_figure(get: Getter, k: int) -> Any:
                               if c == 0 else dict(color="0.6", lw=0.6, alpha=0.6,
                                                   label="dispersed" if c == 1 else None))
         an.plot(_broken(wrap_phase(phase[c])), gain[c], **kw)
+    if sampled is not None:
+        an.plot(_broken(wrap_phase(sampled[1])), sampled[0], **_SAMPLED)
     x0 = -180.0
     an.fill([x0 - 2, x0 + 2, x0 + 2, x0 - 2], [-gm_dn, -gm_dn, gm_up, gm_up],
             color="tab:red", alpha=0.45,
@@ -290,7 +314,8 @@ def nichols_figure(get: Getter, k: int) -> Any:
     an.set_ylabel("|L| [dB]")
     an.grid(True, alpha=0.3)
     an.legend(fontsize=7, loc="lower left")
-    an.set_title(f"Nichols chart at t = {t[k]:g} s (continuous loop)")
+    an.set_title(f"Nichols chart at t = {t[k]:g} s (continuous"
+                 + (" and sampled" if sampled is not None else "") + " loop)")
     return fig
 
 

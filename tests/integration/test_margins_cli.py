@@ -14,6 +14,14 @@ Tolerances and equalities:
   1e-12 (a minimum of the same stored numbers: exact, measured identical).
 - test_plots_and_report_show_the_verdicts_numbers: the stored per-case values (min/max,
   pass flags); exact.
+- test_stored_sampled_response_is_the_stored_sampled_loop: the sampled loop's stored
+  frequency response (Bode/Nichols) against python-control's evaluation of the stored
+  discrete matrices at z = exp(j omega dt), every 10th grid point below Nyquist; tolerance
+  the conditioning of the evaluation itself: the forward error bound of a backward-stable
+  solve of (zI - A) x = B on the balanced system (scipy's matrix_balance: the response is
+  invariant under that similarity, its condition number is the problem's, not the state
+  scaling's), 2 n cond eps ||C|| ||x|| / |L| for both sides, plus the dB and degree round
+  trip 4 eps (|phase| + |gain| ln10/20); measured within 1e-7 of that bound (1e-9 .. 2e-5).
 """
 
 from __future__ import annotations
@@ -43,6 +51,34 @@ def run_dir(tmp_path_factory):
                             "--set", TABLE, "--set", NO_TIMES, "--quiet"] + sets)
     assert r.exit_code == 0, r.output
     return out
+
+
+def test_stored_sampled_response_is_the_stored_sampled_loop(run_dir):
+    import control
+    from scipy.linalg import matrix_balance
+
+    eps = np.finfo(float).eps
+    with h5py.File(run_dir / "margins.h5") as f:
+        for k in range(len(f["/margins/time"])):
+            s, g = f[f"/margins/slices/{k}/sampled"], f[f"/margins/frequency_response/{k}"]
+            a, b, c, d, dt, delay = (s[x][()] for x in ("A", "B", "C", "D", "dt", "delay"))
+            w, gain, phase = g["omega"][()], g["sampled_gain_db"][()], g["sampled_phase_deg"][()]
+            assert np.all(np.isnan(gain[w >= np.pi / dt])), "NaN above the Nyquist frequency"
+            assert np.all(np.isfinite(gain[w < np.pi / dt]))
+            ref_sys = control.ss(a, b[:, :1], c[:1], d[:1, :1], dt)
+            n = len(a)
+            _, (scale, _) = matrix_balance(a, permute=False, separate=True)
+            ab, bb, cb = a * scale[None, :] / scale[:, None], b[:, 0] / scale, c[0] * scale
+            for i in np.flatnonzero(np.isfinite(gain))[::10]:
+                z = np.exp(1j * w[i] * dt)
+                ref = complex(ref_sys(z)) * np.exp(-1j * w[i] * delay)
+                ours = 10 ** (gain[i] / 20) * np.exp(1j * np.radians(phase[i]))
+                m = z * np.eye(n) - ab
+                x = np.linalg.solve(m, bb)
+                amp = np.linalg.norm(cb) * np.linalg.norm(x) / abs(cb @ x + d[0, 0])
+                tol = 2 * 2 * n * np.linalg.cond(m) * eps * amp + 4 * eps * (
+                    abs(np.radians(phase[i])) + abs(gain[i]) * np.log(10) / 20)
+                assert abs(ours - ref) <= tol * abs(ref), (k, w[i], abs(ours - ref) / abs(ref))
 
 
 def test_results_contract(run_dir):

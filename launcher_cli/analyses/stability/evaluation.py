@@ -122,6 +122,8 @@ class MarginsResult:
     n_fallback: int = 0
     #: ``--verify``: the out-of-sample verdict (None: not run)
     verification: Any = None
+    #: the drift (flight-path) terms of the loops (``analyses.margins.drift``)
+    drift: bool = True
 
 
 def nominal_loop(cfg: Config, conditions: Conditions, n_modes: int | None = None,
@@ -596,7 +598,8 @@ def compute_margins(loaded: LoadedConfig, trajectory: Path | None = None,
         plot = [int(np.argmax([fp.dynamic_pressure for fp in pts]))]
     return MarginsResult(times, [c[0] for c in cases], [c[1] for c in cases], pts, aps, evals,
                          mode_names, reqs, passed, source, plot, st.mode_band, passed_c,
-                         "sampled" if sampled else "continuous", why, n_fallback)
+                         "sampled" if sampled else "continuous", why, n_fallback,
+                         drift=st.drift)
 
 
 # ------------------------------------------------------------------ the batched engine

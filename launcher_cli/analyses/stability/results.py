@@ -13,6 +13,7 @@ from launcher_cli.analyses.common import AnalysisResult
 from launcher_cli.analyses.stability.evaluation import MarginsResult
 from launcher_cli.analyses.stability.requirements import MARGIN_NAMES, RIGID_BODY_NAMES
 from launcher_cli.physics.margins import MarginReport
+from launcher_cli.physics.pitch_loop import discrete_loop
 
 F = NDArray[np.float64]
 
@@ -171,6 +172,28 @@ def write_margins(res: MarginsResult, out: AnalysisResult, g: str) -> None:
         out.add(f"{f}/gain_db", 20 * np.log10(np.abs(resp)), "dB", "|L(j omega)|, nominal")
         out.add(f"{f}/phase_deg", np.degrees(np.unwrap(np.angle(resp))), "degree",
                 "arg L(j omega), nominal, unwrapped")
+        ap = res.autopilots[k]
+        if res.verdict_loop == "sampled" and ap.sample_rate > 0:
+            # the flight computer's loop L(exp(j omega T)), up to its Nyquist frequency
+            below = omega < np.pi * ap.sample_rate
+            dsys = discrete_loop(fp, ap, res.drift)
+            for m in ("A", "B", "C", "D"):
+                out.add(f"{s}/sampled/{m}", getattr(dsys, m), "1", "the nominal sampled loop "
+                        "L(z) = C (zI - A)^-1 B + D, z = exp(j omega dt), as the verdict "
+                        "evaluates it")
+            out.add(f"{s}/sampled/dt", np.float64(dsys.dt), "s", "sample period")
+            out.add(f"{s}/sampled/delay", np.float64(dsys.delay), "s",
+                    "pure delay beyond the samples (L times exp(-j omega delay))")
+            zresp = np.full(omega.shape, np.nan + 0j)
+            zresp[below] = dsys.response(omega[below])
+            ph = np.full(omega.shape, np.nan)
+            ph[below] = np.degrees(np.unwrap(np.angle(zresp[below])))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out.add(f"{f}/sampled_gain_db", 20 * np.log10(np.abs(zresp)), "dB",
+                        "|L(exp(j omega T))| of the sampled loop, nominal (NaN above the "
+                        "Nyquist frequency)")
+            out.add(f"{f}/sampled_phase_deg", ph, "degree",
+                    "arg L(exp(j omega T)) of the sampled loop, nominal, unwrapped")
         if k in res.plot_slices and len(row) > 1:
             cases = np.array([e.loop.response(omega) for e in row])
             out.add(f"{f}/cases_gain_db", 20 * np.log10(np.abs(cases)), "dB",
