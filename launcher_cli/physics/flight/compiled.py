@@ -20,7 +20,10 @@ is the same (``tests/unit/test_trajectory.py``: 1e-6 m and 1e-9 rad at the last 
   parameter vector (``packed()``, read by its ``command_kernel``);
 - the fin gain schedule (``FlightModel.fin_gains``: time, attitude and rate gains) at the
   end of the parameter vector (``params[I_GAIN_N]`` nodes from ``N_PARAMS``), interpolated
-  as the reference does; no nodes: the commanded-moment law for the fins too.
+  as the reference does; no nodes: the commanded-moment law for the fins too;
+- the jets' valve: one first-order lag per axis (``params[I_JET_TAU]``, tau + delay of the
+  lateral jets) on the jets' moment commands, its outputs the states ``y[Y_VALVE:]``
+  (:func:`valve_kernel`).
 
 :class:`CompiledFlight` holds the arrays; ``rhs(t, y)``, ``altitude(t, y)`` and
 ``outputs(ts, ys)`` (the named derived quantities of :data:`OUTPUTS` per sample) evaluate
