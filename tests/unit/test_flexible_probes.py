@@ -73,8 +73,8 @@ test: reference, tolerance, why
   the two flights' mean rate difference, 4.4 %); and what is left of the bias's step after
   3 s at the slowest decay of margins' sampled loop without drift (2.2 s^-1: 0.15 %).
   Measured 4.4 % (2.0e-4 of 4.6e-3 rad) against 5.0 %: with the rate term put in the
-  balance the flight and the closed form agree to 0.1 %.  A sign error, or mu_alpha left
-  out (d theta = -b), misses by 24 % or more.
+  balance the flight and the closed form agree to 0.1 %.  mu_alpha left out (d theta =
+  -b) misses by 9.2e-4 rad, four times the tolerance; a sign error by 9e-3 rad.
 
 The predicted loop written beside the frequency-response probe is tested with the report
 section that shows it (tests/integration/test_report.py).
