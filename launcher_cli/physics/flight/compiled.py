@@ -300,6 +300,8 @@ class CompiledFlight:
     wind: F                       # (3, n): altitude, east, north
 
     def rhs(self, t: float, y: F) -> F:
+        if y.shape != (N_STATE,):      # the kernel does not check its bounds
+            raise ValueError(f"the 6-DOF state has {N_STATE} numbers, not {y.shape}")
         return rhs_kernel(t, y, self.params, self.mass_ab, self.mass_t, self.mass_rows,
                     self.mass_n, self.thrust_seg, self.thrust_t, self.thrust_f,
                     self.thrust_n, self.aero, self.wind)

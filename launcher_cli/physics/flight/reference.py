@@ -147,6 +147,8 @@ def derived(t: float, y: F, fm: FlightModel) -> dict[str, float | F]:
 
 def rhs(t: float, y: F, fm: FlightModel) -> F:
     """The state derivative (18,) at time ``t`` [s] and state ``y`` (module docstring)."""
+    if np.shape(y) != (18,):
+        raise ValueError(f"the 6-DOF state has 18 numbers, not {np.shape(y)}")
     d = derived(t, y, fm)
     r, v, q, w = d["r"], d["v"], d["q"], d["w"]
     c_bi = d["c_bi"]
