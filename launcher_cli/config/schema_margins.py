@@ -203,6 +203,21 @@ class FilterOptSettings(Strict):
     gain_bounds_factor: list[Pos] = Field(
         [0.5, 2.0], min_length=2, max_length=2, description="bounds of a free gain without "
         "its own: [x_l, x_u] times its initial (shipped) value [1]")
+    gain_points_s: list[NonNeg] = Field(
+        default_factory=list, description="new vehicle.autopilot.gains points at these "
+        "flight times [s], increasing, none at an existing point's time (e.g. below the "
+        "schedule's first point, before which it holds that point's gains); each starts at "
+        "the schedule's value there and is free with free_gains or by name in free, "
+        "'gains.i.attitude' indexing the merged schedule. The design's gains.yaml holds the "
+        "merged schedule")
+    gain_points_start: dict[Literal["attitude", "rate", "integral"], list[float]] = Field(
+        default_factory=dict, description="the start gains of the gain_points_s points, one "
+        "per point, per kind (attitude [rad/rad], rate [s], integral [1/s]; a kind not given "
+        "starts at the schedule's value there)")
+    gain_bounds: dict[Literal["attitude", "rate", "integral"], list[NonNeg]] = Field(
+        default_factory=dict, description="bounds [x_l, x_u] of every free gain of that kind "
+        "without its own (attitude [rad/rad], rate [s], integral [1/s]), in place of "
+        "gain_bounds_factor for that kind")
     frequency_bounds_rad_s: list[Pos] = Field([5.0, 200.0], min_length=2, max_length=2,
                                               description="bounds of every w_n, w_d [rad/s]")
     zeta_n_bounds: list[Pos] = Field([0.005, 1.5], min_length=2, max_length=2,
@@ -224,6 +239,21 @@ class FilterOptSettings(Strict):
     def _each_lo_hi(cls, v: dict[str, list[float]]) -> dict[str, list[float]]:
         for name, b in v.items():
             ordered_bounds(f"bounds.{name}", b, strict=False)
+        return v
+
+    @field_validator("gain_bounds")
+    @classmethod
+    def _gain_lo_hi(cls, v: dict[str, list[float]]) -> dict[str, list[float]]:
+        for name, b in v.items():
+            if len(b) != 2:
+                raise ValueError(f"gain_bounds.{name}: give [x_l, x_u]")
+            ordered_bounds(f"gain_bounds.{name}", b, strict=False)
+        return v
+
+    @field_validator("gain_points_s")
+    @classmethod
+    def _points_increasing(cls, v: list[float]) -> list[float]:
+        increasing("gain_points_s", v)
         return v
     max_phase_lag_deg: NonNeg = Field(10.0, description="C2: filter phase lag at every "
                                       "design case's rigid crossover at most [deg]")

@@ -347,3 +347,164 @@ def test_closest_objective_judges_exactly_the_design_cases(monkeypatch):
     prob = single_mode_problem(FilterOptSettings(objective="closest"))
     FO.score(prob, prob.space.encode(prob.space.attitude, prob.space.rate))
     assert seen == [c[2] for c in prob.cases]
+
+
+# ----------------------------------------------------------------------------- gain design
+# The rigid vehicle of single_mode_problem without its mode: theta/delta = mu_c / (s^2 -
+# mu_alpha) (mu_alpha = 1 s^-2, mu_c = 5 s^-2), a second-order actuator A (50 rad/s, 0.7)
+# and a continuous computer with a 0.1 s delay, unit filters.  With PD gains the loop is
+#     L(jw) = -mu_c A(jw) exp(-jw tau) (K_a + jw K_r) / (w^2 + mu_alpha),
+# so every rigid margin is a function of (K_a, K_r) written below without the loop model:
+# aero GM 20 log10(mu_c K_a / mu_alpha) (|L(0)|, phase -180 deg), the phase crossing w_p
+# (atan(w K_r / K_a) - w tau - arg(wn^2 - w^2 + 2j zeta wn w) = 0) and its GM
+# -20 log10 |L(jw_p)|, the gain crossing w_c (|L| = 1 below w_p) with PM = 180 deg +
+# arg L(jw_c) and the delay margin PM / w_c.  K_a = 1 is fixed, the rate gain free: too
+# little rate gain misses the phase margin, too much costs gain margin, so the closest
+# design is an interior optimum of the worst normalised shortfall.
+MU_A, MU_C, TAU, KA, W_ACT, Z_ACT = 1.0, 5.0, 0.1, 1.0, 50.0, 0.7
+
+
+def _rigid_l(w: float, kr: float) -> complex:
+    act = W_ACT**2 / (W_ACT**2 - w * w + 2j * Z_ACT * W_ACT * w)
+    return complex(-MU_C * act * np.exp(-1j * w * TAU) * (KA + 1j * w * kr) / (w * w + MU_A))
+
+
+def closed_form_shortfall(kr: float) -> float:
+    """The closest objective's worst normalised shortfall of the rigid PD loop, from the
+    closed form of L(jw) (limits 6 dB, 6 dB, 30 deg, 0.1 s)."""
+    from scipy.optimize import brentq
+
+    agm = 20 * np.log10(MU_C * KA / MU_A)
+
+    def lead(w: float) -> float:     # arg L + pi, continuous from 0 (the phase crossings)
+        return float(np.arctan(w * kr / KA) - w * TAU
+                     - np.arctan2(2 * Z_ACT * W_ACT * w, W_ACT**2 - w * w))
+    # lead > 0 just above 0 (K_r / K_a > tau + 2 zeta / wn) and < 0 at w tau = pi / 2
+    wp = brentq(lead, 1e-6, np.pi / (2 * TAU), xtol=1e-14)
+    gm = -20 * np.log10(abs(_rigid_l(wp, kr)))
+    wc = brentq(lambda w: abs(_rigid_l(w, kr)) - 1.0, 1e-3, wp, xtol=1e-14)
+    pm = lead(wc)
+    return float(max((6 - agm) / 6, (6 - gm) / 6, (30 - np.degrees(pm)) / 30,
+                     (0.1 - pm / wc) / 0.1))
+
+
+def rigid_gain_problem(fo: FilterOptSettings, kr8: float = 0.2) -> FO.Problem:
+    """One slice at t = 10 s between the schedule points 8 s (K_r = ``kr8``, fixed) and 12 s
+    (K_r free in [0.05, 2] s): the slice flies their mean, as ``autopilot_at`` interpolates."""
+    inertia, arm = 1.0e4, 5.0
+    fp = FlightPoint(time=10.0, velocity=300.0, dynamic_pressure=0.0, mach=1.0, thrust=0.0,
+                     axial_force=0.0, mass=1.0e4, cg=5.0, pitch_inertia=inertia,
+                     body_mass=1.0e4, body_cg=5.0, body_inertia=inertia,
+                     normal_force_slope=1.0 * inertia / 1.0, cp_station=4.0, effector="fins",
+                     effector_station=5.0 + arm, effector_force=5.0 * inertia / arm,
+                     actuator_kind="second", actuator_frequency=W_ACT,
+                     actuator_damping=Z_ACT, actuator_time_constants=(),
+                     actuator_delay=TAU, imu_station=1.0,
+                     gyro_station=1.0, imu_bandwidth=None, gyro_bandwidth=None,
+                     modes=(), phase="fins")
+    gains = np.array([[KA, kr8, 0.0], [KA, 0.3, 0.0]])
+    space = DesignSpace(("gains.1.rate",), np.array([0.05]), np.array([2.0]), (), (), gains)
+    ap = Autopilot(KA, 0.5 * (kr8 + 0.3), (), ())
+    st = MarginsSettings(drift=False)
+    prob = FO.assemble(space, [fp], [ap], [("nominal", {})], np.zeros(1), [], st, fo, 10.0)
+    prob.gain_times = np.array([8.0, 12.0])
+    return prob
+
+
+def test_gain_design_finds_the_closed_form_optimum_between_schedule_points():
+    """Reference: the closed form of the rigid PD loop's margins (above), its worst
+    normalised shortfall minimised over the slice's rate gain K_r(10 s) by a bounded scalar
+    search (to 1e-9 s).  The engine's margins at any gain equal the closed form's to 1e-6
+    (its crossings refined to machine precision; the closed form is exact), checked at the
+    optimum and the start.  The optimiser (DE, tol 1e-3, then SLSQP) must reach the closed
+    form's least shortfall within 1e-3 (DE's own convergence test: the population's
+    objective spread below 1e-3 of its mean) and cannot beat it by more than the 1e-6
+    agreement; the free 12 s point is then 2 K_r* - K_r(8 s), the slice lying midway."""
+    from scipy.optimize import minimize_scalar
+
+    fo = FilterOptSettings(objective="closest", popsize=5, maxiter=8, polish_maxiter=6,
+                           seed=2)
+    prob = rigid_gain_problem(fo)
+    ref = minimize_scalar(closed_form_shortfall, bounds=(0.3, 1.1), method="bounded",
+                          options={"xatol": 1e-9})
+    grid = np.linspace(0.3, 1.1, 200)         # the bounded search found the global least
+    assert ref.fun <= min(closed_form_shortfall(k) for k in grid) + 1e-9
+    kr_star = float(ref.x)
+    for x12 in (2 * kr_star - 0.2, 0.3):
+        s = FO.score(prob, np.array([x12]))
+        assert s.objective == pytest.approx(closed_form_shortfall(0.5 * (0.2 + x12)),
+                                            abs=1e-6)
+    opt = FO.optimise(prob, np.array([0.3]))
+    assert opt.score.n_unstable_cases == 0
+    assert ref.fun - 1e-6 <= opt.score.objective <= ref.fun + 1e-3
+    assert float(opt.x[0]) == pytest.approx(2 * kr_star - 0.2, rel=0.02)
+    sched = FO.gains_dict(prob, opt.x)
+    assert sched is not None and sched["time_s"] == [8.0, 12.0]
+    assert sched["rate"] == [0.2, float(opt.x[0])]
+
+
+def test_gain_points_merge_into_the_schedule_and_every_key_changes_the_result():
+    """gain_points_s adds points to the vehicle's schedule at its own value there (held
+    before its first point: the merged schedule flies as the vehicle's), gain_points_start
+    sets them and gain_bounds bounds them; each key moves the design space, and a key that
+    could not change the result is exit 2.  Reference: the schedule by hand (exact)."""
+    from launcher_cli.config import load_config
+    from launcher_cli.errors import ConfigError
+
+    base = "analyses.filter_opt={times_s: [5.5, 9.5], free: [gains.0.attitude, gains.0.rate]"
+    loaded = load_config(CONFIGS / "launcher.yaml", [
+        base + ", gain_points_s: [4.5]}"])
+    sched = loaded.config.vehicle.autopilot.gains
+    t, g = FO.merged_schedule(loaded)
+    assert list(t) == [4.5, *sched.time_s]
+    assert list(g[0, :2]) == [sched.attitude[0], sched.rate[0]]      # held before 20 s
+    space = FO.design_space(loaded)
+    assert space.names == ("gains.0.attitude", "gains.0.rate")
+    assert list(space.lower) == [0.5 * sched.attitude[0], 0.5 * sched.rate[0]]
+    loaded2 = load_config(CONFIGS / "launcher.yaml", [
+        base + ", gain_points_s: [4.5], gain_points_start: {rate: [90.0]}, "
+        "gain_bounds: {rate: [1.0, 150.0]}}"])
+    t2, g2 = FO.merged_schedule(loaded2)
+    assert g2[0, 1] == 90.0 and g2[0, 0] == sched.attitude[0]
+    space2 = FO.design_space(loaded2)
+    assert (space2.lower[1], space2.upper[1]) == (1.0, 150.0)
+    assert space2.lower[0] == space.lower[0]             # attitude: the factor still
+    for sets, text in [
+            (", gain_points_s: [20.0]}", "already in vehicle.autopilot.gains.time_s"),
+            (", gain_points_s: [4.5], gain_points_start: {rate: [1.0, 2.0]}}",
+             "2 values for 1 gain_points_s"),
+            (", gain_points_s: [4.5], gain_bounds: {integral: [0.0, 1.0]}}",
+             "no free integral gain takes it")]:
+        with pytest.raises(ConfigError, match=text.replace(".", r"\.").replace("[", r"\[")):
+            FO.design_space(load_config(CONFIGS / "launcher.yaml", [base + sets]))
+    with pytest.raises(ConfigError, match="none of these points is free"):
+        FO.design_space(load_config(CONFIGS / "launcher.yaml", [
+            "analyses.filter_opt={times_s: [5.5], free: [gains.1.rate], "
+            "gain_points_s: [4.5]}"]))
+
+
+def test_gain_design_slices_are_kept_off_the_verdicts_slices():
+    """Design/verification separation for the gain-schedule variables: a design with free
+    gains on its own slices (or new schedule points) may not share a slice with margins'
+    (the verdict's); ``shared_slices`` against a hand list (exact), and the run refusing a
+    shared slice before any optimisation (exit 2 naming the key).  The margins slices here
+    are a flight-point table, so no ascent is flown."""
+    from launcher_cli.config import load_config
+    from launcher_cli.errors import ConfigError
+
+    assert FO.shared_slices([4.5, 5.5, 8.4605], [4.48, 6.47, 8.46]) == [8.4605]
+    assert FO.shared_slices([4.5, 5.5], [4.48, 6.47]) == []
+    table = ("analyses.margins.flight_points={time_s: [4.48, 30.0], velocity_m_s: [30.0, "
+             "300.0], dynamic_pressure_Pa: [550.0, 30000.0], mach: [0.09, 0.9]}")
+    for times, ok in (("[30.0]", False), ("[25.0]", True)):
+        loaded = load_config(CONFIGS / "launcher.yaml", [
+            table, "analyses.margins.times_s=null",
+            f"analyses.filter_opt={{times_s: {times}, free: [gains.1.rate], maxiter: 0, "
+            "popsize: 2, polish_maxiter: 0}"])
+        if ok:
+            prob = FO.build_problem(loaded, FO.M.conditions_for(loaded, times=[25.0])[0])
+            assert prob.space.names == ("gains.1.rate",)
+            continue
+        with pytest.raises(ConfigError, match=r"analyses\.filter_opt\.times_s: 30 s also a "
+                                              "margins slice"):
+            FO.compute(loaded)

@@ -34,7 +34,7 @@ from launcher_cli.analyses.stability.evaluation import evaluate_batch
 from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import DISPERSION_KEYS, FilterOptSettings, MarginsSettings
 from launcher_cli.errors import AnalysisError, ConfigError
-from launcher_cli.model.conditions import check_times
+from launcher_cli.model.conditions import TableSource, check_times, conditions_source
 from launcher_cli.model.dispersions import vertex_half_width
 from launcher_cli.model.flight_point import Conditions, flight_points
 from launcher_cli.model.vehicle import autopilot_at
@@ -53,7 +53,8 @@ from launcher_cli.physics.pitch_loop import Autopilot, FlightPoint, Section, dis
 __all__ = ["FilterOptResult", "Problem", "build_problem", "design_case_values", "base_cases",
            "optimise", "run", "infeasible", "filters_yaml", "RIGID_REQS", "pareto_front",
            "pareto_objectives", "Candidate", "designed_sections", "with_design", "gains_dict",
-           "judged_margins", "shortfall_table", "binding", "score", "feasible"]
+           "judged_margins", "shortfall_table", "binding", "score", "feasible",
+           "merged_schedule", "shared_slices"]
 
 F = NDArray[np.float64]
 Progress = Callable[[int, int, str], None]
@@ -119,12 +120,64 @@ def _bounds_for(name: str, fo: FilterOptSettings, gains: F) -> list[float]:
         return list(fo.bounds[name])
     which, idx, p = name.split(".")
     if which == "gains":
+        if p in fo.gain_bounds:
+            return list(fo.gain_bounds[p])   # type: ignore[index]
         g0 = float(gains[int(idx), GAIN_PARAMS.index(p)])
         a, b = (f * g0 for f in fo.gain_bounds_factor)
         return [min(a, b), max(a, b)]
     if p in ("wn_rad_s", "wd_rad_s"):
         return list(fo.frequency_bounds_rad_s)
     return list(fo.zeta_n_bounds if p == "zeta_n" else fo.zeta_d_bounds)
+
+
+def merged_schedule(loaded: LoadedConfig) -> tuple[F, F]:
+    """The gain schedule the design varies: ``vehicle.autopilot.gains`` with the points of
+    ``analyses.filter_opt.gain_points_s`` inserted, each at its ``gain_points_start`` gains
+    or else at the schedule's value there (held before its first point and after its last,
+    as :func:`autopilot_at` interpolates: the merged schedule then flies exactly as the
+    vehicle's until a new point is moved).
+
+    Returns
+    -------
+    time_s : ndarray
+        The points' flight times [s], increasing.
+    gains : ndarray
+        (n_points, 3): ``K_a`` [rad/rad], ``K_r`` [s], ``K_i`` [1/s] at each point.
+    """
+    cfg = loaded.config
+    v = cfg.vehicle
+    assert v is not None
+    fo = cfg.analyses.filter_opt
+    sched = v.autopilot.gains
+    new = list(fo.gain_points_s)
+    if sched is None:
+        if new:
+            raise ConfigError(f"{loaded.where('analyses', 'filter_opt', 'gain_points_s')}: "
+                              "analyses.filter_opt.gain_points_s: the vehicle has no "
+                              "vehicle.autopilot.gains to add points to")
+        return np.zeros(0), np.zeros((0, 3))
+    t0 = np.array(sched.time_s, dtype=float)
+    g0 = np.array([sched.attitude, sched.rate, sched.integral or [0.0] * len(t0)],
+                  dtype=float).T
+    same = [t for t in new if np.any(t0 == t)]
+    if same:
+        raise ConfigError(f"{loaded.where('analyses', 'filter_opt', 'gain_points_s')}: "
+                          f"analyses.filter_opt.gain_points_s: {same} already in vehicle."
+                          "autopilot.gains.time_s (free that point by name instead)")
+    t = np.sort(np.concatenate([t0, np.array(new, dtype=float)]))
+    g = np.stack([np.interp(t, t0, g0[:, j]) for j in range(3)], axis=1)
+    at = np.searchsorted(t, np.array(new, dtype=float))
+    for kind, vals in fo.gain_points_start.items():
+        if len(vals) != len(new):
+            raise ConfigError(f"{loaded.where('analyses', 'filter_opt', 'gain_points_start', kind)}"
+                              f": analyses.filter_opt.gain_points_start.{kind}: {len(vals)} "
+                              f"values for {len(new)} gain_points_s")
+        if kind == "integral" and sched.integral is None:
+            raise ConfigError(f"{loaded.where('analyses', 'filter_opt', 'gain_points_start', kind)}"
+                              ": analyses.filter_opt.gain_points_start.integral: the schedule "
+                              "has no integral gain")
+        g[at, GAIN_PARAMS.index(kind)] = vals
+    return t, g
 
 
 def design_space(loaded: LoadedConfig) -> DesignSpace:
@@ -150,12 +203,10 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
     every = [f"{which}.{i}.{p}" for which in ("attitude", "rate") for i in range(n[which])
              for p in PARAMS]
     sched = v.autopilot.gains
-    gains = np.zeros((0, 3))
+    gain_t, gains = merged_schedule(loaded)
     gain_names: list[str] = []
     if sched is not None:
-        gains = np.array([sched.attitude, sched.rate,
-                          sched.integral or [0.0] * len(sched.time_s)], dtype=float).T
-        gain_names = [f"gains.{i}.{p}" for i in range(len(sched.time_s)) for p in GAIN_PARAMS
+        gain_names = [f"gains.{i}.{p}" for i in range(len(gain_t)) for p in GAIN_PARAMS
                       if p != "integral" or sched.integral is not None]
     filter_names = every
     every = filter_names + gain_names
@@ -179,7 +230,7 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
                             f"x_l = {lo_hi[0]} > x_u = {lo_hi[1]}")
     free = list(fo.free if fo.free is not None else filter_names)
     gain_help = (" (no vehicle.autopilot.gains)" if sched is None else
-                 f" (gains.0..{len(sched.time_s) - 1}, each "
+                 f" (gains.0..{len(gain_t) - 1}, each "
                  + ", ".join(sorted({g.split('.')[2] for g in gain_names},
                                     key=GAIN_PARAMS.index)) + ")")
     for i, name in enumerate(free):
@@ -194,7 +245,7 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
             problems.append(f"{w('analyses', 'filter_opt', 'free_gains')}: analyses."
                             "filter_opt.free_gains: the vehicle has no vehicle.autopilot.gains")
         else:
-            used = _used_points(loaded, sched.time_s)
+            used = _used_points(loaded, [float(t) for t in gain_t])
             free += [g for g in gain_names if int(g.split(".")[1]) in used and g not in free]
     for i, case in enumerate(fo.check_cases):
         bad = [k for k in case if k not in DISPERSION_KEYS]
@@ -202,6 +253,16 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
             problems.append(f"{w('analyses', 'filter_opt', 'check_cases', i)}: analyses."
                             f"filter_opt.check_cases[{i}]: unknown key(s) {bad}; known: "
                             f"{', '.join(DISPERSION_KEYS)}")
+    free_g = [n for n in free if n.startswith("gains.")]
+    new = [i for i, t in enumerate(gain_t) if t in fo.gain_points_s]
+    if new and not any(int(n.split(".")[1]) in new for n in free_g):
+        problems.append(f"{w('analyses', 'filter_opt', 'gain_points_s')}: analyses.filter_opt."
+                        "gain_points_s: none of these points is free (free_gains, or "
+                        f"'gains.{new[0]}.attitude' in free): they cannot change the result")
+    for kind in fo.gain_bounds:
+        if not any(n.endswith("." + kind) and n not in fo.bounds for n in free_g):
+            problems.append(f"{w('analyses', 'filter_opt', 'gain_bounds', kind)}: analyses."
+                            f"filter_opt.gain_bounds.{kind}: no free {kind} gain takes it")
     if problems:
         raise ConfigError(problems)
     lower = np.array([_bounds_for(x, fo, gains)[0] for x in free])
@@ -213,8 +274,16 @@ def design_space(loaded: LoadedConfig) -> DesignSpace:
         if not lo <= x <= hi:
             which, idx, p = name.split(".")
             if which == "gains":
-                problems.append(f"{w('vehicle', 'autopilot', 'gains', p, int(idx))}: vehicle."
-                                f"autopilot.gains.{p}[{idx}] = {x:g} is outside its bounds "
+                tk = float(gain_t[int(idx)])
+                if tk in fo.gain_points_s:
+                    problems.append(f"{w('analyses', 'filter_opt', 'gain_points_s')}: the "
+                                    f"{p} gain {x:g} the schedule gives the new point "
+                                    f"{tk:g} s (gains.{idx}) is outside its bounds "
+                                    f"[{lo:g}, {hi:g}] (analyses.filter_opt)")
+                    continue
+                k0 = (sched.time_s.index(tk) if sched is not None else int(idx))
+                problems.append(f"{w('vehicle', 'autopilot', 'gains', p, k0)}: vehicle."
+                                f"autopilot.gains.{p}[{k0}] = {x:g} is outside its bounds "
                                 f"[{lo:g}, {hi:g}] (analyses.filter_opt)")
                 continue
             loc = (w(*ikey, which, int(idx), p) if int(idx) < len(getattr(init, which))
@@ -300,7 +369,7 @@ def build_problem(loaded: LoadedConfig, conds: list[Conditions]) -> Problem:
     mode_names += [f"slosh_{tk.name}" for tk in tanks]
     prob = assemble(space, pts, aps, base, _sweep(loaded), mode_names, st, fo, length)
     if v.autopilot.gains is not None:
-        prob.gain_times = np.array(v.autopilot.gains.time_s, dtype=float)
+        prob.gain_times = merged_schedule(loaded)[0]
     if prob.free_gains:
         fins = [fp.time for fp in pts if fp.phase == "fins"]
         for name in space.names:
@@ -821,6 +890,15 @@ def pareto_front(prob: Problem, names: list[str], pop_size: int, n_gen: int,
                        seed, list(names))
 
 
+def shared_slices(design_s: list[float], verify_s: list[float],
+                  tol_s: float = 1e-3) -> list[float]:
+    """The design slices [s] within ``tol_s`` [s] of a verification slice [s] (the flight
+    conditions at two times 1 ms apart differ by about 1e-3 of their change over a second:
+    the same vehicle to the accuracy the slices are given in)."""
+    v = np.asarray(verify_s, dtype=float)
+    return [float(t) for t in design_s if v.size and np.min(np.abs(v - t)) <= tol_s]
+
+
 def feasible(s: Score) -> bool:
     """Every design case closed-loop stable, every requirement met, C2 met."""
     return bool(s.batch is not None and s.worst.size > 0 and s.n_unstable_cases == 0
@@ -836,10 +914,37 @@ def compute(loaded: LoadedConfig, progress: Progress | None = None,
     check(loaded)                                # bad input before any flight is flown
     fo = cfg.analyses.filter_opt
     own = fo is not None and fo.times_s is not None
-    conds, source = M.conditions_for(
-        loaded, trajectory, progress, times=fo.times_s if own else None,
-        times_key=("analyses", "filter_opt" if own else "margins", "times_s"))
+    st = cfg.analyses.margins
+    # as margins.conditions_for takes them, from one source (the ascent flown once): the
+    # design slices, and below the verdict's slices to keep them apart
+    key = ("analyses", "filter_opt" if own else "margins", "times_s")
+    ts = fo.times_s if own else st.times_s
+    if trajectory is not None or st.flight_points is None:
+        check_times(loaded, ts, *key)
+    src = conditions_source(loaded, trajectory, st.flight_points, progress=progress)
+    if ts is None and isinstance(src, TableSource):
+        conds = src.rows()
+    else:
+        conds = src.at(ts if ts is not None else
+                       src.fin_phase(loaded, st.slice_spacing_s, st.start_speed_m_s),
+                       f"{loaded.where(*key)}: {'.'.join(key)}")
+    source = src.description
     prob = build_problem(loaded, conds)
+    if prob.free_gains and (own or fo.gain_points_s):
+        # the verdict's slices: margins' own (its times_s, its table, or the fin-phase grid
+        # of the same ascent); a gain design judged on them would be its own verdict
+        grid = (list(st.times_s) if st.times_s is not None else
+                [c.time for c in src.rows()] if isinstance(src, TableSource) else
+                src.fin_phase(loaded, st.slice_spacing_s, st.start_speed_m_s))
+        shared = shared_slices([c.time for c in conds], grid)
+        if shared:
+            raise ConfigError(f"{loaded.where('analyses', 'filter_opt', 'times_s')}: analyses."
+                              f"filter_opt.times_s: {', '.join(f'{t:g}' for t in shared)} s "
+                              f"{'also' if own else '(margins slices, no times_s given)'} a "
+                              "margins slice (the verdict's): a gain design with its own "
+                              "slices or new schedule points is designed off the verdict's "
+                              "slices (offset them, e.g. by half of analyses.margins."
+                              "slice_spacing_s)")
     x0 = prob.space.encode(prob.space.attitude, prob.space.rate)
     initial = score(prob, x0)
     opt = optimise(prob, x0, progress)
