@@ -8,8 +8,8 @@ mission:
   # pad's 463 m/s eastward velocity against ~7.5 km/s -> 348.3 deg
   target_orbit: {apogee_altitude_m: 700.0e3, perigee_altitude_m: 700.0e3,
                  inclination_deg: 98.2}
-  # pitch-over at 1.09 deg/s: the fin loop (vehicle.autopilot.gains, rate gain 9.07 s at
-  # lift-off) peaks at 8.2 deg of the fins' 20 deg at t = 30.5 s (14 deg in 6 s saturated
+  # pitch-over at 1.09 deg/s: the fin loop (vehicle.autopilot.gains, rate gain 39.2 s at
+  # 8 s) peaks at 9.8 deg of the fins' 20 deg at t = 9.0 s (14 deg in 6 s saturated
   # them for 7 s); 24 deg in all gives the gravity turn that reaches the target orbit
   guidance: {vertical_rise_s: 8.0, pitch_kick_deg: 24.0, kick_duration_s: 22.0,
              pitch_rate_bounds_deg_s: [-0.6, 0.1]}   # rate solved for the target apogee

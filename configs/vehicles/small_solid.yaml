@@ -130,10 +130,18 @@ autopilot:
   # result of configs/launcher.yaml's analyses.filter_opt design run (lvdyn filter-opt
   # configs/launcher.yaml repeats it). The attitude gain exceeds mu_alpha / mu_c
   # (REFERENCES.md, D-PITCH).
+  # 4.5-16 s (issue 23 item 2): the schedule used to hold its 20 s gains from the start of
+  # the fin phase (4.48 s, 30 m/s), where mu_c is 20x smaller, and every verdict vehicle
+  # failed there (phase margin -24.6 deg). Those four points come from the gain design of
+  # docs/filter-opt.md "The gain schedule below 20 s" (filter-opt's closest objective,
+  # gain_points_s, design slices 4.6-19 s off margins' grid), rounded to 6 digits: every
+  # rigid-body requirement is met in every margins case from 4.48 to 20 s.
   gains:
-    time_s:   [20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0, 105.0]
-    attitude: [7.11897, 6.92723, 7.03286, 6.20145, 6.73172, 9.10576, 4.86386, 7.4228, 7.4228]
-    rate:     [9.0716, 3.57152, 2.70962, 2.35083, 2.66635, 3.58513, 6.12706, 8.43142, 8.43142]
+    time_s:   [4.5, 8.0, 12.0, 16.0, 20.0, 30.0, 40.0, 51.0, 60.0, 72.0, 85.0, 100.0, 105.0]
+    attitude: [39.0005, 26.0941, 17.3, 11.5, 7.11897, 6.92723, 7.03286, 6.20145, 6.73172,
+               9.10576, 4.86386, 7.4228, 7.4228]
+    rate:     [89.9471, 39.2099, 16.7, 10.7, 9.0716, 3.57152, 2.70962, 2.35083, 2.66635,
+               3.58513, 6.12706, 8.43142, 8.43142]
   filters:
     attitude: [{wn_rad_s: 143.274, zeta_n: 0.940608, wd_rad_s: 129.897, zeta_d: 0.636259}]
     rate:     [{wn_rad_s: 96.3809, zeta_n: 0.72376, wd_rad_s: 182.04, zeta_d: 1.34744},

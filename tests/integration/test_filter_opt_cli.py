@@ -121,15 +121,15 @@ def test_filters_yaml_closes_the_loop_through_lvdyn_margins(run_dir, tmp_path):
     gains = yaml.safe_load((out / "gains.yaml").read_text())
     shipped = yaml.safe_load((CONFIGS / "vehicles" / "small_solid.yaml").read_text())
     shipped = shipped["autopilot"]["gains"]
-    # the two slices (30 s, 72 s) sit on schedule points 1 and 5: exactly those are free
+    # the two slices (30 s, 72 s) sit on schedule points 5 and 9: exactly those are free
     with h5py.File(out / "filter-opt.h5") as f:
         names = [n.decode() if isinstance(n, bytes) else n for n in f["/filter-opt/x_names"][()]]
         np.testing.assert_array_equal(f["/filter-opt/gains/attitude"][()], gains["attitude"])
     assert sorted(n for n in names if n.startswith("gains.")) == [
-        "gains.1.attitude", "gains.1.rate", "gains.5.attitude", "gains.5.rate"]
+        "gains.5.attitude", "gains.5.rate", "gains.9.attitude", "gains.9.rate"]
     for k in ("attitude", "rate"):
         moved = [i for i, (a, b) in enumerate(zip(gains[k], shipped[k], strict=True)) if a != b]
-        assert set(moved) <= {1, 5}
+        assert set(moved) <= {5, 9}
     assert gains != {k: shipped[k] for k in gains}            # the design moved some gain
     gflow = yaml.safe_dump(gains, default_flow_style=True, width=10_000).strip()
     r = runner.invoke(app, ["margins", str(CONFIGS / "launcher.yaml"), "--out", str(tmp_path),
@@ -247,7 +247,7 @@ def test_report_section_shows_sections_history_and_front(run_dir):
     (["analyses.filter_opt.bounds={attitude.0.wn_rad_s: [40.0, 60.0]}"],
      "outside its bounds"),
     (["analyses.filter_opt.check_cases=[{bendy: 0.1}]"], "unknown key"),
-    (["analyses.filter_opt.free=[gains.9.rate]"], "nor a schedule gain (gains.0..8"),
+    (["analyses.filter_opt.free=[gains.13.rate]"], "nor a schedule gain (gains.0..12"),
     (["analyses.filter_opt.free=[gains.1.integral]"], "is not a filter parameter"),
     (["analyses.filter_opt.bounds={gains.1.rate: [100.0, 200.0]}",
       "analyses.filter_opt.free_gains=true"], "is outside its bounds [100, 200]"),

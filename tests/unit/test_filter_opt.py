@@ -453,34 +453,35 @@ def test_gain_points_merge_into_the_schedule_and_every_key_changes_the_result():
 
     base = "analyses.filter_opt={times_s: [5.5, 9.5], free: [gains.0.attitude, gains.0.rate]"
     loaded = load_config(CONFIGS / "launcher.yaml", [
-        base + ", gain_points_s: [4.5]}"])
+        base + ", gain_points_s: [3.0]}"])
     sched = loaded.config.vehicle.autopilot.gains
     t, g = FO.merged_schedule(loaded)
-    assert list(t) == [4.5, *sched.time_s]
-    assert list(g[0, :2]) == [sched.attitude[0], sched.rate[0]]      # held before 20 s
+    assert list(t) == [3.0, *sched.time_s]
+    assert list(g[0, :2]) == [sched.attitude[0], sched.rate[0]]      # held before the first
     space = FO.design_space(loaded)
     assert space.names == ("gains.0.attitude", "gains.0.rate")
     assert list(space.lower) == [0.5 * sched.attitude[0], 0.5 * sched.rate[0]]
     loaded2 = load_config(CONFIGS / "launcher.yaml", [
-        base + ", gain_points_s: [4.5], gain_points_start: {rate: [90.0]}, "
+        base + ", gain_points_s: [3.0], gain_points_start: {rate: [90.0]}, "
         "gain_bounds: {rate: [1.0, 150.0]}}"])
     t2, g2 = FO.merged_schedule(loaded2)
     assert g2[0, 1] == 90.0 and g2[0, 0] == sched.attitude[0]
     space2 = FO.design_space(loaded2)
     assert (space2.lower[1], space2.upper[1]) == (1.0, 150.0)
+    assert space2.upper[1] != space.upper[1]
     assert space2.lower[0] == space.lower[0]             # attitude: the factor still
     for sets, text in [
             (", gain_points_s: [20.0]}", "already in vehicle.autopilot.gains.time_s"),
-            (", gain_points_s: [4.5], gain_points_start: {rate: [1.0, 2.0]}}",
+            (", gain_points_s: [3.0], gain_points_start: {rate: [1.0, 2.0]}}",
              "2 values for 1 gain_points_s"),
-            (", gain_points_s: [4.5], gain_bounds: {integral: [0.0, 1.0]}}",
+            (", gain_points_s: [3.0], gain_bounds: {integral: [0.0, 1.0]}}",
              "no free integral gain takes it")]:
         with pytest.raises(ConfigError, match=text.replace(".", r"\.").replace("[", r"\[")):
             FO.design_space(load_config(CONFIGS / "launcher.yaml", [base + sets]))
     with pytest.raises(ConfigError, match="none of these points is free"):
         FO.design_space(load_config(CONFIGS / "launcher.yaml", [
             "analyses.filter_opt={times_s: [5.5], free: [gains.1.rate], "
-            "gain_points_s: [4.5]}"]))
+            "gain_points_s: [3.0]}"]))
 
 
 def test_gain_design_slices_are_kept_off_the_verdicts_slices():
@@ -499,11 +500,11 @@ def test_gain_design_slices_are_kept_off_the_verdicts_slices():
     for times, ok in (("[30.0]", False), ("[25.0]", True)):
         loaded = load_config(CONFIGS / "launcher.yaml", [
             table, "analyses.margins.times_s=null",
-            f"analyses.filter_opt={{times_s: {times}, free: [gains.1.rate], maxiter: 0, "
+            f"analyses.filter_opt={{times_s: {times}, free: [gains.5.rate], maxiter: 0, "
             "popsize: 2, polish_maxiter: 0}"])
         if ok:
             prob = FO.build_problem(loaded, FO.M.conditions_for(loaded, times=[25.0])[0])
-            assert prob.space.names == ("gains.1.rate",)
+            assert prob.space.names == ("gains.5.rate",)
             continue
         with pytest.raises(ConfigError, match=r"analyses\.filter_opt\.times_s: 30 s also a "
                                               "margins slice"):

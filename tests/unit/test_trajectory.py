@@ -463,7 +463,7 @@ def test_stage1_fins_fly_the_margins_autopilot():
     mirror image, effectors.py's +y force aft giving a negative yaw moment: ``K_a psi + K_r
     r``).  The state's fins are set to that command: the actuator rate must be zero (tau
     (ddelta/dt) below 1e-6 rad: the 6-DOF's error is sin(theta), K_a theta^3/6 <= 3e-7 rad
-    at 5 mrad and K_a <= 15), and moving
+    at 5 mrad and K_a <= 15, the errors scaled by 10 s / K_r where K_r > 10 s), and moving
     them by 0.01 rad gives -0.01/tau.  The jets carry no pitch or yaw then (roll only)."""
     from launcher_cli.model.flight_point import Conditions, flight_points
     from launcher_cli.model.vehicle import autopilot_at
@@ -488,10 +488,13 @@ def test_stage1_fins_fly_the_margins_autopilot():
         y[0:3] *= 1 + 5e3 / np.linalg.norm(y[0:3])   # 5 km up: qbar > 0
         y[3:6] = 400.0 * y[0:3] / np.linalg.norm(y[0:3]) + rng.normal(0, 30.0, 3)
         c_ci = law.command(t, y[0:3], y[3:6])
-        theta, psi = rng.uniform(-5e-3, 5e-3, 2)
+        # the errors scaled down where the gains are large (K_r up to 90 s at low dynamic
+        # pressure, before 16 s) so that the command stays inside the fins' 20 deg
+        k = min(1.0, 10.0 / ap.rate_gain)
+        theta, psi = k * rng.uniform(-5e-3, 5e-3, 2)
         rot = Rotation.from_rotvec([0.0, theta, 0.0]) * Rotation.from_rotvec([0, 0, psi])
         y[6:10] = dcm_to_quat(c_ci @ rot.as_matrix())
-        y[10:13] = rng.normal(0, 5e-3, 3)
+        y[10:13] = k * rng.normal(0, 5e-3, 3)
         q, r = y[11], y[12]
         want_p = -(ap.attitude_gain * theta + ap.rate_gain * q)
         want_y = ap.attitude_gain * psi + ap.rate_gain * r
