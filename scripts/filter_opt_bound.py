@@ -40,11 +40,13 @@ computation) and printed per slice by ``main``:
    delay margin (``lag / w_c``).
 3. **Low dynamic pressure** (:func:`authority`): the attitude gain the aero GM needs at
    the worst aerodynamic corner, ``K_a >= 2 mu_alpha(C_N_alpha +30 %) / mu_c(eff -30 %)``
-   [rad/rad], against the shipped schedule (held at its 20 s value before 20 s) and the
+   [rad/rad], against the shipped schedule (until the gain design of issue 23 item 2 held
+   at its 20 s value before 20 s; now with points from 4.5 s, docs/filter-opt.md) and the
    fin deflection it commands per degree of attitude error.
 
 4. **Lead from the filters at low dynamic pressure** (:func:`section_lead_bound_deg`): at
-   the first fin-phase slices the rigid crossover is far below the filters' frequency
+   the first fin-phase slices (with the 20 s gains held there, as before the gain design)
+   the rigid crossover is far below the filters' frequency
    bounds (0.22 rad/s at 4.48 s against w_n, w_d >= 5 rad/s), where a section within the
    bounds leads by at most 8.5 deg: the rate filter's N + 1 = 2 sections 17 deg, far from
    the 54.6 deg the phase margin misses there in the worst corner.
@@ -54,6 +56,9 @@ computation) and printed per slice by ``main``:
     .venv/bin/python scripts/filter_opt_bound.py [configs/launcher.yaml] [TIMES e.g. 51,72]
     .venv/bin/python scripts/filter_opt_bound.py --yardstick [config] [TIMES]  (the old
         all-mode Bode yardstick over a gain grid)
+    .venv/bin/python scripts/filter_opt_bound.py --gains [config] [TIMES e.g. 4.48,8.46]
+        (:func:`gain_sweep`: do PD gains meeting the rigid-body requirements exist at a
+        slice?  Issue 23 item 2: yes at every fin-phase slice, docs/filter-opt.md)
 """
 
 from __future__ import annotations
@@ -416,6 +421,87 @@ def authority(fp: FlightPoint, ap: Autopilot, length: float, q_aero: float = 6.0
     return float(need), float(ap.attitude_gain / need) if need > 0 else math.inf
 
 
+# ----------------------------------------------------------------------------- gains
+
+#: the rigid-body cases of the gain sweep: nominal, the corners of mass, C_N_alpha and
+#: effectiveness, and the one-at-a-time vertices that move the rigid loop
+RIGID_KEYS = ("normal_force_slope", "control_effectiveness", "delay", "actuator_bandwidth",
+              "cg", "pitch_inertia")
+
+
+def rigid_shortfall(ms: list, q) -> float:
+    """The worst normalised shortfall [1] of the rigid-body requirements (aero GM, rigid GM,
+    PM, delay margin; filter-opt's ``closest`` measure) over judged margins ``ms``
+    (:class:`LoopMargins`): inf if a case is unstable or misses a margin it needs."""
+    worst = -math.inf
+    for m in ms:
+        if not m.stable or not np.isfinite(m.phase_margin):
+            return math.inf
+        if np.isfinite(m.aero_gain_margin):
+            worst = max(worst, (q.aero_gain_margin_db - m.aero_gain_margin)
+                        / q.aero_gain_margin_db)
+        elif m.mu_alpha > 0:
+            return math.inf
+        if np.isfinite(m.rigid_gain_margin):
+            worst = max(worst, (q.rigid_gain_margin_db - m.rigid_gain_margin)
+                        / q.rigid_gain_margin_db)
+        worst = max(worst, (q.phase_margin_deg - m.phase_margin) / q.phase_margin_deg)
+        if np.isfinite(m.delay_margin):
+            worst = max(worst, (q.delay_margin_s - m.delay_margin) / q.delay_margin_s)
+    return float(worst)
+
+
+def gain_sweep(fp: FlightPoint, ap: Autopilot, cases: list[dict[str, float]], length: float,
+               st, ka: F, kr: F) -> F:
+    """The worst rigid-body shortfall (:func:`rigid_shortfall`) of every PD pair ``ka x kr``
+    [rad/rad, s] over ``cases`` at one slice, each case judged as ``margins`` judges it
+    (``evaluate_batch``: the sampled loop if the computer samples, ``margins_at``): whether
+    any gains meet the rigid-body requirements there (issue 23 item 2).  Returns
+    (len(ka), len(kr))."""
+    from launcher_cli.analyses.stability.evaluation import evaluate_batch
+
+    mus = [disperse(fp, v, length).mu_alpha for v in cases]
+    dname = M.delay_requirement(st)
+    out = np.full((len(ka), len(kr)), np.inf)
+    for i, a in enumerate(ka):
+        for j, r in enumerate(kr):
+            bs = evaluate_batch(fp, replace(ap, attitude_gain=float(a), rate_gain=float(r)),
+                                cases, length, st, [f"bending_{k + 1}" for k in
+                                                    range(len(fp.modes))],
+                                st.drift, st.discrete, continuous=False, crossings=False)
+            out[i, j] = rigid_shortfall([ev.margins_at(mu, dname, st.discrete) for ev, mu
+                                         in zip(bs.evaluations, mus, strict=True)],
+                                        st.requirements)
+    return out
+
+
+def gains(argv: list[str]) -> None:
+    """``--gains [config] [TIMES]``: the best rigid-body shortfall any PD pair of a log grid
+    (K_a 1-200 rad/rad, K_r 0.3-100 s, 14 points each) reaches at each slice, the bending
+    modes removed (the rigid body alone), over nominal, the corners and RIGID_KEYS'
+    vertices."""
+    from launcher_cli.analyses.filter_opt import base_cases
+
+    loaded, cfg, st, pts, length = _points(argv)
+    cases = [v for n, v in base_cases(loaded) if n == "nominal" or "corner" in n
+             or any(k in n for k in RIGID_KEYS)]
+    ka, kr = np.geomspace(1.0, 200.0, 14), np.geomspace(0.3, 100.0, 14)
+    for fp in pts:
+        ap = autopilot_at(cfg, fp)
+        sh = gain_sweep(replace(fp, modes=()), ap, cases, length, st, ka, kr)
+        i, j = np.unravel_index(int(np.argmin(sh)), sh.shape)
+        print(f"t = {fp.time:6.2f} s: mu_c {fp.mu_c:.4g} s^-2; scheduled K_a {ap.attitude_gain:.3g}"
+              f", K_r {ap.rate_gain:.3g}: {rigid_shortfall_of(sh, ka, kr, ap)}; best of the "
+              f"grid {sh[i, j]:+.3f} at K_a {ka[i]:.3g}, K_r {kr[j]:.3g} ({len(cases)} cases)",
+              flush=True)
+
+
+def rigid_shortfall_of(sh: F, ka: F, kr: F, ap: Autopilot) -> str:
+    """The grid's feasible share, as a phrase."""
+    n = int(np.sum(sh <= 0))
+    return f"{n} of {sh.size} grid pairs meet every rigid requirement"
+
+
 # ----------------------------------------------------------------------------- report
 
 def _points(argv: list[str], slosh: bool = False):
@@ -434,6 +520,9 @@ def _points(argv: list[str], slosh: bool = False):
 def main(argv: list[str]) -> None:
     if argv and argv[0] == "--yardstick":
         yardstick(argv[1:])
+        return
+    if argv and argv[0] == "--gains":
+        gains(argv[1:])
         return
     loaded, cfg, st, pts, length = _points(argv, slosh=True)
     q = st.requirements

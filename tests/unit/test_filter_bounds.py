@@ -198,3 +198,44 @@ def test_section_lead_bound_is_the_most_lead_in_the_box():
     best = float(np.degrees(np.angle(f)).max())
     assert best == pytest.approx(bound, abs=1e-9)
     assert 8.0 < bound < 9.0
+
+
+def test_gain_sweep_is_the_rigid_shortfall_of_the_exact_engine():
+    """The gain sweep (issue 23 item 2: do PD gains meeting the rigid-body requirements
+    exist at a slice?) against ``loop_margins`` on ``pitch_loop.loop`` of each pair and case
+    (the exact single-loop engine, not the batched one the sweep uses): the worst normalised
+    shortfall of aero GM, rigid GM, PM and delay margin; 1e-6 absolute (both refine their
+    crossings to machine precision: measured agreement 1e-7 relative on margins,
+    test_filter_opt), inf exactly where a case is unstable.  The grid has feasible and
+    infeasible pairs."""
+    from launcher_cli.config.schema import MarginsSettings
+
+    fp = _fp()
+    st = MarginsSettings(drift=False, discrete=False)
+    ap = replace(AP, sample_rate=0.0)
+    cases = [{}, {"control_effectiveness": 0.3}]
+    ka, kr = np.array([2.0, 9.0]), np.array([0.5, 3.6, 12.0])
+    sh = B.gain_sweep(fp, ap, cases, 1.0, st, ka, kr)
+    q = st.requirements
+    for i, a in enumerate(ka):
+        for j, r in enumerate(kr):
+            worst = -np.inf
+            for c in cases:
+                fpd = disperse(fp, c, 1.0)
+                _, m = _model(fpd, replace(ap, attitude_gain=a, rate_gain=r))
+                if m.n_unstable_closed_loop:
+                    worst = np.inf
+                    break
+                terms = [(q.phase_margin_deg - m.phase_margin) / q.phase_margin_deg]
+                if np.isfinite(m.aero_gain_margin):
+                    terms.append((q.aero_gain_margin_db - m.aero_gain_margin) / 6.0)
+                if np.isfinite(m.rigid_gain_margin):
+                    terms.append((q.rigid_gain_margin_db - m.rigid_gain_margin) / 6.0)
+                if np.isfinite(m.delay_margin):
+                    terms.append((q.delay_margin_s - m.delay_margin) / q.delay_margin_s)
+                worst = max(worst, *terms)
+            if np.isinf(worst):
+                assert np.isinf(sh[i, j]), (a, r)
+            else:
+                assert sh[i, j] == pytest.approx(worst, abs=1e-6), (a, r)
+    assert np.any(sh <= 0) and np.any(sh > 0)
