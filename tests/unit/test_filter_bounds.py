@@ -29,6 +29,9 @@ test: reference, tolerance, why
 - test_delay_bound_is_the_best_feasible_gain_pair: loop_margins on the returned pair in
   every case gives its worst-case delay margin (2e-4 relative, as above) and a finer gain
   grid finds no feasible pair better by more than the grid's resolution (5 %).
+- test_gain_sweep_is_the_rigid_shortfall_of_the_exact_engine: ``loop_margins`` on
+  ``pitch_loop.loop`` per pair and case (the exact engine; the sweep uses the batched one);
+  1e-6 absolute on the normalised shortfall (both refine crossings to machine precision).
 """
 
 from __future__ import annotations

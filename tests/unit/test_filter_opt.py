@@ -27,6 +27,12 @@ Tolerances and equalities:
 - test_same_seed_same_result, test_stop_when_feasible_... (history prefix), test_the_
   returned_design_is_the_best_feasible_candidate: exact equality, provably: the same
   process runs the same seeded sequence of operations twice.
+- test_gain_design_finds_the_closed_form_optimum_between_schedule_points: the closed form
+  of a rigid PD loop's margins (written in the test); the engine equals it to 1e-6
+  (measured 1e-15), the optimiser's objective within DE's tol 1e-3 of the closed form's
+  least shortfall, the free point within 2 % of 2 K_r* - K_r(8 s).
+- test_gain_points_merge_..., test_gain_design_slices_are_kept_off_the_verdicts_slices: the
+  schedule and the shared slices by hand; exact.
 """
 
 from __future__ import annotations
