@@ -249,7 +249,7 @@ def test_report_section_shows_sections_history_and_front(run_dir):
     (["analyses.filter_opt.check_cases=[{bendy: 0.1}]"], "unknown key"),
     (["analyses.filter_opt.free=[gains.13.rate]"], "nor a schedule gain (gains.0..12"),
     (["analyses.filter_opt.free=[gains.1.integral]"], "is not a filter parameter"),
-    (["analyses.filter_opt.bounds={gains.1.rate: [100.0, 200.0]}",
+    (["analyses.filter_opt.bounds={gains.5.rate: [100.0, 200.0]}",
       "analyses.filter_opt.free_gains=true"], "is outside its bounds [100, 200]"),
 ])
 def test_bad_input_exit_2(tmp_path, sets, text):
