@@ -23,8 +23,7 @@ from launcher_cli.model.bending import (
     modes_check,
     station_table,
 )
-from launcher_cli.model.conditions import check_times
-from launcher_cli.model.mass import BeamModel, beam_at, default_mode_times
+from launcher_cli.model.mass import BeamModel, beam_at, check_times, default_mode_times
 from launcher_cli.physics.beam import hermite_field, make_mesh
 
 __all__ = ["ModeSlice", "ModesResult", "compute_modes", "station_table", "check", "run",

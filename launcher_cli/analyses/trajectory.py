@@ -22,7 +22,6 @@ from launcher_cli.model.ascent_history import (
     flight_conditions,
     history,
 )
-from launcher_cli.model.conditions import check_times
 from launcher_cli.model.flexible import (
     AT_LIMIT,
     FlexRun,
@@ -34,6 +33,7 @@ from launcher_cli.model.flexible import (
 )
 from launcher_cli.model.flight_model import Segment, TrajectoryResult, build_mission
 from launcher_cli.model.flight_point import flight_points
+from launcher_cli.model.mass import check_times
 from launcher_cli.model.vehicle import autopilot_at
 from launcher_cli.physics.flight.compiled import I_JET_ROLL
 from launcher_cli.physics.flight.flexible import N_RIGID

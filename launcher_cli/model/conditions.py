@@ -23,7 +23,7 @@ from launcher_cli.config import LoadedConfig
 from launcher_cli.config.schema import FlightPointTable
 from launcher_cli.errors import ConfigError
 from launcher_cli.model.flight_point import Conditions
-from launcher_cli.model.mass import time_domains
+from launcher_cli.model.mass import check_times, time_domains
 from launcher_cli.model.results_check import trajectory_arrays
 from launcher_cli.model.results_files import open_results
 
@@ -105,48 +105,6 @@ def trajectory_history(loaded: LoadedConfig, path: Path) -> tuple[F, dict[str, F
                               f"{part} (first difference at '{d}'); re-run 'lvdyn "
                               f"trajectory' on {loaded.path}")
     return t, hist
-
-
-def check_times(loaded: LoadedConfig, times: list[float] | None, *key: str,
-                model: str = "conditions") -> None:
-    """Refuse a flight time beyond the part of the flight a model covers (the one rule of
-    ``validate`` and every run, from the stage timeline alone:
-    :func:`launcher_cli.model.mass.time_domains`).
-
-    Parameters
-    ----------
-    loaded : LoadedConfig
-        The config (its vehicle; a vehicle without solid stages has no timeline and any time
-        is accepted).
-    times : list of float or None
-        The times [s] (None: the defaults, inside by construction).
-    *key : str
-        The config path of the times, named in the error.
-    model : {"conditions", "mass"}
-        "conditions": the pitch-plane flight conditions, which end at the last solid
-        burn-out; "mass": the modes model's mass timeline, which ends at the last separation.
-
-    Raises
-    ------
-    ConfigError
-        Naming the file, the key and line (or the ``--set``), the time and the domain.
-    """
-    v = loaded.config.vehicle
-    dom = None if v is None or not times else time_domains(v)
-    if dom is None:
-        return
-    if model == "conditions":
-        end = dom.conditions_end
-        what = (f"the last solid burn-out ({end:g} s), where the flight conditions of the "
-                "pitch-plane model end")
-    else:
-        end = dom.mass_end
-        what = (f"the last separation ({end:g} s), after which the modes model's vehicle "
-                "does not change (its upper-module tanks stay at their loaded fill)")
-    for x in times or []:
-        if x > end + 1e-9:
-            raise ConfigError(f"{loaded.where(*key)}: {'.'.join(key)}: t = {x:g} s is after "
-                              f"{what}; give times from 0 to {end:g} s")
 
 
 def phase_times(t: F, speed: F, t_end: float, spacing: float, start_speed: float) -> F:

@@ -11,16 +11,21 @@ separation delay (see :func:`launcher_cli.physics.propulsion.stage_sequence`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from launcher_cli.config.checks import vehicle_parts
 from launcher_cli.config.schema import Stage, StructureTable, Tank, ThrustTable, Vehicle
+from launcher_cli.errors import ConfigError
 from launcher_cli.physics.beam import PointMasses, Segments
 from launcher_cli.physics.propulsion import StageTimes, burned_fraction, stage_sequence
 
+if TYPE_CHECKING:
+    from launcher_cli.config import LoadedConfig
+
 __all__ = ["BeamModel", "stage_times", "beam_at", "default_mode_times", "tank_liquid",
-           "time_domains", "TimeDomains"]
+           "time_domains", "TimeDomains", "check_times"]
 
 
 @dataclass(frozen=True)
@@ -133,6 +138,48 @@ def time_domains(v: Vehicle) -> TimeDomains | None:
         return None
     last = [times[-1].separation] + ([v.fairing.jettison_time_s] if v.fairing else [])
     return TimeDomains(times[-1].burnout, max(last))
+
+
+def check_times(loaded: LoadedConfig, times: list[float] | None, *key: str,
+                model: str = "conditions") -> None:
+    """Refuse a flight time beyond the part of the flight a model covers (the one rule of
+    ``validate`` and every run, from the stage timeline alone:
+    :func:`launcher_cli.model.mass.time_domains`).
+
+    Parameters
+    ----------
+    loaded : LoadedConfig
+        The config (its vehicle; a vehicle without solid stages has no timeline and any time
+        is accepted).
+    times : list of float or None
+        The times [s] (None: the defaults, inside by construction).
+    *key : str
+        The config path of the times, named in the error.
+    model : {"conditions", "mass"}
+        "conditions": the pitch-plane flight conditions, which end at the last solid
+        burn-out; "mass": the modes model's mass timeline, which ends at the last separation.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key and line (or the ``--set``), the time and the domain.
+    """
+    v = loaded.config.vehicle
+    dom = None if v is None or not times else time_domains(v)
+    if dom is None:
+        return
+    if model == "conditions":
+        end = dom.conditions_end
+        what = (f"the last solid burn-out ({end:g} s), where the flight conditions of the "
+                "pitch-plane model end")
+    else:
+        end = dom.mass_end
+        what = (f"the last separation ({end:g} s), after which the modes model's vehicle "
+                "does not change (its upper-module tanks stay at their loaded fill)")
+    for x in times or []:
+        if x > end + 1e-9:
+            raise ConfigError(f"{loaded.where(*key)}: {'.'.join(key)}: t = {x:g} s is after "
+                              f"{what}; give times from 0 to {end:g} s")
 
 
 def _table_segments(t: StructureTable) -> list[list[float]]:
