@@ -36,12 +36,9 @@ lint: $(STAMP)
 # computed their fixtures twice).  numba compiles its kernels in the tests that first call
 # them: compiling them all beforehand, beside the linters, cost 95 s there to save 51 s of
 # pytest (measured 2026-12-20).  The ten slowest tests are listed at the end.
-# One pytest worker more than cores: many tests wait on a CLI child process or a signal, and
-# the extra worker fills that wait.
-PYTEST_WORKERS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) + 1 )))
 test: $(STAMP)
 	$(MAKE) --no-print-directory -j2 lint docs
-	$(BIN)/pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --durations=10
+	$(BIN)/pytest -q -n auto --dist loadgroup --durations=10
 
 # The documentation site (docs/, Sphinx): docs/_build/html/index.html.  Warnings are errors,
 # so a config field without a unit, a broken link or a docstring that does not parse fails.
