@@ -18,8 +18,9 @@ by the compiled DOP853 loop (``physics.flight.integrator``); the competitors are
    1 m, then halving the bracket to 1/16 decade; the largest rtol under 1 m is kept), with
    its evaluations and best-of-3 time.  ``ratio`` = the best competitor's time at 1 m /
    ours at 1 m (target 2).  Radau is left out: implicit, with a finite-difference Jacobian
-   of this non-stiff 15-state system it costs far more than the explicit methods at any
-   tolerance.
+   of this 18-state system it costs far more than the explicit methods at any tolerance
+   (the jets' valve, a 0.03 s lag, makes it mildly stiff: the explicit methods' steps
+   wherever the jets act are bounded by its stability, not their accuracy).
 4. The full ``lvdyn trajectory`` (apogee shooting, coast, circularisation, histories):
    ``analyses.trajectory.run`` in-process (warm, best of 3, split by phase, the shooting's
    flights counted) and the CLI in a new process with an empty numba cache (cold) and again

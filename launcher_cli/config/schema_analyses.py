@@ -341,7 +341,8 @@ class FlexibleSettings(Strict):
 
 class TrajectorySettings(Strict):
     rtol: Pos = Field(1e-9, description="DOP853 relative tolerance; the absolute tolerances "
-                      "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad [1]")
+                      "are rtol times 1 km, 1 m/s, 1e-2 (quaternion), 1e-2 rad/s, 1e-2 rad, "
+                      "100 N m (the jets' valve) [1]")
     max_step_s: Annotated[float, Field(ge=1e-3)] = Field(
         2.0, description="largest integration step, at least 1 ms [s]")
     shooting_rtol: Pos = Field(1e-7, description="tolerance of the apogee-shooting runs [1]")

@@ -54,7 +54,7 @@ from launcher_cli.model.mass_tables import (
 from launcher_cli.model.vehicle import require_vehicle
 from launcher_cli.physics.earth import MU, OMEGA_E, orbit_elements
 from launcher_cli.physics.flight.atmosphere import us76
-from launcher_cli.physics.flight.compiled import CompiledFlight
+from launcher_cli.physics.flight.compiled import N_STATE, Y_VALVE, CompiledFlight
 from launcher_cli.physics.flight.flexible import N_RIGID
 from launcher_cli.physics.flight.guidance import (
     AscentLaw,
@@ -129,10 +129,11 @@ def release(ms: Mission) -> tuple[float, F]:
         burn-out)] at which the sea-level thrust ``T_vac - p_0 A_e`` [N] exceeds the weight
         ``m g0`` [N].
     y0 : ndarray
-        The state at release, shape (15,): ECI position [m], inertial velocity [m/s],
+        The state at release, shape (18,): ECI position [m], inertial velocity [m/s],
         attitude quaternion (body to ECI, scalar first) [1], body rates [rad/s] (the
-        Earth's rotation seen in body axes) and the pitch and yaw fin deflections [rad]
-        (zero); the layout of :mod:`launcher_cli.physics.flight.reference`.
+        Earth's rotation seen in body axes), the pitch and yaw fin deflections [rad] and
+        the jets' valve moments [N m] (zero); the layout of
+        :mod:`launcher_cli.physics.flight.reference`.
 
     Raises
     ------
@@ -151,7 +152,7 @@ def release(ms: Mission) -> tuple[float, F]:
     c, s_ = np.cos(OMEGA_E * t_rel), np.sin(OMEGA_E * t_rel)
     rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
     q_rel = dcm_to_quat(rot @ quat_to_dcm(ms.q0))
-    y0 = np.concatenate([rot @ ms.r0, rot @ ms.v0, q_rel, [0.0, 0.0, OMEGA_E], np.zeros(2)])
+    y0 = np.concatenate([rot @ ms.r0, rot @ ms.v0, q_rel, [0.0, 0.0, OMEGA_E], np.zeros(5)])
     y0[10:13] = quat_to_dcm(q_rel).T @ np.array([0.0, 0.0, OMEGA_E])   # body rate of the pad
     return t_rel, y0
 
@@ -194,8 +195,14 @@ def _fly_stage1_flexible(fl: Flight, rigid: _Phase, t_rel: float, y0: F,
                 return np.asarray(s.sol(t))  # type: ignore[operator]
         return np.asarray(segs[-1].y[-1])
 
-    run = fly_flexible(ms.cfg, fm, state_of, t_rel, ms.t_bo1, y0, loaded.where)
-    yr = run.y[:, :N_RIGID].copy()
+    run = fly_flexible(ms.cfg, fm, state_of, t_rel, ms.t_bo1, y0[:N_RIGID], loaded.where)
+    # the rigid state: the flexible run's rigid body, and the jets' valve moments it
+    # delivered (roll: its valve's state where it has a lag; pitch and yaw: none, the
+    # jets carry roll only in the fin phase, as the rigid model's valve commands there)
+    yr = np.zeros((len(run.time), N_STATE))
+    yr[:, :N_RIGID] = run.y[:, :N_RIGID]
+    if run.params.valve_tau > 0:
+        yr[:, Y_VALVE] = run.y[:, run.layout.valve]
     yr[:, 6:10] /= np.linalg.norm(yr[:, 6:10], axis=1)[:, None]
     seg = Segment(f"{t_rel:.1f}-{ms.t_bo1:.1f} s (flexible)", run.time, yr,
                   SampledSolution(run.time, yr), fm)
@@ -368,7 +375,7 @@ def fly(loaded: LoadedConfig, progress: Progress | None = None,
         Stop at the last solid burn-out (no coast, no circularisation); the events are then
         in schedule order.
     atol : float or ndarray, optional
-        Absolute tolerance, in the state's units (a scalar or one per state, shape (15,));
+        Absolute tolerance, in the state's units (a scalar or one per state, shape (18,));
         None: ``rtol`` times :data:`~launcher_cli.model.flight_model.ATOL_SCALE`.
     reference : bool, default False
         Fly the readable Python right-hand side instead of the compiled one.

@@ -239,7 +239,7 @@ def flight_conditions(loaded: LoadedConfig, res: TrajectoryResult,
     tanks = v.upper_module.tanks if v.upper_module else []
     prop: dict[str, list[float]] = {tk.name: [] for tk in tanks}
     tt = np.array([float(np.clip(t, 0.0, min(res.t_end, ms.t_last))) for t in times])
-    d = _ascent_outputs(ms, tt, np.array([res.state_at(t) for t in tt]).reshape(-1, 15))
+    d = _ascent_outputs(ms, tt, np.array([res.state_at(t) for t in tt]).reshape(len(tt), -1))
     s_ref = v.aerodynamics.reference_area_m2 if v.aerodynamics else 0.0
     for k, t in enumerate(tt):
         m, xcg, _, it = props_from_tables(ms.tables, float(t))

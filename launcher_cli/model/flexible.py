@@ -362,7 +362,7 @@ def prepare_flexible(cfg: Config, rigid: CompiledFlight, state_of, t0: float, t1
             raise AnalysisError("trajectory (flexible): the filters change along stage 1")
         gains[k] = ap.attitude_gain, ap.rate_gain, ap.integral_gain
     y = np.zeros(model.layout.size)
-    y[:N_RIGID] = y0
+    y[:N_RIGID] = y0[:N_RIGID]          # the rigid body (a rigid state's valve moments left)
     # the roll jets: the computation delay plus the valve's (lateral_jets, as the jet
     # phase's actuator of flight_points)
     jets = lateral_jets(v)

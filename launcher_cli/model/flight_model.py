@@ -27,7 +27,7 @@ from launcher_cli.model.mass_tables import (
 )
 from launcher_cli.model.vehicle import aero_of, grid_fins, lateral_jets, thrust_of
 from launcher_cli.physics.earth import enu_basis, launch_state
-from launcher_cli.physics.flight.compiled import CompiledFlight, compile_flight
+from launcher_cli.physics.flight.compiled import N_STATE, CompiledFlight, compile_flight
 from launcher_cli.physics.flight.guidance import (
     GuidanceLaw,
 )
@@ -54,9 +54,13 @@ GROUND_MARGIN_M = 50.0
 
 
 # Absolute tolerance scales per state (rtol times): 1 km, 1 m/s, 1e-2 (quaternion),
-# 1e-2 rad/s, 1e-2 rad (fins).  A scalar atol on this mix of metres and radians would cap
-# the attitude at that atol.
-ATOL_SCALE = np.array([1e3] * 3 + [1.0] * 3 + [1e-2] * 4 + [1e-2] * 3 + [1e-2] * 2)
+# 1e-2 rad/s, 1e-2 rad (fins), 100 N m (the jets' valve moments: an error dM of the lag
+# acts over its time constant tau_j, moving the body rate by dM tau_j / I, which is the
+# rates' 1e-2 rad/s at dM = 1e-2 I / tau_j; 1e2 N m holds that for I >= 300 kg m^2 at
+# tau_j = 0.03 s, the shipped vehicle's smallest inertia being 1.3e3 kg m^2).  A scalar
+# atol on this mix of metres and radians would cap the attitude at that atol.
+ATOL_SCALE = np.array([1e3] * 3 + [1.0] * 3 + [1e-2] * 4 + [1e-2] * 3 + [1e-2] * 2
+                      + [1e2] * 3)
 
 
 @dataclass
@@ -70,11 +74,12 @@ class Segment:
     t : ndarray
         The integrator's time steps [s], shape (n,).
     y : ndarray
-        The states at ``t``, shape (n, 15) (the layout of
+        The states at ``t``, shape (n, 18) (the layout of
         :mod:`launcher_cli.physics.flight.reference`: ECI position [m], inertial velocity
-        [m/s], quaternion [1], body rates [rad/s], fin deflections [rad]).
+        [m/s], quaternion [1], body rates [rad/s], fin deflections [rad], the jets' valve
+        moments [N m]).
     sol : callable
-        The dense output: the state (15,) at a time [s] within the span.
+        The dense output: the state (18,) at a time [s] within the span.
     model : FlightModel or CompiledFlight, optional
         The flight model the span was flown with.
     """
@@ -153,8 +158,8 @@ class TrajectoryResult:
         Returns
         -------
         ndarray
-            The state (15,): ECI position [m], inertial velocity [m/s], quaternion [1],
-            body rates [rad/s], fin deflections [rad].
+            The state (18,): ECI position [m], inertial velocity [m/s], quaternion [1],
+            body rates [rad/s], fin deflections [rad], the jets' valve moments [N m].
 
         Raises
         ------
@@ -329,6 +334,9 @@ def _control(ms: Mission, fins_on: bool) -> dict[str, object]:
     # the fins' second-order actuator and delay by the one first-order reduction
     # (physics/effectors.py); an ideal actuator keeps a 1 ms lag for the integrator
     tau = max(fins.actuator.equivalent_time_constant, 1e-3) if fins else 0.02
+    # the jets' valve (delay, then a first-order lag) by the same reduction, tau + delay:
+    # the actuator margins' jet phase and the flexible flight's roll jets read (lateral_jets)
+    jet_tau = jets.actuator.equivalent_time_constant if jets else 0.0
     return dict(
         s_ref=v.aerodynamics.reference_area_m2 if v.aerodynamics else 1.0,
         wn=ac.natural_frequency_rad_s, zeta=ac.damping_ratio,
@@ -339,7 +347,7 @@ def _control(ms: Mission, fins_on: bool) -> dict[str, object]:
         fin_rate=fins.max_rate if fins else 1.0, fin_tau=tau,
         jet_force=jets.force if jets else 0.0,
         jet_station=jets.station if jets else 0.0,
-        jet_roll_moment=jets.roll_moment if jets else 0.0,
+        jet_roll_moment=jets.roll_moment if jets else 0.0, jet_tau=jet_tau,
         fins_active=bool(fins) and fins_on, fin_gains=ms.fin_gains)
 
 
@@ -495,7 +503,7 @@ class Flight:
         t0, t1 : float
             Start and end of the span [s].
         y0 : ndarray
-            The state at ``t0``, shape (15,).
+            The state at ``t0``, shape (18,).
         max_step : float, optional
             Largest step [s]; None: :attr:`max_step`.
         events : list of callable, optional
@@ -511,7 +519,7 @@ class Flight:
             The integrator's solution (``t`` [s], ``sol``, ``t_events`` [s], ``nfev``,
             ...).
         y : ndarray
-            The states at ``sol.t``, shape (15, n), quaternions renormalised.
+            The states at ``sol.t``, shape (18, n), quaternions renormalised.
 
         Raises
         ------
@@ -554,7 +562,7 @@ def _integrate(fm: Model, t0: float, t1: float, y0: F, rtol: float,
         if len(events) > 1:
             raise ValueError("the compiled integrator locates one phase event")
         ev = events[0] if events else None
-        sol = dop853(fm, t0, t1, y0, rtol, np.broadcast_to(np.asarray(atol, float), (15,)),
+        sol = dop853(fm, t0, t1, y0, rtol, np.broadcast_to(np.asarray(atol, float), (N_STATE,)),
                      max_step, EVENT_NONE if ev is None else ev.kind, GROUND_MARGIN_M,
                      getattr(ev, "normal", None), getattr(ev, "cutoff", 0.0), dense)
         counter.n += sol.nfev

@@ -54,6 +54,27 @@ test: reference, tolerance, why
   truncation rather than a wrong stiffness, shape or sign (a sign error is 200 %, a wrong
   EI or generalised mass scales every station).  Both planes carry the same moment per
   unit force (the yaw plane's sign convention).
+- test_an_attitude_bias_shifts_the_steady_attitude_by_the_closed_form: the rigid short
+  period's steady state.  In pitch ``theta'' = mu_alpha alpha + mu_c delta`` (margins'
+  ``theta/delta = mu_c / (s^2 - mu_alpha)``, nose up positive, a positive deflection
+  pitching nose up, docs/conventions.md) with the fin loop ``delta = -(K_a (theta + b) +
+  K_r q)`` reading an IMU biased by b; through the gravity turn the loop's attitude is
+  measured from the air-relative velocity, so theta is alpha, and at rest (theta'' = 0, q
+  = 0) the loop holds ``d theta = -mu_c K_a b / (mu_c K_a - mu_alpha)`` (mu_alpha,
+  mu_c, K_a of margins' flight point and ``autopilot_at`` at the time; -1.32 b at 53-56 s,
+  the unstable airframe asking more than the bias).  The flexible ascent flown over
+  50-56 s without bending (``n_modes: 0``, slosh off: the rigid loop, with the actuator,
+  sensors, filters and the 50 Hz computer), with and without a 0.2 deg pitch IMU bias (no
+  noise); the mean difference of the loop's attitude (the sensed attitude less b) over
+  53-56 s against the closed form at 54.5 s.  Tolerance, computed in the test, the sum of:
+  the closed form's change over 53-56 s (mu_alpha, mu_c, K_a along the flight: half its
+  range, 0.5 %); the term the closed form leaves out, the flight path turning under the
+  added incidence (``q = gamma'`` at rest: ``mu_c K_r dq / (mu_c K_a - mu_alpha)`` with dq
+  the two flights' mean rate difference, 4.4 %); and what is left of the bias's step after
+  3 s at the slowest decay of margins' sampled loop without drift (2.2 s^-1: 0.15 %).
+  Measured 4.4 % (2.0e-4 of 4.6e-3 rad) against 5.0 %: with the rate term put in the
+  balance the flight and the closed form agree to 0.1 %.  mu_alpha left out (d theta =
+  -b) misses by 9.2e-4 rad, four times the tolerance; a sign error by 9e-3 rad.
 
 The predicted loop written beside the frequency-response probe is tested with the report
 section that shows it (tests/integration/test_report.py).
@@ -166,6 +187,40 @@ def test_the_slosh_delay_margin_cannot_diverge_within_stage_1(rigid):
     lp = _loop(lx, fm, res, 51.0, 1.3 * rep.delay_margin)          # 1.3 x the margin
     growth = np.log(np.abs(np.linalg.eigvals(lp.A - lp.B @ lp.C)).max()) / lp.dt
     assert 0.0 < growth < np.log(10.0) / res.mission.t_bo1
+
+
+def test_an_attitude_bias_shifts_the_steady_attitude_by_the_closed_form(rigid):
+    res, fm = rigid
+    base = ["analyses.trajectory.flexible.n_modes=0", "analyses.trajectory.flexible.slosh=false"]
+    b_deg, t0, t_settled, t1 = 0.2, 50.0, 53.0, 56.0
+    b = float(np.radians(b_deg))
+    lx = _config(base)
+    nominal = _fly(lx, fm, res, t0, t1)
+    biased = _fly(_config([*base, "analyses.trajectory.flexible.sensor_errors="
+                           f"{{imu_bias_deg: [{b_deg}, 0.0]}}"]), fm, res, t0, t1)
+    np.testing.assert_array_equal(nominal.time, biased.time)
+    win = (nominal.time >= t_settled) & (nominal.time <= t1)
+    d_theta = float(np.mean(biased.sensed[win, 0] - nominal.sensed[win, 0] - b))
+    d_q = float(np.mean(biased.sensed[win, 1] - nominal.sensed[win, 1]))
+    st = lx.config.analyses.trajectory.flexible
+    closed, q_term, decay = [], [], []
+    for t in (t_settled, 0.5 * (t_settled + t1), t1):
+        c = conditions_along(fm, res.state_at, np.array([t]))
+        fp = flight_points(lx.config, c, 0, st.element_length_m, False)[0]
+        ap = autopilot_at(lx.config, fp)
+        mc, ma, ka, kr = fp.mu_c, fp.mu_alpha, ap.attitude_gain, ap.rate_gain
+        assert mc > 0 and ma > 0 and mc * ka > ma       # aft fins, unstable, held
+        closed.append(-mc * ka * b / (mc * ka - ma))
+        q_term.append(abs(mc * kr * d_q / (mc * ka - ma)))
+        lp = discrete_loop(fp, ap, drift=False)
+        z = np.abs(np.linalg.eigvals(lp.A - lp.B @ lp.C)).max()
+        decay.append(-np.log(z) / lp.dt)
+    ref = closed[1]
+    tol = (0.5 * (max(closed) - min(closed)) + max(q_term)
+           + abs(ref) * np.exp(-min(decay) * (t_settled - t0)))
+    assert abs(ref) > 1.2 * b                  # not the bias alone: mu_alpha matters
+    assert abs(d_theta - ref) < tol, (d_theta, ref, tol)
+    assert tol < 0.1 * abs(ref)
 
 
 def _free_beam_moment(beam, x_f: float, stations: np.ndarray) -> np.ndarray:

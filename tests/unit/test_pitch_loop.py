@@ -134,7 +134,7 @@ def test_trajectory_pitch_moment_per_fin_deflection_equals_the_linear_model(laun
     from launcher_cli.physics.earth import OMEGA_E
     v_air = np.array([450.0, 0.0, 0.0])
     v = v_air + np.array([-OMEGA_E * r[1], OMEGA_E * r[0], 0.0])
-    y = np.concatenate([r, v, q_up, np.zeros(3), [0.0, 0.0]])
+    y = np.concatenate([r, v, q_up, np.zeros(3), [0.0, 0.0], np.zeros(3)])
     d = derived(t, y, fm)
     assert abs(float(d["alpha"])) < 1e-9
     qbar, mach, xcg, inertia = float(d["qbar"]), float(d["mach"]), float(d["xcg"]), \

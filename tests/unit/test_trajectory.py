@@ -38,9 +38,14 @@ Tolerances against a reference (u = machine epsilon):
 - test_pymap3d_against_published_wgs84_values: the published constants' digits (1e-4 m, and
   1e-6 m for a); pymap3d's inverse at the pole (iterative, used by physics.earth) to the 1 mm
   the trajectory needs, not to its last digits (measured 1.8e-7 m).
+- test_jet_valve_step_response_is_the_first_order_lag: the lag's closed form (delivered
+  moment and its integral, the body rate) under a saturated command; scipy's DOP853 at rtol
+  1e-12: 1e-9 relative (measured 1.0e-12).
 - test_the_compiled_path_flies_the_reference_ascent: fixed-step RK4, so the step times do
-  not depend on the right-hand side: exactly equal on any machine; states 1e-6 m, 1e-9 rad
-  (the two right-hand sides agree to rounding, amplified by the ascent).
+  not depend on the right-hand side: exactly equal on any machine; states 1e-6 m, 1e-9 rad,
+  the jets' valve moments 1e-6 N m through the jet phase (the two right-hand sides agree to
+  rounding, amplified by the ascent); the valve's lag lengthened to 0.06 s for RK4's
+  stability at 0.1 s steps.
 - test_compiled_dop853_is_scipys_dop853: the same algorithm: equal evaluation counts as
   long as no step's error norm lies within the estimate's rounding of the acceptance
   threshold 1 (the step times differ by 1.3e-5 relative, i.e. error norms by ~1e-4; the
@@ -108,7 +113,7 @@ def _compiled_free(mass: tuple[float, ...], m_dot: float = 0.0, thrust: float = 
 
 
 def y0(r=(R_EQ + 500e3, 0.0, 0.0), v=(0.0, 0.0, 0.0), q=(1.0, 0, 0, 0), w=(0, 0, 0)):
-    return np.concatenate([r, v, q, w, [0.0, 0.0]]).astype(float)
+    return np.concatenate([r, v, q, w, [0.0, 0.0], [0.0, 0.0, 0.0]]).astype(float)
 
 
 @pytest.mark.parametrize("path", ["reference", "compiled"])
@@ -199,14 +204,14 @@ def test_j2_nodal_regression_matches_the_analytic_rate():
 
 
 def test_j2_nodal_regression_on_the_compiled_right_hand_side():
-    """The same check through the compiled 15-state right-hand side (its own J2 gravity)."""
+    """The same check through the compiled 18-state right-hand side (its own J2 gravity)."""
     r = R_EQ + 700e3
     inc = np.radians(98.2)
     v = np.sqrt(MU / r)
     f = _compiled_free((1000.0, 5.0, 200.0, 3000.0), gravity=True, j2=True, t_end=1e6)
     s0 = y0(r=(r, 0, 0), v=(0, v * np.cos(inc), v * np.sin(inc)))
     sol = solve_ivp(f, (0, 86400.0), s0, method="DOP853", rtol=1e-11,
-                    atol=np.r_[[1e-4] * 6, [1e-6] * 9], dense_output=True)
+                    atol=np.r_[[1e-4] * 6, [1e-6] * 12], dense_output=True)
     el = orbit_elements(s0[:3], s0[3:6])
     period = 2 * np.pi * np.sqrt(el.a**3 / MU)
 
@@ -219,6 +224,43 @@ def test_j2_nodal_regression_on_the_compiled_right_hand_side():
     ref = nodal_regression_rate(np.mean([orbit_elements(sol.sol(t)[:3], sol.sol(t)[3:6]).a
                                          for t in np.linspace(0, period, 200)]), 0.0, inc)
     assert rate == pytest.approx(ref, rel=0.01)
+
+
+@pytest.mark.parametrize("path", ["reference", "compiled"])
+def test_jet_valve_step_response_is_the_first_order_lag(path):
+    """The jets' valve in the rigid 6-DOF (lateral_jets' tau + delay, one lag per axis):
+    a saturated pitch and yaw command (0.2-0.3 rad attitude errors, the jets' limit 200 N m
+    far below the 5e3 N m asked) from a valve at rest gives ``M(t) = u (1 - e^(-t/tau))`` and,
+    the body still at rest in roll so Euler's coupling is zero, ``w(t) = u/I_t (t - tau (1 -
+    e^(-t/tau)))`` (closed form of the lag and its integral).  u is read from the same
+    model without a valve (tau 0: the command itself acts) and is the limit.  scipy's
+    DOP853 at rtol 1e-12 over 300 steps at most: 1e-9 relative (measured 1.0e-12)."""
+    tau, lim, it = 0.03, 200.0, 3000.0
+    kw = dict(wn=3.0, zeta=0.8, jet_force=100.0, jet_station=7.0, fins_active=False)
+    state = y0(r=(R_EQ + 500e3, 0.0, 0.0), v=(7000.0 * np.cos(0.3), 1500.0,
+                                              7000.0 * np.sin(0.3)))
+    law = CoastLaw()
+    if path == "reference":
+        def model(t_j):
+            fm = free_model(mass_props=lambda t: (1000.0, 5.0, 200.0, it), command=law.command,
+                            jet_tau=t_j, **kw)
+            return lambda t, y: rhs(t, y, fm)
+    else:
+        def model(t_j):
+            return _compiled_free((1000.0, 5.0, 200.0, it), jet_tau=t_j, **kw)
+    d0 = model(0.0)(0.0, state)
+    u = it * d0[11:13]                        # the commands (pitch, yaw) acting at once
+    assert np.allclose(np.abs(u), lim, rtol=1e-12), u
+    f = model(tau)
+    assert np.all(f(0.0, state)[10:13] == 0.0), "a valve at rest delivers nothing"
+    ts = np.linspace(0.0, 10 * tau, 31)
+    sol = solve_ivp(f, (0.0, ts[-1]), state, method="DOP853", rtol=1e-12, atol=1e-12,
+                    t_eval=ts)
+    m_want = np.outer(u, 1 - np.exp(-ts / tau))
+    w_want = np.outer(u / it, ts - tau * (1 - np.exp(-ts / tau)))
+    np.testing.assert_allclose(sol.y[16:18], m_want, rtol=1e-9, atol=1e-9 * lim)
+    np.testing.assert_allclose(sol.y[11:13], w_want, rtol=1e-9, atol=1e-9 * lim / it * tau)
+    assert np.all(sol.y[15] == 0.0) and np.all(sol.y[10] == 0.0), "no roll jets here"
 
 
 # Published US76 layer boundaries (geopotential H [m]: T [K], p [Pa], rho [kg/m3]),
@@ -396,9 +438,13 @@ def _attitude_angle(qa, qb):
 def test_the_compiled_path_flies_the_reference_ascent():
     """Today's trajectory (the readable ``physics.flight.rhs``) and the compiled path, the
     same integrator steps, lift-off to the last solid burn-out (stage 1 on the fins, the
-    pitch programme on the jets, at the shipped solved rate): 1e-6 m and 1e-9 rad."""
+    pitch programme on the jets through their valve, at the shipped solved rate): 1e-6 m
+    and 1e-9 rad, the valve's moments 1e-6 N m.  The valve's lag is 0.06 s here (0.05 s
+    plus the 0.01 s delay; shipped 0.03 s): RK4's stability interval on the real axis is
+    h / tau < 2.785, and 0.1 s steps on a 0.03 s lag diverge."""
     lc = load_config(CONFIGS / "launcher.yaml",
-                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1909"])
+                     ["mission.guidance.upper_pitch_rate_deg_s=-0.1909",
+                      "vehicle.effectors.lateral_jets.time_constant_s=0.05"])
     fast = traj.fly(lc, method=_RK4, stop_at_last_burnout=True)
     ref = traj.fly(lc, method=_RK4, stop_at_last_burnout=True, reference=True)
     assert fast.rhs_evaluations == ref.rhs_evaluations
@@ -410,6 +456,7 @@ def test_the_compiled_path_flies_the_reference_ascent():
     assert np.linalg.norm(a[3:6] - b[3:6]) < 1e-8
     assert _attitude_angle(a[6:10], b[6:10]) < 1e-9
     assert np.abs(a[10:15] - b[10:15]).max() < 1e-9
+    assert np.abs(a[15:18] - b[15:18]).max() < 1e-6
 
 
 def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
@@ -443,10 +490,12 @@ def test_compiled_right_hand_side_matches_the_reference_in_every_phase():
             y[3:6] += rng.normal(0, 1500.0, 3)
             y[6:10] += rng.normal(0, 0.3, 4)
             y[10:13], y[13:15] = rng.normal(0, 0.1, 3), rng.normal(0, 0.1, 2)
+            y[15:18] = rng.normal(0, 500.0, 3)
             a, b = fast.rhs(t, y), rhs(t, y, ref)
+            assert ref.jet_tau > 0 and np.any(b[15:18] != 0.0)
             scale = np.r_[[np.abs(b[0:3]).max()] * 3, [np.abs(b[3:6]).max()] * 3,
                           [np.abs(b[6:10]).max()] * 4, [np.abs(b[10:13]).max()] * 3,
-                          [np.abs(b[13:15]).max()] * 2] + 1e-300
+                          [np.abs(b[13:15]).max()] * 2, [np.abs(b[15:18]).max()] * 3] + 1e-300
             assert np.abs(a - b).max(initial=0) <= 1e-9 * scale.max()
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * float(np.abs(b).max()))
             assert np.all(np.abs(a - b) <= 1e-9 * scale), (t, a - b, scale)

@@ -20,7 +20,10 @@ is the same (``tests/unit/test_trajectory.py``: 1e-6 m and 1e-9 rad at the last 
   parameter vector (``packed()``, read by its ``command_kernel``);
 - the fin gain schedule (``FlightModel.fin_gains``: time, attitude and rate gains) at the
   end of the parameter vector (``params[I_GAIN_N]`` nodes from ``N_PARAMS``), interpolated
-  as the reference does; no nodes: the commanded-moment law for the fins too.
+  as the reference does; no nodes: the commanded-moment law for the fins too;
+- the jets' valve: one first-order lag per axis (``params[I_JET_TAU]``, tau + delay of the
+  lateral jets) on the jets' moment commands, its outputs the states ``y[Y_VALVE:]``
+  (:func:`valve_kernel`).
 
 :class:`CompiledFlight` holds the arrays; ``rhs(t, y)``, ``altitude(t, y)`` and
 ``outputs(ts, ys)`` (the named derived quantities of :data:`OUTPUTS` per sample) evaluate
@@ -53,7 +56,8 @@ from launcher_cli.physics.flight.vector import clip, norm3
 
 __all__ = ["CompiledFlight", "OUTPUTS", "compile_flight", "rhs_kernel", "derive_kernel",
            "outputs_kernel", "mass_props_kernel", "thrust_kernel", "I_MODE", "I_GUIDANCE",
-           "I_FINS_ACTIVE", "I_GAIN_N", "N_PARAMS"]
+           "I_FINS_ACTIVE", "I_GAIN_N", "N_PARAMS", "I_JET_TAU", "Y_VALVE", "N_STATE",
+           "valve_kernel"]
 
 F = NDArray[np.float64]
 
@@ -62,10 +66,16 @@ I_S_REF, I_WN, I_ZETA, I_WN_ROLL = 0, 1, 2, 3
 I_FIN_K, I_FIN_STATION, I_FIN_MAX, I_FIN_RATE, I_FIN_TAU = 4, 5, 6, 7, 8
 I_JET_FORCE, I_JET_STATION, I_JET_ROLL = 9, 10, 11
 I_GRAVITY, I_ATMOSPHERE, I_J2ON, I_FINS_ACTIVE, I_HAS_AERO, I_HAS_WIND = 12, 13, 14, 15, 16, 17
-I_MODE = 18
-I_GUIDANCE = 19          # guidance.N_GUIDANCE_PARAMS values from here (layout: guidance.G_*)
+I_JET_TAU = 18           # the jets' valve lag [s] (tau + delay); 0: none
+I_MODE = 19
+I_GUIDANCE = 20          # guidance.N_GUIDANCE_PARAMS values from here (layout: guidance.G_*)
 I_GAIN_N = I_GUIDANCE + N_GUIDANCE_PARAMS   # nodes n of the fin gain schedule (0: none)
 N_PARAMS = I_GAIN_N + 1  # then n times, n attitude gains [rad/rad], n rate gains [s]
+
+# the state (reference.py's module docstring): ECI position, velocity, quaternion, body
+# rates, fin deflections (pitch, yaw), then the moments the jets' valve delivers
+Y_VALVE = 15             # roll, pitch, yaw jet moments [N m] (3)
+N_STATE = 18
 
 
 #: columns of ``CompiledFlight.outputs``
@@ -145,6 +155,21 @@ def derive_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, win
 
 
 @njit(cache=True)
+def valve_kernel(out, y, k, u, tau):  # pragma: no cover - compiled
+    """The jets' valve on axis ``k`` (0 roll, 1 pitch, 2 yaw): the moment it delivers [N m]
+    (the state ``y[Y_VALVE + k]``, or the command ``u`` [N m] itself without a lag) and the
+    state's rate ``(u - m) / tau`` [N m/s] into ``out[Y_VALVE + k]`` (0 without a lag):
+    the first-order lag of time constant ``tau`` [s], the valve's ``tau + delay`` (the
+    documented reduction, :mod:`launcher_cli.physics.effectors`)."""
+    i = Y_VALVE + k
+    if tau > 0:
+        out[i] = (u - y[i]) / tau
+        return y[i]
+    out[i] = 0.0
+    return u
+
+
+@njit(cache=True)
 def rhs_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, wind):
     # pragma: no cover - compiled
     (c, q, m, xcg, ix, it, lat, lon, alt, rho, p_a, mach, qbar, speed, vb, thrust,
@@ -195,21 +220,26 @@ def rhs_kernel(t, y, p, m_ab, m_t, m_rows, m_n, th_seg, th_t, th_f, th_n, aero, 
     mb0 += 0.0
     mb1 += m_fin1
     mb2 += m_fin2
+    out = np.empty(N_STATE)
     jet_force, jet_roll = p[I_JET_FORCE], p[I_JET_ROLL]
+    u0 = u1 = u2 = 0.0               # the jets' moment commands, through the valve
     if jet_force > 0 or jet_roll > 0:
         l_jet = abs(xcg - p[I_JET_STATION])
         lim_pitch = jet_force * l_jet
-        mb0 += roll_jet_moment(ix, phi0, w[0], wr, p[I_ZETA], jet_roll)
+        u0 = roll_jet_moment(ix, phi0, w[0], wr, p[I_ZETA], jet_roll)
         if not gain_law:             # with the fin loop the jets carry roll only
-            mb1 += clip(m_des1 - m_fin1, -lim_pitch, lim_pitch)
-            mb2 += clip(m_des2 - m_fin2, -lim_pitch, lim_pitch)
+            u1 = clip(m_des1 - m_fin1, -lim_pitch, lim_pitch)
+            u2 = clip(m_des2 - m_fin2, -lim_pitch, lim_pitch)
+    tau_j = p[I_JET_TAU]
+    mb0 += valve_kernel(out, y, 0, u0, tau_j)
+    mb1 += valve_kernel(out, y, 1, u1, tau_j)
+    mb2 += valve_kernel(out, y, 2, u2, tau_j)
     if fins_active:
         tau, rate = p[I_FIN_TAU], p[I_FIN_RATE]
         ddp = clip((dp_cmd - dp) / tau, -rate, rate)
         ddy = clip((dy_cmd - dy) / tau, -rate, rate)
     else:
         ddp = ddy = 0.0
-    out = np.empty(15)
     translation_rates(out, v, r, c, fb0, fb1, fb2, m, p[I_GRAVITY] != 0.0, p[I_J2ON] != 0.0)
     out[10], out[11], out[12] = euler_rates(w, ix, it, mb0, mb1, mb2)
     out[6], out[7], out[8], out[9] = quat_rate(q, w)
@@ -270,6 +300,8 @@ class CompiledFlight:
     wind: F                       # (3, n): altitude, east, north
 
     def rhs(self, t: float, y: F) -> F:
+        if y.shape != (N_STATE,):      # the kernel does not check its bounds
+            raise ValueError(f"the 6-DOF state has {N_STATE} numbers, not {y.shape}")
         return rhs_kernel(t, y, self.params, self.mass_ab, self.mass_t, self.mass_rows,
                     self.mass_n, self.thrust_seg, self.thrust_t, self.thrust_f,
                     self.thrust_n, self.aero, self.wind)
@@ -297,7 +329,8 @@ def compile_flight(mass: list[tuple[float, float, F, F]],
                    wn_roll: float, fin_k: float = 0.0, fin_station: float = 0.0,
                    fin_max: float = 0.35, fin_rate: float = 1.0, fin_tau: float = 0.02,
                    jet_force: float = 0.0, jet_station: float = 0.0,
-                   jet_roll_moment: float = 0.0, gravity: bool = True,
+                   jet_roll_moment: float = 0.0, jet_tau: float = 0.0,
+                   gravity: bool = True,
                    atmosphere: bool = True, j2: bool = True,
                    fins_active: bool = True,
                    fin_gains: tuple[F, F, F] | None = None) -> CompiledFlight:
@@ -311,6 +344,7 @@ def compile_flight(mass: list[tuple[float, float, F, F]],
     p[I_FIN_K], p[I_FIN_STATION], p[I_FIN_MAX] = fin_k, fin_station, fin_max
     p[I_FIN_RATE], p[I_FIN_TAU] = fin_rate, fin_tau
     p[I_JET_FORCE], p[I_JET_STATION], p[I_JET_ROLL] = jet_force, jet_station, jet_roll_moment
+    p[I_JET_TAU] = jet_tau
     p[I_GRAVITY], p[I_ATMOSPHERE], p[I_J2ON] = gravity, atmosphere, j2
     p[I_FINS_ACTIVE], p[I_HAS_AERO], p[I_HAS_WIND] = fins_active, aero is not None, \
         wind is not None

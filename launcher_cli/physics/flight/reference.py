@@ -1,8 +1,10 @@
 """6-DOF rigid launcher: translation in ECI, attitude quaternion, Euler's equations.
 
 State ``y = (r_I [m] (3), v_I [m/s] (3), q (4, scalar first, body to ECI), omega_b [rad/s]
-(3), delta_pitch, delta_yaw [rad])``.  Translation ``m dv_I/dt = F_I`` in the inertial frame
-(REFERENCES.md, C-RIGID: the inertial form of Eq. 1), gravity with J2; rotation
+(3), delta_pitch, delta_yaw [rad], M_jet [N m] (3: roll, pitch, yaw))``, 18 numbers; the
+last three are the moments the jets' valve delivers.  Translation ``m dv_I/dt = F_I`` in
+the inertial frame (REFERENCES.md, C-RIGID: the inertial form of Eq. 1), gravity with J2;
+rotation
 ``I domega/dt + omega x (I omega) = L`` with the inertia of the current mass state (the
 jet-damping and dI/dt terms are neglected); ``dq/dt = q (x) (0, omega)/2``, renormalised on
 output.  Body axes: x forward along the vehicle axis, z "down" in the pitch plane; stations
@@ -16,7 +18,12 @@ choice for translation).  Moments: aerodynamic at the centre of pressure, fins a
 station, jets up to ``T_jet k l`` in pitch and yaw and ``2 T_jet l_roll k`` in roll (Eq. 8).
 Attitude control: the commanded moment ``I (w_n^2 phi - 2 zeta w_n omega)`` with ``phi`` the
 small rotation from the body to the commanded frame, allocated to the fins first (position
-and rate limited, first-order actuator) and the jets for the rest.  With a fin gain schedule
+and rate limited, first-order actuator) and the jets for the rest.  The jets' moment
+commands reach the vehicle through their valve, one first-order lag
+``dM/dt = (M_c - M) / tau_j`` per axis with ``tau_j`` the valve's time constant plus its
+pure delay (``lateral_jets``: ``time_constant_s + delay_s``, the one first-order reduction
+of :mod:`launcher_cli.physics.effectors`; ``tau_j = 0``: the command itself, the states
+unused).  With a fin gain schedule
 (``fin_gains``: the margins analysis's ``vehicle.autopilot.gains``) the fins fly the fin
 loop of :mod:`launcher_cli.physics.pitch_loop` instead, ``delta_c = -(K_a theta + K_r q)``
 with the gains interpolated at t (``np.interp``, bit for bit) and the pitch-loop signs (positive
@@ -79,6 +86,7 @@ class FlightModel:
     jet_force: float = 0.0           # T_jet k per axis [N]
     jet_station: float = 0.0
     jet_roll_moment: float = 0.0     # 2 T_jet l_roll k [N m]
+    jet_tau: float = 0.0             # the jets' valve: first-order lag tau + delay [s]; 0: none
     wind: Callable[[float], tuple[float, float]] | None = None   # altitude -> (east, north)
     gravity: bool = True
     atmosphere: bool = True
@@ -138,7 +146,9 @@ def derived(t: float, y: F, fm: FlightModel) -> dict[str, float | F]:
 
 
 def rhs(t: float, y: F, fm: FlightModel) -> F:
-    """The state derivative (15,) at time ``t`` [s] and state ``y`` (module docstring)."""
+    """The state derivative (18,) at time ``t`` [s] and state ``y`` (module docstring)."""
+    if np.shape(y) != (18,):
+        raise ValueError(f"the 6-DOF state has 18 numbers, not {np.shape(y)}")
     d = derived(t, y, fm)
     r, v, q, w = d["r"], d["v"], d["q"], d["w"]
     c_bi = d["c_bi"]
@@ -185,13 +195,21 @@ def rhs(t: float, y: F, fm: FlightModel) -> F:
     fb = fb + ff
     m_fin = np.cross([l_fin, 0.0, 0.0], ff)
     mb = mb + m_fin
+    u_jet = np.zeros(3)              # the jets' moment commands (roll, pitch, yaw)
     if fm.jet_force > 0 or fm.jet_roll_moment > 0:
         l_jet = abs(xcg - fm.jet_station)
         rest = m_des - m_fin
         if gain_law:                 # the fin loop alone in pitch and yaw
             rest[1:] = 0.0
         lim = np.array([fm.jet_roll_moment, fm.jet_force * l_jet, fm.jet_force * l_jet])
-        mb = mb + np.clip(rest, -lim, lim)
+        u_jet = np.clip(rest, -lim, lim)
+    m_valve = y[15:18]               # the moments the valve delivers
+    if fm.jet_tau > 0:
+        dvalve = (u_jet - m_valve) / fm.jet_tau
+        mb = mb + m_valve
+    else:
+        dvalve = np.zeros(3)
+        mb = mb + u_jet
     if fm.fins_active:
         ddp = float(np.clip((dp_cmd - dp) / fm.fin_tau, -fm.fin_rate, fm.fin_rate))
         ddy = float(np.clip((dy_cmd - dy) / fm.fin_tau, -fm.fin_rate, fm.fin_rate))
@@ -202,11 +220,12 @@ def rhs(t: float, y: F, fm: FlightModel) -> F:
         acc = acc + np.array(gravity_j2(r[0], r[1], r[2], J2 if fm.j2 else 0.0))
     wdot = (mb - np.cross(w, inertia * w)) / inertia
     qdot = np.array(quat_rate(q, w))
-    out = np.empty(15)
+    out = np.empty(18)
     out[0:3] = v
     out[3:6] = acc
     out[6:10] = qdot
     out[10:13] = wdot
     out[13] = ddp
     out[14] = ddy
+    out[15:18] = dvalve
     return out
